@@ -1,0 +1,1 @@
+//! Closed-loop analysis of the linear laws on the nominal model.

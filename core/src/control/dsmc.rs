@@ -1,0 +1,24 @@
+//! DSMC, (3.1)–(3.10). Not written yet: the registry entry refuses clearly.
+
+use alloc::boxed::Box;
+
+use super::{Controller, Design, LawInfo};
+use crate::error::ConfigError;
+use crate::params::ParamReader;
+
+/// Registry entry.
+pub static INFO: LawInfo = LawInfo {
+    kind: "dsmc",
+    title: "DSMC",
+    equations: "(3.1)–(3.10)",
+    params: &[],
+    signals: &[],
+    build,
+};
+
+fn build(
+    _r: &mut ParamReader<'_>,
+    _d: &mut Design<'_>,
+) -> Result<Box<dyn Controller>, ConfigError> {
+    Err(super::not_yet("dsmc"))
+}

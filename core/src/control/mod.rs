@@ -1,0 +1,202 @@
+//! The controller interface and the registry of every law of the thesis.
+//!
+//! A law is a type implementing [`Controller`] plus a [`LawInfo`] entry in
+//! [`LAWS`]: its `kind` name, its parameters as [`ParamSpec`]s, the names of
+//! the internal signals it exposes, and a constructor. The runner, the lab and
+//! `hw-bridge` all go through [`LAWS`], so a new law written in one file and
+//! listed here appears in all three.
+
+use alloc::boxed::Box;
+use alloc::string::String;
+use alloc::vec::Vec;
+
+use crate::error::{ConfigError, Warning};
+use crate::params::{ParamReader, ParamSpec, Params, Value};
+
+pub mod dfismc;
+pub mod dismc;
+pub mod dsmc;
+pub mod fopid;
+pub mod fractional;
+pub mod fuzzy;
+pub mod mpc;
+pub mod pid;
+pub mod ppf_dsmc;
+pub mod pseudo_mpc;
+
+/// What a controller sees at sample k.
+#[derive(Clone, Copy, Debug)]
+pub struct Sample<'a> {
+    /// The sample index k (0 at the start of the run).
+    pub k: usize,
+    /// The measured output y_k, µm.
+    pub y: f64,
+    /// The input u_{k−1} really applied (after the actuator clamp), V.
+    pub u_prev: f64,
+    /// The reference with preview: `y_d[0] = y_{d,k}`, `y_d[i] = y_{d,k+i}`.
+    /// Holds at least [`Controller::preview`]` + 1` values (the runner holds
+    /// the last value of the reference past its end).
+    pub y_d: &'a [f64],
+}
+
+impl Sample<'_> {
+    /// The tracking error e_k = y_{d,k} − y_k (2.3).
+    #[inline]
+    pub fn e(&self) -> f64 {
+        self.y_d[0] - self.y
+    }
+
+    /// y_{d,k+i}, holding the last available value.
+    #[inline]
+    pub fn y_d_ahead(&self, i: usize) -> f64 {
+        self.y_d[i.min(self.y_d.len() - 1)]
+    }
+}
+
+/// A discrete-time control law.
+///
+/// Contract: [`Controller::step`] is called once per sample, in order, never
+/// allocates and never blocks; it may return any f64 (the runner clamps it to
+/// the actuator range and holds the last value if it is not finite, and tells
+/// the law the value really applied through the next [`Sample::u_prev`]).
+pub trait Controller: Send {
+    /// The control input u_k for sample k, V.
+    fn step(&mut self, s: &Sample<'_>) -> f64;
+
+    /// How many samples of reference beyond y_{d,k} the law needs (1 for the
+    /// one-step laws that use y_{d,k+1}; N_p for the predictive ones).
+    fn preview(&self) -> usize {
+        1
+    }
+
+    /// The current values of the law's internal signals, in the order of
+    /// [`LawInfo::signals`] (updated by the last [`Controller::step`]).
+    fn signals(&self) -> &[f64] {
+        &[]
+    }
+
+    /// Back to the state right after construction.
+    fn reset(&mut self);
+}
+
+/// Everything a law's constructor may need besides its own parameters.
+#[derive(Debug)]
+pub struct Design<'w> {
+    /// Sample time Ts, s.
+    pub ts: f64,
+    /// The actuator range the runner clamps to, V.
+    pub u_min: f64,
+    /// The actuator range the runner clamps to, V.
+    pub u_max: f64,
+    /// The reference's first value y_{d,0} (the stage starts at rest, so it is
+    /// also the initial error e_0, used by Theorem 3.3's initial-zone check).
+    pub y_d0: f64,
+    /// Warnings found while building (guarantee conditions that fail).
+    pub warnings: &'w mut Vec<Warning>,
+}
+
+/// A law as the registry knows it.
+pub struct LawInfo {
+    /// The `kind` name in the experiment file, e.g. `ppf-dsmc`.
+    pub kind: &'static str,
+    /// A human title.
+    pub title: &'static str,
+    /// Where it is in the thesis, e.g. `(3.47)–(3.74), Sec. 3.5`.
+    pub equations: &'static str,
+    /// Its parameters (defaults, ranges, docs).
+    pub params: &'static [ParamSpec],
+    /// The names (snake_case) of the signals [`Controller::signals`] returns.
+    pub signals: &'static [&'static str],
+    /// Builds the law from a reader over its table; the registry calls
+    /// [`ParamReader::finish`] afterwards to refuse unknown keys.
+    pub build:
+        fn(&mut ParamReader<'_>, &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError>,
+}
+
+impl core::fmt::Debug for LawInfo {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("LawInfo").field("kind", &self.kind).finish()
+    }
+}
+
+/// Every law, in the thesis's order.
+pub static LAWS: &[&LawInfo] = &[
+    &pid::INFO,
+    &mpc::INFO,
+    &pseudo_mpc::INFO,
+    &dsmc::INFO,
+    &dismc::INFO,
+    &ppf_dsmc::INFO,
+    &fopid::INFO,
+    &dfismc::INFO,
+];
+
+/// The law of that kind, if any.
+pub fn law(kind: &str) -> Option<&'static LawInfo> {
+    LAWS.iter().copied().find(|l| l.kind == kind)
+}
+
+/// Every kind name, comma separated (for error messages).
+pub fn kinds() -> String {
+    LAWS.iter().map(|l| l.kind).collect::<Vec<_>>().join(", ")
+}
+
+/// A built controller with its registry entry.
+pub struct Built {
+    /// The law.
+    pub controller: Box<dyn Controller>,
+    /// Its registry entry.
+    pub info: &'static LawInfo,
+}
+
+/// Builds the controller described by a `[controller]` table (`kind` plus
+/// the law's parameters).
+pub fn build(table: &Params, design: &mut Design<'_>) -> Result<Built, ConfigError> {
+    let kind = match table.get("kind") {
+        Some(Value::Str(s)) => s.as_str(),
+        Some(_) => {
+            return Err(ConfigError::WrongType {
+                path: "controller.kind".into(),
+                expected: "a string",
+            });
+        }
+        None => {
+            return Err(ConfigError::Missing {
+                path: "controller.kind".into(),
+            });
+        }
+    };
+    let info = law(kind).ok_or_else(|| {
+        ConfigError::invalid(
+            "controller.kind",
+            alloc::format!(
+                "unknown controller \"{kind}\" (expected one of: {})",
+                kinds()
+            ),
+        )
+    })?;
+    let mut r = ParamReader::new(table, "controller", &["kind"]);
+    let controller = (info.build)(&mut r, design)?;
+    r.finish()?;
+    Ok(Built { controller, info })
+}
+
+/// `sign` of (3.9): 1, 0 or −1 (0 exactly at 0, unlike `f64::signum`).
+#[inline]
+pub fn sign(x: f64) -> f64 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// A law whose constructor is not written yet: refuses clearly.
+pub(crate) fn not_yet(kind: &str) -> ConfigError {
+    ConfigError::invalid(
+        "controller.kind",
+        alloc::format!("controller \"{kind}\" is not available in this build yet"),
+    )
+}

@@ -1,0 +1,127 @@
+//! Errors and warnings of the core.
+//!
+//! A [`ConfigError`] refuses an experiment: it names the key (as a dotted path
+//! such as `controller.lambda`), the value, what was allowed and, where the
+//! limit comes from the thesis, the equation. A [`Warning`] reports a condition
+//! that only a theorem's guarantee needs; the run goes on.
+
+use alloc::string::String;
+use core::fmt;
+
+/// Why an experiment (or one of its parts) was refused.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ConfigError {
+    /// A key that the table does not know.
+    UnknownKey {
+        /// Dotted path of the key, e.g. `controller.lamda`.
+        path: String,
+        /// The keys this table accepts, comma separated.
+        expected: String,
+    },
+    /// A value of the wrong type.
+    WrongType {
+        /// Dotted path of the key.
+        path: String,
+        /// What the key takes, e.g. "a number".
+        expected: &'static str,
+    },
+    /// A number outside its allowed range.
+    OutOfRange {
+        /// Dotted path of the key.
+        path: String,
+        /// The refused value.
+        value: f64,
+        /// The allowed range, e.g. "(0, 1)".
+        range: String,
+        /// The thesis equation the range comes from, or "" if none.
+        equation: &'static str,
+    },
+    /// A key that must be given.
+    Missing {
+        /// Dotted path of the key.
+        path: String,
+    },
+    /// Any other refusal: the value is well typed and in range but not usable.
+    Invalid {
+        /// Dotted path of the key (or table) at fault.
+        path: String,
+        /// Why, in a few words, with the equation where there is one.
+        reason: String,
+    },
+    /// The file could not be parsed at all (TOML or JSON syntax), or read.
+    Syntax {
+        /// Where: a file name, line and column, or a dotted path.
+        path: String,
+        /// The parser's message.
+        reason: String,
+    },
+}
+
+impl ConfigError {
+    /// A refusal with a free-form reason.
+    pub fn invalid(path: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::Invalid {
+            path: path.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// The dotted path of the key at fault.
+    pub fn path(&self) -> &str {
+        match self {
+            Self::UnknownKey { path, .. }
+            | Self::WrongType { path, .. }
+            | Self::OutOfRange { path, .. }
+            | Self::Missing { path }
+            | Self::Invalid { path, .. }
+            | Self::Syntax { path, .. } => path,
+        }
+    }
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::UnknownKey { path, expected } => {
+                write!(f, "{path}: unknown key (expected one of: {expected})")
+            }
+            Self::WrongType { path, expected } => {
+                write!(f, "{path}: wrong type, expected {expected}")
+            }
+            Self::OutOfRange {
+                path,
+                value,
+                range,
+                equation,
+            } => {
+                write!(f, "{path} = {value}: out of range, allowed {range}")?;
+                if !equation.is_empty() {
+                    write!(f, " {equation}")?;
+                }
+                Ok(())
+            }
+            Self::Missing { path } => write!(f, "{path}: missing, this key must be given"),
+            Self::Invalid { path, reason } => write!(f, "{path}: {reason}"),
+            Self::Syntax { path, reason } => write!(f, "{path}: {reason}"),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for ConfigError {}
+
+/// A condition that a theorem's guarantee needs but the run does not: reported
+/// in `run --json`'s `warnings`, never a refusal.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Warning {
+    /// A stable short name, e.g. `ksw-window-empty`.
+    pub code: &'static str,
+    /// The full message, with the numbers and the equation.
+    pub message: String,
+}
+
+impl fmt::Display for Warning {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}

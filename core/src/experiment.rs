@@ -1,0 +1,297 @@
+//! The experiment file: one stage + one reference + one controller + run
+//! settings (`shared/spec/experiment.md`, the public contract). TOML and JSON
+//! are two spellings of one schema.
+
+use alloc::string::{String, ToString};
+use alloc::vec::Vec;
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::{self, Design};
+use crate::error::{ConfigError, Warning};
+use crate::params::{Params, Value};
+use crate::reference::ReferenceConfig;
+use crate::stage::StageConfig;
+
+/// The most samples one run may have (memory for the trace is reserved up
+/// front: 10 M samples ≈ 400 MB of columns).
+pub const MAX_SAMPLES: usize = 10_000_000;
+
+/// The `[run]` table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Ts, s; the thesis's 0.5 ms (2 kHz).
+    pub sample_time_s: f64,
+    /// Duration D, s; the run has round(D/Ts) samples.
+    pub duration_s: f64,
+    /// k_ss·Ts of the RMSTE (2.95): the `_ss` metrics start here, s.
+    pub steady_state_from_s: f64,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            sample_time_s: 0.0005,
+            duration_s: 2.0,
+            steady_state_from_s: 0.5,
+        }
+    }
+}
+
+fn default_controller() -> Params {
+    let mut p = Params::new();
+    p.insert("kind".to_string(), Value::Str("pid".to_string()));
+    p
+}
+
+/// An experiment file as written (every absent key at its default).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentFile {
+    /// Run settings.
+    #[serde(default)]
+    pub run: RunConfig,
+    /// The stage.
+    #[serde(default)]
+    pub stage: StageConfig,
+    /// The desired output.
+    #[serde(default)]
+    pub reference: ReferenceConfig,
+    /// The controller: `kind` plus the law's parameters.
+    #[serde(default = "default_controller")]
+    pub controller: Params,
+}
+
+impl Default for ExperimentFile {
+    fn default() -> Self {
+        Self {
+            run: RunConfig::default(),
+            stage: StageConfig::default(),
+            reference: ReferenceConfig::default(),
+            controller: default_controller(),
+        }
+    }
+}
+
+/// A validated experiment: every value checked, the controller built once.
+#[derive(Clone, Debug)]
+pub struct Experiment {
+    /// The file it came from.
+    pub file: ExperimentFile,
+    /// Ts, s.
+    pub ts: f64,
+    /// Number of samples N = round(D/Ts).
+    pub samples: usize,
+    /// k_ss, the first steady-state sample.
+    pub k_ss: usize,
+    /// Guarantee conditions that fail (the run goes on).
+    pub warnings: Vec<Warning>,
+}
+
+impl Experiment {
+    /// Validates `file`: run settings, stage, reference and controller (built
+    /// once to check its parameters and collect its warnings).
+    pub fn new(file: ExperimentFile) -> Result<Self, ConfigError> {
+        let r = &file.run;
+        let ts = r.sample_time_s;
+        if !(ts.is_finite() && (1e-6..=1.0).contains(&ts)) {
+            return Err(ConfigError::OutOfRange {
+                path: "run.sample_time_s".into(),
+                value: ts,
+                range: "[1e-6, 1]".into(),
+                equation: "",
+            });
+        }
+        if !(r.duration_s.is_finite() && r.duration_s > 0.0) {
+            return Err(ConfigError::OutOfRange {
+                path: "run.duration_s".into(),
+                value: r.duration_s,
+                range: "(0, inf)".into(),
+                equation: "",
+            });
+        }
+        let samples = libm::round(r.duration_s / ts);
+        if samples < 1.0 || samples > MAX_SAMPLES as f64 {
+            return Err(ConfigError::invalid(
+                "run.duration_s",
+                alloc::format!(
+                    "gives {samples} samples at Ts = {ts} s; allowed 1 to {MAX_SAMPLES}"
+                ),
+            ));
+        }
+        let samples = samples as usize;
+        if !(r.steady_state_from_s.is_finite()
+            && r.steady_state_from_s >= 0.0
+            && r.steady_state_from_s < r.duration_s)
+        {
+            return Err(ConfigError::OutOfRange {
+                path: "run.steady_state_from_s".into(),
+                value: r.steady_state_from_s,
+                range: alloc::format!("[0, {}) (run.duration_s)", r.duration_s),
+                equation: "(2.95)",
+            });
+        }
+        let k_ss = (libm::round(r.steady_state_from_s / ts) as usize).min(samples - 1);
+        file.stage.validate()?;
+        file.reference.validate()?;
+        let mut warnings = Vec::new();
+        let stage = crate::stage::build(&file.stage, ts)?;
+        let info = stage.info();
+        let mut design = Design {
+            ts,
+            u_min: info.u_min_v,
+            u_max: info.u_max_v,
+            y_d0: file.reference.value(0, ts),
+            warnings: &mut warnings,
+        };
+        control::build(&file.controller, &mut design)?;
+        Ok(Self {
+            file,
+            ts,
+            samples,
+            k_ss,
+            warnings,
+        })
+    }
+
+    /// The controller's kind name.
+    pub fn controller_kind(&self) -> String {
+        match self.file.controller.get("kind") {
+            Some(Value::Str(s)) => s.clone(),
+            _ => String::new(),
+        }
+    }
+}
+
+#[cfg(feature = "text")]
+mod text {
+    use super::*;
+    use alloc::format;
+
+    fn path_of<E: core::fmt::Display>(e: &serde_path_to_error::Error<E>) -> String {
+        let p = e.path().to_string();
+        if p == "." || p.is_empty() {
+            "file".into()
+        } else {
+            p
+        }
+    }
+
+    /// Rewrites serde's wording into the project's one-line form.
+    fn tidy(msg: &str) -> String {
+        // toml prefixes location info on several lines; keep the first line.
+        let first = msg.lines().find(|l| !l.trim().is_empty()).unwrap_or(msg);
+        first.trim().to_string()
+    }
+
+    impl ExperimentFile {
+        /// Parses TOML text. Errors name the key path and the reason.
+        pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+            let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Syntax {
+                path: "toml".into(),
+                reason: tidy(&e.to_string()),
+            })?;
+            serde_path_to_error::deserialize(de).map_err(|e| {
+                let path = path_of(&e);
+                let reason = tidy(&e.inner().to_string());
+                classify(path, reason)
+            })
+        }
+
+        /// Parses JSON text. Errors name the key path and the reason.
+        pub fn from_json(text: &str) -> Result<Self, ConfigError> {
+            let mut de = serde_json::Deserializer::from_str(text);
+            serde_path_to_error::deserialize(&mut de).map_err(|e| {
+                let path = path_of(&e);
+                let inner = e.into_inner();
+                let reason = if inner.is_syntax() || inner.is_eof() {
+                    format!("JSON syntax: {inner}")
+                } else {
+                    tidy(&inner.to_string())
+                };
+                classify(path, reason)
+            })
+        }
+
+        /// Parses TOML or JSON, by the first non-blank character.
+        pub fn parse(text: &str) -> Result<Self, ConfigError> {
+            if text.trim_start().starts_with('{') {
+                Self::from_json(text)
+            } else {
+                Self::from_toml(text)
+            }
+        }
+
+        /// The file as TOML.
+        pub fn to_toml(&self) -> String {
+            toml::to_string(self).unwrap_or_else(|e| format!("# could not write TOML: {e}\n"))
+        }
+
+        /// The file as JSON.
+        pub fn to_json(&self) -> String {
+            serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+        }
+    }
+
+    /// serde's messages, mapped onto the error kinds.
+    fn classify(path: String, reason: String) -> ConfigError {
+        if let Some(rest) = reason.strip_prefix("unknown field `") {
+            let name = rest.split('`').next().unwrap_or("");
+            let expected = rest
+                .split_once("expected one of ")
+                .map(|(_, e)| e.replace('`', ""))
+                .or_else(|| {
+                    rest.split_once("expected ")
+                        .map(|(_, e)| e.replace('`', ""))
+                })
+                .unwrap_or_default();
+            let path = if path == "file" {
+                name.to_string()
+            } else {
+                format!("{path}.{name}")
+            };
+            return ConfigError::UnknownKey { path, expected };
+        }
+        ConfigError::Syntax { path, reason }
+    }
+}
+
+#[cfg(all(test, feature = "text"))]
+mod tests {
+    use super::*;
+
+    /// An empty file is the default experiment: PID on the standard sine.
+    #[test]
+    fn empty_file_defaults() {
+        let f = ExperimentFile::from_toml("").unwrap();
+        assert_eq!(f, ExperimentFile::default());
+        let e = Experiment::new(f).unwrap();
+        assert_eq!(e.samples, 4000);
+        assert_eq!(e.k_ss, 1000);
+    }
+
+    /// An unknown key names its table.
+    #[test]
+    fn unknown_key_named() {
+        let e = ExperimentFile::from_toml("[run]\nsample_time = 0.001\n").unwrap_err();
+        assert_eq!(e.path(), "run.sample_time", "{e}");
+        let e = ExperimentFile::from_toml("[stage]\nnoise = 1\n").unwrap_err();
+        assert_eq!(e.path(), "stage.noise", "{e}");
+    }
+
+    /// A wrong type names the key.
+    #[test]
+    fn wrong_type_named() {
+        let e = ExperimentFile::from_toml("[run]\nduration_s = \"long\"\n").unwrap_err();
+        assert_eq!(e.path(), "run.duration_s", "{e}");
+    }
+
+    /// TOML and JSON spell the same schema.
+    #[test]
+    fn toml_json_roundtrip() {
+        let f = ExperimentFile::default();
+        assert_eq!(ExperimentFile::from_json(&f.to_json()).unwrap(), f);
+        assert_eq!(ExperimentFile::from_toml(&f.to_toml()).unwrap(), f);
+    }
+}

@@ -1,0 +1,1 @@
+//! Least-squares ARX identification (Sec. 2.3.2).

@@ -1,0 +1,496 @@
+//! Controller parameters: a loosely typed table read through typed specs.
+//!
+//! A controller's parameters arrive as a [`Params`] table (from TOML, JSON or
+//! the lab). Each law declares its parameters once as [`ParamSpec`]s, with
+//! default, range, unit, doc and equation; the same list drives validation
+//! (through [`ParamReader`]), the lab's controller panel and `hw-bridge`'s
+//! `tune` bounds. Adding a law means writing one such list, nothing per front end.
+
+use alloc::collections::BTreeMap;
+use alloc::format;
+use alloc::string::{String, ToString};
+use alloc::vec::Vec;
+use core::fmt;
+
+use serde::de::{self, Deserializer, MapAccess, SeqAccess, Visitor};
+use serde::ser::{SerializeMap, SerializeSeq, Serializer};
+use serde::{Deserialize, Serialize};
+
+use crate::error::ConfigError;
+
+/// A parameter value as written in an experiment file.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    /// `true` or `false`.
+    Bool(bool),
+    /// An integer.
+    Int(i64),
+    /// A real number.
+    Float(f64),
+    /// A string.
+    Str(String),
+    /// An array.
+    List(Vec<Value>),
+    /// A table (sub-section).
+    Table(Params),
+}
+
+/// A table of parameters, keyed by name.
+pub type Params = BTreeMap<String, Value>;
+
+impl Value {
+    /// The value as a real number, if it is one (integers convert).
+    pub fn as_f64(&self) -> Option<f64> {
+        match self {
+            Value::Float(x) => Some(*x),
+            Value::Int(i) => Some(*i as f64),
+            _ => None,
+        }
+    }
+
+    /// A short name of the value's type, for error messages.
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            Value::Bool(_) => "a boolean",
+            Value::Int(_) => "an integer",
+            Value::Float(_) => "a number",
+            Value::Str(_) => "a string",
+            Value::List(_) => "an array",
+            Value::Table(_) => "a table",
+        }
+    }
+}
+
+impl From<f64> for Value {
+    fn from(x: f64) -> Self {
+        Value::Float(x)
+    }
+}
+
+impl<'de> Deserialize<'de> for Value {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Value;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a number, boolean, string, array or table")
+            }
+            fn visit_bool<E>(self, v: bool) -> Result<Value, E> {
+                Ok(Value::Bool(v))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<Value, E> {
+                Ok(Value::Int(v))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<Value, E> {
+                i64::try_from(v)
+                    .map(Value::Int)
+                    .map_err(|_| E::custom("integer too large"))
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<Value, E> {
+                Ok(Value::Float(v))
+            }
+            fn visit_str<E>(self, v: &str) -> Result<Value, E> {
+                Ok(Value::Str(v.to_string()))
+            }
+            fn visit_string<E>(self, v: String) -> Result<Value, E> {
+                Ok(Value::Str(v))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
+                let mut out = Vec::new();
+                while let Some(v) = seq.next_element()? {
+                    out.push(v);
+                }
+                Ok(Value::List(out))
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Value, A::Error> {
+                let mut out = Params::new();
+                while let Some((k, v)) = map.next_entry::<String, Value>()? {
+                    out.insert(k, v);
+                }
+                Ok(Value::Table(out))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl Serialize for Value {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Value::Bool(b) => s.serialize_bool(*b),
+            Value::Int(i) => s.serialize_i64(*i),
+            Value::Float(x) => s.serialize_f64(*x),
+            Value::Str(t) => s.serialize_str(t),
+            Value::List(l) => {
+                let mut seq = s.serialize_seq(Some(l.len()))?;
+                for v in l {
+                    seq.serialize_element(v)?;
+                }
+                seq.end()
+            }
+            Value::Table(t) => {
+                let mut map = s.serialize_map(Some(t.len()))?;
+                for (k, v) in t {
+                    map.serialize_entry(k, v)?;
+                }
+                map.end()
+            }
+        }
+    }
+}
+
+/// One end of a real parameter's allowed range.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "type", content = "value", rename_all = "kebab-case")]
+pub enum Bound {
+    /// No limit on this side.
+    None,
+    /// The limit itself is allowed.
+    Closed(f64),
+    /// The limit itself is refused.
+    Open(f64),
+}
+
+/// What kind of value a parameter takes, with its default and limits.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "type", rename_all = "kebab-case")]
+pub enum ParamKind {
+    /// A real number in `[min, max]` (each end open, closed or absent).
+    Real {
+        /// The value taken when the key is absent.
+        default: f64,
+        /// The lower limit.
+        min: Bound,
+        /// The upper limit.
+        max: Bound,
+    },
+    /// An integer in `min..=max`.
+    Int {
+        /// The value taken when the key is absent.
+        default: i64,
+        /// Smallest allowed.
+        min: i64,
+        /// Largest allowed.
+        max: i64,
+    },
+    /// A boolean.
+    Bool {
+        /// The value taken when the key is absent.
+        default: bool,
+    },
+    /// One of a fixed set of strings.
+    Choice {
+        /// The value taken when the key is absent.
+        default: &'static str,
+        /// Every allowed value.
+        options: &'static [&'static str],
+    },
+    /// Anything else (a list, a sub-table such as `model`): read by the law
+    /// itself; the lab shows it as text.
+    Other,
+}
+
+/// The declaration of one controller parameter.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ParamSpec {
+    /// The key in the experiment file, e.g. `lambda`.
+    pub name: &'static str,
+    /// The thesis's symbol, e.g. `λ`.
+    pub symbol: &'static str,
+    /// Kind, default and limits.
+    pub kind: ParamKind,
+    /// Unit, or "" for dimensionless.
+    pub unit: &'static str,
+    /// The equation that defines it or limits it, e.g. `(3.1)`.
+    pub equation: &'static str,
+    /// One line saying what it does.
+    pub doc: &'static str,
+}
+
+impl ParamSpec {
+    /// A real parameter.
+    pub const fn real(
+        name: &'static str,
+        symbol: &'static str,
+        default: f64,
+        min: Bound,
+        max: Bound,
+        unit: &'static str,
+        equation: &'static str,
+        doc: &'static str,
+    ) -> Self {
+        Self {
+            name,
+            symbol,
+            kind: ParamKind::Real { default, min, max },
+            unit,
+            equation,
+            doc,
+        }
+    }
+
+    /// The default as a [`Value`], or `None` for [`ParamKind::Other`].
+    pub fn default_value(&self) -> Option<Value> {
+        match self.kind {
+            ParamKind::Real { default, .. } => Some(Value::Float(default)),
+            ParamKind::Int { default, .. } => Some(Value::Int(default)),
+            ParamKind::Bool { default } => Some(Value::Bool(default)),
+            ParamKind::Choice { default, .. } => Some(Value::Str(default.to_string())),
+            ParamKind::Other => None,
+        }
+    }
+}
+
+/// Formats a real range such as `(0, 1]` or `> 0`.
+pub fn format_range(min: Bound, max: Bound) -> String {
+    let lo = match min {
+        Bound::None => String::from("(-inf"),
+        Bound::Closed(x) => format!("[{x}"),
+        Bound::Open(x) => format!("({x}"),
+    };
+    let hi = match max {
+        Bound::None => String::from("inf)"),
+        Bound::Closed(x) => format!("{x}]"),
+        Bound::Open(x) => format!("{x})"),
+    };
+    format!("{lo}, {hi}")
+}
+
+/// Whether `x` lies in the range.
+pub fn in_range(x: f64, min: Bound, max: Bound) -> bool {
+    let lo = match min {
+        Bound::None => true,
+        Bound::Closed(m) => x >= m,
+        Bound::Open(m) => x > m,
+    };
+    let hi = match max {
+        Bound::None => true,
+        Bound::Closed(m) => x <= m,
+        Bound::Open(m) => x < m,
+    };
+    x.is_finite() && lo && hi
+}
+
+/// Reads a [`Params`] table through specs: each getter checks type and range
+/// and remembers the key, so [`ParamReader::finish`] can refuse unknown keys.
+pub struct ParamReader<'a> {
+    table: &'a Params,
+    section: String,
+    used: Vec<&'a str>,
+    known: Vec<&'static str>,
+}
+
+impl<'a> ParamReader<'a> {
+    /// A reader of `table`, whose keys are reported as `section.key`.
+    /// `ignore` lists keys handled elsewhere (such as `kind`).
+    pub fn new(table: &'a Params, section: &str, ignore: &[&'static str]) -> Self {
+        Self {
+            table,
+            section: section.to_string(),
+            used: Vec::new(),
+            known: ignore.to_vec(),
+        }
+    }
+
+    /// The dotted path of `key`.
+    pub fn path(&self, key: &str) -> String {
+        if self.section.is_empty() {
+            key.to_string()
+        } else {
+            format!("{}.{key}", self.section)
+        }
+    }
+
+    fn get(&mut self, spec: &ParamSpec) -> Option<&'a Value> {
+        self.known.push(spec.name);
+        let (k, v) = self.table.get_key_value(spec.name)?;
+        self.used.push(k.as_str());
+        Some(v)
+    }
+
+    /// The raw value of a [`ParamKind::Other`] parameter, if given.
+    pub fn raw(&mut self, spec: &ParamSpec) -> Option<&'a Value> {
+        self.get(spec)
+    }
+
+    /// A real parameter, checked against its range.
+    pub fn real(&mut self, spec: &ParamSpec) -> Result<f64, ConfigError> {
+        let ParamKind::Real { default, min, max } = spec.kind else {
+            return Err(ConfigError::invalid(
+                self.path(spec.name),
+                "internal: not a real parameter",
+            ));
+        };
+        let x = match self.get(spec) {
+            None => default,
+            Some(v) => v.as_f64().ok_or_else(|| ConfigError::WrongType {
+                path: self.path(spec.name),
+                expected: "a number",
+            })?,
+        };
+        if !in_range(x, min, max) {
+            return Err(ConfigError::OutOfRange {
+                path: self.path(spec.name),
+                value: x,
+                range: format_range(min, max),
+                equation: spec.equation,
+            });
+        }
+        Ok(x)
+    }
+
+    /// An integer parameter, checked against its range.
+    pub fn int(&mut self, spec: &ParamSpec) -> Result<i64, ConfigError> {
+        let ParamKind::Int { default, min, max } = spec.kind else {
+            return Err(ConfigError::invalid(
+                self.path(spec.name),
+                "internal: not an integer parameter",
+            ));
+        };
+        let x = match self.get(spec) {
+            None => default,
+            Some(Value::Int(i)) => *i,
+            Some(Value::Float(f)) if libm::trunc(*f) == *f && f.abs() < 9.0e15 => *f as i64,
+            Some(_) => {
+                return Err(ConfigError::WrongType {
+                    path: self.path(spec.name),
+                    expected: "an integer",
+                });
+            }
+        };
+        if x < min || x > max {
+            return Err(ConfigError::OutOfRange {
+                path: self.path(spec.name),
+                value: x as f64,
+                range: format!("{min}..={max}"),
+                equation: spec.equation,
+            });
+        }
+        Ok(x)
+    }
+
+    /// A boolean parameter.
+    pub fn bool(&mut self, spec: &ParamSpec) -> Result<bool, ConfigError> {
+        let ParamKind::Bool { default } = spec.kind else {
+            return Err(ConfigError::invalid(
+                self.path(spec.name),
+                "internal: not a boolean parameter",
+            ));
+        };
+        match self.get(spec) {
+            None => Ok(default),
+            Some(Value::Bool(b)) => Ok(*b),
+            Some(_) => Err(ConfigError::WrongType {
+                path: self.path(spec.name),
+                expected: "true or false",
+            }),
+        }
+    }
+
+    /// A choice parameter: the index of the chosen option.
+    pub fn choice(&mut self, spec: &ParamSpec) -> Result<usize, ConfigError> {
+        let ParamKind::Choice { default, options } = spec.kind else {
+            return Err(ConfigError::invalid(
+                self.path(spec.name),
+                "internal: not a choice parameter",
+            ));
+        };
+        let s = match self.get(spec) {
+            None => default,
+            Some(Value::Str(s)) => s.as_str(),
+            Some(_) => {
+                return Err(ConfigError::WrongType {
+                    path: self.path(spec.name),
+                    expected: "a string",
+                });
+            }
+        };
+        options.iter().position(|o| *o == s).ok_or_else(|| {
+            ConfigError::invalid(
+                self.path(spec.name),
+                format!(
+                    "unknown value \"{s}\" (expected one of: {})",
+                    options.join(", ")
+                ),
+            )
+        })
+    }
+
+    /// Refuses any key that no getter asked for.
+    pub fn finish(self) -> Result<(), ConfigError> {
+        for k in self.table.keys() {
+            if !self.known.iter().any(|n| n == k) {
+                return Err(ConfigError::UnknownKey {
+                    path: self.path(k),
+                    expected: self.known.join(", "),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LAMBDA: ParamSpec = ParamSpec::real(
+        "lambda",
+        "λ",
+        0.1,
+        Bound::Open(0.0),
+        Bound::Open(1.0),
+        "",
+        "(3.1)",
+        "convergence rate",
+    );
+
+    fn table(pairs: &[(&str, Value)]) -> Params {
+        pairs
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect()
+    }
+
+    /// An absent key takes the default; a present one is range checked with its equation named.
+    #[test]
+    fn real_default_and_range() {
+        let t = table(&[]);
+        let mut r = ParamReader::new(&t, "controller", &[]);
+        assert_eq!(r.real(&LAMBDA), Ok(0.1));
+        let t = table(&[("lambda", Value::Float(1.5))]);
+        let mut r = ParamReader::new(&t, "controller", &[]);
+        let e = r.real(&LAMBDA).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "controller.lambda = 1.5: out of range, allowed (0, 1) (3.1)"
+        );
+    }
+
+    /// A key no getter asked for is refused, naming the table and the accepted keys.
+    #[test]
+    fn unknown_key_refused() {
+        let t = table(&[
+            ("lamda", Value::Float(0.5)),
+            ("kind", Value::Str("dsmc".into())),
+        ]);
+        let mut r = ParamReader::new(&t, "controller", &["kind"]);
+        r.real(&LAMBDA).unwrap();
+        let e = r.finish().unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "controller.lamda: unknown key (expected one of: kind, lambda)"
+        );
+    }
+
+    /// A string where a number belongs is a type error.
+    #[test]
+    fn wrong_type_refused() {
+        let t = table(&[("lambda", Value::Str("x".into()))]);
+        let mut r = ParamReader::new(&t, "controller", &[]);
+        assert!(matches!(
+            r.real(&LAMBDA),
+            Err(ConfigError::WrongType { .. })
+        ));
+    }
+}

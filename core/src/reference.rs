@@ -1,0 +1,427 @@
+//! Desired trajectories y_d: every reference kind of the experiment format.
+
+use alloc::string::String;
+use alloc::vec::Vec;
+use core::f64::consts::TAU;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ConfigError;
+
+/// One sine component of a multisine.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SineComponent {
+    /// Amplitude A, µm.
+    pub amplitude_um: f64,
+    /// Frequency f, Hz.
+    pub frequency_hz: f64,
+    /// Phase φ, rad.
+    #[serde(default)]
+    pub phase_rad: f64,
+}
+
+/// The `[reference]` table: the desired output y_d.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ReferenceConfig {
+    /// `from_um` before `at_s`, `to_um` from then on.
+    Step {
+        /// Value before the step, µm.
+        #[serde(default)]
+        from_um: f64,
+        /// Value after the step, µm.
+        to_um: f64,
+        /// Step time, s.
+        #[serde(default)]
+        at_s: f64,
+    },
+    /// `A sin(2πft + φ) + offset`.
+    Sine {
+        /// A, µm.
+        amplitude_um: f64,
+        /// f, Hz.
+        frequency_hz: f64,
+        /// φ, rad.
+        #[serde(default)]
+        phase_rad: f64,
+        /// Offset, µm.
+        #[serde(default)]
+        offset_um: f64,
+    },
+    /// `offset + Σ A sin(2πft + φ)`.
+    Multisine {
+        /// Offset, µm.
+        #[serde(default)]
+        offset_um: f64,
+        /// The components (`[[reference.component]]`).
+        component: Vec<SineComponent>,
+    },
+    /// `(A + A′t) sin(2π(f + f′t)t + φ) + offset`, literally as the thesis
+    /// writes it (Fig. 2.11, 3.19, 3.27).
+    Chirp {
+        /// A, µm.
+        amplitude_um: f64,
+        /// A′, µm/s.
+        #[serde(default)]
+        amplitude_rate_um_per_s: f64,
+        /// f, Hz.
+        frequency_hz: f64,
+        /// f′, Hz/s.
+        #[serde(default)]
+        frequency_rate_hz_per_s: f64,
+        /// φ, rad.
+        #[serde(default)]
+        phase_rad: f64,
+        /// Offset, µm.
+        #[serde(default)]
+        offset_um: f64,
+    },
+    /// Rises linearly from `low_um` to `high_um` over each period, then drops.
+    Sawtooth {
+        /// Low end, µm.
+        low_um: f64,
+        /// High end, µm.
+        high_um: f64,
+        /// Repetition frequency, Hz.
+        frequency_hz: f64,
+    },
+    /// Rises from `low_um` to `high_um` over half a period and falls back.
+    Triangle {
+        /// Low end, µm.
+        low_um: f64,
+        /// High end, µm.
+        high_um: f64,
+        /// Repetition frequency, Hz.
+        frequency_hz: f64,
+    },
+    /// Given samples, one a sample period; the last one is held.
+    Samples {
+        /// Inline values, µm.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        values_um: Option<Vec<f64>>,
+        /// A CSV file (one column, or `t_s,y_d_um`), read by the host, which
+        /// replaces it by `values_um` before the run.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        file: Option<String>,
+    },
+}
+
+impl Default for ReferenceConfig {
+    /// The thesis's standard sine 4 sin(2π·10t − π/2) + 6.
+    fn default() -> Self {
+        Self::Sine {
+            amplitude_um: 4.0,
+            frequency_hz: 10.0,
+            phase_rad: -core::f64::consts::FRAC_PI_2,
+            offset_um: 6.0,
+        }
+    }
+}
+
+fn finite(path: &str, x: f64) -> Result<(), ConfigError> {
+    if x.is_finite() {
+        Ok(())
+    } else {
+        Err(ConfigError::invalid(path, "not a finite number"))
+    }
+}
+
+fn positive(path: &str, x: f64) -> Result<(), ConfigError> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange {
+            path: path.into(),
+            value: x,
+            range: "(0, inf)".into(),
+            equation: "",
+        })
+    }
+}
+
+impl ReferenceConfig {
+    /// The kind name as in the file.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Self::Step { .. } => "step",
+            Self::Sine { .. } => "sine",
+            Self::Multisine { .. } => "multisine",
+            Self::Chirp { .. } => "chirp",
+            Self::Sawtooth { .. } => "sawtooth",
+            Self::Triangle { .. } => "triangle",
+            Self::Samples { .. } => "samples",
+        }
+    }
+
+    /// Checks every value; `samples` must have been resolved to `values_um`.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        match self {
+            Self::Step {
+                from_um,
+                to_um,
+                at_s,
+            } => {
+                finite("reference.from_um", *from_um)?;
+                finite("reference.to_um", *to_um)?;
+                finite("reference.at_s", *at_s)?;
+                if *at_s < 0.0 {
+                    return Err(ConfigError::OutOfRange {
+                        path: "reference.at_s".into(),
+                        value: *at_s,
+                        range: "[0, inf)".into(),
+                        equation: "",
+                    });
+                }
+            }
+            Self::Sine {
+                amplitude_um,
+                frequency_hz,
+                phase_rad,
+                offset_um,
+            } => {
+                finite("reference.amplitude_um", *amplitude_um)?;
+                finite("reference.frequency_hz", *frequency_hz)?;
+                if *frequency_hz < 0.0 {
+                    return Err(ConfigError::OutOfRange {
+                        path: "reference.frequency_hz".into(),
+                        value: *frequency_hz,
+                        range: "[0, inf)".into(),
+                        equation: "",
+                    });
+                }
+                finite("reference.phase_rad", *phase_rad)?;
+                finite("reference.offset_um", *offset_um)?;
+            }
+            Self::Multisine {
+                offset_um,
+                component,
+            } => {
+                finite("reference.offset_um", *offset_um)?;
+                if component.is_empty() {
+                    return Err(ConfigError::invalid(
+                        "reference.component",
+                        "a multisine needs at least one [[reference.component]]",
+                    ));
+                }
+                for (i, c) in component.iter().enumerate() {
+                    let p = alloc::format!("reference.component[{i}]");
+                    finite(&alloc::format!("{p}.amplitude_um"), c.amplitude_um)?;
+                    finite(&alloc::format!("{p}.frequency_hz"), c.frequency_hz)?;
+                    finite(&alloc::format!("{p}.phase_rad"), c.phase_rad)?;
+                }
+            }
+            Self::Chirp {
+                amplitude_um,
+                amplitude_rate_um_per_s,
+                frequency_hz,
+                frequency_rate_hz_per_s,
+                phase_rad,
+                offset_um,
+            } => {
+                finite("reference.amplitude_um", *amplitude_um)?;
+                finite(
+                    "reference.amplitude_rate_um_per_s",
+                    *amplitude_rate_um_per_s,
+                )?;
+                finite("reference.frequency_hz", *frequency_hz)?;
+                finite(
+                    "reference.frequency_rate_hz_per_s",
+                    *frequency_rate_hz_per_s,
+                )?;
+                finite("reference.phase_rad", *phase_rad)?;
+                finite("reference.offset_um", *offset_um)?;
+            }
+            Self::Sawtooth {
+                low_um,
+                high_um,
+                frequency_hz,
+            }
+            | Self::Triangle {
+                low_um,
+                high_um,
+                frequency_hz,
+            } => {
+                finite("reference.low_um", *low_um)?;
+                finite("reference.high_um", *high_um)?;
+                positive("reference.frequency_hz", *frequency_hz)?;
+            }
+            Self::Samples { values_um, file } => match (values_um, file) {
+                (Some(v), _) => {
+                    if v.is_empty() {
+                        return Err(ConfigError::invalid(
+                            "reference.values_um",
+                            "empty reference: give at least one value",
+                        ));
+                    }
+                    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                        return Err(ConfigError::invalid(
+                            alloc::format!("reference.values_um[{i}]"),
+                            "not a finite number",
+                        ));
+                    }
+                }
+                (None, Some(_)) => {
+                    return Err(ConfigError::invalid(
+                        "reference.file",
+                        "the file must be read by the host before the run",
+                    ));
+                }
+                (None, None) => {
+                    return Err(ConfigError::Missing {
+                        path: "reference.values_um".into(),
+                    });
+                }
+            },
+        }
+        Ok(())
+    }
+
+    /// y_d at sample k of period `ts` (s).
+    pub fn value(&self, k: usize, ts: f64) -> f64 {
+        let t = k as f64 * ts;
+        match self {
+            Self::Step {
+                from_um,
+                to_um,
+                at_s,
+            } => {
+                // Compare in samples so that a step "at 0.01 s" lands on the
+                // same sample on every target.
+                if k as f64 >= libm::round(at_s / ts) {
+                    *to_um
+                } else {
+                    *from_um
+                }
+            }
+            Self::Sine {
+                amplitude_um,
+                frequency_hz,
+                phase_rad,
+                offset_um,
+            } => amplitude_um * libm::sin(TAU * frequency_hz * t + phase_rad) + offset_um,
+            Self::Multisine {
+                offset_um,
+                component,
+            } => {
+                offset_um
+                    + component
+                        .iter()
+                        .map(|c| c.amplitude_um * libm::sin(TAU * c.frequency_hz * t + c.phase_rad))
+                        .sum::<f64>()
+            }
+            Self::Chirp {
+                amplitude_um,
+                amplitude_rate_um_per_s,
+                frequency_hz,
+                frequency_rate_hz_per_s,
+                phase_rad,
+                offset_um,
+            } => {
+                (amplitude_um + amplitude_rate_um_per_s * t)
+                    * libm::sin(TAU * (frequency_hz + frequency_rate_hz_per_s * t) * t + phase_rad)
+                    + offset_um
+            }
+            Self::Sawtooth {
+                low_um,
+                high_um,
+                frequency_hz,
+            } => {
+                let x = t * frequency_hz;
+                let frac = x - libm::floor(x);
+                low_um + (high_um - low_um) * frac
+            }
+            Self::Triangle {
+                low_um,
+                high_um,
+                frequency_hz,
+            } => {
+                let x = t * frequency_hz;
+                let frac = x - libm::floor(x);
+                let tri = if frac < 0.5 {
+                    2.0 * frac
+                } else {
+                    2.0 - 2.0 * frac
+                };
+                low_um + (high_um - low_um) * tri
+            }
+            Self::Samples { values_um, .. } => match values_um {
+                Some(v) if !v.is_empty() => v[k.min(v.len() - 1)],
+                _ => 0.0,
+            },
+        }
+    }
+
+    /// `n` samples of y_d (k = 0..n), for the runner's preview buffer.
+    pub fn samples(&self, n: usize, ts: f64) -> Vec<f64> {
+        (0..n).map(|k| self.value(k, ts)).collect()
+    }
+
+    /// For a step: (from, to, at_s), used by the step metrics.
+    pub fn as_step(&self) -> Option<(f64, f64, f64)> {
+        match self {
+            Self::Step {
+                from_um,
+                to_um,
+                at_s,
+            } => Some((*from_um, *to_um, *at_s)),
+            _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The standard sine starts at its minimum 2 µm and peaks at 10 µm a quarter period later.
+    #[test]
+    fn standard_sine() {
+        let r = ReferenceConfig::default();
+        assert!((r.value(0, 0.0005) - 2.0).abs() < 1e-12);
+        assert!((r.value(100, 0.0005) - 10.0).abs() < 1e-9); // t = 0.05 s
+    }
+
+    /// A step lands on the sample nearest its time.
+    #[test]
+    fn step_sample() {
+        let r = ReferenceConfig::Step {
+            from_um: 0.0,
+            to_um: 5.0,
+            at_s: 0.01,
+        };
+        assert_eq!(r.value(19, 0.0005), 0.0);
+        assert_eq!(r.value(20, 0.0005), 5.0);
+    }
+
+    /// Sawtooth and triangle span [low, high].
+    #[test]
+    fn ramps_span() {
+        let s = ReferenceConfig::Sawtooth {
+            low_um: 2.0,
+            high_um: 10.0,
+            frequency_hz: 5.0,
+        };
+        let v = s.samples(2000, 0.0005);
+        let (lo, hi) = v
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        assert!((lo - 2.0).abs() < 1e-9 && hi > 9.9 && hi <= 10.0);
+        let t = ReferenceConfig::Triangle {
+            low_um: 2.0,
+            high_um: 10.0,
+            frequency_hz: 5.0,
+        };
+        assert!((t.value(200, 0.0005) - 10.0).abs() < 1e-9); // half of 0.2 s period
+    }
+
+    /// An empty samples reference is refused.
+    #[test]
+    fn empty_samples_refused() {
+        let r = ReferenceConfig::Samples {
+            values_um: Some(Vec::new()),
+            file: None,
+        };
+        assert_eq!(r.validate().unwrap_err().path(), "reference.values_um");
+    }
+}

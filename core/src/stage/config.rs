@@ -1,0 +1,195 @@
+//! The `[stage]` table of the experiment file.
+
+use alloc::vec::Vec;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ConfigError;
+use crate::model::ArxModel;
+
+/// Which stage to simulate.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Preset {
+    /// The thesis's PS1H80-030U set-up (Sec. 2.3.1), as a physical chain.
+    #[default]
+    Ps1h80,
+    /// The stage IS the ARX model (2.1) of `[stage.model]`; forces enter as p_k.
+    Nominal,
+}
+
+/// The hysteresis model of the simulated stage.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HysteresisKind {
+    /// A linear stage.
+    None,
+    /// Prandtl-Ishlinskii (1.2)–(1.5).
+    PrandtlIshlinskii,
+    /// Bouc-Wen (1.8).
+    BoucWen,
+    /// Preisach (1.1).
+    Preisach,
+    /// Maxwell slip (1.6)–(1.7).
+    MaxwellSlip,
+}
+
+/// The kind of an external force.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DisturbanceKind {
+    /// A rectangular pulse of `duration_s`.
+    Impulse,
+    /// A step from `at_s` on.
+    Step,
+    /// `amplitude sin(2πf(t − at))` from `at_s` on.
+    Sine,
+}
+
+/// One `[[stage.disturbance]]`: an external force, as output-equivalent
+/// displacement (µm of static deflection it would cause).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceConfig {
+    /// Impulse, step or sine.
+    pub kind: DisturbanceKind,
+    /// Start time, s.
+    #[serde(default)]
+    pub at_s: f64,
+    /// Amplitude, µm (output-equivalent).
+    pub amplitude_um: f64,
+    /// Impulse width, s.
+    #[serde(default = "default_impulse_s")]
+    pub duration_s: f64,
+    /// Sine frequency, Hz.
+    #[serde(default = "default_sine_hz")]
+    pub frequency_hz: f64,
+}
+
+fn default_impulse_s() -> f64 {
+    0.01
+}
+fn default_sine_hz() -> f64 {
+    1.0
+}
+
+impl DisturbanceConfig {
+    /// The force at time t, µm.
+    pub fn value(&self, t: f64) -> f64 {
+        if t < self.at_s {
+            return 0.0;
+        }
+        match self.kind {
+            DisturbanceKind::Impulse => {
+                if t < self.at_s + self.duration_s {
+                    self.amplitude_um
+                } else {
+                    0.0
+                }
+            }
+            DisturbanceKind::Step => self.amplitude_um,
+            DisturbanceKind::Sine => {
+                self.amplitude_um
+                    * libm::sin(core::f64::consts::TAU * self.frequency_hz * (t - self.at_s))
+            }
+        }
+    }
+}
+
+/// The `[stage]` table. Absent keys take the preset's values.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StageConfig {
+    /// `ps1h80` (default) or `nominal`.
+    pub preset: Preset,
+    /// Lower end of the actuator range (the output clamp), V; preset's if absent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub u_min_v: Option<f64>,
+    /// Upper end of the actuator range (the output clamp), V; preset's if absent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub u_max_v: Option<f64>,
+    /// Hysteresis model; preset's if absent (ps1h80: prandtl-ishlinskii; nominal: none).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hysteresis: Option<HysteresisKind>,
+    /// Creep on or off; preset's if absent (ps1h80: on; nominal: off).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub creep: Option<bool>,
+    /// Sensor noise, RMS µm; preset's if absent (ps1h80: 0.003; nominal: 0).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise_um: Option<f64>,
+    /// The seed of every random draw of the run.
+    pub seed: u64,
+    /// External forces.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub disturbance: Vec<DisturbanceConfig>,
+    /// The plant of the `nominal` preset; default (2.2).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model: Option<ArxModel>,
+}
+
+impl StageConfig {
+    /// Checks every value.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        for (name, v) in [("u_min_v", self.u_min_v), ("u_max_v", self.u_max_v)] {
+            if let Some(x) = v
+                && !x.is_finite()
+            {
+                return Err(ConfigError::invalid(
+                    alloc::format!("stage.{name}"),
+                    "not a finite number",
+                ));
+            }
+        }
+        if let (Some(lo), Some(hi)) = (self.u_min_v, self.u_max_v)
+            && lo >= hi
+        {
+            return Err(ConfigError::invalid(
+                "stage.u_max_v",
+                alloc::format!("must be above stage.u_min_v = {lo}, got {hi}"),
+            ));
+        }
+        if let Some(n) = self.noise_um
+            && !(n.is_finite() && n >= 0.0)
+        {
+            return Err(ConfigError::OutOfRange {
+                path: "stage.noise_um".into(),
+                value: n,
+                range: "[0, inf)".into(),
+                equation: "",
+            });
+        }
+        for (i, d) in self.disturbance.iter().enumerate() {
+            let p = alloc::format!("stage.disturbance[{i}]");
+            for (k, x) in [
+                ("at_s", d.at_s),
+                ("amplitude_um", d.amplitude_um),
+                ("duration_s", d.duration_s),
+                ("frequency_hz", d.frequency_hz),
+            ] {
+                if !x.is_finite() {
+                    return Err(ConfigError::invalid(
+                        alloc::format!("{p}.{k}"),
+                        "not a finite number",
+                    ));
+                }
+            }
+            if d.duration_s < 0.0 {
+                return Err(ConfigError::OutOfRange {
+                    path: alloc::format!("{p}.duration_s"),
+                    value: d.duration_s,
+                    range: "[0, inf)".into(),
+                    equation: "",
+                });
+            }
+        }
+        if let Some(m) = &self.model {
+            m.validate("stage.model")?;
+        }
+        Ok(())
+    }
+
+    /// The sum of every external force at time t, µm.
+    pub fn force(&self, t: f64) -> f64 {
+        self.disturbance.iter().map(|d| d.value(t)).sum()
+    }
+}

@@ -1,0 +1,1 @@
+//! Creep of the piezo stack (Sec. 1.2.2).

@@ -1,0 +1,128 @@
+//! The `nominal` preset: the stage IS the ARX model (2.1), the plant the
+//! theorems speak of. Forces enter as p_k; no hysteresis, creep or
+//! quantisation; sensor noise only if `noise_um` is given.
+
+use super::{Stage, StageConfig, StageError, StageInfo};
+use crate::error::ConfigError;
+use crate::model::{ArxModel, MAX_ORDER};
+use crate::rng::Rng;
+
+/// The nominal preset's actuator range, V: wide enough never to bind on the
+/// thesis's trajectories (spec: -10..100 V).
+pub const NOMINAL_U_RANGE: (f64, f64) = (-10.0, 100.0);
+
+/// `y_{k+1} = −Σ a_i y_{k−i+1} + Σ b_j u_{k−j+1} + p_k` (2.1) with p_k the
+/// experiment's external forces at t = kTs.
+#[derive(Clone, Debug)]
+pub struct NominalStage {
+    a: [f64; MAX_ORDER],
+    b: [f64; MAX_ORDER],
+    n: usize,
+    m: usize,
+    /// `y[i] = y_{k−i}`.
+    y: [f64; MAX_ORDER],
+    /// `u[j] = u_{k−j}` once written.
+    u: [f64; MAX_ORDER],
+    k: usize,
+    ts: f64,
+    cfg_forces: alloc::vec::Vec<super::DisturbanceConfig>,
+    /// Extra pulses from [`Stage::hit`]: (until_k, amplitude).
+    hit: (usize, f64),
+    noise: f64,
+    rng: Rng,
+    range: (f64, f64),
+}
+
+impl NominalStage {
+    /// The nominal plant of `cfg` (its `model`, default (2.2)) at rest.
+    pub fn new(cfg: &StageConfig, ts: f64) -> Result<Self, ConfigError> {
+        use super::HysteresisKind;
+        if let Some(h) = cfg.hysteresis
+            && h != HysteresisKind::None
+        {
+            return Err(ConfigError::invalid(
+                "stage.hysteresis",
+                "the nominal preset is the linear model (2.1); use preset = \"ps1h80\" for hysteresis",
+            ));
+        }
+        if cfg.creep == Some(true) {
+            return Err(ConfigError::invalid(
+                "stage.creep",
+                "the nominal preset is the linear model (2.1); use preset = \"ps1h80\" for creep",
+            ));
+        }
+        let model = cfg.model.clone().unwrap_or_else(ArxModel::thesis);
+        model.validate("stage.model")?;
+        let mut a = [0.0; MAX_ORDER];
+        let mut b = [0.0; MAX_ORDER];
+        a[..model.n()].copy_from_slice(&model.a);
+        b[..model.m()].copy_from_slice(&model.b);
+        Ok(Self {
+            a,
+            b,
+            n: model.n(),
+            m: model.m(),
+            y: [0.0; MAX_ORDER],
+            u: [0.0; MAX_ORDER],
+            k: 0,
+            ts,
+            cfg_forces: cfg.disturbance.clone(),
+            hit: (0, 0.0),
+            noise: cfg.noise_um.unwrap_or(0.0),
+            rng: Rng::stream(cfg.seed, 1),
+            range: (
+                cfg.u_min_v.unwrap_or(NOMINAL_U_RANGE.0),
+                cfg.u_max_v.unwrap_or(NOMINAL_U_RANGE.1),
+            ),
+        })
+    }
+
+    fn p(&self, k: usize) -> f64 {
+        let t = k as f64 * self.ts;
+        let mut p: f64 = self.cfg_forces.iter().map(|d| d.value(t)).sum();
+        if k < self.hit.0 {
+            p += self.hit.1;
+        }
+        p
+    }
+}
+
+impl Stage for NominalStage {
+    fn info(&self) -> StageInfo {
+        StageInfo {
+            name: "sim:nominal",
+            u_min_v: self.range.0,
+            u_max_v: self.range.1,
+        }
+    }
+
+    fn read(&mut self) -> Result<f64, StageError> {
+        let mut y = self.y[0];
+        if self.noise > 0.0 {
+            y += self.noise * self.rng.normal();
+        }
+        Ok(y)
+    }
+
+    fn write(&mut self, u_v: f64) -> Result<(), StageError> {
+        self.u.copy_within(0..MAX_ORDER - 1, 1);
+        self.u[0] = u_v;
+        let mut y_next = self.p(self.k);
+        for i in 0..self.n {
+            y_next -= self.a[i] * self.y[i];
+        }
+        for j in 0..self.m {
+            y_next += self.b[j] * self.u[j];
+        }
+        self.y.copy_within(0..MAX_ORDER - 1, 1);
+        self.y[0] = y_next;
+        self.k += 1;
+        Ok(())
+    }
+
+    fn hit(&mut self, amplitude_um: f64, duration_s: f64) -> bool {
+        let width = libm::round(duration_s / self.ts).max(1.0) as usize;
+        self.hit = (self.k + width, amplitude_um);
+        true
+    }
+}

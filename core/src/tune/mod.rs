@@ -1,0 +1,1 @@
+//! Tuning: particle swarm optimisation (Sec. 4.4.3).

@@ -1,0 +1,2 @@
+//! hw-bridge.
+fn main() {}

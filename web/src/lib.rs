@@ -1,0 +1,1 @@
+//! wasm-bindgen layer over piezolab-core: thin, one forward per method.

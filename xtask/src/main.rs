@@ -1,0 +1,2 @@
+//! piezolab's build and test steps.
+fn main() {}
