@@ -1,2 +1,64 @@
-//! hw-bridge.
-fn main() {}
+//! `hw-bridge`: runs piezolab's core against a real or simulated stage.
+//!
+//! Subcommands: `run` (an experiment, headless), `identify` (least-squares
+//! ARX model of a stage or a CSV), `tune` (PSO), `analyze` (closed-loop
+//! analysis), `autotune` (identify + tune, end to end), `serve` (the lab).
+//! Exit status: 0 success, 2 refused input (one line on stderr), 1 other failure.
+#![deny(clippy::unwrap_used)]
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod analyze;
+mod autotune;
+mod error;
+mod identify;
+mod run;
+mod serve;
+mod tune;
+
+pub use error::BridgeError;
+
+/// Runs piezolab experiments against a real or simulated piezo stage.
+#[derive(Parser, Debug)]
+#[command(name = "hw-bridge", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run an experiment file and print its metrics.
+    Run(run::RunArgs),
+    /// Identify an ARX model of a stage (simulated) or of measured data (CSV).
+    Identify(identify::IdentifyArgs),
+    /// Tune a controller's parameters by particle swarm optimisation.
+    Tune(tune::TuneArgs),
+    /// Closed-loop analysis of an experiment's controller on its nominal model.
+    Analyze(analyze::AnalyzeArgs),
+    /// Identify the stage, then tune a law on it: plug and run.
+    Autotune(autotune::AutotuneArgs),
+    /// Serve the browser lab on 127.0.0.1.
+    Serve(serve::ServeArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(a) => run::main(a),
+        Command::Identify(a) => identify::main(a),
+        Command::Tune(a) => tune::main(a),
+        Command::Analyze(a) => analyze::main(a),
+        Command::Autotune(a) => autotune::main(a),
+        Command::Serve(a) => serve::main(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hw-bridge: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}

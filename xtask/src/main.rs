@@ -1,2 +1,5 @@
-//! piezolab's build and test steps.
+//! piezolab's build and test steps: `cargo xtask test` runs every test,
+//! `cargo xtask lab` builds the wasm and starts the lab.
+mod web;
+
 fn main() {}

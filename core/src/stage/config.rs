@@ -125,6 +125,21 @@ pub struct StageConfig {
     /// The plant of the `nominal` preset; default (2.2).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub model: Option<ArxModel>,
+    /// Prandtl-Ishlinskii parameters (`[stage.prandtl_ishlinskii]`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub prandtl_ishlinskii: Option<super::hysteresis::PiParams>,
+    /// Bouc-Wen parameters (`[stage.bouc_wen]`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bouc_wen: Option<super::hysteresis::BoucWenParams>,
+    /// Preisach parameters (`[stage.preisach]`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub preisach: Option<super::hysteresis::PreisachParams>,
+    /// Maxwell-slip parameters (`[stage.maxwell_slip]`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub maxwell_slip: Option<super::hysteresis::MaxwellSlipParams>,
+    /// Creep model parameters (`[stage.creep_model]`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub creep_model: Option<super::creep::CreepParams>,
 }
 
 impl StageConfig {

@@ -1,0 +1,1 @@
+//! The wasm build and the browser tests.
