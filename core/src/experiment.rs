@@ -185,16 +185,31 @@ mod text {
         first.trim().to_string()
     }
 
+    /// toml's own message (its `Display` puts the location first and the
+    /// reason on a later line), with the line number appended: for syntax
+    /// errors, which have no key path.
+    fn toml_reason(e: &toml::de::Error, text: &str) -> String {
+        let msg = tidy(e.message());
+        match e.span() {
+            Some(s) => {
+                let upto = &text.as_bytes()[..s.start.min(text.len())];
+                let line = upto.iter().filter(|&&b| b == b'\n').count() + 1;
+                format!("{msg} (line {line})")
+            }
+            None => msg,
+        }
+    }
+
     impl ExperimentFile {
         /// Parses TOML text. Errors name the key path and the reason.
         pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
             let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Syntax {
                 path: "toml".into(),
-                reason: tidy(&e.to_string()),
+                reason: toml_reason(&e, text),
             })?;
             serde_path_to_error::deserialize(de).map_err(|e| {
                 let path = path_of(&e);
-                let reason = tidy(&e.inner().to_string());
+                let reason = tidy(e.inner().message());
                 classify(path, reason)
             })
         }
@@ -248,6 +263,8 @@ mod text {
                 .unwrap_or_default();
             let path = if path == "file" {
                 name.to_string()
+            } else if path == name || path.ends_with(&format!(".{name}")) {
+                path
             } else {
                 format!("{path}.{name}")
             };
