@@ -1,4 +1,9 @@
 //! The bridge's errors, mapped to exit statuses at the edge.
+//!
+//! Exit statuses: 0 success; 2 refused input (a bad experiment file, a bad
+//! option value, an input file that cannot be read); 1 any other failure (an
+//! output that cannot be written, a run that stopped early, a socket error).
+//! Every error prints as ONE line on stderr, `hw-bridge: <where>: <why>`.
 
 use piezolab_core::ConfigError;
 
@@ -8,10 +13,18 @@ pub enum BridgeError {
     /// The input was refused (bad file, bad option): exit status 2.
     #[error("{0}")]
     Config(#[from] ConfigError),
-    /// A file could not be read or written: exit status 2 for inputs.
+    /// An input file could not be read: exit status 2.
     #[error("{path}: {source}")]
     Io {
         /// The file.
+        path: String,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// An output (a CSV, stdout, a socket) could not be written: exit status 1.
+    #[error("{path}: cannot write: {source}")]
+    Write {
+        /// The file or stream.
         path: String,
         /// What the OS said.
         source: std::io::Error,
@@ -26,7 +39,17 @@ impl BridgeError {
     pub fn exit_code(&self) -> u8 {
         match self {
             Self::Config(_) | Self::Io { .. } => 2,
-            Self::Other(_) => 1,
+            Self::Write { .. } | Self::Other(_) => 1,
         }
+    }
+
+    /// The message as one line (newlines of nested messages folded into "; ").
+    pub fn one_line(&self) -> String {
+        let s = self.to_string();
+        s.lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .collect::<Vec<_>>()
+            .join("; ")
     }
 }

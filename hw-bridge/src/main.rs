@@ -57,7 +57,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("hw-bridge: {e}");
+            eprintln!("hw-bridge: {}", e.one_line());
             ExitCode::from(e.exit_code())
         }
     }

@@ -1,12 +1,299 @@
-//! `hw-bridge run`.
+//! `hw-bridge run FILE [--json] [--csv OUT]`: one experiment, headless.
+//!
+//! Output and errors exactly as the experiment format's "What a run reports":
+//! `--json` prints core's [`Summary`] as one JSON object on stdout; `--csv`
+//! writes the trace; a refused file exits with status 2 and one line on stderr.
+//! Loading (read, parse, resolve `samples` files) lives here too, in
+//! [`load`], for every subcommand that takes an experiment file.
+
+use std::fmt::Write as _;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use piezolab_core::reference::ReferenceConfig;
+use piezolab_core::runner::{self, Summary};
+use piezolab_core::{ConfigError, Experiment, ExperimentFile, Trace};
 
 use crate::BridgeError;
 
 /// Options of `hw-bridge run`.
 #[derive(clap::Args, Debug)]
-pub struct RunArgs {}
+pub struct RunArgs {
+    /// The experiment file (TOML or JSON).
+    pub file: PathBuf,
+    /// Print the summary as one JSON object on stdout (the spec's format).
+    #[arg(long)]
+    pub json: bool,
+    /// Write the trace as CSV to this file (header `t_s,y_d_um,y_um,u_v,e_um`
+    /// then the controller's own signals).
+    #[arg(long, value_name = "OUT")]
+    pub csv: Option<PathBuf>,
+}
 
 /// Runs `hw-bridge run`.
-pub fn main(_args: RunArgs) -> Result<(), BridgeError> {
-    Err(BridgeError::Other("`run` is not available yet".into()))
+pub fn main(args: RunArgs) -> Result<(), BridgeError> {
+    let file = load(&args.file)?;
+    let exp = Experiment::new(file)?;
+    let out = runner::run(&exp)?;
+    if let Some(path) = &args.csv {
+        write_csv(&out.trace, path)?;
+    }
+    let stdout = std::io::stdout();
+    let mut w = stdout.lock();
+    let printed = if args.json {
+        serde_json::to_writer(&mut w, &out.summary)
+            .map_err(std::io::Error::other)
+            .and_then(|()| writeln!(w))
+    } else {
+        w.write_all(human(&args.file, &exp, &out.summary).as_bytes())
+    };
+    printed
+        .and_then(|()| w.flush())
+        .map_err(|source| BridgeError::Write {
+            path: "stdout".into(),
+            source,
+        })?;
+    match out.stopped {
+        None => Ok(()),
+        Some(e) => Err(BridgeError::Other(format!(
+            "the run stopped at sample {} of {}: {e}{}",
+            out.summary.samples,
+            exp.samples,
+            if args.csv.is_some() {
+                " (the CSV holds every sample recorded)"
+            } else {
+                ""
+            }
+        ))),
+    }
+}
+
+/// Reads, parses and completes an experiment file: a `samples` reference
+/// given as `file = "x.csv"` is read (relative to the experiment file's
+/// folder) into `values_um`, so that [`Experiment::new`] can validate it.
+pub fn load(path: &Path) -> Result<ExperimentFile, BridgeError> {
+    let text = std::fs::read_to_string(path).map_err(|source| BridgeError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let mut file = ExperimentFile::parse(&text)?;
+    if let ReferenceConfig::Samples {
+        values_um: values_um @ None,
+        file: Some(csv),
+    } = &mut file.reference
+    {
+        let base = path.parent().unwrap_or(Path::new(""));
+        let csv_path = base.join(&*csv);
+        let text = std::fs::read_to_string(&csv_path).map_err(|e| {
+            ConfigError::invalid("reference.file", format!("{}: {e}", csv_path.display()))
+        })?;
+        let ts = file.run.sample_time_s;
+        *values_um = Some(parse_reference_csv(&text, ts).map_err(|(line, why)| {
+            let at = match line {
+                Some(n) => format!("{} line {n}", csv_path.display()),
+                None => csv_path.display().to_string(),
+            };
+            ConfigError::invalid("reference.file", format!("{at}: {why}"))
+        })?);
+    }
+    Ok(file)
+}
+
+/// Parses a reference CSV: one column of y_d values (µm), or two columns
+/// `t_s,y_d_um`; an optional header line; blank lines and `#` comments
+/// skipped. Values are taken one a sample; with a `t_s` column the times must
+/// step by `ts` (the run's sample time, within 1 % of Ts), so that a file
+/// recorded at another rate is refused rather than silently stretched.
+/// Errors carry the 1-based line number (None: the file as a whole).
+pub fn parse_reference_csv(text: &str, ts: f64) -> Result<Vec<f64>, (Option<usize>, String)> {
+    let mut values = Vec::new();
+    let mut t0: Option<f64> = None;
+    let mut columns: Option<usize> = None;
+    for (i, raw) in text.lines().enumerate() {
+        let n = i + 1;
+        let line = raw.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        if columns.is_none() && cells.iter().any(|c| c.parse::<f64>().is_err()) {
+            // The header: `y_d_um` (any one name) or exactly `t_s,y_d_um`.
+            match cells.as_slice() {
+                [_] => {}
+                ["t_s", "y_d_um"] => {}
+                _ => {
+                    return Err((
+                        Some(n),
+                        format!("header \"{line}\": expected one column or `t_s,y_d_um`"),
+                    ));
+                }
+            }
+            columns = Some(cells.len());
+            continue;
+        }
+        let want = *columns.get_or_insert(cells.len());
+        if cells.len() != want || want > 2 {
+            return Err((
+                Some(n),
+                format!(
+                    "{} columns, expected {}",
+                    cells.len(),
+                    if want > 2 {
+                        "1 or 2".into()
+                    } else {
+                        want.to_string()
+                    }
+                ),
+            ));
+        }
+        let mut nums = [0.0; 2];
+        for (x, c) in nums.iter_mut().zip(&cells) {
+            *x = match c.parse::<f64>() {
+                Ok(v) if v.is_finite() => v,
+                _ => return Err((Some(n), format!("\"{c}\" is not a finite number"))),
+            };
+        }
+        if want == 2 {
+            let t = nums[0];
+            let start = *t0.get_or_insert(t);
+            let expected = start + values.len() as f64 * ts;
+            if (t - expected).abs() > 0.01 * ts {
+                return Err((
+                    Some(n),
+                    format!(
+                        "t_s = {t}, expected {expected} (one value every run.sample_time_s = {ts} s)"
+                    ),
+                ));
+            }
+            values.push(nums[1]);
+        } else {
+            values.push(nums[0]);
+        }
+    }
+    if values.is_empty() {
+        return Err((None, "empty reference: the file holds no value".into()));
+    }
+    Ok(values)
+}
+
+/// `io::Write` seen as `fmt::Write` for [`Trace::write_csv`], keeping the I/O error.
+struct FmtIo<W: Write> {
+    inner: W,
+    err: Option<std::io::Error>,
+}
+
+impl<W: Write> std::fmt::Write for FmtIo<W> {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        self.inner.write_all(s.as_bytes()).map_err(|e| {
+            self.err = Some(e);
+            std::fmt::Error
+        })
+    }
+}
+
+/// Writes the trace (every recorded row) through a buffer.
+fn write_csv(trace: &Trace, path: &Path) -> Result<(), BridgeError> {
+    let fail = |source| BridgeError::Write {
+        path: path.display().to_string(),
+        source,
+    };
+    let f = std::fs::File::create(path).map_err(fail)?;
+    let mut w = FmtIo {
+        inner: BufWriter::new(f),
+        err: None,
+    };
+    if trace.write_csv(&mut w).is_err() {
+        return Err(fail(w.err.unwrap_or_else(|| {
+            std::io::Error::other("formatting the trace failed")
+        })));
+    }
+    w.inner.flush().map_err(fail)?;
+    w.inner
+        .into_inner()
+        .map_err(|e| fail(e.into_error()))?
+        .sync_all()
+        .map_err(fail)
+}
+
+/// The short human-readable summary printed without `--json`.
+fn human(path: &Path, exp: &Experiment, s: &Summary) -> String {
+    let m = &s.metrics;
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "{}: {} on {}, {} samples at Ts = {} ms ({} s)",
+        path.display(),
+        s.controller,
+        s.stage,
+        s.samples,
+        exp.ts * 1e3,
+        s.samples as f64 * exp.ts
+    );
+    let _ = writeln!(
+        o,
+        "  RMSTE  {:.4} µm   steady state (from {} s) {:.4} µm",
+        m.rmste_um, exp.file.run.steady_state_from_s, m.rmste_ss_um
+    );
+    let _ = writeln!(
+        o,
+        "  MAXTE  {:.4} µm   steady state {:.4} µm",
+        m.maxte_um, m.maxte_ss_um
+    );
+    let _ = writeln!(o, "  ITAE   {:.6} µm·s²", m.itae);
+    if let Some(os) = m.overshoot_pct {
+        let settle = m
+            .settling_time_s
+            .map_or("never (2 % band)".into(), |t| format!("{t} s (2 % band)"));
+        let _ = writeln!(o, "  step   overshoot {os:.2} %, settling {settle}");
+    }
+    let _ = writeln!(o, "  u      {:.3} .. {:.3} V", m.u_min_v, m.u_max_v);
+    for w in &s.warnings {
+        let _ = writeln!(o, "  warning: {w}");
+    }
+    let _ = writeln!(o, "  digest {}", s.digest);
+    o
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// One column with a header: every value, in order.
+    #[test]
+    fn one_column_with_header() {
+        let v = parse_reference_csv("y_d_um\n1\n2.5\n\n# c\n3\n", 0.001).unwrap();
+        assert_eq!(v, [1.0, 2.5, 3.0]);
+    }
+
+    /// `t_s,y_d_um` at the run's Ts: the y_d column.
+    #[test]
+    fn two_columns_at_ts() {
+        let v = parse_reference_csv("t_s,y_d_um\n0,1\n0.0005,2\n0.001,3\n", 0.0005).unwrap();
+        assert_eq!(v, [1.0, 2.0, 3.0]);
+    }
+
+    /// A file recorded at another rate is refused at the first bad line.
+    #[test]
+    fn wrong_rate_refused() {
+        let (line, why) = parse_reference_csv("t_s,y_d_um\n0,1\n0.001,2\n", 0.0005).unwrap_err();
+        assert_eq!(line, Some(3));
+        assert!(why.contains("t_s = 0.001"), "{why}");
+    }
+
+    /// A cell that is not a number names its line.
+    #[test]
+    fn bad_number_line() {
+        let (line, why) = parse_reference_csv("1\n2\nx3\n", 0.001).unwrap_err();
+        assert_eq!(line, Some(3));
+        assert!(why.contains("x3"), "{why}");
+    }
+
+    /// A header alone is an empty reference.
+    #[test]
+    fn empty_refused() {
+        let (line, why) = parse_reference_csv("y_d_um\n", 0.001).unwrap_err();
+        assert_eq!(line, None);
+        assert!(why.contains("empty"), "{why}");
+    }
 }
