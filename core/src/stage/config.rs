@@ -200,6 +200,9 @@ impl StageConfig {
         if let Some(m) = &self.model {
             m.validate("stage.model")?;
         }
+        if let Some(c) = &self.creep_model {
+            c.validate()?;
+        }
         Ok(())
     }
 

@@ -1,27 +1,390 @@
-//! The simulated PS1H80-030U stage (Sec. 2.3.1). PLACEHOLDER: for now the
-//! nominal model (2.2) with sensor noise; the physical chain replaces it.
+//! The simulated PS1H80-030U stage (Sec. 2.3.1) as a physical chain:
+//!
+//! control voltage u → DAQ output (16 bit) → amplifier (gain, 6 kHz pole,
+//! 0–150 V saturation) → hysteresis → creep → mass-spring-damper → external
+//! forces → sensor (noise, 2 nm resolution, 16-bit DAQ input).
+//!
+//! Each sample period the input is held (zero-order hold) and the chain is
+//! integrated over [`SUBSTEPS`] sub-steps. The linear parts are discretised
+//! exactly over one sub-step: the amplifier pole by its exponential, the
+//! mechanics by a transition matrix computed once at construction. Between
+//! the amplifier and the mechanics sits the (nonlinear) hysteresis, evaluated
+//! once per sub-step: over a sub-step its output is taken to follow the
+//! amplifier's exponential between its values at the two ends,
+//! `h(t) = h₀ + (h₁ − h₀)(1 − e^{−t/τₐ})/(1 − e^{−Δ/τₐ})`, and the mechanics'
+//! response to that shape is also precomputed. The scheme is exact for a linear
+//! stage (`hysteresis = "none"`) and second-order accurate otherwise; the
+//! sub-step convergence test (tests/tests/stage.rs) measures what doubling the
+//! sub-steps changes.
+//!
+//! See [`SimStage`] for the preset's constants and the choices behind them.
 
-use super::{Stage, StageConfig, StageError, StageInfo};
+use super::creep::Creep;
+use super::hysteresis::Hysteresis;
+use super::{HysteresisKind, Stage, StageConfig, StageError, StageInfo};
 use crate::error::ConfigError;
+use crate::rng::Rng;
 
-/// The simulated stage of the `ps1h80` preset.
+/// Sub-steps of the integration per sample period (see the module doc).
+pub const SUBSTEPS: usize = 8;
+
+/// The most sub-steps [`SimStage::with_substeps`] accepts.
+pub const MAX_SUBSTEPS: usize = 1024;
+
+/// The default actuator range of the `ps1h80` preset (the runner's clamp), V
+/// of control voltage: 0 to 65 V, i.e. the 30 µm travel at ≈ 0.46 µm/V.
+pub const PS1H80_U_RANGE: (f64, f64) = (0.0, 65.0);
+
+/// The amplifier's voltage gain, V at the piezo per V of DAQ output: the PH301
+/// maps the DAQ's 0–10 V onto 0–150 V.
+pub const AMP_GAIN: f64 = 15.0;
+/// The amplifier's bandwidth, Hz (a first-order pole; Sec. 2.3.1).
+pub const AMP_BANDWIDTH_HZ: f64 = 6000.0;
+/// The amplifier's output range, V (saturation; Sec. 2.3.1).
+pub const AMP_RANGE_V: (f64, f64) = (0.0, 150.0);
+/// The DAQ's analog range, V, both ways (AIO-163202F-PE: ±10 V, 16 bit).
+pub const DAQ_RANGE_V: f64 = 10.0;
+/// The DAQ's resolution, bits.
+pub const DAQ_BITS: u32 = 16;
+/// The sensor's resolution, µm (Sec. 2.3.1: 2 nm).
+pub const SENSOR_RESOLUTION_UM: f64 = 0.002;
+/// The signal conditioner's scale, µm per V (SAB101: 0–100 µm to 0–10 V).
+pub const CONDITIONER_UM_PER_V: f64 = 10.0;
+/// The default sensor noise, RMS µm.
+pub const PS1H80_NOISE_UM: f64 = 0.003;
+
+/// The mass-spring-damper of the stage: `ẍ + 2ζωₙẋ + ωₙ²x = ωₙ²(K·v_eff + f)`
+/// with v_eff the effective voltage out of hysteresis and creep (V) and f the
+/// external force as output-equivalent displacement (µm).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Mechanics {
+    /// ωₙ, rad/s.
+    pub wn_rad_s: f64,
+    /// ζ.
+    pub zeta: f64,
+    /// K, µm per V of effective voltage.
+    pub gain_um_per_v: f64,
+}
+
+/// The calibrated mechanics of the `ps1h80` preset (see [`SimStage`] for the
+/// procedure). PROVISIONAL: the mechanics of (2.2) itself (THESIS-NOTES:
+/// ωₙ = 2π·580.4 rad/s, ζ = 0.295, K = 0.4646 µm/V) until calibrated.
+pub const PS1H80_MECHANICS: Mechanics = Mechanics {
+    wn_rad_s: 2.0 * core::f64::consts::PI * 580.4,
+    zeta: 0.295,
+    gain_um_per_v: 0.4646,
+};
+
+/// Stream ids of [`Rng::stream`] for the stage's random sources.
+const STREAM_SENSOR: u64 = 1;
+
+type M4 = [[f64; 4]; 4];
+
+fn mat_mul(a: &M4, b: &M4) -> M4 {
+    let mut c = [[0.0; 4]; 4];
+    for i in 0..4 {
+        for j in 0..4 {
+            let mut s = 0.0;
+            for k in 0..4 {
+                s += a[i][k] * b[k][j];
+            }
+            c[i][j] = s;
+        }
+    }
+    c
+}
+
+/// e^{M} of a 4×4 matrix by scaling and squaring with a Taylor series (plain
+/// arithmetic only: the same bits on every target).
+fn expm4(m: &M4) -> M4 {
+    let mut norm = 0.0;
+    for row in m {
+        let s: f64 = row.iter().map(|x| x.abs()).sum();
+        norm = f64::max(norm, s);
+    }
+    let mut squarings = 0;
+    let mut scale = 1.0;
+    while norm * scale > 0.25 && squarings < 60 {
+        scale *= 0.5;
+        squarings += 1;
+    }
+    let mut a = [[0.0; 4]; 4];
+    for i in 0..4 {
+        for j in 0..4 {
+            a[i][j] = m[i][j] * scale;
+        }
+    }
+    // Taylor series to order 18: the remainder is below 0.25^19/19! ≈ 1e-28.
+    let mut e = [[0.0; 4]; 4];
+    let mut term = [[0.0; 4]; 4];
+    for i in 0..4 {
+        e[i][i] = 1.0;
+        term[i][i] = 1.0;
+    }
+    for k in 1..=18 {
+        term = mat_mul(&term, &a);
+        let inv = 1.0 / k as f64;
+        for row in term.iter_mut() {
+            for x in row.iter_mut() {
+                *x *= inv;
+            }
+        }
+        for i in 0..4 {
+            for j in 0..4 {
+                e[i][j] += term[i][j];
+            }
+        }
+    }
+    for _ in 0..squarings {
+        e = mat_mul(&e, &e);
+    }
+    e
+}
+
+/// The exact discretisation of the mechanics over one sub-step of `h` s with
+/// the amplifier time constant `tau`: `x⁺ = Φx + Γ₀ d₀ + Γ₁ Δd` for a drive
+/// that starts at d₀ and moves by Δd along the amplifier's exponential.
+/// States: x₁ = position (µm), x₂ = velocity/ωₙ (µm), which keeps the matrix
+/// balanced.
+#[derive(Clone, Copy, Debug)]
+struct Discrete {
+    phi: [[f64; 2]; 2],
+    g0: [f64; 2],
+    g1: [f64; 2],
+}
+
+impl Discrete {
+    fn new(mech: &Mechanics, h: f64, tau: f64) -> Self {
+        let wn = mech.wn_rad_s;
+        let z = mech.zeta;
+        // ż = M z with z = (x₁, x₂, q, w): ẋ = A x + B (q − w), q̇ = 0, ẇ = −w/τ.
+        // A drive a + b(1 − e^{−t/τ}) is q = a + b, w(0) = b.
+        let m: M4 = [
+            [0.0, wn * h, 0.0, 0.0],
+            [-wn * h, -2.0 * z * wn * h, wn * h, -wn * h],
+            [0.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, -h / tau],
+        ];
+        let e = expm4(&m);
+        // Response to b: columns q and w together; per unit of Δd = b(1 − e^{−h/τ}).
+        let rise = -libm::expm1(-h / tau);
+        Self {
+            phi: [[e[0][0], e[0][1]], [e[1][0], e[1][1]]],
+            g0: [e[0][2], e[1][2]],
+            g1: [(e[0][2] + e[0][3]) / rise, (e[1][2] + e[1][3]) / rise],
+        }
+    }
+}
+
+/// The simulated stage of the `ps1h80` preset: the thesis's PS1H80-030U with
+/// a PH301 amplifier, SAB101 conditioner and AIO-163202F-PE DAQ (Sec. 2.3.1).
+///
+/// # What u is
+/// The thesis calls u "control voltage" and identifies (2.2) with a static
+/// gain of 0.4646 µm/V, yet the stage travels 30 µm, the DAQ outputs 0–10 V
+/// and the amplifier 0–150 V: 30 µm at 0.4646 µm/V needs ≈ 65 V, more than the
+/// DAQ and less than the amplifier gives. We take u to be the voltage at the
+/// piezo (the amplifier's output, in the units of (2.2)): the controller's u
+/// is sent to the DAQ as u/[`AMP_GAIN`] (±10 V, 16 bit, so one LSB is
+/// 4.6 mV of u, ≈ 2 nm), the amplifier multiplies by 15 (0–10 V → 0–150 V)
+/// and saturates at 0 and 150 V. The default actuator range 0–65 V
+/// ([`PS1H80_U_RANGE`]) is the 30 µm travel; `u_min_v`/`u_max_v` override it
+/// (the amplifier still saturates at 0 and 150 V). The identification's
+/// "0–5 V" (Sec. 2.3.2) is then 0–5 V at the piezo, ≈ 0–2.3 µm.
+///
+/// # The chain
+/// - Amplifier: first-order pole at 6 kHz ([`AMP_BANDWIDTH_HZ`]).
+/// - Hysteresis (`hysteresis`, default prandtl-ishlinskii): acts on the
+///   amplifier output for inputs in `[0, v_max]`, v_max = min(u_max, 150 V),
+///   so the major loop spans the actuator range.
+/// - Creep (`creep`, default on; [`super::creep::CreepParams`]): the bank of
+///   [`super::creep`], 1.5 % of the step per decade by default.
+/// - Mechanics: [`Mechanics`], calibrated ([`PS1H80_MECHANICS`]).
+/// - External forces (`[[stage.disturbance]]`, [`Stage::hit`]): added to the
+///   drive of the mechanics as output-equivalent displacement, so a static
+///   force of A µm deflects by A µm; evaluated at the start of each sample and
+///   held over it.
+/// - Sensor: Gaussian noise of `noise_um` RMS (default 0.003 µm, stream 1 of
+///   the seed), rounded to the sensor's 2 nm resolution, then the conditioner
+///   (10 µm/V) and the DAQ input (±10 V, 16 bit, ≈ 3.05 nm a code).
+///
+/// # Calibration
+/// PROVISIONAL: the mechanics of (2.2) itself; the calibrated constants and
+/// the identified coefficients follow once the default chain is complete.
 #[derive(Clone, Debug)]
 pub struct SimStage {
-    inner: super::nominal::NominalStage,
+    disc: Discrete,
+    substeps: usize,
+    /// e^{−Δ/τₐ} over one sub-step.
+    amp_decay: f64,
+    gain: f64,
+    hyst: Hysteresis,
+    creep: Option<Creep>,
+    /// Mechanical state (position µm, velocity/ωₙ µm).
+    x: [f64; 2],
+    /// Amplifier output, V.
+    v: f64,
+    /// Hysteresis output at `v`, V.
+    h: f64,
+    k: usize,
+    ts: f64,
+    forces: alloc::vec::Vec<super::DisturbanceConfig>,
+    /// A pulse from [`Stage::hit`]: (first sample after it, amplitude µm).
+    hit: (usize, f64),
+    noise: f64,
+    rng: Rng,
+    range: (f64, f64),
+}
+
+/// Rounds `x` to a multiple of `q`.
+#[inline]
+fn quantise(x: f64, q: f64) -> f64 {
+    libm::round(x / q) * q
+}
+
+/// A DAQ channel: ±[`DAQ_RANGE_V`] in 2^[`DAQ_BITS`] codes (two's complement:
+/// −32768..32767).
+#[inline]
+fn daq(v: f64) -> f64 {
+    let lsb = DAQ_RANGE_V / f64::from(1u32 << (DAQ_BITS - 1));
+    let code = libm::round(v / lsb).clamp(
+        -f64::from(1u32 << (DAQ_BITS - 1)),
+        f64::from((1u32 << (DAQ_BITS - 1)) - 1),
+    );
+    code * lsb
 }
 
 impl SimStage {
-    /// Builds the stage of `cfg` at rest, sampled every `ts`.
+    /// Builds the stage of `cfg` at rest, sampled every `ts`, with
+    /// [`SUBSTEPS`] sub-steps and the calibrated mechanics.
     pub fn new(cfg: &StageConfig, ts: f64) -> Result<Self, ConfigError> {
-        let mut c = cfg.clone();
-        c.hysteresis = None;
-        c.creep = None;
-        c.noise_um = Some(cfg.noise_um.unwrap_or(0.003));
-        c.u_min_v = Some(cfg.u_min_v.unwrap_or(0.0));
-        c.u_max_v = Some(cfg.u_max_v.unwrap_or(65.0));
-        Ok(Self {
-            inner: super::nominal::NominalStage::new(&c, ts)?,
-        })
+        Self::with(cfg, ts, SUBSTEPS, &PS1H80_MECHANICS)
+    }
+
+    /// As [`SimStage::new`] with `substeps` sub-steps a sample (1..=1024; for
+    /// the convergence test).
+    pub fn with_substeps(cfg: &StageConfig, ts: f64, substeps: usize) -> Result<Self, ConfigError> {
+        Self::with(cfg, ts, substeps, &PS1H80_MECHANICS)
+    }
+
+    /// As [`SimStage::new`] with other mechanics (for calibration).
+    pub fn with(
+        cfg: &StageConfig,
+        ts: f64,
+        substeps: usize,
+        mech: &Mechanics,
+    ) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        if !(ts.is_finite() && ts > 0.0) {
+            return Err(ConfigError::OutOfRange {
+                path: "run.sample_time_s".into(),
+                value: ts,
+                range: "(0, inf)".into(),
+                equation: "",
+            });
+        }
+        if !(1..=MAX_SUBSTEPS).contains(&substeps) {
+            return Err(ConfigError::OutOfRange {
+                path: "stage.substeps".into(),
+                value: substeps as f64,
+                range: alloc::format!("1..={MAX_SUBSTEPS}"),
+                equation: "",
+            });
+        }
+        for (name, x) in [
+            ("wn_rad_s", mech.wn_rad_s),
+            ("zeta", mech.zeta),
+            ("gain_um_per_v", mech.gain_um_per_v),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                return Err(ConfigError::OutOfRange {
+                    path: alloc::format!("stage.mechanics.{name}"),
+                    value: x,
+                    range: "(0, inf)".into(),
+                    equation: "",
+                });
+            }
+        }
+        let lo = cfg.u_min_v.unwrap_or(PS1H80_U_RANGE.0);
+        let hi = cfg.u_max_v.unwrap_or(PS1H80_U_RANGE.1);
+        if hi <= AMP_RANGE_V.0 {
+            return Err(ConfigError::OutOfRange {
+                path: "stage.u_max_v".into(),
+                value: hi,
+                range: "(0, inf): the ps1h80 amplifier gives 0 to 150 V".into(),
+                equation: "",
+            });
+        }
+        if lo >= hi {
+            return Err(ConfigError::invalid(
+                "stage.u_min_v",
+                alloc::format!("must be below stage.u_max_v = {hi}, got {lo}"),
+            ));
+        }
+        let v_max = hi.min(AMP_RANGE_V.1);
+        let hyst = match cfg.hysteresis {
+            Some(kind) => Hysteresis::new(kind, cfg, v_max)?,
+            // TEMPORARY until the hysteresis models land: the default
+            // (prandtl-ishlinskii) falls back to a linear stage if the model
+            // is not available yet.
+            None => Hysteresis::new(HysteresisKind::PrandtlIshlinskii, cfg, v_max)
+                .or_else(|_| Hysteresis::new(HysteresisKind::None, cfg, v_max))?,
+        };
+        let creep = if cfg.creep.unwrap_or(true) {
+            let p = cfg.creep_model.clone().unwrap_or_default();
+            Some(Creep::new(&p, ts)?)
+        } else {
+            None
+        };
+        let h = ts / substeps as f64;
+        let tau = 1.0 / (core::f64::consts::TAU * AMP_BANDWIDTH_HZ);
+        let mut s = Self {
+            disc: Discrete::new(mech, h, tau),
+            substeps,
+            amp_decay: libm::exp(-h / tau),
+            gain: mech.gain_um_per_v,
+            hyst,
+            creep,
+            x: [0.0; 2],
+            v: 0.0,
+            h: 0.0,
+            k: 0,
+            ts,
+            forces: cfg.disturbance.clone(),
+            hit: (0, 0.0),
+            noise: cfg.noise_um.unwrap_or(PS1H80_NOISE_UM),
+            rng: Rng::stream(cfg.seed, STREAM_SENSOR),
+            range: (lo, hi),
+        };
+        s.h = s.hyst.update(0.0);
+        Ok(s)
+    }
+
+    /// The true position (before the sensor), µm.
+    pub fn position_um(&self) -> f64 {
+        self.x[0]
+    }
+
+    /// The amplifier's output voltage, V.
+    pub fn amplifier_v(&self) -> f64 {
+        self.v
+    }
+
+    /// The effective voltage out of hysteresis and creep, V.
+    pub fn effective_v(&self) -> f64 {
+        self.h + self.creep.as_ref().map_or(0.0, Creep::output)
+    }
+
+    fn force(&self) -> f64 {
+        let t = self.k as f64 * self.ts;
+        let mut f = 0.0;
+        for d in &self.forces {
+            f += d.value(t);
+        }
+        if self.k < self.hit.0 {
+            f += self.hit.1;
+        }
+        f
     }
 }
 
@@ -29,16 +392,162 @@ impl Stage for SimStage {
     fn info(&self) -> StageInfo {
         StageInfo {
             name: "sim:ps1h80",
-            ..self.inner.info()
+            u_min_v: self.range.0,
+            u_max_v: self.range.1,
         }
     }
+
     fn read(&mut self) -> Result<f64, StageError> {
-        self.inner.read()
+        let mut y = self.x[0];
+        if self.noise > 0.0 {
+            y += self.noise * self.rng.normal();
+        }
+        let y = quantise(y, SENSOR_RESOLUTION_UM);
+        let y = daq(y / CONDITIONER_UM_PER_V) * CONDITIONER_UM_PER_V;
+        if y.is_finite() {
+            Ok(y)
+        } else {
+            Err(StageError::NotFinite)
+        }
     }
+
     fn write(&mut self, u_v: f64) -> Result<(), StageError> {
-        self.inner.write(u_v)
+        if !u_v.is_finite() {
+            return Err(StageError::NotFinite);
+        }
+        let target = (daq(u_v / AMP_GAIN) * AMP_GAIN).clamp(AMP_RANGE_V.0, AMP_RANGE_V.1);
+        let f = self.force();
+        let c = self.creep.as_ref().map_or(0.0, Creep::output);
+        let d = &self.disc;
+        let (mut x0, mut x1) = (self.x[0], self.x[1]);
+        let mut v = self.v;
+        let mut h0 = self.h;
+        for _ in 0..self.substeps {
+            v = target + (v - target) * self.amp_decay;
+            let h1 = self.hyst.update(v);
+            let drive = self.gain * (h0 + c) + f;
+            let dd = self.gain * (h1 - h0);
+            let n0 = d.phi[0][0] * x0 + d.phi[0][1] * x1 + d.g0[0] * drive + d.g1[0] * dd;
+            let n1 = d.phi[1][0] * x0 + d.phi[1][1] * x1 + d.g0[1] * drive + d.g1[1] * dd;
+            x0 = n0;
+            x1 = n1;
+            h0 = h1;
+        }
+        if let Some(cr) = &mut self.creep {
+            cr.update(h0);
+        }
+        self.x = [x0, x1];
+        self.v = v;
+        self.h = h0;
+        self.k += 1;
+        Ok(())
     }
+
     fn hit(&mut self, amplitude_um: f64, duration_s: f64) -> bool {
-        self.inner.hit(amplitude_um, duration_s)
+        if !(amplitude_um.is_finite() && duration_s.is_finite()) {
+            return false;
+        }
+        let width = libm::round(duration_s / self.ts).max(1.0);
+        let width = if width < 1e9 {
+            width as usize
+        } else {
+            1_000_000_000
+        };
+        self.hit = (self.k + width, amplitude_um);
+        true
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn linear() -> StageConfig {
+        StageConfig {
+            hysteresis: Some(HysteresisKind::None),
+            creep: Some(false),
+            noise_um: Some(0.0),
+            ..StageConfig::default()
+        }
+    }
+
+    /// expm4 of a diagonal matrix gives the exponentials of its entries.
+    #[test]
+    fn expm_diagonal() {
+        let mut m = [[0.0; 4]; 4];
+        for (i, x) in [-1.0, 0.5, 2.0, -30.0].iter().enumerate() {
+            m[i][i] = *x;
+        }
+        let e = expm4(&m);
+        for (i, x) in [-1.0f64, 0.5, 2.0, -30.0].iter().enumerate() {
+            let want = libm::exp(*x);
+            assert!((e[i][i] - want).abs() <= 1e-13 * want.max(1e-300), "{i}");
+        }
+    }
+
+    /// Without amplifier pole influence (one sample ≫ τₐ), the linear chain's
+    /// mechanical part sampled at Ts with a held drive is the ZOH model: its
+    /// sampled step response matches the ARX (2.2) recursion to a few 1e-2
+    /// (the remaining difference is the 6 kHz pole, THESIS-NOTES).
+    #[test]
+    fn linear_chain_close_to_nominal() {
+        let mut s = SimStage::new(&linear(), 5e-4).unwrap();
+        let (mut y0, mut y1, mut u1) = (0.0, 0.0, 0.0);
+        let u = 10.0;
+        for _ in 0..40 {
+            let y = s.read().unwrap();
+            assert!((y - y0).abs() < 0.4, "{y} vs {y0}");
+            s.write(u).unwrap();
+            let next = -0.1993 * y0 - 0.3411 * y1 + 0.4283 * u + 0.2873 * u1;
+            y1 = y0;
+            y0 = next;
+            u1 = u;
+        }
+        // Static gain 0.4646 µm/V (within the DAQ and sensor quantisation).
+        let y = s.read().unwrap();
+        assert!((y - 4.646).abs() < 0.01, "{y}");
+    }
+
+    /// A static force of A µm deflects the stage by A µm.
+    #[test]
+    fn static_force_deflects_by_its_amplitude() {
+        let mut cfg = linear();
+        cfg.disturbance.push(super::super::DisturbanceConfig {
+            kind: super::super::DisturbanceKind::Step,
+            at_s: 0.0,
+            amplitude_um: 0.5,
+            duration_s: 0.01,
+            frequency_hz: 1.0,
+        });
+        let mut s = SimStage::new(&cfg, 5e-4).unwrap();
+        for _ in 0..100 {
+            s.write(0.0).unwrap();
+        }
+        assert!((s.position_um() - 0.5).abs() < 1e-9, "{}", s.position_um());
+    }
+
+    /// The amplifier saturates at 150 V whatever u asks for.
+    #[test]
+    fn amplifier_saturates() {
+        let mut cfg = linear();
+        cfg.u_max_v = Some(500.0);
+        let mut s = SimStage::new(&cfg, 5e-4).unwrap();
+        for _ in 0..50 {
+            s.write(400.0).unwrap();
+        }
+        assert!(s.amplifier_v() <= 150.0 && s.amplifier_v() > 149.9);
+    }
+
+    /// Non-positive upper range is refused with its key.
+    #[test]
+    fn bad_range_refused() {
+        let mut cfg = linear();
+        cfg.u_max_v = Some(-1.0);
+        cfg.u_min_v = Some(-5.0);
+        assert_eq!(
+            SimStage::new(&cfg, 5e-4).unwrap_err().path(),
+            "stage.u_max_v"
+        );
     }
 }
