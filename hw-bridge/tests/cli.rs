@@ -1,0 +1,471 @@
+//! The `hw-bridge` command line contract: `run`'s output and error format
+//! (experiment format, "What a run reports"), the examples, and `serve`.
+#![allow(clippy::unwrap_used)]
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+const BIN: &str = env!("CARGO_BIN_EXE_hw-bridge");
+
+/// A fresh, empty folder under the system's temp folder.
+fn tmpdir(name: &str) -> PathBuf {
+    static N: AtomicUsize = AtomicUsize::new(0);
+    let d = std::env::temp_dir().join(format!(
+        "hw-bridge-cli-{}-{}-{name}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Writes `text` as `name` in a fresh folder and returns its path.
+fn file(name: &str, text: &str) -> PathBuf {
+    let p = tmpdir(name).join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(BIN).args(args).output().unwrap()
+}
+
+/// Runs `hw-bridge run FILE --json` on a refused file: asserts exit status 2,
+/// nothing on stdout, exactly one line on stderr; returns that line.
+fn refused(path: &Path) -> String {
+    let out = run(&["run", path.to_str().unwrap(), "--json"]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(out.status.code(), Some(2), "stderr: {err}");
+    assert!(out.stdout.is_empty(), "stdout not empty");
+    assert_eq!(err.lines().count(), 1, "not one line: {err:?}");
+    assert!(err.ends_with('\n'));
+    let line = err.trim_end().to_string();
+    assert!(line.starts_with("hw-bridge: "), "{line}");
+    line
+}
+
+/// A short experiment (PID on the standard sine) with `extra` appended.
+fn short(extra: &str) -> String {
+    format!("[run]\nduration_s = 0.05\nsteady_state_from_s = 0.01\n{extra}")
+}
+
+/// An unknown key names the key with its table and lists what is accepted.
+#[test]
+fn unknown_key() {
+    let line = refused(&file("u.toml", "[run]\nduration = 1.0\n"));
+    assert!(line.contains("run.duration: unknown key"), "{line}");
+    assert!(line.contains("duration_s"), "{line}");
+    let line = refused(&file("u.toml", "[controller]\nkind = \"pid\"\nkpp = 1.0\n"));
+    assert!(line.contains("controller.kpp: unknown key"), "{line}");
+}
+
+/// A value of the wrong type names the key and the expected type.
+#[test]
+fn wrong_type() {
+    let line = refused(&file("t.toml", "[run]\nduration_s = \"long\"\n"));
+    assert!(line.contains("run.duration_s"), "{line}");
+    assert!(line.contains("invalid type"), "{line}");
+    let line = refused(&file(
+        "t.toml",
+        "[controller]\nkind = \"pid\"\nkp = \"big\"\n",
+    ));
+    assert!(line.contains("controller.kp: wrong type"), "{line}");
+}
+
+/// A number outside its range names the key, the value and the range.
+#[test]
+fn out_of_range() {
+    let line = refused(&file("r.toml", "[run]\nsample_time_s = -1.0\n"));
+    assert!(line.contains("run.sample_time_s = -1"), "{line}");
+    assert!(line.contains("out of range"), "{line}");
+    let line = refused(&file("r.toml", "[stage]\nnoise_um = -0.5\n"));
+    assert!(
+        line.contains("stage.noise_um = -0.5: out of range"),
+        "{line}"
+    );
+}
+
+/// A missing experiment file, and a missing reference CSV, name the file.
+#[test]
+fn missing_file() {
+    let dir = tmpdir("missing");
+    let line = refused(&dir.join("nope.toml"));
+    assert!(line.contains("nope.toml"), "{line}");
+    assert!(line.contains("No such file"), "{line}");
+    let p = dir.join("ref.toml");
+    std::fs::write(&p, "[reference]\nkind = \"samples\"\nfile = \"gone.csv\"\n").unwrap();
+    let line = refused(&p);
+    assert!(line.contains("reference.file"), "{line}");
+    assert!(line.contains("gone.csv"), "{line}");
+}
+
+/// An empty reference, inline or from an empty CSV, is refused as such.
+#[test]
+fn empty_reference() {
+    let line = refused(&file(
+        "e.toml",
+        "[reference]\nkind = \"samples\"\nvalues_um = []\n",
+    ));
+    assert!(line.contains("reference.values_um"), "{line}");
+    assert!(line.contains("empty reference"), "{line}");
+    for csv in ["", "y_d_um\n", "t_s,y_d_um\n\n"] {
+        let p = file(
+            "e.toml",
+            "[reference]\nkind = \"samples\"\nfile = \"empty.csv\"\n",
+        );
+        std::fs::write(p.parent().unwrap().join("empty.csv"), csv).unwrap();
+        let line = refused(&p);
+        assert!(line.contains("reference.file"), "{line}");
+        assert!(line.contains("empty.csv"), "{line}");
+        assert!(line.contains("empty reference"), "{line}");
+    }
+}
+
+/// A TOML syntax error gives the parser's reason and the line.
+#[test]
+fn invalid_toml() {
+    let line = refused(&file("s.toml", "[run\nduration_s = 1.0\n"));
+    assert!(line.contains("toml:"), "{line}");
+    assert!(line.contains("expected `]`"), "{line}");
+    assert!(line.contains("line 1"), "{line}");
+    let line = refused(&file("s.toml", "[run]\nduration_s = \n"));
+    assert!(line.contains("line 2"), "{line}");
+}
+
+/// A bad line in a reference CSV names the file and the line.
+#[test]
+fn bad_reference_csv_line() {
+    let p = file(
+        "b.toml",
+        "[reference]\nkind = \"samples\"\nfile = \"b.csv\"\n",
+    );
+    std::fs::write(p.parent().unwrap().join("b.csv"), "1.0\n2.0\nabc\n").unwrap();
+    let line = refused(&p);
+    assert!(line.contains("b.csv line 3"), "{line}");
+    assert!(line.contains("\"abc\" is not a finite number"), "{line}");
+}
+
+/// The exact messages, snapshot style: a change of wording shows up here.
+#[test]
+fn messages_snapshot() {
+    let cases = [
+        (
+            "[run]\nduration = 1.0\n",
+            "hw-bridge: run.duration: unknown key (expected one of: sample_time_s, duration_s, steady_state_from_s)",
+        ),
+        (
+            "[controller]\nkind = \"pid\"\nkp = \"big\"\n",
+            "hw-bridge: controller.kp: wrong type, expected a number",
+        ),
+        (
+            "[run]\nsample_time_s = -1.0\n",
+            "hw-bridge: run.sample_time_s = -1: out of range, allowed [1e-6, 1]",
+        ),
+        (
+            "[reference]\nkind = \"samples\"\nvalues_um = []\n",
+            "hw-bridge: reference.values_um: empty reference: give at least one value",
+        ),
+        (
+            "[run\n",
+            "hw-bridge: toml: unclosed table, expected `]` (line 1)",
+        ),
+        (
+            "[controller]\nkind = \"nope\"\n",
+            "hw-bridge: controller.kind: unknown controller \"nope\" (expected one of: pid, mpc, pseudo-mpc, dsmc, dismc, ppf-dsmc, fopid, dfismc)",
+        ),
+    ];
+    for (text, want) in cases {
+        assert_eq!(refused(&file("snap.toml", text)), want, "for {text:?}");
+    }
+}
+
+/// `run --json` prints one JSON object with exactly the spec's keys plus the
+/// documented extensions (`stage`, `digest`); `samples` = round(D/Ts).
+#[test]
+fn run_json_keys_and_samples() {
+    // D/Ts = 0.0123/0.0005 = 24.6 → 25 samples.
+    let p = file(
+        "j.toml",
+        "[run]\nduration_s = 0.0123\nsteady_state_from_s = 0.005\n",
+    );
+    let out = run(&["run", p.to_str().unwrap(), "--json"]);
+    assert_eq!(out.status.code(), Some(0));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(text.lines().count(), 1, "{text}");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+    keys.sort_unstable();
+    assert_eq!(
+        keys,
+        [
+            "controller",
+            "digest",
+            "metrics",
+            "samples",
+            "stage",
+            "warnings"
+        ]
+    );
+    let mut mk: Vec<&str> = v["metrics"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(|k| k.as_str())
+        .collect();
+    mk.sort_unstable();
+    assert_eq!(
+        mk,
+        [
+            "itae",
+            "maxte_ss_um",
+            "maxte_um",
+            "overshoot_pct",
+            "rmste_ss_um",
+            "rmste_um",
+            "settling_time_s",
+            "u_max_v",
+            "u_min_v"
+        ]
+    );
+    assert_eq!(v["controller"], "pid");
+    assert_eq!(v["samples"], 25);
+    assert!(v["warnings"].is_array());
+    // Not a step reference: the step figures are null.
+    assert!(v["metrics"]["overshoot_pct"].is_null());
+    assert!(v["metrics"]["settling_time_s"].is_null());
+    assert!(v["metrics"]["rmste_um"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["digest"].as_str().unwrap().len(), 16);
+}
+
+/// A step reference reports overshoot and settling time as numbers.
+#[test]
+fn run_json_step_figures() {
+    let p = file(
+        "s.toml",
+        &short("[reference]\nkind = \"step\"\nto_um = 5.0\nat_s = 0.005\n"),
+    );
+    let out = run(&["run", p.to_str().unwrap(), "--json"]);
+    assert_eq!(out.status.code(), Some(0));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["metrics"]["overshoot_pct"].is_number(), "{v}");
+}
+
+/// `--csv` writes the header and one row a sample, t_s = k·Ts.
+#[test]
+fn csv_header_and_rows() {
+    let p = file("c.toml", &short(""));
+    let csv = p.parent().unwrap().join("trace.csv");
+    let out = run(&[
+        "run",
+        p.to_str().unwrap(),
+        "--json",
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(
+        lines[0].starts_with("t_s,y_d_um,y_um,u_v,e_um"),
+        "{}",
+        lines[0]
+    );
+    assert_eq!(lines.len() - 1, 100); // 0.05 s / 0.5 ms
+    assert_eq!(v["samples"], 100);
+    let cols = lines[0].split(',').count();
+    for l in &lines[1..] {
+        assert_eq!(l.split(',').count(), cols, "{l}");
+    }
+    let t: f64 = lines[3].split(',').next().unwrap().parse().unwrap();
+    assert!((t - 2.0 * 0.0005).abs() < 1e-15);
+}
+
+/// A `samples` reference from a CSV next to the experiment file (not the
+/// current folder) becomes y_d, one value a sample, the last one held.
+#[test]
+fn samples_file_resolved_relative_to_experiment() {
+    let p = file(
+        "sf.toml",
+        "[run]\nsample_time_s = 0.001\nduration_s = 0.005\nsteady_state_from_s = 0.0\n\
+         [reference]\nkind = \"samples\"\nfile = \"ref.csv\"\n",
+    );
+    let dir = p.parent().unwrap();
+    std::fs::write(dir.join("ref.csv"), "t_s,y_d_um\n0,1\n0.001,2\n0.002,3\n").unwrap();
+    let csv = dir.join("out.csv");
+    let out = Command::new(BIN)
+        .args(["run", p.to_str().unwrap(), "--json", "--csv"])
+        .arg(&csv)
+        .current_dir(std::env::temp_dir())
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let yd: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(yd, [1.0, 2.0, 3.0, 3.0, 3.0]);
+}
+
+/// A JSON experiment file runs like its TOML spelling.
+#[test]
+fn json_file_runs() {
+    let p = file(
+        "x.json",
+        r#"{"run": {"duration_s": 0.05, "steady_state_from_s": 0.01}}"#,
+    );
+    let t = file("x.toml", &short(""));
+    let a = run(&["run", p.to_str().unwrap(), "--json"]);
+    let b = run(&["run", t.to_str().unwrap(), "--json"]);
+    assert_eq!(a.status.code(), Some(0));
+    assert_eq!(a.stdout, b.stdout);
+}
+
+/// Without `--json`: a short human summary with the figures.
+#[test]
+fn human_summary() {
+    let p = file("h.toml", &short(""));
+    let out = run(&["run", p.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(0));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("pid on sim:ps1h80, 100 samples"), "{text}");
+    assert!(text.contains("RMSTE"), "{text}");
+}
+
+/// Where the spec's examples are: `$PIEZOLAB_EXAMPLES`, else the shared
+/// folder next to the repository (`../shared/spec/examples`).
+fn examples_dir() -> Option<PathBuf> {
+    let d = std::env::var_os("PIEZOLAB_EXAMPLES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/spec/examples")
+        });
+    d.is_dir().then_some(d)
+}
+
+/// Every example of the spec runs (exit 0, the spec's JSON), or, while its
+/// law is being written, is refused with the core's clear "not available in
+/// this build yet" (exit 2, one line) — never a panic or another error.
+#[test]
+fn every_example_runs_or_is_clearly_not_built() {
+    let Some(dir) = examples_dir() else {
+        eprintln!("skipped: no examples folder (set PIEZOLAB_EXAMPLES)");
+        return;
+    };
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(!files.is_empty());
+    let mut not_built = Vec::new();
+    for p in &files {
+        let out = run(&["run", p.to_str().unwrap(), "--json"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        match out.status.code() {
+            Some(0) => {
+                let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+                assert!(v["samples"].as_u64().unwrap() > 0, "{}", p.display());
+            }
+            Some(2) if err.contains("not available in this build yet") => {
+                assert_eq!(err.lines().count(), 1, "{err}");
+                not_built.push(p.file_name().unwrap().to_string_lossy().into_owned());
+            }
+            c => panic!("{}: exit {c:?}: {err}", p.display()),
+        }
+    }
+    if !not_built.is_empty() {
+        eprintln!("examples whose law is not built yet: {not_built:?}");
+    }
+}
+
+/// Starts `hw-bridge serve --port 0` and returns the child and its URL's port.
+struct Server(std::process::Child, u16);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn serve(www: &Path) -> Server {
+    let mut child = Command::new(BIN)
+        .args(["serve", "--port", "0", "--www"])
+        .arg(www)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let port = line
+        .trim()
+        .strip_prefix("http://127.0.0.1:")
+        .and_then(|s| s.strip_suffix('/'))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no URL: {line:?}"));
+    Server(child, port)
+}
+
+/// One GET; returns (status, content type, body).
+fn get(port: u16, target: &str) -> (u16, String, Vec<u8>) {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    write!(s, "GET {target} HTTP/1.1\r\nHost: localhost\r\n\r\n").unwrap();
+    let mut raw = Vec::new();
+    s.read_to_end(&mut raw).unwrap();
+    let split = raw.windows(4).position(|w| w == b"\r\n\r\n").unwrap();
+    let head = String::from_utf8(raw[..split].to_vec()).unwrap();
+    let status = head.split(' ').nth(1).unwrap().parse().unwrap();
+    let ctype = head
+        .lines()
+        .find_map(|l| l.strip_prefix("Content-Type: "))
+        .unwrap_or("")
+        .to_string();
+    (status, ctype, raw[split + 4..].to_vec())
+}
+
+/// `serve` gives index.html for `/`, wasm as `application/wasm`, JS modules
+/// as `text/javascript`, 404 for what is not there and never leaves its folder.
+#[test]
+fn serve_static_files() {
+    let root = tmpdir("www");
+    let www = root.join("www");
+    std::fs::create_dir_all(www.join("pkg")).unwrap();
+    std::fs::write(www.join("index.html"), "<!doctype html><title>lab</title>").unwrap();
+    std::fs::write(www.join("pkg/core_bg.wasm"), b"\0asm\x01\0\0\0").unwrap();
+    std::fs::write(www.join("main.mjs"), "export {};").unwrap();
+    std::fs::write(root.join("secret.txt"), "no").unwrap();
+    let srv = serve(&www);
+
+    let (st, ct, body) = get(srv.1, "/");
+    assert_eq!(st, 200);
+    assert!(ct.starts_with("text/html"), "{ct}");
+    assert_eq!(body, b"<!doctype html><title>lab</title>");
+
+    let (st, ct, body) = get(srv.1, "/pkg/core_bg.wasm");
+    assert_eq!((st, ct.as_str()), (200, "application/wasm"));
+    assert_eq!(body, b"\0asm\x01\0\0\0");
+
+    let (st, ct, _) = get(srv.1, "/main.mjs?v=1");
+    assert_eq!(st, 200);
+    assert!(ct.starts_with("text/javascript"), "{ct}");
+
+    assert_eq!(get(srv.1, "/missing.js").0, 404);
+    assert_eq!(get(srv.1, "/../secret.txt").0, 400);
+    assert_eq!(get(srv.1, "/%2e%2e/secret.txt").0, 400);
+}
