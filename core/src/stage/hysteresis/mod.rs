@@ -5,45 +5,317 @@
 //! `[0, v_max]` in normal use), output H[v] is an "effective voltage" (V)
 //! normalised so that the major loop 0 → v_max → 0 spans about [0, v_max]:
 //! the stage's static gain stays in the mechanical part.
+//!
+//! Common choices (the thesis is silent on them):
+//! - **Loop width.** Every default gives a widest gap between ascending and
+//!   descending branch of the major loop of about 12 % of v_max (10–15 % is
+//!   typical of open-loop piezo stacks, e.g. the survey [59] of Fig. 1.2a).
+//! - **Loop orientation.** Counter-clockwise, as the displacement of a piezo
+//!   stack: the ascending branch lies below the descending one.
+//! - **Virgin state.** The demagnetised state at the centre v_max/2 of the
+//!   range, where the classical operators are symmetric. The first input is
+//!   reached as if by a monotone path from there, as (1.2) prescribes for the
+//!   play operator (w(0) = f_r(u(0), 0)). A path that starts at v_max/2 shows
+//!   the initial loading curve of Fig. 1.2a between the branches; a stage
+//!   that starts at 0 V starts at the lower corner of the major loop.
+//! - **Rate independence.** All four models are rate independent as the
+//!   thesis states them: the output depends on the input path only through
+//!   its turning points, not on how finely it is sampled.
+//!
+//! [`Hysteresis::update`] is called once per integration sub-step of the
+//! simulated stage and never allocates.
+
+use alloc::string::String;
 
 use super::HysteresisKind;
 use crate::error::ConfigError;
 
 pub mod bouc_wen;
 pub mod maxwell_slip;
-pub mod preisach;
 pub mod prandtl_ishlinskii;
+pub mod preisach;
 
 pub use bouc_wen::BoucWenParams;
 pub use maxwell_slip::MaxwellSlipParams;
+pub use prandtl_ishlinskii::{InversePi, PiParams, PrandtlIshlinskii};
 pub use preisach::PreisachParams;
-pub use prandtl_ishlinskii::PiParams;
 
 /// A hysteresis model with its state, chosen by [`HysteresisKind`].
 #[derive(Clone, Debug)]
 pub enum Hysteresis {
     /// H[v] = v.
     None,
+    /// Prandtl-Ishlinskii (1.2)–(1.5).
+    PrandtlIshlinskii(PrandtlIshlinskii),
 }
 
 impl Hysteresis {
-    /// The model of `kind` with parameters from the stage table, for inputs in `[0, v_max]`.
-    pub fn new(kind: HysteresisKind, stage: &super::StageConfig, v_max: f64) -> Result<Self, ConfigError> {
-        let _ = (stage, v_max);
+    /// The model of `kind` with parameters from the stage table (its
+    /// `[stage.<model>]` sub-table, defaults if absent), for inputs in
+    /// `[0, v_max]`. Errors name the key, e.g. `stage.prandtl_ishlinskii.operators`.
+    pub fn new(
+        kind: HysteresisKind,
+        stage: &super::StageConfig,
+        v_max: f64,
+    ) -> Result<Self, ConfigError> {
         match kind {
             HysteresisKind::None => Ok(Self::None),
-            _ => Err(ConfigError::invalid("stage.hysteresis", "this hysteresis model is not available yet")),
+            HysteresisKind::PrandtlIshlinskii => {
+                let d = PiParams::default();
+                let p = stage.prandtl_ishlinskii.as_ref().unwrap_or(&d);
+                Ok(Self::PrandtlIshlinskii(PrandtlIshlinskii::new(p, v_max)?))
+            }
+            _ => Err(ConfigError::invalid(
+                "stage.hysteresis",
+                "this hysteresis model is not available yet",
+            )),
         }
     }
 
-    /// Advances the model to input `v` (V) and returns H[v] (V).
+    /// Advances the model to input `v` (V) and returns H[v] (V). No allocation.
     #[inline]
     pub fn update(&mut self, v: f64) -> f64 {
         match self {
             Self::None => v,
+            Self::PrandtlIshlinskii(m) => m.update(v),
         }
     }
 
     /// Back to the virgin state (before the initial loading curve).
-    pub fn reset(&mut self) {}
+    pub fn reset(&mut self) {
+        match self {
+            Self::None => {}
+            Self::PrandtlIshlinskii(m) => m.reset(),
+        }
+    }
+
+    /// The model's name as the `stage.hysteresis` key spells it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::PrandtlIshlinskii(_) => "prandtl-ishlinskii",
+        }
+    }
+}
+
+/// An [`ConfigError::OutOfRange`] with its parts.
+pub(crate) fn out_of_range(
+    path: impl Into<String>,
+    value: f64,
+    range: impl Into<String>,
+    equation: &'static str,
+) -> ConfigError {
+    ConfigError::OutOfRange {
+        path: path.into(),
+        value,
+        range: range.into(),
+        equation,
+    }
+}
+
+/// Checks the range end every model is normalised to.
+pub(crate) fn check_v_max(v_max: f64) -> Result<(), ConfigError> {
+    if v_max.is_finite() && v_max > 0.0 {
+        Ok(())
+    } else {
+        Err(out_of_range(
+            "stage.u_max_v",
+            v_max,
+            "(0, inf): the hysteresis is normalised to [0, u_max_v]",
+            "",
+        ))
+    }
+}
+
+/// Input paths and loop checks shared by the models' tests.
+#[cfg(test)]
+pub(crate) mod testutil {
+    use alloc::vec::Vec;
+
+    /// Primes the model with `cycles` major cycles 0 → v_max → 0, then records
+    /// the ascending and descending branch on the grid v_i = i v_max/n.
+    pub fn major_loop_cycles(
+        mut f: impl FnMut(f64) -> f64,
+        v_max: f64,
+        n: usize,
+        cycles: usize,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let g = |i: usize| v_max * (i as f64 / n as f64);
+        f(0.0);
+        for _ in 0..cycles {
+            for i in 0..=n {
+                f(g(i));
+            }
+            for i in (0..=n).rev() {
+                f(g(i));
+            }
+        }
+        let up: Vec<f64> = (0..=n).map(|i| f(g(i))).collect();
+        let mut down: Vec<f64> = (0..=n).rev().map(|i| f(g(i))).collect();
+        down.reverse();
+        (up, down)
+    }
+
+    /// [`major_loop_cycles`] with one priming cycle.
+    pub fn major_loop(f: impl FnMut(f64) -> f64, v_max: f64, n: usize) -> (Vec<f64>, Vec<f64>) {
+        major_loop_cycles(f, v_max, n, 1)
+    }
+
+    /// The widest gap between the branches.
+    pub fn max_gap(up: &[f64], down: &[f64]) -> f64 {
+        up.iter()
+            .zip(down)
+            .map(|(u, d)| d - u)
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// Runs minor loops (after various histories, continuing from the major
+    /// loop just recorded) and checks every point on the grid lies between the
+    /// major branches `up` ≤ h ≤ `down` (within `tol` V).
+    pub fn minor_inside_major_tol(
+        mut f: impl FnMut(f64) -> f64,
+        up: &[f64],
+        down: &[f64],
+        v_max: f64,
+        n: usize,
+        tol: f64,
+    ) {
+        // Each pair: (turning points in grid steps).
+        let plans: [&[usize]; 4] = [
+            &[0, 160, 60, 140, 80, 120, 100],
+            &[200, 40, 150, 70, 120, 90],
+            &[0, 100, 20, 80, 30, 60, 40, 50],
+            &[200, 100, 180, 120, 160, 140, 30, 190, 10],
+        ];
+        let mut at = 0usize;
+        let mut checked = 0;
+        for plan in plans {
+            for &target in plan {
+                let target = target * n / 200;
+                while at != target {
+                    at = if target > at { at + 1 } else { at - 1 };
+                    let h = f(v_max * (at as f64 / n as f64));
+                    assert!(
+                        h >= up[at] - tol && h <= down[at] + tol,
+                        "minor loop leaves the major loop at v = {}: {} not in [{}, {}]",
+                        v_max * at as f64 / n as f64,
+                        h,
+                        up[at],
+                        down[at]
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 1000);
+    }
+
+    /// [`minor_inside_major_tol`] with a tolerance of 1e-9 V.
+    pub fn minor_inside_major(
+        f: impl FnMut(f64) -> f64,
+        up: &[f64],
+        down: &[f64],
+        v_max: f64,
+        n: usize,
+    ) {
+        minor_inside_major_tol(f, up, down, v_max, n, 1e-9);
+    }
+
+    /// From the virgin state, runs v_max/2 → v_max → 0 (n even) and checks the
+    /// initial loading curve lies between the major branches and strictly
+    /// inside somewhere.
+    pub fn initial_curve_between(
+        mut f: impl FnMut(f64) -> f64,
+        up: &[f64],
+        down: &[f64],
+        v_max: f64,
+        n: usize,
+    ) {
+        let mut strictly = false;
+        for i in n / 2..=n {
+            let h = f(v_max * (i as f64 / n as f64));
+            assert!(
+                h >= up[i] - 1e-9 && h <= down[i] + 1e-9,
+                "initial curve at {i}: {h} not in [{}, {}]",
+                up[i],
+                down[i]
+            );
+            let margin = 0.1 * (down[i] - up[i]);
+            if h > up[i] + margin && h < down[i] - margin {
+                strictly = true;
+            }
+        }
+        assert!(
+            strictly,
+            "the initial loading curve coincides with a branch"
+        );
+    }
+
+    /// Feeds the same turning points to `a` in coarse steps and to `b` in
+    /// 50× finer ones; the outputs must agree within `tol` at the common inputs.
+    pub fn rate_independence(
+        mut a: impl FnMut(f64) -> f64,
+        mut b: impl FnMut(f64) -> f64,
+        v_max: f64,
+        tol: f64,
+    ) {
+        let turning = [0.0, 0.8, 0.3, 0.6, 0.1, 1.0, 0.5, 0.55, 0.2, 0.9];
+        let mut worst: f64 = 0.0;
+        let m = 20usize;
+        let fine = 50usize;
+        a(turning[0] * v_max);
+        b(turning[0] * v_max);
+        for w in turning.windows(2) {
+            let (x0, x1) = (w[0] * v_max, w[1] * v_max);
+            for i in 1..=m {
+                let ha = a(x0 + (x1 - x0) * (i as f64 / m as f64));
+                let mut hb = 0.0;
+                for k in 1..=fine {
+                    let j = (i - 1) * fine + k;
+                    hb = b(x0 + (x1 - x0) * (j as f64 / (m * fine) as f64));
+                }
+                worst = worst.max((ha - hb).abs());
+            }
+        }
+        assert!(worst <= tol, "rate dependent: {worst} V");
+    }
+
+    /// A pseudo-random path of `n` inputs in [0, v_max]: random turning points,
+    /// random step sizes (xorshift, deterministic in `seed`).
+    pub fn wander_path(v_max: f64, n: usize, seed: u64) -> Vec<f64> {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut out = Vec::with_capacity(n);
+        let mut v = v_max * next();
+        let mut target = v_max * next();
+        while out.len() < n {
+            let step = v_max * 0.05 * next() * next();
+            if (target - v).abs() <= step {
+                v = target;
+                target = v_max * next();
+            } else {
+                v += step * (target - v).signum();
+            }
+            out.push(v);
+        }
+        out
+    }
+
+    /// Output finite and within [−v_max/2, 1.5 v_max] along wandering paths.
+    pub fn bounded(mut f: impl FnMut(f64) -> f64, v_max: f64) {
+        for seed in 0..4 {
+            for v in wander_path(v_max, 2000, seed) {
+                let h = f(v);
+                assert!(
+                    h.is_finite() && h > -0.5 * v_max && h < 1.5 * v_max,
+                    "{v} -> {h}"
+                );
+            }
+        }
+    }
 }
