@@ -295,7 +295,7 @@ pub fn fit_arx(u: &[f64], y: &[f64], n: usize, m: usize) -> Result<ArxFit, Confi
         .ok_or_else(|| ConfigError::invalid("ident.data", "the rank check did not converge"))?;
     let smax = sv.iter().copied().fold(0.0, f64::max);
     let smin = sv.iter().copied().fold(f64::INFINITY, f64::min);
-    if !(smin > 1e-9 * smax) {
+    if smin.is_nan() || smin <= 1e-9 * smax {
         return Err(ConfigError::invalid(
             "ident.data",
             format!(
@@ -414,7 +414,7 @@ pub fn parse_csv(text: &str) -> Result<MeasuredData, ConfigError> {
                 ),
             ));
         }
-        let mut get = |c: usize| -> Result<f64, ConfigError> {
+        let get = |c: usize| -> Result<f64, ConfigError> {
             let x: f64 = cells[c].parse().map_err(|_| {
                 csv_err(
                     ln,
