@@ -397,6 +397,7 @@ pub fn describe_ranges(f: &FuzzyConfig) -> String {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -255,6 +255,7 @@ impl Controller for Fopid {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

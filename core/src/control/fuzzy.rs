@@ -341,12 +341,16 @@ impl FuzzyTuner {
         // Clamp to [c_PZ, c_PH]: the outer sets act as shoulders.
         let x = e.abs().clamp(c[0], c[4]);
         let (mut kn, mut kd, mut an, mut ad) = (0.0, 0.0, 0.0, 0.0);
-        for r in 0..5 {
-            let mu = triangle(x, c[r], self.cfg.input.widths[r]);
-            kn += mu * self.ki_wc[r].0;
-            kd += mu * self.ki_wc[r].1;
-            an += mu * self.alpha_wc[r].0;
-            ad += mu * self.alpha_wc[r].1;
+        let rules = c
+            .iter()
+            .zip(&self.cfg.input.widths)
+            .zip(self.ki_wc.iter().zip(&self.alpha_wc));
+        for ((&cr, &wr), (kwc, awc)) in rules {
+            let mu = triangle(x, cr, wr);
+            kn += mu * kwc.0;
+            kd += mu * kwc.1;
+            an += mu * awc.0;
+            ad += mu * awc.1;
         }
         if kd > 0.0 && ad > 0.0 {
             (kn / kd, an / ad)
@@ -363,6 +367,7 @@ impl FuzzyTuner {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
