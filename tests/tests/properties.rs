@@ -1,0 +1,324 @@
+//! Property tests over EVERY law in `piezolab_core::control::LAWS`: random
+//! valid parameters (drawn from each law's own `ParamSpec` list), random
+//! references of several kinds, on the nominal and the ps1h80 stages, short
+//! runs. Properties: u is always finite and within the actuator range, the
+//! law never returns a non-finite u (the runner would have to hold), nothing
+//! panics, and the same inputs give bit-identical traces.
+//!
+//! A law still stubbed (refusing "not available") is skipped, so the test
+//! picks up the other laws as they land; a law that refuses a random
+//! combination with a `ConfigError` is fine (a cross-parameter condition a
+//! single range cannot state) and counted.
+//!
+//! The RNG is deterministic (fixed seed), so CI runs the same cases every time.
+
+use piezolab_core::control::{self, Controller, Design, LAWS, LawInfo, Sample};
+use piezolab_core::experiment::{ExperimentFile, RunConfig};
+use piezolab_core::params::{Bound, ParamKind, Params, Value};
+use piezolab_core::reference::{ReferenceConfig, SineComponent};
+use piezolab_core::stage::{Preset, StageConfig};
+use piezolab_core::{ConfigError, Experiment, runner};
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+
+/// Cases per law and stage: few, the runs are debug builds in CI.
+const CASES: u32 = 12;
+/// Samples per run (0.1 s at 2 kHz).
+const SAMPLES: f64 = 200.0;
+
+fn runner() -> TestRunner {
+    let cfg = Config {
+        cases: CASES,
+        failure_persistence: None,
+        ..Config::default()
+    };
+    TestRunner::new_with_rng(cfg, TestRng::deterministic_rng(RngAlgorithm::ChaCha))
+}
+
+fn not_available(e: &ConfigError) -> bool {
+    e.to_string().contains("not available")
+}
+
+/// A value of `kind` from a uniform draw `t` in [0, 1] (and `pick` for
+/// choices). Unbounded sides reach ten times the default's size (at least
+/// 10) beyond it, so gains range from tiny to far too large.
+fn draw(kind: &ParamKind, t: f64, pick: usize) -> Option<Value> {
+    match *kind {
+        ParamKind::Real { default, min, max } => {
+            let span = 10.0 * default.abs().max(1.0);
+            let (lo, lo_open) = match min {
+                Bound::None => (default - span, false),
+                Bound::Closed(x) => (x, false),
+                Bound::Open(x) => (x, true),
+            };
+            let (hi, hi_open) = match max {
+                Bound::None => (default.max(lo) + span, false),
+                Bound::Closed(x) => (x, false),
+                Bound::Open(x) => (x, true),
+            };
+            // Keep clear of open ends by a relative hair.
+            let eps = 1e-3 * (hi - lo);
+            let a = if lo_open { lo + eps } else { lo };
+            let b = if hi_open { hi - eps } else { hi };
+            Some(Value::Float(a + (b - a) * t))
+        }
+        ParamKind::Int { default, min, max } => {
+            // Keep integer parameters (horizons, memories) small: short, fast runs.
+            let hi = max.min(min.max(default).saturating_mul(2).max(min + 4));
+            let n = (hi - min + 1).max(1) as f64;
+            Some(Value::Int(min + ((t * n) as i64).min(hi - min)))
+        }
+        ParamKind::Bool { .. } => Some(Value::Bool(t < 0.5)),
+        ParamKind::Choice { options, .. } => {
+            Some(Value::Str(options[pick % options.len()].to_string()))
+        }
+        ParamKind::Other => None,
+    }
+}
+
+fn controller_table(info: &LawInfo, draws: &[(f64, usize)]) -> Params {
+    let mut p = Params::new();
+    p.insert("kind".into(), Value::Str(info.kind.into()));
+    for (spec, &(t, pick)) in info.params.iter().zip(draws) {
+        if let Some(v) = draw(&spec.kind, t, pick) {
+            p.insert(spec.name.into(), v);
+        }
+    }
+    p
+}
+
+/// A reference of kind `kind % 6`, kept inside the stages' travel (0–20 µm).
+fn reference(kind: usize, a: f64, b: f64, c: f64) -> ReferenceConfig {
+    let level = 1.0 + 12.0 * a;
+    let f = 1.0 + 79.0 * b;
+    match kind % 6 {
+        0 => ReferenceConfig::Step {
+            from_um: 0.0,
+            to_um: level,
+            at_s: 0.02 * c,
+        },
+        1 => ReferenceConfig::Sine {
+            amplitude_um: 4.0 * c,
+            frequency_hz: f,
+            phase_rad: -std::f64::consts::FRAC_PI_2,
+            offset_um: level,
+        },
+        2 => ReferenceConfig::Multisine {
+            offset_um: level,
+            component: vec![
+                SineComponent {
+                    amplitude_um: 2.0 * c,
+                    frequency_hz: f,
+                    phase_rad: 0.3,
+                },
+                SineComponent {
+                    amplitude_um: 1.0,
+                    frequency_hz: 3.0 * f,
+                    phase_rad: 1.0,
+                },
+            ],
+        },
+        3 => ReferenceConfig::Chirp {
+            amplitude_um: 4.0 * c,
+            amplitude_rate_um_per_s: -5.0,
+            frequency_hz: f,
+            frequency_rate_hz_per_s: 100.0,
+            phase_rad: -std::f64::consts::FRAC_PI_2,
+            offset_um: level,
+        },
+        4 => ReferenceConfig::Sawtooth {
+            low_um: 0.5,
+            high_um: 0.5 + level,
+            frequency_hz: f,
+        },
+        _ => ReferenceConfig::Triangle {
+            low_um: 1.0,
+            high_um: 1.0 + level,
+            frequency_hz: f,
+        },
+    }
+}
+
+fn file(preset: Preset, seed: u64, r: ReferenceConfig, ctrl: Params) -> ExperimentFile {
+    ExperimentFile {
+        run: RunConfig {
+            sample_time_s: 0.0005,
+            duration_s: SAMPLES * 0.0005,
+            steady_state_from_s: 0.05,
+        },
+        stage: StageConfig {
+            preset,
+            seed,
+            ..StageConfig::default()
+        },
+        reference: r,
+        controller: ctrl,
+    }
+}
+
+#[derive(Default, Debug)]
+struct Tally {
+    ran: usize,
+    refused: usize,
+}
+
+/// The properties for one law on one stage; returns what happened.
+fn check_law(info: &'static LawInfo, preset: Preset) -> Option<Tally> {
+    // Skip a law that is still a stub (its defaults refuse "not available").
+    let mut def = Params::new();
+    def.insert("kind".into(), Value::Str(info.kind.into()));
+    match Experiment::new(file(preset, 1, ReferenceConfig::default(), def)) {
+        Err(e) if not_available(&e) => return None,
+        // A law's own defaults must be valid.
+        Err(e) => panic!("{}: the defaults are refused: {e}", info.kind),
+        Ok(_) => {}
+    }
+    let n = info.params.len();
+    let strat = (
+        prop::collection::vec((0.0f64..=1.0, 0usize..8), n),
+        (0usize..6, 0.0f64..1.0, 0.0f64..1.0, 0.0f64..1.0),
+        0u64..1000,
+    );
+    let mut tally = Tally::default();
+    let tally_cell = std::cell::RefCell::new(&mut tally);
+    let mut r = runner();
+    let result = r.run(&strat, |(draws, (kind, a, b, c), seed)| {
+        let f = file(
+            preset,
+            seed,
+            reference(kind, a, b, c),
+            controller_table(info, &draws),
+        );
+        let exp = match Experiment::new(f) {
+            Ok(e) => e,
+            Err(e) => {
+                prop_assert!(!not_available(&e));
+                tally_cell.borrow_mut().refused += 1;
+                return Ok(());
+            }
+        };
+        let info_stage = piezolab_core::stage::build(&exp.file.stage, exp.ts)
+            .expect("stage")
+            .info();
+        let one = runner::run(&exp).expect("built once already");
+        let two = runner::run(&exp).expect("built once already");
+        let t = &one.trace;
+        prop_assert_eq!(t.len(), exp.samples);
+        for (k, &u) in t.u.iter().enumerate() {
+            prop_assert!(
+                u.is_finite() && u >= info_stage.u_min_v && u <= info_stage.u_max_v,
+                "{}: u[{}] = {} outside [{}, {}]",
+                info.kind,
+                k,
+                u,
+                info_stage.u_min_v,
+                info_stage.u_max_v
+            );
+        }
+        prop_assert!(
+            !one.summary
+                .warnings
+                .iter()
+                .any(|w| w.contains("non-finite")),
+            "{}: {:?}",
+            info.kind,
+            one.summary.warnings
+        );
+        prop_assert!(one.stopped.is_none(), "{:?}", one.stopped);
+        // Same inputs, same outputs, to the bit.
+        prop_assert_eq!(t.digest(), two.trace.digest());
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        prop_assert_eq!(bits(&t.u), bits(&two.trace.u));
+        prop_assert_eq!(bits(&t.y), bits(&two.trace.y));
+        tally_cell.borrow_mut().ran += 1;
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{} on {:?}: {e}", info.kind, preset);
+    }
+    Some(tally)
+}
+
+fn every_law(preset: Preset) {
+    let mut ran_any = false;
+    for info in LAWS {
+        match check_law(info, preset) {
+            None => eprintln!(
+                "{:>12} on {preset:?}: skipped (not available yet)",
+                info.kind
+            ),
+            Some(t) => {
+                ran_any = true;
+                eprintln!(
+                    "{:>12} on {preset:?}: {} runs, {} random combinations refused",
+                    info.kind, t.ran, t.refused
+                );
+            }
+        }
+    }
+    assert!(ran_any, "no law available");
+}
+
+/// Every available law on the nominal plant (2.1): finite, in range, deterministic.
+#[test]
+fn every_law_on_nominal() {
+    every_law(Preset::Nominal);
+}
+
+/// Every available law on the simulated PS1H80 stage: finite, in range, deterministic.
+#[test]
+fn every_law_on_ps1h80() {
+    every_law(Preset::Ps1h80);
+}
+
+/// Every available law, fed directly with wild measurements (far outside the
+/// stage's travel, jumping every sample), returns a finite u by itself: the
+/// runner's hold on a non-finite u is a safety net, not the law's job.
+#[test]
+fn raw_output_finite_for_wild_measurements() {
+    for info in LAWS {
+        let mut def = Params::new();
+        def.insert("kind".into(), Value::Str(info.kind.into()));
+        let mut warnings = Vec::new();
+        let mut design = Design {
+            ts: 0.0005,
+            u_min: 0.0,
+            u_max: 65.0,
+            y_d0: 5.0,
+            warnings: &mut warnings,
+        };
+        let mut c: Box<dyn Controller> = match control::build(&def, &mut design) {
+            Ok(b) => b.controller,
+            Err(e) if not_available(&e) => continue,
+            Err(e) => panic!("{}: {e}", info.kind),
+        };
+        let yd: Vec<f64> = (0..c.preview() + 1)
+            .map(|i| 5.0 + i as f64 * 0.01)
+            .collect();
+        // xorshift64: a fixed sequence of uniform draws in [-1, 1).
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut uniform = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        };
+        let mut u_prev = 0.0;
+        for k in 0..300 {
+            let y = match k % 4 {
+                0 => 1.0e3 * uniform(),
+                1 => 30.0 * uniform(),
+                2 => 0.0,
+                _ => 1.0e3,
+            };
+            let u = c.step(&Sample {
+                k,
+                y,
+                u_prev,
+                y_d: &yd,
+            });
+            assert!(u.is_finite(), "{}: u = {u} at k = {k} (y = {y})", info.kind);
+            u_prev = u.clamp(0.0, 65.0);
+        }
+    }
+}
