@@ -1,12 +1,344 @@
-//! `hw-bridge identify`.
+//! `hw-bridge identify [--sim PRESET | --csv FILE] [--json]`: least-squares
+//! ARX identification (Sec. 2.3.2) of the simulated stage, excited by the
+//! thesis's random-step signal, or of measured `t_s,u_v,y_um` data.
+
+use std::fmt::Write as _;
+use std::io::Write;
+use std::path::PathBuf;
+
+use piezolab_core::ConfigError;
+use piezolab_core::ident::{self, ArxFit, Excitation, MeasuredData};
+use piezolab_core::model::ArxModel;
+use piezolab_core::stage::{Preset, StageConfig};
+use serde::Serialize;
 
 use crate::BridgeError;
 
 /// Options of `hw-bridge identify`.
 #[derive(clap::Args, Debug)]
-pub struct IdentifyArgs {}
+pub struct IdentifyArgs {
+    /// Identify the simulated stage of this preset (`ps1h80`, the default, or
+    /// `nominal`), excited by the random-step signal of Sec. 2.3.2.
+    #[arg(long, value_name = "PRESET", conflicts_with = "csv")]
+    pub sim: Option<String>,
+    /// Identify measured data instead: a CSV with the columns `t_s,u_v,y_um`.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Orders n (of A) and m (of B), 1 ≤ m ≤ n ≤ 8.
+    #[arg(long, value_name = "N,M", default_value = "2,2")]
+    pub order: String,
+    /// Seed of the excitation and of the stage's noise (simulated stage only).
+    #[arg(long, default_value_t = 1, conflicts_with = "csv")]
+    pub seed: u64,
+    /// Length of the excitation record, s (simulated stage only; default 5).
+    #[arg(long, value_name = "SECONDS", conflicts_with = "csv")]
+    pub duration: Option<f64>,
+    /// Sample time of the simulated stage, s (default the thesis's 0.0005).
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        default_value_t = 0.0005,
+        conflicts_with = "csv"
+    )]
+    pub ts: f64,
+    /// Write the identification data (`t_s,u_v,y_um`) to this CSV.
+    #[arg(long, value_name = "OUT")]
+    pub out_csv: Option<PathBuf>,
+    /// Print the result as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A pole of the identified model, a root of zⁿ A(z⁻¹).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Pole {
+    /// Real part.
+    pub re: f64,
+    /// Imaginary part.
+    pub im: f64,
+    /// Modulus |z|.
+    pub abs: f64,
+}
+
+/// What `identify --json` prints.
+#[derive(Debug, Serialize)]
+pub struct IdentifyReport {
+    /// `sim:<preset>` or `csv:<file>`.
+    pub source: String,
+    /// [n, m].
+    pub order: [usize; 2],
+    /// Ts of the data, s.
+    pub sample_time_s: f64,
+    /// Equations of the least-squares problem.
+    pub samples: usize,
+    /// The model in the experiment format's sign convention (2.1).
+    pub model: ArxModel,
+    /// Fit of the simulated output (NRMSE), %.
+    pub fit_pct: f64,
+    /// Fit of the one-step-ahead prediction, %.
+    pub one_step_fit_pct: f64,
+    /// RMS of the one-step residual, µm.
+    pub residual_rms_um: f64,
+    /// B(1)/A(1), µm/V.
+    pub static_gain_um_per_v: f64,
+    /// Roots of zⁿ A(z⁻¹).
+    pub poles: Vec<Pole>,
+    /// Every pole strictly inside the unit circle.
+    pub stable: bool,
+}
+
+/// Parses `--order N,M`.
+fn parse_order(s: &str) -> Result<(usize, usize), ConfigError> {
+    let bad = || ConfigError::invalid("--order", format!("\"{s}\": expected N,M such as 2,2"));
+    let (n, m) = s.split_once(',').ok_or_else(bad)?;
+    let n = n.trim().parse().map_err(|_| bad())?;
+    let m = m.trim().parse().map_err(|_| bad())?;
+    Ok((n, m))
+}
 
 /// Runs `hw-bridge identify`.
-pub fn main(_args: IdentifyArgs) -> Result<(), BridgeError> {
-    Err(BridgeError::Other("`identify` is not available yet".into()))
+pub fn main(args: IdentifyArgs) -> Result<(), BridgeError> {
+    let (n, m) = parse_order(&args.order)?;
+    let (source, fit, data) = match &args.csv {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|source| BridgeError::Io {
+                path: path.display().to_string(),
+                source,
+            })?;
+            let data = ident::parse_csv(&text)
+                .map_err(|e| ConfigError::invalid(path.display().to_string(), e.to_string()))?;
+            let fit = ident::fit_arx(&data.u, &data.y, n, m)?;
+            (format!("csv:{}", path.display()), fit, data)
+        }
+        None => {
+            let name = args.sim.as_deref().unwrap_or("ps1h80");
+            let preset = match name {
+                "ps1h80" => Preset::Ps1h80,
+                "nominal" => Preset::Nominal,
+                other => {
+                    return Err(ConfigError::invalid(
+                        "--sim",
+                        format!("unknown preset \"{other}\" (expected one of: ps1h80, nominal)"),
+                    )
+                    .into());
+                }
+            };
+            let stage = StageConfig {
+                preset,
+                seed: args.seed,
+                ..StageConfig::default()
+            };
+            let mut exc = Excitation {
+                seed: args.seed,
+                ..Excitation::default()
+            };
+            if let Some(d) = args.duration {
+                exc.duration_s = d;
+            }
+            let (fit, data) = ident::identify_sim(&stage, &exc, args.ts, n, m)?;
+            (format!("sim:{name}"), fit, data)
+        }
+    };
+    if let Some(out) = &args.out_csv {
+        std::fs::write(out, data.to_csv()).map_err(|source| BridgeError::Write {
+            path: out.display().to_string(),
+            source,
+        })?;
+    }
+    let report = report(source, [n, m], &fit, &data);
+    let text = if args.json {
+        serde_json::to_string(&report).map_err(|e| BridgeError::Other(e.to_string()))? + "\n"
+    } else {
+        human(&report)
+    };
+    let mut w = std::io::stdout().lock();
+    w.write_all(text.as_bytes())
+        .and_then(|()| w.flush())
+        .map_err(|source| BridgeError::Write {
+            path: "stdout".into(),
+            source,
+        })
+}
+
+/// The report of a fit.
+fn report(source: String, order: [usize; 2], fit: &ArxFit, data: &MeasuredData) -> IdentifyReport {
+    let poles = poles(&fit.model.a);
+    IdentifyReport {
+        source,
+        order,
+        sample_time_s: data.ts,
+        samples: fit.samples,
+        static_gain_um_per_v: fit.model.static_gain(),
+        stable: poles.iter().all(|p| p.abs < 1.0),
+        poles,
+        model: fit.model.clone(),
+        fit_pct: fit.fit_pct,
+        one_step_fit_pct: fit.one_step_fit_pct,
+        residual_rms_um: fit.residual_rms_um,
+    }
+}
+
+fn human(r: &IdentifyReport) -> String {
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "{}: ARX({}, {}) from {} equations at Ts = {} ms",
+        r.source,
+        r.order[0],
+        r.order[1],
+        r.samples,
+        r.sample_time_s * 1e3
+    );
+    let _ = writeln!(o, "  a = {:?}", r.model.a);
+    let _ = writeln!(o, "  b = {:?}", r.model.b);
+    let _ = writeln!(
+        o,
+        "  fit {:.2} % (simulated), {:.2} % (one step), residual RMS {:.4} µm",
+        r.fit_pct, r.one_step_fit_pct, r.residual_rms_um
+    );
+    let _ = writeln!(o, "  static gain {:.4} µm/V", r.static_gain_um_per_v);
+    for p in &r.poles {
+        let _ = writeln!(o, "  pole {:.4} {:+.4}j  |z| = {:.4}", p.re, p.im, p.abs);
+    }
+    let _ = writeln!(o, "  {}", if r.stable { "stable" } else { "NOT stable" });
+    o
+}
+
+/// The roots of zⁿ + a1 zⁿ⁻¹ + … + an, i.e. the poles of 1/A(z⁻¹) (2.23):
+/// closed form for n ≤ 2, Durand–Kerner iteration above. Sorted by real
+/// part, then imaginary part (descending), so a conjugate pair reads `+j` first.
+/// (Host-side arithmetic with std's `sqrt`/`hypot`: a figure for the report,
+/// not part of any run, so it need not be bit-identical across targets.)
+pub fn poles(a: &[f64]) -> Vec<Pole> {
+    let mk = |re: f64, im: f64| Pole {
+        re,
+        im,
+        abs: re.hypot(im),
+    };
+    let mut out = match a {
+        [] => Vec::new(),
+        [a1] => vec![mk(-a1, 0.0)],
+        [a1, a2] => {
+            // z² + a1 z + a2 = 0.
+            let disc = a1 * a1 - 4.0 * a2;
+            if disc >= 0.0 {
+                // The stable form of the quadratic formula (no cancellation).
+                let s = if *a1 >= 0.0 { 1.0 } else { -1.0 };
+                let q = -0.5 * (a1 + s * disc.sqrt());
+                let (r1, r2) = if q == 0.0 { (0.0, 0.0) } else { (q, a2 / q) };
+                vec![mk(r1, 0.0), mk(r2, 0.0)]
+            } else {
+                let re = -a1 / 2.0;
+                let im = (-disc).sqrt() / 2.0;
+                vec![mk(re, im), mk(re, -im)]
+            }
+        }
+        _ => durand_kerner(a)
+            .into_iter()
+            .map(|(re, im)| mk(re, im))
+            .collect(),
+    };
+    // Real part quantised to 1e-9 so that the two halves of an iterated
+    // conjugate pair compare equal on it (a total order, unlike a tolerance).
+    let key = |p: &Pole| (p.re * 1e9).round();
+    out.sort_by(|p, q| key(p).total_cmp(&key(q)).then(q.im.total_cmp(&p.im)));
+    out
+}
+
+/// All roots of the monic zⁿ + a1 zⁿ⁻¹ + … + an by simultaneous (Weierstrass,
+/// Durand–Kerner) iteration, as (re, im).
+fn durand_kerner(a: &[f64]) -> Vec<(f64, f64)> {
+    type C = (f64, f64);
+    let mul = |x: C, y: C| (x.0 * y.0 - x.1 * y.1, x.0 * y.1 + x.1 * y.0);
+    let div = |x: C, y: C| {
+        let d = y.0 * y.0 + y.1 * y.1;
+        ((x.0 * y.0 + x.1 * y.1) / d, (x.1 * y.0 - x.0 * y.1) / d)
+    };
+    let eval = |z: C| {
+        let mut p: C = (1.0, 0.0);
+        for &c in a {
+            p = mul(p, z);
+            p.0 += c;
+        }
+        p
+    };
+    let n = a.len();
+    // Start on a circle of the Cauchy bound's radius, off the real axis.
+    let radius = 1.0 + a.iter().fold(0.0_f64, |m, c| m.max(c.abs()));
+    let mut z: Vec<C> = (0..n)
+        .map(|k| {
+            let t = 0.4 + std::f64::consts::TAU * k as f64 / n as f64;
+            (radius * t.cos(), radius * t.sin())
+        })
+        .collect();
+    for _ in 0..500 {
+        let mut moved = 0.0_f64;
+        for i in 0..n {
+            let mut den: C = (1.0, 0.0);
+            for j in 0..n {
+                if i != j {
+                    den = mul(den, (z[i].0 - z[j].0, z[i].1 - z[j].1));
+                }
+            }
+            let step = div(eval(z[i]), den);
+            if step.0.is_finite() && step.1.is_finite() {
+                z[i] = (z[i].0 - step.0, z[i].1 - step.1);
+                moved = moved.max(step.0.hypot(step.1));
+            }
+        }
+        if moved < 1e-15 {
+            break;
+        }
+    }
+    // Roots of a real polynomial: clean the imaginary dust of real roots.
+    z.into_iter()
+        .map(|(re, im)| (re, if im.abs() < 1e-12 { 0.0 } else { im }))
+        .collect()
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// The poles of (2.2): −0.0997 ± 0.5755j, |z| = 0.584 (THESIS-NOTES.md).
+    #[test]
+    fn poles_of_thesis_model() {
+        let p = poles(&[0.1993, 0.3411]);
+        assert_eq!(p.len(), 2);
+        assert!((p[0].re + 0.09965).abs() < 1e-9, "{p:?}");
+        assert!((p[0].im - 0.57546).abs() < 1e-4, "{p:?}");
+        assert!((p[0].abs - 0.584).abs() < 1e-3, "{p:?}");
+        assert_eq!(p[1].im, -p[0].im);
+    }
+
+    /// Real roots, closed form: (z − 0.5)(z + 0.2) = z² − 0.3 z − 0.1.
+    #[test]
+    fn real_pair() {
+        let p = poles(&[-0.3, -0.1]);
+        assert!(
+            (p[0].re + 0.2).abs() < 1e-15 && (p[1].re - 0.5).abs() < 1e-15,
+            "{p:?}"
+        );
+        assert!(p.iter().all(|p| p.im == 0.0));
+    }
+
+    /// Third order by iteration: (z − 0.5)(z² + 0.25) = z³ − 0.5z² + 0.25z − 0.125.
+    #[test]
+    fn third_order() {
+        let p = poles(&[-0.5, 0.25, -0.125]);
+        assert_eq!(p.len(), 3);
+        for w in [(0.0, 0.5), (0.0, -0.5), (0.5, 0.0)] {
+            let near = |q: &Pole| (q.re - w.0).abs() < 1e-9 && (q.im - w.1).abs() < 1e-9;
+            assert!(p.iter().any(near), "{w:?} not in {p:?}");
+        }
+    }
+
+    /// `--order` parses `N,M` and refuses anything else with its name.
+    #[test]
+    fn order_option() {
+        assert_eq!(parse_order("3, 1").unwrap(), (3, 1));
+        let e = parse_order("2").unwrap_err();
+        assert_eq!(e.path(), "--order");
+    }
 }

@@ -469,3 +469,124 @@ fn serve_static_files() {
     assert_eq!(get(srv.1, "/../secret.txt").0, 400);
     assert_eq!(get(srv.1, "/%2e%2e/secret.txt").0, 400);
 }
+
+/// Runs `hw-bridge` expecting a refusal: exit 2, one line on stderr.
+fn refused_args(args: &[&str]) -> String {
+    let out = run(args);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert_eq!(err.lines().count(), 1, "not one line: {err:?}");
+    err.trim_end().to_string()
+}
+
+/// `identify --sim nominal` gives back the nominal plant (2.2) exactly, with
+/// the documented JSON keys, its poles −0.0997 ± 0.5755j and a 100 % fit.
+#[test]
+fn identify_nominal_recovers_thesis_model() {
+    let out = run(&["identify", "--sim", "nominal", "--duration", "1", "--json"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+    keys.sort_unstable();
+    assert_eq!(
+        keys,
+        [
+            "fit_pct",
+            "model",
+            "one_step_fit_pct",
+            "order",
+            "poles",
+            "residual_rms_um",
+            "sample_time_s",
+            "samples",
+            "source",
+            "stable",
+            "static_gain_um_per_v"
+        ]
+    );
+    assert_eq!(v["source"], "sim:nominal");
+    assert_eq!(v["order"], serde_json::json!([2, 2]));
+    assert_eq!(v["sample_time_s"], 0.0005);
+    let a: Vec<f64> = serde_json::from_value(v["model"]["a"].clone()).unwrap();
+    let b: Vec<f64> = serde_json::from_value(v["model"]["b"].clone()).unwrap();
+    for (got, want) in a.iter().chain(&b).zip([0.1993, 0.3411, 0.4283, 0.2873]) {
+        assert!((got - want).abs() < 1e-9, "{a:?} {b:?}");
+    }
+    assert!(v["fit_pct"].as_f64().unwrap() > 99.999);
+    assert!((v["static_gain_um_per_v"].as_f64().unwrap() - 0.46455).abs() < 1e-4);
+    assert_eq!(v["stable"], true);
+    let p = v["poles"].as_array().unwrap();
+    assert_eq!(p.len(), 2);
+    assert!((p[0]["re"].as_f64().unwrap() + 0.0997).abs() < 1e-3);
+    assert!((p[0]["im"].as_f64().unwrap() - 0.5755).abs() < 1e-3);
+    assert!((p[0]["abs"].as_f64().unwrap() - 0.584).abs() < 1e-3);
+}
+
+/// The data written by `--out-csv` identify to the same model through
+/// `--csv` (the CSV keeps every bit), with the orders asked for.
+#[test]
+fn identify_out_csv_round_trip() {
+    let dir = tmpdir("ident");
+    let csv = dir.join("data.csv");
+    let sim = run(&[
+        "identify",
+        "--duration",
+        "1",
+        "--order",
+        "3,2",
+        "--seed",
+        "7",
+        "--json",
+        "--out-csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        sim.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text.starts_with("t_s,u_v,y_um"), "{}", &text[..40]);
+    assert_eq!(text.lines().count(), 1 + 2000);
+    let meas = run(&[
+        "identify",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--order",
+        "3,2",
+        "--json",
+    ]);
+    assert_eq!(
+        meas.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&meas.stderr)
+    );
+    let a: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+    let b: serde_json::Value = serde_json::from_slice(&meas.stdout).unwrap();
+    assert_eq!(a["model"], b["model"]);
+    assert_eq!(a["order"], serde_json::json!([3, 2]));
+    assert_eq!(a["model"]["a"].as_array().unwrap().len(), 3);
+    assert!(b["source"].as_str().unwrap().starts_with("csv:"));
+}
+
+/// `identify`'s refusals: exit 2, one line naming the option or the file.
+#[test]
+fn identify_refusals() {
+    let line = refused_args(&["identify", "--order", "2"]);
+    assert!(line.contains("--order"), "{line}");
+    let line = refused_args(&["identify", "--sim", "nope"]);
+    assert!(line.contains("--sim: unknown preset \"nope\""), "{line}");
+    let p = file("bad.csv", "t_s,u_v,y_um\n0,1,2\n0.0005,1,x\n");
+    let line = refused_args(&["identify", "--csv", p.to_str().unwrap()]);
+    assert!(line.contains("bad.csv"), "{line}");
+    assert!(line.contains("line 3"), "{line}");
+    let line = refused_args(&["identify", "--csv", "/nonexistent/m.csv"]);
+    assert!(line.contains("m.csv"), "{line}");
+}
