@@ -354,11 +354,11 @@ fn examples_dir() -> Option<PathBuf> {
     d.is_dir().then_some(d)
 }
 
-/// Every example of the spec runs (exit 0, the spec's JSON), or, while its
-/// law is being written, is refused with the core's clear "not available in
-/// this build yet" (exit 2, one line) — never a panic or another error.
+/// Every example of the spec runs: exit 0 and the spec's JSON, with the
+/// controller the file names and round(D/Ts) samples. (Every law of the
+/// thesis is built now; a refusal here is a regression.)
 #[test]
-fn every_example_runs_or_is_clearly_not_built() {
+fn every_example_runs() {
     let Some(dir) = examples_dir() else {
         eprintln!("skipped: no examples folder (set PIEZOLAB_EXAMPLES)");
         return;
@@ -370,25 +370,43 @@ fn every_example_runs_or_is_clearly_not_built() {
         .collect();
     files.sort();
     assert!(!files.is_empty());
-    let mut not_built = Vec::new();
+    let mut failed = Vec::new();
     for p in &files {
         let out = run(&["run", p.to_str().unwrap(), "--json"]);
-        let err = String::from_utf8_lossy(&out.stderr);
-        match out.status.code() {
-            Some(0) => {
-                let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-                assert!(v["samples"].as_u64().unwrap() > 0, "{}", p.display());
-            }
-            Some(2) if err.contains("not available in this build yet") => {
-                assert_eq!(err.lines().count(), 1, "{err}");
-                not_built.push(p.file_name().unwrap().to_string_lossy().into_owned());
-            }
-            c => panic!("{}: exit {c:?}: {err}", p.display()),
+        if out.status.code() != Some(0) {
+            failed.push(format!(
+                "{}: exit {:?}: {}",
+                p.display(),
+                out.status.code(),
+                String::from_utf8_lossy(&out.stderr).trim()
+            ));
+            continue;
         }
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let f = piezolab_core::ExperimentFile::parse(&std::fs::read_to_string(p).unwrap()).unwrap();
+        let kind = f
+            .controller
+            .get("kind")
+            .map(|k| format!("{k:?}"))
+            .unwrap_or_default();
+        assert!(
+            kind.contains(v["controller"].as_str().unwrap()),
+            "{}: {kind}",
+            p.display()
+        );
+        let n = (f.run.duration_s / f.run.sample_time_s).round() as u64;
+        assert_eq!(v["samples"].as_u64(), Some(n), "{}", p.display());
+        assert!(
+            v["metrics"]["rmste_um"].as_f64().unwrap().is_finite(),
+            "{}",
+            p.display()
+        );
     }
-    if !not_built.is_empty() {
-        eprintln!("examples whose law is not built yet: {not_built:?}");
-    }
+    assert!(
+        failed.is_empty(),
+        "examples that do not run:\n{}",
+        failed.join("\n")
+    );
 }
 
 /// Starts `hw-bridge serve --port 0` and returns the child and its URL's port.
