@@ -1,1 +1,554 @@
-//! Tuning: particle swarm optimisation (Sec. 4.4.3).
+//! Tuning: particle swarm optimisation of any law's parameters on a stage
+//! (Sec. 4.4.3), and design helpers that choose parameters from a
+//! specification (pseudo MPC poles from a settling time and a damping).
+//!
+//! - [`pso`]: the swarm itself, generic over a parameter vector and an
+//!   [`Evaluator`].
+//! - [`SimEvaluator`]: the provided evaluator, one run of an experiment on
+//!   its simulated stage per particle.
+//! - [`tune`] / [`tune_with`]: an experiment file in, a tuned experiment file
+//!   out, with the cost history (what `hw-bridge tune` and the lab call).
+//! - [`design`]: pole choice for the pseudo MPC.
+
+use alloc::format;
+use alloc::string::{String, ToString};
+use alloc::vec::Vec;
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::{self, LawInfo};
+use crate::error::ConfigError;
+use crate::experiment::{Experiment, ExperimentFile};
+use crate::metrics::Metrics;
+use crate::params::{Bound, ParamKind, ParamSpec, Params, Value, format_range, in_range};
+use crate::runner::Loop;
+use crate::stage::StageError;
+
+pub mod design;
+pub mod pso;
+
+pub use pso::{
+    EvalError, Evaluator, FAIL_COST, Flow, ParamRange, Progress, PsoConfig, PsoResult, Swarm,
+    TuneError,
+};
+
+/// What the swarm minimises, computed from one run's [`Metrics`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Objective {
+    /// ITAE (4.25) over the whole run: the thesis's choice (Sec. 4.4.3).
+    #[default]
+    Itae,
+    /// RMSTE (2.95) from `run.steady_state_from_s` on.
+    Rmste,
+    /// The maximum |e| from `run.steady_state_from_s` on.
+    Maxte,
+}
+
+impl Objective {
+    /// The objective named `itae`, `rmste` or `maxte`.
+    pub fn parse(s: &str) -> Result<Self, ConfigError> {
+        match s {
+            "itae" => Ok(Self::Itae),
+            "rmste" => Ok(Self::Rmste),
+            "maxte" => Ok(Self::Maxte),
+            _ => Err(ConfigError::invalid(
+                "tune.objective",
+                format!("unknown objective \"{s}\" (expected one of: itae, rmste, maxte)"),
+            )),
+        }
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Itae => "itae",
+            Self::Rmste => "rmste",
+            Self::Maxte => "maxte",
+        }
+    }
+
+    /// The cost of a run with these metrics.
+    pub fn cost(self, m: &Metrics) -> f64 {
+        match self {
+            Self::Itae => m.itae,
+            Self::Rmste => m.rmste_ss_um,
+            Self::Maxte => m.maxte_ss_um,
+        }
+    }
+}
+
+fn law_of(file: &ExperimentFile) -> Result<&'static LawInfo, ConfigError> {
+    let kind = match file.controller.get("kind") {
+        Some(Value::Str(s)) => s.as_str(),
+        _ => {
+            return Err(ConfigError::Missing {
+                path: "controller.kind".into(),
+            });
+        }
+    };
+    control::law(kind).ok_or_else(|| {
+        ConfigError::invalid(
+            "controller.kind",
+            format!(
+                "unknown controller \"{kind}\" (expected one of: {})",
+                control::kinds()
+            ),
+        )
+    })
+}
+
+fn spec_of(info: &LawInfo, name: &str) -> Result<&'static ParamSpec, ConfigError> {
+    let spec =
+        info.params
+            .iter()
+            .find(|p| p.name == name)
+            .ok_or_else(|| ConfigError::UnknownKey {
+                path: format!("tune.{name}"),
+                expected: tunable(info).join(", "),
+            })?;
+    match spec.kind {
+        ParamKind::Real { .. } | ParamKind::Int { .. } => Ok(spec),
+        _ => Err(ConfigError::invalid(
+            format!("tune.{name}"),
+            format!(
+                "{} of \"{}\" is not a number and cannot be tuned",
+                name, info.kind
+            ),
+        )),
+    }
+}
+
+/// The names of a law's numeric parameters (the ones a swarm can search).
+pub fn tunable(info: &LawInfo) -> Vec<&'static str> {
+    info.params
+        .iter()
+        .filter(|p| matches!(p.kind, ParamKind::Real { .. } | ParamKind::Int { .. }))
+        .map(|p| p.name)
+        .collect()
+}
+
+fn spec_bounds(spec: &ParamSpec) -> (Bound, Bound) {
+    match spec.kind {
+        ParamKind::Real { min, max, .. } => (min, max),
+        ParamKind::Int { min, max, .. } => (Bound::Closed(min as f64), Bound::Closed(max as f64)),
+        _ => (Bound::None, Bound::None),
+    }
+}
+
+/// A searched range for `spec` between `lo` and `hi`, checked against the
+/// parameter's own allowed range. An end that coincides with an open end of
+/// the parameter's range is made open (so `kp=0:0.5` for `K_P > 0` searches
+/// (0, 0.5]).
+pub fn range_for(spec: &ParamSpec, lo: f64, hi: f64) -> Result<ParamRange, ConfigError> {
+    let (smin, smax) = spec_bounds(spec);
+    let min = if smin == Bound::Open(lo) {
+        Bound::Open(lo)
+    } else {
+        Bound::Closed(lo)
+    };
+    let max = if smax == Bound::Open(hi) {
+        Bound::Open(hi)
+    } else {
+        Bound::Closed(hi)
+    };
+    let path = format!("tune.{}", spec.name);
+    let r = ParamRange::new(spec.name, min, max, &path)?;
+    check_range(spec, &r)?;
+    Ok(r)
+}
+
+fn check_range(spec: &ParamSpec, r: &ParamRange) -> Result<(), ConfigError> {
+    let (smin, smax) = spec_bounds(spec);
+    // An end may sit on an open end of the parameter's range only if it is open itself.
+    let on_open_end = |x: f64| smin == Bound::Open(x) || smax == Bound::Open(x);
+    for (x, own) in [(r.lo(), r.min), (r.hi(), r.max)] {
+        if !(in_range(x, smin, smax) || (on_open_end(x) && own == Bound::Open(x))) {
+            return Err(ConfigError::OutOfRange {
+                path: format!("tune.{}", spec.name),
+                value: x,
+                range: format_range(smin, smax),
+                equation: spec.equation,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The safe zone (4.33)–(4.37) of Sec. 4.4.4 for the fractional PI^αD^β:
+/// 0 < K_P ≤ 0.5, 0 < K_I ≤ 1, 0 < K_D ≤ 1, 0.9 < α ≤ 1, 0 < β ≤ 1.
+pub const FOPID_SAFE_ZONE: [(&str, f64, f64); 5] = [
+    ("kp", 0.0, 0.5),
+    ("ki", 0.0, 1.0),
+    ("kd", 0.0, 1.0),
+    ("alpha", 0.9, 1.0),
+    ("beta", 0.0, 1.0),
+];
+
+/// The default ranges a swarm searches for a law:
+/// - `fopid`: the safe zone (4.33)–(4.37), lower ends open as printed;
+/// - `pid`: the same restrictions (4.33)–(4.35) on K_P, K_I, K_D, as for the
+///   PSO-tuned PID of Fig. 4.11;
+/// - every other law: each real parameter over its own allowed range, where
+///   an unbounded end is replaced by a documented finite one: an absent upper
+///   end becomes 4 × the default (or lower end + 1 when the default is not
+///   positive), an absent lower end becomes default − max(4|default|, 1).
+///   Integer and non-numeric parameters (horizon, memory, model, poles) are
+///   left as the file has them.
+pub fn default_ranges(info: &LawInfo) -> Result<Vec<ParamRange>, ConfigError> {
+    let zone: &[(&str, f64, f64)] = match info.kind {
+        "fopid" => &FOPID_SAFE_ZONE,
+        "pid" => &FOPID_SAFE_ZONE[..3],
+        _ => &[],
+    };
+    if !zone.is_empty() {
+        return zone
+            .iter()
+            .map(|(name, lo, hi)| {
+                let spec = spec_of(info, name)?;
+                let r = ParamRange::new(
+                    name,
+                    Bound::Open(*lo),
+                    Bound::Closed(*hi),
+                    &format!("tune.{name}"),
+                )?;
+                check_range(spec, &r)?;
+                Ok(r)
+            })
+            .collect();
+    }
+    let mut out = Vec::new();
+    for spec in info.params {
+        let ParamKind::Real { default, min, max } = spec.kind else {
+            continue;
+        };
+        let min = match min {
+            Bound::None => Bound::Closed(default - (4.0 * default.abs()).max(1.0)),
+            b => b,
+        };
+        let lo = match min {
+            Bound::Closed(x) | Bound::Open(x) => x,
+            Bound::None => 0.0,
+        };
+        let max = match max {
+            Bound::None if default > lo && default > 0.0 => Bound::Closed(4.0 * default),
+            Bound::None => Bound::Closed(lo + 1.0),
+            b => b,
+        };
+        out.push(ParamRange::new(
+            spec.name,
+            min,
+            max,
+            &format!("tune.{}", spec.name),
+        )?);
+    }
+    if out.is_empty() {
+        return Err(ConfigError::invalid(
+            "tune.params",
+            format!(
+                "\"{}\" has no real parameter to tune by default; name them with ranges",
+                info.kind
+            ),
+        ));
+    }
+    Ok(out)
+}
+
+/// Checks that every range names a numeric parameter of the law, once, and
+/// lies inside the parameter's own allowed range.
+pub fn check_ranges(info: &LawInfo, ranges: &[ParamRange]) -> Result<(), ConfigError> {
+    for (i, r) in ranges.iter().enumerate() {
+        let spec = spec_of(info, &r.name)?;
+        check_range(spec, r)?;
+        if ranges[..i].iter().any(|o| o.name == r.name) {
+            return Err(ConfigError::invalid(
+                format!("tune.{}", r.name),
+                "given twice",
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn is_int(info: &LawInfo, name: &str) -> bool {
+    info.params
+        .iter()
+        .any(|p| p.name == name && matches!(p.kind, ParamKind::Int { .. }))
+}
+
+fn write_values(table: &mut Params, info: &LawInfo, ranges: &[ParamRange], values: &[f64]) {
+    for (r, &x) in ranges.iter().zip(values) {
+        let v = if is_int(info, &r.name) {
+            Value::Int(libm::round(x) as i64)
+        } else {
+            Value::Float(x)
+        };
+        table.insert(r.name.clone(), v);
+    }
+}
+
+/// The file with the controller's parameters named by `ranges` set to
+/// `values` (integers rounded).
+pub fn apply(
+    file: &ExperimentFile,
+    ranges: &[ParamRange],
+    values: &[f64],
+) -> Result<ExperimentFile, ConfigError> {
+    let info = law_of(file)?;
+    let mut out = file.clone();
+    write_values(&mut out.controller, info, ranges, values);
+    Ok(out)
+}
+
+/// The provided [`Evaluator`]: writes a particle's values into the
+/// experiment's controller table and runs the experiment on its simulated
+/// stage; the cost is the chosen [`Objective`] of the run. A refused particle
+/// (a value the law refuses, such as μ∞ ≥ μ0) is [`EvalError::Refused`]; a run
+/// that diverges still has a finite trace (the runner clamps u to the
+/// actuator range), so it simply costs much.
+#[derive(Clone, Debug)]
+pub struct SimEvaluator {
+    exp: Experiment,
+    info: &'static LawInfo,
+    ranges: Vec<ParamRange>,
+    objective: Objective,
+    /// The metrics of the last run (None before the first or after a refusal).
+    pub last: Option<Metrics>,
+}
+
+impl SimEvaluator {
+    /// An evaluator of the validated experiment `exp` over `ranges` (which
+    /// must name numeric parameters of its controller).
+    pub fn new(
+        exp: Experiment,
+        ranges: &[ParamRange],
+        objective: Objective,
+    ) -> Result<Self, ConfigError> {
+        let info = law_of(&exp.file)?;
+        check_ranges(info, ranges)?;
+        Ok(Self {
+            exp,
+            info,
+            ranges: ranges.to_vec(),
+            objective,
+            last: None,
+        })
+    }
+}
+
+impl Evaluator for SimEvaluator {
+    fn evaluate(&mut self, params: &[f64]) -> Result<f64, EvalError> {
+        self.last = None;
+        write_values(
+            &mut self.exp.file.controller,
+            self.info,
+            &self.ranges,
+            params,
+        );
+        // Only the controller table changed since the experiment was
+        // validated: `Loop::new` builds (and so validates) the controller
+        // again, and the stage from the unchanged, validated `[stage]`.
+        let mut l = Loop::new(&self.exp).map_err(|e| EvalError::Refused(e.to_string()))?;
+        l.run_to_end();
+        let out = l.finish();
+        match out.stopped {
+            None => {}
+            Some(StageError::NotFinite) => {
+                return Err(EvalError::Refused(
+                    "the stage output went non-finite".into(),
+                ));
+            }
+            Some(e) => return Err(EvalError::Fatal(e.to_string())),
+        }
+        self.last = Some(out.summary.metrics);
+        Ok(self.objective.cost(&out.summary.metrics))
+    }
+}
+
+/// What to tune and how.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TuneSpec {
+    /// The parameters searched and their ranges (see [`default_ranges`]).
+    pub ranges: Vec<ParamRange>,
+    /// The swarm's settings.
+    pub pso: PsoConfig,
+    /// The cost.
+    pub objective: Objective,
+    /// Start particle 0 at the file's own values (clamped into the ranges),
+    /// so the result is never worse than the file; off by default (the
+    /// thesis draws every particle at random).
+    pub start_from_file: bool,
+}
+
+impl TuneSpec {
+    /// The defaults for the file's controller: its [`default_ranges`], the
+    /// thesis's swarm (5 particles, 15 iterations), ITAE.
+    pub fn defaults(file: &ExperimentFile) -> Result<Self, ConfigError> {
+        Ok(Self {
+            ranges: default_ranges(law_of(file)?)?,
+            pso: PsoConfig::default(),
+            objective: Objective::Itae,
+            start_from_file: false,
+        })
+    }
+}
+
+/// A finished tuning.
+#[derive(Clone, Debug, Serialize)]
+pub struct Tuned {
+    /// The controller's kind.
+    pub controller: String,
+    /// The cost minimised.
+    pub objective: Objective,
+    /// The ranges searched.
+    pub ranges: Vec<ParamRange>,
+    /// The best values, by name.
+    pub best: Params,
+    /// Their cost.
+    pub best_cost: f64,
+    /// The swarm's record: cost history per iteration, evaluations, stop flag.
+    pub pso: PsoResult,
+    /// The experiment file with the best values written in.
+    pub file: ExperimentFile,
+}
+
+/// Tunes the file's controller on its simulated stage (one run per
+/// particle, [`SimEvaluator`]).
+pub fn tune(
+    file: &ExperimentFile,
+    spec: &TuneSpec,
+    progress: &mut dyn FnMut(&Progress) -> Flow,
+) -> Result<Tuned, TuneError> {
+    let exp = Experiment::new(file.clone())?;
+    let mut eval = SimEvaluator::new(exp, &spec.ranges, spec.objective)?;
+    tune_with(file, spec, &mut eval, progress)
+}
+
+/// Tunes the file's controller with any evaluator (a real stage, say). If
+/// every particle failed, the refusal of the best position is returned.
+pub fn tune_with(
+    file: &ExperimentFile,
+    spec: &TuneSpec,
+    eval: &mut dyn Evaluator,
+    progress: &mut dyn FnMut(&Progress) -> Flow,
+) -> Result<Tuned, TuneError> {
+    let info = law_of(file)?;
+    check_ranges(info, &spec.ranges)?;
+    let start: Option<Vec<f64>> = spec.start_from_file.then(|| {
+        spec.ranges
+            .iter()
+            .map(|r| {
+                file.controller
+                    .get(&r.name)
+                    .and_then(Value::as_f64)
+                    .or_else(|| {
+                        info.params
+                            .iter()
+                            .find(|p| p.name == r.name)
+                            .and_then(|p| p.default_value())
+                            .and_then(|v| v.as_f64())
+                    })
+                    .unwrap_or(f64::NAN)
+            })
+            .collect()
+    });
+    let result = pso::run(
+        spec.ranges.clone(),
+        spec.pso.clone(),
+        start.as_deref(),
+        eval,
+        progress,
+    )?;
+    let tuned = apply(file, &spec.ranges, &result.best)?;
+    if result.best_cost >= FAIL_COST {
+        // Nothing ran: say why, through the validation of the best position.
+        Experiment::new(tuned.clone())?;
+    }
+    let mut best = Params::new();
+    write_values(&mut best, info, &spec.ranges, &result.best);
+    Ok(Tuned {
+        controller: info.kind.to_string(),
+        objective: spec.objective,
+        ranges: spec.ranges.clone(),
+        best,
+        best_cost: result.best_cost,
+        pso: result,
+        file: tuned,
+    })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn pid_file() -> ExperimentFile {
+        let mut f = ExperimentFile::default();
+        f.run.duration_s = 0.1;
+        f.run.steady_state_from_s = 0.05;
+        f.stage.preset = crate::stage::Preset::Nominal;
+        f
+    }
+
+    /// The PID's default ranges are the safe zone (4.33)–(4.35), lower ends open.
+    #[test]
+    fn pid_default_ranges() {
+        let r = default_ranges(control::law("pid").unwrap()).unwrap();
+        let names: Vec<_> = r.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(names, ["kp", "ki", "kd"]);
+        assert_eq!(r[0].display(), "(0, 0.5]");
+    }
+
+    /// A range naming an unknown parameter is refused, listing the tunable ones.
+    #[test]
+    fn unknown_param_refused() {
+        let info = control::law("pid").unwrap();
+        let r = [ParamRange::closed("kx", 0.0, 1.0).unwrap()];
+        let e = check_ranges(info, &r).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "tune.kx: unknown key (expected one of: kp, ki, kd)"
+        );
+    }
+
+    /// A range outside the parameter's own range is refused with its equation.
+    #[test]
+    fn range_outside_spec_refused() {
+        let spec = &control::law("pid").unwrap().params[0];
+        let e = range_for(spec, -1.0, 0.5).unwrap_err();
+        assert_eq!(e.path(), "tune.kp");
+        assert!(e.to_string().contains("(3.109)"), "{e}");
+    }
+
+    /// The simulated evaluator's cost is the run's ITAE, and the tuned file carries the best values.
+    #[test]
+    fn tune_pid_on_nominal() {
+        let f = pid_file();
+        let exp = Experiment::new(f.clone()).unwrap();
+        let direct = crate::runner::run(&exp).unwrap().summary.metrics.itae;
+        let spec = TuneSpec {
+            pso: PsoConfig {
+                population: 4,
+                iterations: 3,
+                ..PsoConfig::default()
+            },
+            start_from_file: true,
+            ..TuneSpec::defaults(&f).unwrap()
+        };
+        let mut calls = 0;
+        let t = tune(&f, &spec, &mut |_| {
+            calls += 1;
+            Flow::Continue
+        })
+        .unwrap();
+        assert_eq!(calls, 4);
+        assert!(t.best_cost <= direct, "{} > {direct}", t.best_cost);
+        let again = crate::runner::run(&Experiment::new(t.file.clone()).unwrap())
+            .unwrap()
+            .summary
+            .metrics
+            .itae;
+        assert_eq!(again, t.best_cost);
+        assert_eq!(t.best.get("kp"), t.file.controller.get("kp"));
+    }
+}

@@ -1,1 +1,0 @@
-//! Closed-loop analysis of the linear laws on the nominal model.
