@@ -384,16 +384,11 @@ fn every_example_runs() {
         }
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         let f = piezolab_core::ExperimentFile::parse(&std::fs::read_to_string(p).unwrap()).unwrap();
-        let kind = f
-            .controller
-            .get("kind")
-            .map(|k| format!("{k:?}"))
-            .unwrap_or_default();
-        assert!(
-            kind.contains(v["controller"].as_str().unwrap()),
-            "{}: {kind}",
-            p.display()
-        );
+        let kind = match f.controller.get("kind") {
+            Some(piezolab_core::params::Value::Str(k)) => k.clone(),
+            other => panic!("{}: kind {other:?}", p.display()),
+        };
+        assert_eq!(v["controller"], kind.as_str(), "{}", p.display());
         let n = (f.run.duration_s / f.run.sample_time_s).round() as u64;
         assert_eq!(v["samples"].as_u64(), Some(n), "{}", p.display());
         assert!(
