@@ -1,1 +1,411 @@
 //! wasm-bindgen layer over piezolab-core: thin, one forward per method.
+//!
+//! Experiments cross as text in the experiment format (TOML or JSON, parsed
+//! and printed by core), traces as `Float64Array`s filled from core's columns
+//! (one copy a column, never a call per sample). A refusal crosses as a JS
+//! `Error` whose message is core's one-line message and whose `path` property
+//! is the key path at fault (e.g. `controller.kp`), so the lab can show it at
+//! the field.
+//!
+//! Nothing here reads a clock: the lab times runs with `performance.now` and
+//! paces animated runs with `requestAnimationFrame`; core only counts samples.
+#![deny(clippy::unwrap_used)]
+
+use js_sys::{Float64Array, Object, Reflect};
+use piezolab_core::control::{self, LawInfo};
+use piezolab_core::error::ConfigError;
+use piezolab_core::experiment::{Experiment, ExperimentFile};
+use piezolab_core::params::{ParamSpec, Params, Value};
+use piezolab_core::reference::{ReferenceConfig, SineComponent};
+use piezolab_core::runner::{self, Loop, RunOutput, Trace};
+use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, HysteresisKind, Preset};
+use serde::Serialize;
+use wasm_bindgen::prelude::*;
+
+/// A refusal as a JS `Error` carrying core's message and, as `path`, the key.
+fn refuse(e: &ConfigError) -> JsValue {
+    let err = js_sys::Error::new(&e.to_string());
+    // Setting a property on a fresh Error object cannot fail.
+    let _ = Reflect::set(&err, &"path".into(), &e.path().into());
+    err.into()
+}
+
+/// Any serialisable value as a plain JS value (maps as objects, None as null).
+fn to_js<T: Serialize + ?Sized>(v: &T) -> Result<JsValue, JsValue> {
+    v.serialize(&serde_wasm_bindgen::Serializer::json_compatible())
+        .map_err(|e| js_sys::Error::new(&e.to_string()).into())
+}
+
+/// Parses an experiment file (TOML or JSON text) and validates it.
+pub fn experiment(text: &str) -> Result<Experiment, ConfigError> {
+    Experiment::new(ExperimentFile::parse(text)?)
+}
+
+/// The crate version (the lab shows it in its footer).
+#[wasm_bindgen]
+pub fn version() -> String {
+    env!("CARGO_PKG_VERSION").into()
+}
+
+/// A law of the registry as the lab sees it.
+#[derive(Serialize)]
+struct LawView {
+    kind: &'static str,
+    title: &'static str,
+    equations: &'static str,
+    params: &'static [ParamSpec],
+    signals: &'static [&'static str],
+    /// Core's refusal of the law at its defaults ("not available in this build
+    /// yet" for a law not written yet), or null.
+    refusal: Option<String>,
+}
+
+/// The default experiment with the controller replaced by `kind` at its defaults.
+fn with_law(kind: &str) -> ExperimentFile {
+    let mut c = Params::new();
+    c.insert("kind".into(), Value::Str(kind.into()));
+    ExperimentFile {
+        controller: c,
+        ..ExperimentFile::default()
+    }
+}
+
+fn law_view(l: &'static LawInfo) -> LawView {
+    LawView {
+        kind: l.kind,
+        title: l.title,
+        equations: l.equations,
+        params: l.params,
+        signals: l.signals,
+        refusal: Experiment::new(with_law(l.kind))
+            .err()
+            .map(|e| e.to_string()),
+    }
+}
+
+/// The controller registry (`core::control::LAWS`): kind, title, equations,
+/// parameter specs (default, range, unit, equation, doc), signal names, and
+/// the refusal at defaults (null when the law is available).
+#[wasm_bindgen]
+pub fn laws() -> Result<JsValue, JsValue> {
+    let v: Vec<LawView> = control::LAWS.iter().map(|l| law_view(l)).collect();
+    to_js(&v)
+}
+
+/// Everything else the stage and reference panels offer, from core's types:
+/// presets, hysteresis models, one example of each reference kind (the
+/// thesis's values), one external force of each kind, and the default
+/// parameter tables of the hysteresis and creep models.
+#[derive(Serialize)]
+struct Choices {
+    presets: Vec<Preset>,
+    hysteresis: Vec<HysteresisKind>,
+    references: Vec<ReferenceConfig>,
+    disturbances: Vec<DisturbanceConfig>,
+    prandtl_ishlinskii: piezolab_core::stage::hysteresis::PiParams,
+    bouc_wen: piezolab_core::stage::hysteresis::BoucWenParams,
+    preisach: piezolab_core::stage::hysteresis::PreisachParams,
+    maxwell_slip: piezolab_core::stage::hysteresis::MaxwellSlipParams,
+    creep_model: piezolab_core::stage::creep::CreepParams,
+}
+
+fn force(kind: DisturbanceKind) -> DisturbanceConfig {
+    DisturbanceConfig {
+        kind,
+        at_s: 1.0,
+        amplitude_um: 0.5,
+        duration_s: 0.01,
+        frequency_hz: 1.0,
+    }
+}
+
+/// The stage and reference choices (see [`Choices`]), as a plain object.
+#[wasm_bindgen]
+pub fn choices() -> Result<JsValue, JsValue> {
+    let sine = |a: f64, f: f64| SineComponent {
+        amplitude_um: a,
+        frequency_hz: f,
+        phase_rad: 0.0,
+    };
+    to_js(&Choices {
+        presets: vec![Preset::Ps1h80, Preset::Nominal],
+        hysteresis: vec![
+            HysteresisKind::None,
+            HysteresisKind::PrandtlIshlinskii,
+            HysteresisKind::BoucWen,
+            HysteresisKind::Preisach,
+            HysteresisKind::MaxwellSlip,
+        ],
+        references: vec![
+            ReferenceConfig::Step {
+                from_um: 0.0,
+                to_um: 5.0,
+                at_s: 0.01,
+            },
+            ReferenceConfig::default(),
+            ReferenceConfig::Multisine {
+                offset_um: 6.0,
+                component: vec![sine(2.0, 1.0), sine(1.5, 5.0), sine(0.5, 10.0)],
+            },
+            ReferenceConfig::Chirp {
+                amplitude_um: 2.0,
+                amplitude_rate_um_per_s: 1.0,
+                frequency_hz: 1.0,
+                frequency_rate_hz_per_s: 2.0,
+                phase_rad: 0.0,
+                offset_um: 6.0,
+            },
+            ReferenceConfig::Sawtooth {
+                low_um: 2.0,
+                high_um: 10.0,
+                frequency_hz: 5.0,
+            },
+            ReferenceConfig::Triangle {
+                low_um: 2.0,
+                high_um: 10.0,
+                frequency_hz: 5.0,
+            },
+            ReferenceConfig::Samples {
+                values_um: Some(vec![0.0, 2.0, 4.0, 6.0]),
+                file: None,
+            },
+        ],
+        disturbances: vec![
+            force(DisturbanceKind::Impulse),
+            force(DisturbanceKind::Step),
+            force(DisturbanceKind::Sine),
+        ],
+        prandtl_ishlinskii: Default::default(),
+        bouc_wen: Default::default(),
+        preisach: Default::default(),
+        maxwell_slip: Default::default(),
+        creep_model: Default::default(),
+    })
+}
+
+/// The default experiment (PID on the thesis's standard sine), as JSON text.
+#[wasm_bindgen(js_name = defaultExperiment)]
+pub fn default_experiment() -> String {
+    ExperimentFile::default().to_json()
+}
+
+/// Parses an experiment file (TOML or JSON) and prints it as JSON (every
+/// absent key at its default). Throws on a syntax, type or unknown-key error.
+#[wasm_bindgen(js_name = toJson)]
+pub fn to_json(text: &str) -> Result<String, JsValue> {
+    Ok(ExperimentFile::parse(text)
+        .map_err(|e| refuse(&e))?
+        .to_json())
+}
+
+/// Parses an experiment file (TOML or JSON) and prints it as TOML.
+#[wasm_bindgen(js_name = toToml)]
+pub fn to_toml(text: &str) -> Result<String, JsValue> {
+    Ok(ExperimentFile::parse(text)
+        .map_err(|e| refuse(&e))?
+        .to_toml())
+}
+
+/// What a valid experiment is.
+#[derive(Serialize)]
+struct Validated {
+    samples: usize,
+    ts: f64,
+    k_ss: usize,
+    controller: String,
+    warnings: Vec<WarningView>,
+}
+
+#[derive(Serialize)]
+struct WarningView {
+    code: &'static str,
+    message: String,
+}
+
+/// Validates an experiment: `{samples, ts, k_ss, controller, warnings:
+/// [{code, message}]}`, or throws core's refusal (with `path`).
+#[wasm_bindgen]
+pub fn validate(text: &str) -> Result<JsValue, JsValue> {
+    let x = experiment(text).map_err(|e| refuse(&e))?;
+    to_js(&Validated {
+        samples: x.samples,
+        ts: x.ts,
+        k_ss: x.k_ss,
+        controller: x.controller_kind(),
+        warnings: x
+            .warnings
+            .iter()
+            .map(|w| WarningView {
+                code: w.code,
+                message: w.message.clone(),
+            })
+            .collect(),
+    })
+}
+
+/// Rows `from..` of a trace as `{k0, ts, y_d, y, u, e, signals: {name: …}}`,
+/// each column a `Float64Array` copied from core's column.
+fn columns(t: &Trace, from: usize) -> Object {
+    let o = Object::new();
+    let col = |c: &[f64]| Float64Array::from(&c[from.min(c.len())..]);
+    let set = |k: &str, v: &JsValue| {
+        let _ = Reflect::set(&o, &k.into(), v);
+    };
+    set("k0", &(from as f64).into());
+    set("ts", &t.ts.into());
+    set("y_d", &col(&t.y_d));
+    set("y", &col(&t.y));
+    set("u", &col(&t.u));
+    set("e", &col(&t.e));
+    let s = Object::new();
+    for (name, c) in t.signal_names.iter().zip(&t.signals) {
+        let _ = Reflect::set(&s, &name.into(), &col(c));
+    }
+    set("signals", &s);
+    o
+}
+
+/// A finished run: its summary, its trace, its CSV.
+#[wasm_bindgen]
+pub struct RunResult {
+    out: RunOutput,
+}
+
+#[wasm_bindgen]
+impl RunResult {
+    /// The summary exactly as `hw-bridge run --json` prints it.
+    pub fn summary(&self) -> Result<JsValue, JsValue> {
+        to_js(&self.out.summary)
+    }
+
+    /// Every column (see the module doc).
+    pub fn columns(&self) -> Object {
+        columns(&self.out.trace, 0)
+    }
+
+    /// The trace as CSV, as `hw-bridge run --csv` writes it.
+    pub fn csv(&self) -> String {
+        let mut s = String::new();
+        // Writing into a String cannot fail.
+        let _ = self.out.trace.write_csv(&mut s);
+        s
+    }
+
+    /// The trace digest, 16 hex digits (the determinism golden).
+    pub fn digest(&self) -> String {
+        self.out.summary.digest.clone()
+    }
+
+    /// Rows recorded.
+    pub fn len(&self) -> usize {
+        self.out.trace.len()
+    }
+
+    /// True when no row was recorded.
+    #[wasm_bindgen(js_name = isEmpty)]
+    pub fn is_empty(&self) -> bool {
+        self.out.trace.is_empty()
+    }
+}
+
+/// Runs an experiment to the end (core's `runner::run`).
+#[wasm_bindgen]
+pub fn run(text: &str) -> Result<RunResult, JsValue> {
+    let x = experiment(text).map_err(|e| refuse(&e))?;
+    let out = runner::run(&x).map_err(|e| refuse(&e))?;
+    Ok(RunResult { out })
+}
+
+/// An animated run: core's closed loop stepped a chunk a frame by the lab.
+#[wasm_bindgen]
+pub struct Session {
+    lp: Loop,
+    sent: usize,
+}
+
+#[wasm_bindgen]
+impl Session {
+    /// The loop of an experiment, at rest before sample 0.
+    #[wasm_bindgen(constructor)]
+    pub fn new(text: &str) -> Result<Session, JsValue> {
+        let x = experiment(text).map_err(|e| refuse(&e))?;
+        let lp = Loop::new(&x).map_err(|e| refuse(&e))?;
+        Ok(Self { lp, sent: 0 })
+    }
+
+    /// Runs up to `n` more samples; true while the run is not over.
+    pub fn step(&mut self, n: usize) -> bool {
+        for _ in 0..n {
+            if !self.lp.step() {
+                break;
+            }
+        }
+        !self.lp.done()
+    }
+
+    /// Hits the stage now (`Stage::hit`): an output-equivalent force pulse of
+    /// `amplitude_um` for `duration_s`. False if the stage cannot be hit.
+    pub fn hit(&mut self, amplitude_um: f64, duration_s: f64) -> bool {
+        self.lp.stage_mut().hit(amplitude_um, duration_s)
+    }
+
+    /// The next sample index.
+    pub fn k(&self) -> usize {
+        self.lp.k()
+    }
+
+    /// Samples of the whole run.
+    pub fn len(&self) -> usize {
+        self.lp.len()
+    }
+
+    /// True for a run of no sample (never).
+    #[wasm_bindgen(js_name = isEmpty)]
+    pub fn is_empty(&self) -> bool {
+        self.lp.is_empty()
+    }
+
+    /// True once every sample ran (or the stage stopped the run).
+    pub fn done(&self) -> bool {
+        self.lp.done()
+    }
+
+    /// The rows recorded since the last call (`k0` is the first one's index).
+    pub fn take(&mut self) -> Object {
+        let o = columns(self.lp.trace(), self.sent);
+        self.sent = self.lp.trace().len();
+        o
+    }
+
+    /// Ends the session: summary and trace of what ran.
+    pub fn finish(self) -> RunResult {
+        RunResult {
+            out: self.lp.finish(),
+        }
+    }
+}
+
+/// Items helpers share with the tests (native and wasm).
+pub mod testing {
+    use super::*;
+
+    /// Runs an experiment text natively through the same path as [`run`] and
+    /// returns its digest.
+    pub fn digest(text: &str) -> Result<String, ConfigError> {
+        Ok(runner::run(&experiment(text)?)?.summary.digest)
+    }
+
+    /// The digest of the same experiment stepped in chunks of `chunk`
+    /// samples, as the lab's animated runs do.
+    pub fn digest_stepped(text: &str, chunk: usize) -> Result<String, ConfigError> {
+        let mut lp = Loop::new(&experiment(text)?)?;
+        'outer: loop {
+            for _ in 0..chunk {
+                if !lp.step() {
+                    break 'outer;
+                }
+            }
+        }
+        Ok(lp.finish().summary.digest)
+    }
+}

@@ -1,1 +1,171 @@
 //! The wasm build and the browser tests.
+//!
+//! [`build`]: the core in WebAssembly for the lab (`www/pkg/`), the plotting
+//! library from npm (`www/vendor/`), wasm-opt when npm's binaryen is present.
+//! [`test`]: the wasm-bindgen tests in headless Chromium, then the end-to-end
+//! test of the lab (playwright-core driving the system Chromium).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The wasm-bindgen version the crate is pinned to (`=0.2.130` in Cargo.toml):
+/// the CLI must be the same, or the generated glue does not match.
+const WASM_BINDGEN: &str = "0.2.130";
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+fn target_dir() -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target"))
+}
+
+/// Runs a command, failing with its name if it fails or cannot start.
+fn run(cmd: &mut Command) -> Result<(), String> {
+    let shown = format!("{cmd:?}");
+    eprintln!("xtask: {shown}");
+    let status = cmd
+        .status()
+        .map_err(|e| format!("could not start {shown}: {e}"))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("{shown} failed ({status})"))
+    }
+}
+
+/// The stdout of a command, or None if it cannot run.
+fn output(cmd: &str, args: &[&str]) -> Option<String> {
+    let o = Command::new(cmd).args(args).output().ok()?;
+    o.status
+        .success()
+        .then(|| String::from_utf8_lossy(&o.stdout).trim().to_string())
+}
+
+fn cargo() -> Command {
+    Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+}
+
+/// Installs the pinned wasm-bindgen CLI unless it is already on PATH.
+fn ensure_wasm_bindgen() -> Result<(), String> {
+    let want = format!("wasm-bindgen {WASM_BINDGEN}");
+    if output("wasm-bindgen", &["--version"]).as_deref() == Some(want.as_str()) {
+        return Ok(());
+    }
+    // Not --locked: the CLI's lock file names a dependency release the
+    // registry may not carry; the version pin is what matters.
+    run(cargo().args(["install", "wasm-bindgen-cli", "--version", WASM_BINDGEN]))
+}
+
+/// `npm ci` (or `npm install` without a lock file) in `dir` when its
+/// node_modules lacks `probe`.
+fn ensure_npm(dir: &Path, probe: &str) -> Result<(), String> {
+    if dir.join("node_modules").join(probe).exists() {
+        return Ok(());
+    }
+    let verb = if dir.join("package-lock.json").exists() {
+        "ci"
+    } else {
+        "install"
+    };
+    run(Command::new("npm")
+        .arg(verb)
+        .arg("--no-audit")
+        .arg("--no-fund")
+        .current_dir(dir))
+}
+
+/// Builds the lab's wasm into `www/pkg/` and its plotting library into
+/// `www/vendor/`: cargo for wasm32, wasm-bindgen `--target web`, wasm-opt -O3
+/// when npm's binaryen is installed (Debian's is too old: its output does not
+/// load in Chromium). Prints the size of the `.wasm`.
+pub fn build(release: bool) -> Result<(), String> {
+    let root = root();
+    let www = root.join("www");
+    ensure_npm(&www, "uplot")?;
+    ensure_wasm_bindgen()?;
+    let mut c = cargo();
+    c.args([
+        "build",
+        "-p",
+        "piezolab-web",
+        "--target",
+        "wasm32-unknown-unknown",
+    ]);
+    if release {
+        c.arg("--release");
+    }
+    run(c.current_dir(&root))?;
+    let profile = if release { "release" } else { "debug" };
+    let wasm = target_dir()
+        .join("wasm32-unknown-unknown")
+        .join(profile)
+        .join("piezolab_web.wasm");
+    let pkg = www.join("pkg");
+    run(Command::new("wasm-bindgen")
+        .args(["--target", "web", "--no-typescript", "--out-dir"])
+        .arg(&pkg)
+        .arg(&wasm))?;
+    let out = pkg.join("piezolab_web_bg.wasm");
+    let opt = www.join("node_modules").join(".bin").join("wasm-opt");
+    if release && opt.exists() {
+        let tmp = pkg.join("piezolab_web_bg.opt.wasm");
+        run(Command::new(&opt).arg("-O3").arg(&out).arg("-o").arg(&tmp))?;
+        std::fs::rename(&tmp, &out).map_err(|e| format!("{}: {e}", out.display()))?;
+    }
+    let vendor = www.join("vendor");
+    std::fs::create_dir_all(&vendor).map_err(|e| format!("{}: {e}", vendor.display()))?;
+    for f in ["uPlot.esm.js", "uPlot.min.css"] {
+        let from = www.join("node_modules/uplot/dist").join(f);
+        std::fs::copy(&from, vendor.join(f)).map_err(|e| format!("{}: {e}", from.display()))?;
+    }
+    let size = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
+    eprintln!(
+        "xtask: {} is {} bytes ({:.0} KB)",
+        out.display(),
+        size,
+        size as f64 / 1024.0
+    );
+    Ok(())
+}
+
+/// Chromium and chromedriver from Debian, installed when missing.
+fn ensure_chromium() -> Result<(), String> {
+    let have = |p: &str| Path::new(p).exists();
+    if have("/usr/bin/chromium") && have("/usr/bin/chromedriver") {
+        return Ok(());
+    }
+    run(Command::new("apt-get").arg("update"))?;
+    run(Command::new("apt-get").args(["install", "-y", "chromium", "chromium-driver"]))
+}
+
+/// The browser tests: wasm-bindgen-test in headless Chromium (bindings,
+/// stepping protocol, determinism digest), then the end-to-end test of the
+/// lab against `hw-bridge run`. Expects [`build`] to have run.
+pub fn test() -> Result<(), String> {
+    let root = root();
+    ensure_chromium()?;
+    ensure_wasm_bindgen()?;
+    run(cargo()
+        .args([
+            "test",
+            "-p",
+            "piezolab-web",
+            "--target",
+            "wasm32-unknown-unknown",
+        ])
+        .current_dir(&root))?;
+    run(cargo()
+        .args(["build", "-p", "piezolab-hw-bridge"])
+        .current_dir(&root))?;
+    let e2e = root.join("tests").join("e2e");
+    ensure_npm(&e2e, "playwright-core")?;
+    run(Command::new("node")
+        .arg(e2e.join("lab.mjs"))
+        .current_dir(&root))
+}

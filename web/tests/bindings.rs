@@ -1,0 +1,131 @@
+//! The JS-facing bindings in headless Chromium: the registry, refusals with
+//! their key path, runs with typed-array columns, and the stepping protocol
+//! the lab's worker uses for animated runs.
+#![cfg(target_arch = "wasm32")]
+
+use js_sys::{Array, Float64Array, Object, Reflect};
+use piezolab_web as web;
+use wasm_bindgen::{JsCast, JsValue};
+use wasm_bindgen_test::{wasm_bindgen_test, wasm_bindgen_test_configure};
+
+wasm_bindgen_test_configure!(run_in_browser);
+
+fn get(o: &JsValue, k: &str) -> JsValue {
+    Reflect::get(o, &k.into()).unwrap()
+}
+
+fn col(o: &JsValue, k: &str) -> Vec<f64> {
+    get(o, k).dyn_into::<Float64Array>().unwrap().to_vec()
+}
+
+/// The registry lists every law of core's LAWS with its parameters and signals.
+#[wasm_bindgen_test]
+fn registry_lists_every_law() {
+    let laws: Array = web::laws().unwrap().dyn_into().unwrap();
+    let kinds: Vec<String> = laws
+        .iter()
+        .map(|l| get(&l, "kind").as_string().unwrap())
+        .collect();
+    let core: Vec<&str> = piezolab_core::control::LAWS
+        .iter()
+        .map(|l| l.kind)
+        .collect();
+    assert_eq!(kinds, core);
+    let pid = laws.get(0);
+    assert!(get(&pid, "refusal").is_null(), "PID is available");
+    let params: Array = get(&pid, "params").dyn_into().unwrap();
+    let kp = params.get(0);
+    assert_eq!(get(&kp, "name").as_string().unwrap(), "kp");
+    assert_eq!(get(&kp, "equation").as_string().unwrap(), "(3.109)");
+    assert_eq!(get(&get(&kp, "kind"), "type").as_string().unwrap(), "real");
+}
+
+/// A refused value crosses as a JS Error with core's message and the key path.
+#[wasm_bindgen_test]
+fn refusal_names_the_key() {
+    let e = web::validate("[controller]\nkind = \"pid\"\nkp = -1.0\n").unwrap_err();
+    let err: js_sys::Error = e.dyn_into().unwrap();
+    assert_eq!(get(&err, "path").as_string().unwrap(), "controller.kp");
+    let msg = String::from(err.message());
+    assert!(msg.starts_with("controller.kp = -1: out of range"), "{msg}");
+    let e = web::to_json("[run]\nsample_time = 1\n").unwrap_err();
+    assert_eq!(get(&e, "path").as_string().unwrap(), "run.sample_time");
+}
+
+/// A valid file reports its sample count; TOML and JSON print the same file.
+#[wasm_bindgen_test]
+fn validate_and_round_trip() {
+    let v = web::validate("").unwrap();
+    assert_eq!(get(&v, "samples").as_f64().unwrap(), 4000.0);
+    let json = web::default_experiment();
+    let toml = web::to_toml(&json).unwrap();
+    assert_eq!(web::to_json(&toml).unwrap(), json);
+}
+
+/// A run's columns are the trace, and its summary's digest is the native path's.
+#[wasm_bindgen_test]
+fn run_columns_and_summary() {
+    let r = web::run("").unwrap();
+    let s = r.summary().unwrap();
+    assert_eq!(get(&s, "samples").as_f64().unwrap(), 4000.0);
+    assert_eq!(
+        get(&s, "digest").as_string().unwrap(),
+        web::testing::digest("").unwrap()
+    );
+    let c: JsValue = r.columns().into();
+    let y_d = col(&c, "y_d");
+    let y = col(&c, "y");
+    let e = col(&c, "e");
+    assert_eq!(y.len(), 4000);
+    for k in 0..y.len() {
+        assert_eq!(e[k].to_bits(), (y_d[k] - y[k]).to_bits());
+    }
+    let sig: Object = get(&c, "signals").dyn_into().unwrap();
+    assert_eq!(col(&sig, "p_term").len(), 4000);
+    assert!(
+        r.csv()
+            .starts_with("t_s,y_d_um,y_um,u_v,e_um,p_term,i_term,d_term\n")
+    );
+}
+
+/// The stepping protocol: chunks taken frame by frame add up to the run, and
+/// the session's summary is the instant run's.
+#[wasm_bindgen_test]
+fn session_chunks_add_up_to_the_run() {
+    let whole = web::run("").unwrap();
+    let wy = col(&whole.columns().into(), "y");
+    let mut s = web::Session::new("").unwrap();
+    let mut y = Vec::new();
+    let mut running = true;
+    while running {
+        running = s.step(97);
+        let c: JsValue = s.take().into();
+        assert_eq!(get(&c, "k0").as_f64().unwrap() as usize, y.len());
+        y.extend(col(&c, "y"));
+    }
+    assert_eq!(y.len(), wy.len());
+    assert!(y.iter().zip(&wy).all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert_eq!(s.finish().digest(), whole.digest());
+}
+
+/// Hitting the simulated stage during a run moves it: the trace differs from
+/// an unhit run from the hit on, and not before.
+#[wasm_bindgen_test]
+fn hit_moves_the_stage() {
+    let mut a = web::Session::new("").unwrap();
+    let mut b = web::Session::new("").unwrap();
+    a.step(1000);
+    b.step(1000);
+    assert!(b.hit(2.0, 0.01));
+    a.step(200);
+    b.step(200);
+    let ya = col(&a.take().into(), "y");
+    let yb = col(&b.take().into(), "y");
+    assert!(
+        ya[..1000]
+            .iter()
+            .zip(&yb)
+            .all(|(x, y)| x.to_bits() == y.to_bits())
+    );
+    assert!(ya[1000..].iter().zip(&yb[1000..]).any(|(x, y)| x != y));
+}

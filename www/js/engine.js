@@ -1,0 +1,63 @@
+// The page's side of the core: quick calls (registry, validation, TOML/JSON)
+// in the page's own copy of the wasm, everything long in the worker.
+
+import init, * as core from "../pkg/piezolab_web.js";
+
+export { core };
+
+/** Loads the page's copy of the wasm. */
+export async function loadCore() {
+  await init();
+  return core;
+}
+
+/** A refusal from core, with the key path at fault. */
+export class Refusal extends Error {
+  constructor(message, path) {
+    super(message);
+    this.name = "Refusal";
+    this.path = path ?? null;
+  }
+}
+
+/** The worker, as promises: `call(op, args, onProgress)` → value. */
+export class Engine {
+  constructor() {
+    this.worker = new Worker(new URL("./worker.js", import.meta.url), { type: "module" });
+    this.pending = new Map();
+    this.next = 1;
+    this.worker.onmessage = (ev) => {
+      const m = ev.data;
+      const p = this.pending.get(m.id);
+      if (!p) return;
+      if (m.progress !== undefined) {
+        p.onProgress?.(m.progress);
+        return;
+      }
+      this.pending.delete(m.id);
+      if (m.ok) p.resolve(m.value);
+      else p.reject(new Refusal(m.error.message, m.error.path));
+    };
+    this.worker.onerror = (ev) => {
+      ev.preventDefault();
+      for (const p of this.pending.values()) p.reject(new Error(`worker failed: ${ev.message}`));
+      this.pending.clear();
+    };
+  }
+
+  /** Sends one request; the returned promise has an `id` for cancel(). */
+  call(op, args = {}, onProgress = null) {
+    const id = this.next++;
+    const promise = new Promise((resolve, reject) => {
+      this.pending.set(id, { resolve, reject, onProgress });
+    });
+    promise.id = id;
+    this.worker.postMessage({ id, op, ...args });
+    return promise;
+  }
+
+  /** Asks the worker to stop a chunked request at its next chunk. */
+  cancel(id) {
+    this.worker.postMessage({ op: "cancel", target: id });
+  }
+}

@@ -1,0 +1,67 @@
+// Lessons: www/lessons/index.json lists files NN-name.md; each starts with
+// a TOML front matter between `+++` lines holding the lesson's experiment
+// (the shared experiment format), then short Markdown text.
+// A teacher adds a lesson by writing one such file and listing it.
+
+/** [{file, title}] from index.json. */
+export async function lessonList(base = "lessons/") {
+  const r = await fetch(`${base}index.json`);
+  if (!r.ok) throw new Error(`lessons/index.json: ${r.status}`);
+  const j = await r.json();
+  return j.lessons;
+}
+
+/** {experiment (TOML text), body (Markdown)} of one lesson file. */
+export async function loadLesson(file, base = "lessons/") {
+  const r = await fetch(base + file);
+  if (!r.ok) throw new Error(`${file}: ${r.status}`);
+  const text = await r.text();
+  const m = /^\+\+\+\r?\n([\s\S]*?)\r?\n\+\+\+\r?\n?([\s\S]*)$/.exec(text);
+  if (!m) return { experiment: null, body: text };
+  return { experiment: m[1], body: m[2] };
+}
+
+const esc = (s) => s.replace(/[&<>"']/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]);
+
+function inline(s) {
+  return esc(s)
+    .replace(/`([^`]+)`/g, "<code>$1</code>")
+    .replace(/\*\*([^*]+)\*\*/g, "<strong>$1</strong>")
+    .replace(/(^|[^*])\*([^*]+)\*/g, "$1<em>$2</em>");
+}
+
+/** A small, safe Markdown subset: headings, paragraphs, lists, quotes, code, bold, italics. */
+export function markdown(src) {
+  const out = [];
+  let list = null;
+  let para = [];
+  const flush = () => {
+    if (para.length) out.push(`<p>${inline(para.join(" "))}</p>`);
+    para = [];
+    if (list) out.push(`</${list}>`);
+    list = null;
+  };
+  for (const raw of src.split(/\r?\n/)) {
+    const line = raw.trimEnd();
+    let m;
+    if (!line.trim()) { flush(); continue; }
+    if ((m = /^(#{1,4})\s+(.*)$/.exec(line))) {
+      flush();
+      const n = Math.min(4, m[1].length + 1);
+      out.push(`<h${n}>${inline(m[2])}</h${n}>`);
+    } else if ((m = /^\s*[-*]\s+(.*)$/.exec(line)) || (m = /^\s*\d+\.\s+(.*)$/.exec(line))) {
+      if (para.length) { out.push(`<p>${inline(para.join(" "))}</p>`); para = []; }
+      const kind = /^\s*\d+\./.test(line) ? "ol" : "ul";
+      if (list !== kind) { if (list) out.push(`</${list}>`); out.push(`<${kind}>`); list = kind; }
+      out.push(`<li>${inline(m[1])}</li>`);
+    } else if ((m = /^>\s?(.*)$/.exec(line))) {
+      flush();
+      out.push(`<blockquote>${inline(m[1])}</blockquote>`);
+    } else {
+      if (list) { out.push(`</${list}>`); list = null; }
+      para.push(line.trim());
+    }
+  }
+  flush();
+  return out.join("\n");
+}

@@ -1,0 +1,415 @@
+// Plots: linked time plots (uPlot), and small canvas plots for what is not a
+// time series (the u–y loop, bars, the unit circle).
+
+import uPlot from "../vendor/uPlot.esm.js";
+
+/** Okabe–Ito: distinguishable with every common colour-vision deficiency. */
+export const COLORS = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#999933"];
+
+const css = (name) => getComputedStyle(document.documentElement).getPropertyValue(name).trim();
+const big = () => document.body.classList.contains("projector");
+const axisFont = () => (big() ? "17px system-ui, sans-serif" : "12px system-ui, sans-serif");
+const lw = () => (big() ? 2.5 : 1.5);
+
+/** Formats a number for a readout: 4 significant digits, no exponent noise. */
+export function fmt(x, digits = 4) {
+  if (x === null || x === undefined) return "–";
+  if (!Number.isFinite(x)) return String(x);
+  const a = Math.abs(x);
+  if (a !== 0 && (a < 1e-3 || a >= 1e6)) return x.toExponential(digits - 1);
+  return Number(x.toPrecision(digits)).toString();
+}
+
+function axis(label) {
+  return {
+    label,
+    stroke: css("--fg"),
+    font: axisFont(),
+    labelFont: axisFont(),
+    grid: { stroke: css("--grid"), width: 1 },
+    ticks: { stroke: css("--grid"), width: 1 },
+    size: big() ? 70 : 55,
+    labelSize: big() ? 26 : 20,
+  };
+}
+
+/**
+ * A stack of time plots sharing one x axis: cursor, zoom and pan are linked.
+ * `panels`: [{id, title, unit, series: [{label, color, dash, width}]}];
+ * data: {t, [id]: [Float64Array per series]}.
+ */
+export class TimePlots {
+  constructor(root, { syncKey = "time" } = {}) {
+    this.root = root;
+    this.syncKey = syncKey;
+    this.plots = [];
+    this.key = "";
+    this.xRange = null; // fixed x range for animated runs
+    this.busy = false;
+    this.ro = new ResizeObserver(() => this.resize());
+    this.ro.observe(root);
+  }
+
+  width() {
+    return Math.max(300, this.root.clientWidth - 4);
+  }
+
+  height(p) {
+    const base = big() ? 240 : 180;
+    return p.small ? Math.round(base * 0.75) : base;
+  }
+
+  build(panels) {
+    for (const p of this.plots) p.u.destroy();
+    this.root.replaceChildren();
+    this.plots = [];
+    const self = this;
+    panels.forEach((p, i) => {
+      const last = i === panels.length - 1;
+      const box = document.createElement("figure");
+      box.className = "tplot";
+      box.tabIndex = 0;
+      box.setAttribute("aria-label", `${p.title} plot: arrow keys pan, + and − zoom, 0 resets`);
+      const cap = document.createElement("figcaption");
+      cap.textContent = p.title;
+      box.append(cap);
+      this.root.append(box);
+      const opts = {
+        width: this.width(),
+        height: this.height(p),
+        pxAlign: 0,
+        cursor: {
+          sync: { key: this.syncKey, setSeries: false },
+          drag: { x: true, y: false, setScale: true },
+          focus: { prox: -1 },
+        },
+        legend: { live: true },
+        scales: {
+          x: {
+            time: false,
+            range: (u, lo, hi) => (self.xRange && !self.zoomed ? self.xRange : [lo, hi]),
+          },
+        },
+        axes: [last ? axis("t (s)") : { ...axis(undefined), labelSize: 0 }, axis(p.unit)],
+        series: [
+          { label: "t (s)", value: (u, v) => (v === null || v === undefined ? "–" : v.toFixed(4)) },
+          ...p.series.map((s, i) => ({
+            label: s.label,
+            stroke: s.color ?? COLORS[i % COLORS.length],
+            width: (s.width ?? 1) * lw(),
+            dash: s.dash,
+            points: { show: false },
+            value: (u, v) => fmt(v),
+          })),
+        ],
+        hooks: {
+          setScale: [
+            (u, key) => {
+              if (key !== "x" || self.busy) return;
+              self.busy = true;
+              const { min, max } = u.scales.x;
+              for (const o of self.plots) if (o.u !== u) o.u.setScale("x", { min, max });
+              self.busy = false;
+            },
+          ],
+          setSelect: [() => (self.zoomed = true)],
+        },
+      };
+      const u = new uPlot(opts, [[], ...p.series.map(() => [])], box);
+      this.plots.push({ u, panel: p, box });
+      box.addEventListener("keydown", (ev) => this.key_(ev, u));
+      box.addEventListener("dblclick", () => this.resetZoom());
+      box.addEventListener("wheel", (ev) => this.wheel(ev, u), { passive: false });
+      this.dragPan(box, u);
+    });
+  }
+
+  /** Sets the data, rebuilding the plots if the panels changed. */
+  set(panels, data) {
+    const key = JSON.stringify(panels.map((p) => [p.id, p.series.map((s) => [s.label, s.color, s.dash])]));
+    if (key !== this.key || this.big !== big()) {
+      this.build(panels);
+      this.key = key;
+      this.big = big();
+    }
+    this.data = data;
+    for (const { u, panel } of this.plots) {
+      u.setData([data.t, ...data[panel.id]], !this.zoomed);
+    }
+  }
+
+  resetZoom() {
+    this.zoomed = false;
+    const t = this.data?.t;
+    if (!t || !t.length) return;
+    const [lo, hi] = this.xRange ?? [t[0], t[t.length - 1]];
+    for (const { u } of this.plots) u.setScale("x", { min: lo, max: hi });
+  }
+
+  zoomBy(u, factor, at) {
+    const { min, max } = u.scales.x;
+    const c = at ?? (min + max) / 2;
+    const full = this.xRange ?? [this.data.t[0], this.data.t[this.data.t.length - 1]];
+    let lo = c - (c - min) * factor;
+    let hi = c + (max - c) * factor;
+    if (hi - lo >= full[1] - full[0]) return this.resetZoom();
+    this.zoomed = true;
+    u.setScale("x", { min: Math.max(full[0], lo), max: Math.min(full[1], hi) });
+  }
+
+  panBy(u, frac) {
+    const { min, max } = u.scales.x;
+    const d = (max - min) * frac;
+    this.zoomed = true;
+    u.setScale("x", { min: min + d, max: max + d });
+  }
+
+  key_(ev, u) {
+    if (!this.data) return;
+    const k = ev.key;
+    if (k === "ArrowLeft") this.panBy(u, -0.1);
+    else if (k === "ArrowRight") this.panBy(u, 0.1);
+    else if (k === "+" || k === "=") this.zoomBy(u, 0.5);
+    else if (k === "-" || k === "_") this.zoomBy(u, 2);
+    else if (k === "0") this.resetZoom();
+    else return;
+    ev.preventDefault();
+  }
+
+  wheel(ev, u) {
+    if (!this.data || !(ev.ctrlKey || ev.altKey || ev.metaKey)) return; // plain wheel scrolls the page
+    ev.preventDefault();
+    const rect = u.over.getBoundingClientRect();
+    const at = u.posToVal(ev.clientX - rect.left, "x");
+    this.zoomBy(u, ev.deltaY < 0 ? 0.8 : 1.25, at);
+  }
+
+  /** Shift-drag pans (plain drag selects a range to zoom into). */
+  dragPan(box, u) {
+    let x0 = null;
+    let r0 = null;
+    u.over.addEventListener("mousedown", (ev) => {
+      if (!ev.shiftKey) return;
+      ev.stopPropagation();
+      x0 = ev.clientX;
+      r0 = { ...u.scales.x };
+      const move = (e) => {
+        const dx = ((e.clientX - x0) / u.over.clientWidth) * (r0.max - r0.min);
+        this.zoomed = true;
+        u.setScale("x", { min: r0.min - dx, max: r0.max - dx });
+      };
+      const up = () => {
+        removeEventListener("mousemove", move);
+        removeEventListener("mouseup", up);
+      };
+      addEventListener("mousemove", move);
+      addEventListener("mouseup", up);
+    }, true);
+  }
+
+  resize() {
+    const w = this.width();
+    for (const { u, panel } of this.plots) u.setSize({ width: w, height: this.height(panel) });
+  }
+}
+
+/** A one-off uPlot (convergence, identification fit, Bode). */
+export function linePlot(root, { xLabel, yLabel, series, log = false, height }, data) {
+  root.replaceChildren();
+  const opts = {
+    width: Math.max(300, root.clientWidth - 4),
+    height: height ?? (big() ? 280 : 220),
+    cursor: { drag: { x: true, y: false } },
+    scales: { x: { time: false, distr: log ? 3 : 1 } },
+    axes: [axis(xLabel), axis(yLabel)],
+    series: [
+      { label: xLabel, value: (u, v) => fmt(v) },
+      ...series.map((s, i) => ({
+        label: s.label,
+        stroke: s.color ?? COLORS[i % COLORS.length],
+        width: (s.width ?? 1) * lw(),
+        dash: s.dash,
+        points: { show: s.points ?? false },
+        value: (u, v) => fmt(v),
+      })),
+    ],
+  };
+  return new uPlot(opts, data, root);
+}
+
+function niceTicks(lo, hi, n = 5) {
+  if (!(hi > lo)) return [lo];
+  const raw = (hi - lo) / n;
+  const mag = 10 ** Math.floor(Math.log10(raw));
+  const step = [1, 2, 2.5, 5, 10].map((m) => m * mag).find((s) => s >= raw) ?? raw;
+  const out = [];
+  for (let v = Math.ceil(lo / step) * step; v <= hi + step * 1e-9; v += step) out.push(Math.abs(v) < step * 1e-9 ? 0 : v);
+  return out;
+}
+
+function range(arrs, pad = 0.05) {
+  let lo = Infinity;
+  let hi = -Infinity;
+  for (const a of arrs) for (const v of a) if (Number.isFinite(v)) { if (v < lo) lo = v; if (v > hi) hi = v; }
+  if (!(hi > lo)) { lo -= 1; hi += 1; }
+  const d = (hi - lo) * pad;
+  return [lo - d, hi + d];
+}
+
+function canvasFor(root, heightPx) {
+  root.replaceChildren();
+  const c = document.createElement("canvas");
+  const w = Math.max(280, root.clientWidth - 4);
+  const h = heightPx;
+  const dpr = window.devicePixelRatio || 1;
+  c.width = w * dpr;
+  c.height = h * dpr;
+  c.style.width = `${w}px`;
+  c.style.height = `${h}px`;
+  root.append(c);
+  const g = c.getContext("2d");
+  g.scale(dpr, dpr);
+  return { c, g, w, h };
+}
+
+/**
+ * An x–y plot on a canvas: `series` [{x, y, label, color, dots}], optional
+ * equal aspect (the unit circle) and extra drawing (`decorate(g, X, Y)`).
+ */
+export function xyPlot(root, { xLabel, yLabel, series, equal = false, height, xr, yr, decorate, title }) {
+  const { c, g, w, h } = canvasFor(root, height ?? (big() ? 380 : 300));
+  const fs = big() ? 16 : 12;
+  const m = { l: 8 * fs * 0.6 + 20, r: 12, t: title ? fs * 2 : 10, b: fs * 3.2 };
+  let [x0, x1] = xr ?? range(series.map((s) => s.x));
+  let [y0, y1] = yr ?? range(series.map((s) => s.y));
+  const pw = w - m.l - m.r;
+  const ph = h - m.t - m.b;
+  if (equal) {
+    const sx = (x1 - x0) / pw;
+    const sy = (y1 - y0) / ph;
+    const s = Math.max(sx, sy);
+    const cx = (x0 + x1) / 2;
+    const cy = (y0 + y1) / 2;
+    x0 = cx - (s * pw) / 2; x1 = cx + (s * pw) / 2;
+    y0 = cy - (s * ph) / 2; y1 = cy + (s * ph) / 2;
+  }
+  const X = (v) => m.l + ((v - x0) / (x1 - x0)) * pw;
+  const Y = (v) => m.t + ph - ((v - y0) / (y1 - y0)) * ph;
+  g.font = `${fs}px system-ui, sans-serif`;
+  g.fillStyle = css("--fg");
+  g.strokeStyle = css("--grid");
+  g.lineWidth = 1;
+  g.textAlign = "center";
+  g.textBaseline = "top";
+  for (const v of niceTicks(x0, x1)) {
+    g.beginPath(); g.moveTo(X(v), m.t); g.lineTo(X(v), m.t + ph); g.stroke();
+    g.fillText(fmt(v, 3), X(v), m.t + ph + 4);
+  }
+  g.textAlign = "right";
+  g.textBaseline = "middle";
+  for (const v of niceTicks(y0, y1)) {
+    g.beginPath(); g.moveTo(m.l, Y(v)); g.lineTo(m.l + pw, Y(v)); g.stroke();
+    g.fillText(fmt(v, 3), m.l - 4, Y(v));
+  }
+  g.textAlign = "center";
+  g.textBaseline = "bottom";
+  g.fillText(xLabel, m.l + pw / 2, h - 2);
+  if (title) { g.textBaseline = "top"; g.fillText(title, m.l + pw / 2, 2); }
+  g.save();
+  g.translate(fs, m.t + ph / 2);
+  g.rotate(-Math.PI / 2);
+  g.textBaseline = "top";
+  g.fillText(yLabel, 0, -fs * 0.6);
+  g.restore();
+  g.save();
+  g.beginPath(); g.rect(m.l, m.t, pw, ph); g.clip();
+  decorate?.(g, X, Y);
+  series.forEach((s, i) => {
+    const col = s.color ?? COLORS[i % COLORS.length];
+    g.strokeStyle = col;
+    g.fillStyle = col;
+    g.lineWidth = lw();
+    if (s.dots) {
+      for (let k = 0; k < s.x.length; k++) {
+        g.beginPath();
+        if (s.dots === "x") {
+          const r = fs * 0.45;
+          g.moveTo(X(s.x[k]) - r, Y(s.y[k]) - r); g.lineTo(X(s.x[k]) + r, Y(s.y[k]) + r);
+          g.moveTo(X(s.x[k]) + r, Y(s.y[k]) - r); g.lineTo(X(s.x[k]) - r, Y(s.y[k]) + r);
+          g.stroke();
+        } else {
+          g.arc(X(s.x[k]), Y(s.y[k]), fs * 0.35, 0, 2 * Math.PI); g.fill();
+        }
+      }
+    } else {
+      g.beginPath();
+      const step = Math.max(1, Math.floor(s.x.length / 20000)); // a loop of 100k points: every 5th is enough on screen
+      for (let k = 0; k < s.x.length; k += step) {
+        const px = X(s.x[k]);
+        const py = Y(s.y[k]);
+        if (k === 0) g.moveTo(px, py); else g.lineTo(px, py);
+      }
+      g.stroke();
+    }
+  });
+  g.restore();
+  // legend
+  let lx = m.l + 8;
+  g.textAlign = "left";
+  g.textBaseline = "top";
+  series.forEach((s, i) => {
+    if (!s.label) return;
+    g.fillStyle = s.color ?? COLORS[i % COLORS.length];
+    g.fillRect(lx, m.t + 6, fs, fs * 0.4);
+    g.fillStyle = css("--fg");
+    g.fillText(s.label, lx + fs * 1.3, m.t + 2);
+    lx += g.measureText(s.label).width + fs * 2.5;
+  });
+  c.setAttribute("role", "img");
+  c.setAttribute("aria-label", `${yLabel} against ${xLabel}: ${series.map((s) => s.label).filter(Boolean).join(", ")}`);
+  return c;
+}
+
+/** A bar chart: bars [{label, value, color}] (Fig. 5.1's RMSTE per controller). */
+export function barChart(root, { bars, yLabel, height }) {
+  const { c, g, w, h } = canvasFor(root, height ?? (big() ? 340 : 260));
+  const fs = big() ? 16 : 12;
+  const m = { l: 8 * fs * 0.6 + 20, r: 12, t: 12, b: fs * 4.5 };
+  const pw = w - m.l - m.r;
+  const ph = h - m.t - m.b;
+  const top = Math.max(1e-12, ...bars.map((b) => b.value)) * 1.15;
+  const Y = (v) => m.t + ph - (v / top) * ph;
+  g.font = `${fs}px system-ui, sans-serif`;
+  g.strokeStyle = css("--grid");
+  g.fillStyle = css("--fg");
+  g.textAlign = "right";
+  g.textBaseline = "middle";
+  for (const v of niceTicks(0, top)) {
+    g.beginPath(); g.moveTo(m.l, Y(v)); g.lineTo(m.l + pw, Y(v)); g.stroke();
+    g.fillText(fmt(v, 3), m.l - 4, Y(v));
+  }
+  const bw = pw / Math.max(1, bars.length);
+  bars.forEach((b, i) => {
+    const x = m.l + i * bw + bw * 0.15;
+    g.fillStyle = b.color ?? COLORS[i % COLORS.length];
+    g.fillRect(x, Y(b.value), bw * 0.7, Y(0) - Y(b.value));
+    g.fillStyle = css("--fg");
+    g.textAlign = "center";
+    g.textBaseline = "bottom";
+    g.fillText(fmt(b.value, 3), x + bw * 0.35, Y(b.value) - 2);
+    g.textBaseline = "top";
+    const words = b.label.split(" ");
+    g.fillText(words[0], x + bw * 0.35, m.t + ph + 4);
+    if (words.length > 1) g.fillText(words.slice(1).join(" "), x + bw * 0.35, m.t + ph + 4 + fs * 1.2);
+  });
+  g.save();
+  g.translate(fs, m.t + ph / 2);
+  g.rotate(-Math.PI / 2);
+  g.textAlign = "center";
+  g.textBaseline = "top";
+  g.fillText(yLabel, 0, -fs * 0.6);
+  g.restore();
+  c.setAttribute("role", "img");
+  c.setAttribute("aria-label", `${yLabel}: ${bars.map((b) => `${b.label} ${fmt(b.value)}`).join(", ")}`);
+  return c;
+}

@@ -1,0 +1,165 @@
+// The lab's worker: the core in WebAssembly, off the page's thread, so long
+// runs, tuning and identification never freeze the page.
+//
+// Protocol (see js/engine.js for the page's side):
+//   page → worker  {id, op, ...args}          one request
+//   worker → page  {id, ok: true, value}      its answer (typed arrays transferred)
+//                  {id, ok: false, error: {message, path}}   core's refusal
+//                  {id, progress: {...}}      progress of a long request
+//   page → worker  {op: "cancel", target: id} stops a chunked request between chunks
+// Chunked requests (tuning, identification, long runs) yield to the event loop
+// between chunks, so a cancel message is seen within one chunk.
+
+import init, * as core from "../pkg/piezolab_web.js";
+
+const ready = init();
+const runs = new Map(); // runId → RunResult (kept for CSV export)
+let nextRun = 1;
+let session = null; // the animated run, if any
+const cancelled = new Set();
+
+function keep(result) {
+  const id = nextRun++;
+  runs.set(id, result);
+  // Keep the last 32 runs; older ones free their wasm memory.
+  for (const [k, r] of runs) {
+    if (runs.size <= 32) break;
+    r.free();
+    runs.delete(k);
+  }
+  return id;
+}
+
+// The buffers of a columns object, to transfer instead of copy.
+function buffers(cols) {
+  const out = [cols.y_d.buffer, cols.y.buffer, cols.u.buffer, cols.e.buffer];
+  for (const v of Object.values(cols.signals)) out.push(v.buffer);
+  return out;
+}
+
+const yieldNow = () => new Promise((r) => setTimeout(r, 0));
+
+const ops = {
+  async features() {
+    return {
+      value: {
+        version: core.version(),
+        tune: typeof core.Tuner === "function",
+        identify: typeof core.identify === "function",
+        analyze: typeof core.analyze === "function",
+      },
+    };
+  },
+
+  // An instant run: summary, every column, wall time of the core's run.
+  async run({ text }) {
+    const t0 = performance.now();
+    const r = core.run(text);
+    const ms = performance.now() - t0;
+    const summary = r.summary();
+    const cols = r.columns();
+    const runId = keep(r);
+    return { value: { runId, summary, cols, ms }, transfer: buffers(cols) };
+  },
+
+  async csv({ runId }) {
+    const r = runs.get(runId);
+    if (!r) throw new Error("that run is no longer kept; run it again");
+    return { value: r.csv() };
+  },
+
+  // Median wall time of `reps` instant runs of the same file (ms).
+  async bench({ text, reps }) {
+    const times = [];
+    let digest = "";
+    for (let i = 0; i < reps; i++) {
+      const t0 = performance.now();
+      const r = core.run(text);
+      times.push(performance.now() - t0);
+      digest = r.digest();
+      r.free();
+    }
+    times.sort((a, b) => a - b);
+    return { value: { median_ms: times[times.length >> 1], min_ms: times[0], reps, digest } };
+  },
+
+  async sessionStart({ text }) {
+    if (session) session.free();
+    session = new core.Session(text);
+    return { value: { samples: session.len() } };
+  },
+
+  // Steps n samples, returns the new rows.
+  async sessionStep({ n }) {
+    if (!session) throw new Error("no animated run");
+    const running = session.step(n);
+    const cols = session.take();
+    return { value: { running, k: session.k(), cols }, transfer: buffers(cols) };
+  },
+
+  async sessionHit({ amplitude_um, duration_s }) {
+    if (!session) throw new Error("no animated run");
+    return { value: session.hit(amplitude_um, duration_s) };
+  },
+
+  async sessionFinish() {
+    if (!session) throw new Error("no animated run");
+    const r = session.finish();
+    session = null;
+    const summary = r.summary();
+    const cols = r.columns();
+    const runId = keep(r);
+    return { value: { runId, summary, cols }, transfer: buffers(cols) };
+  },
+
+  // PSO tuning, one iteration a task (core's Tuner, when this build has it).
+  async tune({ text, options }, id) {
+    if (typeof core.Tuner !== "function") throw new Error("PSO tuning is not available in this build yet");
+    const t = new core.Tuner(text, JSON.stringify(options ?? {}));
+    try {
+      while (!t.done()) {
+        if (cancelled.has(id)) return { value: { cancelled: true, ...t.result() } };
+        t.step();
+        postMessage({ id, progress: t.progress() });
+        await yieldNow();
+      }
+      return { value: t.result() };
+    } finally {
+      t.free();
+    }
+  },
+
+  async identify({ options }) {
+    if (typeof core.identify !== "function") throw new Error("identification is not available in this build yet");
+    return { value: core.identify(JSON.stringify(options ?? {})) };
+  },
+
+  async identifyCsv({ csv, options }) {
+    if (typeof core.identifyCsv !== "function") throw new Error("identification from a CSV is not available in this build yet");
+    return { value: core.identifyCsv(csv, JSON.stringify(options ?? {})) };
+  },
+
+  async analyze({ text }) {
+    if (typeof core.analyze !== "function") throw new Error("closed-loop analysis is not available in this build yet");
+    return { value: core.analyze(text) };
+  },
+};
+
+onmessage = async (ev) => {
+  const msg = ev.data;
+  if (msg.op === "cancel") {
+    cancelled.add(msg.target);
+    return;
+  }
+  try {
+    await ready;
+    const f = ops[msg.op];
+    if (!f) throw new Error(`unknown request ${msg.op}`);
+    const { value, transfer } = await f(msg, msg.id);
+    postMessage({ id: msg.id, ok: true, value }, transfer ?? []);
+  } catch (e) {
+    postMessage({ id: msg.id, ok: false, error: { message: String(e?.message ?? e), path: e?.path ?? null } });
+  } finally {
+    cancelled.delete(msg.id);
+  }
+};
