@@ -585,6 +585,38 @@ mod tests {
         assert!(p.check("controller").is_ok());
     }
 
+    /// Through the registry, a refusal names the key path of the experiment
+    /// file, and the warnings land in `Design::warnings`.
+    #[test]
+    fn registry_refuses_and_warns() {
+        use crate::params::{Params, Value};
+        let mut t = Params::new();
+        t.insert("kind".into(), Value::Str("ppf-dsmc".into()));
+        let mut w = Vec::new();
+        let mut d = Design {
+            ts: 0.0005,
+            u_min: 0.0,
+            u_max: 65.0,
+            y_d0: 5.0,
+            warnings: &mut w,
+        };
+        assert!(super::super::build(&t, &mut d).is_ok());
+        assert_eq!(w.len(), 1);
+        t.insert("kappa".into(), Value::Float(1.0));
+        let mut d = Design {
+            ts: 0.0005,
+            u_min: 0.0,
+            u_max: 65.0,
+            y_d0: 5.0,
+            warnings: &mut w,
+        };
+        let e = super::super::build(&t, &mut d).err().expect("refused");
+        assert_eq!(
+            e.to_string(),
+            "controller.kappa = 1: out of range, allowed (0, 1) (3.48)"
+        );
+    }
+
     /// Modified zone, no disturbance: the error stays in the zone and goes to
     /// zero (3.62); conventional zone: it settles at μ∞(δ̄ − δ̲)/2 (3.55).
     #[test]
