@@ -87,8 +87,8 @@ pub struct IdentifyReport {
     pub stable: bool,
 }
 
-/// Parses `--order N,M`.
-fn parse_order(s: &str) -> Result<(usize, usize), ConfigError> {
+/// Parses `--order N,M` (shared by the subcommands that take model orders).
+pub fn parse_order(s: &str) -> Result<(usize, usize), ConfigError> {
     let bad = || ConfigError::invalid("--order", format!("\"{s}\": expected N,M such as 2,2"));
     let (n, m) = s.split_once(',').ok_or_else(bad)?;
     let n = n.trim().parse().map_err(|_| bad())?;
