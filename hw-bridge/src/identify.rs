@@ -7,6 +7,7 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use piezolab_core::ConfigError;
+use piezolab_core::analysis;
 use piezolab_core::ident::{self, ArxFit, Excitation, MeasuredData};
 use piezolab_core::model::ArxModel;
 use piezolab_core::stage::{Preset, StageConfig};
@@ -204,95 +205,20 @@ fn human(r: &IdentifyReport) -> String {
     o
 }
 
-/// The roots of zⁿ + a1 zⁿ⁻¹ + … + an, i.e. the poles of 1/A(z⁻¹) (2.23):
-/// closed form for n ≤ 2, Durand–Kerner iteration above. Sorted by real
-/// part, then imaginary part (descending), so a conjugate pair reads `+j` first.
-/// (Host-side arithmetic with std's `sqrt`/`hypot`: a figure for the report,
-/// not part of any run, so it need not be bit-identical across targets.)
+/// The roots of zⁿ + a1 zⁿ⁻¹ + … + an, i.e. the poles of 1/A(z⁻¹) (2.23),
+/// by the core's root finder (conjugate pairs with `+j` first, by
+/// decreasing modulus).
 pub fn poles(a: &[f64]) -> Vec<Pole> {
-    let mk = |re: f64, im: f64| Pole {
-        re,
-        im,
-        abs: re.hypot(im),
-    };
-    let mut out = match a {
-        [] => Vec::new(),
-        [a1] => vec![mk(-a1, 0.0)],
-        [a1, a2] => {
-            // z² + a1 z + a2 = 0.
-            let disc = a1 * a1 - 4.0 * a2;
-            if disc >= 0.0 {
-                // The stable form of the quadratic formula (no cancellation).
-                let s = if *a1 >= 0.0 { 1.0 } else { -1.0 };
-                let q = -0.5 * (a1 + s * disc.sqrt());
-                let (r1, r2) = if q == 0.0 { (0.0, 0.0) } else { (q, a2 / q) };
-                vec![mk(r1, 0.0), mk(r2, 0.0)]
-            } else {
-                let re = -a1 / 2.0;
-                let im = (-disc).sqrt() / 2.0;
-                vec![mk(re, im), mk(re, -im)]
-            }
-        }
-        _ => durand_kerner(a)
-            .into_iter()
-            .map(|(re, im)| mk(re, im))
-            .collect(),
-    };
-    // Real part quantised to 1e-9 so that the two halves of an iterated
-    // conjugate pair compare equal on it (a total order, unlike a tolerance).
-    let key = |p: &Pole| (p.re * 1e9).round();
-    out.sort_by(|p, q| key(p).total_cmp(&key(q)).then(q.im.total_cmp(&p.im)));
-    out
-}
-
-/// All roots of the monic zⁿ + a1 zⁿ⁻¹ + … + an by simultaneous (Weierstrass,
-/// Durand–Kerner) iteration, as (re, im).
-fn durand_kerner(a: &[f64]) -> Vec<(f64, f64)> {
-    type C = (f64, f64);
-    let mul = |x: C, y: C| (x.0 * y.0 - x.1 * y.1, x.0 * y.1 + x.1 * y.0);
-    let div = |x: C, y: C| {
-        let d = y.0 * y.0 + y.1 * y.1;
-        ((x.0 * y.0 + x.1 * y.1) / d, (x.1 * y.0 - x.0 * y.1) / d)
-    };
-    let eval = |z: C| {
-        let mut p: C = (1.0, 0.0);
-        for &c in a {
-            p = mul(p, z);
-            p.0 += c;
-        }
-        p
-    };
-    let n = a.len();
-    // Start on a circle of the Cauchy bound's radius, off the real axis.
-    let radius = 1.0 + a.iter().fold(0.0_f64, |m, c| m.max(c.abs()));
-    let mut z: Vec<C> = (0..n)
-        .map(|k| {
-            let t = 0.4 + std::f64::consts::TAU * k as f64 / n as f64;
-            (radius * t.cos(), radius * t.sin())
+    let mut monic = Vec::with_capacity(a.len() + 1);
+    monic.push(1.0);
+    monic.extend_from_slice(a);
+    analysis::roots(&monic)
+        .into_iter()
+        .map(|z| Pole {
+            re: z.re,
+            im: z.im,
+            abs: z.abs(),
         })
-        .collect();
-    for _ in 0..500 {
-        let mut moved = 0.0_f64;
-        for i in 0..n {
-            let mut den: C = (1.0, 0.0);
-            for j in 0..n {
-                if i != j {
-                    den = mul(den, (z[i].0 - z[j].0, z[i].1 - z[j].1));
-                }
-            }
-            let step = div(eval(z[i]), den);
-            if step.0.is_finite() && step.1.is_finite() {
-                z[i] = (z[i].0 - step.0, z[i].1 - step.1);
-                moved = moved.max(step.0.hypot(step.1));
-            }
-        }
-        if moved < 1e-15 {
-            break;
-        }
-    }
-    // Roots of a real polynomial: clean the imaginary dust of real roots.
-    z.into_iter()
-        .map(|(re, im)| (re, if im.abs() < 1e-12 { 0.0 } else { im }))
         .collect()
 }
 
@@ -312,18 +238,18 @@ mod tests {
         assert_eq!(p[1].im, -p[0].im);
     }
 
-    /// Real roots, closed form: (z − 0.5)(z + 0.2) = z² − 0.3 z − 0.1.
+    /// Real roots: (z − 0.5)(z + 0.2) = z² − 0.3 z − 0.1, largest first.
     #[test]
     fn real_pair() {
         let p = poles(&[-0.3, -0.1]);
         assert!(
-            (p[0].re + 0.2).abs() < 1e-15 && (p[1].re - 0.5).abs() < 1e-15,
+            (p[0].re - 0.5).abs() < 1e-12 && (p[1].re + 0.2).abs() < 1e-12,
             "{p:?}"
         );
         assert!(p.iter().all(|p| p.im == 0.0));
     }
 
-    /// Third order by iteration: (z − 0.5)(z² + 0.25) = z³ − 0.5z² + 0.25z − 0.125.
+    /// Third order, any n: (z − 0.5)(z² + 0.25) = z³ − 0.5z² + 0.25z − 0.125.
     #[test]
     fn third_order() {
         let p = poles(&[-0.5, 0.25, -0.125]);
