@@ -1,12 +1,333 @@
-//! `hw-bridge tune`.
+//! `hw-bridge tune FILE [--json]`: particle swarm optimisation (Sec. 4.4.3)
+//! of the file's controller on its simulated stage, one closed-loop run per
+//! particle.
+//!
+//! Defaults follow the thesis: 5 particles, 15 iterations, ITAE (4.25), and
+//! for `fopid` the safe zone (4.33)–(4.37) (for `pid` the same limits on
+//! K_P, K_I, K_D, as for Fig. 4.11); other laws search their parameters'
+//! documented ranges (core `tune::default_ranges`). `--param NAME=LO:HI`
+//! (repeatable) replaces the defaults: when given, exactly the named
+//! parameters are searched, the others keep the file's values.
+//!
+//! `--json` prints one object: the best parameters, the cost history (one
+//! value after the initial evaluation and one after each iteration, Fig. 4.7),
+//! the tuned run's metrics, and the tuned experiment file as a JSON object
+//! (`file`) and as TOML text (`toml`); `--out FILE` writes the TOML.
+//! Progress goes to stderr, one line an iteration.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use piezolab_core::control;
+use piezolab_core::metrics::Metrics;
+use piezolab_core::params::Params;
+use piezolab_core::runner;
+use piezolab_core::tune::{
+    self, Flow, Objective, ParamRange, Progress, PsoConfig, TuneSpec, Tuned,
+};
+use piezolab_core::{ConfigError, Experiment, ExperimentFile};
+use serde::Serialize;
 
 use crate::BridgeError;
 
 /// Options of `hw-bridge tune`.
 #[derive(clap::Args, Debug)]
-pub struct TuneArgs {}
+pub struct TuneArgs {
+    /// The experiment file (TOML or JSON) whose controller is tuned.
+    pub file: PathBuf,
+    /// Print the result as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Particles (NumofPo, Table 4.1).
+    #[arg(long, default_value_t = 5)]
+    pub population: usize,
+    /// Iterations after the initial evaluation (NumofIter, Table 4.1).
+    #[arg(long, default_value_t = 15)]
+    pub iterations: usize,
+    /// The cost: itae (4.25), rmste (2.95) or maxte, the last two from
+    /// run.steady_state_from_s on.
+    #[arg(long, default_value = "itae")]
+    pub objective: String,
+    /// A searched range, NAME=LO:HI (repeatable); replaces the defaults.
+    #[arg(long = "param", value_name = "NAME=LO:HI")]
+    pub params: Vec<String>,
+    /// Seed of the swarm's random draws.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Cognitive coefficient c1 of (4.30), in [0, 4].
+    #[arg(long, default_value_t = 1.5)]
+    pub c1: f64,
+    /// Social coefficient c2 of (4.30), in [0, 4].
+    #[arg(long, default_value_t = 1.5)]
+    pub c2: f64,
+    /// Start one particle at the file's own values (the result is then never worse).
+    #[arg(long)]
+    pub from_file: bool,
+    /// Write the tuned experiment file (TOML) here.
+    #[arg(long, value_name = "OUT")]
+    pub out: Option<PathBuf>,
+}
+
+/// Parses `NAME=LO:HI` into a range checked against the law's parameter.
+pub fn parse_param(s: &str, info: &control::LawInfo) -> Result<ParamRange, ConfigError> {
+    let bad = || {
+        ConfigError::invalid(
+            "--param",
+            format!("\"{s}\": expected NAME=LO:HI such as kp=0:0.5"),
+        )
+    };
+    let (name, range) = s.split_once('=').ok_or_else(bad)?;
+    let (lo, hi) = range.split_once(':').ok_or_else(bad)?;
+    let lo: f64 = lo.trim().parse().map_err(|_| bad())?;
+    let hi: f64 = hi.trim().parse().map_err(|_| bad())?;
+    let name = name.trim();
+    let spec =
+        info.params
+            .iter()
+            .find(|p| p.name == name)
+            .ok_or_else(|| ConfigError::UnknownKey {
+                path: format!("--param {name}"),
+                expected: tune::tunable(info).join(", "),
+            })?;
+    tune::range_for(spec, lo, hi)
+}
+
+/// The law of a file's controller.
+pub fn law_of(file: &ExperimentFile) -> Result<&'static control::LawInfo, ConfigError> {
+    let kind = match file.controller.get("kind") {
+        Some(piezolab_core::params::Value::Str(s)) => s.clone(),
+        _ => {
+            return Err(ConfigError::Missing {
+                path: "controller.kind".into(),
+            });
+        }
+    };
+    control::law(&kind).ok_or_else(|| {
+        ConfigError::invalid(
+            "controller.kind",
+            format!(
+                "unknown controller \"{kind}\" (expected one of: {})",
+                control::kinds()
+            ),
+        )
+    })
+}
+
+/// A searched range as printed.
+#[derive(Debug, Serialize)]
+pub struct RangeOut {
+    /// The parameter.
+    pub name: String,
+    /// The range, e.g. `(0, 0.5]`.
+    pub range: String,
+    /// Lower end.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+}
+
+/// What `tune --json` prints.
+#[derive(Debug, Serialize)]
+pub struct TuneReport {
+    /// The controller's kind.
+    pub controller: String,
+    /// The cost minimised.
+    pub objective: Objective,
+    /// The swarm's settings.
+    pub pso: PsoConfig,
+    /// The ranges searched.
+    pub params: Vec<RangeOut>,
+    /// The best values found, by name.
+    pub best: Params,
+    /// Their cost.
+    pub best_cost: f64,
+    /// The global best cost after the initial evaluation and after each iteration.
+    pub history: Vec<f64>,
+    /// Closed-loop runs made.
+    pub evaluations: usize,
+    /// True when the swarm was stopped early.
+    pub stopped: bool,
+    /// The metrics of a run of the tuned file.
+    pub metrics: Metrics,
+    /// Warnings of the tuned file (guarantee conditions).
+    pub warnings: Vec<String>,
+    /// The tuned experiment file.
+    pub file: ExperimentFile,
+    /// The tuned experiment file as TOML.
+    pub toml: String,
+}
+
+/// Builds the report of a finished tuning (runs the tuned file once).
+pub fn report(t: Tuned, pso: &PsoConfig) -> Result<TuneReport, BridgeError> {
+    let exp = Experiment::new(t.file.clone())?;
+    let out = runner::run(&exp)?;
+    Ok(TuneReport {
+        controller: t.controller,
+        objective: t.objective,
+        pso: pso.clone(),
+        params: t
+            .ranges
+            .iter()
+            .map(|r| RangeOut {
+                name: r.name.clone(),
+                range: r.display(),
+                lo: r.lo(),
+                hi: r.hi(),
+            })
+            .collect(),
+        best: t.best,
+        best_cost: t.best_cost,
+        history: t.pso.history,
+        evaluations: t.pso.evaluations,
+        stopped: t.pso.stopped,
+        metrics: out.summary.metrics,
+        warnings: out.summary.warnings,
+        toml: t.file.to_toml(),
+        file: t.file,
+    })
+}
+
+/// Prints one progress line on stderr.
+pub fn progress_line(p: &Progress, objective: Objective) -> Flow {
+    eprintln!(
+        "hw-bridge: pso iteration {}/{}: best {} = {:.6e} after {} runs",
+        p.iteration,
+        p.iterations,
+        objective.name(),
+        p.best_cost,
+        p.evaluations
+    );
+    Flow::Continue
+}
+
+/// Writes text to a file (an output: exit status 1 on failure).
+pub fn write_file(path: &Path, text: &str) -> Result<(), BridgeError> {
+    std::fs::write(path, text).map_err(|source| BridgeError::Write {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// Prints `text` on stdout.
+pub fn print(text: &str) -> Result<(), BridgeError> {
+    let mut w = std::io::stdout().lock();
+    w.write_all(text.as_bytes())
+        .and_then(|()| w.flush())
+        .map_err(|source| BridgeError::Write {
+            path: "stdout".into(),
+            source,
+        })
+}
+
+/// Serialises to one line of JSON plus a newline.
+pub fn json_line<T: Serialize>(v: &T) -> Result<String, BridgeError> {
+    serde_json::to_string(v)
+        .map(|s| s + "\n")
+        .map_err(|e| BridgeError::Other(e.to_string()))
+}
+
+fn human(r: &TuneReport) -> String {
+    let mut s = format!(
+        "tuned {} by PSO ({} particles, {} iterations, {} runs), {} = {:.6e}\n",
+        r.controller,
+        r.pso.population,
+        r.pso.iterations,
+        r.evaluations,
+        r.objective.name(),
+        r.best_cost
+    );
+    for p in &r.params {
+        let v = r
+            .best
+            .get(&p.name)
+            .and_then(|v| v.as_f64())
+            .unwrap_or(f64::NAN);
+        s += &format!("  {} = {v:.6} in {}\n", p.name, p.range);
+    }
+    s += &format!(
+        "  history: {}\n",
+        r.history
+            .iter()
+            .map(|c| format!("{c:.4e}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    s += &format!(
+        "  tuned run: rmste_ss {:.4} um, maxte_ss {:.4} um, itae {:.4e}\n",
+        r.metrics.rmste_ss_um, r.metrics.maxte_ss_um, r.metrics.itae
+    );
+    s
+}
 
 /// Runs `hw-bridge tune`.
-pub fn main(_args: TuneArgs) -> Result<(), BridgeError> {
-    Err(BridgeError::Other("`tune` is not available yet".into()))
+pub fn main(args: TuneArgs) -> Result<(), BridgeError> {
+    let file = crate::run::load(&args.file)?;
+    Experiment::new(file.clone())?;
+    let info = law_of(&file)?;
+    let ranges = if args.params.is_empty() {
+        tune::default_ranges(info)?
+    } else {
+        args.params
+            .iter()
+            .map(|p| parse_param(p, info))
+            .collect::<Result<Vec<_>, _>>()?
+    };
+    let pso = PsoConfig {
+        population: args.population,
+        iterations: args.iterations,
+        c1: args.c1,
+        c2: args.c2,
+        seed: args.seed,
+        ..PsoConfig::default()
+    };
+    pso.validate().map_err(rename_pso)?;
+    let objective = Objective::parse(&args.objective).map_err(|_| {
+        ConfigError::invalid(
+            "--objective",
+            format!(
+                "unknown objective \"{}\" (expected one of: itae, rmste, maxte)",
+                args.objective
+            ),
+        )
+    })?;
+    let spec = TuneSpec {
+        ranges,
+        pso: pso.clone(),
+        objective,
+        start_from_file: args.from_file,
+    };
+    let tuned =
+        tune::tune(&file, &spec, &mut |p| progress_line(p, objective)).map_err(tune_error)?;
+    let r = report(tuned, &pso)?;
+    if let Some(out) = &args.out {
+        write_file(out, &r.toml)?;
+    }
+    let text = if args.json { json_line(&r)? } else { human(&r) };
+    print(&text)
+}
+
+/// A PSO setting's error, named by its command-line option.
+pub fn rename_pso(e: ConfigError) -> ConfigError {
+    match e {
+        ConfigError::OutOfRange {
+            path,
+            value,
+            range,
+            equation,
+        } => ConfigError::OutOfRange {
+            path: path.replace("pso.", "--").replace('_', "-"),
+            value,
+            range,
+            equation,
+        },
+        other => other,
+    }
+}
+
+/// Maps a tuning error onto the bridge's.
+pub fn tune_error(e: tune::TuneError) -> BridgeError {
+    match e {
+        tune::TuneError::Config(c) => BridgeError::Config(c),
+        tune::TuneError::Evaluator(m) => BridgeError::Other(format!("tuning stopped: {m}")),
+    }
 }

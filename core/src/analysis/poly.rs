@@ -311,7 +311,7 @@ pub fn from_roots(poles: &[Complex]) -> Poly {
 /// a circle of the Cauchy-bound radius, then a Newton polish of each root on
 /// the original polynomial. Deterministic, no allocation per iteration beyond
 /// the root vector, f64 throughout. Conjugate symmetry is restored at the end
-/// (roots with |im| below 1e-10·|root| are made real; complex roots are
+/// (roots with |im| below 1e-7·|root| are made real; complex roots are
 /// returned in conjugate pairs, positive imaginary part first). Roots are
 /// sorted by decreasing modulus.
 pub fn roots(coeffs: &[f64]) -> Vec<Complex> {
@@ -437,7 +437,9 @@ pub fn roots(coeffs: &[f64]) -> Vec<Complex> {
 /// imaginary part first).
 fn finish(mut r: Vec<Complex>) -> Vec<Complex> {
     for z in r.iter_mut() {
-        if z.im.abs() <= 1e-10 * z.abs().max(1e-300) {
+        // A double real root splits into a pair about √ε ≈ 1e-8 apart: below
+        // 1e-7 of the modulus a pair cannot be told from a double real root.
+        if z.im.abs() <= 1e-7 * z.abs().max(1e-300) {
             z.im = 0.0;
         }
     }
