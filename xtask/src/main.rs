@@ -7,6 +7,7 @@
 //!   and the browser tests. `--quick` skips the wasm build and the browser.
 //! - `cargo xtask lab`: builds the wasm (release) and serves the lab with
 //!   `hw-bridge serve`.
+//! - `cargo xtask web`: only the wasm build and the browser tests.
 //! - `cargo xtask setup`: only the install step (what `test` does first).
 //!
 //! Never sets RUSTFLAGS: it would replace `.cargo/config.toml`'s rustflags
@@ -34,11 +35,17 @@ fn main() -> ExitCode {
         ["test"] => test(false),
         ["test", "--quick"] => test(true),
         ["setup"] => run_steps(&setup_steps(false)),
+        ["web"] => {
+            let mut steps = setup_steps(false);
+            steps.extend(web_steps());
+            run_steps(&steps)
+        }
         ["lab", rest @ ..] => lab(rest),
         _ => {
             eprintln!(
                 "usage: cargo xtask test [--quick]   every test (--quick: no wasm build, no browser)\n\
                  \x20      cargo xtask lab [--port N]   build the wasm and serve the lab\n\
+                 \x20      cargo xtask web              only the wasm build and the browser tests\n\
                  \x20      cargo xtask setup            install the targets and tools the tests need"
             );
             return ExitCode::from(2);
@@ -197,10 +204,17 @@ fn test(quick: bool) -> Result<(), String> {
         ),
     ]);
     if !quick {
-        steps.push(step("wasm build (release)", || web::build(true)));
-        steps.push(step("browser tests", web::test));
+        steps.extend(web_steps());
     }
     run_steps(&steps)
+}
+
+/// The wasm build (release, as the lab serves it) and the browser tests.
+fn web_steps() -> [Step; 2] {
+    [
+        step("wasm build (release)", || web::build(true)),
+        step("browser tests", web::test),
+    ]
 }
 
 /// What the tests need installed: the rustup targets, and for the browser
