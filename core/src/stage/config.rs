@@ -11,7 +11,10 @@ use crate::model::ArxModel;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Preset {
-    /// The thesis's PS1H80-030U set-up (Sec. 2.3.1), as a physical chain.
+    /// The thesis's PS1H80-030U set-up (Sec. 2.3.1), as a physical chain:
+    /// what u is (the piezo voltage, 0–65 V by default), the chain's
+    /// constants and its calibration against (2.2) are documented on
+    /// [`super::sim::SimStage`].
     #[default]
     Ps1h80,
     /// The stage IS the ARX model (2.1) of `[stage.model]`; forces enter as p_k.

@@ -39,7 +39,7 @@ pub struct CreepParams {
     /// of the step per decade); typical 0.01–0.02, allowed [0, 0.1].
     pub rate_per_decade: f64,
     /// The fastest element's time constant, s: creep starts being visible
-    /// about this long after a step; default 0.01 s, allowed [0.002, 1000].
+    /// about this long after a step; default 0.1 s, allowed [0.002, 1000].
     pub tau_min_s: f64,
     /// The slowest element's time constant, s: creep stops after a few of
     /// these; default 1000 s, allowed (tau_min_s, 1e7].
@@ -53,7 +53,7 @@ impl Default for CreepParams {
     fn default() -> Self {
         Self {
             rate_per_decade: 0.015,
-            tau_min_s: 0.01,
+            tau_min_s: 0.1,
             tau_max_s: 1000.0,
             elements_per_decade: 2,
         }

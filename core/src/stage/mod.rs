@@ -14,6 +14,7 @@ pub mod creep;
 pub mod hysteresis;
 pub mod nominal;
 pub mod sim;
+pub mod test_stage;
 
 pub use config::{DisturbanceConfig, DisturbanceKind, HysteresisKind, Preset, StageConfig};
 

@@ -5,8 +5,9 @@
 //! forces → sensor (noise, 2 nm resolution, 16-bit DAQ input).
 //!
 //! Each sample period the input is held (zero-order hold) and the chain is
-//! integrated over [`SUBSTEPS`] sub-steps. The linear parts are discretised
-//! exactly over one sub-step: the amplifier pole by its exponential, the
+//! integrated over [`SUBSTEPS`] sub-steps, spaced so that the amplifier output
+//! covers equal parts of its move in each (see `substep_grid`). The linear
+//! parts are discretised exactly over each sub-step: the amplifier pole by its exponential, the
 //! mechanics by a transition matrix computed once at construction. Between
 //! the amplifier and the mechanics sits the (nonlinear) hysteresis, evaluated
 //! once per sub-step: over a sub-step its output is taken to follow the
@@ -32,7 +33,8 @@ pub const SUBSTEPS: usize = 8;
 pub const MAX_SUBSTEPS: usize = 1024;
 
 /// The default actuator range of the `ps1h80` preset (the runner's clamp), V
-/// of control voltage: 0 to 65 V, i.e. the 30 µm travel at ≈ 0.46 µm/V.
+/// of control voltage: 0 to 65 V, the 30 µm travel at the small-signal gain
+/// 0.46 µm/V of (2.2) (the spec's default; see [`SimStage`]).
 pub const PS1H80_U_RANGE: (f64, f64) = (0.0, 65.0);
 
 /// The amplifier's voltage gain, V at the piezo per V of DAQ output: the PH301
@@ -66,13 +68,12 @@ pub struct Mechanics {
     pub gain_um_per_v: f64,
 }
 
-/// The calibrated mechanics of the `ps1h80` preset (see [`SimStage`] for the
-/// procedure). PROVISIONAL: the mechanics of (2.2) itself (THESIS-NOTES:
-/// ωₙ = 2π·580.4 rad/s, ζ = 0.295, K = 0.4646 µm/V) until calibrated.
+/// The calibrated mechanics of the `ps1h80` preset: f_n = ωₙ/2π = 600.45 Hz,
+/// ζ = 0.2600, K = 0.7131 µm/V (see [`SimStage`], "Calibration").
 pub const PS1H80_MECHANICS: Mechanics = Mechanics {
-    wn_rad_s: 2.0 * core::f64::consts::PI * 580.4,
-    zeta: 0.295,
-    gain_um_per_v: 0.4646,
+    wn_rad_s: 2.0 * core::f64::consts::PI * 600.45,
+    zeta: 0.2600,
+    gain_um_per_v: 0.7131,
 };
 
 /// Stream ids of [`Rng::stream`] for the stage's random sources.
@@ -188,9 +189,11 @@ impl Discrete {
 /// is sent to the DAQ as u/[`AMP_GAIN`] (±10 V, 16 bit, so one LSB is
 /// 4.6 mV of u, ≈ 2 nm), the amplifier multiplies by 15 (0–10 V → 0–150 V)
 /// and saturates at 0 and 150 V. The default actuator range 0–65 V
-/// ([`PS1H80_U_RANGE`]) is the 30 µm travel; `u_min_v`/`u_max_v` override it
+/// ([`PS1H80_U_RANGE`]) is 30 µm at 0.4646 µm/V; `u_min_v`/`u_max_v` override it
 /// (the amplifier still saturates at 0 and 150 V). The identification's
-/// "0–5 V" (Sec. 2.3.2) is then 0–5 V at the piezo, ≈ 0–2.3 µm.
+/// "0–5 V" (Sec. 2.3.2) is then 0–5 V at the piezo, ≈ 0–2.3 µm. With
+/// the calibrated chain the major-loop gain is 0.71 µm/V (see Calibration),
+/// so the 65 V range is ample (≈ 46 µm on the major loop).
 ///
 /// # The chain
 /// - Amplifier: first-order pole at 6 kHz ([`AMP_BANDWIDTH_HZ`]).
@@ -209,14 +212,43 @@ impl Discrete {
 ///   (10 µm/V) and the DAQ input (±10 V, 16 bit, ≈ 3.05 nm a code).
 ///
 /// # Calibration
-/// PROVISIONAL: the mechanics of (2.2) itself; the calibrated constants and
-/// the identified coefficients follow once the default chain is complete.
+/// The target: the thesis's own identification (Sec. 2.3.2, our
+/// [`crate::ident::identify_sim`] with the default
+/// [`crate::ident::Excitation`]: random levels 0–5 V held 10–50 ms, 5 s at
+/// 2 kHz, least squares, n = m = 2) run on this default chain (hysteresis,
+/// creep, noise, quantisation all on) gives back (2.2).
+///
+/// Why the mechanics are not simply those of (2.2) (ωₙ = 2π·580.4 rad/s,
+/// ζ = 0.295, K = 0.4646 µm/V, THESIS-NOTES): in that chain the identification
+/// returns a = (0.10, 0.32), b = (0.26, 0.17), gain 0.30 µm/V. Three effects
+/// bias it: the Prandtl-Ishlinskii model's play operators do not engage on
+/// 0–5 V excursions from rest, so the small-signal gain is its linear term
+/// (0.64 of the major-loop slope); creep's slow rise, which a second-order
+/// ARX model can only absorb by pulling its poles (a1 drops by ≈ 0.1); and
+/// the 6 kHz amplifier pole, which moves weight from b1 to b2.
+///
+/// Procedure (`calibrate_ps1h80` in tests/tests/stage.rs, ignored by
+/// default, run with `--ignored --nocapture`): Nelder-Mead over (f_n, ζ, K)
+/// minimising, summed over three excitation seeds, the squared distance of
+/// the identified (a1, a2, b1, b2) to (2.2) plus the squared relative
+/// static-gain error. Result: f_n = 600.45 Hz, ζ = 0.2600, K = 0.7131 µm/V
+/// ([`PS1H80_MECHANICS`]). Identified with the default excitation (seed 1):
+/// a = (0.2056, 0.3425), b = (0.4288, 0.2901), static gain 0.4644 µm/V,
+/// simulated-output fit 97.2 %, one-step residual 0.026 µm (the test
+/// `calibration_identifies_thesis_model` asserts every coefficient within
+/// 0.02 and the gain within 3 %).
+///
+/// Consequence, by design: the stage's gain is amplitude dependent, as the
+/// thesis observes (Sec. 2.3.2): 0.46 µm/V on small excursions, 0.71 µm/V on
+/// the major loop (≈ 46 µm at 65 V; the nominal 30 µm are reached at ≈ 42 V
+/// on the major loop; no end stop is modelled). The thesis's references
+/// (≤ 13 µm) stay well inside the range.
 #[derive(Clone, Debug)]
 pub struct SimStage {
-    disc: Discrete,
-    substeps: usize,
-    /// e^{−Δ/τₐ} over one sub-step.
-    amp_decay: f64,
+    /// The sub-steps' discretisations, in order (see [`substep_grid`]).
+    disc: alloc::vec::Vec<Discrete>,
+    /// e^{−Δᵢ/τₐ} over each sub-step.
+    amp_decay: alloc::vec::Vec<f64>,
     gain: f64,
     hyst: Hysteresis,
     creep: Option<Creep>,
@@ -234,6 +266,26 @@ pub struct SimStage {
     noise: f64,
     rng: Rng,
     range: (f64, f64),
+}
+
+/// The end of sub-step `i` (1..=n) of a sample of `ts` s: the grid on which
+/// the amplifier output covers equal parts of its move,
+/// `1 − e^{−tᵢ/τₐ} = (i/n)(1 − e^{−Ts/τₐ})`, so t_n = Ts.
+///
+/// Within a sample the only thing that moves fast is the amplifier output
+/// (the input is held, forces are held, creep is slow), and it moves along
+/// its exponential, 95 % of the way within 3τₐ = 80 µs. The hysteresis
+/// models are rate independent: their output depends on the path of v, not
+/// on its timing. Sub-steps equal in time would put the whole move of v in
+/// the first one; sub-steps equal in v resolve the hysteresis along the move
+/// (8 sub-steps: the first ends after 3.5 µs, the seventh after 55 µs, the
+/// last one spans the quiet rest of the sample).
+fn substep_grid(i: usize, n: usize, ts: f64, tau: f64) -> f64 {
+    if i >= n {
+        return ts;
+    }
+    let total = -libm::expm1(-ts / tau);
+    -tau * libm::log1p(-(i as f64 / n as f64) * total)
 }
 
 /// Rounds `x` to a multiple of `q`.
@@ -322,26 +374,28 @@ impl SimStage {
             ));
         }
         let v_max = hi.min(AMP_RANGE_V.1);
-        let hyst = match cfg.hysteresis {
-            Some(kind) => Hysteresis::new(kind, cfg, v_max)?,
-            // TEMPORARY until the hysteresis models land: the default
-            // (prandtl-ishlinskii) falls back to a linear stage if the model
-            // is not available yet.
-            None => Hysteresis::new(HysteresisKind::PrandtlIshlinskii, cfg, v_max)
-                .or_else(|_| Hysteresis::new(HysteresisKind::None, cfg, v_max))?,
-        };
+        let kind = cfg.hysteresis.unwrap_or(HysteresisKind::PrandtlIshlinskii);
+        let hyst = Hysteresis::new(kind, cfg, v_max)?;
         let creep = if cfg.creep.unwrap_or(true) {
             let p = cfg.creep_model.clone().unwrap_or_default();
             Some(Creep::new(&p, ts)?)
         } else {
             None
         };
-        let h = ts / substeps as f64;
         let tau = 1.0 / (core::f64::consts::TAU * AMP_BANDWIDTH_HZ);
+        let mut disc = alloc::vec::Vec::with_capacity(substeps);
+        let mut amp_decay = alloc::vec::Vec::with_capacity(substeps);
+        let mut t0 = 0.0;
+        for i in 1..=substeps {
+            let t1 = substep_grid(i, substeps, ts, tau);
+            let h = t1 - t0;
+            disc.push(Discrete::new(mech, h, tau));
+            amp_decay.push(libm::exp(-h / tau));
+            t0 = t1;
+        }
         let mut s = Self {
-            disc: Discrete::new(mech, h, tau),
-            substeps,
-            amp_decay: libm::exp(-h / tau),
+            disc,
+            amp_decay,
             gain: mech.gain_um_per_v,
             hyst,
             creep,
@@ -418,12 +472,11 @@ impl Stage for SimStage {
         let target = (daq(u_v / AMP_GAIN) * AMP_GAIN).clamp(AMP_RANGE_V.0, AMP_RANGE_V.1);
         let f = self.force();
         let c = self.creep.as_ref().map_or(0.0, Creep::output);
-        let d = &self.disc;
         let (mut x0, mut x1) = (self.x[0], self.x[1]);
         let mut v = self.v;
         let mut h0 = self.h;
-        for _ in 0..self.substeps {
-            v = target + (v - target) * self.amp_decay;
+        for (d, decay) in self.disc.iter().zip(&self.amp_decay) {
+            v = target + (v - target) * decay;
             let h1 = self.hyst.update(v);
             let drive = self.gain * (h0 + c) + f;
             let dd = self.gain * (h1 - h0);
@@ -486,13 +539,18 @@ mod tests {
         }
     }
 
-    /// Without amplifier pole influence (one sample ≫ τₐ), the linear chain's
-    /// mechanical part sampled at Ts with a held drive is the ZOH model: its
-    /// sampled step response matches the ARX (2.2) recursion to a few 1e-2
-    /// (the remaining difference is the 6 kHz pole, THESIS-NOTES).
+    /// With the mechanics of (2.2) (THESIS-NOTES) the linear chain's sampled
+    /// step response follows the ARX recursion (2.2) to within 0.4 µm on a
+    /// 4.6 µm step (the difference is the 6 kHz amplifier pole and the
+    /// quantisation), and settles at K·u.
     #[test]
     fn linear_chain_close_to_nominal() {
-        let mut s = SimStage::new(&linear(), 5e-4).unwrap();
+        let mech = Mechanics {
+            wn_rad_s: core::f64::consts::TAU * 580.4,
+            zeta: 0.295,
+            gain_um_per_v: 0.4646,
+        };
+        let mut s = SimStage::with(&linear(), 5e-4, SUBSTEPS, &mech).unwrap();
         let (mut y0, mut y1, mut u1) = (0.0, 0.0, 0.0);
         let u = 10.0;
         for _ in 0..40 {
