@@ -34,9 +34,21 @@ pub struct RunArgs {
 pub fn main(args: RunArgs) -> Result<(), BridgeError> {
     let file = load(&args.file)?;
     let exp = Experiment::new(file)?;
+    // Open the CSV before the run: an unwritable path fails at once, not
+    // after the run's time is spent.
+    let csv = match &args.csv {
+        Some(path) => Some((
+            path,
+            std::fs::File::create(path).map_err(|source| BridgeError::Write {
+                path: path.display().to_string(),
+                source,
+            })?,
+        )),
+        None => None,
+    };
     let out = runner::run(&exp)?;
-    if let Some(path) = &args.csv {
-        write_csv(&out.trace, path)?;
+    if let Some((path, f)) = csv {
+        write_csv(&out.trace, path, f)?;
     }
     let stdout = std::io::stdout();
     let mut w = stdout.lock();
@@ -192,12 +204,11 @@ impl<W: Write> std::fmt::Write for FmtIo<W> {
 }
 
 /// Writes the trace (every recorded row) through a buffer.
-fn write_csv(trace: &Trace, path: &Path) -> Result<(), BridgeError> {
+fn write_csv(trace: &Trace, path: &Path, f: std::fs::File) -> Result<(), BridgeError> {
     let fail = |source| BridgeError::Write {
         path: path.display().to_string(),
         source,
     };
-    let f = std::fs::File::create(path).map_err(fail)?;
     let mut w = FmtIo {
         inner: BufWriter::new(f),
         err: None,

@@ -603,3 +603,25 @@ fn identify_refusals() {
     let line = refused_args(&["identify", "--csv", "/nonexistent/m.csv"]);
     assert!(line.contains("m.csv"), "{line}");
 }
+
+/// An unwritable `--csv` path fails with status 1 and one line naming it,
+/// before anything is printed.
+#[test]
+fn csv_unwritable_is_exit_1() {
+    let p = file("w.toml", &short(""));
+    let out = run(&[
+        "run",
+        p.to_str().unwrap(),
+        "--json",
+        "--csv",
+        "/nonexistent-dir/trace.csv",
+    ]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("/nonexistent-dir/trace.csv: cannot write"),
+        "{err}"
+    );
+    assert!(out.stdout.is_empty());
+}
