@@ -1,0 +1,384 @@
+//! The simulated PS1H80 stage: calibration against (2.2), creep, sub-step
+//! convergence, external forces.
+
+use piezolab_core::ident::{self, Excitation};
+use piezolab_core::stage::sim::{Mechanics, SUBSTEPS, SimStage};
+use piezolab_core::stage::{
+    DisturbanceConfig, DisturbanceKind, HysteresisKind, Stage, StageConfig,
+};
+
+const TS: f64 = 5e-4;
+const THESIS: [f64; 4] = [0.1993, 0.3411, 0.4283, 0.2873];
+
+fn identify_with(cfg: &StageConfig, mech: &Mechanics, exc: &Excitation) -> ident::ArxFit {
+    let mut st = SimStage::with(cfg, TS, SUBSTEPS, mech).unwrap();
+    let u = ident::random_steps(exc, TS);
+    let mut y = Vec::with_capacity(u.len());
+    for &uk in &u {
+        y.push(st.read().unwrap());
+        st.write(uk).unwrap();
+    }
+    ident::fit_arx(&u, &y, 2, 2).unwrap()
+}
+
+fn coeffs(f: &ident::ArxFit) -> [f64; 4] {
+    [f.model.a[0], f.model.a[1], f.model.b[0], f.model.b[1]]
+}
+
+fn cost(cfg: &StageConfig, x: &[f64; 3]) -> f64 {
+    let mech = Mechanics {
+        wn_rad_s: std::f64::consts::TAU * x[0],
+        zeta: x[1],
+        gain_um_per_v: x[2],
+    };
+    if !(x[0] > 100.0 && x[1] > 0.01 && x[1] < 1.0 && x[2] > 0.0) {
+        return 1e9;
+    }
+    let mut c = 0.0;
+    for seed in 1..=3 {
+        let exc = Excitation {
+            seed,
+            ..Excitation::default()
+        };
+        let f = identify_with(cfg, &mech, &exc);
+        let th = coeffs(&f);
+        for i in 0..4 {
+            c += (th[i] - THESIS[i]).powi(2);
+        }
+        let g = f.model.static_gain() / 0.4646 - 1.0;
+        c += g * g;
+    }
+    c
+}
+
+/// The calibration procedure of the ps1h80 preset's mechanics (run with
+/// `cargo test --release -p piezolab-tests --test stage -- --ignored --nocapture calibrate`):
+/// Nelder-Mead over (f_n, ζ, K) minimising the squared distance of the
+/// identified coefficients (three excitation seeds) to (2.2), plus the squared
+/// relative static-gain error.
+#[test]
+#[ignore]
+fn calibrate_ps1h80() {
+    let cfg = StageConfig::default();
+    let mut simplex: Vec<[f64; 3]> = vec![
+        [580.4, 0.295, 0.7],
+        [620.0, 0.295, 0.7],
+        [580.4, 0.25, 0.7],
+        [580.4, 0.295, 0.75],
+    ];
+    let mut f: Vec<f64> = simplex.iter().map(|x| cost(&cfg, x)).collect();
+    for it in 0..200 {
+        let mut idx: Vec<usize> = (0..4).collect();
+        idx.sort_by(|&a, &b| f[a].total_cmp(&f[b]));
+        simplex = idx.iter().map(|&i| simplex[i]).collect();
+        f = idx.iter().map(|&i| f[i]).collect();
+        if it % 20 == 0 {
+            println!("{it}: {:?} {}", simplex[0], f[0]);
+        }
+        let mut c = [0.0; 3];
+        for p in &simplex[..3] {
+            for j in 0..3 {
+                c[j] += p[j] / 3.0;
+            }
+        }
+        let lerp = |t: f64| -> [f64; 3] {
+            let mut r = [0.0; 3];
+            for j in 0..3 {
+                r[j] = c[j] + t * (simplex[3][j] - c[j]);
+            }
+            r
+        };
+        let xr = lerp(-1.0);
+        let fr = cost(&cfg, &xr);
+        if fr < f[0] {
+            let xe = lerp(-2.0);
+            let fe = cost(&cfg, &xe);
+            if fe < fr {
+                simplex[3] = xe;
+                f[3] = fe;
+            } else {
+                simplex[3] = xr;
+                f[3] = fr;
+            }
+        } else if fr < f[2] {
+            simplex[3] = xr;
+            f[3] = fr;
+        } else {
+            let xc = lerp(0.5);
+            let fc = cost(&cfg, &xc);
+            if fc < f[3] {
+                simplex[3] = xc;
+                f[3] = fc;
+            } else {
+                for i in 1..4 {
+                    for j in 0..3 {
+                        simplex[i][j] = simplex[0][j] + 0.5 * (simplex[i][j] - simplex[0][j]);
+                    }
+                    f[i] = cost(&cfg, &simplex[i]);
+                }
+            }
+        }
+    }
+    let best = simplex[0];
+    println!(
+        "best f_n = {} Hz, zeta = {}, K = {} um/V, cost {}",
+        best[0], best[1], best[2], f[0]
+    );
+    let mech = Mechanics {
+        wn_rad_s: std::f64::consts::TAU * best[0],
+        zeta: best[1],
+        gain_um_per_v: best[2],
+    };
+    let fit = identify_with(&cfg, &mech, &Excitation::default());
+    println!(
+        "identified {:?} gain {} fit {} res {}",
+        coeffs(&fit),
+        fit.model.static_gain(),
+        fit.fit_pct,
+        fit.residual_rms_um
+    );
+}
+
+/// Calibration (Sec. 2.3.2): the thesis's own identification (random steps
+/// 0–5 V held 10–50 ms, 2 kHz, least squares, n = m = 2) on the full default
+/// chain (Prandtl-Ishlinskii hysteresis, creep, 3 nm noise, quantisation)
+/// gives back (2.2): each coefficient within 0.02 and the static gain within
+/// 3 %. Before calibration (the mechanics of (2.2) itself in the chain) a1
+/// came out 0.10 and the gain 0.30 µm/V, so the bounds are far tighter than
+/// the effect calibrated away, and ~4× the seed-to-seed spread (≈ 0.005).
+#[test]
+fn calibration_identifies_thesis_model() {
+    for seed in [1, 2] {
+        let exc = Excitation {
+            seed,
+            ..Excitation::default()
+        };
+        let (fit, data) = ident::identify_sim(&StageConfig::default(), &exc, TS, 2, 2).unwrap();
+        let th = coeffs(&fit);
+        println!(
+            "seed {seed}: identified a = [{:.4}, {:.4}], b = [{:.4}, {:.4}], gain {:.4} um/V, fit {:.1} %, one-step fit {:.2} %, residual {:.4} um",
+            th[0],
+            th[1],
+            th[2],
+            th[3],
+            fit.model.static_gain(),
+            fit.fit_pct,
+            fit.one_step_fit_pct,
+            fit.residual_rms_um
+        );
+        for i in 0..4 {
+            assert!(
+                (th[i] - THESIS[i]).abs() < 0.02,
+                "coefficient {i}: {} vs {}",
+                th[i],
+                THESIS[i]
+            );
+        }
+        assert!((fit.model.static_gain() / 0.4646 - 1.0).abs() < 0.03);
+        assert_eq!(data.u.len(), 10_000);
+    }
+}
+
+/// Sec. 2.3.2: "the static gain of the positioning system is amplitude
+/// dependent": identified on 0–60 V steps, the stage's gain is well above the
+/// 0–5 V one (the play operators engage on large excursions).
+#[test]
+fn static_gain_amplitude_dependent() {
+    let small = ident::identify_sim(&StageConfig::default(), &Excitation::default(), TS, 2, 2)
+        .unwrap()
+        .0;
+    let large = Excitation {
+        high_v: 60.0,
+        duration_s: 2.0,
+        ..Excitation::default()
+    };
+    let large = ident::identify_sim(&StageConfig::default(), &large, TS, 2, 2)
+        .unwrap()
+        .0;
+    let (gs, gl) = (small.model.static_gain(), large.model.static_gain());
+    println!("static gain: 0-5 V {gs:.4} um/V, 0-60 V {gl:.4} um/V");
+    assert!(gl > 1.2 * gs, "{gl} vs {gs}");
+}
+
+/// Runs `u` open loop and returns the true positions after each sample.
+fn positions(st: &mut SimStage, u: &[f64]) -> Vec<f64> {
+    u.iter()
+        .map(|&uk| {
+            st.write(uk).unwrap();
+            st.position_um()
+        })
+        .collect()
+}
+
+fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .fold(0.0, |m, (x, y)| f64::max(m, (x - y).abs()))
+}
+
+/// Sub-step convergence: on a demanding open-loop pattern (a 10 Hz sine over
+/// 5–45 V plus 5 V square steps every 0.1 s, the default chain with
+/// hysteresis and creep), doubling the sub-steps from 8 to 16 changes the
+/// true position by less than the sensor's 2 nm resolution and by less than
+/// 1e-4 of the peak (measured: 1.2 nm, 3.4e-5); a linear stage is exact at
+/// any count (1 vs 16 sub-steps agree to 1e-9 µm).
+#[test]
+fn substep_doubling_changes_little() {
+    let u: Vec<f64> = (0..2000)
+        .map(|k| {
+            let t = k as f64 * TS;
+            25.0 + 20.0 * (std::f64::consts::TAU * 10.0 * t).sin()
+                + if (k / 200) % 2 == 0 { 5.0 } else { 0.0 }
+        })
+        .collect();
+    let cfg = StageConfig::default();
+    let a = positions(
+        &mut SimStage::with_substeps(&cfg, TS, SUBSTEPS).unwrap(),
+        &u,
+    );
+    let b = positions(
+        &mut SimStage::with_substeps(&cfg, TS, 2 * SUBSTEPS).unwrap(),
+        &u,
+    );
+    let peak = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let d = max_abs_diff(&a, &b);
+    println!(
+        "substeps {SUBSTEPS} -> {}: max change {d:.3e} um ({:.2e} of the peak {peak:.2} um)",
+        2 * SUBSTEPS,
+        d / peak
+    );
+    assert!(d < 0.002 && d < 1e-4 * peak, "{d}");
+    let lin = StageConfig {
+        hysteresis: Some(HysteresisKind::None),
+        ..StageConfig::default()
+    };
+    let a = positions(&mut SimStage::with_substeps(&lin, TS, 1).unwrap(), &u);
+    let b = positions(&mut SimStage::with_substeps(&lin, TS, 16).unwrap(), &u);
+    assert!(max_abs_diff(&a, &b) < 1e-9);
+}
+
+/// Mean reading over `n` samples under the held input `u`.
+fn mean_reading(st: &mut SimStage, u: f64, n: usize) -> f64 {
+    let mut s = 0.0;
+    for _ in 0..n {
+        s += st.read().unwrap();
+        st.write(u).unwrap();
+    }
+    s / n as f64
+}
+
+/// Creep (Sec. 1.2.2): under a held 20 V step from rest, the default stage
+/// drifts by 1–2 % of its displacement per decade of time (0.2 → 2 s and
+/// 2 → 20 s, readings averaged over 10 ms), the size real stacks show; with
+/// `creep = false` it does not drift (< 0.05 %).
+#[test]
+fn creep_drift_per_decade_in_band() {
+    let mut st = SimStage::new(&StageConfig::default(), TS).unwrap();
+    let mut drift = Vec::new();
+    let mut k = 0;
+    let mut at = |st: &mut SimStage, t: f64| {
+        let k_at = (t / TS) as usize - 10;
+        while k < k_at {
+            st.read().unwrap();
+            st.write(20.0).unwrap();
+            k += 1;
+        }
+        k += 20;
+        mean_reading(st, 20.0, 20)
+    };
+    let y = [at(&mut st, 0.2), at(&mut st, 2.0), at(&mut st, 20.0)];
+    for w in y.windows(2) {
+        drift.push((w[1] - w[0]) / w[0]);
+    }
+    println!(
+        "y(0.2, 2, 20 s) = {y:.4?} um, drift per decade {:.3?} %",
+        drift.iter().map(|d| d * 100.0).collect::<Vec<_>>()
+    );
+    for d in &drift {
+        assert!((0.01..=0.02).contains(d), "drift per decade {d}");
+    }
+    let off = StageConfig {
+        creep: Some(false),
+        ..StageConfig::default()
+    };
+    let mut st = SimStage::new(&off, TS).unwrap();
+    let _ = mean_reading(&mut st, 20.0, 200);
+    let y1 = mean_reading(&mut st, 20.0, 20);
+    let _ = mean_reading(&mut st, 20.0, 3800);
+    let y2 = mean_reading(&mut st, 20.0, 20);
+    assert!(((y2 - y1) / y1).abs() < 5e-4, "{y1} {y2}");
+}
+
+fn force(kind: DisturbanceKind, at_s: f64, amplitude_um: f64, duration_s: f64) -> StageConfig {
+    StageConfig {
+        disturbance: vec![DisturbanceConfig {
+            kind,
+            at_s,
+            amplitude_um,
+            duration_s,
+            frequency_hz: 1.0,
+        }],
+        ..StageConfig::default()
+    }
+}
+
+/// The displacement a force causes on top of the default stage under 20 V
+/// held: the positions with and without it, subtracted.
+fn deflection(cfg: &StageConfig, samples: usize, hit: Option<(usize, f64, f64)>) -> Vec<f64> {
+    let u = vec![20.0; samples];
+    let mut a = SimStage::new(cfg, TS).unwrap();
+    let mut b = SimStage::new(&StageConfig::default(), TS).unwrap();
+    let mut out = Vec::with_capacity(samples);
+    for (k, &uk) in u.iter().enumerate() {
+        if let Some((at, amp, dur)) = hit
+            && k == at
+        {
+            assert!(a.hit(amp, dur));
+        }
+        a.write(uk).unwrap();
+        b.write(uk).unwrap();
+        out.push(a.position_um() - b.position_um());
+    }
+    out
+}
+
+/// Sec. 2.6.3: a step force of A µm (output-equivalent) under open loop
+/// deflects the stage by A µm once the transient has settled.
+#[test]
+fn step_force_deflects_by_amplitude() {
+    let d = deflection(&force(DisturbanceKind::Step, 0.05, 0.5, 0.0), 600, None);
+    assert!(d[90].abs() < 1e-12, "before the step: {}", d[90]);
+    assert!((d[599] - 0.5).abs() < 1e-6, "{}", d[599]);
+}
+
+/// An impulse of A µm for 10 ms: ≈ A during it (settled within 1 %), gone
+/// 20 ms after it ends (< 0.1 % of A).
+#[test]
+fn impulse_force_comes_and_goes() {
+    let d = deflection(&force(DisturbanceKind::Impulse, 0.05, 1.0, 0.01), 300, None);
+    assert!((d[116] - 1.0).abs() < 0.01, "{}", d[116]);
+    assert!(d[160].abs() < 1e-3, "{}", d[160]);
+}
+
+/// A slow sine force (1 Hz) is followed quasi-statically: A sin(2πf(t − at))
+/// within 1 % of A.
+#[test]
+fn sine_force_followed_quasi_statically() {
+    let d = deflection(&force(DisturbanceKind::Sine, 0.1, 0.3, 0.0), 1200, None);
+    for k in [700, 900, 1100] {
+        // Row k holds the position after sample k, i.e. at t = (k + 1) Ts;
+        // the force was held from t = k Ts.
+        let want = 0.3 * (std::f64::consts::TAU * (k as f64 * TS - 0.1)).sin();
+        assert!((d[k] - want).abs() < 0.003, "k={k}: {} vs {want}", d[k]);
+    }
+}
+
+/// The lab's button: `hit(A, 5 ms)` displaces by ≈ A for its duration, then
+/// the stage returns.
+#[test]
+fn hit_pushes_for_its_duration() {
+    let d = deflection(&StageConfig::default(), 300, Some((100, 0.8, 0.005)));
+    assert!(d[99].abs() < 1e-12);
+    assert!((d[108] - 0.8).abs() < 0.01, "{}", d[108]);
+    assert!(d[150].abs() < 1e-3, "{}", d[150]);
+}
