@@ -110,9 +110,10 @@ fn calibrate_ps1h80() {
                 simplex[3] = xc;
                 f[3] = fc;
             } else {
+                let best = simplex[0];
                 for i in 1..4 {
-                    for j in 0..3 {
-                        simplex[i][j] = simplex[0][j] + 0.5 * (simplex[i][j] - simplex[0][j]);
+                    for (x, b) in simplex[i].iter_mut().zip(best) {
+                        *x = b + 0.5 * (*x - b);
                     }
                     f[i] = cost(&cfg, &simplex[i]);
                 }
