@@ -12,6 +12,20 @@
 //! memory of 1..=10000 samples (the integer N of (4.16)–(4.18), also the
 //! length of the sum (4.22)).
 //!
+//! Time base (`time_base`, an extension of the format). As printed, the
+//! weights (4.23) carry Ts^α and the derivative (4.22) Ts^−β with Ts in
+//! seconds. With Ts = 0.5 ms that makes Table 4.1's gains unusable: row 1's
+//! integral (K_I Ts^α ≈ 5·10⁻⁴ per sample) needs seconds to remove a step
+//! error (62 % of a 5 µm step after 3 s on the nominal plant), and row 2's
+//! derivative (K_D Ts^−β ≈ 2.4) destabilises the nominal plant — while the
+//! thesis reports smooth, fast steps (Fig. 4.8, 4.10), and compares against a
+//! PID (3.109) whose gains are per sample inside the same safe zone
+//! (4.33)–(4.35) (Fig. 4.11). With Ts = 1 (time counted in samples) all three
+//! rows of Table 4.1 settle in 8–13 ms on the nominal plant. So the default
+//! is `time_base = "samples"` (Ts = 1 in (4.4) and (4.18)); `"seconds"` gives
+//! the printed scaling. The two are the same law with rescaled gains:
+//! K_I(seconds) = K_I(samples)/Ts^α, K_D(seconds) = K_D(samples)·Ts^β.
+//!
 //! Anti-windup (not in the thesis). The positional form holds an integral
 //! state u^{fI}; the runner clamps u to the actuator range and reports the
 //! value applied as u_{k−1}. When the previous output was clamped (the
@@ -45,9 +59,9 @@ const KI: ParamSpec = ParamSpec::real(
     0.8845,
     Bound::Closed(0.0),
     Bound::None,
-    "V/(µm·s^α)",
+    "V/µm",
     "(4.21)",
-    "gain of the fractional integral (weights (4.23) carry Ts^α); default Table 4.1 row 1",
+    "gain of the fractional integral (per sample^α, or per s^α with time_base = seconds); default Table 4.1 row 1",
 );
 const KD: ParamSpec = ParamSpec::real(
     "kd",
@@ -55,9 +69,9 @@ const KD: ParamSpec = ParamSpec::real(
     0.4924,
     Bound::Closed(0.0),
     Bound::None,
-    "V·s^β/µm",
+    "V/µm",
     "(4.22)",
-    "gain of the Grünwald-Letnikov derivative; default Table 4.1 row 1",
+    "gain of the Grünwald-Letnikov derivative (per sample^−β, or s^β with time_base = seconds); default Table 4.1 row 1",
 );
 const ALPHA: ParamSpec = ParamSpec::real(
     "alpha",
@@ -91,6 +105,17 @@ const MEMORY: ParamSpec = ParamSpec {
     equation: "(4.16)",
     doc: "memory length N = [L/Ts] of the fractional integral and derivative",
 };
+const TIME_BASE: ParamSpec = ParamSpec {
+    name: "time_base",
+    symbol: "Ts",
+    kind: ParamKind::Choice {
+        default: "samples",
+        options: &["samples", "seconds"],
+    },
+    unit: "",
+    equation: "(4.4), (4.18)",
+    doc: "the Ts of the weights: \"samples\" (Ts = 1: K_I, K_D per sample, the scale of Table 4.1, the PSO safe zone (4.33)-(4.37) and the PID (3.109)) or \"seconds\" (Ts in s, as (4.4) and (4.18) print it)",
+};
 const FOI: ParamSpec = ParamSpec {
     name: "foi",
     symbol: "",
@@ -108,7 +133,7 @@ pub static INFO: LawInfo = LawInfo {
     kind: "fopid",
     title: "Fractional PI^αD^β",
     equations: "(4.19)–(4.23)",
-    params: &[KP, KI, KD, ALPHA, BETA, MEMORY, FOI],
+    params: &[KP, KI, KD, ALPHA, BETA, MEMORY, FOI, TIME_BASE],
     signals: &["p_term", "i_term", "d_term"],
     build,
 };
@@ -125,6 +150,7 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
     } else {
         FoiKind::ShortMemory
     };
+    let per_sample = r.choice(&TIME_BASE)? == 0;
     Ok(Box::new(Fopid::new(
         FopidParams {
             kp,
@@ -135,7 +161,7 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
             memory,
             foi,
         },
-        d.ts,
+        if per_sample { 1.0 } else { d.ts },
     )))
 }
 
@@ -188,7 +214,9 @@ pub struct Fopid {
 }
 
 impl Fopid {
-    /// The law at rest with parameters `p` (taken as valid), sample time `ts`.
+    /// The law at rest with parameters `p` (taken as valid); `ts` is the Ts
+    /// of the weights (4.4), (4.18): 1 for `time_base = "samples"`, the
+    /// sample time in seconds for `"seconds"`.
     pub fn new(p: FopidParams, ts: f64) -> Self {
         let integral = match p.foi {
             FoiKind::Recursive => Integral::Recursive(RecursiveFoi::new(p.alpha, p.memory, ts)),
