@@ -383,3 +383,40 @@ fn hit_pushes_for_its_duration() {
     assert!((d[108] - 0.8).abs() < 0.01, "{}", d[108]);
     assert!(d[150].abs() < 1e-3, "{}", d[150]);
 }
+
+/// `[stage.creep_model]`: an unknown key and an out-of-range value are each
+/// refused with the key's full path.
+#[test]
+fn creep_model_keys_validated() {
+    use piezolab_core::{Experiment, ExperimentFile};
+    let e = ExperimentFile::from_toml("[stage.creep_model]\nrate = 0.01\n").unwrap_err();
+    assert_eq!(e.path(), "stage.creep_model.rate", "{e}");
+    let f = ExperimentFile::from_toml("[stage.creep_model]\nrate_per_decade = 0.5\n").unwrap();
+    let e = Experiment::new(f).unwrap_err();
+    assert_eq!(e.path(), "stage.creep_model.rate_per_decade", "{e}");
+    assert!(e.to_string().contains("[0, 0.1]"), "{e}");
+    let f = ExperimentFile::from_toml("[stage.creep_model]\ntau_min_s = 1.0\ntau_max_s = 0.5\n")
+        .unwrap();
+    let e = Experiment::new(f).unwrap_err();
+    assert_eq!(e.path(), "stage.creep_model.tau_max_s", "{e}");
+}
+
+/// The runner on the scripted [`TestStage`]: every written u is inside the
+/// stage's range, and a stage error stops the run keeping what was recorded.
+#[test]
+fn runner_on_test_stage() {
+    use piezolab_core::runner::Loop;
+    use piezolab_core::stage::StageError;
+    use piezolab_core::stage::test_stage::TestStage;
+    use piezolab_core::{Experiment, ExperimentFile};
+    let exp = Experiment::new(ExperimentFile::default()).unwrap();
+    // Readings far below the reference: PID winds up against the clamp.
+    let st = TestStage::new(vec![0.0; 100], 0.0, 10.0).fail_at(50, StageError::Overrun);
+    let mut l = Loop::with_stage(&exp, Box::new(st)).unwrap();
+    l.run_to_end();
+    let out = l.finish();
+    assert_eq!(out.trace.len(), 50);
+    assert_eq!(out.stopped, Some(StageError::Overrun));
+    assert!(out.trace.u.iter().all(|u| (0.0..=10.0).contains(u)));
+    assert!(out.trace.u.contains(&10.0));
+}
