@@ -32,7 +32,6 @@
 
 use alloc::boxed::Box;
 use alloc::format;
-use alloc::string::String;
 use alloc::vec::Vec;
 
 use super::fractional::{Window, dot, increment_weights};
@@ -389,17 +388,11 @@ impl Controller for Dfismc {
     }
 }
 
-/// A short description of the fuzzy block's output ranges (for reports).
-pub fn describe_ranges(f: &FuzzyConfig) -> String {
-    let (k0, k1) = f.ki_range();
-    let (a0, a1) = f.alpha_range();
-    format!("K_I in [{k0}, {k1}], α in [{a0}, {a1}]")
-}
-
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use alloc::string::ToString;
 
     const TS: f64 = 0.0005;
 
@@ -502,6 +495,74 @@ mod tests {
         let _ = nominal_run(&mut c, &yd);
         let a = c.signals()[4];
         assert!(c.alpha_grid().contains(&a));
+    }
+
+    fn build_table(pairs: &[(&str, Value)]) -> Result<crate::control::Built, ConfigError> {
+        let mut t = crate::params::Params::new();
+        t.insert("kind".into(), Value::Str("dfismc".into()));
+        for (k, v) in pairs {
+            t.insert((*k).into(), v.clone());
+        }
+        let mut w = Vec::new();
+        let mut d = Design {
+            ts: TS,
+            u_min: 0.0,
+            u_max: 65.0,
+            y_d0: 0.0,
+            warnings: &mut w,
+        };
+        crate::control::build(&t, &mut d)
+    }
+
+    /// Bad values are refused naming the key, the value, the range and the equation.
+    #[test]
+    fn refusals_name_key_and_equation() {
+        let e = build_table(&[("alpha", Value::Float(2.5))]).err().unwrap();
+        assert_eq!(
+            e.to_string(),
+            "controller.alpha = 2.5: out of range, allowed (0, 2] (4.39)"
+        );
+        let e = build_table(&[("memory", Value::Int(0))]).err().unwrap();
+        assert_eq!(e.path(), "controller.memory");
+        let e = build_table(&[("fuzzy", Value::Str("yes".into()))])
+            .err()
+            .unwrap();
+        assert_eq!(e.path(), "controller.fuzzy");
+        let mut f = crate::params::Params::new();
+        f.insert("ki_centers".into(), Value::Float(1.0));
+        let e = build_table(&[("fuzzy", Value::Table(f))]).err().unwrap();
+        assert_eq!(e.path(), "controller.fuzzy.ki_centers");
+    }
+
+    /// A `[controller.fuzzy]` table switches the fuzzy block on with its sets.
+    #[test]
+    fn fuzzy_table_implies_on() {
+        let mut f = crate::params::Params::new();
+        f.insert(
+            "alpha_centres".into(),
+            Value::List([0.9, 0.92, 0.94, 0.96, 0.98].map(Value::Float).to_vec()),
+        );
+        let mut b = build_table(&[("fuzzy", Value::Table(f))]).unwrap();
+        let yd = [5.0, 5.0];
+        b.controller.step(&Sample {
+            k: 0,
+            y: 0.0,
+            u_prev: 0.0,
+            y_d: &yd,
+        });
+        // |e| = 5 → PH → α PZ = 0.9 (4.53).
+        assert!((b.controller.signals()[4] - 0.9).abs() < 1e-12);
+    }
+
+    /// α > 1 fails the sufficient stability test (Σ|c_i| ≈ 1.09 at α = 1.5, K_I = 1000):
+    /// a warning, not a refusal; α ≤ 1 never warns.
+    #[test]
+    fn alpha_above_one_warns() {
+        let w = fixed(1000.0, 1.5, 100).stability_warnings(TS);
+        assert_eq!(w.len(), 1);
+        assert_eq!(w[0].code, "dfismc-error-dynamics");
+        assert!(fixed(1000.0, 0.7, 100).stability_warnings(TS).is_empty());
+        assert!(fixed(1000.0, 1.0, 100).stability_warnings(TS).is_empty());
     }
 
     /// Reset repeats the run bit for bit.

@@ -286,6 +286,7 @@ impl Controller for Fopid {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use alloc::string::ToString;
 
     const TS: f64 = 0.0005;
 
@@ -378,6 +379,46 @@ mod tests {
             }
         }
         assert_eq!(c.signals()[1], i_at_clamp.unwrap());
+    }
+
+    /// Bad values are refused naming the key, the value, the range and the equation.
+    #[test]
+    fn refusals_name_key_and_equation() {
+        use crate::params::{Params, Value};
+        let build = |k: &str, v: Value| {
+            let mut t = Params::new();
+            t.insert("kind".into(), Value::Str("fopid".into()));
+            t.insert(k.into(), v);
+            let mut w = alloc::vec::Vec::new();
+            let mut d = Design {
+                ts: TS,
+                u_min: 0.0,
+                u_max: 65.0,
+                y_d0: 0.0,
+                warnings: &mut w,
+            };
+            crate::control::build(&t, &mut d)
+                .err()
+                .map(|e| e.to_string())
+        };
+        assert_eq!(
+            build("alpha", Value::Float(0.0)).unwrap(),
+            "controller.alpha = 0: out of range, allowed (0, 2] (4.23)"
+        );
+        assert_eq!(
+            build("beta", Value::Float(1.5)).unwrap(),
+            "controller.beta = 1.5: out of range, allowed [0, 1] (4.22)"
+        );
+        assert_eq!(
+            build("memory", Value::Int(0)).unwrap(),
+            "controller.memory = 0: out of range, allowed 1..=10000 (4.16)"
+        );
+        assert!(
+            build("foi", Value::Str("exact".into()))
+                .unwrap()
+                .contains("recursive, short-memory")
+        );
+        assert_eq!(build("kp", Value::Float(0.2)), None);
     }
 
     /// Reset brings the law back to its initial state: the same inputs give the same outputs.
