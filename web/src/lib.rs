@@ -19,6 +19,8 @@ use piezolab_core::params::{ParamSpec, Params, Value};
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
 use piezolab_core::runner::{self, Loop, RunOutput, Trace};
 use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, HysteresisKind, Preset};
+use piezolab_core::tune::{self, Objective, PsoConfig, PsoResult, SimEvaluator, Swarm};
+use piezolab_core::{analysis, ident};
 use serde::Serialize;
 use wasm_bindgen::prelude::*;
 
@@ -383,6 +385,197 @@ impl Session {
             out: self.lp.finish(),
         }
     }
+}
+
+/// PSO tuning (Sec. 4.4.3) of an experiment's controller on its simulated
+/// stage, one iteration a call, so the worker can report progress and see a
+/// cancel between iterations.
+#[wasm_bindgen]
+pub struct Tuner {
+    file: ExperimentFile,
+    swarm: Swarm,
+    eval: SimEvaluator,
+    objective: Objective,
+}
+
+#[wasm_bindgen]
+impl Tuner {
+    /// A swarm of `population` particles for `iterations` iterations
+    /// minimising `objective` (`itae`, `rmste` or `maxte`). `ranges`:
+    /// `[[name, lo, hi], …]`, or null for core's default ranges (the safe
+    /// zone (4.33)–(4.37) for PID and fractional PID).
+    #[wasm_bindgen(constructor)]
+    pub fn new(
+        text: &str,
+        population: usize,
+        iterations: usize,
+        objective: &str,
+        seed: u32,
+        ranges: JsValue,
+    ) -> Result<Tuner, JsValue> {
+        let x = experiment(text).map_err(|e| refuse(&e))?;
+        let info = control::law(&x.controller_kind())
+            .ok_or_else(|| refuse(&ConfigError::invalid("controller.kind", "unknown law")))?;
+        let ranges = if ranges.is_null() || ranges.is_undefined() {
+            tune::default_ranges(info).map_err(|e| refuse(&e))?
+        } else {
+            let rs: Vec<(String, f64, f64)> = serde_wasm_bindgen::from_value(ranges)
+                .map_err(|e| js_sys::Error::new(&format!("ranges: {e}")))?;
+            let spec = |n: &str| info.params.iter().find(|p| p.name == n);
+            rs.iter()
+                .map(|(n, lo, hi)| match spec(n) {
+                    Some(s) => tune::range_for(s, *lo, *hi),
+                    None => Err(ConfigError::UnknownKey {
+                        path: format!("tune.{n}"),
+                        expected: tune::tunable(info).join(", "),
+                    }),
+                })
+                .collect::<Result<_, _>>()
+                .map_err(|e| refuse(&e))?
+        };
+        let objective = Objective::parse(objective).map_err(|e| refuse(&e))?;
+        let cfg = PsoConfig {
+            population,
+            iterations,
+            seed: u64::from(seed),
+            ..PsoConfig::default()
+        };
+        let file = x.file.clone();
+        let eval = SimEvaluator::new(x, &ranges, objective).map_err(|e| refuse(&e))?;
+        let swarm = Swarm::new(ranges, cfg, None).map_err(|e| refuse(&e))?;
+        Ok(Self {
+            file,
+            swarm,
+            eval,
+            objective,
+        })
+    }
+
+    /// The ranges searched: `[{name, min, max}]`.
+    pub fn ranges(&self) -> Result<JsValue, JsValue> {
+        to_js(self.swarm.ranges())
+    }
+
+    /// True once every iteration ran.
+    pub fn done(&self) -> bool {
+        self.swarm.done()
+    }
+
+    /// The next iteration (the first call: the initial evaluation);
+    /// `{iteration, iterations, evaluations, best_cost, best}`.
+    pub fn step(&mut self) -> Result<JsValue, JsValue> {
+        let p = self
+            .swarm
+            .step(&mut self.eval)
+            .map_err(|e| JsValue::from(js_sys::Error::new(&e.to_string())))?;
+        to_js(&p)
+    }
+
+    /// The best so far: `{objective, best: {name: value}, best_cost, pso:
+    /// {history, best_history, evaluations, stopped, …}, file}` where `file`
+    /// is the experiment (JSON text) with the best values written in.
+    pub fn result(&self, stopped: bool) -> Result<JsValue, JsValue> {
+        let r = self.swarm.result(stopped);
+        let ranges = self.swarm.ranges();
+        let tuned = tune::apply(&self.file, ranges, &r.best).map_err(|e| refuse(&e))?;
+        let best: Params = ranges
+            .iter()
+            .filter_map(|g| Some((g.name.clone(), tuned.controller.get(&g.name)?.clone())))
+            .collect();
+        #[derive(Serialize)]
+        struct Out<'a> {
+            objective: &'static str,
+            best: Params,
+            best_cost: f64,
+            pso: &'a PsoResult,
+            file: String,
+        }
+        to_js(&Out {
+            objective: self.objective.name(),
+            best,
+            best_cost: r.best_cost,
+            pso: &r,
+            file: tuned.to_json(),
+        })
+    }
+}
+
+/// An identified model with its data, as the lab plots it (Fig. 2.4).
+fn ident_view(fit: &ident::ArxFit, data: &ident::MeasuredData) -> Result<JsValue, JsValue> {
+    let init = fit.model.n().max(fit.model.m()).min(data.y.len());
+    let y_model = ident::simulate(&fit.model, &data.u, &data.y[..init]);
+    #[derive(Serialize)]
+    struct Fit<'a> {
+        model: &'a piezolab_core::model::ArxModel,
+        fit_pct: f64,
+        one_step_fit_pct: f64,
+        residual_rms_um: f64,
+        samples: usize,
+        ts: f64,
+        static_gain: f64,
+    }
+    let o = to_js(&Fit {
+        model: &fit.model,
+        fit_pct: fit.fit_pct,
+        one_step_fit_pct: fit.one_step_fit_pct,
+        residual_rms_um: fit.residual_rms_um,
+        samples: fit.samples,
+        ts: data.ts,
+        static_gain: fit.model.static_gain(),
+    })?;
+    for (k, c) in [("u", &data.u), ("y", &data.y), ("y_model", &y_model)] {
+        let _ = Reflect::set(&o, &k.into(), &Float64Array::from(&c[..]));
+    }
+    Ok(o)
+}
+
+/// Identifies the experiment's simulated stage (Sec. 2.3.2): random steps
+/// of `low_v`..`high_v` for `duration_s`, then least squares of orders
+/// (n, m). `{model: {a, b}, fit_pct, …, u, y, y_model}` (typed arrays).
+#[wasm_bindgen]
+pub fn identify(
+    text: &str,
+    n: usize,
+    m: usize,
+    low_v: f64,
+    high_v: f64,
+    duration_s: f64,
+    seed: u32,
+) -> Result<JsValue, JsValue> {
+    let file = ExperimentFile::parse(text).map_err(|e| refuse(&e))?;
+    let exc = ident::Excitation {
+        low_v,
+        high_v,
+        duration_s,
+        seed: u64::from(seed),
+        ..ident::Excitation::default()
+    };
+    let (fit, data) = ident::identify_sim(&file.stage, &exc, file.run.sample_time_s, n, m)
+        .map_err(|e| refuse(&e))?;
+    ident_view(&fit, &data)
+}
+
+/// Identifies a model of orders (n, m) from measured data: a CSV with the
+/// columns `t_s,u_v,y_um`. Same answer as [`identify`].
+#[wasm_bindgen(js_name = identifyCsv)]
+pub fn identify_csv(csv: &str, n: usize, m: usize) -> Result<JsValue, JsValue> {
+    let data = ident::parse_csv(csv).map_err(|e| refuse(&e))?;
+    let fit = ident::fit_arx(&data.u, &data.y, n, m).map_err(|e| refuse(&e))?;
+    ident_view(&fit, &data)
+}
+
+/// Closed-loop analysis of the experiment's controller on its nominal model
+/// (core's `analysis::analyze`): poles, stability, W_c, W_pin, W_pout over a
+/// frequency grid, error dynamics, and Theorems 3.1 and 3.3's numbers.
+/// `epsilon_um`: the bound ε (3.6) on the disturbance-estimate error.
+#[wasm_bindgen]
+pub fn analyze(text: &str, epsilon_um: f64) -> Result<JsValue, JsValue> {
+    let x = experiment(text).map_err(|e| refuse(&e))?;
+    let o = analysis::Options {
+        epsilon_um,
+        ..analysis::Options::default()
+    };
+    to_js(&analysis::analyze(&x, &o).map_err(|e| refuse(&e))?)
 }
 
 /// Items helpers share with the tests (native and wasm).

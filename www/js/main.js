@@ -252,8 +252,10 @@ function validateNow() {
     valid = core.validate(JSON.stringify(exp));
     const l = law(exp.controller.kind);
     for (const w of valid.warnings) {
-      // A guarantee warning goes to the parameter it names, else to the panel.
-      const p = l?.params.find((s) => new RegExp(`\\b${s.name}\\b|${s.symbol.replace(/[.*+?^${}()|[\]\\]/g, "\\$&")}`).test(w.message));
+      // A guarantee warning goes to the parameter its code names (ksw-window-empty → k_sw)
+      // or its message names as controller.NAME; else to the panel.
+      const code = w.code.split("-");
+      const p = l?.params.find((s) => code.includes(s.name.replace(/_/g, ""))) ?? l?.params.find((s) => w.message.includes(`controller.${s.name}`));
       const f = p && fields.get(`controller.${p.name}`);
       if (f) showMessage(f, { kind: "warning", text: `⚠ ${w.message}` });
       else panelMsg("controller", `⚠ ${w.message}`, "warning");
@@ -442,17 +444,33 @@ async function animate() {
     if (!a.cols) {
       const mk = () => new Float64Array(a.n);
       a.cols = { ts, y_d: mk(), y: mk(), u: mk(), e: mk(), signals: Object.fromEntries(Object.keys(c.signals).map((k) => [k, mk()])) };
+      a.dec = a.n > 2 * DECIMATE_BUCKETS ? new Decimator(a.n, DECIMATE_BUCKETS, ts, Object.keys(c.signals)) : null;
     }
     const at = c.k0;
     for (const k of ["y_d", "y", "u", "e"]) a.cols[k].set(c[k], at);
     for (const [k, v] of Object.entries(c.signals)) a.cols.signals[k].set(v, at);
     a.k = at + c.y.length;
+    a.dec?.push(c);
   };
+  // Each frame draws the rows that arrived since the last one, then asks the
+  // worker for the next chunk: the worker steps while the page paints.
   const tick = (now) => {
     if (a.stopped) return;
     const dt = a.last === null ? 1000 / 60 : Math.min(now - a.last, 100);
     a.last = now;
-    if (!a.paused && !a.inflight) {
+    if (a.dirty) {
+      a.dirty = false;
+      const t0 = performance.now();
+      // Long runs draw a min/max envelope kept up to date sample by sample
+      // (a few thousand points a series), so a frame costs the same with
+      // 100k points on screen as with 1k.
+      if (a.dec) draw(a.dec.cols, a.dec.length(), a.dec.t);
+      else draw(a.cols, a.k, a.t);
+      a.frames.push({ at: now, k: a.k, drawMs: performance.now() - t0 });
+      $("#progress-k").textContent = `${fmt(a.k * ts, 3)} s / ${fmt(a.n * ts, 3)} s`;
+      if (a.ended) return finishAnim(a);
+    }
+    if (!a.paused && !a.inflight && !a.ended) {
       a.budget += ((dt / 1000) * Number($("#speed").value)) / ts;
       const n = Math.floor(a.budget);
       if (n > 0) {
@@ -463,11 +481,8 @@ async function animate() {
             a.inflight = false;
             if (a.stopped) return;
             append(r.cols);
-            const t0 = performance.now();
-            draw(a.cols, a.k, a.t);
-            a.frames.push({ at: now, k: a.k, drawMs: performance.now() - t0 });
-            $("#progress-k").textContent = `${fmt(a.k * ts, 3)} s / ${fmt(a.n * ts, 3)} s`;
-            if (!r.running) finishAnim(a);
+            a.dirty = true;
+            a.ended = !r.running;
           },
           (err) => { a.inflight = false; status(err.message, "error"); stopAnim(); },
         );
@@ -477,6 +492,54 @@ async function animate() {
   };
   requestAnimationFrame(tick);
   status(`Animated run at ×${$("#speed").value} real time: H hits the stage, Space pauses`);
+}
+
+/** Buckets of the animation's min/max envelope: more than a plot has pixels. */
+const DECIMATE_BUCKETS = 500;
+
+/**
+ * The min/max envelope of a run's columns, filled as samples arrive: bucket b
+ * holds samples b·size..(b+1)·size and becomes two points (its min, then its
+ * max) per series, at the bucket's start and middle.
+ */
+class Decimator {
+  constructor(n, buckets, ts, signals) {
+    this.size = Math.ceil(n / buckets);
+    this.B = Math.ceil(n / this.size);
+    this.t = new Float64Array(2 * this.B);
+    for (let b = 0; b < this.B; b++) {
+      this.t[2 * b] = b * this.size * ts;
+      this.t[2 * b + 1] = (b * this.size + this.size / 2) * ts;
+    }
+    const mk = () => new Float64Array(2 * this.B);
+    this.cols = { ts, y_d: mk(), y: mk(), u: mk(), e: mk(), signals: Object.fromEntries(signals.map((k) => [k, mk()])) };
+    this.k = 0;
+  }
+
+  length() {
+    return 2 * Math.ceil(this.k / this.size);
+  }
+
+  push(c) {
+    const pairs = [["y_d", c.y_d], ["y", c.y], ["u", c.u], ["e", c.e]].map(([k, v]) => [this.cols[k], v]);
+    for (const [k, v] of Object.entries(c.signals)) pairs.push([this.cols.signals[k], v]);
+    const n = c.y.length;
+    for (const [dst, src] of pairs) {
+      for (let i = 0; i < n; i++) {
+        const k = c.k0 + i;
+        const b = 2 * Math.floor(k / this.size);
+        const v = src[i];
+        if (k % this.size === 0) {
+          dst[b] = v;
+          dst[b + 1] = v;
+        } else {
+          if (v < dst[b]) dst[b] = v;
+          if (v > dst[b + 1]) dst[b + 1] = v;
+        }
+      }
+    }
+    this.k = c.k0 + n;
+  }
 }
 
 async function finishAnim(a) {
@@ -634,27 +697,36 @@ let tuneJob = null;
 async function tune() {
   const box = $("#tune-out");
   if (!features.tune) return unavailable(box, "PSO tuning (Sec. 4.4.3)");
+  if (!valid) return box.replaceChildren(el("p", { class: "error", text: "The experiment is refused: fix it first." }));
   const opts = { population: Number($("#pso-pop").value), iterations: Number($("#pso-iter").value), objective: $("#pso-obj").value, seed: Number($("#pso-seed").value) };
   const hist = [];
   const bar = $("#pso-progress");
   bar.value = 0;
+  box.replaceChildren();
   $("#pso-cancel").disabled = false;
   $("#pso-run").disabled = true;
+  const plot = () => linePlot($("#pso-plot"), { xLabel: "iteration", yLabel: `best ${opts.objective}`, series: [{ label: "global best cost (Fig. 4.7)", points: true }] }, [hist.map((_, i) => i), hist]);
+  const t0 = performance.now();
   const job = engine.call("tune", { text: JSON.stringify(exp), options: opts }, (p) => {
+    if (p.iteration === null) {
+      $("#pso-ranges").textContent = `Searching ${p.ranges.map((r) => `${r.name} ∈ ${r.min.type === "open" ? "(" : "["}${r.min.value}, ${r.max.value}${r.max.type === "open" ? ")" : "]"}`).join(", ")}`;
+      return;
+    }
     hist.push(p.best_cost);
-    bar.value = p.iteration / opts.iterations;
-    $("#pso-status").textContent = `iteration ${p.iteration} of ${opts.iterations}: best ${opts.objective} ${fmt(p.best_cost)}`;
-    linePlot($("#pso-plot"), { xLabel: "iteration", yLabel: `best ${opts.objective}`, series: [{ label: "best cost", points: true }] }, [hist.map((_, i) => i + 1), hist]);
+    bar.value = p.iteration / Math.max(1, p.iterations);
+    $("#pso-status").textContent = `Iteration ${p.iteration} of ${p.iterations} · ${p.evaluations} closed-loop runs · best ${opts.objective} ${fmt(p.best_cost)}`;
+    plot();
   });
   tuneJob = job;
   try {
     const r = await job;
-    $("#pso-status").textContent = `${r.cancelled ? "Cancelled" : "Done"}: best ${opts.objective} ${fmt(r.best_cost)} with ${JSON.stringify(r.best_params)}`;
-    if (r.history) linePlot($("#pso-plot"), { xLabel: "iteration", yLabel: `best ${opts.objective}`, series: [{ label: "best cost (Fig. 4.7)", points: true }] }, [r.history.map((_, i) => i + 1), r.history]);
-    if (r.best_params) {
-      const apply = el("button", { type: "button", text: "Use the tuned parameters", onclick: () => { Object.assign(exp.controller, r.best_params); changed({ rerender: true }); runNow(); } });
-      box.replaceChildren(apply);
-    }
+    const secs = (performance.now() - t0) / 1000;
+    hist.length = 0;
+    hist.push(...r.pso.history);
+    plot();
+    bar.value = r.pso.stopped ? bar.value : 1;
+    $("#pso-status").textContent = `${r.pso.stopped ? "Cancelled" : "Done"} after ${r.pso.evaluations} runs in ${fmt(secs, 3)} s: best ${r.objective} ${fmt(r.best_cost)} with ${Object.entries(r.best).map(([k, v]) => `${k} = ${fmt(v, 5)}`).join(", ")}`;
+    box.replaceChildren(el("button", { type: "button", class: "primary", text: "Use the tuned parameters and run", onclick: () => { exp = JSON.parse(r.file); changed({ rerender: true }); runNow(); showTab("plots"); } }));
   } catch (err) {
     $("#pso-status").textContent = err.message;
   } finally {
@@ -667,32 +739,49 @@ async function tune() {
 async function identify() {
   const box = $("#ident-out");
   if (!features.identify) return unavailable(box, "Identification (Sec. 2.3.2)");
+  box.replaceChildren(el("p", { text: "Identifying…" }));
   try {
-    const r = await engine.call("identify", { options: { stage: exp.stage, n: Number($("#id-n").value), m: Number($("#id-m").value), amplitude_v: Number($("#id-amp").value), duration_s: Number($("#id-dur").value) } });
-    showIdent(r);
+    const r = await engine.call("identify", { text: JSON.stringify(exp), n: Number($("#id-n").value), m: Number($("#id-m").value), low_v: 0, high_v: Number($("#id-amp").value), duration_s: Number($("#id-dur").value), seed: exp.stage.seed ?? 1 });
+    showIdent(r, `the ${exp.stage.preset ?? "ps1h80"} stage of the panels`);
   } catch (err) {
     box.replaceChildren(el("p", { class: "error", text: err.message }));
   }
 }
 
-function showIdent(r) {
+function showIdent(r, source) {
   const box = $("#ident-out");
+  const poly = (c, v) => c.map((x, i) => `${x < 0 ? "−" : "+"} ${fmt(Math.abs(x), 5)} ${v}${i + 1 > 1 ? `_{k−${i}}` : "_k"}`).join(" ");
   box.replaceChildren(
-    el("p", {}, `A = [${r.model.a.map((x) => fmt(x, 5)).join(", ")}], B = [${r.model.b.map((x) => fmt(x, 5)).join(", ")}]`, r.fit_pct !== undefined ? ` · fit ${fmt(r.fit_pct, 4)} %` : ""),
+    el("p", {}, el("strong", { text: `Identified from ${source}: ` }), `y_{k+1} = ${poly(r.model.a.map((x) => -x), "y")} ${poly(r.model.b, "u")}`),
+    el("p", { class: "mono", text: `a = [${r.model.a.map((x) => fmt(x, 5)).join(", ")}]   b = [${r.model.b.map((x) => fmt(x, 5)).join(", ")}]   (thesis (2.2): a = [0.1993, 0.3411], b = [0.4283, 0.2873])` }),
+    el("p", { text: `Fit of the simulated output ${fmt(r.fit_pct, 4)} % · one-step fit ${fmt(r.one_step_fit_pct, 4)} % · residual ${fmt(r.residual_rms_um * 1000, 3)} nm RMS · static gain ${fmt(r.static_gain, 4)} µm/V · ${r.samples} equations` }),
+    el("div", { class: "buttons" }, el("button", { type: "button", text: "Use this model in the controller", onclick: () => { exp.controller.model = r.model; changed({ rerender: true }); status("The controller now uses the identified model"); } })),
     el("div", { id: "ident-plot" }),
-    el("button", { type: "button", text: "Use this model in the controller", onclick: () => { exp.controller.model = r.model; changed({ rerender: true }); } }),
   );
-  if (r.y && r.y_model) linePlot($("#ident-plot"), { xLabel: "t (s)", yLabel: "y (µm)", series: [{ label: "measured y" }, { label: "model output", dash: [5, 3] }] }, [r.t, r.y, r.y_model]);
+  const n = r.y.length;
+  const t = timeOf(n, r.ts);
+  linePlot($("#ident-plot"), { xLabel: "t (s)", yLabel: "y (µm)", series: [{ label: "measured y", color: COLORS[0] }, { label: "model output (Fig. 2.4)", color: COLORS[1], dash: [6, 3] }, { label: "u (V)", color: "#999" }] }, [t, r.y, r.y_model, r.u]);
 }
 
 async function identifyCsv(file) {
   const box = $("#ident-out");
   if (!features.identify) return unavailable(box, "Identification (Sec. 2.3.2)");
   try {
-    showIdent(await engine.call("identifyCsv", { csv: await file.text(), options: { n: Number($("#id-n").value), m: Number($("#id-m").value) } }));
+    showIdent(await engine.call("identifyCsv", { csv: await file.text(), n: Number($("#id-n").value), m: Number($("#id-m").value) }), file.name);
   } catch (err) {
-    box.replaceChildren(el("p", { class: "error", text: err.message }));
+    box.replaceChildren(el("p", { class: "error", text: `${file.name}: ${err.message}` }));
   }
+}
+
+/** A small definition list of an object's numbers, booleans and short texts. */
+function facts(title, o) {
+  if (!o) return null;
+  const rows = [];
+  for (const [k, v] of Object.entries(o)) {
+    if (typeof v === "number" || typeof v === "boolean" || typeof v === "string" || v === null) rows.push(el("dt", { text: k }), el("dd", { text: typeof v === "number" ? fmt(v, 5) : String(v) }));
+    else if (Array.isArray(v) && v.length <= 4 && v.every((x) => typeof x === "number" || x === null)) rows.push(el("dt", { text: k }), el("dd", { text: `[${v.map((x) => fmt(x, 4)).join(", ")}]` }));
+  }
+  return el("section", { class: "facts" }, el("h3", { text: title }), el("dl", {}, rows));
 }
 
 async function analyze() {
@@ -700,19 +789,36 @@ async function analyze() {
   if (!features.analyze) return unavailable(box, "Closed-loop analysis (poles, Bode of W_c)");
   if (!valid) return box.replaceChildren(el("p", { class: "error", text: "The experiment is refused: fix it first." }));
   try {
-    const a = await engine.call("analyze", { text: JSON.stringify(exp) });
-    box.replaceChildren(el("div", { id: "poles-plot" }), el("div", { id: "bode-mag" }), el("div", { id: "bode-phase" }), el("pre", { text: JSON.stringify(a.summary ?? {}, null, 1) }));
-    const poles = a.poles ?? [];
+    const a = await engine.call("analyze", { text: JSON.stringify(exp), epsilon_um: Number($("#an-eps").value) || 0 });
+    const cl = a.closed_loop;
+    const ed = a.error_dynamics;
+    const poles = cl?.poles ?? ed?.poles ?? [];
+    const verdict = cl ? (cl.stable ? "stable" : "NOT stable") : ed ? (ed.stable ? "error dynamics stable" : "error dynamics NOT stable") : "";
+    box.replaceChildren(
+      el("p", {}, el("strong", { text: `${a.controller} on the model ${a.model_source}: ` }), `a = [${a.model.a.map((x) => fmt(x, 5)).join(", ")}], b = [${a.model.b.map((x) => fmt(x, 5)).join(", ")}] · ${verdict}${cl ? ` · spectral radius ${fmt(cl.spectral_radius, 4)} · tracking bandwidth ${cl.bandwidth_hz === null ? "beyond Nyquist" : `${fmt(cl.bandwidth_hz, 4)} Hz`}` : ""}`),
+      cl?.equation ? el("p", { class: "hint", text: cl.equation }) : ed?.equation ? el("p", { class: "hint", text: ed.equation }) : "",
+      el("div", { class: "analysis-grid" }, el("div", { id: "poles-plot" }), el("div", {}, el("div", { id: "bode-mag" }), el("div", { id: "bode-phase" }))),
+      el("div", { id: "impulse-plot" }),
+      el("div", { class: "facts-row" }, facts("Theorem 3.1 (DSMC)", a.dsmc), facts("Theorem 3.3 (PPF-DSMC)", a.ppf_dsmc)),
+      a.notes.length ? el("ul", { class: "hint" }, a.notes.map((n) => el("li", { text: n }))) : "",
+    );
     xyPlot($("#poles-plot"), {
-      title: `Closed-loop poles: ${a.stable ? "stable" : "NOT stable"}`,
-      xLabel: "Re z", yLabel: "Im z", equal: true, xr: [-1.3, 1.3], yr: [-1.3, 1.3],
-      series: [{ x: poles.map((p) => p[0]), y: poles.map((p) => p[1]), label: "poles", dots: "x", color: COLORS[1] }],
+      title: `Closed-loop poles (×), plant zeros (●): ${verdict}`,
+      xLabel: "Re z", yLabel: "Im z", equal: true, xr: [-1.3, 1.3], yr: [-1.3, 1.3], height: 340,
+      series: [
+        { x: poles.map((p) => p.re), y: poles.map((p) => p.im), label: "poles", dots: "x", color: COLORS[1] },
+        { x: a.plant_zeros.map((p) => p.re), y: a.plant_zeros.map((p) => p.im), label: "plant zeros", dots: "o", color: COLORS[0] },
+      ],
       decorate: (g, X, Y) => { g.strokeStyle = "#888"; g.lineWidth = 1.5; g.beginPath(); g.ellipse(X(0), Y(0), X(1) - X(0), Y(0) - Y(1), 0, 0, 2 * Math.PI); g.stroke(); },
     });
-    if (a.bode) {
-      linePlot($("#bode-mag"), { xLabel: "f (Hz)", yLabel: "|W_c| (dB)", log: true, series: [{ label: "|W_c|" }] }, [a.bode.f_hz, a.bode.mag_db]);
-      linePlot($("#bode-phase"), { xLabel: "f (Hz)", yLabel: "phase (deg)", log: true, series: [{ label: "∠W_c" }] }, [a.bode.f_hz, a.bode.phase_deg]);
+    if (cl) {
+      const f = cl.frequency;
+      linePlot($("#bode-mag"), { xLabel: "f (Hz)", yLabel: "magnitude (dB)", log: true, height: 170, series: [{ label: "|W_c| (2.49)" }, { label: "|W_pin| (2.50)", dash: [5, 3] }, { label: "|W_pout| (2.51)", dash: [2, 2] }] }, [f.hz, f.wc.magnitude_db, f.wpin.magnitude_db, f.wpout.magnitude_db]);
+      linePlot($("#bode-phase"), { xLabel: "f (Hz)", yLabel: "phase (°)", log: true, height: 150, series: [{ label: "∠W_c" }] }, [f.hz, f.wc.phase_deg]);
+    } else {
+      $("#bode-mag").replaceChildren(el("p", { class: "hint", text: "No linear closed loop to draw a Bode plot of for this law (see the notes)." }));
     }
+    if (ed?.impulse?.length) linePlot($("#impulse-plot"), { xLabel: "sample k", yLabel: "e_k", height: 170, series: [{ label: "impulse response of the error dynamics (Fig. 4.16)", points: true }] }, [ed.impulse.map((_, k) => k), ed.impulse]);
   } catch (err) {
     box.replaceChildren(el("p", { class: "error", text: err.message }));
   }
@@ -836,6 +942,7 @@ function wire() {
   $("#pso-run").addEventListener("click", tune);
   $("#pso-cancel").addEventListener("click", () => tuneJob && engine.cancel(tuneJob.id));
   $("#id-run").addEventListener("click", identify);
+  $("#an-run").addEventListener("click", analyze);
   $("#id-csv").addEventListener("change", (ev) => { const f = ev.target.files?.[0]; if (f) identifyCsv(f); ev.target.value = ""; });
   setupTabs();
   setupKeys();
@@ -857,9 +964,9 @@ async function boot() {
   $("#version").textContent = `core ${core.version()}`;
   document.body.dataset.ready = "1";
   features = await engine.call("features");
-  for (const [k, on] of Object.entries({ tune: features.tune, identify: features.identify, analysis: features.analyze })) {
-    if (!on) unavailable($(`#${k === "tune" ? "tune" : k === "identify" ? "ident" : "analysis"}-out`), { tune: "PSO tuning (Sec. 4.4.3)", identify: "Identification (Sec. 2.3.2)", analysis: "Closed-loop analysis (poles, Bode of W_c)" }[k]);
-  }
+  if (!features.tune) unavailable($("#tune-out"), "PSO tuning (Sec. 4.4.3)");
+  if (!features.identify) unavailable($("#ident-out"), "Identification (Sec. 2.3.2)");
+  if (!features.analyze) unavailable($("#analysis-out"), "Closed-loop analysis (poles, Bode of W_c)");
   await runNow();
   await teacherScenario();
   setupLessons();

@@ -96,8 +96,10 @@ export class TimePlots {
           ...p.series.map((s, i) => ({
             label: s.label,
             stroke: s.color ?? COLORS[i % COLORS.length],
-            width: (s.width ?? 1) * lw(),
-            dash: s.dash,
+            // Animated long runs draw dense envelopes: thin solid lines are
+            // far cheaper to rasterise than wide or dashed ones.
+            width: self.xRange ? 1 : (s.width ?? 1) * lw(),
+            dash: self.xRange ? undefined : s.dash,
             points: { show: false },
             value: (u, v) => fmt(v),
           })),
@@ -126,7 +128,7 @@ export class TimePlots {
 
   /** Sets the data, rebuilding the plots if the panels changed. */
   set(panels, data) {
-    const key = JSON.stringify(panels.map((p) => [p.id, p.series.map((s) => [s.label, s.color, s.dash])]));
+    const key = JSON.stringify([Boolean(this.xRange), panels.map((p) => [p.id, p.series.map((s) => [s.label, s.color, s.dash])])]);
     if (key !== this.key || this.big !== big()) {
       this.build(panels);
       this.key = key;

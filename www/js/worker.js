@@ -92,9 +92,10 @@ const ops = {
   // Steps n samples, returns the new rows.
   async sessionStep({ n }) {
     if (!session) throw new Error("no animated run");
+    const t0 = performance.now();
     const running = session.step(n);
     const cols = session.take();
-    return { value: { running, k: session.k(), cols }, transfer: buffers(cols) };
+    return { value: { running, k: session.k(), cols, ms: performance.now() - t0 }, transfer: buffers(cols) };
   },
 
   async sessionHit({ amplitude_um, duration_s }) {
@@ -112,36 +113,36 @@ const ops = {
     return { value: { runId, summary, cols }, transfer: buffers(cols) };
   },
 
-  // PSO tuning, one iteration a task (core's Tuner, when this build has it).
+  // PSO tuning, one iteration a task, so a cancel is seen between iterations.
   async tune({ text, options }, id) {
-    if (typeof core.Tuner !== "function") throw new Error("PSO tuning is not available in this build yet");
-    const t = new core.Tuner(text, JSON.stringify(options ?? {}));
+    const o = options ?? {};
+    const t = new core.Tuner(text, o.population ?? 5, o.iterations ?? 15, o.objective ?? "itae", o.seed ?? 1, o.ranges ?? null);
     try {
+      postMessage({ id, progress: { iteration: null, ranges: t.ranges() } });
       while (!t.done()) {
-        if (cancelled.has(id)) return { value: { cancelled: true, ...t.result() } };
-        t.step();
-        postMessage({ id, progress: t.progress() });
+        if (cancelled.has(id)) return { value: t.result(true) };
+        const p = t.step();
+        postMessage({ id, progress: p });
         await yieldNow();
       }
-      return { value: t.result() };
+      return { value: t.result(false) };
     } finally {
       t.free();
     }
   },
 
-  async identify({ options }) {
-    if (typeof core.identify !== "function") throw new Error("identification is not available in this build yet");
-    return { value: core.identify(JSON.stringify(options ?? {})) };
+  async identify({ text, n, m, low_v, high_v, duration_s, seed }) {
+    const r = core.identify(text, n, m, low_v, high_v, duration_s, seed);
+    return { value: r, transfer: [r.u.buffer, r.y.buffer, r.y_model.buffer] };
   },
 
-  async identifyCsv({ csv, options }) {
-    if (typeof core.identifyCsv !== "function") throw new Error("identification from a CSV is not available in this build yet");
-    return { value: core.identifyCsv(csv, JSON.stringify(options ?? {})) };
+  async identifyCsv({ csv, n, m }) {
+    const r = core.identifyCsv(csv, n, m);
+    return { value: r, transfer: [r.u.buffer, r.y.buffer, r.y_model.buffer] };
   },
 
-  async analyze({ text }) {
-    if (typeof core.analyze !== "function") throw new Error("closed-loop analysis is not available in this build yet");
-    return { value: core.analyze(text) };
+  async analyze({ text, epsilon_um }) {
+    return { value: core.analyze(text, epsilon_um ?? 0) };
   },
 };
 

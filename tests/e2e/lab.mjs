@@ -1,0 +1,233 @@
+// End-to-end test of the lab in a real browser: playwright-core drives the
+// system Chromium headless against `hw-bridge serve` on a free port.
+//
+//   node tests/e2e/lab.mjs        (after `cargo xtask` built www/pkg and hw-bridge)
+//
+// Checks: the page loads without a console error and is interactive fast;
+// a controller picked in the panel runs the standard sine and the metrics on
+// the page equal `hw-bridge run --json` of the same file, bit for bit; a
+// changed parameter changes the plot; a refused value shows core's message
+// at its field; the share link carries the experiment; an animated run with
+// a hit works and keeps its frame rate with 100k points; the lesson loads.
+// Prints the speed figures; saves screenshots in tests/e2e/out/.
+
+import { spawn, execFileSync } from "node:child_process";
+import { mkdirSync, writeFileSync, existsSync } from "node:fs";
+import { dirname, join } from "node:path";
+import { fileURLToPath } from "node:url";
+import assert from "node:assert/strict";
+import { chromium } from "playwright-core";
+
+const here = dirname(fileURLToPath(import.meta.url));
+const root = join(here, "..", "..");
+const out = join(here, "out");
+mkdirSync(out, { recursive: true });
+const target = process.env.CARGO_TARGET_DIR ?? join(root, "target");
+const bridge = join(target, "debug", "hw-bridge");
+assert.ok(existsSync(bridge), `${bridge} missing: cargo build -p piezolab-hw-bridge`);
+assert.ok(existsSync(join(root, "www", "pkg", "piezolab_web_bg.wasm")), "www/pkg missing: cargo xtask lab (or the wasm build step)");
+
+const step = (name) => console.log(`e2e: ${name}`);
+
+/** `hw-bridge serve --port 0`, resolved with the URL it prints. */
+function serve() {
+  return new Promise((resolve, reject) => {
+    const child = spawn(bridge, ["serve", "--port", "0", "--www", join(root, "www")], { stdio: ["ignore", "pipe", "inherit"] });
+    let buf = "";
+    const timer = setTimeout(() => reject(new Error("hw-bridge serve printed no URL within 10 s")), 10000);
+    child.stdout.on("data", (d) => {
+      buf += d;
+      const m = /http:\/\/127\.0\.0\.1:\d+\/?/.exec(buf);
+      if (m) {
+        clearTimeout(timer);
+        resolve({ child, url: m[0].endsWith("/") ? m[0] : `${m[0]}/` });
+      }
+    });
+    child.on("exit", (c) => reject(new Error(`hw-bridge serve exited (${c})`)));
+  });
+}
+
+const { child, url } = await serve();
+step(`serving at ${url}`);
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
+  headless: true,
+  args: ["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"],
+});
+const problems = [];
+const figures = {};
+
+async function newPage(viewport = { width: 1440, height: 1000 }) {
+  const page = await browser.newPage({ viewport });
+  page.on("console", (m) => { if (m.type() === "error" || m.type() === "warning") problems.push(`console ${m.type()}: ${m.text()}`); });
+  page.on("pageerror", (e) => problems.push(`page error: ${e.message}`));
+  page.on("response", (r) => { if (r.status() >= 400) problems.push(`HTTP ${r.status()} ${r.url()}`); });
+  return page;
+}
+
+/** The metrics the page shows for its current run: {key: number|null}, digest, samples. */
+async function pageMetrics(page) {
+  return page.evaluate(() => {
+    const m = {};
+    for (const td of document.querySelectorAll("#metrics td[data-value]")) m[td.dataset.key] = td.dataset.value === "null" ? null : Number(td.dataset.value);
+    return { metrics: m, digest: document.querySelector("#metrics code[data-key=digest]")?.textContent, samples: Number(document.querySelector("#metrics td[data-key=samples]")?.textContent) };
+  });
+}
+
+/** `hw-bridge run FILE --json` of the experiment the page has in its panels. */
+async function cliRun(page, name) {
+  const json = await page.evaluate(() => JSON.stringify(window.piezolab.experiment));
+  const file = join(out, `${name}.json`);
+  writeFileSync(file, json);
+  return JSON.parse(execFileSync(bridge, ["run", file, "--json"], { encoding: "utf8" }));
+}
+
+async function runAndWait(page) {
+  const before = await page.evaluate(() => window.piezolab.current?.runId ?? 0);
+  await page.click("#run");
+  await page.waitForFunction((b) => (window.piezolab.current?.runId ?? 0) > b, before, { timeout: 10000 });
+}
+
+const fieldInput = (path) => `[data-path="${path}"] :is(input, select, textarea)`;
+
+try {
+  const page = await newPage();
+  const t0 = Date.now();
+  await page.goto(url);
+  await page.waitForSelector("body[data-ready='1']", { timeout: 10000 });
+  figures.interactive_ms = Date.now() - t0;
+  await page.waitForSelector("body[data-booted='1']", { timeout: 20000 });
+  step(`interactive after ${figures.interactive_ms} ms`);
+
+  // Every law of the registry is in the controller panel.
+  const kinds = await page.$$eval(`${fieldInput("controller.kind")} option`, (os) => os.map((o) => o.value));
+  assert.deepEqual(kinds, ["pid", "mpc", "pseudo-mpc", "dsmc", "dismc", "ppf-dsmc", "fopid", "dfismc"]);
+
+  // Pick a controller, run the standard sine, compare with hw-bridge run.
+  for (const kind of ["pid", "ppf-dsmc", "dismc"]) {
+    await page.selectOption(fieldInput("controller.kind"), kind);
+    await runAndWait(page);
+    const got = await pageMetrics(page);
+    const want = await cliRun(page, `exp-${kind}`);
+    assert.equal(got.digest, want.digest, `${kind}: trace digest page vs hw-bridge run`);
+    assert.equal(got.samples, want.samples);
+    for (const [k, v] of Object.entries(want.metrics)) assert.equal(got.metrics[k], v, `${kind}: ${k} page ${got.metrics[k]} vs hw-bridge run ${v}`);
+    step(`${kind}: page metrics equal hw-bridge run (RMSTE ${want.metrics.rmste_ss_um} µm, digest ${want.digest})`);
+  }
+
+  // Change a parameter: the plot changes.
+  await page.selectOption(fieldInput("controller.kind"), "pid");
+  await runAndWait(page);
+  const shotA = await page.locator("#plots").screenshot();
+  const dA = (await pageMetrics(page)).digest;
+  await page.fill(fieldInput("controller.kp"), "0.3");
+  await page.locator(fieldInput("controller.kp")).blur();
+  await runAndWait(page);
+  const shotB = await page.locator("#plots").screenshot();
+  const dB = (await pageMetrics(page)).digest;
+  assert.notEqual(dA, dB, "a changed K_P changes the trace");
+  assert.ok(!shotA.equals(shotB), "a changed K_P changes the plot");
+  step("a changed parameter changes the trace and the plot");
+
+  // Keyboard: R runs.
+  const before = await page.evaluate(() => window.piezolab.current.runId);
+  await page.focus("#tabbtn-plots");
+  await page.keyboard.press("r");
+  await page.waitForFunction((b) => window.piezolab.current.runId > b, before);
+  step("the R key runs");
+
+  // A refusal shows core's message at its field.
+  await page.fill(fieldInput("controller.kp"), "-1");
+  await page.locator(fieldInput("controller.kp")).blur();
+  const msg = await page.textContent('[data-path="controller.kp"] .msg');
+  assert.match(msg, /^controller\.kp = -1: out of range, allowed \[0, inf\) \(3\.109\)$/);
+  assert.ok(await page.isDisabled("#run"), "a refused experiment cannot run");
+  assert.ok(await page.isVisible("#refusal"));
+  await page.screenshot({ path: join(out, "refusal.png") });
+  step(`refusal at the field: "${msg}"`);
+  await page.fill(fieldInput("controller.kp"), "0.1");
+  await page.locator(fieldInput("controller.kp")).blur();
+  assert.ok(!(await page.isDisabled("#run")));
+
+  // Guarantee warnings of PPF-DSMC (Table 3.1's K_sw window is empty) appear at the field.
+  await page.selectOption(fieldInput("controller.kind"), "ppf-dsmc");
+  const warn = await page.$$eval(".field.has-warning .msg, #controller-msg", (es) => es.map((e) => e.textContent).join(" "));
+  step(`PPF-DSMC guarantee warnings: ${warn || "(none)"}`);
+
+  // The share link carries the experiment.
+  await page.fill(fieldInput("controller.lambda"), "0.2");
+  await page.locator(fieldInput("controller.lambda")).blur();
+  await page.click("#share");
+  const link = await page.inputValue("#share-url");
+  const expected = await page.evaluate(() => window.piezolab.experiment);
+  const p2 = await newPage();
+  await p2.goto(link);
+  await p2.waitForSelector("body[data-booted='1']", { timeout: 20000 });
+  assert.deepEqual(await p2.evaluate(() => window.piezolab.experiment), expected);
+  await p2.close();
+  step(`the share link (${link.length} characters) carries the experiment`);
+
+  // The speed of the core in the browser: a 2 s experiment at 2 kHz.
+  const bench = await page.evaluate(async () => {
+    const { core } = await import("./js/engine.js");
+    const text = core.defaultExperiment();
+    return window.piezolab.engine.call("bench", { text, reps: 200 });
+  });
+  figures.wasm_run_2s_ms_median = bench.median_ms;
+  figures.wasm_run_2s_ms_min = bench.min_ms;
+  step(`the default 2 s experiment (4000 samples) runs in ${bench.median_ms.toFixed(3)} ms (median of ${bench.reps}) in the worker`);
+  assert.ok(bench.median_ms < 5, `a 2 s experiment must run in under 5 ms in the browser, took ${bench.median_ms} ms`);
+
+  // Animated run with a hit, then 100k points on screen.
+  await page.selectOption(fieldInput("controller.kind"), "pid");
+  await page.selectOption("#speed", "1");
+  await page.click("#animate");
+  await page.waitForFunction(() => document.body.classList.contains("animating"));
+  await page.waitForTimeout(400);
+  await page.click("#hit");
+  await page.waitForFunction(() => /Hit the stage/.test(document.querySelector("#status").textContent));
+  await page.screenshot({ path: join(out, "animating.png") });
+  await page.keyboard.press("Space");
+  await page.waitForFunction(() => /Paused/.test(document.querySelector("#status").textContent));
+  await page.keyboard.press("Space");
+  await page.waitForFunction(() => !document.body.classList.contains("animating"), null, { timeout: 30000 });
+  step("animated run at ×1 with a hit and a pause");
+  await page.fill(fieldInput("run.duration_s"), "100");
+  await page.locator(fieldInput("run.duration_s")).blur();
+  await page.selectOption("#speed", "100");
+  await page.evaluate(() => { window.piezolab.lastAnimation = null; });
+  await page.click("#animate");
+  await page.waitForFunction(() => window.piezolab.lastAnimation && !document.body.classList.contains("animating"), null, { timeout: 60000 });
+  const fps = await page.evaluate(() => window.piezolab.lastAnimation);
+  figures.animation = fps;
+  step(`animation of 200k samples at ×100: ${fps.fps.toFixed(1)} frames/s overall, ${fps.fps100k.toFixed(1)} frames/s over ${fps.frames100k} frames with 100k–200k points on screen (draw ${fps.drawMsMean100k?.toFixed(2)} ms a frame)`);
+  assert.ok(fps.frames100k >= 10, "enough frames with 100k points to measure");
+  assert.ok(fps.fps100k >= 50, `an animation with 100k points on screen must keep about 60 frames a second, got ${fps.fps100k}`);
+  await page.fill(fieldInput("run.duration_s"), "2");
+  await page.locator(fieldInput("run.duration_s")).blur();
+
+  // A lesson loads its experiment.
+  await page.click("#tabbtn-lessons");
+  await page.click("#lesson-list li:nth-child(3) button");
+  await page.click("#lesson button.primary");
+  await page.waitForFunction(() => window.piezolab.experiment.controller.kind === "ppf-dsmc");
+  await page.waitForFunction(() => window.piezolab.current?.exp.controller.kind === "ppf-dsmc");
+  step("the PPF-DSMC lesson loads and runs its experiment");
+
+  // Readable screenshots: laptop, then projector mode.
+  await page.click("#tabbtn-plots");
+  await page.waitForTimeout(200);
+  await page.screenshot({ path: join(out, "lab.png") });
+  await page.check("#projector");
+  await page.waitForTimeout(200);
+  await page.screenshot({ path: join(out, "lab-projector.png") });
+  await page.uncheck("#projector");
+
+  assert.deepEqual(problems, [], "no console errors or warnings, no failed requests");
+  writeFileSync(join(out, "figures.json"), JSON.stringify(figures, null, 2));
+  step(`figures: ${JSON.stringify(figures)}`);
+  step("PASS");
+} finally {
+  await browser.close();
+  child.kill();
+}
