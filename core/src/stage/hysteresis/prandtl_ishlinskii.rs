@@ -106,10 +106,6 @@ impl Default for PiParams {
 /// Largest number of play operators accepted.
 pub const MAX_OPERATORS: usize = 256;
 
-/// Operators are stored padded to a multiple of this (padding has d = 0), so
-/// the update runs in fixed lanes with a fixed summation order.
-const LANES: usize = 4;
-
 #[inline(always)]
 fn fmax(a: f64, b: f64) -> f64 {
     if a > b { a } else { b }
@@ -128,54 +124,142 @@ pub fn play(u: f64, r: f64, w: f64) -> f64 {
 
 /// A bank of play operators with weights: y = k u + Σ d_j f_rj(u, w_j), the
 /// common form of the PI model (1.5) and of its inverse.
+/// A bank of play operators with weights: y = k u + Σ d_j f_rj(u, w_j), the
+/// common form of the PI model (1.5) and of its inverse.
+///
+/// Evaluated incrementally, with the same result as applying (1.3) to every
+/// operator: after the last turning point of the input, the operators that
+/// slide (w_j = u ∓ r_j) are exactly those with the smallest thresholds (the
+/// memory curve r ↦ w(r) is 1-Lipschitz, so w_j ± r_j is monotone in r_j).
+/// The bank keeps their number p, the sum S of d_j w_j over the stuck ones and
+/// prefix sums of d_j and d_j r_j, so that between turning points an update
+/// costs O(1) plus one comparison per operator that starts to slide:
+/// y = k u + D_p u ∓ DR_p + S. At a turning point the sliding states are
+/// written back (O(p)); every 64 turning points S is summed afresh (O(N)),
+/// so rounding cannot drift.
+/// The operators caught between two turning points, and the order of the
+/// sums, do not depend on how finely the input is sampled: the output is
+/// rate independent to the last bit.
 #[derive(Clone, Debug, PartialEq)]
 struct PlayBank {
     k: f64,
     r: Vec<f64>,
     d: Vec<f64>,
     w: Vec<f64>,
-    n: usize,
+    /// Σ_{j<p} d_j, for p = 0..=N.
+    dsum: Vec<f64>,
+    /// Σ_{j<p} d_j r_j, for p = 0..=N.
+    drsum: Vec<f64>,
+    /// Number of sliding operators (a prefix).
+    p: usize,
+    /// Direction since the last turning point: +1 up, −1 down, 0 none yet.
+    dir: i8,
+    /// Last input.
+    u: f64,
+    /// Σ_{j≥p} d_j w_j.
+    stuck: f64,
+    /// Turning points so far (wrapping).
+    turns: u32,
 }
+
+/// Every this many turning points the stuck sum of a [`PlayBank`] is summed afresh.
+const RESUM_TURNS: u32 = 64;
 
 impl PlayBank {
     fn new(k: f64, r: &[f64], d: &[f64]) -> Self {
         let n = r.len();
-        let padded = n.div_ceil(LANES) * LANES;
-        let mut rr = Vec::with_capacity(padded);
-        let mut dd = Vec::with_capacity(padded);
-        rr.extend_from_slice(r);
-        dd.extend_from_slice(d);
-        rr.resize(padded, 0.0);
-        dd.resize(padded, 0.0);
+        let mut dsum = Vec::with_capacity(n + 1);
+        let mut drsum = Vec::with_capacity(n + 1);
+        let (mut a, mut b) = (0.0, 0.0);
+        dsum.push(a);
+        drsum.push(b);
+        for (&r, &d) in r.iter().zip(d) {
+            a += d;
+            b += d * r;
+            dsum.push(a);
+            drsum.push(b);
+        }
         Self {
             k,
-            r: rr,
-            d: dd,
-            w: alloc::vec![0.0; padded],
-            n,
+            r: r.to_vec(),
+            d: d.to_vec(),
+            w: alloc::vec![0.0; n],
+            dsum,
+            drsum,
+            p: 0,
+            dir: 0,
+            u: 0.0,
+            stuck: 0.0,
+            turns: 0,
         }
     }
 
-    /// Advances every operator to u by (1.2) and returns k u + Σ d_j w_j.
+    /// A turning point at the last input: the sliding operators stop, their
+    /// states are written back and join the stuck sum (every
+    /// [`RESUM_TURNS`]-th turn the sum is formed afresh, so rounding cannot drift).
+    #[inline(never)]
+    fn turn(&mut self, dir: i8) {
+        let u = self.u;
+        let p = self.p;
+        if self.dir > 0 {
+            for (w, &r) in self.w[..p].iter_mut().zip(&self.r) {
+                *w = u - r;
+            }
+            self.stuck += self.dsum[p] * u - self.drsum[p];
+        } else if self.dir < 0 {
+            for (w, &r) in self.w[..p].iter_mut().zip(&self.r) {
+                *w = u + r;
+            }
+            self.stuck += self.dsum[p] * u + self.drsum[p];
+        }
+        self.turns = self.turns.wrapping_add(1);
+        if self.turns.is_multiple_of(RESUM_TURNS) {
+            self.stuck = self.w.iter().zip(&self.d).map(|(w, d)| d * w).sum();
+        }
+        self.p = 0;
+        self.dir = dir;
+    }
+
+    /// Advances every operator to u by (1.2)–(1.3) and returns k u + Σ d_j w_j.
     #[inline]
     fn update(&mut self, u: f64) -> f64 {
-        let mut acc = [0.0f64; LANES];
-        for ((w, r), d) in self
-            .w
-            .chunks_exact_mut(LANES)
-            .zip(self.r.chunks_exact(LANES))
-            .zip(self.d.chunks_exact(LANES))
-        {
-            for l in 0..LANES {
-                w[l] = play(u, r[l], w[l]);
-                acc[l] += d[l] * w[l];
+        let n = self.r.len();
+        if u > self.u {
+            if self.dir <= 0 {
+                self.turn(1);
+            }
+            // (1.3) going up: operator p slides once u − r_p ≥ w_p.
+            while self.p < n && u - self.r[self.p] >= self.w[self.p] {
+                self.stuck -= self.d[self.p] * self.w[self.p];
+                self.p += 1;
+            }
+        } else if u < self.u {
+            if self.dir >= 0 {
+                self.turn(-1);
+            }
+            // (1.3) going down: operator p slides once u + r_p ≤ w_p.
+            while self.p < n && u + self.r[self.p] <= self.w[self.p] {
+                self.stuck -= self.d[self.p] * self.w[self.p];
+                self.p += 1;
             }
         }
-        self.k * u + ((acc[0] + acc[1]) + (acc[2] + acc[3]))
+        self.u = u;
+        let sliding = if self.dir > 0 {
+            self.dsum[self.p] * u - self.drsum[self.p]
+        } else {
+            self.dsum[self.p] * u + self.drsum[self.p]
+        };
+        self.k * u + (sliding + self.stuck)
     }
 
+    /// Back to the virgin state: every w_j = 0 at u = 0.
     fn reset(&mut self) {
         self.w.iter_mut().for_each(|w| *w = 0.0);
+        self.p = 0;
+        self.dir = 0;
+        self.u = 0.0;
+        self.stuck = 0.0;
+        self.turns = 0;
     }
 }
 
@@ -388,12 +472,12 @@ impl PrandtlIshlinskii {
 
     /// The thresholds r_j, V.
     pub fn thresholds(&self) -> &[f64] {
-        &self.bank.r[..self.bank.n]
+        &self.bank.r
     }
 
     /// The densities d_j of (1.5).
     pub fn weights(&self) -> &[f64] {
-        &self.bank.d[..self.bank.n]
+        &self.bank.d
     }
 
     /// The centre v_c of the operators' input, V.
@@ -476,12 +560,12 @@ impl InversePi {
 
     /// The inverse's thresholds s_j, V.
     pub fn thresholds(&self) -> &[f64] {
-        &self.bank.r[..self.bank.n]
+        &self.bank.r
     }
 
     /// The inverse's weights b_j (nonpositive).
     pub fn weights(&self) -> &[f64] {
-        &self.bank.d[..self.bank.n]
+        &self.bank.d
     }
 
     /// The inverse's linear gain b_0 = 1/K.
@@ -557,12 +641,39 @@ mod tests {
         assert!(m.update(0.0) > 0.5);
     }
 
-    /// Rate independence: the same turning points sampled at different rates give the same output.
+    /// Rate independence: the same turning points sampled at different rates give
+    /// the same output, to the last bit.
     #[test]
     fn rate_independent() {
         let mut a = model();
         let mut b = model();
-        rate_independence(|v| a.update(v), |v| b.update(v), VMAX, 1e-12);
+        rate_independence(|v| a.update(v), |v| b.update(v), VMAX, 0.0);
+    }
+
+    /// The incremental evaluation equals (1.3) applied to every operator, also
+    /// along a path that turns at every step (sensor-noise dither).
+    #[test]
+    fn incremental_equals_direct() {
+        let mut m = model();
+        let (r, d) = (m.thresholds().to_vec(), m.weights().to_vec());
+        let (k, c) = (m.linear_gain(), m.centre());
+        let mut w = alloc::vec![0.0; r.len()];
+        let path = wander_path(VMAX, 4000, 3);
+        let dither = path
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + if i % 2 == 0 { 0.05 } else { -0.05 } * (i % 7) as f64);
+        let mut worst: f64 = 0.0;
+        for v in path.iter().copied().chain(dither) {
+            let u = v - c;
+            let mut h = c + k * u;
+            for j in 0..r.len() {
+                w[j] = play(u, r[j], w[j]);
+                h += d[j] * w[j];
+            }
+            worst = worst.max((m.update(v) - h).abs());
+        }
+        assert!(worst < 1e-10, "{worst}");
     }
 
     /// The output stays finite and within [−v_max, 2 v_max] for inputs in range.
