@@ -16,7 +16,8 @@
 //! response to that shape is also precomputed. The scheme is exact for a linear
 //! stage (`hysteresis = "none"`) and second-order accurate otherwise; the
 //! sub-step convergence test (tests/tests/stage.rs) measures what doubling the
-//! sub-steps changes.
+//! sub-steps changes: from 8 to 16, at most 1.2 nm (3.4e-5 of the peak) on a
+//! 10 Hz, 40 V sine with 5 V steps, below the sensor's 2 nm resolution.
 //!
 //! See [`SimStage`] for the preset's constants and the choices behind them.
 
@@ -36,6 +37,10 @@ pub const MAX_SUBSTEPS: usize = 1024;
 /// of control voltage: 0 to 65 V, the 30 µm travel at the small-signal gain
 /// 0.46 µm/V of (2.2) (the spec's default; see [`SimStage`]).
 pub const PS1H80_U_RANGE: (f64, f64) = (0.0, 65.0);
+
+/// The upper end of the hysteresis models' major loop, V: the default
+/// actuator range's, fixed (it is the stack's, not the controller's clamp).
+pub const HYSTERESIS_V_MAX: f64 = PS1H80_U_RANGE.1;
 
 /// The amplifier's voltage gain, V at the piezo per V of DAQ output: the PH301
 /// maps the DAQ's 0–10 V onto 0–150 V.
@@ -198,8 +203,9 @@ impl Discrete {
 /// # The chain
 /// - Amplifier: first-order pole at 6 kHz ([`AMP_BANDWIDTH_HZ`]).
 /// - Hysteresis (`hysteresis`, default prandtl-ishlinskii): acts on the
-///   amplifier output for inputs in `[0, v_max]`, v_max = min(u_max, 150 V),
-///   so the major loop spans the actuator range.
+///   amplifier output, with its major loop over `[0, v_max]`, v_max =
+///   [`HYSTERESIS_V_MAX`] = 65 V, the default range: a property of the
+///   stack, so overriding the actuator range does not change the stage.
 /// - Creep (`creep`, default on; [`super::creep::CreepParams`]): the bank of
 ///   [`super::creep`], 1.5 % of the step per decade by default.
 /// - Mechanics: [`Mechanics`], calibrated ([`PS1H80_MECHANICS`]).
@@ -357,6 +363,12 @@ impl SimStage {
                 });
             }
         }
+        if cfg.model.is_some() {
+            return Err(ConfigError::invalid(
+                "stage.model",
+                "only the nominal preset is an ARX model (2.1); the ps1h80 stage is a physical chain (use preset = \"nominal\")",
+            ));
+        }
         let lo = cfg.u_min_v.unwrap_or(PS1H80_U_RANGE.0);
         let hi = cfg.u_max_v.unwrap_or(PS1H80_U_RANGE.1);
         if hi <= AMP_RANGE_V.0 {
@@ -373,7 +385,7 @@ impl SimStage {
                 alloc::format!("must be below stage.u_max_v = {hi}, got {lo}"),
             ));
         }
-        let v_max = hi.min(AMP_RANGE_V.1);
+        let v_max = HYSTERESIS_V_MAX;
         let kind = cfg.hysteresis.unwrap_or(HysteresisKind::PrandtlIshlinskii);
         let hyst = Hysteresis::new(kind, cfg, v_max)?;
         let creep = if cfg.creep.unwrap_or(true) {
