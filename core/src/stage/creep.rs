@@ -18,9 +18,12 @@
 //! ρ = 2.
 //!
 //! Every element is slow against the sample period (τ_min ≥ 2 ms by
-//! validation, ≥ 4 Ts in use): the bank is updated once per sample, exactly
-//! (`xᵢ += (1 − e^{−Ts/τᵢ})(h − xᵢ)` with the factors computed at
-//! construction), not per sub-step: a few multiply-adds a sample.
+//! validation, 0.1 s by default, against Ts = 0.5 ms): the bank is updated
+//! once per sample, not per sub-step, by the exact discretisation for an
+//! input held over the sample (`xᵢ += (1 − e^{−Ts/τᵢ})(h − xᵢ)`, factors
+//! computed at construction), with h the hysteresis output at the end of the
+//! sample; its output is then held over the next sample. That costs nine
+//! multiply-adds a sample with the defaults (4 decades, 2 elements a decade).
 
 use alloc::format;
 
