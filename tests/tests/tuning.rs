@@ -74,8 +74,10 @@ fn pso_safe_zone_converges_within_15_iterations() {
 /// adds K_I e_{k−1}: under the same bound K_I ≤ 1 (4.34) the fractional
 /// integral is about 2000 times weaker, the step barely moves in 0.5 s, and
 /// the swarm ends on the zone's corner (K_P = 0.5, K_I = 1, K_D = 1, α = 0.9).
-/// The thesis's Table 4.1 gains, with the same units, would need a plant
-/// with about 2000 times the static gain; we keep the formulas as printed.
+/// The thesis's experiments must have scaled the fractional integral
+/// differently (the text does not say how); we keep (4.21)–(4.23) as printed
+/// and report the deviation. With the bound scaled by 1/Ts the two laws tie
+/// (`fopid_with_scaled_integral_matches_pid`).
 #[test]
 fn known_deviation_fopid_not_better_than_pso_pid_fig_4_11() {
     let fo = step_file("fopid");
