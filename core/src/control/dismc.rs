@@ -76,6 +76,9 @@ pub struct Dismc {
     /// K_I Ts.
     kits: f64,
     chi: f64,
+    /// 1/b1 and 1/(b1 (1 + K_I Ts)), computed once.
+    inv_b1: f64,
+    inv_b1k: f64,
     lo: f64,
     hi: f64,
     /// ε_{k−1}.
@@ -87,9 +90,13 @@ impl Dismc {
     /// A DISMC at rest (ε_{−1} = 0) on `model` (validated), with K_I > 0,
     /// χ ∈ (0, 1), sample time `ts` and the actuator range `[lo, hi]`.
     pub fn new(model: &ArxModel, ki: f64, chi: f64, ts: f64, lo: f64, hi: f64) -> Self {
+        let nom = Nominal::new(model);
+        let kits = ki * ts;
         Self {
-            nom: Nominal::new(model),
-            kits: ki * ts,
+            inv_b1: 1.0 / nom.b1(),
+            inv_b1k: 1.0 / (nom.b1() * (1.0 + kits)),
+            nom,
+            kits,
             chi,
             lo,
             hi,
@@ -112,11 +119,10 @@ impl Controller for Dismc {
         self.eps = (self.eps + self.kits * e).clamp(-EPS_LIMIT_UM, EPS_LIMIT_UM);
         // (3.23).
         let sv = e + self.eps;
-        let b1 = self.nom.b1();
         // (3.28): the model inversion to y_{d,k+1} (with p̂_k), minus the
         // correction that makes S_{k+1} = χ S_k (3.27) through (3.26).
-        let u = (s.y_d_ahead(1) + self.nom.known() - p_hat) / b1
-            - (e - (1.0 - self.chi) * sv) / (b1 * (1.0 + self.kits));
+        let u = (s.y_d_ahead(1) + self.nom.known() - p_hat) * self.inv_b1
+            - (e - (1.0 - self.chi) * sv) * self.inv_b1k;
         self.sig = [sv, self.eps, p_hat];
         finite_u(u, s.u_prev, self.lo, self.hi)
     }

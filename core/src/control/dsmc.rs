@@ -81,6 +81,8 @@ pub struct Dsmc {
     nom: Nominal,
     lambda: f64,
     k_sw: f64,
+    /// 1/b1, computed once: a multiplication per step instead of a division.
+    inv_b1: f64,
     lo: f64,
     hi: f64,
     /// e_{k−1}; `None` before the first sample.
@@ -92,8 +94,10 @@ impl Dsmc {
     /// A DSMC at rest on `model` (validated), with λ ∈ (0, 1), K_sw ≥ 0 and
     /// the actuator range `[lo, hi]`.
     pub fn new(model: &ArxModel, lambda: f64, k_sw: f64, lo: f64, hi: f64) -> Self {
+        let nom = Nominal::new(model);
         Self {
-            nom: Nominal::new(model),
+            inv_b1: 1.0 / nom.b1(),
+            nom,
             lambda,
             k_sw,
             lo,
@@ -124,9 +128,8 @@ impl Controller for Dsmc {
         let sw = self.k_sw * sign(sv);
         // (3.10): the equivalent control (3.5) that puts S_{k+1} = 0 on the
         // model with the estimated disturbance, plus the switching term.
-        let b1 = self.nom.b1();
-        let u = (-self.lambda * e + s.y_d_ahead(1) + self.nom.known() - p_hat + sw) / b1;
-        self.sig = [sv, p_hat, sw / b1];
+        let u = (-self.lambda * e + s.y_d_ahead(1) + self.nom.known() - p_hat + sw) * self.inv_b1;
+        self.sig = [sv, p_hat, sw * self.inv_b1];
         finite_u(u, s.u_prev, self.lo, self.hi)
     }
 

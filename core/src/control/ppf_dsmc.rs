@@ -391,6 +391,8 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
 pub struct PpfDsmc {
     nom: Nominal,
     p: PpfParams,
+    /// 1/b1, computed once.
+    inv_b1: f64,
     lo: f64,
     hi: f64,
     /// μ_k.
@@ -409,8 +411,10 @@ impl PpfDsmc {
     /// with checked parameters (see [`PpfParams::check`]) and the actuator
     /// range `[lo, hi]`.
     pub fn new(model: &ArxModel, p: PpfParams, lo: f64, hi: f64) -> Self {
+        let nom = Nominal::new(model);
         Self {
-            nom: Nominal::new(model),
+            inv_b1: 1.0 / nom.b1(),
+            nom,
             p,
             lo,
             hi,
@@ -469,7 +473,7 @@ impl Controller for PpfDsmc {
         // Switching term (3.7), sign (3.9).
         let sw = p.k_sw * sign(sv);
         // (3.74) = (3.69) + (3.7).
-        let u = (s.y_d_ahead(1) + self.nom.known() - p_hat - e_target + sw) / self.nom.b1();
+        let u = (s.y_d_ahead(1) + self.nom.known() - p_hat - e_target + sw) * self.inv_b1;
         self.sig = [
             sv,
             tau,
