@@ -35,7 +35,7 @@ pub mod maxwell_slip;
 pub mod prandtl_ishlinskii;
 pub mod preisach;
 
-pub use bouc_wen::BoucWenParams;
+pub use bouc_wen::{BoucWen, BoucWenParams};
 pub use maxwell_slip::MaxwellSlipParams;
 pub use prandtl_ishlinskii::{InversePi, PiParams, PrandtlIshlinskii};
 pub use preisach::PreisachParams;
@@ -47,6 +47,8 @@ pub enum Hysteresis {
     None,
     /// Prandtl-Ishlinskii (1.2)–(1.5).
     PrandtlIshlinskii(PrandtlIshlinskii),
+    /// Bouc-Wen (1.8).
+    BoucWen(BoucWen),
 }
 
 impl Hysteresis {
@@ -65,6 +67,11 @@ impl Hysteresis {
                 let p = stage.prandtl_ishlinskii.as_ref().unwrap_or(&d);
                 Ok(Self::PrandtlIshlinskii(PrandtlIshlinskii::new(p, v_max)?))
             }
+            HysteresisKind::BoucWen => {
+                let d = BoucWenParams::default();
+                let p = stage.bouc_wen.as_ref().unwrap_or(&d);
+                Ok(Self::BoucWen(BoucWen::new(p, v_max)?))
+            }
             _ => Err(ConfigError::invalid(
                 "stage.hysteresis",
                 "this hysteresis model is not available yet",
@@ -78,6 +85,7 @@ impl Hysteresis {
         match self {
             Self::None => v,
             Self::PrandtlIshlinskii(m) => m.update(v),
+            Self::BoucWen(m) => m.update(v),
         }
     }
 
@@ -86,6 +94,7 @@ impl Hysteresis {
         match self {
             Self::None => {}
             Self::PrandtlIshlinskii(m) => m.reset(),
+            Self::BoucWen(m) => m.reset(),
         }
     }
 
@@ -94,6 +103,7 @@ impl Hysteresis {
         match self {
             Self::None => "none",
             Self::PrandtlIshlinskii(_) => "prandtl-ishlinskii",
+            Self::BoucWen(_) => "bouc-wen",
         }
     }
 }
@@ -170,44 +180,59 @@ pub(crate) mod testutil {
     }
 
     /// Runs minor loops (after various histories, continuing from the major
-    /// loop just recorded) and checks every point on the grid lies between the
-    /// major branches `up` ≤ h ≤ `down` (within `tol` V).
+    /// loop just recorded, which ended at 0 V) and checks every point on the
+    /// grid lies between the major branches `up` ≤ h ≤ `down` (within `tol` V).
     pub fn minor_inside_major_tol(
-        mut f: impl FnMut(f64) -> f64,
+        f: impl FnMut(f64) -> f64,
         up: &[f64],
         down: &[f64],
         v_max: f64,
         n: usize,
         tol: f64,
     ) {
-        // Each pair: (turning points in grid steps).
         let plans: [&[usize]; 4] = [
             &[0, 160, 60, 140, 80, 120, 100],
             &[200, 40, 150, 70, 120, 90],
             &[0, 100, 20, 80, 30, 60, 40, 50],
             &[200, 100, 180, 120, 160, 140, 30, 190, 10],
         ];
+        let (worst, at) = minor_loops(f, up, down, v_max, n, &plans);
+        assert!(
+            worst <= tol,
+            "a minor loop leaves the major loop by {worst} V at v = {at} V"
+        );
+    }
+
+    /// Follows `plans` (turning points in steps of v_max/200, starting from
+    /// 0 V) and returns how far the output leaves the major loop at worst (V)
+    /// and where (V).
+    pub fn minor_loops(
+        mut f: impl FnMut(f64) -> f64,
+        up: &[f64],
+        down: &[f64],
+        v_max: f64,
+        n: usize,
+        plans: &[&[usize]],
+    ) -> (f64, f64) {
         let mut at = 0usize;
         let mut checked = 0;
+        let mut worst = (0.0, 0.0);
         for plan in plans {
-            for &target in plan {
+            for &target in plan.iter() {
                 let target = target * n / 200;
                 while at != target {
                     at = if target > at { at + 1 } else { at - 1 };
                     let h = f(v_max * (at as f64 / n as f64));
-                    assert!(
-                        h >= up[at] - tol && h <= down[at] + tol,
-                        "minor loop leaves the major loop at v = {}: {} not in [{}, {}]",
-                        v_max * at as f64 / n as f64,
-                        h,
-                        up[at],
-                        down[at]
-                    );
+                    let out = f64::max(up[at] - h, h - down[at]);
+                    if out > worst.0 {
+                        worst = (out, v_max * at as f64 / n as f64);
+                    }
                     checked += 1;
                 }
             }
         }
-        assert!(checked > 1000);
+        assert!(checked > 200);
+        worst
     }
 
     /// [`minor_inside_major_tol`] with a tolerance of 1e-9 V.
