@@ -223,7 +223,7 @@ impl BoucWen {
                 m.x = 0.0;
                 m.z = 0.0;
                 let span = p.alpha * half - (1.0 - p.alpha) * d * zc;
-                if !(span > 0.0) {
+                if span.is_nan() || span <= 0.0 {
                     return Err(ConfigError::invalid(
                         format!("{path}.alpha"),
                         "the hysteretic part cancels the linear part: no normalised gain k exists (1.8)",
