@@ -1,9 +1,10 @@
 //! Property tests over EVERY law in `piezolab_core::control::LAWS`: random
 //! valid parameters (drawn from each law's own `ParamSpec` list), random
 //! references of several kinds, on the nominal and the ps1h80 stages, short
-//! runs. Properties: u is always finite and within the actuator range, the
-//! law never returns a non-finite u (the runner would have to hold), nothing
-//! panics, and the same inputs give bit-identical traces.
+//! runs, sometimes with a hit. Properties: u is always finite and within the
+//! actuator range, the law never returns a non-finite u (the runner would
+//! have to hold), its signals are finite, nothing panics, and the same inputs
+//! give bit-identical traces.
 //!
 //! A law still stubbed (refusing "not available") is skipped, so the test
 //! picks up the other laws as they land; a law that refuses a random
@@ -16,13 +17,13 @@ use piezolab_core::control::{self, Controller, Design, LAWS, LawInfo, Sample};
 use piezolab_core::experiment::{ExperimentFile, RunConfig};
 use piezolab_core::params::{Bound, ParamKind, Params, Value};
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
-use piezolab_core::stage::{Preset, StageConfig};
+use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, Preset, StageConfig};
 use piezolab_core::{ConfigError, Experiment, runner};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 
 /// Cases per law and stage: few, the runs are debug builds in CI.
-const CASES: u32 = 12;
+const CASES: u32 = 20;
 /// Samples per run (0.1 s at 2 kHz).
 const SAMPLES: f64 = 200.0;
 
@@ -80,7 +81,12 @@ fn controller_table(info: &LawInfo, draws: &[(f64, usize)]) -> Params {
     let mut p = Params::new();
     p.insert("kind".into(), Value::Str(info.kind.into()));
     for (spec, &(t, pick)) in info.params.iter().zip(draws) {
-        if let Some(v) = draw(&spec.kind, t, pick) {
+        // One key in four is left out (its default applies), so that
+        // combinations with keys that only go with others get drawn too.
+        if pick % 4 == 0 {
+            continue;
+        }
+        if let Some(v) = draw(&spec.kind, t, pick / 4) {
             p.insert(spec.name.into(), v);
         }
     }
@@ -139,6 +145,20 @@ fn reference(kind: usize, a: f64, b: f64, c: f64) -> ReferenceConfig {
     }
 }
 
+/// A hit of `amp` µm for 5 ms at 40 ms, or none when `amp` is 0.
+fn hit(amp: f64) -> Vec<DisturbanceConfig> {
+    if amp == 0.0 {
+        return Vec::new();
+    }
+    vec![DisturbanceConfig {
+        kind: DisturbanceKind::Impulse,
+        at_s: 0.04,
+        amplitude_um: amp,
+        duration_s: 0.005,
+        frequency_hz: 1.0,
+    }]
+}
+
 fn file(preset: Preset, seed: u64, r: ReferenceConfig, ctrl: Params) -> ExperimentFile {
     ExperimentFile {
         run: RunConfig {
@@ -175,20 +195,22 @@ fn check_law(info: &'static LawInfo, preset: Preset) -> Option<Tally> {
     }
     let n = info.params.len();
     let strat = (
-        prop::collection::vec((0.0f64..=1.0, 0usize..8), n),
+        prop::collection::vec((0.0f64..=1.0, 0usize..32), n),
         (0usize..6, 0.0f64..1.0, 0.0f64..1.0, 0.0f64..1.0),
         0u64..1000,
+        prop_oneof![Just(0.0), -5.0f64..5.0],
     );
     let mut tally = Tally::default();
     let tally_cell = std::cell::RefCell::new(&mut tally);
     let mut r = runner();
-    let result = r.run(&strat, |(draws, (kind, a, b, c), seed)| {
-        let f = file(
+    let result = r.run(&strat, |(draws, (kind, a, b, c), seed, amp)| {
+        let mut f = file(
             preset,
             seed,
             reference(kind, a, b, c),
             controller_table(info, &draws),
         );
+        f.stage.disturbance = hit(amp);
         let exp = match Experiment::new(f) {
             Ok(e) => e,
             Err(e) => {
@@ -225,6 +247,15 @@ fn check_law(info: &'static LawInfo, preset: Preset) -> Option<Tally> {
             one.summary.warnings
         );
         prop_assert!(one.stopped.is_none(), "{:?}", one.stopped);
+        // What the lab plots is finite too.
+        for (name, col) in t.signal_names.iter().zip(&t.signals) {
+            prop_assert!(
+                col.iter().all(|x| x.is_finite()),
+                "{}: signal {} not finite",
+                info.kind,
+                name
+            );
+        }
         // Same inputs, same outputs, to the bit.
         prop_assert_eq!(t.digest(), two.trace.digest());
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
