@@ -486,3 +486,28 @@ fn known_deviation_fig_3_33_maxte_at_1hz_above_0_02() {
         assert!(m > 0.02 && m < 0.15, "{m}");
     }
 }
+
+/// Not a thesis claim: the out-of-zone behaviour this implementation defines
+/// (the theorem assumes the error never leaves the zone). A 2 µm hit for
+/// 5 ms pushes the error of a settled PPF-DSMC (Table 3.1) out of its zone on
+/// ps1h80: `in_zone` drops to 0, u stays finite (nothing held), and the error
+/// is back in the zone within a few samples of the hit's end, and back to
+/// its steady-state level.
+#[test]
+fn ppf_out_of_zone_after_a_hit_recovers() {
+    let stage = "preset = \"ps1h80\"\n[[stage.disturbance]]\nkind = \"impulse\"\n\
+                 at_s = 0.2\namplitude_um = 2.0\nduration_s = 0.005";
+    let (_, o) = run(&step_file(stage, 5.0, &ppf("modified", 2.0, 1.0), 0.4));
+    assert!(!o.summary.warnings.iter().any(|w| w.contains("non-finite")));
+    let z = signal(&o, "in_zone");
+    let out: Vec<usize> = (0..z.len()).filter(|&k| z[k] == 0.0).collect();
+    eprintln!("out of the zone at samples {out:?}");
+    let (hit, end) = (400, 410);
+    assert!(!out.is_empty() && out.iter().all(|&k| k > hit), "{out:?}");
+    assert!(out.iter().all(|&k| k < end + 10), "{out:?}");
+    assert!(signal(&o, "tau").iter().all(|t| t.is_finite() && *t > 0.0));
+    let late = metrics::rmste(&o.trace.e, 500);
+    let before = metrics::rmste(&o.trace.e[..400], 300);
+    eprintln!("RMSTE before the hit {before:.4} µm, after recovery {late:.4} µm");
+    assert!(late < 2.0 * before.max(0.01), "{late} vs {before}");
+}
