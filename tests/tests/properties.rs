@@ -353,3 +353,60 @@ fn raw_output_finite_for_wild_measurements() {
         }
     }
 }
+
+/// `Controller::reset` returns every available law to its state right after
+/// construction: the same inputs after a reset give the same outputs and
+/// signals, to the bit.
+#[test]
+fn reset_restores_the_fresh_law() {
+    for info in LAWS {
+        let mut def = Params::new();
+        def.insert("kind".into(), Value::Str(info.kind.into()));
+        let mut warnings = Vec::new();
+        let mut design = Design {
+            ts: 0.0005,
+            u_min: 0.0,
+            u_max: 65.0,
+            y_d0: 2.0,
+            warnings: &mut warnings,
+        };
+        let mut c: Box<dyn Controller> = match control::build(&def, &mut design) {
+            Ok(b) => b.controller,
+            Err(e) if not_available(&e) => continue,
+            Err(e) => panic!("{}: {e}", info.kind),
+        };
+        let n = 300;
+        let yd: Vec<f64> = (0..n + c.preview() + 1)
+            .map(|k| 6.0 - 4.0 * (std::f64::consts::TAU * 10.0 * k as f64 * 0.0005).cos())
+            .collect();
+        let mut pass = |c: &mut dyn Controller| -> Vec<u64> {
+            let mut out = Vec::new();
+            let mut u_prev = 0.0;
+            for k in 0..n {
+                let y = 0.9 * yd[k] + 0.05 * (0.7 * k as f64).sin();
+                let u = c.step(&Sample {
+                    k,
+                    y,
+                    u_prev,
+                    y_d: &yd[k..k + c.preview() + 1],
+                });
+                out.push(u.to_bits());
+                out.extend(c.signals().iter().map(|x| x.to_bits()));
+                u_prev = if u.is_finite() {
+                    u.clamp(0.0, 65.0)
+                } else {
+                    u_prev
+                };
+            }
+            out
+        };
+        let first = pass(&mut *c);
+        c.reset();
+        let second = pass(&mut *c);
+        assert!(
+            first == second,
+            "{}: reset does not restore the fresh law",
+            info.kind
+        );
+    }
+}

@@ -386,7 +386,8 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
 /// thesis derives (3.63)–(3.74) for the modified zone only; with δ̄_{k+1} =
 /// δ̄ and δ̲_{k+1} = δ̲ the derivation (3.65)–(3.69) is unchanged, and τ is
 /// (3.64) with the constant δ's and no γ margin (τ = 1 then means ϑ = 0 of
-/// (3.54), hence the offset (3.55)).
+/// (3.54), hence the offset (3.55)). There γ only sets the out-of-zone
+/// saturation margin (see the module doc).
 #[derive(Clone, Debug)]
 pub struct PpfDsmc {
     nom: Nominal,
