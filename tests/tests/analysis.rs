@@ -419,3 +419,69 @@ fn ppf_table_3_1_numbers() {
     assert_eq!(p.offset_um, 0.0);
     assert_eq!(p.zone, "modified");
 }
+
+fn fopid(kp: f64, ki: f64, kd: f64, alpha: f64, beta: f64, memory: i64, foi: &str) -> Params {
+    table(&[
+        kind("fopid"),
+        ("kp", f(kp)),
+        ("ki", f(ki)),
+        ("kd", f(kd)),
+        ("alpha", f(alpha)),
+        ("beta", f(beta)),
+        ("memory", Value::Int(memory)),
+        ("foi", Value::Str(foi.into())),
+    ])
+}
+
+/// Fractional PI^αD^β (Table 4.1 row 1, N = 30), with the recursive and the
+/// short-memory integral: the step response from the predicted poles is the
+/// simulated one.
+#[test]
+fn fopid_predicted_poles_give_simulated_step() {
+    for foi in ["recursive", "short-memory"] {
+        let exp = nominal(
+            fopid(0.3635, 0.8845, 0.4924, 0.9875, 0.1125, 30, foi),
+            step(0.0),
+            0.1,
+        );
+        let tr = run(&exp);
+        let cl = report(&exp).closed_loop.unwrap();
+        assert!(cl.poles.len() >= 30, "{foi}: {} poles", cl.poles.len());
+        let pred = predicted_from_poles(&cl, &tr.y_d);
+        assert!(
+            max_diff(&pred, &tr.y) < 1e-8,
+            "{foi}: {}",
+            max_diff(&pred, &tr.y)
+        );
+    }
+}
+
+/// The time base of the fractional weights, seen in the poles: Table 4.1
+/// row 1 with `time_base = "samples"` (the default, Ts = 1 in (4.4), (4.18))
+/// is a fast loop, while with the printed `"seconds"` scaling its integral
+/// (K_I Ts^α ≈ 5·10⁻⁴ per sample) leaves a closed-loop pole within 1e-3 of
+/// z = 1: a time constant of seconds. The short-memory integral has no pole
+/// at 1, so a steady error remains (W_c(1) < 1, Fig. 4.3).
+#[test]
+fn fopid_time_base_in_the_poles() {
+    let row1 = |tb: &str, foi: &str| {
+        let mut t = fopid(0.3635, 0.8845, 0.4924, 0.9875, 0.1125, 100, foi);
+        t.insert("time_base".into(), Value::Str(tb.into()));
+        report(&nominal(t, step(0.0), 0.1)).closed_loop.unwrap()
+    };
+    let fast = row1("samples", "recursive");
+    assert!(
+        fast.stable && fast.spectral_radius < 0.95,
+        "{}",
+        fast.spectral_radius
+    );
+    assert!((fast.dc_gain - 1.0).abs() < 1e-9);
+    let slow = row1("seconds", "recursive");
+    assert!(
+        slow.stable && slow.spectral_radius > 0.999,
+        "{}",
+        slow.spectral_radius
+    );
+    let short = row1("samples", "short-memory");
+    assert!(short.dc_gain < 0.99, "{}", short.dc_gain);
+}

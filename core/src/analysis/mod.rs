@@ -11,6 +11,12 @@
 //!
 //! The laws and their R, S, T:
 //! - `pid` (3.109): `R = 1 − q`, `S = T = (K_P + K_D) + (K_I − K_P − 2K_D) q + K_D q²`.
+//! - `fopid` (4.19)–(4.23): `R = 1 − q`, `S = T = (1 − q)(K_P + K_D G(q)) + K_I F(q)`
+//!   with G the Grünwald-Letnikov sum (4.4) and F the recursive integral's
+//!   increment (4.17) (exact from the first sample, the history being at
+//!   rest); with `foi = "short-memory"`, `R = 1`, `S = T = K_P + K_D G + K_I W(q)`,
+//!   W the truncated (4.11). Degree ≈ N: one root per sample of memory. The
+//!   weights use the law's `time_base` (Ts = 1 for `"samples"`, the default).
 //! - `mpc`, `pseudo-mpc` (2.43): `R = (1 − q)L − q_p(1 − q)(2 − q)B`,
 //!   `S = (1 − q)S + K_I + q_p(1 − q)(2 − q)A`, `T = K_I − (1 − q)Σ r_i q^{−i}`;
 //!   the q_p terms are the disturbance estimate p̂_k = (2 − q)(A y − B u)
@@ -39,7 +45,7 @@ use core::f64::consts::{FRAC_1_SQRT_2, PI};
 
 use serde::Serialize;
 
-use crate::control::{self, dfismc, dismc, mpc, ppf_dsmc, pseudo_mpc};
+use crate::control::{self, dfismc, dismc, fractional, mpc, ppf_dsmc, pseudo_mpc};
 use crate::error::ConfigError;
 use crate::experiment::Experiment;
 use crate::model::ArxModel;
@@ -781,11 +787,45 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
             );
         }
         "fopid" => {
-            notes.push(
-                "fopid: not analysed as a linear loop here (the fractional derivative (4.22) and \
-                 the recursive integral (4.16) make R, S, T of degree N)"
-                    .into(),
-            );
+            let (kp, ki, kd) = (num("kp"), num("ki"), num("kd"));
+            let (alpha, beta) = (num("alpha"), num("beta"));
+            let memory = (num("memory") as usize).max(1);
+            // The Ts of the weights: 1 for `time_base = "samples"` (the
+            // default), the sample time for `"seconds"` (control::fopid).
+            let ts = if string(table, info, "time_base") == "seconds" {
+                ts
+            } else {
+                1.0
+            };
+            // u^fD = K_D Ts^{−β} Σ_{j=0}^{N} (−1)^j C(β, j) e_{k−j} (4.22), (4.4).
+            let gl = fractional::gl_coefficients(beta, memory);
+            let d = Poly::new(&gl).scale(kd * libm::pow(ts, -beta));
+            let pd = d.add(&Poly::constant(kp));
+            let (r, s, eq) = if string(table, info, "foi") == "short-memory" {
+                // ζ_k = Σ_j Ω_j e_{k−N+j} (4.11) truncated: an FIR, R = 1.
+                let w = fractional::omega(alpha, memory, ts);
+                let fir: Vec<f64> = w.iter().rev().copied().collect();
+                let s = pd.add(&Poly::new(&fir).scale(ki));
+                (
+                    Poly::constant(1.0),
+                    s,
+                    "(4.19)–(4.22), short-memory integral",
+                )
+            } else {
+                // (1 − q) u^fI = K_I F(q) e (4.21): F from the increment
+                // weights of (4.17), exact from k = 0 (history at rest).
+                let v = fractional::increment_weights(alpha, memory, ts);
+                let f: Vec<f64> = v.iter().rev().copied().collect();
+                let s = Poly::delta().mul(&pd).add(&Poly::new(&f).scale(ki));
+                (
+                    Poly::delta(),
+                    s,
+                    "(4.19)–(4.23), recursive integral (4.16)–(4.17)",
+                )
+            };
+            let cl = ClosedLoop::from_rst(eq.into(), &model, r, s.clone(), s, exp.ts, o);
+            error_dynamics = Some(error_of_loop(&cl, o.impulse_samples));
+            closed_loop = Some(cl);
         }
         _ => notes.push(format!("{}: no analysis for this law", info.kind)),
     }
