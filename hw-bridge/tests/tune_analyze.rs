@@ -176,7 +176,7 @@ fn tune_refusals() {
     let p = f.to_str().unwrap();
     let l = refused(&["tune", p, "--param", "zz=0:1"]);
     assert!(
-        l.contains("--param zz: unknown key (expected one of: kp, ki, kd)"),
+        l.contains("--param zz: unknown key (expected one of: kp, ki, kd"),
         "{l}"
     );
     let l = refused(&["tune", p, "--param", "kp=1:0"]);

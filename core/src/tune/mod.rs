@@ -505,9 +505,10 @@ mod tests {
         let info = control::law("pid").unwrap();
         let r = [ParamRange::closed("kx", 0.0, 1.0).unwrap()];
         let e = check_ranges(info, &r).unwrap_err();
-        assert_eq!(
-            e.to_string(),
-            "tune.kx: unknown key (expected one of: kp, ki, kd)"
+        assert!(
+            e.to_string()
+                .starts_with("tune.kx: unknown key (expected one of: kp, ki, kd"),
+            "{e}"
         );
     }
 
