@@ -164,7 +164,7 @@ pub struct ArxFit {
 }
 
 /// The model (2.1) run on `u` from initial outputs `y_init` (taken as the
-/// first `y_init.len()` outputs; inputs before u[0] are zero): the simulated
+/// first `y_init.len()` outputs; inputs before `u[0]` are zero): the simulated
 /// output of Fig. 2.4, as long as `u`.
 pub fn simulate(model: &ArxModel, u: &[f64], y_init: &[f64]) -> Vec<f64> {
     let mut y = Vec::with_capacity(u.len());
@@ -219,6 +219,10 @@ fn fit_figure(y: &[f64], y_hat: &[f64]) -> f64 {
 /// twice the parameter count, non-finite data, and excitation that leaves
 /// the regressor rank-deficient (condition number above 1e9 after scaling:
 /// e.g. a constant u, whose lagged copies are the same column).
+///
+/// There is no offset term, as in (2.1): the data should start from rest
+/// (y = 0 at u = 0), as the simulated stage does; subtract a real record's
+/// resting values first.
 pub fn fit_arx(u: &[f64], y: &[f64], n: usize, m: usize) -> Result<ArxFit, ConfigError> {
     if !(1..=MAX_ORDER).contains(&n) {
         return Err(out_of_range(

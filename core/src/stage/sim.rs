@@ -7,14 +7,15 @@
 //! Each sample period the input is held (zero-order hold) and the chain is
 //! integrated over [`SUBSTEPS`] sub-steps, spaced so that the amplifier output
 //! covers equal parts of its move in each (see `substep_grid`). The linear
-//! parts are discretised exactly over each sub-step: the amplifier pole by its exponential, the
-//! mechanics by a transition matrix computed once at construction. Between
+//! parts are discretised exactly over each sub-step: the amplifier pole by
+//! its exponential, the mechanics by transition matrices computed once at
+//! construction (scaling and squaring, plain arithmetic). Between
 //! the amplifier and the mechanics sits the (nonlinear) hysteresis, evaluated
 //! once per sub-step: over a sub-step its output is taken to follow the
 //! amplifier's exponential between its values at the two ends,
 //! `h(t) = h₀ + (h₁ − h₀)(1 − e^{−t/τₐ})/(1 − e^{−Δ/τₐ})`, and the mechanics'
 //! response to that shape is also precomputed. The scheme is exact for a linear
-//! stage (`hysteresis = "none"`) and second-order accurate otherwise; the
+//! stage (`hysteresis = "none"`) and about second-order accurate otherwise; the
 //! sub-step convergence test (tests/tests/stage.rs) measures what doubling the
 //! sub-steps changes: from 8 to 16, at most 1.2 nm (3.4e-5 of the peak) on a
 //! 10 Hz, 40 V sine with 5 V steps, below the sensor's 2 nm resolution.
