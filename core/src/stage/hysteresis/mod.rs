@@ -38,7 +38,7 @@ pub mod preisach;
 pub use bouc_wen::{BoucWen, BoucWenParams};
 pub use maxwell_slip::MaxwellSlipParams;
 pub use prandtl_ishlinskii::{InversePi, PiParams, PrandtlIshlinskii};
-pub use preisach::PreisachParams;
+pub use preisach::{Preisach, PreisachParams};
 
 /// A hysteresis model with its state, chosen by [`HysteresisKind`].
 #[derive(Clone, Debug)]
@@ -49,6 +49,8 @@ pub enum Hysteresis {
     PrandtlIshlinskii(PrandtlIshlinskii),
     /// Bouc-Wen (1.8).
     BoucWen(BoucWen),
+    /// Preisach (1.1).
+    Preisach(Preisach),
 }
 
 impl Hysteresis {
@@ -72,6 +74,11 @@ impl Hysteresis {
                 let p = stage.bouc_wen.as_ref().unwrap_or(&d);
                 Ok(Self::BoucWen(BoucWen::new(p, v_max)?))
             }
+            HysteresisKind::Preisach => {
+                let d = PreisachParams::default();
+                let p = stage.preisach.as_ref().unwrap_or(&d);
+                Ok(Self::Preisach(Preisach::new(p, v_max)?))
+            }
             _ => Err(ConfigError::invalid(
                 "stage.hysteresis",
                 "this hysteresis model is not available yet",
@@ -86,6 +93,7 @@ impl Hysteresis {
             Self::None => v,
             Self::PrandtlIshlinskii(m) => m.update(v),
             Self::BoucWen(m) => m.update(v),
+            Self::Preisach(m) => m.update(v),
         }
     }
 
@@ -95,6 +103,7 @@ impl Hysteresis {
             Self::None => {}
             Self::PrandtlIshlinskii(m) => m.reset(),
             Self::BoucWen(m) => m.reset(),
+            Self::Preisach(m) => m.reset(),
         }
     }
 
@@ -104,6 +113,7 @@ impl Hysteresis {
             Self::None => "none",
             Self::PrandtlIshlinskii(_) => "prandtl-ishlinskii",
             Self::BoucWen(_) => "bouc-wen",
+            Self::Preisach(_) => "preisach",
         }
     }
 }
