@@ -420,3 +420,47 @@ fn runner_on_test_stage() {
     assert!(out.trace.u.iter().all(|u| (0.0..=10.0).contains(u)));
     assert!(out.trace.u.contains(&10.0));
 }
+
+/// Fig. 1.2(a) through the whole chain: a slow 0 → 65 → 0 V triangle (1 s)
+/// gives a u–y loop whose descending branch lies above the ascending one;
+/// at mid-range the gap is 8–16 % of the stroke (the default
+/// Prandtl-Ishlinskii loop is 12 % wide; creep adds a little), and the loop
+/// returns near its start (within creep's share of the stroke, < 3 %).
+#[test]
+fn major_loop_through_the_chain() {
+    let cfg = StageConfig {
+        noise_um: Some(0.0),
+        ..StageConfig::default()
+    };
+    let mut st = SimStage::new(&cfg, TS).unwrap();
+    let n = 2000;
+    let mut up_mid = 0.0;
+    let mut down_mid = 0.0;
+    let mut top = 0.0;
+    for k in 0..=n {
+        let u = if k <= n / 2 {
+            65.0 * k as f64 / (n / 2) as f64
+        } else {
+            65.0 * (n - k) as f64 / (n / 2) as f64
+        };
+        st.write(u).unwrap();
+        let y = st.position_um();
+        if k == n / 4 {
+            up_mid = y;
+        }
+        if k == n / 2 {
+            top = y;
+        }
+        if k == 3 * n / 4 {
+            down_mid = y;
+        }
+    }
+    let end = st.position_um();
+    let gap = (down_mid - up_mid) / top;
+    println!(
+        "stroke {top:.2} um, mid-range gap {:.1} %, end {end:.3} um",
+        gap * 100.0
+    );
+    assert!((0.08..=0.16).contains(&gap), "{gap}");
+    assert!(end.abs() < 0.03 * top, "{end}");
+}

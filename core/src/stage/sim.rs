@@ -538,6 +538,30 @@ mod tests {
         }
     }
 
+    /// The sub-step grid ends at Ts, increases, and splits the amplifier's
+    /// move into equal parts.
+    #[test]
+    fn substep_grid_equal_moves() {
+        let (ts, tau) = (5e-4, 1.0 / (core::f64::consts::TAU * AMP_BANDWIDTH_HZ));
+        let n = 8;
+        let t: alloc::vec::Vec<f64> = (0..=n)
+            .map(|i| {
+                if i == 0 {
+                    0.0
+                } else {
+                    substep_grid(i, n, ts, tau)
+                }
+            })
+            .collect();
+        assert_eq!(t[n], ts);
+        let moved = |t: f64| 1.0 - libm::exp(-t / tau);
+        for w in t.windows(2) {
+            assert!(w[1] > w[0]);
+            let part = (moved(w[1]) - moved(w[0])) / moved(ts);
+            assert!((part - 1.0 / n as f64).abs() < 1e-12, "{part}");
+        }
+    }
+
     /// expm4 of a diagonal matrix gives the exponentials of its entries.
     #[test]
     fn expm_diagonal() {
