@@ -1,5 +1,6 @@
 //! `hw-bridge autotune [--sim PRESET] --law KIND [--json]`: plug and run, the
-//! thesis's future work (e) (Sec. 5.2), end to end on the simulated stage:
+//! thesis's future work (e) (Sec. 5.2), end to end on the simulated stage
+//! (core `tune::autotune`, so the lab runs the same procedure):
 //!
 //! 1. identify the stage: the random-step excitation of Sec. 2.3.2, a
 //!    least-squares ARX fit of orders `--order` (core `ident::identify_sim`);
@@ -19,14 +20,11 @@
 use std::path::PathBuf;
 
 use piezolab_core::control;
-use piezolab_core::ident::{self, Excitation};
-use piezolab_core::metrics::Metrics;
-use piezolab_core::model::ArxModel;
-use piezolab_core::params::{Params, Value};
-use piezolab_core::runner;
+use piezolab_core::ident::Excitation;
 use piezolab_core::stage::{Preset, StageConfig};
-use piezolab_core::tune::{self, Objective, PsoConfig, TuneSpec};
-use piezolab_core::{ConfigError, Experiment, ExperimentFile};
+use piezolab_core::tune::autotune::{self, AutotuneSpec, Identified, RunFigures};
+use piezolab_core::tune::{Objective, PsoConfig};
+use piezolab_core::{ConfigError, ExperimentFile};
 use serde::Serialize;
 
 use crate::BridgeError;
@@ -74,28 +72,6 @@ pub struct AutotuneArgs {
     pub out: Option<PathBuf>,
 }
 
-/// The identification step's result.
-#[derive(Debug, Serialize)]
-pub struct Identified {
-    /// The model (2.1).
-    pub model: ArxModel,
-    /// Fit of the simulated output, %.
-    pub fit_pct: f64,
-    /// Static gain B(1)/A(1), µm/V.
-    pub static_gain_um_per_v: f64,
-}
-
-/// A run's figures and cost.
-#[derive(Debug, Serialize)]
-pub struct RunFigures {
-    /// The controller table run.
-    pub controller: Params,
-    /// Its metrics.
-    pub metrics: Metrics,
-    /// The objective's value.
-    pub cost: f64,
-}
-
 /// What `autotune --json` prints.
 #[derive(Debug, Serialize)]
 pub struct AutotuneReport {
@@ -125,16 +101,6 @@ pub struct AutotuneReport {
     pub toml: String,
 }
 
-fn figures(file: &ExperimentFile, objective: Objective) -> Result<RunFigures, BridgeError> {
-    let exp = Experiment::new(file.clone())?;
-    let out = runner::run(&exp)?;
-    Ok(RunFigures {
-        controller: file.controller.clone(),
-        cost: objective.cost(&out.summary.metrics),
-        metrics: out.summary.metrics,
-    })
-}
-
 fn parse_order(s: &str) -> Result<(usize, usize), ConfigError> {
     let bad = || ConfigError::invalid("--order", format!("\"{s}\": expected N,M such as 2,2"));
     let (n, m) = s.split_once(',').ok_or_else(bad)?;
@@ -142,24 +108,6 @@ fn parse_order(s: &str) -> Result<(usize, usize), ConfigError> {
         n.trim().parse().map_err(|_| bad())?,
         m.trim().parse().map_err(|_| bad())?,
     ))
-}
-
-/// The thesis's hand-tuned PID (Fig. 3.33).
-pub fn hand_tuned_pid() -> Params {
-    let mut p = Params::new();
-    p.insert("kind".into(), Value::Str("pid".into()));
-    p.insert("kp".into(), Value::Float(0.1));
-    p.insert("ki".into(), Value::Float(0.75));
-    p.insert("kd".into(), Value::Float(1.0));
-    p
-}
-
-fn model_value(m: &ArxModel) -> Value {
-    let list = |v: &[f64]| Value::List(v.iter().map(|x| Value::Float(*x)).collect());
-    let mut t = Params::new();
-    t.insert("a".into(), list(&m.a));
-    t.insert("b".into(), list(&m.b));
-    Value::Table(t)
 }
 
 /// Runs `hw-bridge autotune`.
@@ -228,14 +176,14 @@ pub fn main(args: AutotuneArgs) -> Result<(), BridgeError> {
         ..PsoConfig::default()
     };
     pso.validate().map_err(rename_pso)?;
-    // Step 1: identification of the stage.
-    let exc = Excitation {
+    let excitation = Excitation {
         seed: args.seed,
         duration_s: args.ident_duration,
         ..Excitation::default()
     };
-    let (fit, _) = ident::identify_sim(&base.stage, &exc, base.run.sample_time_s, n, m).map_err(
-        |e| match e {
+    excitation
+        .validate(base.run.sample_time_s)
+        .map_err(|e| match e {
             ConfigError::OutOfRange {
                 path,
                 value,
@@ -248,29 +196,16 @@ pub fn main(args: AutotuneArgs) -> Result<(), BridgeError> {
                 equation,
             },
             other => other,
-        },
-    )?;
-    // Step 2: the experiment with the law on the identified model.
-    let mut controller = Params::new();
-    controller.insert("kind".into(), Value::Str(info.kind.into()));
-    if info.params.iter().any(|p| p.name == "model") {
-        controller.insert("model".into(), model_value(&fit.model));
-    }
-    let mut file = base.clone();
-    file.controller = controller;
-    // Step 3: PSO on the stage.
-    let spec = TuneSpec {
-        objective,
+        })?;
+    let spec = AutotuneSpec {
+        law: info.kind.into(),
+        order: (n, m),
+        excitation,
         pso: pso.clone(),
-        ..TuneSpec::defaults(&file)?
+        objective,
     };
-    let tuned =
-        tune::tune(&file, &spec, &mut |p| progress_line(p, objective)).map_err(tune_error)?;
-    // Step 4: the baseline.
-    let mut pid_file = base.clone();
-    pid_file.controller = hand_tuned_pid();
-    let baseline = figures(&pid_file, objective)?;
-    let tuned_run = figures(&tuned.file, objective)?;
+    let a = autotune::autotune(&base, &spec, &mut |p| progress_line(p, objective))
+        .map_err(tune_error)?;
     let r = AutotuneReport {
         stage: format!(
             "sim:{}",
@@ -279,21 +214,17 @@ pub fn main(args: AutotuneArgs) -> Result<(), BridgeError> {
                 Preset::Nominal => "nominal",
             }
         ),
-        identified: Identified {
-            static_gain_um_per_v: fit.model.static_gain(),
-            model: fit.model.clone(),
-            fit_pct: fit.fit_pct,
-        },
+        identified: a.identified,
         law: info.kind.into(),
         objective,
         pso,
-        history: tuned.pso.history.clone(),
-        evaluations: tuned.pso.evaluations,
-        beats_baseline: tuned_run.cost < baseline.cost,
-        tuned: tuned_run,
-        baseline_pid: baseline,
-        toml: tuned.file.to_toml(),
-        file: tuned.file,
+        history: a.tuned.pso.history.clone(),
+        evaluations: a.tuned.pso.evaluations,
+        beats_baseline: a.beats_baseline,
+        tuned: a.final_run,
+        baseline_pid: a.baseline_pid,
+        toml: a.tuned.file.to_toml(),
+        file: a.tuned.file,
     };
     if let Some(out) = &args.out {
         write_file(out, &r.toml)?;

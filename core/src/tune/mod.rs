@@ -9,6 +9,7 @@
 //! - [`tune`] / [`tune_with`]: an experiment file in, a tuned experiment file
 //!   out, with the cost history (what `hw-bridge tune` and the lab call).
 //! - [`design`]: pole choice for the pseudo MPC.
+//! - [`autotune`]: plug and run, identification then tuning (Sec. 5.2 (e)).
 
 use alloc::format;
 use alloc::string::{String, ToString};
@@ -24,6 +25,7 @@ use crate::params::{Bound, ParamKind, ParamSpec, Params, Value, format_range, in
 use crate::runner::Loop;
 use crate::stage::StageError;
 
+pub mod autotune;
 pub mod design;
 pub mod pso;
 
