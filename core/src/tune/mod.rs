@@ -395,6 +395,76 @@ impl TuneSpec {
     }
 }
 
+/// One searched range as a host sends it: `lo..hi` for the parameter `name`
+/// (an end on an open end of the parameter's range is made open, see
+/// [`range_for`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RangeRequest {
+    /// The controller key.
+    pub name: String,
+    /// Lower end.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+}
+
+/// A tuning request as the lab or the bridge sends it (JSON): every field
+/// optional, the thesis's defaults otherwise (5 particles, 15 iterations,
+/// ITAE, the law's [`default_ranges`]).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TuneRequest {
+    /// Particles.
+    pub population: Option<usize>,
+    /// Iterations.
+    pub iterations: Option<usize>,
+    /// The cost.
+    pub objective: Option<Objective>,
+    /// Seed of the swarm.
+    pub seed: Option<u64>,
+    /// c1 of (4.30).
+    pub c1: Option<f64>,
+    /// c2 of (4.30).
+    pub c2: Option<f64>,
+    /// The searched ranges; empty: the law's defaults.
+    pub params: Vec<RangeRequest>,
+    /// Start one particle at the file's values.
+    pub start_from_file: bool,
+}
+
+impl TuneRequest {
+    /// The checked [`TuneSpec`] for `file`'s controller.
+    pub fn spec(&self, file: &ExperimentFile) -> Result<TuneSpec, ConfigError> {
+        let info = law_of(file)?;
+        let ranges = if self.params.is_empty() {
+            default_ranges(info)?
+        } else {
+            self.params
+                .iter()
+                .map(|r| range_for(spec_of(info, &r.name)?, r.lo, r.hi))
+                .collect::<Result<Vec<_>, _>>()?
+        };
+        check_ranges(info, &ranges)?;
+        let d = PsoConfig::default();
+        let pso = PsoConfig {
+            population: self.population.unwrap_or(d.population),
+            iterations: self.iterations.unwrap_or(d.iterations),
+            c1: self.c1.unwrap_or(d.c1),
+            c2: self.c2.unwrap_or(d.c2),
+            seed: self.seed.unwrap_or(d.seed),
+            v_max_fraction: d.v_max_fraction,
+        };
+        pso.validate()?;
+        Ok(TuneSpec {
+            ranges,
+            pso,
+            objective: self.objective.unwrap_or_default(),
+            start_from_file: self.start_from_file,
+        })
+    }
+}
+
 /// A finished tuning.
 #[derive(Clone, Debug, Serialize)]
 pub struct Tuned {
@@ -521,6 +591,25 @@ mod tests {
         let e = range_for(spec, -1.0, 0.5).unwrap_err();
         assert_eq!(e.path(), "tune.kp");
         assert!(e.to_string().contains("(3.109)"), "{e}");
+    }
+
+    /// A JSON request with one range and a population gives the checked spec; an
+    /// unknown field is refused.
+    #[cfg(feature = "text")]
+    #[test]
+    fn request_from_json() {
+        let f = pid_file();
+        let r: TuneRequest = serde_json::from_str(
+            r#"{"population": 7, "objective": "rmste", "params": [{"name": "kp", "lo": 0, "hi": 0.3}]}"#,
+        )
+        .unwrap();
+        let s = r.spec(&f).unwrap();
+        assert_eq!(s.pso.population, 7);
+        assert_eq!(s.pso.iterations, 15);
+        assert_eq!(s.objective, Objective::Rmste);
+        assert_eq!(s.ranges.len(), 1);
+        assert_eq!(s.ranges[0].display(), "[0, 0.3]");
+        assert!(serde_json::from_str::<TuneRequest>(r#"{"populaton": 7}"#).is_err());
     }
 
     /// The simulated evaluator's cost is the run's ITAE, and the tuned file carries the best values.
