@@ -421,18 +421,10 @@ fn runner_on_test_stage() {
     assert!(out.trace.u.contains(&10.0));
 }
 
-/// Fig. 1.2(a) through the whole chain: a slow 0 → 65 → 0 V triangle (1 s)
-/// gives a u–y loop whose descending branch lies above the ascending one;
-/// at mid-range the gap is 8–16 % of the stroke (the default
-/// Prandtl-Ishlinskii loop is 12 % wide; creep adds a little), and the loop
-/// returns near its start (within creep's share of the stroke, < 3 %).
-#[test]
-fn major_loop_through_the_chain() {
-    let cfg = StageConfig {
-        noise_um: Some(0.0),
-        ..StageConfig::default()
-    };
-    let mut st = SimStage::new(&cfg, TS).unwrap();
+/// Runs the triangle on `cfg` and returns (stroke, mid-range gap / stroke,
+/// end position).
+fn triangle_loop(cfg: &StageConfig, substeps: usize) -> (f64, f64, f64) {
+    let mut st = SimStage::with_substeps(cfg, TS, substeps).unwrap();
     let n = 2000;
     let mut up_mid = 0.0;
     let mut down_mid = 0.0;
@@ -445,6 +437,7 @@ fn major_loop_through_the_chain() {
         };
         st.write(u).unwrap();
         let y = st.position_um();
+        assert!(y.is_finite());
         if k == n / 4 {
             up_mid = y;
         }
@@ -455,12 +448,64 @@ fn major_loop_through_the_chain() {
             down_mid = y;
         }
     }
-    let end = st.position_um();
-    let gap = (down_mid - up_mid) / top;
+    (top, (down_mid - up_mid) / top, st.position_um())
+}
+
+/// Fig. 1.2(a) through the whole default chain: a slow 0 → 65 → 0 V triangle
+/// (1 s) gives a u–y loop whose descending branch lies above the ascending
+/// one; at mid-range the gap is 8–16 % of the stroke (the default
+/// Prandtl-Ishlinskii loop is 12 % wide; creep adds a little), and the loop
+/// returns near its start (within creep's share of the stroke, < 3 %).
+#[test]
+fn major_loop_through_the_chain() {
+    let cfg = StageConfig {
+        noise_um: Some(0.0),
+        ..StageConfig::default()
+    };
+    let (top, gap, end) = triangle_loop(&cfg, SUBSTEPS);
     println!(
         "stroke {top:.2} um, mid-range gap {:.1} %, end {end:.3} um",
         gap * 100.0
     );
     assert!((0.08..=0.16).contains(&gap), "{gap}");
     assert!(end.abs() < 0.03 * top, "{end}");
+}
+
+/// Every hysteresis model runs in the chain (creep off, no noise): the
+/// hysteretic ones give a loop 8–16 % of the stroke wide at mid-range (each
+/// is normalised to the same ≈ 12 % default major loop), `none` gives no
+/// loop; the stroke is the same ≈ 46 µm for all (the normalisation contract
+/// of the hysteresis module), and doubling the sub-steps moves none of these
+/// figures by more than 1e-6.
+#[test]
+fn every_hysteresis_model_in_the_chain() {
+    for kind in [
+        HysteresisKind::None,
+        HysteresisKind::PrandtlIshlinskii,
+        HysteresisKind::BoucWen,
+        HysteresisKind::Preisach,
+    ] {
+        let cfg = StageConfig {
+            noise_um: Some(0.0),
+            creep: Some(false),
+            hysteresis: Some(kind),
+            ..StageConfig::default()
+        };
+        let (top, gap, end) = triangle_loop(&cfg, SUBSTEPS);
+        let (top2, gap2, end2) = triangle_loop(&cfg, 2 * SUBSTEPS);
+        println!(
+            "{kind:?}: stroke {top:.3} um, gap {:.2} %, end {end:.4} um",
+            gap * 100.0
+        );
+        if kind == HysteresisKind::None {
+            assert!(gap.abs() < 0.005, "{kind:?}: {gap}");
+        } else {
+            assert!((0.08..=0.16).contains(&gap), "{kind:?}: {gap}");
+        }
+        assert!((top - 46.36).abs() < 0.5, "{kind:?}: {top}");
+        assert!(end.abs() < 0.05, "{kind:?}: {end}");
+        for (a, b) in [(top, top2), (gap, gap2), (end, end2)] {
+            assert!((a - b).abs() < 1e-6, "{kind:?}: {a} vs {b}");
+        }
+    }
 }
