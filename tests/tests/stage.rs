@@ -509,3 +509,41 @@ fn every_hysteresis_model_in_the_chain() {
         }
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(32))]
+
+    /// Whatever valid stage and input (any hysteresis model, noise, seed,
+    /// forces, u anywhere in or beyond the amplifier's range), the readings
+    /// stay finite and inside the DAQ's ±100 µm, and nothing panics.
+    #[test]
+    fn readings_finite_and_in_range(
+        kind in 0usize..4,
+        creep in proptest::bool::ANY,
+        noise in 0.0f64..1.0,
+        seed in proptest::num::u64::ANY,
+        amp in -5.0f64..5.0,
+        u in proptest::collection::vec(-50.0f64..250.0, 200),
+    ) {
+        let kinds = [
+            HysteresisKind::None,
+            HysteresisKind::PrandtlIshlinskii,
+            HysteresisKind::BoucWen,
+            HysteresisKind::Preisach,
+        ];
+        let mut cfg = force(DisturbanceKind::Impulse, 0.02, amp, 0.01);
+        cfg.hysteresis = Some(kinds[kind]);
+        cfg.creep = Some(creep);
+        cfg.noise_um = Some(noise);
+        cfg.seed = seed;
+        cfg.u_min_v = Some(-50.0);
+        cfg.u_max_v = Some(250.0);
+        let mut st = SimStage::new(&cfg, TS).unwrap();
+        for &uk in &u {
+            let y = st.read().unwrap();
+            proptest::prop_assert!(y.is_finite() && y.abs() <= 100.0, "{}", y);
+            st.write(uk).unwrap();
+            proptest::prop_assert!((0.0..=150.0).contains(&st.amplifier_v()));
+        }
+    }
+}
