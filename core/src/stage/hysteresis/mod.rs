@@ -36,7 +36,7 @@ pub mod prandtl_ishlinskii;
 pub mod preisach;
 
 pub use bouc_wen::{BoucWen, BoucWenParams};
-pub use maxwell_slip::MaxwellSlipParams;
+pub use maxwell_slip::{MaxwellSlip, MaxwellSlipParams};
 pub use prandtl_ishlinskii::{InversePi, PiParams, PrandtlIshlinskii};
 pub use preisach::{Preisach, PreisachParams};
 
@@ -51,6 +51,8 @@ pub enum Hysteresis {
     BoucWen(BoucWen),
     /// Preisach (1.1).
     Preisach(Preisach),
+    /// Maxwell slip (1.6)–(1.7).
+    MaxwellSlip(MaxwellSlip),
 }
 
 impl Hysteresis {
@@ -79,10 +81,11 @@ impl Hysteresis {
                 let p = stage.preisach.as_ref().unwrap_or(&d);
                 Ok(Self::Preisach(Preisach::new(p, v_max)?))
             }
-            _ => Err(ConfigError::invalid(
-                "stage.hysteresis",
-                "this hysteresis model is not available yet",
-            )),
+            HysteresisKind::MaxwellSlip => {
+                let d = MaxwellSlipParams::default();
+                let p = stage.maxwell_slip.as_ref().unwrap_or(&d);
+                Ok(Self::MaxwellSlip(MaxwellSlip::new(p, v_max)?))
+            }
         }
     }
 
@@ -94,6 +97,7 @@ impl Hysteresis {
             Self::PrandtlIshlinskii(m) => m.update(v),
             Self::BoucWen(m) => m.update(v),
             Self::Preisach(m) => m.update(v),
+            Self::MaxwellSlip(m) => m.update(v),
         }
     }
 
@@ -104,6 +108,7 @@ impl Hysteresis {
             Self::PrandtlIshlinskii(m) => m.reset(),
             Self::BoucWen(m) => m.reset(),
             Self::Preisach(m) => m.reset(),
+            Self::MaxwellSlip(m) => m.reset(),
         }
     }
 
@@ -114,6 +119,7 @@ impl Hysteresis {
             Self::PrandtlIshlinskii(_) => "prandtl-ishlinskii",
             Self::BoucWen(_) => "bouc-wen",
             Self::Preisach(_) => "preisach",
+            Self::MaxwellSlip(_) => "maxwell-slip",
         }
     }
 }
@@ -351,6 +357,115 @@ pub(crate) mod testutil {
                     "{v} -> {h}"
                 );
             }
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::stage::StageConfig;
+
+    const KINDS: [HysteresisKind; 5] = [
+        HysteresisKind::None,
+        HysteresisKind::PrandtlIshlinskii,
+        HysteresisKind::BoucWen,
+        HysteresisKind::Preisach,
+        HysteresisKind::MaxwellSlip,
+    ];
+
+    /// Every kind builds from a default stage table, names itself as the key
+    /// spells it, and its default major loop spans [0, v_max] with a 10–15 % gap.
+    #[test]
+    fn every_kind_builds_and_spans_range() {
+        let names = [
+            "none",
+            "prandtl-ishlinskii",
+            "bouc-wen",
+            "preisach",
+            "maxwell-slip",
+        ];
+        for (kind, name) in KINDS.into_iter().zip(names) {
+            let mut h = Hysteresis::new(kind, &StageConfig::default(), 65.0).unwrap();
+            assert_eq!(h.name(), name);
+            let (up, down) = testutil::major_loop_cycles(|v| h.update(v), 65.0, 200, 3);
+            assert!(
+                up[0].abs() < 1e-6 && (up[200] - 65.0).abs() < 1e-6,
+                "{name}"
+            );
+            let gap = testutil::max_gap(&up, &down) / 65.0;
+            if kind == HysteresisKind::None {
+                assert_eq!(gap, 0.0);
+            } else {
+                assert!((0.10..=0.15).contains(&gap), "{name}: {gap}");
+            }
+        }
+    }
+
+    /// reset() returns to the virgin state: the same path gives the same outputs.
+    #[test]
+    fn reset_restores_virgin_state() {
+        for kind in KINDS {
+            let mut h = Hysteresis::new(kind, &StageConfig::default(), 65.0).unwrap();
+            let path = testutil::wander_path(65.0, 300, 1);
+            let a: alloc::vec::Vec<f64> = path.iter().map(|&v| h.update(v)).collect();
+            h.reset();
+            let b: alloc::vec::Vec<f64> = path.iter().map(|&v| h.update(v)).collect();
+            assert_eq!(a, b, "{}", h.name());
+        }
+    }
+
+    /// Errors from a model's table name its key under `stage.`; a bad range names u_max_v.
+    #[test]
+    fn errors_name_the_key() {
+        let stage = StageConfig {
+            prandtl_ishlinskii: Some(PiParams {
+                operators: 0,
+                ..PiParams::default()
+            }),
+            ..StageConfig::default()
+        };
+        let e = Hysteresis::new(HysteresisKind::PrandtlIshlinskii, &stage, 65.0).unwrap_err();
+        assert_eq!(e.path(), "stage.prandtl_ishlinskii.operators");
+        for kind in &KINDS[1..] {
+            let e = Hysteresis::new(*kind, &StageConfig::default(), f64::NAN).unwrap_err();
+            assert_eq!(e.path(), "stage.u_max_v");
+        }
+    }
+
+    /// A non-finite input neither poisons the state nor the output.
+    #[test]
+    fn non_finite_input_holds() {
+        for kind in &KINDS[1..] {
+            let mut h = Hysteresis::new(*kind, &StageConfig::default(), 65.0).unwrap();
+            let y = h.update(20.0);
+            assert_eq!(h.update(f64::NAN), y);
+            assert_eq!(h.update(f64::INFINITY), y);
+            let mut fresh = Hysteresis::new(*kind, &StageConfig::default(), 65.0).unwrap();
+            fresh.update(20.0);
+            assert_eq!(h.update(30.0), fresh.update(30.0), "{}", h.name());
+        }
+    }
+
+    /// The model tables parse from TOML, and unknown keys are refused.
+    #[cfg(feature = "text")]
+    #[test]
+    fn tables_parse() {
+        let s: StageConfig = toml::from_str(
+            "hysteresis = \"bouc-wen\"\n[prandtl_ishlinskii]\noperators = 12\nloop_width = 0.1\n\
+             [bouc_wen]\nbeta = 0.2\n[preisach]\ngrid = 10\nsmooth = false\n\
+             [maxwell_slip]\nstiffness = [0.1, 0.2]\nbreak_force_v = [1.0, 3.0]\n",
+        )
+        .unwrap();
+        assert_eq!(s.prandtl_ishlinskii.as_ref().unwrap().operators, 12);
+        assert_eq!(s.bouc_wen.as_ref().unwrap().beta, 0.2);
+        assert_eq!(s.bouc_wen.as_ref().unwrap().alpha, 0.6);
+        assert!(!s.preisach.as_ref().unwrap().smooth);
+        assert_eq!(s.maxwell_slip.as_ref().unwrap().stiffness.len(), 2);
+        assert!(toml::from_str::<StageConfig>("[bouc_wen]\nbetta = 0.2\n").is_err());
+        for kind in &KINDS[1..] {
+            Hysteresis::new(*kind, &s, 65.0).unwrap();
         }
     }
 }
