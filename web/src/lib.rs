@@ -38,9 +38,38 @@ fn to_js<T: Serialize + ?Sized>(v: &T) -> Result<JsValue, JsValue> {
         .map_err(|e| js_sys::Error::new(&e.to_string()).into())
 }
 
+/// Parses an experiment file, TOML or JSON (by the first non-blank
+/// character, as core's `ExperimentFile::parse`).
+///
+/// TOML is read into an untyped table, printed as JSON and handed to core's
+/// JSON reader: the wasm then carries one typed reader of the schema instead
+/// of two (about 100 KB smaller), and errors name the same key paths.
+pub fn parse(text: &str) -> Result<ExperimentFile, ConfigError> {
+    if text.trim_start().starts_with('{') {
+        return ExperimentFile::from_json(text);
+    }
+    let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+        let msg = e.to_string();
+        ConfigError::Syntax {
+            path: "toml".into(),
+            reason: msg
+                .lines()
+                .find(|l| !l.trim().is_empty())
+                .unwrap_or(&msg)
+                .trim()
+                .to_string(),
+        }
+    })?;
+    let json = serde_json::to_string(&table).map_err(|e| ConfigError::Syntax {
+        path: "toml".into(),
+        reason: e.to_string(),
+    })?;
+    ExperimentFile::from_json(&json)
+}
+
 /// Parses an experiment file (TOML or JSON text) and validates it.
 pub fn experiment(text: &str) -> Result<Experiment, ConfigError> {
-    Experiment::new(ExperimentFile::parse(text)?)
+    Experiment::new(parse(text)?)
 }
 
 /// The crate version (the lab shows it in its footer).
@@ -195,17 +224,13 @@ pub fn default_experiment() -> String {
 /// absent key at its default). Throws on a syntax, type or unknown-key error.
 #[wasm_bindgen(js_name = toJson)]
 pub fn to_json(text: &str) -> Result<String, JsValue> {
-    Ok(ExperimentFile::parse(text)
-        .map_err(|e| refuse(&e))?
-        .to_json())
+    Ok(parse(text).map_err(|e| refuse(&e))?.to_json())
 }
 
 /// Parses an experiment file (TOML or JSON) and prints it as TOML.
 #[wasm_bindgen(js_name = toToml)]
 pub fn to_toml(text: &str) -> Result<String, JsValue> {
-    Ok(ExperimentFile::parse(text)
-        .map_err(|e| refuse(&e))?
-        .to_toml())
+    Ok(parse(text).map_err(|e| refuse(&e))?.to_toml())
 }
 
 /// What a valid experiment is.
@@ -542,7 +567,7 @@ pub fn identify(
     duration_s: f64,
     seed: u32,
 ) -> Result<JsValue, JsValue> {
-    let file = ExperimentFile::parse(text).map_err(|e| refuse(&e))?;
+    let file = parse(text).map_err(|e| refuse(&e))?;
     let exc = ident::Excitation {
         low_v,
         high_v,

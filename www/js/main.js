@@ -303,8 +303,10 @@ const timeOf = (n, ts) => {
 };
 
 /** The plot panels of a run: y/y_d, e (with the PPF zone), u, the law's signals. */
-function panelsOf(cols, n) {
-  const names = Object.keys(cols.signals);
+function panelsOf(cols, n, hideZero = false) {
+  // A finished run leaves out signals that stayed exactly 0 (unused slots,
+  // such as the r̂ of a low-order pseudo MPC); an animation keeps its panels.
+  const names = Object.keys(cols.signals).filter((k) => !hideZero || cols.signals[k].subarray(0, n).some((v) => v !== 0));
   const zone = names.includes("zone_upper") && names.includes("zone_lower");
   const panels = [
     { id: "y", title: "Position: y and the reference y_d (µm)", unit: "µm", series: [{ label: "y_d", color: "#444", dash: [6, 4] }, { label: "y", color: COLORS[0] }] },
@@ -328,8 +330,8 @@ function panelsOf(cols, n) {
   return { panels, data };
 }
 
-function draw(cols, n, t) {
-  const { panels, data } = panelsOf(cols, n);
+function draw(cols, n, t, hideZero = false) {
+  const { panels, data } = panelsOf(cols, n, hideZero);
   data.t = t.subarray(0, n);
   plots.set(panels, data);
 }
@@ -361,8 +363,8 @@ function metricsTable(runs) {
     "tr",
     {},
     el("th", { scope: "col", text: "Run" }),
-    METRICS.map(([, name, unit, title]) => el("th", { scope: "col", title, text: `${name} (${unit})` })),
-    el("th", { scope: "col", title: "wall time of the core's run in the worker, per sample", text: "ns/step" }),
+    METRICS.map(([, name, unit, title]) => el("th", { scope: "col", title }, name, el("span", { class: "u", text: unit }))),
+    el("th", { scope: "col", title: "wall time of the core's run in the worker, per sample" }, "time", el("span", { class: "u", text: "ns/step" })),
     el("th", { scope: "col", text: "samples" }),
   );
   const rows = runs.map((r) =>
@@ -386,7 +388,7 @@ function showRun(r, e) {
   current = { ...r, exp: clone(e), label: labelOf(e), t: timeOf(n, r.cols.ts) };
   plots.xRange = null;
   plots.zoomed = false;
-  draw(r.cols, n, current.t);
+  draw(r.cols, n, current.t, true);
   if (!$("#tab-loop").hidden) drawLoop(r.cols, n);
   const box = $("#metrics");
   box.replaceChildren(metricsTable([current]), el("p", { class: "hint" }, `trace digest `, el("code", { "data-key": "digest", text: r.summary.digest }), r.ms === undefined ? "" : ` · the core ran ${r.summary.samples} samples in ${fmt(r.ms, 3)} ms`));
