@@ -79,11 +79,11 @@ impl FuzzyConfig {
     /// The default block, built around a nominal (K_I, α) of the law:
     /// K_I centres `ki·(0.2, 0.4, 0.6, 0.8, 1)`, widths `0.4·ki` (so `ki` is
     /// the K_I of a large error, the fast end, and the slow end is `ki/5`);
-    /// α centres evenly from `alpha − 0.2` (PZ) to `alpha` (PH), widths 0.1
-    /// (α − 0.2 is kept above 0.05). Rule columns as argued in the module
-    /// doc: K_I rising with |e|, α as printed in (4.53).
+    /// α centres evenly from `alpha − 0.2·min(alpha, 1)` (PZ; 0.8 for α = 1,
+    /// always > 0) to `alpha` (PH), widths twice the spacing. Rule columns as
+    /// argued in the module doc: K_I rising with |e|, α as printed in (4.53).
     pub fn around(ki: f64, alpha: f64) -> Self {
-        let a0 = (alpha - 0.2).max(0.05_f64.min(alpha));
+        let a0 = alpha - 0.2 * alpha.min(1.0);
         let da = (alpha - a0) / 4.0;
         let aw = (2.0 * da).max(1e-6);
         Self {
@@ -408,6 +408,14 @@ mod tests {
                 i as f64 * 0.01
             );
             (k0, a0) = (k, a);
+        }
+    }
+
+    /// Any α in (0, 2] gives a valid default block.
+    #[test]
+    fn default_block_valid_for_any_alpha() {
+        for a in [1e-3, 0.05, 0.3, 0.95, 1.0, 2.0] {
+            FuzzyConfig::around(1000.0, a).validate("f").unwrap();
         }
     }
 
