@@ -44,6 +44,10 @@ pub struct AnalyzeArgs {
     /// Length of the impulse responses, samples.
     #[arg(long, value_name = "SAMPLES", default_value_t = 200)]
     pub impulse: usize,
+    /// Pseudo MPC: analyse with the RLS estimate r̂ reached at the end of a
+    /// run of the file (instead of r̂_0 = 0).
+    #[arg(long)]
+    pub adapted: bool,
     /// Pseudo MPC design: the wanted 2 % settling time, s (with --damping).
     #[arg(long, value_name = "SECONDS", requires = "damping")]
     pub settling_s: Option<f64>,
@@ -221,8 +225,7 @@ pub fn main(args: AnalyzeArgs) -> Result<(), BridgeError> {
     let mut file = crate::run::load(&args.file)?;
     let mut design = None;
     if let (Some(ts), Some(z)) = (args.settling_s, args.damping) {
-        let (designed, poles) = design_file(&file, ts, z)?;
-        let _ = poles;
+        let (designed, _) = design_file(&file, ts, z)?;
         design = Some(DesignOut {
             settling_s: ts,
             damping: z,
@@ -242,6 +245,7 @@ pub fn main(args: AnalyzeArgs) -> Result<(), BridgeError> {
         points: args.points,
         f_min_hz: args.f_min,
         impulse_samples: args.impulse,
+        adapted: args.adapted,
     };
     let report = analysis::analyze(&exp, &opts).map_err(|e| match e {
         ConfigError::OutOfRange {

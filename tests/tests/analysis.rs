@@ -485,3 +485,23 @@ fn fopid_time_base_in_the_poles() {
     let short = row1("samples", "short-memory");
     assert!(short.dc_gain < 0.99, "{}", short.dc_gain);
 }
+
+/// Pseudo MPC's RLS (2.78)–(2.79), (2.94) on a 50 Hz sine: W_c with the r̂
+/// reached at the end of the run is closer to 1 at 50 Hz than with r̂_0 = 0
+/// (the adaptation lowers the tracking error there, Sec. 2.6.2), with the
+/// same poles.
+#[test]
+fn pseudo_mpc_adapted_wc_tracks_better() {
+    let exp = nominal(table(&[kind("pseudo-mpc")]), sine(50.0), 0.5);
+    let r0 = report(&exp).closed_loop.unwrap();
+    let opts = Options {
+        adapted: true,
+        ..Options::default()
+    };
+    let ra = analysis::analyze(&exp, &opts).unwrap().closed_loop.unwrap();
+    let one = Complex::new(1.0, 0.0);
+    let e0 = (one - r0.wc(50.0, exp.ts)).abs();
+    let ea = (one - ra.wc(50.0, exp.ts)).abs();
+    assert!(ea < 0.5 * e0, "|1 - W_c(50 Hz)|: r̂_0 {e0}, adapted {ea}");
+    assert_eq!(r0.poles, ra.poles);
+}

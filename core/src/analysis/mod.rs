@@ -68,6 +68,9 @@ pub struct Options {
     pub f_min_hz: f64,
     /// Length of the impulse responses, samples.
     pub impulse_samples: usize,
+    /// Pseudo MPC: analyse with the RLS estimate r̂ reached at the END of a
+    /// run of the experiment (on its own stage) instead of r̂_0 = 0.
+    pub adapted: bool,
 }
 
 impl Default for Options {
@@ -77,6 +80,7 @@ impl Default for Options {
             points: 200,
             f_min_hz: 1.0,
             impulse_samples: 200,
+            adapted: false,
         }
     }
 }
@@ -672,22 +676,35 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
                 &poles,
                 num("rls_lambda"),
             )?;
-            let p = m.polynomials();
+            let mut p = m.polynomials();
+            let eq = if o.adapted {
+                // r̂ at the end of a run: the trace's last r_i (2.74).
+                let out = crate::runner::run(exp)?;
+                let tr = &out.trace;
+                for (i, ri) in p.r.iter_mut().enumerate() {
+                    let name = format!("r_{}", i + 1);
+                    if let Some(col) = tr.signal_names.iter().position(|n| *n == name)
+                        && let Some(last) = tr.signals[col].last()
+                    {
+                        *ri = *last;
+                    }
+                }
+                notes.push(format!(
+                    "pseudo-mpc: W_c uses the RLS estimate r̂ at the end of a run of the experiment \
+                     ({} samples on {}); the poles do not depend on it",
+                    out.summary.samples, out.summary.stage
+                ));
+                "(2.43), (2.56)–(2.66) with r̂ at the end of the run"
+            } else {
+                notes.push(
+                    "pseudo-mpc: W_c uses the RLS estimate r̂_0 = 0 of the start of a run; r̂ adapts \
+                     on line (2.94) and changes W_c's numerator only, never the poles"
+                        .into(),
+                );
+                "(2.43), (2.56)–(2.66) with r̂_0"
+            };
             let (r, s, t) = nmss_rst(&model, &p);
-            let cl = ClosedLoop::from_rst(
-                "(2.43), (2.56)–(2.66) with r̂_0".into(),
-                &model,
-                r,
-                s,
-                t,
-                ts,
-                o,
-            );
-            notes.push(
-                "pseudo-mpc: W_c uses the RLS estimate r̂_0 = 0 of the start of a run; r̂ adapts \
-                 on line (2.94) and changes W_c's numerator only, never the poles"
-                    .into(),
-            );
+            let cl = ClosedLoop::from_rst(eq.into(), &model, r, s, t, ts, o);
             error_dynamics = Some(error_of_loop(&cl, o.impulse_samples));
             closed_loop = Some(cl);
         }
