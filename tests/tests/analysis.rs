@@ -505,3 +505,40 @@ fn pseudo_mpc_adapted_wc_tracks_better() {
     assert!(ea < 0.5 * e0, "|1 - W_c(50 Hz)|: r̂_0 {e0}, adapted {ea}");
     assert_eq!(r0.poles, ra.poles);
 }
+
+/// Fig. 4.16: the unit impulse response of DFISMC's error dynamics (4.49) on
+/// the model (2.2) lasts longer as α decreases (K_I = 1000, N = 100): the
+/// sample after which it stays below 2 % of its start grows monotonically for
+/// α = 1, 0.95, 0.9, 0.8, and α = 1 gives DISMC's single pole 1/(1 + K_I Ts) (4.51).
+#[test]
+fn dfismc_impulse_slower_as_alpha_decreases_fig_4_16() {
+    let settle = |alpha: f64| {
+        let exp = nominal(
+            table(&[
+                kind("dfismc"),
+                ("ki", f(1000.0)),
+                ("alpha", f(alpha)),
+                ("memory", Value::Int(100)),
+            ]),
+            step(0.0),
+            0.01,
+        );
+        let o = Options {
+            impulse_samples: 2000,
+            ..Options::default()
+        };
+        let ed = analysis::analyze(&exp, &o).unwrap().error_dynamics.unwrap();
+        assert!(ed.stable, "alpha {alpha}");
+        let h = &ed.impulse;
+        (h.iter().rposition(|x| x.abs() > 0.02).unwrap_or(0), ed)
+    };
+    let (k1, ed1) = settle(1.0);
+    let want = 1.0 / (1.0 + 1000.0 * 0.0005);
+    assert!((ed1.impulse[1] - want).abs() < 1e-12, "{}", ed1.impulse[1]);
+    let mut last = k1;
+    for alpha in [0.95, 0.9, 0.8] {
+        let (k, _) = settle(alpha);
+        assert!(k > last, "alpha {alpha}: settles at {k}, not after {last}");
+        last = k;
+    }
+}
