@@ -542,3 +542,38 @@ fn dfismc_impulse_slower_as_alpha_decreases_fig_4_16() {
         last = k;
     }
 }
+
+/// The characteristic polynomial of the NMSS laws is (2.52) = (2.56): the
+/// analysis's A R + B S equals the MPC module's own
+/// `K_I B + (1 − z⁻¹)[S B + L A]`, coefficient by coefficient.
+#[test]
+fn nmss_characteristic_is_2_52() {
+    use piezolab_core::control::{mpc, pseudo_mpc};
+    use piezolab_core::model::ArxModel;
+    let model = ArxModel::thesis();
+    let laws = [
+        mpc::Mpc::new(&model, 10, 1.0, 0.01).unwrap().polynomials(),
+        pseudo_mpc::PseudoMpc::new(&model, 5, &pseudo_mpc::default_poles(&model), 1.0)
+            .unwrap()
+            .polynomials(),
+    ];
+    for (rst, kind_name) in laws.iter().zip(["mpc", "pseudo-mpc"]) {
+        let mut t = table(&[kind(kind_name)]);
+        if kind_name == "mpc" {
+            t.insert("horizon".into(), Value::Int(10));
+            t.insert("weight_x".into(), f(1.0));
+            t.insert("weight_u".into(), f(0.01));
+        }
+        let cl = report(&nominal(t, step(0.01), 0.01)).closed_loop.unwrap();
+        let want = mpc::characteristic(rst, &model);
+        let got = &cl.characteristic;
+        assert_eq!(got.lo, 0);
+        for (i, w) in want.iter().enumerate() {
+            assert!(
+                (got.coef(i as i32) - w).abs() < 1e-12,
+                "{kind_name}: {i}: {} vs {w}",
+                got.coef(i as i32)
+            );
+        }
+    }
+}

@@ -654,6 +654,13 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
             );
             error_dynamics = Some(error_of_loop(&cl, o.impulse_samples));
             closed_loop = Some(cl);
+            if matches!(table.get("feedforward"), Some(Value::Str(f)) if f != "none") {
+                notes.push(
+                    "pid: the inverse Prandtl-Ishlinskii feedforward (Fig. 1.10) is nonlinear; the \
+                     closed loop is the PID (3.109) alone on the nominal (linear) model"
+                        .into(),
+                );
+            }
         }
         "mpc" => {
             let m = mpc::Mpc::new(
