@@ -577,3 +577,56 @@ fn nmss_characteristic_is_2_52() {
         }
     }
 }
+
+/// PPF-DSMC with an open switching-gain window (μ0 = 1, μ∞ = 0.5, δ0 = 1,
+/// λ = 0.01, γ = 0.01, K_sw = 0.05; ε = 0 on the nominal plant): the analysis
+/// says the window (3.71)–(3.73) is open and K_sw inside it, the initial
+/// error (0.5 µm) inside the initial zone, and the simulated S_k ends inside
+/// the predicted steady-state QSMB (3.76)–(3.77); the error stays inside the
+/// zone (3.60) for every k (Theorem 3.3).
+#[test]
+fn ppf_open_window_band_holds() {
+    let exp = nominal(
+        table(&[
+            kind("ppf-dsmc"),
+            ("mu0", f(1.0)),
+            ("mu_inf", f(0.5)),
+            ("kappa", f(0.05)),
+            ("delta_upper0", f(1.0)),
+            ("delta_lower0", f(1.0)),
+            ("lambda", f(0.01)),
+            ("k_sw", f(0.05)),
+            ("gamma", f(0.01)),
+        ]),
+        ReferenceConfig::Step {
+            from_um: 0.5,
+            to_um: 0.5,
+            at_s: 0.0,
+        },
+        0.2,
+    );
+    let p = report(&exp).ppf_dsmc.unwrap();
+    assert!(p.window_open && p.k_sw_in_window, "{p:?}");
+    assert!(p.initial_zone_ok);
+    let [qn, qp] = p.steady_qsmb;
+    let (qn, qp) = (qn.unwrap(), qp.unwrap());
+    let tr = run(&exp);
+    let col = |n: &str| &tr.signals[tr.signal_names.iter().position(|x| x == n).unwrap()];
+    let s = col("s");
+    for (k, sk) in s.iter().enumerate().skip(tr.len() - 100) {
+        assert!(
+            qn < *sk && *sk < qp,
+            "k = {k}: S = {sk} outside ({qn}, {qp})"
+        );
+    }
+    let (up, lo) = (col("zone_upper"), col("zone_lower"));
+    for k in 0..tr.len() {
+        assert!(
+            lo[k] < tr.e[k] && tr.e[k] < up[k],
+            "k = {k}: e = {} outside ({}, {})",
+            tr.e[k],
+            lo[k],
+            up[k]
+        );
+    }
+}
