@@ -21,8 +21,9 @@
 //!
 //! Fuzzy tuning. With `fuzzy` on, every sample takes (K_I, α) from the
 //! Mamdani block of [`super::fuzzy`] on |e_k|. Recomputing the weights
-//! (4.18) for a new α costs N `pow` calls, about 2–5 µs at N = 100, over the
-//! 1 µs budget; so the weights are precomputed at construction on a grid of α
+//! (4.18) for a new α takes `pow` calls per weight: [`increment_weights`]
+//! needs about 15 µs at N = 100 (release build, one core here), far over the
+//! 1 µs budget of a step; so the weights are precomputed at construction on a grid of α
 //! over the block's output range (step 0.005, coarsened so the tables hold at
 //! most 2^20 numbers: at N = 10000 that is 104 grid points), and α_k is
 //! rounded to the nearest grid value. The signal `alpha_fuzzy` reports the α
