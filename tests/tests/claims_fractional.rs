@@ -3,8 +3,11 @@
 //! 4.4) and claim 6 (DFISMC's error dynamics (4.51), fuzzy tuning Fig. 4.24).
 
 use piezolab_core::control::dfismc::error_dynamics;
-use piezolab_core::control::fractional::{ExactFoi, RecursiveFoi, ShortMemoryFoi, omega};
+use piezolab_core::control::fractional::{
+    ExactFoi, RecursiveFoi, ShortMemoryFoi, gl_coefficients, omega,
+};
 use piezolab_core::metrics::Metrics;
+use piezolab_core::model::ArxModel;
 use piezolab_core::{Experiment, ExperimentFile, runner};
 
 fn run(text: &str) -> runner::RunOutput {
@@ -234,4 +237,48 @@ fn known_deviation_dfismc_on_printed_4_52_plant() {
     assert!(e[e.len() - 1] * e[e.len() - 2] < 0.0, "sign-alternating");
     let small_alpha = step(PLANT_4_52, 5.0, 0.1, "ki = 200.0\nalpha = 0.8");
     assert!(tail_max(&small_alpha) > 1.0, "α = 0.8 destabilises it");
+}
+
+/// A fractional PID step on the nominal plant (2.2), Table 4.1 row 1 except K_I and the FOI.
+fn fopid_step(ki: f64, foi: &str) -> runner::RunOutput {
+    run(&format!(
+        "[run]\nsample_time_s = 0.0005\nduration_s = 1.0\nsteady_state_from_s = 0.8\n\
+         [stage]\npreset = \"nominal\"\n\
+         [reference]\nkind = \"step\"\nfrom_um = 0.0\nto_um = 5.0\nat_s = 0.0\n\
+         [controller]\nkind = \"fopid\"\nki = {ki}\nfoi = \"{foi}\"\n"
+    ))
+}
+
+/// Claim 5's consequence (Sec. 4.3): a fractional PID on the short-memory FOI loses the
+/// integral's steady-state compensation, on the recursive FOI it keeps it. On the nominal
+/// plant, with Table 4.1 row 1 and K_I = 0.05 (where both loops are stable), the recursive
+/// law removes a 5 µm step error, while the short-memory law settles at the error of a
+/// purely static loop, e = r/(1 + G(1)(K_P + K_I Σω + K_D Σc)) (Σω = N^α/Γ(α+1), the
+/// saturated integral; Σc the GL coefficients' sum). With Table 4.1's own K_I = 0.8845 the
+/// short-memory loop does not settle at all within 1 s.
+#[test]
+fn claim5_fopid_short_memory_loses_steady_state_compensation() {
+    let (kp, kd, alpha, beta, n) = (0.3635, 0.4924, 0.9875, 0.1125, 100);
+    let ki = 0.05;
+    let e_end = |o: &runner::RunOutput| o.trace.e[o.trace.e.len() - 1];
+    let rec = fopid_step(ki, "recursive");
+    assert!(
+        rec.summary.metrics.maxte_ss_um < 1e-3,
+        "recursive removes the error"
+    );
+    let short = fopid_step(ki, "short-memory");
+    let sum_w: f64 = omega(alpha, n, 1.0).iter().sum();
+    let sum_c: f64 = gl_coefficients(beta, n).iter().sum();
+    let g1 = ArxModel::thesis().static_gain();
+    let e_static = 5.0 / (1.0 + g1 * (kp + ki * sum_w + kd * sum_c));
+    assert!(
+        rel_close(e_end(&short), e_static, 1e-3),
+        "short memory: e = {} vs static loop {e_static}",
+        e_end(&short)
+    );
+    assert!(e_static > 1.0);
+    let short_thesis = fopid_step(0.8845, "short-memory");
+    assert!(short_thesis.summary.metrics.maxte_ss_um > 1.0);
+    let rec_thesis = fopid_step(0.8845, "recursive");
+    assert!(rec_thesis.summary.metrics.maxte_ss_um < 1e-3);
 }
