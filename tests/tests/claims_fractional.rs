@@ -282,3 +282,46 @@ fn claim5_fopid_short_memory_loses_steady_state_compensation() {
     let rec_thesis = fopid_step(0.8845, "recursive");
     assert!(rec_thesis.summary.metrics.maxte_ss_um < 1e-3);
 }
+
+/// Table 4.1's rows as fractional PID tables (row 1, row 2).
+const TABLE_4_1_ROW_1: &str =
+    "kp = 0.3635\nki = 0.8845\nkd = 0.4924\nalpha = 0.9875\nbeta = 0.1125";
+const TABLE_4_1_ROW_2: &str =
+    "kp = 0.2133\nki = 0.9721\nkd = 0.4641\nalpha = 0.9841\nbeta = 0.2178";
+
+fn fopid_table_step(row: &str, time_base: &str) -> runner::RunOutput {
+    run(&format!(
+        "[run]\nsample_time_s = 0.0005\nduration_s = 1.0\nsteady_state_from_s = 0.5\n\
+         [stage]\npreset = \"nominal\"\n\
+         [reference]\nkind = \"step\"\nfrom_um = 0.0\nto_um = 5.0\nat_s = 0.0\n\
+         [controller]\nkind = \"fopid\"\nmemory = 100\ntime_base = \"{time_base}\"\n{row}\n"
+    ))
+}
+
+/// Known deviation, Sec. 4.4.4 / Fig. 4.8, and the reason for `time_base = "samples"`: with
+/// the weights (4.23) and (4.22) scaled by Ts in seconds as printed, Table 4.1 row 1 needs
+/// seconds to remove a step error (after 1 s on the nominal plant y is still below 60 % of
+/// the step) and row 2 destabilises the plant — while the thesis shows smooth, fast steps.
+/// Counting time in samples (Ts = 1, the scale of the PID (3.109) it is compared with), both
+/// rows settle within 15 ms with no steady-state error; they do overshoot (5–15 % on the
+/// nominal plant), where Fig. 4.8 shows none.
+#[test]
+fn known_deviation_fopid_table_4_1_time_base() {
+    let slow = fopid_table_step(TABLE_4_1_ROW_1, "seconds");
+    assert!(
+        slow.trace.y[slow.trace.y.len() - 1] < 3.0,
+        "seconds: row 1 is slow"
+    );
+    let wild = fopid_table_step(TABLE_4_1_ROW_2, "seconds");
+    assert!(
+        wild.summary.metrics.maxte_ss_um > 1.0,
+        "seconds: row 2 unstable"
+    );
+    for row in [TABLE_4_1_ROW_1, TABLE_4_1_ROW_2] {
+        let m = fopid_table_step(row, "samples").summary.metrics;
+        assert!(m.maxte_ss_um < 1e-6, "samples: no steady-state error");
+        assert!(m.settling_time_s.unwrap() < 0.015, "samples: settles fast");
+        let os = m.overshoot_pct.unwrap();
+        assert!((5.0..15.0).contains(&os), "samples: overshoot {os:.1} %");
+    }
+}
