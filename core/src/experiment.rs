@@ -275,6 +275,7 @@ mod text {
 }
 
 #[cfg(all(test, feature = "text"))]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -431,6 +431,7 @@ impl<'a> ParamReader<'a> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

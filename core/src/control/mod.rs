@@ -109,9 +109,12 @@ pub struct LawInfo {
     pub signals: &'static [&'static str],
     /// Builds the law from a reader over its table; the registry calls
     /// [`ParamReader::finish`] afterwards to refuse unknown keys.
-    pub build:
-        fn(&mut ParamReader<'_>, &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError>,
+    pub build: BuildFn,
 }
+
+/// A law's constructor: its parameters through a reader, and the design context.
+pub type BuildFn =
+    fn(&mut ParamReader<'_>, &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError>;
 
 impl core::fmt::Debug for LawInfo {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
@@ -193,7 +196,9 @@ pub fn sign(x: f64) -> f64 {
     }
 }
 
-/// A law whose constructor is not written yet: refuses clearly.
+/// A law whose constructor is not written yet: refuses clearly. (Every law
+/// of the thesis is built now; kept for the next one's first commit.)
+#[allow(dead_code)]
 pub(crate) fn not_yet(kind: &str) -> ConfigError {
     ConfigError::invalid(
         "controller.kind",
