@@ -25,7 +25,7 @@
 //! needs about 15 µs at N = 100 (release build, one core here), far over the
 //! 1 µs budget of a step; so the weights are precomputed at construction on a grid of α
 //! over the block's output range (step 0.005, coarsened so the tables hold at
-//! most 2^20 numbers: at N = 10000 that is 104 grid points), and α_k is
+//! most 2^20 numbers: at N = 10000, at most 104 grid points), and α_k is
 //! rounded to the nearest grid value. The signal `alpha_fuzzy` reports the α
 //! really used. K_I enters (4.48) as a factor and is used as inferred. Ξ is
 //! advanced with the (K_I, α) the previous sample designed u_{k−1} with, so
