@@ -36,11 +36,13 @@ fn pid_sine(preset: Preset) -> ExperimentFile {
 }
 
 fn fopid_step() -> ExperimentFile {
-    let mut f = ExperimentFile::default();
-    f.reference = ReferenceConfig::Step {
-        from_um: 0.0,
-        to_um: 5.0,
-        at_s: 0.0,
+    let mut f = ExperimentFile {
+        reference: ReferenceConfig::Step {
+            from_um: 0.0,
+            to_um: 5.0,
+            at_s: 0.0,
+        },
+        ..ExperimentFile::default()
     };
     let c = &mut f.controller;
     c.insert("kind".into(), Value::Str("fopid".into()));

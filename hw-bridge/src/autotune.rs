@@ -134,14 +134,13 @@ pub fn main(args: AutotuneArgs) -> Result<(), BridgeError> {
     let (n, m) = parse_order(&args.order)?;
     let mut base = match &args.file {
         Some(p) => crate::run::load(p)?,
-        None => {
-            let mut f = ExperimentFile::default();
-            f.stage = StageConfig {
+        None => ExperimentFile {
+            stage: StageConfig {
                 seed: args.seed,
                 ..StageConfig::default()
-            };
-            f
-        }
+            },
+            ..ExperimentFile::default()
+        },
     };
     if let Some(name) = &args.sim {
         base.stage.preset = match name.as_str() {

@@ -81,14 +81,13 @@ pub fn parse_param(s: &str, info: &control::LawInfo) -> Result<ParamRange, Confi
     let lo: f64 = lo.trim().parse().map_err(|_| bad())?;
     let hi: f64 = hi.trim().parse().map_err(|_| bad())?;
     let name = name.trim();
-    let spec =
-        info.params
-            .iter()
-            .find(|p| p.name == name)
-            .ok_or_else(|| ConfigError::UnknownKey {
-                path: format!("--param {name}"),
-                expected: tune::tunable(info).join(", "),
-            })?;
+    let spec = tune::param_spec(info, name).map_err(|e| match e {
+        ConfigError::UnknownKey { expected, .. } => ConfigError::UnknownKey {
+            path: format!("--param {name}"),
+            expected,
+        },
+        other => other,
+    })?;
     tune::range_for(spec, lo, hi)
 }
 

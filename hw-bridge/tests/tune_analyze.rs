@@ -354,3 +354,24 @@ fn autotune_refusals() {
     let l = refused(&["autotune", "--law", "pid", "--sim", "pi"]);
     assert!(l.contains("--sim"), "{l}");
 }
+
+/// The pseudo MPC's poles are searched through the design parameters:
+/// `--param settling_s=LO:HI` gives a file with the designed `poles`.
+#[test]
+fn tune_pseudo_mpc_design() {
+    let v = json(&[
+        "tune",
+        &example("step-pseudo-mpc.toml"),
+        "--json",
+        "--population",
+        "2",
+        "--iterations",
+        "1",
+        "--param",
+        "settling_s=0.003:0.01",
+    ]);
+    let t = v["best"]["settling_s"].as_f64().unwrap();
+    assert!((0.003..=0.01).contains(&t));
+    assert!(v["file"]["controller"]["poles"].is_array());
+    assert!(v["file"]["controller"].get("settling_s").is_none());
+}

@@ -100,15 +100,63 @@ fn law_of(file: &ExperimentFile) -> Result<&'static LawInfo, ConfigError> {
     })
 }
 
-fn spec_of(info: &LawInfo, name: &str) -> Result<&'static ParamSpec, ConfigError> {
-    let spec =
-        info.params
-            .iter()
-            .find(|p| p.name == name)
-            .ok_or_else(|| ConfigError::UnknownKey {
-                path: format!("tune.{name}"),
-                expected: tunable(info).join(", "),
-            })?;
+/// The pseudo MPC's design parameters (module [`design`]): a swarm may
+/// search the settling time and damping that place the poles instead of the
+/// poles themselves; they are written into the file as the `poles` they give
+/// (a searched one alone takes the other's default).
+pub static PSEUDO_MPC_DESIGN: [ParamSpec; 2] = [
+    ParamSpec::real(
+        "settling_s",
+        "t_s",
+        0.004,
+        Bound::Open(0.0),
+        Bound::None,
+        "s",
+        "(2.61)",
+        "design helper: 2 % settling time of the dominant pole pair, t_s ≈ 4/(ζω_n)",
+    ),
+    ParamSpec::real(
+        "damping",
+        "ζ",
+        0.8,
+        Bound::Open(0.0),
+        Bound::Closed(10.0),
+        "",
+        "(2.61)",
+        "design helper: damping ζ of the dominant pole pair",
+    ),
+];
+
+/// The default searched ranges of [`PSEUDO_MPC_DESIGN`]: 2–20 ms (4 to 40
+/// samples at 2 kHz) and ζ in [0.5, 1.5].
+pub const PSEUDO_MPC_DESIGN_RANGES: [(&str, f64, f64); 2] =
+    [("settling_s", 0.002, 0.02), ("damping", 0.5, 1.5)];
+
+fn design_specs(info: &LawInfo) -> &'static [ParamSpec] {
+    if info.kind == "pseudo-mpc" {
+        &PSEUDO_MPC_DESIGN
+    } else {
+        &[]
+    }
+}
+
+fn is_design(info: &LawInfo, name: &str) -> bool {
+    design_specs(info).iter().any(|p| p.name == name)
+}
+
+/// The spec of a law's numeric parameter `name` that a swarm may search (its
+/// own parameters, and for the pseudo MPC the design parameters
+/// [`PSEUDO_MPC_DESIGN`]); refused, listing the tunable ones, otherwise.
+pub fn param_spec(info: &LawInfo, name: &str) -> Result<&'static ParamSpec, ConfigError> {
+    let spec = info
+        .params
+        .iter()
+        .chain(design_specs(info))
+        .find(|p| p.name == name)
+        .ok_or_else(|| ConfigError::UnknownKey {
+            path: format!("tune.{name}"),
+            expected: tunable(info).join(", "),
+        })?;
     match spec.kind {
         ParamKind::Real { .. } | ParamKind::Int { .. } => Ok(spec),
         _ => Err(ConfigError::invalid(
@@ -125,6 +173,7 @@ fn spec_of(info: &LawInfo, name: &str) -> Result<&'static ParamSpec, ConfigError
 pub fn tunable(info: &LawInfo) -> Vec<&'static str> {
     info.params
         .iter()
+        .chain(design_specs(info))
         .filter(|p| matches!(p.kind, ParamKind::Real { .. } | ParamKind::Int { .. }))
         .map(|p| p.name)
         .collect()
@@ -196,7 +245,9 @@ pub const FOPID_SAFE_ZONE: [(&str, f64, f64); 5] = [
 ///   end becomes 4 × the default (or lower end + 1 when the default is not
 ///   positive), an absent lower end becomes default − max(4|default|, 1).
 ///   Integer and non-numeric parameters (horizon, memory, model, poles) are
-///   left as the file has them.
+///   left as the file has them;
+/// - `pseudo-mpc` also searches its poles through the design parameters
+///   [`PSEUDO_MPC_DESIGN`] over [`PSEUDO_MPC_DESIGN_RANGES`].
 pub fn default_ranges(info: &LawInfo) -> Result<Vec<ParamRange>, ConfigError> {
     let zone: &[(&str, f64, f64)] = match info.kind {
         "fopid" => &FOPID_SAFE_ZONE,
@@ -207,7 +258,7 @@ pub fn default_ranges(info: &LawInfo) -> Result<Vec<ParamRange>, ConfigError> {
         return zone
             .iter()
             .map(|(name, lo, hi)| {
-                let spec = spec_of(info, name)?;
+                let spec = param_spec(info, name)?;
                 let r = ParamRange::new(
                     name,
                     Bound::Open(*lo),
@@ -244,6 +295,11 @@ pub fn default_ranges(info: &LawInfo) -> Result<Vec<ParamRange>, ConfigError> {
             &format!("tune.{}", spec.name),
         )?);
     }
+    for (name, lo, hi) in PSEUDO_MPC_DESIGN_RANGES {
+        if is_design(info, name) {
+            out.push(ParamRange::closed(name, lo, hi)?);
+        }
+    }
     if out.is_empty() {
         return Err(ConfigError::invalid(
             "tune.params",
@@ -260,7 +316,7 @@ pub fn default_ranges(info: &LawInfo) -> Result<Vec<ParamRange>, ConfigError> {
 /// lies inside the parameter's own allowed range.
 pub fn check_ranges(info: &LawInfo, ranges: &[ParamRange]) -> Result<(), ConfigError> {
     for (i, r) in ranges.iter().enumerate() {
-        let spec = spec_of(info, &r.name)?;
+        let spec = param_spec(info, &r.name)?;
         check_range(spec, r)?;
         if ranges[..i].iter().any(|o| o.name == r.name) {
             return Err(ConfigError::invalid(
@@ -278,19 +334,63 @@ fn is_int(info: &LawInfo, name: &str) -> bool {
         .any(|p| p.name == name && matches!(p.kind, ParamKind::Int { .. }))
 }
 
-fn write_values(table: &mut Params, info: &LawInfo, ranges: &[ParamRange], values: &[f64]) {
-    for (r, &x) in ranges.iter().zip(values) {
-        let v = if is_int(info, &r.name) {
-            Value::Int(libm::round(x) as i64)
-        } else {
-            Value::Float(x)
-        };
-        table.insert(r.name.clone(), v);
+/// The searched values by name (integers rounded).
+fn values_table(info: &LawInfo, ranges: &[ParamRange], values: &[f64]) -> Params {
+    ranges
+        .iter()
+        .zip(values)
+        .map(|(r, &x)| {
+            let v = if is_int(info, &r.name) {
+                Value::Int(libm::round(x) as i64)
+            } else {
+                Value::Float(x)
+            };
+            (r.name.clone(), v)
+        })
+        .collect()
+}
+
+/// Writes the values into a controller table; design parameters become the
+/// `poles` they give (sample time `ts`).
+fn write_values(
+    table: &mut Params,
+    info: &LawInfo,
+    ranges: &[ParamRange],
+    values: &[f64],
+    ts: f64,
+) -> Result<(), ConfigError> {
+    let mut design_asked = false;
+    let mut d = [0.0; 2];
+    for (i, spec) in design_specs(info).iter().enumerate() {
+        if let ParamKind::Real { default, .. } = spec.kind {
+            d[i] = default;
+        }
     }
+    for (name, v) in values_table(info, ranges, values) {
+        if is_design(info, &name) {
+            design_asked = true;
+            let x = v.as_f64().unwrap_or(f64::NAN);
+            if name == "settling_s" {
+                d[0] = x;
+            } else {
+                d[1] = x;
+            }
+        } else {
+            table.insert(name, v);
+        }
+    }
+    if design_asked {
+        let mut r = crate::params::ParamReader::new(table, "controller", &[]);
+        let model = crate::model::ArxModel::read(&mut r)?;
+        let poles = design::pseudo_mpc_poles(d[0], d[1], ts, model.n() + model.m())?;
+        table.insert("poles".into(), design::poles_value(&poles));
+    }
+    Ok(())
 }
 
 /// The file with the controller's parameters named by `ranges` set to
-/// `values` (integers rounded).
+/// `values` (integers rounded; the pseudo MPC's design parameters written as
+/// the poles they give).
 pub fn apply(
     file: &ExperimentFile,
     ranges: &[ParamRange],
@@ -298,7 +398,13 @@ pub fn apply(
 ) -> Result<ExperimentFile, ConfigError> {
     let info = law_of(file)?;
     let mut out = file.clone();
-    write_values(&mut out.controller, info, ranges, values);
+    write_values(
+        &mut out.controller,
+        info,
+        ranges,
+        values,
+        file.run.sample_time_s,
+    )?;
     Ok(out)
 }
 
@@ -346,7 +452,9 @@ impl Evaluator for SimEvaluator {
             self.info,
             &self.ranges,
             params,
-        );
+            self.exp.ts,
+        )
+        .map_err(|e| EvalError::Refused(e.to_string()))?;
         // Only the controller table changed since the experiment was
         // validated: `Loop::new` builds (and so validates) the controller
         // again, and the stage from the unchanged, validated `[stage]`.
@@ -442,7 +550,7 @@ impl TuneRequest {
         } else {
             self.params
                 .iter()
-                .map(|r| range_for(spec_of(info, &r.name)?, r.lo, r.hi))
+                .map(|r| range_for(param_spec(info, &r.name)?, r.lo, r.hi))
                 .collect::<Result<Vec<_>, _>>()?
         };
         check_ranges(info, &ranges)?;
@@ -514,9 +622,8 @@ pub fn tune_with(
                     .get(&r.name)
                     .and_then(Value::as_f64)
                     .or_else(|| {
-                        info.params
-                            .iter()
-                            .find(|p| p.name == r.name)
+                        param_spec(info, &r.name)
+                            .ok()
                             .and_then(|p| p.default_value())
                             .and_then(|v| v.as_f64())
                     })
@@ -536,8 +643,7 @@ pub fn tune_with(
         // Nothing ran: say why, through the validation of the best position.
         Experiment::new(tuned.clone())?;
     }
-    let mut best = Params::new();
-    write_values(&mut best, info, &spec.ranges, &result.best);
+    let best = values_table(info, &spec.ranges, &result.best);
     Ok(Tuned {
         controller: info.kind.to_string(),
         objective: spec.objective,
@@ -569,6 +675,39 @@ mod tests {
         let names: Vec<_> = r.iter().map(|r| r.name.as_str()).collect();
         assert_eq!(names, ["kp", "ki", "kd"]);
         assert_eq!(r[0].display(), "(0, 0.5]");
+    }
+
+    /// The pseudo MPC searches its poles through settling time and damping:
+    /// the tuned file holds the designed `poles` (and no design key), and it runs.
+    #[test]
+    fn pseudo_mpc_design_searched() {
+        let mut f = pid_file();
+        f.controller
+            .insert("kind".into(), Value::Str("pseudo-mpc".into()));
+        let info = control::law("pseudo-mpc").unwrap();
+        let names: Vec<String> = default_ranges(info)
+            .unwrap()
+            .into_iter()
+            .map(|r| r.name)
+            .collect();
+        assert_eq!(names, ["rls_lambda", "settling_s", "damping"]);
+        let spec = TuneSpec {
+            pso: PsoConfig {
+                population: 3,
+                iterations: 1,
+                ..PsoConfig::default()
+            },
+            ..TuneSpec::defaults(&f).unwrap()
+        };
+        let t = tune(&f, &spec, &mut |_| Flow::Continue).unwrap();
+        assert!(matches!(
+            t.file.controller.get("poles"),
+            Some(Value::List(_))
+        ));
+        assert!(!t.file.controller.contains_key("settling_s"));
+        assert!(t.best.contains_key("damping"));
+        let again = crate::runner::run(&Experiment::new(t.file.clone()).unwrap()).unwrap();
+        assert_eq!(again.summary.metrics.itae, t.best_cost);
     }
 
     /// A range naming an unknown parameter is refused, listing the tunable ones.
