@@ -5,7 +5,9 @@
 //! Defaults follow the thesis: 5 particles, 15 iterations, ITAE (4.25), and
 //! for `fopid` the safe zone (4.33)–(4.37) (for `pid` the same limits on
 //! K_P, K_I, K_D, as for Fig. 4.11); other laws search their parameters'
-//! documented ranges (core `tune::default_ranges`). `--param NAME=LO:HI`
+//! documented ranges (core `tune::default_ranges`); `pseudo-mpc` also
+//! searches its poles through `settling_s` and `damping`, the design of
+//! `analyze --settling-s/--damping`. `--param NAME=LO:HI`
 //! (repeatable) replaces the defaults: when given, exactly the named
 //! parameters are searched, the others keep the file's values.
 //!
