@@ -292,11 +292,15 @@ impl BoucWen {
         }
         let s = if dx > 0.0 { 1.0 } else { -1.0 };
         let len = f64::min(dx.abs(), self.x_cap);
-        let steps = libm::ceil(len / self.h_max);
-        let m = if steps >= MAX_STEPS as f64 {
-            MAX_STEPS
+        let m = if len <= self.h_max {
+            1
         } else {
-            (steps as usize).max(1)
+            let steps = libm::ceil(len / self.h_max);
+            if steps >= MAX_STEPS as f64 {
+                MAX_STEPS
+            } else {
+                (steps as usize).max(1)
+            }
         };
         let h = s * (len / m as f64);
         let mut z = self.z;

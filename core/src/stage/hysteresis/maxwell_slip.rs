@@ -40,6 +40,7 @@ use alloc::vec::Vec;
 
 use serde::{Deserialize, Serialize};
 
+use super::prandtl_ishlinskii::play;
 use super::{check_v_max, out_of_range};
 use crate::error::ConfigError;
 
@@ -253,13 +254,9 @@ impl MaxwellSlip {
         let mut f = 0.0;
         for ((xb, &k), &d) in self.xb.iter_mut().zip(&self.k).zip(&self.delta) {
             // (1.6): the block sticks while k|x − x_b| < μN (|x − x_b| < δ),
-            // otherwise it slides with the spring at its break force.
-            let e = x - *xb;
-            if e > d {
-                *xb = x - d;
-            } else if e < -d {
-                *xb = x + d;
-            }
+            // otherwise it slides with the spring at its break force: the
+            // play operator (1.3) on the block position.
+            *xb = play(x, d, *xb);
             f += k * (x - *xb);
         }
         f

@@ -27,8 +27,8 @@
 //!
 //! | key | default | why |
 //! |---|---|---|
-//! | `operators` | 10 | enough for a smooth loop (10 slope changes a branch); ~3 ns an update |
-//! | `r_max_v` | 0.4·v_max (26 V) | thresholds r_j = j·r_max/N, j = 1..N, over 80 % of the half range v_max/2, so minor loops down to ~2.6 V wide show hysteresis |
+//! | `operators` | 10 | enough for a smooth loop (10 slope changes a branch); the update is O(1) between turning points, so N costs little |
+//! | `r_max_v` | 0.4·v_max (26 V) | thresholds r_j = j·r_max/N, j = 1..N, over 80 % of the half range v_max/2; a minor loop opens once it is wider than 2r_1 = 5.2 V |
 //! | `density_scale_v` | 0.15·v_max (9.75 V) | d_j ∝ exp(−r_j/scale): identified piezo densities decay with r; gives a pointed, leaf-shaped loop |
 //! | `loop_width` | 0.12 | the widest gap between the branches of the major loop (at mid-range), as a fraction of v_max: 10–15 % is typical for open-loop piezo stacks; 12 % ≈ 3.6 µm on 30 µm |
 //! | `linear_gain` | from the contract | K = 1 − Σ d_j (1 − r_j/v_c)⁺ so that the major loop spans [0, v_max]; 0.64 with the defaults |
@@ -36,6 +36,11 @@
 //! The densities are scaled so that the maximal gap is exactly `loop_width`:
 //! at the loop centre the gap is 2 Σ d_j min(r_j, v_c − r_j) (from (1.3) on
 //! the two branches), divided by v_max.
+//!
+//! Right after a turning point only the linear term moves: the slope is K
+//! (0.64 with the defaults) until the input has come back by 2r_1, then it
+//! grows operator by operator. So the small-signal gain of the stage is below
+//! its large-signal (major-loop) gain, as on real piezo stacks.
 
 use alloc::format;
 use alloc::string::String;
@@ -423,8 +428,10 @@ impl PiSet {
 
 /// The Prandtl-Ishlinskii model (1.2)–(1.5) with its operator states.
 ///
-/// Update cost: N play operators (padded to a multiple of 4), no branches, no
-/// allocation; ~3 ns for the default N = 10.
+/// Update cost: O(1) plus one comparison per operator that starts to slide
+/// between turning points, O(p) at a turning point (see the bank's doc); no
+/// allocation. Measured ~2–4 ns an update on a monotone input and ~10 ns when
+/// the input turns at every update (N = 10, x86-64, release).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PrandtlIshlinskii {
     centre: f64,

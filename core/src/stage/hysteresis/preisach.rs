@@ -39,8 +39,9 @@
 //!
 //! **Cost.** After the first update only the relays whose threshold ramps lie
 //! in the input increment are visited: going up, the rows of α in (v₀, v₁];
-//! going down, the columns of β in [v₁, v₀): O(grid) per small step (~20–40
-//! relays for 20 × 20), O(grid²) for a jump over the whole range. Every 64
+//! going down, the columns of β in [v₁, v₀): O(grid) per small step (one or
+//! two rows or columns, ~10–20 relays for 20 × 20, with one ramp evaluation
+//! a row or column), O(grid²) for a jump over the whole range. Every 64
 //! turning points the sum is formed afresh so that rounding cannot drift.
 //!
 //! **Default parameters:**
@@ -112,6 +113,7 @@ pub struct Preisach {
     g: usize,
     cell: f64,
     eps: f64,
+    inv_eps: f64,
     alpha: Vec<f64>,
     beta: Vec<f64>,
     mu: Vec<f64>,
@@ -212,6 +214,7 @@ impl Preisach {
             g,
             cell,
             eps: if p.smooth { 0.5 * cell } else { 0.0 },
+            inv_eps: if p.smooth { 2.0 / cell } else { 0.0 },
             alpha,
             beta,
             mu,
@@ -265,26 +268,39 @@ impl Preisach {
         Ok(m)
     }
 
+    /// The lower bound of a relay with up-threshold α at input v: its ramp
+    /// from −1 at α − ε to +1 at α + ε, or the ideal relay's step.
     #[inline]
-    fn lo(&self, k: usize, v: f64) -> f64 {
+    fn ramp_up(&self, v: f64, alpha: f64) -> f64 {
         if self.eps > 0.0 {
-            ((v - self.alpha[k]) / self.eps).clamp(-1.0, 1.0)
-        } else if v >= self.alpha[k] {
+            ((v - alpha) * self.inv_eps).clamp(-1.0, 1.0)
+        } else if v >= alpha {
             1.0
         } else {
             -1.0
         }
     }
 
+    /// The upper bound of a relay with down-threshold β at input v.
     #[inline]
-    fn hi(&self, k: usize, v: f64) -> f64 {
+    fn ramp_dn(&self, v: f64, beta: f64) -> f64 {
         if self.eps > 0.0 {
-            ((v - self.beta[k]) / self.eps).clamp(-1.0, 1.0)
-        } else if v <= self.beta[k] {
+            ((v - beta) * self.inv_eps).clamp(-1.0, 1.0)
+        } else if v <= beta {
             -1.0
         } else {
             1.0
         }
+    }
+
+    #[inline]
+    fn lo(&self, k: usize, v: f64) -> f64 {
+        self.ramp_up(v, self.alpha[k])
+    }
+
+    #[inline]
+    fn hi(&self, k: usize, v: f64) -> f64 {
+        self.ramp_dn(v, self.beta[k])
     }
 
     fn resum(&mut self) {
@@ -305,40 +321,56 @@ impl Preisach {
             return self.sum;
         }
         let v0 = self.v;
-        let g = self.g as isize;
-        let last = (g - 1) as f64;
+        let last = (self.g - 1) as f64;
+        // Index ranges are widened by 1e-9 cells against rounding; a relay
+        // visited needlessly is left as it is.
         if v > v0 {
             if self.dir < 0 {
                 self.turned();
             }
             self.dir = 1;
-            // Rows whose α-ramp meets (v0, v]: α ± ε ⊂ [iΔ, (i + 7/6)Δ].
-            let i0 = libm::floor(v0 / self.cell - 7.0 / 6.0).clamp(0.0, last) as usize;
-            let i1 = libm::ceil(v / self.cell).clamp(0.0, last) as usize;
+            // Rows whose α-ramp meets (v0, v]: off-diagonal ramps are
+            // [iΔ, (i+1)Δ], the diagonal one [(i+1/6)Δ, (i+7/6)Δ], so
+            // v0/Δ − 7/6 < i < v/Δ.
+            let i0 =
+                (libm::floor(v0 / self.cell - 7.0 / 6.0 - 1e-9) + 1.0).clamp(0.0, last) as usize;
+            let i1 = (libm::ceil(v / self.cell + 1e-9) - 1.0).clamp(0.0, last) as usize;
             for i in i0..=i1 {
-                for k in idx(i, 0)..=idx(i, i) {
-                    let s = self.s[k];
-                    let n = self.lo(k, v).max(s);
-                    if n != s {
-                        self.sum += self.mu[k] * (n - s);
-                        self.s[k] = n;
-                    }
+                let base = idx(i, 0);
+                // Every off-diagonal relay of a row has the same α.
+                let l = self.ramp_up(v, self.alpha[base]);
+                for k in base..base + i {
+                    let (s, n) = (self.s[k], l.max(self.s[k]));
+                    self.sum += self.mu[k] * (n - s);
+                    self.s[k] = n;
                 }
+                let k = base + i;
+                let (s, n) = (self.s[k], self.ramp_up(v, self.alpha[k]).max(self.s[k]));
+                self.sum += self.mu[k] * (n - s);
+                self.s[k] = n;
             }
         } else if v < v0 {
             if self.dir > 0 {
                 self.turned();
             }
             self.dir = -1;
-            // Columns whose β-ramp meets [v, v0): β ± ε ⊂ [(j − 1/6)Δ, (j + 1)Δ].
-            let j0 = libm::floor(v / self.cell - 1.0).clamp(0.0, last) as usize;
-            let j1 = libm::ceil(v0 / self.cell + 1.0 / 6.0).clamp(0.0, last) as usize;
+            // Columns whose β-ramp meets [v, v0): off-diagonal ramps are
+            // [jΔ, (j+1)Δ], the diagonal one [(j−1/6)Δ, (j+5/6)Δ], so
+            // v/Δ − 1 < j < v0/Δ + 1/6.
+            let j0 = (libm::floor(v / self.cell - 1.0 - 1e-9) + 1.0).clamp(0.0, last) as usize;
+            let j1 =
+                (libm::ceil(v0 / self.cell + 1.0 / 6.0 + 1e-9) - 1.0).clamp(0.0, last) as usize;
             for j in j0..=j1 {
-                for i in j..self.g {
-                    let k = idx(i, j);
-                    let s = self.s[k];
-                    let n = self.hi(k, v).min(s);
-                    if n != s {
+                let k = idx(j, j);
+                let (s, n) = (self.s[k], self.ramp_dn(v, self.beta[k]).min(self.s[k]));
+                self.sum += self.mu[k] * (n - s);
+                self.s[k] = n;
+                if j + 1 < self.g {
+                    // Every off-diagonal relay of a column has the same β.
+                    let h = self.ramp_dn(v, self.beta[idx(j + 1, j)]);
+                    for i in j + 1..self.g {
+                        let k = idx(i, j);
+                        let (s, n) = (self.s[k], h.min(self.s[k]));
                         self.sum += self.mu[k] * (n - s);
                         self.s[k] = n;
                     }
