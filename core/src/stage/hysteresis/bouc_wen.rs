@@ -311,7 +311,7 @@ impl BoucWen {
     }
 
     /// Advances to input `v` (V), integrating (1.8) over the increment, and
-    /// returns H[v] = v_c + k(α x − (1 − α) D z) (V). A non-finite `v` leaves
+    /// returns H\[v\] = v_c + k(α x − (1 − α) D z) (V). A non-finite `v` leaves
     /// the state as it is and returns the last output.
     #[inline]
     pub fn update(&mut self, v: f64) -> f64 {

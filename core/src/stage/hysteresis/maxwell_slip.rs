@@ -17,7 +17,7 @@
 //! behavior of piezoelectric actuators", ASME J. Dyn. Syst. Meas. Control
 //! 119, 1997): the stack sees v − F. Here, explicitly, with x the centred
 //! input voltage (x = v − v_c, v_c = v_max/2, elements relaxed there):
-//! H = v_c + a (x − F[x]), with a chosen so that the major loop spans
+//! H = v_c + a (x − F\[x\]), with a chosen so that the major loop spans
 //! [0, v_max]. Counter-clockwise, and increasing in v iff Σ k_i < 1 (each
 //! stuck element lowers the slope by k_i). Note that this H is a
 //! Prandtl-Ishlinskii operator with K = a(1 − Σ k_i), d_i = a k_i, r_i = δ_i
@@ -262,7 +262,7 @@ impl MaxwellSlip {
         f
     }
 
-    /// Advances to input `v` (V) and returns H[v] = v_c + a (x − F) (V). A
+    /// Advances to input `v` (V) and returns H\[v\] = v_c + a (x − F) (V). A
     /// non-finite `v` leaves the state as it is and returns the last output.
     #[inline]
     pub fn update(&mut self, v: f64) -> f64 {

@@ -2,14 +2,14 @@
 //! Bouc-Wen (1.8), Preisach (1.1), Maxwell slip (1.6)–(1.7).
 //!
 //! Contract of every model: input v is the actuator voltage (V, within
-//! `[0, v_max]` in normal use), output H[v] is an "effective voltage" (V)
+//! `[0, v_max]` in normal use), output H\[v\] is an "effective voltage" (V)
 //! normalised so that the major loop 0 → v_max → 0 spans about [0, v_max]:
 //! the stage's static gain stays in the mechanical part.
 //!
 //! Common choices (the thesis is silent on them):
 //! - **Loop width.** Every default gives a widest gap between ascending and
 //!   descending branch of the major loop of about 12 % of v_max (10–15 % is
-//!   typical of open-loop piezo stacks, e.g. the survey [59] of Fig. 1.2a).
+//!   typical of open-loop piezo stacks, e.g. the survey \[59\] of Fig. 1.2a).
 //! - **Loop orientation.** Counter-clockwise, as the displacement of a piezo
 //!   stack: the ascending branch lies below the descending one.
 //! - **Virgin state.** The demagnetised state at the centre v_max/2 of the
@@ -43,7 +43,7 @@ pub use preisach::{Preisach, PreisachParams};
 /// A hysteresis model with its state, chosen by [`HysteresisKind`].
 #[derive(Clone, Debug)]
 pub enum Hysteresis {
-    /// H[v] = v.
+    /// H\[v\] = v.
     None,
     /// Prandtl-Ishlinskii (1.2)–(1.5).
     PrandtlIshlinskii(PrandtlIshlinskii),
@@ -89,7 +89,7 @@ impl Hysteresis {
         }
     }
 
-    /// Advances the model to input `v` (V) and returns H[v] (V). No allocation.
+    /// Advances the model to input `v` (V) and returns H\[v\] (V). No allocation.
     #[inline]
     pub fn update(&mut self, v: f64) -> f64 {
         match self {

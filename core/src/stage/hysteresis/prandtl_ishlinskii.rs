@@ -456,7 +456,7 @@ impl PrandtlIshlinskii {
         })
     }
 
-    /// Advances to input `v` (V) by (1.2) and returns H[v] (V), (1.5).
+    /// Advances to input `v` (V) by (1.2) and returns H\[v\] (V), (1.5).
     /// A non-finite `v` leaves the state as it is and returns the last output.
     #[inline]
     pub fn update(&mut self, v: f64) -> f64 {
@@ -496,7 +496,7 @@ impl PrandtlIshlinskii {
 /// The analytic inverse of a Prandtl-Ishlinskii model: again a PI operator
 /// (Krejčí & Kuhnen, "Inverse control of systems with hysteresis and creep",
 /// IEE Proc. Control Theory Appl. 148(3), 2001; Kuhnen, Eur. J. Control 9,
-/// 2003). For H[u] = a_0 u + Σ_{j=1..n} a_j F_rj[u] with 0 < r_1 < … < r_n,
+/// 2003). For H\[u\] = a_0 u + Σ_{j=1..n} a_j F_rj\[u\] with 0 < r_1 < … < r_n,
 /// a_0 = K > 0, a_j = d_j ≥ 0, its inverse is
 ///
 /// ```text
@@ -507,7 +507,7 @@ impl PrandtlIshlinskii {
 /// ```
 ///
 /// with virgin states z_j = 0 matching the model's w_j = 0 (both at the
-/// centre v_c). For the exact model, H[H⁻¹[h]] = h along any path; with a
+/// centre v_c). For the exact model, H\[H⁻¹\[h\]\] = h along any path; with a
 /// mismatched model the residual is the model error that the feedback loop of
 /// Fig. 1.10 must remove (Sec. 1.3.2.1: inversion is "very sensitive to the
 /// modelling error"). The output v is not clamped: a desired h outside the
@@ -549,7 +549,7 @@ impl InversePi {
     }
 
     /// Advances to the desired effective voltage `h_desired` (V) and returns
-    /// the input v (V) with H[v] = h_desired for the model it inverts.
+    /// the input v (V) with H\[v\] = h_desired for the model it inverts.
     /// A non-finite `h_desired` leaves the state as it is and returns the last v.
     #[inline]
     pub fn update(&mut self, h_desired: f64) -> f64 {

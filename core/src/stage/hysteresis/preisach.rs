@@ -1,6 +1,6 @@
 //! Preisach (1.1) hysteresis model on a discretised hysteron grid.
 //!
-//! (1.1): Pr(t) = ∬ μ(α, β) δ_P[α, β, u(t)] dα dβ over α ≥ β, with relays
+//! (1.1): Pr(t) = ∬ μ(α, β) δ_P\[α, β, u(t)\] dα dβ over α ≥ β, with relays
 //! δ_P ∈ {−1, +1} that switch up when u reaches α and down when u reaches β.
 //!
 //! **Discretisation.** The Preisach triangle 0 ≤ β ≤ α ≤ v_max is cut into a
@@ -388,7 +388,7 @@ impl Preisach {
         }
     }
 
-    /// Advances to input `v` (V) and returns H[v] (V). A non-finite `v` leaves
+    /// Advances to input `v` (V) and returns H\[v\] (V). A non-finite `v` leaves
     /// the state as it is and returns the last output.
     pub fn update(&mut self, v: f64) -> f64 {
         if v.is_finite() {
