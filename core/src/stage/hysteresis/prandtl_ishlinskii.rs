@@ -31,7 +31,7 @@
 //! | `r_max_v` | 0.4·v_max (26 V) | thresholds r_j = j·r_max/N, j = 1..N, over 80 % of the half range v_max/2; a minor loop opens once it is wider than 2r_1 = 5.2 V |
 //! | `density_scale_v` | 0.15·v_max (9.75 V) | d_j ∝ exp(−r_j/scale): identified piezo densities decay with r; gives a pointed, leaf-shaped loop |
 //! | `loop_width` | 0.12 | the widest gap between the branches of the major loop (at mid-range), as a fraction of v_max: 10–15 % is typical for open-loop piezo stacks; 12 % ≈ 3.6 µm on 30 µm |
-//! | `linear_gain` | from the contract | K = 1 − Σ d_j (1 − r_j/v_c)⁺ so that the major loop spans [0, v_max]; 0.64 with the defaults |
+//! | `linear_gain` | from the contract | K = 1 − Σ d_j (1 − 2r_j/v_max)⁺ so that the major loop spans [0, v_max]; 0.64 with the defaults |
 //!
 //! The densities are scaled so that the maximal gap is exactly `loop_width`:
 //! at the loop centre the gap is 2 Σ d_j min(r_j, v_c − r_j) (from (1.3) on
@@ -84,7 +84,8 @@ pub struct PiParams {
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub weights: Vec<f64>,
     /// K of (1.5), V/V, > 0. Absent: chosen so that the major loop spans
-    /// [0, v_max] (K = 1 − Σ d_j (1 − r_j/v_c)⁺); typical 0.5–0.9.
+    /// [0, v_max] (K = 1 − Σ d_j (1 − 2r_j/v_max)⁺, for the loop centred at
+    /// v_max/2); typical 0.5–0.9.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub linear_gain: Option<f64>,
     /// Centre v_c of the operators' input u = v − v_c (the virgin,
