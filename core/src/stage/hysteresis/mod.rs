@@ -403,6 +403,23 @@ mod tests {
         }
     }
 
+    /// Right after a turning point every default model still moves: the
+    /// small-signal slope (1 V back from the top of the major loop) is between
+    /// 0.3 and 1, and for PI it is exactly K (1.5).
+    #[test]
+    fn small_signal_slope_after_turning() {
+        for kind in &KINDS[1..] {
+            let mut h = Hysteresis::new(*kind, &StageConfig::default(), 65.0).unwrap();
+            testutil::major_loop_cycles(|v| h.update(v), 65.0, 100, 2);
+            let top = h.update(65.0);
+            let slope = top - h.update(64.0);
+            assert!((0.3..1.0).contains(&slope), "{}: {slope}", h.name());
+            if let Hysteresis::PrandtlIshlinskii(m) = &h {
+                assert!((slope - m.linear_gain()).abs() < 1e-12);
+            }
+        }
+    }
+
     /// reset() returns to the virgin state: the same path gives the same outputs.
     #[test]
     fn reset_restores_virgin_state() {

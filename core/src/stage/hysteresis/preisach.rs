@@ -49,7 +49,7 @@
 //! | key | default | why |
 //! |---|---|---|
 //! | `grid` | 20 | 210 hysterons: a smooth enough loop at O(grid) per step |
-//! | `width_v` | 0.15·v_max | most weight on relays narrower than ~10 V: a pointed, leaf-shaped loop like PI's |
+//! | `width_v` | 0.35·v_max | a relay part wide enough that the reversible share is κ ≈ 0.63: right after a turning point the slope is κ (the smoothed relays near the diagonal carry little weight), close to PI's K = 0.64; with 0.15·v_max κ would be 0.13 and the small-signal gain of the stage a seventh of its large-signal gain |
 //! | `centre_spread_v` | none | uniform along the diagonal: a symmetric loop |
 //! | `loop_width` | 0.12 | the widest gap of the major loop, fraction of v_max (10–15 % typical of piezo stacks) |
 //! | `smooth` | true | continuous output (see above) |
@@ -73,7 +73,7 @@ pub struct PreisachParams {
     /// Typical 10–40, allowed 2–100, default 20.
     pub grid: usize,
     /// Width w of the weight bump across the diagonal, V, > 0; typical
-    /// 0.05–0.5·v_max; absent: 0.15·v_max.
+    /// 0.05–1·v_max; absent: 0.35·v_max.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub width_v: Option<f64>,
     /// Spread c of the weight along the diagonal around v_max/2, V, > 0;
@@ -168,7 +168,7 @@ impl Preisach {
                 ))
             }
         };
-        let w = pos("width_v", p.width_v.unwrap_or(0.15 * v_max))?;
+        let w = pos("width_v", p.width_v.unwrap_or(0.35 * v_max))?;
         let spread = match p.centre_spread_v {
             Some(c) => Some(pos("centre_spread_v", c)?),
             None => None,
