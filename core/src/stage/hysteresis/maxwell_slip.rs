@@ -6,7 +6,7 @@
 //! otherwise; (1.7): F = Σ k_i (x − x_i). Writing δ_i = μ_i N_i / k_i (the
 //! spring stretch at which element i slips), the block position is exactly the
 //! play operator (1.3), x_i = f_δi(x, x_i), and each spring force is a stop
-//! operator. The update applies this element by element (O(n), ~1 ns an
+//! operator. The update applies this element by element (O(n), under 1 ns an
 //! element, no allocation); the rule is rate independent because it only
 //! compares positions.
 //!
@@ -28,7 +28,7 @@
 //!
 //! | key | default | why |
 //! |---|---|---|
-//! | `elements` | 8 | a smooth loop (8 slope changes a branch) at ~8 ns an update |
+//! | `elements` | 8 | a smooth loop (8 slope changes a branch) at ~5 ns an update |
 //! | `slip_max_v` | 0.4·v_max (26 V) | slip stretches δ_i = i·δ_max/n, so small minor loops (≥ 2δ_1 = 6.5 V) still open |
 //! | `loop_width` | 0.12 | widest gap of the major loop, fraction of v_max (10–15 % typical of piezo stacks); sets Σ k_i (0.34 with the defaults) |
 //!

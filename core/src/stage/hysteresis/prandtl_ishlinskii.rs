@@ -431,8 +431,10 @@ impl PiSet {
 ///
 /// Update cost: O(1) plus one comparison per operator that starts to slide
 /// between turning points, O(p) at a turning point (see the bank's doc); no
-/// allocation. Measured ~2–4 ns an update on a monotone input and ~10 ns when
-/// the input turns at every update (N = 10, x86-64, release).
+/// allocation. Measured (N = 10, x86-64, release, a shared machine): ~5 ns
+/// an update more than `H = v` on the simulated stage's kind of input (a
+/// 10 Hz sine in 16 sub-steps a sample), ~10 ns when the input turns at every
+/// update.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PrandtlIshlinskii {
     centre: f64,
