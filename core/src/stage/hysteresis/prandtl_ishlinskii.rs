@@ -112,13 +112,16 @@ impl Default for PiParams {
 /// Largest number of play operators accepted.
 pub const MAX_OPERATORS: usize = 256;
 
+/// max by comparison: the same bits on every target (`f64::max` may return
+/// either zero for max(−0, +0), differently on x86-64 and wasm).
 #[inline(always)]
-fn fmax(a: f64, b: f64) -> f64 {
+pub(crate) fn fmax(a: f64, b: f64) -> f64 {
     if a > b { a } else { b }
 }
 
+/// min by comparison (see [`fmax`]).
 #[inline(always)]
-fn fmin(a: f64, b: f64) -> f64 {
+pub(crate) fn fmin(a: f64, b: f64) -> f64 {
     if a < b { a } else { b }
 }
 

@@ -60,6 +60,7 @@ use alloc::vec::Vec;
 
 use serde::{Deserialize, Serialize};
 
+use super::prandtl_ishlinskii::{fmax, fmin};
 use super::{check_v_max, out_of_range};
 use crate::error::ConfigError;
 
@@ -314,7 +315,7 @@ impl Preisach {
             // First input: every relay, from the virgin state.
             for k in 0..self.s.len() {
                 let s = self.s[k];
-                self.s[k] = self.lo(k, v).max(self.hi(k, v).min(s));
+                self.s[k] = fmax(self.lo(k, v), fmin(self.hi(k, v), s));
             }
             self.resum();
             self.started = true;
@@ -341,12 +342,12 @@ impl Preisach {
                 // Every off-diagonal relay of a row has the same α.
                 let l = self.ramp_up(v, self.alpha[base]);
                 for k in base..base + i {
-                    let (s, n) = (self.s[k], l.max(self.s[k]));
+                    let (s, n) = (self.s[k], fmax(l, self.s[k]));
                     self.sum += self.mu[k] * (n - s);
                     self.s[k] = n;
                 }
                 let k = base + i;
-                let (s, n) = (self.s[k], self.ramp_up(v, self.alpha[k]).max(self.s[k]));
+                let (s, n) = (self.s[k], fmax(self.ramp_up(v, self.alpha[k]), self.s[k]));
                 self.sum += self.mu[k] * (n - s);
                 self.s[k] = n;
             }
@@ -363,7 +364,7 @@ impl Preisach {
                 (libm::ceil(v0 / self.cell + 1.0 / 6.0 + 1e-9) - 1.0).clamp(0.0, last) as usize;
             for j in j0..=j1 {
                 let k = idx(j, j);
-                let (s, n) = (self.s[k], self.ramp_dn(v, self.beta[k]).min(self.s[k]));
+                let (s, n) = (self.s[k], fmin(self.ramp_dn(v, self.beta[k]), self.s[k]));
                 self.sum += self.mu[k] * (n - s);
                 self.s[k] = n;
                 if j + 1 < self.g {
@@ -371,7 +372,7 @@ impl Preisach {
                     let h = self.ramp_dn(v, self.beta[idx(j + 1, j)]);
                     for i in j + 1..self.g {
                         let k = idx(i, j);
-                        let (s, n) = (self.s[k], h.min(self.s[k]));
+                        let (s, n) = (self.s[k], fmin(h, self.s[k]));
                         self.sum += self.mu[k] * (n - s);
                         self.s[k] = n;
                     }
@@ -457,7 +458,7 @@ mod tests {
                 let h = m.update(v);
                 for k in 0..full.s.len() {
                     let s = full.s[k];
-                    full.s[k] = full.lo(k, v).max(full.hi(k, v).min(s));
+                    full.s[k] = fmax(full.lo(k, v), fmin(full.hi(k, v), s));
                 }
                 full.resum();
                 let hf = full.lin * v + full.scale * (full.sum - full.p0);
