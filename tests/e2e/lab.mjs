@@ -158,6 +158,7 @@ try {
   await page.fill(fieldInput("controller.lambda"), "0.2");
   await page.locator(fieldInput("controller.lambda")).blur();
   await page.click("#share");
+  await page.waitForFunction(() => document.querySelector("#share-url").value.includes("#x="));
   const link = await page.inputValue("#share-url");
   const expected = await page.evaluate(() => window.piezolab.experiment);
   const p2 = await newPage();
@@ -171,11 +172,11 @@ try {
   const bench = await page.evaluate(async () => {
     const { core } = await import("./js/engine.js");
     const text = core.defaultExperiment();
-    return window.piezolab.engine.call("bench", { text, reps: 200 });
+    return window.piezolab.engine.call("bench", { text, reps: 300 });
   });
   figures.wasm_run_2s_ms_median = bench.median_ms;
   figures.wasm_run_2s_ms_min = bench.min_ms;
-  step(`the default 2 s experiment (4000 samples) runs in ${bench.median_ms.toFixed(3)} ms (median of ${bench.reps}) in the worker`);
+  step(`the default 2 s experiment (4000 samples) runs in ${bench.median_ms.toFixed(3)} ms (median of ${bench.reps} runs in batches of 10; best batch ${bench.min_ms.toFixed(3)} ms) in the worker`);
   assert.ok(bench.median_ms < 5, `a 2 s experiment must run in under 5 ms in the browser, took ${bench.median_ms} ms`);
 
   // Animated run with a hit, then 100k points on screen.

@@ -9,26 +9,30 @@
 
 use std::time::Instant;
 
-/// Median and minimum of 200 runs of the default experiment, printed.
+/// 300 runs of the default experiment timed in batches of 10 (as the e2e
+/// test times the browser), after 30 runs of warm-up: median and best batch.
 #[test]
 #[ignore = "a measurement: run in release with --ignored --nocapture"]
 fn native_run_time() {
     let text = "";
-    let mut times: Vec<f64> = (0..230)
+    for _ in 0..30 {
+        piezolab_web::testing::digest(text).unwrap();
+    }
+    let mut batches: Vec<f64> = (0..30)
         .map(|_| {
             let t0 = Instant::now();
-            let d = piezolab_web::testing::digest(text).unwrap();
-            let dt = t0.elapsed().as_secs_f64() * 1e3;
-            assert_eq!(d.len(), 16);
-            dt
+            for _ in 0..10 {
+                let d = piezolab_web::testing::digest(text).unwrap();
+                assert_eq!(d.len(), 16);
+            }
+            t0.elapsed().as_secs_f64() * 1e3 / 10.0
         })
-        .skip(30)
         .collect();
-    times.sort_by(f64::total_cmp);
+    batches.sort_by(f64::total_cmp);
     println!(
-        "native: default 2 s experiment (4000 samples) median {:.3} ms, min {:.3} ms over {} runs",
-        times[times.len() / 2],
-        times[0],
-        times.len()
+        "native: default 2 s experiment (4000 samples) median {:.3} ms, best batch {:.3} ms ({} runs in batches of 10)",
+        batches[batches.len() / 2],
+        batches[0],
+        batches.len() * 10
     );
 }

@@ -197,11 +197,14 @@ function renderController() {
   if (l.signals.length) box.append(el("p", { class: "hint", text: `Plots its own signals: ${l.signals.join(", ")}` }));
 }
 
-/** `{kind}` plus every default of the law (the file then says what ran). */
+/**
+ * A law's table as a new choice writes it: `{kind}` alone. The fields show
+ * every default; a key is written only when the user sets it, so the file
+ * says what was chosen and core applies its defaults (some parameters, such
+ * as PID's feedforward_model, may only be given together with another).
+ */
 function defaultsOf(kind) {
-  const c = { kind };
-  for (const p of law(kind)?.params ?? []) if (p.kind.type !== "other") c[p.name] = p.kind.default;
-  return c;
+  return { kind };
 }
 
 function renderRun() {
@@ -289,10 +292,11 @@ function setRunEnabled(on) {
 
 function labelOf(e) {
   const l = law(e.controller.kind);
+  const value = (p) => e.controller[p.name] ?? p.kind.default;
   const ps = (l?.params ?? [])
-    .filter((p) => typeof e.controller[p.name] === "number")
+    .filter((p) => typeof value(p) === "number")
     .slice(0, 3)
-    .map((p) => `${p.name}=${fmt(e.controller[p.name], 3)}`);
+    .map((p) => `${p.name}=${fmt(value(p), 3)}`);
   return `${e.controller.kind}${ps.length ? ` (${ps.join(", ")})` : ""}`;
 }
 

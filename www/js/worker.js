@@ -68,19 +68,22 @@ const ops = {
     return { value: r.csv() };
   },
 
-  // Median wall time of `reps` instant runs of the same file (ms).
+  // Wall time of instant runs of the same file, ms a run: `reps` runs timed
+  // in batches of 10 (the worker's clock is coarse), median and best batch.
   async bench({ text, reps }) {
-    const times = [];
+    const batches = [];
     let digest = "";
-    for (let i = 0; i < reps; i++) {
+    for (let b = 0; b < Math.max(1, Math.round(reps / 10)); b++) {
       const t0 = performance.now();
-      const r = core.run(text);
-      times.push(performance.now() - t0);
-      digest = r.digest();
-      r.free();
+      for (let i = 0; i < 10; i++) {
+        const r = core.run(text);
+        digest = r.digest();
+        r.free();
+      }
+      batches.push((performance.now() - t0) / 10);
     }
-    times.sort((a, b) => a - b);
-    return { value: { median_ms: times[times.length >> 1], min_ms: times[0], reps, digest } };
+    batches.sort((a, b) => a - b);
+    return { value: { median_ms: batches[batches.length >> 1], min_ms: batches[0], reps: batches.length * 10, digest } };
   },
 
   async sessionStart({ text }) {
