@@ -29,9 +29,17 @@
 //!   turned an RLS correction at a step into an 88 % overshoot, and the
 //!   multisine diverged). The incremental form is what (2.69)–(2.73) model:
 //!   R acting on the increments ỹ_d.
-//! - The disturbance estimate (2.16)–(2.17) enters as `−p̂_k/b1`, as in the
-//!   equivalent control (3.5): it cancels the disturbance's direct effect on
-//!   y_{k+1}; the integral state removes what is left in steady state.
+//! - The disturbance estimate (2.16)–(2.17) enters as `−q_p p̂_k` with
+//!   `q_p = L(1)/B(1)`: with p̂ ≈ p (Assumption 2.1) the response of y to p,
+//!   `(1 − z⁻¹) z⁻¹ [L − q_p B z] / D` ([`Rst::disturbance_numerator`]), then
+//!   has a double zero at z = 1, so a slowly varying disturbance is rejected
+//!   to second order, not only in steady state by the integral. It is also
+//!   the value the conventional MPC's optimal known-input gain tends to
+//!   (1.73 at N_p = 10 against L(1)/B(1) = 1.77 for (2.2)). The one-step
+//!   cancellation 1/b1 of (3.5) was tried first: against a 20 Hz force it
+//!   removed only a third of the error, and at a force step it overshot to
+//!   1.7 times the force (p̂ doubles a step at its first sample).
+//!   `disturbance_estimate = false` gives the thesis's (2.80) alone.
 //! - δ is integrated conditionally under actuator saturation, as in
 //!   [`super::mpc`].
 //! - Theorem 2.1 is checked with tolerances: (ii) `|Σ b_j| > 1e-9 Σ |b_j|`;
@@ -407,7 +415,9 @@ impl PseudoMpc {
         let mut rst = place_poles(model, &d_ref(poles))?;
         rst.horizon = horizon;
         rst.r = vec![0.0; horizon];
-        rst.q_p = 1.0 / model.b[0];
+        // q_p = L(1)/B(1) (module doc): the disturbance response then has a
+        // double zero at z = 1.
+        rst.q_p = rst.l.iter().sum::<f64>() / model.b.iter().sum::<f64>();
         let mut b = [0.0; MAX_ORDER];
         b[..m].copy_from_slice(&model.b);
         let mut c = Self {
@@ -429,7 +439,7 @@ impl PseudoMpc {
         Ok(c)
     }
 
-    /// L, S, K_I (placed), R = the current r̂ (estimated), q_p = 1/b1.
+    /// L, S, K_I (placed), R = the current r̂ (estimated), q_p = L(1)/B(1).
     pub fn polynomials(&self) -> Rst {
         let mut r = self.rst.clone();
         r.r.copy_from_slice(&self.sig[..self.np]);
