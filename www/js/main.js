@@ -130,6 +130,22 @@ function renderReference() {
       box.append(reg(field({ path, label: `values (${v.length} samples)`, type: "json", value: v.length > 200 ? undefined : v, placeholder: v.length > 200 ? `${v.length} values from a file` : "", onChange: onSet(path, true) })));
     } else if (typeof v === "number") {
       box.append(reg(field({ path, label: k.replace(/_(um|hz|s|rad|um_per_s|hz_per_s)$/, ""), unit: unit ?? (k.endsWith("per_s") ? "per s" : undefined), value: v, onChange: onSet(path) })));
+    } else if (Array.isArray(v) && v.every((x) => x && typeof x === "object")) {
+      // A list of tables (a multisine's [[reference.component]]): one small
+      // fieldset each, with add and remove.
+      const list = el("div", { class: "forces" }, el("h3", { text: k }));
+      v.forEach((item, i) => {
+        const fs = el("fieldset", { class: "force" }, el("legend", { text: `${k} ${i + 1}` }));
+        for (const [kk, vv] of Object.entries(item)) {
+          const pp = `${path}.${i}.${kk}`;
+          const u = kk.endsWith("_um") ? "µm" : kk.endsWith("_hz") ? "Hz" : kk.endsWith("_rad") ? "rad" : undefined;
+          fs.append(reg(field({ path: pp, label: kk.replace(/_(um|hz|rad)$/, ""), unit: u, value: vv, onChange: onSet(pp) })));
+        }
+        fs.append(el("button", { type: "button", class: "small", text: "Remove", disabled: v.length < 2, onclick: () => { v.splice(i, 1); changed({ rerender: true }); } }));
+        list.append(fs);
+      });
+      list.append(el("button", { type: "button", class: "small", text: `Add a ${k}`, onclick: () => { v.push(clone(v[v.length - 1])); changed({ rerender: true }); } }));
+      box.append(list);
     } else {
       box.append(reg(field({ path, label: k, type: "json", value: v, onChange: onSet(path, true) })));
     }
@@ -228,9 +244,17 @@ function renderAll() {
 
 const fileView = $("#file-text");
 
+let autoTimer = null;
+
 function changed({ rerender = false } = {}) {
   if (rerender) renderAll();
   validateNow();
+  // "Run on every change": a 2 s run costs about a millisecond, so the plots
+  // follow the panels (not during an animation, nor for a long experiment).
+  if (valid && !anim && $("#auto").checked && document.body.dataset.booted && valid.samples <= 200000) {
+    clearTimeout(autoTimer);
+    autoTimer = setTimeout(runNow, 30);
+  }
   try {
     fileView.value = core.toToml(JSON.stringify(exp));
   } catch (e) {
@@ -369,7 +393,7 @@ function metricsTable(runs) {
     el("th", { scope: "col", text: "Run" }),
     METRICS.map(([, name, unit, title]) => el("th", { scope: "col", title }, name, el("span", { class: "u", text: unit }))),
     el("th", { scope: "col", title: "wall time of the core's run in the worker, per sample" }, "time", el("span", { class: "u", text: "ns/step" })),
-    el("th", { scope: "col", text: "samples" }),
+    el("th", { scope: "col" }, "samples", el("span", { class: "u", text: "\u00a0" })),
   );
   const rows = runs.map((r) =>
     el(

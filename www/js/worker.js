@@ -12,7 +12,12 @@
 
 import init, * as core from "../pkg/piezolab_web.js";
 
-const ready = init();
+// Load the core, then warm it up (the first runs of a fresh module are
+// slower while the engine compiles its hot paths).
+const ready = init().then(() => {
+  const text = core.defaultExperiment();
+  for (let i = 0; i < 5; i++) core.run(text).free();
+});
 const runs = new Map(); // runId → RunResult (kept for CSV export)
 let nextRun = 1;
 let session = null; // the animated run, if any
