@@ -34,7 +34,7 @@ use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector};
 
 use super::{Controller, Design, LawInfo, Sample};
-use crate::error::ConfigError;
+use crate::error::{ConfigError, Warning};
 use crate::model::{ArxModel, MAX_ORDER, MODEL_SPEC, Nominal};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
 
@@ -100,7 +100,7 @@ pub static INFO: LawInfo = LawInfo {
     build,
 };
 
-fn build(r: &mut ParamReader<'_>, _d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
+fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
     let horizon = r.int(&HORIZON)? as usize;
     let wx = r.real(&WEIGHT_X)?;
     let wu = r.real(&WEIGHT_U)?;
@@ -110,7 +110,47 @@ fn build(r: &mut ParamReader<'_>, _d: &mut Design<'_>) -> Result<Box<dyn Control
     if !use_p {
         c.without_disturbance_estimate();
     }
+    // Remark 2.1: the weights do not guarantee stability; (2.52) must have its
+    // roots inside the unit circle. A guarantee condition: a warning.
+    if !is_stable(&c.polynomials().characteristic(&model)) {
+        d.warnings.push(Warning {
+            code: "mpc-unstable-design",
+            message: format!(
+                "controller: the MPC with horizon {horizon}, weight_x {wx}, weight_u {wu} is unstable \
+                 on its own model: the characteristic polynomial (2.52) has a root on or outside \
+                 the unit circle (Remark 2.1)"
+            ),
+        });
+    }
     Ok(Box::new(c))
+}
+
+/// Whether every root z of `zᴺ D(z⁻¹)` lies strictly inside the unit circle,
+/// for `D = d0 + d1 z⁻¹ + … + dN z⁻ᴺ` (d0 ≠ 0): the Schur-Cohn step-down
+/// recursion (every reflection coefficient of modulus < 1). No root finding.
+pub fn is_stable(d: &[f64]) -> bool {
+    let mut a: Vec<f64> = d.to_vec();
+    while a.len() > 1 && a[a.len() - 1] == 0.0 {
+        a.pop();
+    }
+    if a.is_empty() || a[0] == 0.0 || a.iter().any(|x| !x.is_finite()) {
+        return false;
+    }
+    let mut b = vec![0.0; a.len()];
+    while a.len() > 1 {
+        let k = a.len() - 1;
+        let rho = a[k] / a[0];
+        if rho.abs() >= 1.0 {
+            return false;
+        }
+        let den = 1.0 - rho * rho;
+        for i in 0..k {
+            b[i] = (a[i] - rho * a[k - i]) / den;
+        }
+        a.truncate(k);
+        a.copy_from_slice(&b[..k]);
+    }
+    true
 }
 
 /// Polynomial product (coefficients of z⁻⁰, z⁻¹, …).
@@ -653,6 +693,57 @@ mod tests {
         for (x, y) in a.s.iter().zip(&b.s).chain(a.r.iter().zip(&b.r)) {
             assert!((x - y).abs() < 1e-9);
         }
+    }
+
+    /// The Schur-Cohn test (2.52): roots 0.5, −0.9 stable; 0.5, 1.1 and a pair of
+    /// modulus 1 not.
+    #[test]
+    fn schur_cohn_stability() {
+        assert!(is_stable(&poly_mul(&[1.0, -0.5], &[1.0, 0.9])));
+        assert!(!is_stable(&poly_mul(&[1.0, -0.5], &[1.0, -1.1])));
+        assert!(!is_stable(&[1.0, 0.0, 1.0]));
+        assert!(is_stable(&[1.0, -1.2, 0.81])); // 0.6 ± 0.67j, |z| = 0.9
+        assert!(is_stable(&[2.0]));
+    }
+
+    /// A design that is unstable on its own model (a non-minimum-phase plant with
+    /// an integrator, horizon 1) is built but warned about (Remark 2.1).
+    #[test]
+    fn unstable_design_is_a_warning() {
+        use crate::params::{Params, Value};
+        use alloc::string::ToString;
+        let list = |v: &[f64]| Value::List(v.iter().map(|x| Value::Float(*x)).collect());
+        let mut model = Params::new();
+        model.insert("a".to_string(), list(&[-1.9, 0.9]));
+        model.insert("b".to_string(), list(&[0.1, -0.2]));
+        let mut t = Params::new();
+        t.insert("kind".to_string(), Value::Str("mpc".to_string()));
+        t.insert("horizon".to_string(), Value::Int(1));
+        t.insert("model".to_string(), Value::Table(model));
+        let mut warnings = Vec::new();
+        let mut d = Design {
+            ts: 5e-4,
+            u_min: -10.0,
+            u_max: 100.0,
+            y_d0: 0.0,
+            warnings: &mut warnings,
+        };
+        super::super::build(&t, &mut d).unwrap();
+        assert_eq!(warnings.len(), 1);
+        assert_eq!(warnings[0].code, "mpc-unstable-design");
+        // The default design on (2.2) is stable: no warning.
+        let mut t = Params::new();
+        t.insert("kind".to_string(), Value::Str("mpc".to_string()));
+        let mut warnings = Vec::new();
+        let mut d = Design {
+            ts: 5e-4,
+            u_min: -10.0,
+            u_max: 100.0,
+            y_d0: 0.0,
+            warnings: &mut warnings,
+        };
+        super::super::build(&t, &mut d).unwrap();
+        assert!(warnings.is_empty());
     }
 
     /// Out-of-range horizons and weights are refused with the key and equation.
