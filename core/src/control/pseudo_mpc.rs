@@ -43,7 +43,7 @@
 //! - δ is integrated conditionally under actuator saturation, as in
 //!   [`super::mpc`].
 //! - Theorem 2.1 is checked with tolerances: (ii) `|Σ b_j| > 1e-9 Σ |b_j|`;
-//!   (i) the Sylvester matrix of `zⁿA(z⁻¹)` and `z^{m−1}B(z⁻¹)·z` (each scaled
+//!   (i) the Sylvester matrix of `zⁿA(z⁻¹)` and `zᵐB(z⁻¹)` (each scaled
 //!   to unit largest coefficient) has a reciprocal condition number
 //!   σ_min/σ_max > 1e-9 (a common root, i.e. a pole-zero cancellation,
 //!   makes it singular).
