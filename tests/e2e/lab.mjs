@@ -220,6 +220,56 @@ try {
   await page.waitForFunction(() => window.piezolab.current?.exp.controller.kind === "ppf-dsmc");
   step("the PPF-DSMC lesson loads and runs its experiment");
 
+  // Open a TOML file: the page runs what `hw-bridge run` runs from the same file.
+  const golden = join(root, "tests", "golden", "experiment.toml");
+  if (existsSync(golden)) {
+    await page.click("#tabbtn-plots");
+    const b0 = await page.evaluate(() => window.piezolab.current.runId);
+    await page.setInputFiles("#open", golden);
+    await page.waitForFunction((b) => window.piezolab.current.runId > b && window.piezolab.current.exp.run.duration_s === 0.5, b0);
+    const got = await pageMetrics(page);
+    const want = JSON.parse(execFileSync(bridge, ["run", golden, "--json"], { encoding: "utf8" }));
+    assert.equal(got.digest, want.digest, "an opened TOML file: page digest vs hw-bridge run of the file");
+    for (const [k, v] of Object.entries(want.metrics)) assert.equal(got.metrics[k], v, `opened TOML: ${k}`);
+    step(`an opened TOML file runs as hw-bridge runs it (digest ${want.digest})`);
+  }
+
+  // Compare: every law on the reference, bars per run.
+  await page.click("#tabbtn-compare");
+  await page.click("#clear-kept");
+  await page.click("#every-law");
+  await page.waitForFunction(() => window.piezolab.kept.length >= 8, null, { timeout: 20000 });
+  await page.waitForSelector("#compare-bars canvas");
+  await page.screenshot({ path: join(out, "compare.png") });
+  step(`compare: every law kept (${await page.evaluate(() => window.piezolab.kept.map((r) => `${r.exp.controller.kind} ${r.summary.metrics.rmste_ss_um.toPrecision(3)}`).join(", "))} µm RMSTE)`);
+
+  // PSO: progress, convergence plot, and a cancel seen between iterations.
+  await page.click("#tabbtn-tune");
+  await page.click("#pso-run");
+  await page.waitForFunction(() => /^Done/.test(document.querySelector("#pso-status").textContent), null, { timeout: 60000 });
+  assert.ok(await page.isVisible("#pso-plot .uplot"));
+  step(`PSO: ${await page.textContent("#pso-status")}`);
+  await page.fill("#pso-iter", "500");
+  await page.click("#pso-run");
+  await page.waitForFunction(() => /^Iteration [1-9]/.test(document.querySelector("#pso-status").textContent));
+  await page.click("#pso-cancel");
+  await page.waitForFunction(() => /^Cancelled/.test(document.querySelector("#pso-status").textContent), null, { timeout: 10000 });
+  step(`PSO cancel: ${await page.textContent("#pso-status")}`);
+  await page.fill("#pso-iter", "15");
+
+  // Identification of the panels' stage, and the analysis tab.
+  await page.click("#tabbtn-identify");
+  await page.click("#id-run");
+  await page.waitForSelector("#ident-plot .uplot", { timeout: 30000 });
+  const ident = await page.textContent("#ident-out");
+  const fit = Number(/Fit of the simulated output ([\d.]+) %/.exec(ident)?.[1]);
+  assert.ok(fit > 90, `identification fit ${fit} %`);
+  step(`identification: ${/a = \[[^\]]*\]\s+b = \[[^\]]*\]/.exec(ident)?.[0]}, fit ${fit} %`);
+  await page.click("#tabbtn-analysis");
+  await page.waitForSelector("#poles-plot canvas", { timeout: 10000 });
+  step(`analysis: ${(await page.textContent("#analysis-out p")).slice(0, 160)}`);
+  await page.screenshot({ path: join(out, "analysis.png") });
+
   // Readable screenshots: laptop, then projector mode.
   await page.click("#tabbtn-plots");
   await page.waitForTimeout(200);

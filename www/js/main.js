@@ -677,6 +677,23 @@ async function teacherScenario() {
   $("#compare-note").textContent = msgs.join(" · ");
 }
 
+/** Every available law at its defaults on the panels' stage and reference, kept (Fig. 5.1). */
+async function everyLaw() {
+  const msgs = [];
+  for (const l of LAWS) {
+    if (l.refusal) { msgs.push(`${l.kind}: ${l.refusal}`); continue; }
+    const e = clone(exp);
+    e.controller = defaultsOf(l.kind);
+    try {
+      const r = await engine.call("run", { text: JSON.stringify(e) });
+      keep({ ...r, exp: e, label: labelOf(e), t: timeOf(r.summary.samples, r.cols.ts) });
+    } catch (err) {
+      msgs.push(`${l.kind}: ${err.message}`);
+    }
+  }
+  $("#compare-note").textContent = msgs.join(" · ");
+}
+
 // ---------------------------------------------------------------- tabs
 
 const TABS = ["plots", "loop", "compare", "tune", "identify", "analysis", "lessons"];
@@ -968,6 +985,8 @@ function wire() {
   });
   $("#help-btn").addEventListener("click", () => $("#help").showModal());
   $("#teacher").addEventListener("click", teacherScenario);
+  $("#every-law").addEventListener("click", everyLaw);
+  $("#clear-kept").addEventListener("click", () => { kept.length = 0; renderCompare(); });
   $("#reset-zoom").addEventListener("click", () => plots.resetZoom());
   $("#pso-run").addEventListener("click", tune);
   $("#pso-cancel").addEventListener("click", () => tuneJob && engine.cancel(tuneJob.id));
