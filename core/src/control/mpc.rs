@@ -684,6 +684,32 @@ mod tests {
         );
     }
 
+    /// For m = 1 (no past input in the state (2.25)) and n = 3 the law is stable on
+    /// its model and removes the error of a step (2.53).
+    #[test]
+    fn mpc_with_m_1() {
+        let model = ArxModel {
+            a: vec![-0.5, 0.1, 0.05],
+            b: vec![0.3],
+        };
+        let mut c = Mpc::new(&model, 6, 1.0, 0.05).unwrap();
+        assert!(is_stable(&c.polynomials().characteristic(&model)));
+        assert_eq!(c.polynomials().l, vec![1.0]);
+        let mut plant = arx_plant(&model);
+        let yd = [2.0; 7];
+        let (mut u, mut y) = (0.0, 0.0);
+        for k in 0..300 {
+            u = c.step(&Sample {
+                k,
+                y,
+                u_prev: u,
+                y_d: &yd,
+            });
+            y = plant(u);
+        }
+        assert!((y - 2.0).abs() < 1e-6, "y = {y}");
+    }
+
     /// Q from (2.40) does not depend on the scale of the weights, only on their ratio.
     #[test]
     fn only_the_weight_ratio_matters() {
