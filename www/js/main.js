@@ -8,7 +8,9 @@ import { lessonList, loadLesson, markdown } from "./lessons.js";
 import { download, encodeShare, decodeShare, parseReferenceCsv } from "./share.js";
 
 const $ = (s) => document.querySelector(s);
+const t0Core = performance.now();
 const core = await loadCore();
+const coreMs = performance.now() - t0Core;
 const engine = new Engine();
 const LAWS = core.laws();
 const CHOICES = core.choices();
@@ -21,7 +23,7 @@ let anim = null; // the animated run, if any
 const kept = []; // runs kept for comparison
 let keptSeq = 0;
 const plots = new TimePlots($("#plots"));
-window.piezolab = { version: core.version(), get experiment() { return clone(exp); }, get current() { return current; }, kept, engine };
+window.piezolab = { coreMs, version: core.version(), get experiment() { return clone(exp); }, get current() { return current; }, kept, engine };
 
 // ---------------------------------------------------------------- status
 
@@ -618,7 +620,7 @@ function keep(r = current) {
   if (!r) return;
   const color = COLORS[keptSeq % COLORS.length];
   keptSeq += 1;
-  kept.push({ ...r, color, visible: true, label: `${r.label} #${keptSeq}` });
+  kept.push({ ...r, color, visible: true, label: `${r.label} #${keptSeq}`, short: `${r.exp.controller.kind} #${keptSeq}` });
   renderCompare();
   status(`Kept ${r.label} for comparison (${kept.length} kept)`);
 }
@@ -655,7 +657,7 @@ function renderCompare() {
     ],
     { t, y: [pad(vis[0].cols.y_d), ...vis.map((r) => pad(r.cols.y))], e: vis.map((r) => pad(r.cols.e)) },
   );
-  barChart($("#compare-bars"), { yLabel: "RMSTE (2.95), steady state (µm)", bars: vis.map((r) => ({ label: r.label, value: r.summary.metrics.rmste_ss_um, color: r.color })) });
+  barChart($("#compare-bars"), { yLabel: "RMSTE (2.95), steady state (µm)", bars: vis.map((r) => ({ label: r.short, value: r.summary.metrics.rmste_ss_um, color: r.color })) });
   $("#compare-table").replaceChildren(metricsTable(vis));
 }
 const compareOverlay = new TimePlots($("#compare-plots"), { syncKey: "compare" });
@@ -1012,6 +1014,7 @@ async function boot() {
   changed({ rerender: true });
   $("#version").textContent = `core ${core.version()}`;
   document.body.dataset.ready = "1";
+  window.piezolab.readyMs = performance.now();
   features = await engine.call("features");
   if (!features.tune) unavailable($("#tune-out"), "PSO tuning (Sec. 4.4.3)");
   if (!features.identify) unavailable($("#ident-out"), "Identification (Sec. 2.3.2)");
