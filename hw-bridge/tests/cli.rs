@@ -625,3 +625,18 @@ fn csv_unwritable_is_exit_1() {
     );
     assert!(out.stdout.is_empty());
 }
+
+/// A bad command line is refused input too: status 2, one line naming it.
+#[test]
+fn bad_command_line_is_one_line() {
+    let line = refused_args(&["run"]);
+    assert!(line.contains("<FILE>"), "{line}");
+    let line = refused_args(&["run", "x.toml", "--bogus"]);
+    assert!(line.contains("'--bogus'"), "{line}");
+    let line = refused_args(&["identify", "--sim", "ps1h80", "--csv", "m.csv"]);
+    assert!(line.contains("cannot be used with"), "{line}");
+    let line = refused_args(&["serve", "--port", "http"]);
+    assert!(line.contains("--port"), "{line}");
+    let out = run(&["--version"]);
+    assert_eq!(out.status.code(), Some(0));
+}
