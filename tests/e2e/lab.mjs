@@ -234,6 +234,15 @@ try {
     step(`an opened TOML file runs as hw-bridge runs it (digest ${want.digest})`);
   }
 
+  // The open-loop sweep of every hysteresis model (Fig. 1.2).
+  await page.click("#tabbtn-loop");
+  await page.waitForSelector("#loop-plot canvas");
+  await page.click("#sw-models");
+  await page.waitForSelector("#sweep-plot canvas", { timeout: 20000 });
+  await page.locator("#sweep-plot").scrollIntoViewIfNeeded();
+  await page.screenshot({ path: join(out, "hysteresis.png") });
+  step("open-loop sweeps of every hysteresis model drawn");
+
   // Compare: every law on the reference, bars per run.
   await page.click("#tabbtn-compare");
   await page.click("#clear-kept");

@@ -603,6 +603,27 @@ pub fn analyze(text: &str, epsilon_um: f64) -> Result<JsValue, JsValue> {
     to_js(&analysis::analyze(&x, &o).map_err(|e| refuse(&e))?)
 }
 
+/// Drives the experiment's stage open loop with the input `u` (V, one value
+/// a sample, clamped to the stage's actuator range as the runner clamps) and
+/// returns what its sensor reads, y_k before u_k is written as in the loop:
+/// the u–y loops of Fig. 1.2 without a controller in the way.
+#[wasm_bindgen(js_name = driveOpenLoop)]
+pub fn drive_open_loop(text: &str, u: &[f64]) -> Result<Float64Array, JsValue> {
+    let file = parse(text).map_err(|e| refuse(&e))?;
+    let mut st =
+        piezolab_core::stage::build(&file.stage, file.run.sample_time_s).map_err(|e| refuse(&e))?;
+    let info = st.info();
+    let mut y = Vec::with_capacity(u.len());
+    for &uk in u {
+        let err =
+            |e: piezolab_core::stage::StageError| JsValue::from(js_sys::Error::new(&e.to_string()));
+        y.push(st.read().map_err(err)?);
+        st.write(uk.clamp(info.u_min_v, info.u_max_v))
+            .map_err(err)?;
+    }
+    Ok(Float64Array::from(&y[..]))
+}
+
 /// Items helpers share with the tests (native and wasm).
 pub mod testing {
     use super::*;

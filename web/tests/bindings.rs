@@ -129,3 +129,23 @@ fn hit_moves_the_stage() {
     );
     assert!(ya[1000..].iter().zip(&yb[1000..]).any(|(x, y)| x != y));
 }
+
+/// The open-loop drive reads the stage without a controller: a linear
+/// nominal stage at rest answers a constant input with its static gain
+/// B(1)/A(1) of (2.2), and the first reading is the rest position 0.
+#[wasm_bindgen_test]
+fn open_loop_drive_reads_the_stage() {
+    let text = "[stage]\npreset = \"nominal\"\n";
+    let u = vec![2.0; 400];
+    let y = web::drive_open_loop(text, &u).unwrap().to_vec();
+    assert_eq!(y.len(), 400);
+    assert_eq!(y[0], 0.0);
+    let m = piezolab_core::model::ArxModel::thesis();
+    let gain = m.static_gain();
+    assert!(
+        (y[399] - 2.0 * gain).abs() < 1e-9,
+        "{} vs {}",
+        y[399],
+        2.0 * gain
+    );
+}

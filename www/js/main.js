@@ -696,6 +696,48 @@ async function everyLaw() {
   $("#compare-note").textContent = msgs.join(" · ");
 }
 
+/** The open-loop input of the sweep panel, V. */
+function sweepInput(ts) {
+  const peak = Number($("#sw-peak").value);
+  const f = Number($("#sw-f").value);
+  const cycles = Math.max(1, Math.round(Number($("#sw-n").value)));
+  const shrink = $("#sw-shrink").checked;
+  const n = Math.min(2_000_000, Math.round(cycles / f / ts));
+  const u = new Float64Array(n);
+  for (let k = 0; k < n; k++) {
+    const t = k * ts;
+    const a = shrink ? peak * (1 - Math.floor(t * f) / cycles) : peak;
+    u[k] = (a * (1 - Math.cos(2 * Math.PI * f * t))) / 2;
+  }
+  return u;
+}
+
+/** Sweeps the panels' stage, or one copy of it per hysteresis model, and draws y against u. */
+async function sweep(everyModel) {
+  if (!valid) return status("The experiment is refused: fix it first.", "error");
+  const u = sweepInput(valid.ts);
+  const kinds = everyModel ? CHOICES.hysteresis : [exp.stage.hysteresis ?? null];
+  const texts = kinds.map((h) => {
+    const e = clone(exp);
+    if (h === null) delete e.stage.hysteresis;
+    else e.stage.hysteresis = h;
+    return JSON.stringify(e);
+  });
+  try {
+    const ys = await engine.call("sweep", { texts, u });
+    xyPlot($("#sweep-plot"), {
+      title: `Open-loop u–y of the ${exp.stage.preset ?? "ps1h80"} stage at ${$("#sw-f").value} Hz`,
+      xLabel: "u (V)",
+      yLabel: "y (µm)",
+      height: 420,
+      series: ys.map((y, i) => ({ x: u, y, label: kinds[i] ?? "preset's hysteresis", color: COLORS[i % COLORS.length] })),
+    });
+    status(`Swept ${u.length} samples open loop${everyModel ? ` for ${kinds.length} hysteresis models` : ""}`);
+  } catch (err) {
+    status(err.message, "error");
+  }
+}
+
 // ---------------------------------------------------------------- tabs
 
 const TABS = ["plots", "loop", "compare", "tune", "identify", "analysis", "lessons"];
@@ -988,6 +1030,8 @@ function wire() {
   $("#help-btn").addEventListener("click", () => $("#help").showModal());
   $("#teacher").addEventListener("click", teacherScenario);
   $("#every-law").addEventListener("click", everyLaw);
+  $("#sw-run").addEventListener("click", () => sweep(false));
+  $("#sw-models").addEventListener("click", () => sweep(true));
   $("#clear-kept").addEventListener("click", () => { kept.length = 0; renderCompare(); });
   $("#reset-zoom").addEventListener("click", () => plots.resetZoom());
   $("#pso-run").addEventListener("click", tune);

@@ -149,6 +149,12 @@ const ops = {
     return { value: r, transfer: [r.u.buffer, r.y.buffer, r.y_model.buffer] };
   },
 
+  // Open-loop sweeps of one stage per text (Fig. 1.2): {y: Float64Array} each.
+  async sweep({ texts, u }) {
+    const ys = texts.map((t) => core.driveOpenLoop(t, u));
+    return { value: ys, transfer: ys.map((y) => y.buffer) };
+  },
+
   async analyze({ text, epsilon_um }) {
     return { value: core.analyze(text, epsilon_um ?? 0) };
   },
