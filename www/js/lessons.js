@@ -41,7 +41,13 @@ export function markdown(src) {
     if (list) out.push(`</${list}>`);
     list = null;
   };
+  // An indented line continues the list item above it.
+  const lines = [];
   for (const raw of src.split(/\r?\n/)) {
+    if (/^\s{2,}\S/.test(raw) && lines.length && /^\s*([-*]|\d+\.)\s/.test(lines[lines.length - 1])) lines[lines.length - 1] += ` ${raw.trim()}`;
+    else lines.push(raw);
+  }
+  for (const raw of lines) {
     const line = raw.trimEnd();
     let m;
     if (!line.trim()) { flush(); continue; }

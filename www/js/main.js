@@ -938,7 +938,7 @@ async function openLesson(l) {
         el("div", { class: "row" }, el("button", { type: "button", class: "primary", text: "Load this lesson's experiment and run it", onclick: () => { exp = JSON.parse(json); changed({ rerender: true }); runNow(); showTab("plots"); } })),
       );
     }
-    box.focus();
+    box.focus({ preventScroll: true });
   } catch (e) {
     box.replaceChildren(el("p", { class: "error", text: `${l.file}: ${e.message}` }));
   }
