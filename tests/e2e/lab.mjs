@@ -12,7 +12,7 @@
 // Prints the speed figures; saves screenshots in tests/e2e/out/.
 
 import { spawn, execFileSync } from "node:child_process";
-import { mkdirSync, writeFileSync, existsSync } from "node:fs";
+import { mkdirSync, writeFileSync, existsSync, readFileSync } from "node:fs";
 import { dirname, join } from "node:path";
 import { fileURLToPath } from "node:url";
 import assert from "node:assert/strict";
@@ -232,7 +232,24 @@ try {
     assert.equal(got.digest, want.digest, "an opened TOML file: page digest vs hw-bridge run of the file");
     for (const [k, v] of Object.entries(want.metrics)) assert.equal(got.metrics[k], v, `opened TOML: ${k}`);
     step(`an opened TOML file runs as hw-bridge runs it (digest ${want.digest})`);
+
+    // The exported trace is the CSV hw-bridge writes, byte for byte.
+    const [csvDl] = await Promise.all([page.waitForEvent("download"), page.click("#csv")]);
+    const pageCsv = join(out, "page-trace.csv");
+    await csvDl.saveAs(pageCsv);
+    const cliCsv = join(out, "cli-trace.csv");
+    execFileSync(bridge, ["run", golden, "--csv", cliCsv], { encoding: "utf8" });
+    assert.ok(readFileSync(pageCsv).equals(readFileSync(cliCsv)), "exported CSV equals hw-bridge run --csv");
+    step("the exported trace CSV equals hw-bridge run --csv, byte for byte");
   }
+
+  // Save TOML: hw-bridge runs the saved file to the page's digest.
+  const [tomlDl] = await Promise.all([page.waitForEvent("download"), page.click("#save-toml")]);
+  const saved = join(out, "saved.toml");
+  await tomlDl.saveAs(saved);
+  const savedRun = JSON.parse(execFileSync(bridge, ["run", saved, "--json"], { encoding: "utf8" }));
+  assert.equal(savedRun.digest, (await pageMetrics(page)).digest, "saved TOML runs natively to the page's digest");
+  step("a saved TOML file runs natively to the page's digest");
 
   // The open-loop sweep of every hysteresis model (Fig. 1.2).
   await page.click("#tabbtn-loop");

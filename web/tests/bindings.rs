@@ -149,3 +149,69 @@ fn open_loop_drive_reads_the_stage() {
         2.0 * gain
     );
 }
+
+/// PSO one iteration a call (the worker's chunks): the cost history has one
+/// entry after the initial evaluation and one per iteration, never rising;
+/// stopping early reports `stopped`.
+#[wasm_bindgen_test]
+fn tuner_steps_and_stops() {
+    let text =
+        "[run]\nduration_s = 0.1\nsteady_state_from_s = 0.05\n[stage]\npreset = \"nominal\"\n";
+    let mut t = web::Tuner::new(text, 4, 3, "itae", 1, JsValue::NULL).unwrap();
+    let mut iterations = Vec::new();
+    while !t.done() {
+        let p = t.step().unwrap();
+        iterations.push(get(&p, "iteration").as_f64().unwrap());
+    }
+    assert_eq!(iterations, [0.0, 1.0, 2.0, 3.0]);
+    let r = t.result(false).unwrap();
+    let hist: Vec<f64> = get(&get(&r, "pso"), "history")
+        .dyn_into::<Array>()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(hist.len(), 4);
+    assert!(hist.windows(2).all(|w| w[1] <= w[0]), "{hist:?}");
+    assert!(get(&r, "file").as_string().unwrap().contains("\"kp\""));
+    let mut t = web::Tuner::new(text, 4, 10, "itae", 1, JsValue::NULL).unwrap();
+    t.step().unwrap();
+    let r = t.result(true).unwrap();
+    assert_eq!(get(&get(&r, "pso"), "stopped").as_bool(), Some(true));
+}
+
+/// A refused tuning option names its key.
+#[wasm_bindgen_test]
+fn tuner_refuses_a_bad_objective() {
+    let e = web::Tuner::new("", 4, 3, "iae", 1, JsValue::NULL)
+        .err()
+        .unwrap();
+    assert!(get(&e, "path").as_string().is_some());
+}
+
+/// Identification of the noise-free nominal stage gives back its model (2.2).
+#[wasm_bindgen_test]
+fn identify_recovers_the_nominal_model() {
+    let r = web::identify("[stage]\npreset = \"nominal\"\n", 2, 2, 0.0, 5.0, 2.0, 1).unwrap();
+    let a: Vec<f64> = get(&get(&r, "model"), "a")
+        .dyn_into::<Array>()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(
+        (a[0] - 0.1993).abs() < 1e-6 && (a[1] - 0.3411).abs() < 1e-6,
+        "{a:?}"
+    );
+    assert_eq!(col(&r, "y").len(), col(&r, "y_model").len());
+}
+
+/// The analysis of the thesis's PID on (2.2) reports a stable closed loop.
+#[wasm_bindgen_test]
+fn analysis_of_the_pid() {
+    let a = web::analyze("", 0.0).unwrap();
+    let cl = get(&a, "closed_loop");
+    assert_eq!(get(&cl, "stable").as_bool(), Some(true));
+    let poles: Array = get(&cl, "poles").dyn_into().unwrap();
+    assert!(poles.length() >= 2);
+}
