@@ -469,6 +469,8 @@ async function animate() {
   const a = { e, n: samples, ts, k: 0, budget: 0, last: null, inflight: false, paused: false, stopped: false, cols: null, t: timeOf(samples, ts), frames: [] };
   anim = a;
   document.body.classList.add("animating");
+  $("#metrics").replaceChildren(el("p", { class: "hint", text: "The metrics appear when the animated run ends (or is stopped)." }));
+  $("#warnings").hidden = true;
   $("#results").dataset.state = "animating";
   plots.xRange = [0, (samples - 1) * ts];
   plots.zoomed = false;
