@@ -43,21 +43,28 @@ fn to_js<T: Serialize + ?Sized>(v: &T) -> Result<JsValue, JsValue> {
 ///
 /// TOML is read into an untyped table, printed as JSON and handed to core's
 /// JSON reader: the wasm then carries one typed reader of the schema instead
-/// of two (about 100 KB smaller), and errors name the same key paths.
+/// of two (196 KB smaller, a fifth of the module), and errors name the
+/// same key paths.
 pub fn parse(text: &str) -> Result<ExperimentFile, ConfigError> {
     if text.trim_start().starts_with('{') {
         return ExperimentFile::from_json(text);
     }
+    // A syntax error is worded as core's `from_toml` words it: toml's own
+    // reason, then the line.
     let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-        let msg = e.to_string();
+        let msg = e.message().lines().find(|l| !l.trim().is_empty());
+        let msg = msg.unwrap_or(e.message()).trim();
+        let reason = match e.span() {
+            Some(s) => {
+                let upto = &text.as_bytes()[..s.start.min(text.len())];
+                let line = upto.iter().filter(|&&b| b == b'\n').count() + 1;
+                format!("{msg} (line {line})")
+            }
+            None => msg.to_string(),
+        };
         ConfigError::Syntax {
             path: "toml".into(),
-            reason: msg
-                .lines()
-                .find(|l| !l.trim().is_empty())
-                .unwrap_or(&msg)
-                .trim()
-                .to_string(),
+            reason,
         }
     })?;
     let json = serde_json::to_string(&table).map_err(|e| ConfigError::Syntax {

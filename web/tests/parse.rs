@@ -74,7 +74,13 @@ fn json_floats_round_trip() {
 #[cfg_attr(not(target_arch = "wasm32"), test)]
 #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test)]
 fn errors_name_the_key() {
-    let e = piezolab_web::parse("[run\n").unwrap_err();
+    let bad = "[run]\nduration_s = 1.0\n[stage\n";
+    let e = piezolab_web::parse(bad).unwrap_err();
+    assert_eq!(
+        e,
+        ExperimentFile::from_toml(bad).unwrap_err(),
+        "worded as core words it"
+    );
     assert_eq!(e.path(), "toml");
     assert!(!e.to_string().contains('\n'), "{e}");
     let e = piezolab_web::parse("[run]\nduration_s = \"long\"\n").unwrap_err();
