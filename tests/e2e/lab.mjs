@@ -291,6 +291,31 @@ try {
   const fit = Number(/Fit of the simulated output ([\d.]+) %/.exec(ident)?.[1]);
   assert.ok(fit > 90, `identification fit ${fit} %`);
   step(`identification: ${/a = \[[^\]]*\]\s+b = \[[^\]]*\]/.exec(ident)?.[0]}, fit ${fit} %`);
+  // Identification from measured data: a CSV of the model (2.2) driven by steps.
+  const rows = ["t_s,u_v,y_um"];
+  let y1 = 0, y2 = 0, u1 = 0, u2 = 0;
+  for (let k = 0; k < 2000; k++) {
+    const u = [0.5, 3, 1.5, 4.5, 2][Math.floor(k / 57) % 5];
+    const y = -0.1993 * y1 - 0.3411 * y2 + 0.4283 * u1 + 0.2873 * u2;
+    rows.push(`${(k * 0.0005).toFixed(4)},${u},${y}`);
+    [y2, y1, u2, u1] = [y1, y, u1, u];
+  }
+  const measured = join(out, "measured.csv");
+  writeFileSync(measured, rows.join("\n") + "\n");
+  await page.setInputFiles("#id-csv", measured);
+  await page.waitForFunction(() => /Identified from measured\.csv/.test(document.querySelector("#ident-out").textContent), null, { timeout: 20000 });
+  const fromCsv = /a = \[([^\]]*)\]\s+b = \[([^\]]*)\]/.exec(await page.textContent("#ident-out"));
+  assert.deepEqual(fromCsv[1].split(", ").map(Number), [0.1993, 0.3411], "a from the CSV");
+  assert.deepEqual(fromCsv[2].split(", ").map(Number), [0.4283, 0.2873], "b from the CSV");
+  step(`identification from a CSV gives back (2.2): a = [${fromCsv[1]}], b = [${fromCsv[2]}]`);
+
+  // A reference uploaded as a CSV (one column) becomes a samples reference.
+  const refCsv = join(out, "reference.csv");
+  writeFileSync(refCsv, "y_d_um\n" + Array.from({ length: 400 }, (_, k) => (k < 100 ? 0 : 5)).join("\n") + "\n");
+  await page.setInputFiles("#ref-csv", refCsv);
+  await page.waitForFunction(() => window.piezolab.experiment.reference.kind === "samples" && window.piezolab.experiment.reference.values_um.length === 400);
+  step("a reference CSV becomes a samples reference of 400 values");
+
   await page.click("#tabbtn-analysis");
   await page.waitForSelector("#poles-plot canvas", { timeout: 10000 });
   step(`analysis: ${(await page.textContent("#analysis-out p")).slice(0, 160)}`);
