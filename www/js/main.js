@@ -893,6 +893,9 @@ async function analyze() {
       el("div", { class: "analysis-grid" }, el("div", { id: "poles-plot" }), el("div", {}, el("div", { id: "bode-mag" }), el("div", { id: "bode-phase" }))),
       el("div", { id: "impulse-plot" }),
       el("div", { class: "facts-row" }, facts("Theorem 3.1 (DSMC)", a.dsmc), facts("Theorem 3.3 (PPF-DSMC)", a.ppf_dsmc)),
+      (a.dsmc || a.ppf_dsmc) && current?.exp.controller.kind === a.controller
+        ? el("p", {}, el("strong", { text: "Measured on the last run: " }), `MAXTE from steady_state_from_s on = ${fmt(current.summary.metrics.maxte_ss_um)} µm (on ${current.summary.stage}; the bounds above are for the nominal model with |p̃| ≤ ε)`)
+        : "",
       a.notes.length ? el("ul", { class: "hint" }, a.notes.map((n) => el("li", { text: n }))) : "",
     );
     xyPlot($("#poles-plot"), {
