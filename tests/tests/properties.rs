@@ -379,7 +379,7 @@ fn reset_restores_the_fresh_law() {
         let yd: Vec<f64> = (0..n + c.preview() + 1)
             .map(|k| 6.0 - 4.0 * (std::f64::consts::TAU * 10.0 * k as f64 * 0.0005).cos())
             .collect();
-        let mut pass = |c: &mut dyn Controller| -> Vec<u64> {
+        let pass = |c: &mut dyn Controller| -> Vec<u64> {
             let mut out = Vec::new();
             let mut u_prev = 0.0;
             for k in 0..n {
