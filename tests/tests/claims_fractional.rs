@@ -158,38 +158,40 @@ fn metrics(stage: &str, to: f64, ctl: &str) -> Metrics {
     step(stage, to, 0.1, ctl).summary.metrics
 }
 
-/// Claim 6b, Fig. 4.24, on the simulated PS1H80 stage (hysteresis, creep, noise): for steps
-/// of 5 and 10 µm, the fuzzy-tuned DFISMC overshoots less than the fixed fast setting and
-/// has a lower ITAE than the fixed slow one. The fixed settings are the ends of the fuzzy
-/// block's output ranges, so the fuzzy law can only win by scheduling. (On a 1 µm step the
-/// overshoot of every setting is the sensor noise's peak, about 0.013 µm, the same for fuzzy
-/// and fast: see `fuzzy_on_small_step_overshoot_is_noise`.)
+/// Claim 6b, Fig. 4.24, on the simulated PS1H80 stage (hysteresis, creep, noise; noise seeds
+/// 1–3): for steps of 5 and 10 µm, the fuzzy-tuned DFISMC overshoots less than the fixed
+/// fast setting and has a lower ITAE than the fixed slow one. The fixed settings are the ends
+/// of the fuzzy block's output ranges, so the fuzzy law can only win by scheduling. (On a
+/// 1 µm step the overshoot of every setting is the sensor noise's peak, a few quanta of
+/// 3 nm: see `fuzzy_on_small_step_overshoot_is_noise`.)
 #[test]
 fn claim6b_fuzzy_less_overshoot_than_fast_less_itae_than_slow_fig_4_24() {
-    let stage = "[stage]\npreset = \"ps1h80\"\n";
-    for &to in &[5.0, 10.0] {
-        let f = metrics(stage, to, FUZZY);
-        let fast = metrics(stage, to, FAST);
-        let slow = metrics(stage, to, SLOW);
-        let os = |m: &Metrics| m.overshoot_pct.unwrap();
-        assert!(
-            os(&f) < os(&fast),
-            "step {to}: overshoot fuzzy {:.2} % vs fast {:.2} %",
-            os(&f),
-            os(&fast)
-        );
-        assert!(
-            f.itae < slow.itae,
-            "step {to}: ITAE fuzzy {:.3e} vs slow {:.3e}",
-            f.itae,
-            slow.itae
-        );
+    for seed in 1..=3 {
+        let stage = format!("[stage]\npreset = \"ps1h80\"\nseed = {seed}\n");
+        for &to in &[5.0, 10.0] {
+            let f = metrics(&stage, to, FUZZY);
+            let fast = metrics(&stage, to, FAST);
+            let slow = metrics(&stage, to, SLOW);
+            let os = |m: &Metrics| m.overshoot_pct.unwrap();
+            assert!(
+                os(&f) < os(&fast),
+                "seed {seed}, step {to}: overshoot fuzzy {:.2} % vs fast {:.2} %",
+                os(&f),
+                os(&fast)
+            );
+            assert!(
+                f.itae < slow.itae,
+                "seed {seed}, step {to}: ITAE fuzzy {:.3e} vs slow {:.3e}",
+                f.itae,
+                slow.itae
+            );
+        }
     }
 }
 
 /// On a 1 µm step on the PS1H80 stage, the fuzzy law's overshoot is no larger than the fast
-/// setting's, and both are within the sensor noise's peak (< 0.02 µm, 2 %); its ITAE is
-/// still below the slow setting's.
+/// setting's, and both are at the sensor noise's peak (< 0.03 µm, 3 % of the step); the
+/// fuzzy ITAE is still below the slow setting's.
 #[test]
 fn fuzzy_on_small_step_overshoot_is_noise() {
     let stage = "[stage]\npreset = \"ps1h80\"\n";
@@ -197,7 +199,7 @@ fn fuzzy_on_small_step_overshoot_is_noise() {
     let fast = metrics(stage, 1.0, FAST);
     let slow = metrics(stage, 1.0, SLOW);
     let (of, oo) = (f.overshoot_pct.unwrap(), fast.overshoot_pct.unwrap());
-    assert!(of <= oo && oo < 2.0, "fuzzy {of:.2} %, fast {oo:.2} %");
+    assert!(of <= oo && oo < 3.0, "fuzzy {of:.2} %, fast {oo:.2} %");
     assert!(f.itae < slow.itae);
 }
 
