@@ -36,7 +36,7 @@ fn rel_close(a: f64, b: f64, tol: f64) -> bool {
 /// Claim 5, Fig. 4.3 (unit step, N = 100): the recursive FOI (4.16)–(4.18) equals the exact
 /// one (4.11) for the first N samples; afterwards it keeps integrating (each sample adds
 /// Ω_1 > 0, so it grows without bound like an integer integral), while the short-memory FOI
-/// of [49] stops at a constant.
+/// of the thesis's ref. \[49\] stops at a constant.
 #[test]
 fn claim5_recursive_foi_exact_then_integrates_short_memory_saturates_fig_4_3() {
     let (n, ts) = (100, 0.01);

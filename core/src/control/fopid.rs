@@ -170,7 +170,7 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
 pub enum FoiKind {
     /// The thesis's recursive FOI (4.16)–(4.18).
     Recursive,
-    /// (4.11) truncated to the last N samples ([49]).
+    /// (4.11) truncated to the last N samples (ref. \[49\] of the thesis).
     ShortMemory,
 }
 

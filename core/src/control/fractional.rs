@@ -190,7 +190,7 @@ impl ExactFoi {
     }
 }
 
-/// The short-memory fractional integral the thesis improves on ([49]): (4.11)
+/// The short-memory fractional integral the thesis improves on (ref. \[49\] of the thesis): (4.11)
 /// truncated to the last N samples, `ζ_k = Σ_{d=0}^{N−1} [(d + 1)^α − d^α]
 /// Ts^α/Γ(α+1) e_{k−d}`. A finite sum of bounded weights: on a step it
 /// saturates at `Ts^α N^α / Γ(α+1)` (Fig. 4.3), so a controller built on it
