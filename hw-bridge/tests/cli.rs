@@ -5,47 +5,15 @@
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::process::{Command, Stdio};
 
-const BIN: &str = env!("CARGO_BIN_EXE_hw-bridge");
+mod common;
 
-/// A fresh, empty folder under the system's temp folder.
-fn tmpdir(name: &str) -> PathBuf {
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let d = std::env::temp_dir().join(format!(
-        "hw-bridge-cli-{}-{}-{name}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::{BIN, examples_dir, file, refused, run, tmpdir};
 
-/// Writes `text` as `name` in a fresh folder and returns its path.
-fn file(name: &str, text: &str) -> PathBuf {
-    let p = tmpdir(name).join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-fn run(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().unwrap()
-}
-
-/// Runs `hw-bridge run FILE --json` on a refused file: asserts exit status 2,
-/// nothing on stdout, exactly one line on stderr; returns that line.
-fn refused(path: &Path) -> String {
-    let out = run(&["run", path.to_str().unwrap(), "--json"]);
-    let err = String::from_utf8(out.stderr).unwrap();
-    assert_eq!(out.status.code(), Some(2), "stderr: {err}");
-    assert!(out.stdout.is_empty(), "stdout not empty");
-    assert_eq!(err.lines().count(), 1, "not one line: {err:?}");
-    assert!(err.ends_with('\n'));
-    let line = err.trim_end().to_string();
-    assert!(line.starts_with("hw-bridge: "), "{line}");
-    line
+/// `hw-bridge run FILE --json` on a refused file (see [`common::refused`]).
+fn refused_run(path: &Path) -> String {
+    refused(&["run", path.to_str().unwrap(), "--json"])
 }
 
 /// A short experiment (PID on the standard sine) with `extra` appended.
@@ -56,20 +24,20 @@ fn short(extra: &str) -> String {
 /// An unknown key names the key with its table and lists what is accepted.
 #[test]
 fn unknown_key() {
-    let line = refused(&file("u.toml", "[run]\nduration = 1.0\n"));
+    let line = refused_run(&file("u.toml", "[run]\nduration = 1.0\n"));
     assert!(line.contains("run.duration: unknown key"), "{line}");
     assert!(line.contains("duration_s"), "{line}");
-    let line = refused(&file("u.toml", "[controller]\nkind = \"pid\"\nkpp = 1.0\n"));
+    let line = refused_run(&file("u.toml", "[controller]\nkind = \"pid\"\nkpp = 1.0\n"));
     assert!(line.contains("controller.kpp: unknown key"), "{line}");
 }
 
 /// A value of the wrong type names the key and the expected type.
 #[test]
 fn wrong_type() {
-    let line = refused(&file("t.toml", "[run]\nduration_s = \"long\"\n"));
+    let line = refused_run(&file("t.toml", "[run]\nduration_s = \"long\"\n"));
     assert!(line.contains("run.duration_s"), "{line}");
     assert!(line.contains("invalid type"), "{line}");
-    let line = refused(&file(
+    let line = refused_run(&file(
         "t.toml",
         "[controller]\nkind = \"pid\"\nkp = \"big\"\n",
     ));
@@ -79,10 +47,10 @@ fn wrong_type() {
 /// A number outside its range names the key, the value and the range.
 #[test]
 fn out_of_range() {
-    let line = refused(&file("r.toml", "[run]\nsample_time_s = -1.0\n"));
+    let line = refused_run(&file("r.toml", "[run]\nsample_time_s = -1.0\n"));
     assert!(line.contains("run.sample_time_s = -1"), "{line}");
     assert!(line.contains("out of range"), "{line}");
-    let line = refused(&file("r.toml", "[stage]\nnoise_um = -0.5\n"));
+    let line = refused_run(&file("r.toml", "[stage]\nnoise_um = -0.5\n"));
     assert!(
         line.contains("stage.noise_um = -0.5: out of range"),
         "{line}"
@@ -93,12 +61,12 @@ fn out_of_range() {
 #[test]
 fn missing_file() {
     let dir = tmpdir("missing");
-    let line = refused(&dir.join("nope.toml"));
+    let line = refused_run(&dir.join("nope.toml"));
     assert!(line.contains("nope.toml"), "{line}");
     assert!(line.contains("No such file"), "{line}");
     let p = dir.join("ref.toml");
     std::fs::write(&p, "[reference]\nkind = \"samples\"\nfile = \"gone.csv\"\n").unwrap();
-    let line = refused(&p);
+    let line = refused_run(&p);
     assert!(line.contains("reference.file"), "{line}");
     assert!(line.contains("gone.csv"), "{line}");
 }
@@ -106,7 +74,7 @@ fn missing_file() {
 /// An empty reference, inline or from an empty CSV, is refused as such.
 #[test]
 fn empty_reference() {
-    let line = refused(&file(
+    let line = refused_run(&file(
         "e.toml",
         "[reference]\nkind = \"samples\"\nvalues_um = []\n",
     ));
@@ -118,7 +86,7 @@ fn empty_reference() {
             "[reference]\nkind = \"samples\"\nfile = \"empty.csv\"\n",
         );
         std::fs::write(p.parent().unwrap().join("empty.csv"), csv).unwrap();
-        let line = refused(&p);
+        let line = refused_run(&p);
         assert!(line.contains("reference.file"), "{line}");
         assert!(line.contains("empty.csv"), "{line}");
         assert!(line.contains("empty reference"), "{line}");
@@ -128,11 +96,11 @@ fn empty_reference() {
 /// A TOML syntax error gives the parser's reason and the line.
 #[test]
 fn invalid_toml() {
-    let line = refused(&file("s.toml", "[run\nduration_s = 1.0\n"));
+    let line = refused_run(&file("s.toml", "[run\nduration_s = 1.0\n"));
     assert!(line.contains("toml:"), "{line}");
     assert!(line.contains("expected `]`"), "{line}");
     assert!(line.contains("line 1"), "{line}");
-    let line = refused(&file("s.toml", "[run]\nduration_s = \n"));
+    let line = refused_run(&file("s.toml", "[run]\nduration_s = \n"));
     assert!(line.contains("line 2"), "{line}");
 }
 
@@ -144,7 +112,7 @@ fn bad_reference_csv_line() {
         "[reference]\nkind = \"samples\"\nfile = \"b.csv\"\n",
     );
     std::fs::write(p.parent().unwrap().join("b.csv"), "1.0\n2.0\nabc\n").unwrap();
-    let line = refused(&p);
+    let line = refused_run(&p);
     assert!(line.contains("b.csv line 3"), "{line}");
     assert!(line.contains("\"abc\" is not a finite number"), "{line}");
 }
@@ -179,7 +147,7 @@ fn messages_snapshot() {
         ),
     ];
     for (text, want) in cases {
-        assert_eq!(refused(&file("snap.toml", text)), want, "for {text:?}");
+        assert_eq!(refused_run(&file("snap.toml", text)), want, "for {text:?}");
     }
 }
 
@@ -343,17 +311,6 @@ fn human_summary() {
     assert!(text.contains("RMSTE"), "{text}");
 }
 
-/// Where the spec's examples are: `$PIEZOLAB_EXAMPLES`, else the shared
-/// folder next to the repository (`../shared/spec/examples`).
-fn examples_dir() -> Option<PathBuf> {
-    let d = std::env::var_os("PIEZOLAB_EXAMPLES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/spec/examples")
-        });
-    d.is_dir().then_some(d)
-}
-
 /// Every example of the spec runs: exit 0 and the spec's JSON, with the
 /// controller the file names and round(D/Ts) samples. (Every law of the
 /// thesis is built now; a refusal here is a regression.)
@@ -483,15 +440,6 @@ fn serve_static_files() {
     assert_eq!(get(srv.1, "/%2e%2e/secret.txt").0, 400);
 }
 
-/// Runs `hw-bridge` expecting a refusal: exit 2, one line on stderr.
-fn refused_args(args: &[&str]) -> String {
-    let out = run(args);
-    let err = String::from_utf8(out.stderr).unwrap();
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    assert_eq!(err.lines().count(), 1, "not one line: {err:?}");
-    err.trim_end().to_string()
-}
-
 /// `identify --sim nominal` gives back the nominal plant (2.2) exactly, with
 /// the documented JSON keys, its poles −0.0997 ± 0.5755j and a 100 % fit.
 #[test]
@@ -592,15 +540,15 @@ fn identify_out_csv_round_trip() {
 /// `identify`'s refusals: exit 2, one line naming the option or the file.
 #[test]
 fn identify_refusals() {
-    let line = refused_args(&["identify", "--order", "2"]);
+    let line = refused(&["identify", "--order", "2"]);
     assert!(line.contains("--order"), "{line}");
-    let line = refused_args(&["identify", "--sim", "nope"]);
+    let line = refused(&["identify", "--sim", "nope"]);
     assert!(line.contains("--sim: unknown preset \"nope\""), "{line}");
     let p = file("bad.csv", "t_s,u_v,y_um\n0,1,2\n0.0005,1,x\n");
-    let line = refused_args(&["identify", "--csv", p.to_str().unwrap()]);
+    let line = refused(&["identify", "--csv", p.to_str().unwrap()]);
     assert!(line.contains("bad.csv"), "{line}");
     assert!(line.contains("line 3"), "{line}");
-    let line = refused_args(&["identify", "--csv", "/nonexistent/m.csv"]);
+    let line = refused(&["identify", "--csv", "/nonexistent/m.csv"]);
     assert!(line.contains("m.csv"), "{line}");
 }
 
@@ -629,13 +577,13 @@ fn csv_unwritable_is_exit_1() {
 /// A bad command line is refused input too: status 2, one line naming it.
 #[test]
 fn bad_command_line_is_one_line() {
-    let line = refused_args(&["run"]);
+    let line = refused(&["run"]);
     assert!(line.contains("<FILE>"), "{line}");
-    let line = refused_args(&["run", "x.toml", "--bogus"]);
+    let line = refused(&["run", "x.toml", "--bogus"]);
     assert!(line.contains("'--bogus'"), "{line}");
-    let line = refused_args(&["identify", "--sim", "ps1h80", "--csv", "m.csv"]);
+    let line = refused(&["identify", "--sim", "ps1h80", "--csv", "m.csv"]);
     assert!(line.contains("cannot be used with"), "{line}");
-    let line = refused_args(&["serve", "--port", "http"]);
+    let line = refused(&["serve", "--port", "http"]);
     assert!(line.contains("--port"), "{line}");
     let out = run(&["--version"]);
     assert_eq!(out.status.code(), Some(0));
