@@ -11,7 +11,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use piezolab_core::reference::ReferenceConfig;
-use piezolab_core::runner::{self, Summary};
+use piezolab_core::runner::{self, RunOutput, Summary};
 use piezolab_core::{ConfigError, Experiment, ExperimentFile, Trace};
 
 use crate::BridgeError;
@@ -47,6 +47,17 @@ pub fn main(args: RunArgs) -> Result<(), BridgeError> {
         None => None,
     };
     let out = runner::run(&exp)?;
+    report(&args, &exp, out, csv)
+}
+
+/// Writes the CSV (every recorded row, even of a run stopped early), prints
+/// the summary, and turns an early stop into an error (exit status 1).
+fn report(
+    args: &RunArgs,
+    exp: &Experiment,
+    out: RunOutput,
+    csv: Option<(&PathBuf, std::fs::File)>,
+) -> Result<(), BridgeError> {
     if let Some((path, f)) = csv {
         write_csv(&out.trace, path, f)?;
     }
@@ -57,7 +68,7 @@ pub fn main(args: RunArgs) -> Result<(), BridgeError> {
             .map_err(std::io::Error::other)
             .and_then(|()| writeln!(w))
     } else {
-        w.write_all(human(&args.file, &exp, &out.summary).as_bytes())
+        w.write_all(human(&args.file, exp, &out.summary).as_bytes())
     };
     printed
         .and_then(|()| w.flush())
@@ -269,6 +280,71 @@ fn human(path: &Path, exp: &Experiment, s: &Summary) -> String {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use piezolab_core::runner::Loop;
+    use piezolab_core::stage::{self, Stage, StageError, StageInfo};
+
+    /// The simulated stage, whose link fails at sample `fail_at`.
+    struct Failing {
+        inner: Box<dyn Stage>,
+        k: usize,
+        fail_at: usize,
+    }
+
+    impl Stage for Failing {
+        fn info(&self) -> StageInfo {
+            self.inner.info()
+        }
+        fn read(&mut self) -> Result<f64, StageError> {
+            if self.k == self.fail_at {
+                return Err(StageError::Link("cable pulled".into()));
+            }
+            self.k += 1;
+            self.inner.read()
+        }
+        fn write(&mut self, u: f64) -> Result<(), StageError> {
+            self.inner.write(u)
+        }
+    }
+
+    /// A run stopped early keeps every recorded sample in the CSV, says so
+    /// in the summary's warnings, and ends as an error (exit status 1).
+    #[test]
+    fn stopped_run_keeps_its_samples() {
+        let f = ExperimentFile::from_toml("[run]\nduration_s = 0.05\nsteady_state_from_s = 0.01\n")
+            .unwrap();
+        let exp = Experiment::new(f).unwrap();
+        let inner = stage::build(&exp.file.stage, exp.ts).unwrap();
+        let stage = Box::new(Failing {
+            inner,
+            k: 0,
+            fail_at: 37,
+        });
+        let mut l = Loop::with_stage(&exp, stage).unwrap();
+        l.run_to_end();
+        let out = l.finish();
+        assert_eq!(out.summary.samples, 37);
+        assert!(
+            out.summary
+                .warnings
+                .iter()
+                .any(|w| w.contains("stopped at sample 37"))
+        );
+        let dir = std::env::temp_dir().join(format!("hw-bridge-stop-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("trace.csv");
+        let args = RunArgs {
+            file: "x.toml".into(),
+            json: true,
+            csv: Some(path.clone()),
+        };
+        let file = std::fs::File::create(&path).unwrap();
+        let e = report(&args, &exp, out, Some((&path, file))).unwrap_err();
+        assert_eq!(e.exit_code(), 1);
+        assert!(e.one_line().contains("stopped at sample 37 of 100"), "{e}");
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text.lines().count(), 1 + 37);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     /// One column with a header: every value, in order.
     #[test]
