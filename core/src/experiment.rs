@@ -261,6 +261,11 @@ mod text {
                         .map(|(_, e)| e.replace('`', ""))
                 })
                 .unwrap_or_default();
+            // serde_json appends the location; the key path already gives it.
+            let expected = match expected.rsplit_once(" at line ") {
+                Some((list, _)) => list.to_string(),
+                None => expected,
+            };
             let path = if path == "file" {
                 name.to_string()
             } else if path == name || path.ends_with(&format!(".{name}")) {
