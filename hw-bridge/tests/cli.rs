@@ -588,3 +588,13 @@ fn bad_command_line_is_one_line() {
     let out = run(&["--version"]);
     assert_eq!(out.status.code(), Some(0));
 }
+
+/// The JSON spelling refuses an unknown key in the same words as TOML.
+#[test]
+fn json_unknown_key_same_words() {
+    let line = refused_run(&file("u.json", r#"{"run": {"duration": 1.0}}"#));
+    assert_eq!(
+        line,
+        "hw-bridge: run.duration: unknown key (expected one of: sample_time_s, duration_s, steady_state_from_s)"
+    );
+}
