@@ -58,3 +58,19 @@ fn noise_free_run_independent_of_seed() {
     let b = run(&quiet.replace("seed = 1", "seed = 7"));
     assert_eq!(a.summary.digest, b.summary.digest);
 }
+
+/// The golden digest (tests/golden/digest.txt, 16 hex digits, as
+/// `summary.digest`): the golden experiment's trace must hash to it, here
+/// and in the wasm build. If this fails, something changed the trace: if the
+/// change is deliberate, update digest.txt in the same commit and say why.
+#[test]
+fn golden_digest() {
+    let want = include_str!("../golden/digest.txt").trim();
+    let out = run(GOLDEN);
+    assert_eq!(out.trace.len(), 1000);
+    assert_eq!(
+        out.summary.digest, want,
+        "the golden trace moved (RMSTE {} um)",
+        out.summary.metrics.rmste_um
+    );
+}
