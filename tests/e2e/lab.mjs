@@ -231,7 +231,12 @@ try {
     const want = JSON.parse(execFileSync(bridge, ["run", golden, "--json"], { encoding: "utf8" }));
     assert.equal(got.digest, want.digest, "an opened TOML file: page digest vs hw-bridge run of the file");
     for (const [k, v] of Object.entries(want.metrics)) assert.equal(got.metrics[k], v, `opened TOML: ${k}`);
-    step(`an opened TOML file runs as hw-bridge runs it (digest ${want.digest})`);
+    const digestFile = join(root, "tests", "golden", "digest.txt");
+    if (existsSync(digestFile)) {
+      const golden = readFileSync(digestFile, "utf8").split("\n").map((l) => l.trim()).find((l) => l && !l.startsWith("#")).split(/\s+/)[0];
+      assert.equal(got.digest, golden, "the page's digest of the golden experiment is tests/golden/digest.txt");
+    }
+    step(`an opened TOML file (the golden experiment) runs as hw-bridge runs it (digest ${want.digest})`);
 
     // The exported trace is the CSV hw-bridge writes, byte for byte.
     const [csvDl] = await Promise.all([page.waitForEvent("download"), page.click("#csv")]);

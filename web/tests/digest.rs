@@ -1,7 +1,7 @@
-//! The determinism golden: the same experiment gives the same trace, bit for
-//! bit, natively and in WebAssembly (headless Chromium). Each test runs on
-//! both: `cargo test -p piezolab-web` and
-//! `cargo test -p piezolab-web --target wasm32-unknown-unknown`.
+//! Determinism on every target: the same experiment gives the same trace, bit
+//! for bit, run after run and however it is stepped (the golden digest itself
+//! is in golden.rs). Each test runs natively (`cargo test -p piezolab-web`)
+//! and in headless Chromium (`--target wasm32-unknown-unknown`).
 
 #[cfg(target_arch = "wasm32")]
 use wasm_bindgen_test::{wasm_bindgen_test, wasm_bindgen_test_configure};
@@ -38,10 +38,6 @@ ki = 0.75
 kd = 1.0
 "#;
 
-/// Its digest, computed natively (x86-64) when this test was written; the
-/// same number must come out on every target.
-const NOMINAL_PID_DIGEST: &str = "ced18e9b41fe4602";
-
 /// Two runs of the same file give the same bits.
 #[cfg_attr(not(target_arch = "wasm32"), test)]
 #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test)]
@@ -49,13 +45,6 @@ fn two_runs_identical() {
     let a = testing::digest(NOMINAL_PID).unwrap();
     let b = testing::digest(NOMINAL_PID).unwrap();
     assert_eq!(a, b);
-}
-
-/// The fixed experiment's digest is the one computed natively.
-#[cfg_attr(not(target_arch = "wasm32"), test)]
-#[cfg_attr(target_arch = "wasm32", wasm_bindgen_test)]
-fn nominal_pid_digest_matches_native() {
-    assert_eq!(testing::digest(NOMINAL_PID).unwrap(), NOMINAL_PID_DIGEST);
 }
 
 /// The default experiment (simulated PS1H80 stage, PID, standard sine)
