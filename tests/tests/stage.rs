@@ -484,6 +484,7 @@ fn every_hysteresis_model_in_the_chain() {
         HysteresisKind::PrandtlIshlinskii,
         HysteresisKind::BoucWen,
         HysteresisKind::Preisach,
+        HysteresisKind::MaxwellSlip,
     ] {
         let cfg = StageConfig {
             noise_um: Some(0.0),
@@ -518,7 +519,7 @@ proptest::proptest! {
     /// stay finite and inside the DAQ's ±100 µm, and nothing panics.
     #[test]
     fn readings_finite_and_in_range(
-        kind in 0usize..4,
+        kind in 0usize..5,
         creep in proptest::bool::ANY,
         noise in 0.0f64..1.0,
         seed in proptest::num::u64::ANY,
@@ -530,6 +531,7 @@ proptest::proptest! {
             HysteresisKind::PrandtlIshlinskii,
             HysteresisKind::BoucWen,
             HysteresisKind::Preisach,
+            HysteresisKind::MaxwellSlip,
         ];
         let mut cfg = force(DisturbanceKind::Impulse, 0.02, amp, 0.01);
         cfg.hysteresis = Some(kinds[kind]);
