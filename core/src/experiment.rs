@@ -210,7 +210,8 @@ mod text {
             serde_path_to_error::deserialize(de).map_err(|e| {
                 let path = path_of(&e);
                 let reason = tidy(e.inner().message());
-                classify(path, reason)
+                let tree = || toml::from_str::<Params>(text).ok();
+                classify(path, reason, tree)
             })
         }
 
@@ -225,7 +226,8 @@ mod text {
                 } else {
                     tidy(&inner.to_string())
                 };
-                classify(path, reason)
+                let tree = || serde_json::from_str::<Params>(text).ok();
+                classify(path, reason, tree)
             })
         }
 
@@ -249,8 +251,77 @@ mod text {
         }
     }
 
-    /// serde's messages, mapped onto the error kinds.
-    fn classify(path: String, reason: String) -> ConfigError {
+    /// The `[reference]` table is an internally tagged enum: serde buffers it,
+    /// so a type error inside it is reported at `reference` only. Find the
+    /// key at fault in the untyped tree: every key but `kind`, `file`,
+    /// `values_um` and `component` takes a number.
+    fn reference_type_error(tree: &Params) -> Option<ConfigError> {
+        let Some(Value::Table(r)) = tree.get("reference") else {
+            return None;
+        };
+        let number = |path: String, v: &Value| match v {
+            Value::Int(_) | Value::Float(_) => None,
+            _ => Some(ConfigError::WrongType {
+                path,
+                expected: "a number",
+            }),
+        };
+        for (k, v) in r {
+            let path = format!("reference.{k}");
+            let bad = match (k.as_str(), v) {
+                ("kind" | "file", Value::Str(_)) => None,
+                ("kind" | "file", _) => Some(ConfigError::WrongType {
+                    path,
+                    expected: "a string",
+                }),
+                ("values_um", Value::List(l)) => l
+                    .iter()
+                    .enumerate()
+                    .find_map(|(i, x)| number(format!("reference.values_um[{i}]"), x)),
+                ("component", Value::List(l)) => l.iter().enumerate().find_map(|(i, c)| match c {
+                    Value::Table(t) => t
+                        .iter()
+                        .find_map(|(ck, cv)| number(format!("reference.component[{i}].{ck}"), cv)),
+                    _ => Some(ConfigError::WrongType {
+                        path: format!("reference.component[{i}]"),
+                        expected: "a table",
+                    }),
+                }),
+                ("values_um" | "component", _) => Some(ConfigError::WrongType {
+                    path,
+                    expected: "an array",
+                }),
+                (_, v) => number(path, v),
+            };
+            if bad.is_some() {
+                return bad;
+            }
+        }
+        None
+    }
+
+    /// serde's messages, mapped onto the error kinds. `tree` gives the file
+    /// as an untyped table, for errors serde cannot place.
+    fn classify(
+        path: String,
+        reason: String,
+        tree: impl FnOnce() -> Option<Params>,
+    ) -> ConfigError {
+        if let Some(rest) = reason.strip_prefix("missing field `") {
+            let name = rest.split('`').next().unwrap_or("");
+            let path = if path == "file" {
+                name.to_string()
+            } else {
+                format!("{path}.{name}")
+            };
+            return ConfigError::Missing { path };
+        }
+        if path == "reference"
+            && reason.starts_with("invalid type")
+            && let Some(e) = tree().as_ref().and_then(reference_type_error)
+        {
+            return e;
+        }
         if let Some(rest) = reason.strip_prefix("unknown field `") {
             let name = rest.split('`').next().unwrap_or("");
             let expected = rest
@@ -308,6 +379,29 @@ mod tests {
     fn wrong_type_named() {
         let e = ExperimentFile::from_toml("[run]\nduration_s = \"long\"\n").unwrap_err();
         assert_eq!(e.path(), "run.duration_s", "{e}");
+    }
+
+    /// A wrong type or a missing key inside the tagged `[reference]` table
+    /// names the key, in TOML and in JSON alike.
+    #[test]
+    fn reference_errors_name_the_key() {
+        let t = "[reference]\nkind = \"sine\"\namplitude_um = \"x\"\nfrequency_hz = 1.0\n";
+        let e = ExperimentFile::from_toml(t).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "reference.amplitude_um: wrong type, expected a number"
+        );
+        let j = r#"{"reference": {"kind": "step", "to_um": [1]}}"#;
+        let e = ExperimentFile::from_json(j).unwrap_err();
+        assert_eq!(e.path(), "reference.to_um", "{e}");
+        let e = ExperimentFile::from_toml("[reference]\nkind = \"step\"\n").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "reference.to_um: missing, this key must be given"
+        );
+        let t = "[reference]\nkind = \"multisine\"\n[[reference.component]]\namplitude_um = true\nfrequency_hz = 1.0\n";
+        let e = ExperimentFile::from_toml(t).unwrap_err();
+        assert_eq!(e.path(), "reference.component[0].amplitude_um", "{e}");
     }
 
     /// TOML and JSON spell the same schema.
