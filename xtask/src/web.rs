@@ -8,10 +8,6 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// The wasm-bindgen version the crate is pinned to (`=0.2.130` in Cargo.toml):
-/// the CLI must be the same, or the generated glue does not match.
-const WASM_BINDGEN: &str = "0.2.130";
-
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
@@ -51,17 +47,6 @@ fn cargo() -> Command {
     Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
 }
 
-/// Installs the pinned wasm-bindgen CLI unless it is already on PATH.
-fn ensure_wasm_bindgen() -> Result<(), String> {
-    let want = format!("wasm-bindgen {WASM_BINDGEN}");
-    if output("wasm-bindgen", &["--version"]).as_deref() == Some(want.as_str()) {
-        return Ok(());
-    }
-    // Not --locked: the CLI's lock file names a dependency release the
-    // registry may not carry; the version pin is what matters.
-    run(cargo().args(["install", "wasm-bindgen-cli", "--version", WASM_BINDGEN]))
-}
-
 /// `npm ci` (or `npm install` without a lock file) in `dir` when its
 /// node_modules lacks `probe`.
 fn ensure_npm(dir: &Path, probe: &str) -> Result<(), String> {
@@ -88,7 +73,7 @@ pub fn build(release: bool) -> Result<(), String> {
     let root = root();
     let www = root.join("www");
     ensure_npm(&www, "uplot")?;
-    ensure_wasm_bindgen()?;
+    crate::ensure_wasm_bindgen()?;
     let mut c = cargo();
     c.args([
         "build",
@@ -150,7 +135,7 @@ fn ensure_chromium() -> Result<(), String> {
 pub fn test() -> Result<(), String> {
     let root = root();
     ensure_chromium()?;
-    ensure_wasm_bindgen()?;
+    crate::ensure_wasm_bindgen()?;
     run(cargo()
         .args([
             "test",
