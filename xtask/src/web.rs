@@ -35,14 +35,6 @@ fn run(cmd: &mut Command) -> Result<(), String> {
     }
 }
 
-/// The stdout of a command, or None if it cannot run.
-fn output(cmd: &str, args: &[&str]) -> Option<String> {
-    let o = Command::new(cmd).args(args).output().ok()?;
-    o.status
-        .success()
-        .then(|| String::from_utf8_lossy(&o.stdout).trim().to_string())
-}
-
 fn cargo() -> Command {
     Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
 }
