@@ -302,7 +302,11 @@ impl<'a> ParamReader<'a> {
     }
 
     fn get(&mut self, spec: &ParamSpec) -> Option<&'a Value> {
-        self.known.push(spec.name);
+        // A law may look at a key twice (e.g. to refuse it in one mode):
+        // list it once in the "expected one of" of an unknown key.
+        if !self.known.contains(&spec.name) {
+            self.known.push(spec.name);
+        }
         let (k, v) = self.table.get_key_value(spec.name)?;
         self.used.push(k.as_str());
         Some(v)
@@ -482,6 +486,17 @@ mod tests {
             e,
             "controller.lamda: unknown key (expected one of: kind, lambda)"
         );
+    }
+
+    /// A key read twice is listed once among the accepted keys.
+    #[test]
+    fn known_keys_listed_once() {
+        let t = table(&[("x", Value::Float(0.5))]);
+        let mut r = ParamReader::new(&t, "controller", &[]);
+        let _ = r.raw(&LAMBDA);
+        r.real(&LAMBDA).unwrap();
+        let e = r.finish().unwrap_err().to_string();
+        assert_eq!(e, "controller.x: unknown key (expected one of: lambda)");
     }
 
     /// A string where a number belongs is a type error.
