@@ -492,18 +492,9 @@ pub fn identify_sim(
     }
     exc.validate(ts)?;
     let mut st = stage::build(stage, ts)?;
-    let info = st.info();
     let mut u = random_steps(exc, ts);
-    let mut y = Vec::with_capacity(u.len());
-    for uk in u.iter_mut() {
-        let yk = st
-            .read()
-            .map_err(|e| ConfigError::invalid("stage", format!("{e}")))?;
-        *uk = uk.clamp(info.u_min_v, info.u_max_v);
-        st.write(*uk)
-            .map_err(|e| ConfigError::invalid("stage", format!("{e}")))?;
-        y.push(yk);
-    }
+    let y = stage::drive_open_loop(&mut *st, &mut u)
+        .map_err(|e| ConfigError::invalid("stage", format!("{e}")))?;
     let fit = fit_arx(&u, &y, n, m)?;
     Ok((fit, MeasuredData { ts, u, y }))
 }

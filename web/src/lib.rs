@@ -619,15 +619,9 @@ pub fn drive_open_loop(text: &str, u: &[f64]) -> Result<Float64Array, JsValue> {
     let file = parse(text).map_err(|e| refuse(&e))?;
     let mut st =
         piezolab_core::stage::build(&file.stage, file.run.sample_time_s).map_err(|e| refuse(&e))?;
-    let info = st.info();
-    let mut y = Vec::with_capacity(u.len());
-    for &uk in u {
-        let err =
-            |e: piezolab_core::stage::StageError| JsValue::from(js_sys::Error::new(&e.to_string()));
-        y.push(st.read().map_err(err)?);
-        st.write(uk.clamp(info.u_min_v, info.u_max_v))
-            .map_err(err)?;
-    }
+    let mut u = u.to_vec();
+    let y = piezolab_core::stage::drive_open_loop(&mut *st, &mut u)
+        .map_err(|e| JsValue::from(js_sys::Error::new(&e.to_string())))?;
     Ok(Float64Array::from(&y[..]))
 }
 

@@ -96,6 +96,24 @@ impl<S: Stage + ?Sized> Stage for Box<S> {
     }
 }
 
+/// Drives a stage open loop (no controller): for each u_k, reads y_k, then
+/// applies u_k clamped to the stage's safe range, written back into `u` so
+/// the caller keeps what was really applied. Returns the readings. Used by
+/// identification (Sec. 2.3.2) and the lab's open-loop sweep (Fig. 1.2).
+pub fn drive_open_loop(
+    stage: &mut dyn Stage,
+    u: &mut [f64],
+) -> Result<alloc::vec::Vec<f64>, StageError> {
+    let info = stage.info();
+    let mut y = alloc::vec::Vec::with_capacity(u.len());
+    for uk in u.iter_mut() {
+        y.push(stage.read()?);
+        *uk = uk.clamp(info.u_min_v, info.u_max_v);
+        stage.write(*uk)?;
+    }
+    Ok(y)
+}
+
 /// Builds the stage a validated `[stage]` table describes, sampled every `ts`.
 pub fn build(cfg: &StageConfig, ts: f64) -> Result<Box<dyn Stage>, ConfigError> {
     cfg.validate()?;
