@@ -40,6 +40,26 @@ fn not_available(e: &ConfigError) -> bool {
     e.to_string().contains("not available")
 }
 
+/// The law of `info` at its defaults, designed for Ts = 0.5 ms, u in 0..65 V
+/// and y_{d,0} = `y_d0`; None if it is not available in this build.
+fn default_law(info: &LawInfo, y_d0: f64) -> Option<Box<dyn Controller>> {
+    let mut def = Params::new();
+    def.insert("kind".into(), Value::Str(info.kind.into()));
+    let mut warnings = Vec::new();
+    let mut design = Design {
+        ts: 0.0005,
+        u_min: 0.0,
+        u_max: 65.0,
+        y_d0,
+        warnings: &mut warnings,
+    };
+    match control::build(&def, &mut design) {
+        Ok(b) => Some(b.controller),
+        Err(e) if not_available(&e) => None,
+        Err(e) => panic!("{}: {e}", info.kind),
+    }
+}
+
 /// A value of `kind` from a uniform draw `t` in [0, 1] (and `pick` for
 /// choices). Unbounded sides reach ten times the default's size (at least
 /// 10) beyond it, so gains range from tiny to far too large.
@@ -308,20 +328,8 @@ fn every_law_on_ps1h80() {
 #[test]
 fn raw_output_finite_for_wild_measurements() {
     for info in LAWS {
-        let mut def = Params::new();
-        def.insert("kind".into(), Value::Str(info.kind.into()));
-        let mut warnings = Vec::new();
-        let mut design = Design {
-            ts: 0.0005,
-            u_min: 0.0,
-            u_max: 65.0,
-            y_d0: 5.0,
-            warnings: &mut warnings,
-        };
-        let mut c: Box<dyn Controller> = match control::build(&def, &mut design) {
-            Ok(b) => b.controller,
-            Err(e) if not_available(&e) => continue,
-            Err(e) => panic!("{}: {e}", info.kind),
+        let Some(mut c) = default_law(info, 5.0) else {
+            continue;
         };
         let yd: Vec<f64> = (0..c.preview() + 1)
             .map(|i| 5.0 + i as f64 * 0.01)
@@ -360,20 +368,8 @@ fn raw_output_finite_for_wild_measurements() {
 #[test]
 fn reset_restores_the_fresh_law() {
     for info in LAWS {
-        let mut def = Params::new();
-        def.insert("kind".into(), Value::Str(info.kind.into()));
-        let mut warnings = Vec::new();
-        let mut design = Design {
-            ts: 0.0005,
-            u_min: 0.0,
-            u_max: 65.0,
-            y_d0: 2.0,
-            warnings: &mut warnings,
-        };
-        let mut c: Box<dyn Controller> = match control::build(&def, &mut design) {
-            Ok(b) => b.controller,
-            Err(e) if not_available(&e) => continue,
-            Err(e) => panic!("{}: {e}", info.kind),
+        let Some(mut c) = default_law(info, 2.0) else {
+            continue;
         };
         let n = 300;
         let yd: Vec<f64> = (0..n + c.preview() + 1)
