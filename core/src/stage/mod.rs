@@ -18,34 +18,75 @@ pub mod test_stage;
 
 pub use config::{DisturbanceConfig, DisturbanceKind, HysteresisKind, Preset, StageConfig};
 
-/// A stage's fixed facts.
+/// A stage's fixed facts, including the limits the loop enforces on it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StageInfo {
-    /// A short name, e.g. `sim:ps1h80`.
+    /// A short name, e.g. `sim:ps1h80`, `serial`.
     pub name: &'static str,
-    /// The safe actuator range the runner clamps every u to, V.
+    /// The safe actuator range the loop clamps every u to, V.
     pub u_min_v: f64,
-    /// The safe actuator range the runner clamps every u to, V.
+    /// The safe actuator range the loop clamps every u to, V.
     pub u_max_v: f64,
+    /// The output a parked stage holds, V (inside `[u_min_v, u_max_v]`;
+    /// 0 V for a piezo: no field across the ceramic).
+    pub u_safe_v: f64,
+    /// The largest rate of change of u the loop lets through, V/s
+    /// (`f64::INFINITY`: no slew limit). The loop limits every step to
+    /// `slew_v_per_s · Ts`, and a park ramps at this rate.
+    pub slew_v_per_s: f64,
+    /// The stage's travel, µm: a reading outside `[y_min_um, y_max_um]`
+    /// trips the loop (the sensor or the stage is not what the law assumes).
+    pub y_min_um: f64,
+    /// The stage's travel, µm (see `y_min_um`).
+    pub y_max_um: f64,
+    /// What the stage promises about time.
+    pub timing: StageTiming,
+}
+
+/// Who keeps time for a stage.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StageTiming {
+    /// A simulation: `write` advances the model by Ts, at any Ts. Runs as
+    /// fast as the host can, or paced by the caller.
+    Simulated,
+    /// A real stage whose `read` and `write` return at once: the caller
+    /// paces the loop against its own clock, at Ts ≥ `min_ts_s`.
+    HostPaced {
+        /// The shortest sample time the link can serve, s.
+        min_ts_s: f64,
+    },
+    /// A real stage that samples on its own clock (a streaming DAQ): `read`
+    /// blocks until the device's next sample, at most one sample time.
+    DevicePaced {
+        /// The device's sample time, s.
+        ts_s: f64,
+    },
 }
 
 /// Why a stage could not be read or written.
 #[derive(Clone, Debug, PartialEq)]
 pub enum StageError {
-    /// The link to a real stage failed (device gone, timeout); the message says which.
+    /// The link to a real stage failed (device gone, I/O error); the message says which.
     Link(alloc::string::String),
+    /// A real stage did not answer within its deadline.
+    Timeout,
     /// The stage reported a value that is not a finite number.
     NotFinite,
     /// The sample deadline was missed (real-time stages only).
     Overrun,
+    /// The device reported a fault of its own (its code; see the device
+    /// protocol), e.g. its own trip or watchdog.
+    Device(u16),
 }
 
 impl fmt::Display for StageError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Link(m) => write!(f, "stage link: {m}"),
+            Self::Timeout => f.write_str("the stage did not answer in time"),
             Self::NotFinite => f.write_str("stage returned a non-finite reading"),
             Self::Overrun => f.write_str("sample deadline missed"),
+            Self::Device(c) => write!(f, "the device reported fault {c}"),
         }
     }
 }
@@ -55,22 +96,34 @@ impl std::error::Error for StageError {}
 
 /// A positioning stage, sampled every Ts.
 ///
-/// Contract, per sample k: the runner calls [`Stage::read`] once (y_k, µm),
-/// computes u_k, clamps it to the range of [`Stage::info`], then calls
-/// [`Stage::write`] once; the stage MUST hold u_k until the next sample (zero
-/// order hold). A simulated stage advances its time by Ts in `write`; a real
-/// one returns at once and the caller paces the loop. Neither method blocks
-/// longer than one sample. An error means the sample is lost: the caller stops
-/// the run and keeps what it recorded.
+/// Contract, per sample k: the loop calls [`Stage::read`] once (y_k, µm),
+/// computes u_k, clamps and slew-limits it to the limits of [`Stage::info`],
+/// then calls [`Stage::write`] once; the stage MUST hold u_k until the next
+/// sample (zero order hold). A simulated stage advances its time by Ts in
+/// `write`; a real one returns at once and the caller paces the loop (see
+/// [`StageTiming`]). Neither method blocks longer than one sample. An error
+/// means the sample is lost: the caller trips, parks the stage and keeps
+/// what it recorded.
 pub trait Stage: Send {
-    /// Fixed facts: name and safe actuator range.
+    /// Fixed facts: name, limits, timing.
     fn info(&self) -> StageInfo;
 
     /// The sensor reading y_k, µm.
     fn read(&mut self) -> Result<f64, StageError>;
 
-    /// Applies u_k (already clamped), V, held until the next sample.
+    /// Applies u_k (already clamped and slew-limited), V, held until the next sample.
     fn write(&mut self, u_v: f64) -> Result<(), StageError>;
+
+    /// Makes the stage safe and leaves it so: hold [`StageInfo::u_safe_v`]
+    /// and stop driving. The loop first ramps u to the safe value at the
+    /// slew limit, sample by sample, then calls this once; it is also the
+    /// last resort when the loop cannot ramp (the link is gone, the process
+    /// exits). A device with its own safety ramps by itself. MUST be safe to
+    /// call more than once. The default writes the safe value.
+    fn park(&mut self) -> Result<(), StageError> {
+        let safe = self.info().u_safe_v;
+        self.write(safe)
+    }
 
     /// Hits the stage with an external force pulse now (the lab's button):
     /// an output-equivalent displacement of `amplitude_um` for `duration_s`.
@@ -90,6 +143,9 @@ impl<S: Stage + ?Sized> Stage for Box<S> {
     }
     fn write(&mut self, u_v: f64) -> Result<(), StageError> {
         (**self).write(u_v)
+    }
+    fn park(&mut self) -> Result<(), StageError> {
+        (**self).park()
     }
     fn hit(&mut self, amplitude_um: f64, duration_s: f64) -> bool {
         (**self).hit(amplitude_um, duration_s)

@@ -93,6 +93,13 @@ impl Stage for NominalStage {
             name: "sim:nominal",
             u_min_v: self.range.0,
             u_max_v: self.range.1,
+            u_safe_v: self.range.0.max(0.0).min(self.range.1),
+            // The linear model of the theorems has no slew limit and no
+            // travel: a diverging law shows as a non-finite reading.
+            slew_v_per_s: f64::INFINITY,
+            y_min_um: f64::NEG_INFINITY,
+            y_max_um: f64::INFINITY,
+            timing: super::StageTiming::Simulated,
         }
     }
 

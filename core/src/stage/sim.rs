@@ -39,6 +39,14 @@ pub const MAX_SUBSTEPS: usize = 1024;
 /// 0.46 µm/V of (2.2) (the spec's default; see [`SimStage`]).
 pub const PS1H80_U_RANGE: (f64, f64) = (0.0, 65.0);
 
+/// The PS1H80's travel (30 µm) with a 10 % margin on each side, µm: a
+/// reading outside it trips the loop.
+pub const PS1H80_TRAVEL_UM: (f64, f64) = (-3.0, 33.0);
+/// The slew limit of the piezo voltage, V/s: an amplifier's 0.3 A into the
+/// stack's ≈ 2 µF (dV/dt = I/C). At the thesis's Ts = 0.5 ms it allows 75 V
+/// a sample, more than the whole range, so it never binds there; at 20 kHz
+/// it allows 7.5 V a sample.
+pub const PS1H80_SLEW_V_PER_S: f64 = 1.5e5;
 /// The upper end of the hysteresis models' major loop, V: the default
 /// actuator range's, fixed (it is the stack's, not the controller's clamp).
 pub const HYSTERESIS_V_MAX: f64 = PS1H80_U_RANGE.1;
@@ -461,6 +469,11 @@ impl Stage for SimStage {
             name: "sim:ps1h80",
             u_min_v: self.range.0,
             u_max_v: self.range.1,
+            u_safe_v: self.range.0.max(0.0).min(self.range.1),
+            slew_v_per_s: PS1H80_SLEW_V_PER_S,
+            y_min_um: PS1H80_TRAVEL_UM.0,
+            y_max_um: PS1H80_TRAVEL_UM.1,
+            timing: super::StageTiming::Simulated,
         }
     }
 

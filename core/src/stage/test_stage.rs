@@ -36,6 +36,11 @@ impl TestStage {
                 name: "test",
                 u_min_v,
                 u_max_v,
+                u_safe_v: u_min_v.max(0.0).min(u_max_v),
+                slew_v_per_s: f64::INFINITY,
+                y_min_um: f64::NEG_INFINITY,
+                y_max_um: f64::INFINITY,
+                timing: super::StageTiming::Simulated,
             },
             fail: None,
         }
