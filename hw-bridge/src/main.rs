@@ -16,6 +16,7 @@ mod error;
 mod identify;
 mod run;
 mod serve;
+mod server;
 mod tune;
 
 pub use error::BridgeError;
@@ -40,7 +41,7 @@ enum Command {
     Analyze(analyze::AnalyzeArgs),
     /// Identify the stage, then tune a law on it: plug and run.
     Autotune(autotune::AutotuneArgs),
-    /// Serve the browser lab on 127.0.0.1.
+    /// Serve the browser lab, and a stage to it over WebSocket (loopback only by default).
     Serve(serve::ServeArgs),
 }
 

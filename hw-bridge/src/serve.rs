@@ -1,31 +1,133 @@
-//! `hw-bridge serve [--port 8080] [--www DIR]`: the browser lab's static
-//! files on 127.0.0.1.
+//! `hw-bridge serve`: the browser lab, and the stage behind it over `/ws`.
 //!
-//! A deliberately small HTTP/1.1 server on `std::net`: `GET` and `HEAD` of
-//! files under the www folder, one thread a connection, `Connection: close`.
-//! Paths are percent-decoded and resolved component by component; anything
-//! that could leave the folder (`..`, a backslash, a NUL, an absolute part)
-//! is refused with 400, and the resolved file must still lie inside the
-//! folder after following links (403 otherwise). The next issue adds the
-//! WebSocket and the stages behind it.
+//! This file is the command line and the wiring: it checks the options,
+//! binds the socket, prints the two URLs, and runs [`crate::server::serve`]
+//! until SIGINT or SIGTERM. The server itself (files, checks, limits) is
+//! `server/`; the session layer that will drive the stage gets
+//! [`SessionConfig`] and implements [`SessionHandler`]; until it exists,
+//! `/ws` is served by [`EchoStandIn`].
+//!
+//! stdout is exactly two lines, each flushed as written:
+//! `http://127.0.0.1:PORT/?token=TOKEN` (the page to open; with `--listen`,
+//! that address) and `ws://127.0.0.1:PORT/ws` (without the token). Every
+//! log line goes to stderr.
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::{Ipv4Addr, TcpListener, TcpStream};
-use std::path::{Component, Path, PathBuf};
+use std::fmt;
+use std::future::Future;
+use std::io::Write;
+use std::net::{IpAddr, SocketAddr};
+use std::num::NonZeroUsize;
+use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Duration;
 
 use crate::BridgeError;
+use crate::server::{self, EchoStandIn, Origin, ServerConfig, SessionHandler, Token, WwwRoot, log};
+
+/// The stage a `serve` session drives.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Backend {
+    /// The simulated stage (the default: `cargo xtask lab` works with
+    /// nothing plugged in).
+    Sim,
+    /// A DAQ microcontroller on this serial device (the device protocol).
+    Serial(PathBuf),
+}
+
+impl fmt::Display for Backend {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Sim => f.write_str("sim"),
+            Self::Serial(p) => write!(f, "serial:{}", p.display()),
+        }
+    }
+}
+
+/// Parses `--backend`: `sim` or `serial:PATH`.
+fn parse_backend(s: &str) -> Result<Backend, String> {
+    match s.split_once(':') {
+        None if s == "sim" => Ok(Backend::Sim),
+        Some(("serial", path)) if !path.is_empty() => Ok(Backend::Serial(PathBuf::from(path))),
+        Some(("serial", _)) => Err("serial needs a device path: serial:PATH".into()),
+        _ => Err("expected sim or serial:PATH".into()),
+    }
+}
+
+/// Parses `--listen`: an IP address, not a wildcard.
+fn parse_listen(s: &str) -> Result<IpAddr, String> {
+    let ip: IpAddr = s
+        .parse()
+        .map_err(|_| "expected an IP address, e.g. 127.0.0.1 or 192.168.1.20".to_string())?;
+    if ip.is_unspecified() {
+        return Err(
+            "a wildcard address cannot be checked against the Host header: \
+             give the address the lab will be opened at"
+                .into(),
+        );
+    }
+    Ok(ip)
+}
 
 /// Options of `hw-bridge serve`.
 #[derive(clap::Args, Debug)]
 pub struct ServeArgs {
-    /// TCP port on 127.0.0.1 (0: any free port; the URL printed says which).
+    /// The stage: `sim` (simulated) or `serial:PATH` (a DAQ microcontroller).
+    #[arg(long, value_name = "sim | serial:PATH", default_value = "sim", value_parser = parse_backend)]
+    pub backend: Backend,
+    /// TCP port (0: any free port; the URL printed says which).
     #[arg(long, default_value_t = 8080)]
     pub port: u16,
+    /// The address to listen on. Anything but loopback exposes the lab to
+    /// the network (unencrypted; the token still guards the stage): a
+    /// warning is logged. A wildcard (0.0.0.0, ::) is refused.
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1", value_parser = parse_listen)]
+    pub listen: IpAddr,
+    /// Record every run of the session here (`NAME.csv` + `NAME.json`).
+    #[arg(long, value_name = "DIR")]
+    pub record_dir: Option<PathBuf>,
+    /// Also let pages of this origin (`scheme://host[:port]`) open the
+    /// WebSocket. Repeatable; exact match.
+    #[arg(long = "allow-origin", value_name = "ORIGIN", value_parser = Origin::parse)]
+    pub allow_origin: Vec<Origin>,
     /// The folder to serve. Default: the repository's `www/` (the one next
     /// to this crate when it was built), else `./www`.
     #[arg(long, value_name = "DIR")]
     pub www: Option<PathBuf>,
+    /// Trip the loop when the controlling client is silent this long while
+    /// it drives the stage, in ms.
+    #[arg(long, value_name = "MS", default_value_t = 500,
+          value_parser = clap::value_parser!(u64).range(10..=60_000))]
+    pub watchdog_ms: u64,
+    /// Test knob: the header-read timeout, in ms.
+    #[arg(long, hide = true, default_value_t = duration_ms(server::DEFAULT_HEADER_TIMEOUT),
+          value_parser = clap::value_parser!(u64).range(100..=3_600_000))]
+    pub header_timeout_ms: u64,
+    /// Test knob: the idle timeout of every connection, in ms.
+    #[arg(long, hide = true, default_value_t = duration_ms(server::DEFAULT_IDLE_TIMEOUT),
+          value_parser = clap::value_parser!(u64).range(100..=3_600_000))]
+    pub idle_timeout_ms: u64,
+    /// Test knob: the most connections open at once.
+    #[arg(long, hide = true, default_value_t = NonZeroUsize::new(server::DEFAULT_MAX_CONNECTIONS).unwrap_or(NonZeroUsize::MIN))]
+    pub max_connections: NonZeroUsize,
+}
+
+/// A default duration as whole ms, for clap's defaults.
+const fn duration_ms(d: Duration) -> u64 {
+    d.as_millis() as u64
+}
+
+/// What the session layer (the hub that drives the stage, built on top of
+/// this server) is configured with. Parsed and checked here, handed over
+/// whole.
+#[derive(Clone, Debug)]
+pub struct SessionConfig {
+    /// The stage to drive.
+    pub backend: Backend,
+    /// Where every run is recorded; `None`: not recorded.
+    pub record_dir: Option<PathBuf>,
+    /// How long the controlling client may be silent while driving before
+    /// the loop trips (10 ms to 60 s; default 500 ms).
+    pub watchdog: Duration,
 }
 
 /// The repository's www folder as seen at build time.
@@ -44,197 +146,101 @@ fn www_dir(arg: Option<PathBuf>) -> PathBuf {
     })
 }
 
-/// Runs `hw-bridge serve` until the process is stopped.
+/// Runs `hw-bridge serve` until SIGINT or SIGTERM.
 pub fn main(args: ServeArgs) -> Result<(), BridgeError> {
     let dir = www_dir(args.www);
-    let root = dir.canonicalize().map_err(|source| BridgeError::Io {
+    let www = WwwRoot::open(&dir).map_err(|source| BridgeError::Io {
         path: dir.display().to_string(),
         source,
     })?;
-    if !root.is_dir() {
-        return Err(BridgeError::Io {
-            path: dir.display().to_string(),
-            source: std::io::Error::other("not a folder"),
-        });
-    }
-    let listener = TcpListener::bind((Ipv4Addr::LOCALHOST, args.port)).map_err(|e| {
-        BridgeError::Other(format!("cannot listen on 127.0.0.1:{}: {e}", args.port))
-    })?;
-    let port = listener
+    let token = Token::generate().map_err(|e| BridgeError::Other(e.to_string()))?;
+    let mut cfg = ServerConfig::new(www, token);
+    cfg.allow_origins = args.allow_origin;
+    cfg.header_timeout = Duration::from_millis(args.header_timeout_ms);
+    cfg.idle_timeout = Duration::from_millis(args.idle_timeout_ms);
+    cfg.max_connections = args.max_connections;
+    let session = SessionConfig {
+        backend: args.backend,
+        record_dir: args.record_dir,
+        watchdog: Duration::from_millis(args.watchdog_ms),
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| BridgeError::Other(format!("async runtime: {e}")))?;
+    let result = rt.block_on(run(cfg, session, SocketAddr::new(args.listen, args.port)));
+    // Connections still open are cut here; the session has parked by now.
+    rt.shutdown_timeout(Duration::from_millis(500));
+    result
+}
+
+/// Binds, prints the URLs, serves until a signal.
+async fn run(
+    cfg: ServerConfig,
+    session: SessionConfig,
+    addr: SocketAddr,
+) -> Result<(), BridgeError> {
+    // Signal handlers before the URL goes out: a SIGTERM sent as soon as
+    // the URL is read is a clean stop, not a kill.
+    let shutdown = signals().map_err(|e| BridgeError::Other(format!("signal handlers: {e}")))?;
+    let listener = tokio::net::TcpListener::bind(addr)
+        .await
+        .map_err(|e| BridgeError::Other(format!("cannot listen on {addr}: {e}")))?;
+    let local = listener
         .local_addr()
-        .map_err(|e| BridgeError::Other(format!("local address: {e}")))?
-        .port();
-    // The first line of stdout is the URL (tests and scripts read it).
-    println!("http://127.0.0.1:{port}/");
-    eprintln!("serving {} (Ctrl-C to stop)", root.display());
-    for conn in listener.incoming() {
-        match conn {
-            Ok(stream) => {
-                let root = root.clone();
-                std::thread::spawn(move || {
-                    let _ = handle(stream, &root);
-                });
-            }
-            Err(e) => eprintln!("hw-bridge: accept: {e}"),
-        }
+        .map_err(|e| BridgeError::Other(format!("local address: {e}")))?;
+    if !addr.ip().is_loopback() {
+        log(format_args!(
+            "warning: listening on {local}, not loopback: the lab is reachable from the \
+             network, unencrypted (the token still guards the WebSocket)"
+        ));
     }
+    let (page, ws) = server::lab_urls(local, &cfg.token);
+    let mut out = std::io::stdout().lock();
+    for line in [page, ws] {
+        writeln!(out, "{line}")
+            .and_then(|()| out.flush())
+            .map_err(|source| BridgeError::Write {
+                path: "stdout".into(),
+                source,
+            })?;
+    }
+    drop(out);
+    log(format_args!(
+        "serving {} on {local}; backend {}, watchdog {} ms, {} (Ctrl-C to stop)",
+        cfg.www.path().display(),
+        session.backend,
+        session.watchdog.as_millis(),
+        match &session.record_dir {
+            Some(d) => format!("recording to {}", d.display()),
+            None => "not recording".into(),
+        }
+    ));
+    // The stand-in until the session hub is built from `session`.
+    log(format_args!(
+        "no session layer yet: /ws echoes binary messages (stand-in)"
+    ));
+    let handler: Arc<dyn SessionHandler> = Arc::new(EchoStandIn);
+    server::serve(cfg, listener, handler, shutdown)
+        .await
+        .map_err(|e| BridgeError::Other(format!("server: {e}")))?;
+    // Here the session layer parks the stage, then closes its clients.
     Ok(())
 }
 
-/// The MIME type of a file, by extension (the browser refuses an ES module
-/// or a `WebAssembly.instantiateStreaming` source with a wrong one).
-pub fn mime(path: &Path) -> &'static str {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    match ext.as_str() {
-        "html" | "htm" => "text/html; charset=utf-8",
-        "js" | "mjs" => "text/javascript; charset=utf-8",
-        "css" => "text/css; charset=utf-8",
-        "json" | "map" => "application/json",
-        "wasm" => "application/wasm",
-        "svg" => "image/svg+xml",
-        "png" => "image/png",
-        "jpg" | "jpeg" => "image/jpeg",
-        "gif" => "image/gif",
-        "ico" => "image/x-icon",
-        "webp" => "image/webp",
-        "woff" => "font/woff",
-        "woff2" => "font/woff2",
-        "ttf" => "font/ttf",
-        "txt" | "md" => "text/plain; charset=utf-8",
-        "toml" => "application/toml",
-        "csv" => "text/csv; charset=utf-8",
-        _ => "application/octet-stream",
-    }
-}
-
-/// Decodes `%XX` escapes; None for a malformed escape or non-UTF-8 result.
-fn percent_decode(s: &str) -> Option<String> {
-    let b = s.as_bytes();
-    let mut out = Vec::with_capacity(b.len());
-    let mut i = 0;
-    while i < b.len() {
-        if b[i] == b'%' {
-            let hex = std::str::from_utf8(b.get(i + 1..i + 3)?).ok()?;
-            out.push(u8::from_str_radix(hex, 16).ok()?);
-            i += 3;
-        } else {
-            out.push(b[i]);
-            i += 1;
-        }
-    }
-    String::from_utf8(out).ok()
-}
-
-/// Why a request path cannot be served.
-#[derive(Debug, PartialEq)]
-enum Refusal {
-    /// Malformed, or trying to leave the folder: 400.
-    Bad,
-    /// Outside the folder after links: 403.
-    Forbidden,
-    /// No such file: 404.
-    NotFound,
-}
-
-/// Maps a request target (`/a/b.js?x=1`) to a file inside `root`
-/// (canonical). A folder gives its `index.html`.
-fn resolve(root: &Path, target: &str) -> Result<PathBuf, Refusal> {
-    let path = target.split(['?', '#']).next().unwrap_or("");
-    if !path.starts_with('/') {
-        return Err(Refusal::Bad);
-    }
-    let decoded = percent_decode(path).ok_or(Refusal::Bad)?;
-    if decoded.contains('\\') || decoded.contains('\0') {
-        return Err(Refusal::Bad);
-    }
-    let mut rel = PathBuf::new();
-    for part in Path::new(decoded.trim_start_matches('/')).components() {
-        match part {
-            Component::Normal(p) => rel.push(p),
-            Component::CurDir => {}
-            // `..`, a root or a prefix: never leave the folder.
-            _ => return Err(Refusal::Bad),
-        }
-    }
-    let mut full = root.join(rel);
-    if full.is_dir() {
-        full.push("index.html");
-    }
-    let real = full.canonicalize().map_err(|_| Refusal::NotFound)?;
-    if !real.starts_with(root) {
-        return Err(Refusal::Forbidden);
-    }
-    if !real.is_file() {
-        return Err(Refusal::NotFound);
-    }
-    Ok(real)
-}
-
-/// Serves one request on one connection, then closes it.
-fn handle(stream: TcpStream, root: &Path) -> std::io::Result<()> {
-    stream.set_read_timeout(Some(Duration::from_secs(10)))?;
-    let mut reader = BufReader::new(stream.try_clone()?);
-    let mut request_line = String::new();
-    // Bounded reads: a request line or header over 8 KiB is refused.
-    if (&mut reader).take(8192).read_line(&mut request_line)? == 0 {
-        return Ok(());
-    }
-    loop {
-        let mut h = String::new();
-        let n = (&mut reader).take(8192).read_line(&mut h)?;
-        if n == 0 || h == "\r\n" || h == "\n" {
-            break;
-        }
-    }
-    let mut out = stream;
-    let mut parts = request_line.split_whitespace();
-    let (method, target) = (parts.next().unwrap_or(""), parts.next().unwrap_or(""));
-    if method != "GET" && method != "HEAD" {
-        return respond(&mut out, 405, "text/plain", b"method not allowed\n", true);
-    }
-    let head_only = method == "HEAD";
-    match resolve(root, target) {
-        Ok(file) => match std::fs::read(&file) {
-            Ok(body) => {
-                let m = mime(&file);
-                respond(&mut out, 200, m, &body, !head_only)
-            }
-            Err(_) => respond(&mut out, 404, "text/plain", b"not found\n", !head_only),
-        },
-        Err(Refusal::Bad) => respond(&mut out, 400, "text/plain", b"bad request\n", !head_only),
-        Err(Refusal::Forbidden) => respond(&mut out, 403, "text/plain", b"forbidden\n", !head_only),
-        Err(Refusal::NotFound) => respond(&mut out, 404, "text/plain", b"not found\n", !head_only),
-    }
-}
-
-fn respond(
-    out: &mut TcpStream,
-    status: u16,
-    mime: &str,
-    body: &[u8],
-    with_body: bool,
-) -> std::io::Result<()> {
-    let reason = match status {
-        200 => "OK",
-        400 => "Bad Request",
-        403 => "Forbidden",
-        404 => "Not Found",
-        _ => "Method Not Allowed",
-    };
-    let head = format!(
-        "HTTP/1.1 {status} {reason}\r\nContent-Type: {mime}\r\nContent-Length: {}\r\n\
-         Cache-Control: no-cache\r\nX-Content-Type-Options: nosniff\r\nConnection: close\r\n\r\n",
-        body.len()
-    );
-    out.write_all(head.as_bytes())?;
-    if with_body {
-        out.write_all(body)?;
-    }
-    out.flush()
+/// Resolves on the first SIGINT or SIGTERM (handlers installed now).
+fn signals() -> std::io::Result<impl Future<Output = ()> + Send + 'static> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut int = signal(SignalKind::interrupt())?;
+    let mut term = signal(SignalKind::terminate())?;
+    Ok(async move {
+        let name = tokio::select! {
+            _ = int.recv() => "SIGINT",
+            _ = term.recv() => "SIGTERM",
+        };
+        log(format_args!("{name}: stopping"));
+    })
 }
 
 #[cfg(test)]
@@ -242,37 +248,26 @@ fn respond(
 mod tests {
     use super::*;
 
-    /// The types the lab needs: wasm for streaming instantiation, JS modules.
+    /// `--backend` takes `sim` and `serial:PATH` only.
     #[test]
-    fn mime_types() {
-        assert_eq!(mime(Path::new("a/core_bg.wasm")), "application/wasm");
-        assert!(mime(Path::new("main.js")).starts_with("text/javascript"));
-        assert!(mime(Path::new("worker.MJS")).starts_with("text/javascript"));
-        assert!(mime(Path::new("index.html")).starts_with("text/html"));
-    }
-
-    /// `..`, encoded or not, and backslashes never leave the folder.
-    #[test]
-    fn traversal_refused() {
-        let root = std::env::temp_dir().canonicalize().unwrap();
-        for t in [
-            "/../etc/passwd",
-            "/a/../../etc/passwd",
-            "/%2e%2e/etc/passwd",
-            "/..%2fetc%2fpasswd",
-            "/a\\..\\b",
-            "/%00",
-            "relative",
-            "/%zz",
-        ] {
-            assert_eq!(resolve(&root, t), Err(Refusal::Bad), "{t}");
+    fn backend_syntax() {
+        assert_eq!(parse_backend("sim"), Ok(Backend::Sim));
+        assert_eq!(
+            parse_backend("serial:/dev/ttyACM0"),
+            Ok(Backend::Serial("/dev/ttyACM0".into()))
+        );
+        for bad in ["", "sim:", "serial", "serial:", "Sim", "tcp:1.2.3.4"] {
+            assert!(parse_backend(bad).is_err(), "{bad}");
         }
     }
 
-    /// Escapes decode; malformed ones are refused.
+    /// `--listen` takes an address, not a wildcard.
     #[test]
-    fn decode() {
-        assert_eq!(percent_decode("/a%20b").as_deref(), Some("/a b"));
-        assert_eq!(percent_decode("/a%2"), None);
+    fn listen_syntax() {
+        assert!(parse_listen("127.0.0.1").is_ok());
+        assert!(parse_listen("::1").is_ok());
+        assert!(parse_listen("0.0.0.0").is_err());
+        assert!(parse_listen("::").is_err());
+        assert!(parse_listen("localhost").is_err());
     }
 }
