@@ -1,11 +1,10 @@
 //! The `hw-bridge` command line contract: `run`'s output and error format
-//! (experiment format, "What a run reports"), the examples, and `serve`.
+//! (experiment format, "What a run reports"), the examples, and `identify`.
+//! `serve` has its own file, `server.rs`.
 #![allow(clippy::unwrap_used)]
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 mod common;
 
@@ -361,85 +360,6 @@ fn every_example_runs() {
     );
 }
 
-/// Starts `hw-bridge serve --port 0` and returns the child and its URL's port.
-struct Server(std::process::Child, u16);
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn serve(www: &Path) -> Server {
-    let mut child = Command::new(BIN)
-        .args(["serve", "--port", "0", "--www"])
-        .arg(www)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let port = line
-        .trim()
-        .strip_prefix("http://127.0.0.1:")
-        .and_then(|s| s.strip_suffix('/'))
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| panic!("no URL: {line:?}"));
-    Server(child, port)
-}
-
-/// One GET; returns (status, content type, body).
-fn get(port: u16, target: &str) -> (u16, String, Vec<u8>) {
-    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
-    write!(s, "GET {target} HTTP/1.1\r\nHost: localhost\r\n\r\n").unwrap();
-    let mut raw = Vec::new();
-    s.read_to_end(&mut raw).unwrap();
-    let split = raw.windows(4).position(|w| w == b"\r\n\r\n").unwrap();
-    let head = String::from_utf8(raw[..split].to_vec()).unwrap();
-    let status = head.split(' ').nth(1).unwrap().parse().unwrap();
-    let ctype = head
-        .lines()
-        .find_map(|l| l.strip_prefix("Content-Type: "))
-        .unwrap_or("")
-        .to_string();
-    (status, ctype, raw[split + 4..].to_vec())
-}
-
-/// `serve` gives index.html for `/`, wasm as `application/wasm`, JS modules
-/// as `text/javascript`, 404 for what is not there and never leaves its folder.
-#[test]
-fn serve_static_files() {
-    let root = tmpdir("www");
-    let www = root.join("www");
-    std::fs::create_dir_all(www.join("pkg")).unwrap();
-    std::fs::write(www.join("index.html"), "<!doctype html><title>lab</title>").unwrap();
-    std::fs::write(www.join("pkg/core_bg.wasm"), b"\0asm\x01\0\0\0").unwrap();
-    std::fs::write(www.join("main.mjs"), "export {};").unwrap();
-    std::fs::write(root.join("secret.txt"), "no").unwrap();
-    let srv = serve(&www);
-
-    let (st, ct, body) = get(srv.1, "/");
-    assert_eq!(st, 200);
-    assert!(ct.starts_with("text/html"), "{ct}");
-    assert_eq!(body, b"<!doctype html><title>lab</title>");
-
-    let (st, ct, body) = get(srv.1, "/pkg/core_bg.wasm");
-    assert_eq!((st, ct.as_str()), (200, "application/wasm"));
-    assert_eq!(body, b"\0asm\x01\0\0\0");
-
-    let (st, ct, _) = get(srv.1, "/main.mjs?v=1");
-    assert_eq!(st, 200);
-    assert!(ct.starts_with("text/javascript"), "{ct}");
-
-    assert_eq!(get(srv.1, "/missing.js").0, 404);
-    assert_eq!(get(srv.1, "/../secret.txt").0, 400);
-    assert_eq!(get(srv.1, "/%2e%2e/secret.txt").0, 400);
-}
-
 /// `identify --sim nominal` gives back the nominal plant (2.2) exactly, with
 /// the documented JSON keys, its poles −0.0997 ± 0.5755j and a 100 % fit.
 #[test]
@@ -583,8 +503,6 @@ fn bad_command_line_is_one_line() {
     assert!(line.contains("'--bogus'"), "{line}");
     let line = refused(&["identify", "--sim", "ps1h80", "--csv", "m.csv"]);
     assert!(line.contains("cannot be used with"), "{line}");
-    let line = refused(&["serve", "--port", "http"]);
-    assert!(line.contains("--port"), "{line}");
     let out = run(&["--version"]);
     assert_eq!(out.status.code(), Some(0));
 }
