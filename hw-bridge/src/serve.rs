@@ -107,7 +107,7 @@ pub struct ServeArgs {
           value_parser = clap::value_parser!(u64).range(100..=3_600_000))]
     pub idle_timeout_ms: u64,
     /// Test knob: the most connections open at once.
-    #[arg(long, hide = true, default_value_t = NonZeroUsize::new(server::DEFAULT_MAX_CONNECTIONS).unwrap_or(NonZeroUsize::MIN))]
+    #[arg(long, hide = true, default_value_t = server::DEFAULT_MAX_CONNECTIONS)]
     pub max_connections: NonZeroUsize,
 }
 

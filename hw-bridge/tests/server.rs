@@ -470,14 +470,22 @@ fn host_is_checked_on_every_request() {
         assert!(!contains(&r.body, &b.token));
         assert!(!contains(&r.body, "lab"), "a file leaked through: {r:?}");
     }
-    b.wait_lines("refused request", 9);
+    // A second Host cannot hide behind a good first one.
+    let twice = http(
+        b.addr,
+        &format!(
+            "GET / HTTP/1.1\r\nHost: {own}\r\nHost: evil.example\r\nConnection: close\r\n\r\n"
+        ),
+    );
+    assert_eq!(twice.status, 403);
+    b.wait_lines("refused request", 10);
     std::thread::sleep(Duration::from_millis(100));
     let err = b.stderr();
     let refusals: Vec<&str> = err
         .lines()
         .filter(|l| l.contains("refused request"))
         .collect();
-    assert_eq!(refusals.len(), 9, "one line a refusal: {err}");
+    assert_eq!(refusals.len(), 10, "one line a refusal: {err}");
     assert!(err.contains("missing Host"), "{err}");
     assert!(
         refusals.iter().all(|l| l.contains("from 127.0.0.1:")),

@@ -105,7 +105,8 @@ pub const DEFAULT_HEADER_TIMEOUT: Duration = Duration::from_secs(10);
 pub const DEFAULT_IDLE_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// Default [`ServerConfig::max_connections`].
-pub const DEFAULT_MAX_CONNECTIONS: usize = 128;
+// Evaluated at compile time: the `expect` cannot fire at run time.
+pub const DEFAULT_MAX_CONNECTIONS: NonZeroUsize = NonZeroUsize::new(128).expect("not zero");
 
 /// What the server needs to run. Build with [`ServerConfig::new`], then
 /// adjust the limits.
@@ -142,8 +143,7 @@ impl ServerConfig {
             allow_origins: Vec::new(),
             header_timeout: DEFAULT_HEADER_TIMEOUT,
             idle_timeout: DEFAULT_IDLE_TIMEOUT,
-            max_connections: NonZeroUsize::new(DEFAULT_MAX_CONNECTIONS)
-                .unwrap_or(NonZeroUsize::MIN),
+            max_connections: DEFAULT_MAX_CONNECTIONS,
         }
     }
 }
@@ -201,9 +201,10 @@ struct Shared {
 }
 
 /// A connection's slot under the cap, held by the connection and by its
-/// WebSocket session if it upgrades.
+/// WebSocket session if it upgrades; the slot frees when the last holder
+/// drops it.
 #[derive(Clone)]
-struct ConnPermit(#[allow(dead_code)] Arc<OwnedSemaphorePermit>);
+struct ConnPermit(#[allow(dead_code, reason = "held for its Drop")] Arc<OwnedSemaphorePermit>);
 
 /// Serves the lab on `listener` until `shutdown` resolves; see the module
 /// doc for the checks, the limits and the shutdown order. Returns as soon
@@ -348,6 +349,19 @@ fn forbidden() -> Response {
         .into_response()
 }
 
+/// A header that must appear at most once: its value, `None` if absent, and
+/// an empty value (which no check accepts) if repeated, so that a second
+/// `Host` or `Origin` cannot hide behind the first.
+fn single(headers: &HeaderMap, name: header::HeaderName) -> Option<&[u8]> {
+    let mut all = headers.get_all(name).iter();
+    let first = all.next()?;
+    Some(if all.next().is_some() {
+        b""
+    } else {
+        first.as_bytes()
+    })
+}
+
 /// The Host check, on every request.
 async fn check_host(
     State(shared): State<Arc<Shared>>,
@@ -355,7 +369,7 @@ async fn check_host(
     req: Request,
     next: Next,
 ) -> Response {
-    let host = req.headers().get(header::HOST).map(HeaderValue::as_bytes);
+    let host = single(req.headers(), header::HOST);
     let authority = req.uri().authority().map(|a| a.as_str());
     if let Err(why) = shared.gate.check_host(host, authority) {
         let what = if req.uri().path() == "/ws" {
@@ -405,7 +419,7 @@ async fn ws_upgrade(
     uri: Uri,
     upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Response {
-    let origin = headers.get(header::ORIGIN).map(HeaderValue::as_bytes);
+    let origin = single(&headers, header::ORIGIN);
     if let Err(why) = shared.gate.check_upgrade(origin, uri.query()) {
         log(format_args!("refused WebSocket upgrade from {peer}: {why}"));
         return forbidden();
