@@ -16,6 +16,8 @@
 //! - [`reference`], [`metrics`], [`runner`]: the closed loop and its figures.
 //! - [`ident`]: least-squares ARX identification; [`tune`]: PSO; [`analysis`]:
 //!   closed-loop analysis of the linear laws.
+//! - [`protocol`]: the bridge's messages (lab ⇄ bridge, bridge ⇄ device),
+//!   their byte layouts and their codec.
 #![no_std]
 #![deny(clippy::unwrap_used)]
 
@@ -31,6 +33,7 @@ pub mod ident;
 pub mod metrics;
 pub mod model;
 pub mod params;
+pub mod protocol;
 pub mod reference;
 pub mod rng;
 pub mod runner;
