@@ -2,7 +2,8 @@
 //!
 //! Subcommands: `run` (an experiment, headless), `identify` (least-squares
 //! ARX model of a stage or a CSV), `tune` (PSO), `analyze` (closed-loop
-//! analysis), `autotune` (identify + tune, end to end), `serve` (the lab).
+//! analysis), `autotune` (identify + tune, end to end), `serve` (the lab),
+//! `emulate-stage` (a DAQ microcontroller over a pseudo-terminal).
 //! Exit status: 0 success, 2 refused input (one line on stderr), 1 other failure.
 #![deny(clippy::unwrap_used)]
 
@@ -12,6 +13,8 @@ use clap::{Parser, Subcommand};
 
 mod analyze;
 mod autotune;
+mod backend;
+mod emulate;
 mod error;
 mod identify;
 mod run;
@@ -43,6 +46,8 @@ enum Command {
     Autotune(autotune::AutotuneArgs),
     /// Serve the browser lab, and a stage to it over WebSocket (loopback only by default).
     Serve(serve::ServeArgs),
+    /// Play a DAQ microcontroller over a pseudo-terminal, the simulated stage behind it.
+    EmulateStage(emulate::EmulateArgs),
 }
 
 fn main() -> ExitCode {
@@ -81,6 +86,7 @@ fn main() -> ExitCode {
         Command::Analyze(a) => analyze::main(a),
         Command::Autotune(a) => autotune::main(a),
         Command::Serve(a) => serve::main(a),
+        Command::EmulateStage(a) => emulate::main(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

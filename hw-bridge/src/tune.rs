@@ -11,6 +11,21 @@
 //! (repeatable) replaces the defaults: when given, exactly the named
 //! parameters are searched, the others keep the file's values.
 //!
+//! `--backend serial:PATH` runs every particle on a real stage (or
+//! `emulate-stage`) instead of the simulation, through [`StageEvaluator`]:
+//! each particle is a real closed-loop run on one serial link opened for the
+//! whole tuning (a new session, `Hello` and `Configure`, each particle, so
+//! every run starts from a parked, reconfigured device; an emulator
+//! rebuilds its simulated stage at rest), parked after it. The safe zone
+//! (4.33)–(4.37) bounds the search as on the sim; a particle whose run
+//! trips (the device's own travel, watchdog or output fault, a missed
+//! deadline, a non-finite reading) or whose values the law refuses ends
+//! with the failure cost `FAIL_COST` and one line on stderr, and the swarm
+//! goes on; a lost link stops the tuning (exit status 1) with the stage
+//! parked by the device's own safety. The tuned file's closing run (its
+//! metrics in the report) is on the stage too. The default, `sim`, is the
+//! simulated evaluator of core, unchanged.
+//!
 //! `--json` prints one object: the best parameters, the cost history (one
 //! value after the initial evaluation and one after each iteration, Fig. 4.7),
 //! the tuned run's metrics, and the tuned experiment file as a JSON object
@@ -23,14 +38,18 @@ use std::path::{Path, PathBuf};
 use piezolab_core::control;
 use piezolab_core::metrics::Metrics;
 use piezolab_core::params::Params;
-use piezolab_core::runner;
+use piezolab_core::runner::{self, Loop, RunOutput};
+use piezolab_core::stage::{Stage, StageError};
 use piezolab_core::tune::{
-    self, Flow, Objective, ParamRange, Progress, PsoConfig, TuneSpec, Tuned,
+    self, EvalError, Evaluator, FAIL_COST, Flow, Objective, ParamRange, Progress, PsoConfig,
+    TuneSpec, Tuned,
 };
 use piezolab_core::{ConfigError, Experiment, ExperimentFile};
 use serde::Serialize;
 
 use crate::BridgeError;
+use crate::backend::serial::{SerialLink, SerialOptions, SerialStage, SharedLink, describe};
+use crate::backend::{BackendSpec, parse_backend};
 
 /// Options of `hw-bridge tune`.
 #[derive(clap::Args, Debug)]
@@ -68,6 +87,10 @@ pub struct TuneArgs {
     /// Write the tuned experiment file (TOML) here.
     #[arg(long, value_name = "OUT")]
     pub out: Option<PathBuf>,
+    /// Where each particle runs: `sim` (the file's simulated stage) or
+    /// `serial:PATH` (a DAQ microcontroller, or `emulate-stage`).
+    #[arg(long, value_name = "sim | serial:PATH", default_value = "sim", value_parser = parse_backend)]
+    pub backend: BackendSpec,
 }
 
 /// Parses `NAME=LO:HI` into a range checked against the law's parameter.
@@ -158,10 +181,8 @@ pub struct TuneReport {
     pub toml: String,
 }
 
-/// Builds the report of a finished tuning (runs the tuned file once).
-pub fn report(t: Tuned, pso: &PsoConfig) -> Result<TuneReport, BridgeError> {
-    let exp = Experiment::new(t.file.clone())?;
-    let out = runner::run(&exp)?;
+/// Builds the report of a finished tuning from `out`, a run of the tuned file.
+pub fn report(t: Tuned, pso: &PsoConfig, out: RunOutput) -> Result<TuneReport, BridgeError> {
     Ok(TuneReport {
         controller: t.controller,
         objective: t.objective,
@@ -297,9 +318,39 @@ pub fn main(args: TuneArgs) -> Result<(), BridgeError> {
         objective,
         start_from_file: args.from_file,
     };
-    let tuned =
-        tune::tune(&file, &spec, &mut |p| progress_line(p, objective)).map_err(tune_error)?;
-    let r = report(tuned, &pso)?;
+    let (tuned, out) = match &args.backend {
+        BackendSpec::Sim => {
+            let tuned = tune::tune(&file, &spec, &mut |p| progress_line(p, objective))
+                .map_err(tune_error)?;
+            let out = runner::run(&Experiment::new(tuned.file.clone())?)?;
+            (tuned, out)
+        }
+        BackendSpec::Serial(path) => {
+            let link: SharedLink = std::sync::Arc::new(std::sync::Mutex::new(
+                SerialLink::open(path)
+                    .map_err(|e| BridgeError::Other(format!("serial:{}: {e}", path.display())))?,
+            ));
+            let opts = SerialOptions::default();
+            let mut eval = StageEvaluator::new(
+                &file,
+                &spec.ranges,
+                objective,
+                Box::new(move |exp| {
+                    SerialStage::session(std::sync::Arc::clone(&link), exp, &opts)
+                        .map(|s| Box::new(s) as Box<dyn Stage>)
+                }),
+            );
+            let tuned = tune::tune_with(&file, &spec, &mut eval, &mut |p| {
+                progress_line(p, objective)
+            })
+            .map_err(tune_error)?;
+            let out = eval
+                .run(&Experiment::new(tuned.file.clone())?)
+                .map_err(|e| BridgeError::Other(format!("the tuned run failed: {e}")))?;
+            (tuned, out)
+        }
+    };
+    let r = report(tuned, &pso, out)?;
     if let Some(out) = &args.out {
         write_file(out, &r.toml)?;
     }
@@ -330,5 +381,100 @@ pub fn tune_error(e: tune::TuneError) -> BridgeError {
     match e {
         tune::TuneError::Config(c) => BridgeError::Config(c),
         tune::TuneError::Evaluator(m) => BridgeError::Other(format!("tuning stopped: {m}")),
+    }
+}
+
+/// Opens a stage, at rest and configured, for one run of an experiment.
+pub type OpenStage = Box<dyn FnMut(&Experiment) -> Result<Box<dyn Stage>, BridgeError>>;
+
+/// The bridge's [`Evaluator`]: each particle is a real closed-loop run
+/// (`runner::Loop::with_stage`) on a stage opened for it (a serial session on
+/// the tuning's one link; any backend), parked after the run.
+///
+/// The particle's values are written into the controller table (core's
+/// `tune::apply`) and the file validated again (a value the law refuses is
+/// refused here, as by core's `SimEvaluator`); the cost is the objective of
+/// the run's metrics. A run that trips or stops on a stage error (the
+/// device's fault, a missed deadline, a non-finite reading) is
+/// [`EvalError::Refused`] (the swarm gives it `FAIL_COST` and goes on) with
+/// one line on stderr; a lost link, or a stage that cannot be opened or
+/// parked, is [`EvalError::Fatal`].
+pub struct StageEvaluator {
+    file: ExperimentFile,
+    ranges: Vec<ParamRange>,
+    objective: Objective,
+    open: OpenStage,
+    /// Particles evaluated so far.
+    pub runs: usize,
+    /// Particles that ended with the failure cost.
+    pub failed: usize,
+}
+
+impl StageEvaluator {
+    /// An evaluator of `file`'s controller over `ranges`, running on the
+    /// stages `open` gives.
+    pub fn new(
+        file: &ExperimentFile,
+        ranges: &[ParamRange],
+        objective: Objective,
+        open: OpenStage,
+    ) -> Self {
+        Self {
+            file: file.clone(),
+            ranges: ranges.to_vec(),
+            objective,
+            open,
+            runs: 0,
+            failed: 0,
+        }
+    }
+
+    /// One run of `exp` on a freshly opened stage, parked at the end. Errors
+    /// are those that end the tuning: the stage could not be opened, the
+    /// link was lost, the park failed.
+    pub fn run(&mut self, exp: &Experiment) -> Result<RunOutput, EvalError> {
+        let stage = (self.open)(exp).map_err(|e| EvalError::Fatal(e.one_line()))?;
+        let mut l = Loop::with_stage(exp, stage).map_err(|e| EvalError::Refused(e.to_string()))?;
+        l.run_to_end();
+        let parked = l.stage_mut().park();
+        let out = l.finish();
+        if let Some(StageError::Link(m)) = &out.stopped {
+            return Err(EvalError::Fatal(format!("the link was lost: {m}")));
+        }
+        parked.map_err(|e| EvalError::Fatal(format!("the stage did not park: {e}")))?;
+        Ok(out)
+    }
+
+    fn fail(&mut self, why: &str) -> EvalError {
+        self.failed += 1;
+        eprintln!(
+            "hw-bridge: tune: particle run {} failed: {why}; it costs {FAIL_COST:e}",
+            self.runs
+        );
+        EvalError::Refused(why.to_string())
+    }
+}
+
+impl Evaluator for StageEvaluator {
+    fn evaluate(&mut self, params: &[f64]) -> Result<f64, EvalError> {
+        self.runs += 1;
+        let exp = match tune::apply(&self.file, &self.ranges, params).and_then(Experiment::new) {
+            Ok(exp) => exp,
+            Err(e) => return Err(self.fail(&format!("refused: {e}"))),
+        };
+        let out = match self.run(&exp) {
+            Ok(out) => out,
+            Err(EvalError::Refused(m)) => return Err(self.fail(&format!("refused: {m}"))),
+            Err(fatal) => return Err(fatal),
+        };
+        match &out.stopped {
+            None => Ok(self.objective.cost(&out.summary.metrics)),
+            Some(e) => Err(self.fail(&format!(
+                "the run stopped at sample {} of {}: {}",
+                out.summary.samples,
+                exp.samples,
+                describe(e)
+            ))),
+        }
     }
 }
