@@ -12,7 +12,6 @@
 //! that address) and `ws://127.0.0.1:PORT/ws` (without the token). Every
 //! log line goes to stderr.
 
-use std::fmt;
 use std::future::Future;
 use std::io::Write;
 use std::net::{IpAddr, SocketAddr};
@@ -22,36 +21,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::BridgeError;
+use crate::backend::{BackendSpec as Backend, parse_backend};
 use crate::server::{self, EchoStandIn, Origin, ServerConfig, SessionHandler, Token, WwwRoot, log};
-
-/// The stage a `serve` session drives.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Backend {
-    /// The simulated stage (the default: `cargo xtask lab` works with
-    /// nothing plugged in).
-    Sim,
-    /// A DAQ microcontroller on this serial device (the device protocol).
-    Serial(PathBuf),
-}
-
-impl fmt::Display for Backend {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Sim => f.write_str("sim"),
-            Self::Serial(p) => write!(f, "serial:{}", p.display()),
-        }
-    }
-}
-
-/// Parses `--backend`: `sim` or `serial:PATH`.
-fn parse_backend(s: &str) -> Result<Backend, String> {
-    match s.split_once(':') {
-        None if s == "sim" => Ok(Backend::Sim),
-        Some(("serial", path)) if !path.is_empty() => Ok(Backend::Serial(PathBuf::from(path))),
-        Some(("serial", _)) => Err("serial needs a device path: serial:PATH".into()),
-        _ => Err("expected sim or serial:PATH".into()),
-    }
-}
 
 /// Parses `--listen`: an IP address, not a wildcard.
 fn parse_listen(s: &str) -> Result<IpAddr, String> {
