@@ -331,12 +331,13 @@ pub fn main(args: TuneArgs) -> Result<(), BridgeError> {
                     .map_err(|e| BridgeError::Other(format!("serial:{}: {e}", path.display())))?,
             ));
             let opts = SerialOptions::default();
+            let shared = std::sync::Arc::clone(&link);
             let mut eval = StageEvaluator::new(
                 &file,
                 &spec.ranges,
                 objective,
                 Box::new(move |exp| {
-                    SerialStage::session(std::sync::Arc::clone(&link), exp, &opts)
+                    SerialStage::session(std::sync::Arc::clone(&shared), exp, &opts)
                         .map(|s| Box::new(s) as Box<dyn Stage>)
                 }),
             );
@@ -347,6 +348,18 @@ pub fn main(args: TuneArgs) -> Result<(), BridgeError> {
             let out = eval
                 .run(&Experiment::new(tuned.file.clone())?)
                 .map_err(|e| BridgeError::Other(format!("the tuned run failed: {e}")))?;
+            if let Ok(l) = link.lock() {
+                let c = l.counters();
+                eprintln!(
+                    "hw-bridge: tune: serial:{}: {} runs, {} failed; {} frames from the device, {} bad, {} lost",
+                    path.display(),
+                    eval.runs,
+                    eval.failed,
+                    c.frames_rx,
+                    c.frames_bad,
+                    c.lost
+                );
+            }
             (tuned, out)
         }
     };
@@ -475,6 +488,138 @@ impl Evaluator for StageEvaluator {
                 exp.samples,
                 describe(e)
             ))),
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::emulate::{EmuOptions, Emulator};
+    use piezolab_core::protocol::device::Encoding;
+    use piezolab_core::tune::SimEvaluator;
+    use std::sync::{Arc, Mutex};
+
+    /// A step to 25 µm with the PID on a stage allowed 0–140 V: a large
+    /// integral gain drives y far past the 33 µm travel, a small one does not.
+    fn step_file() -> ExperimentFile {
+        let text = r#"
+            [run]
+            sample_time_s = 0.0005
+            duration_s = 0.05
+            steady_state_from_s = 0.025
+            [stage]
+            u_max_v = 140.0
+            [reference]
+            kind = "step"
+            to_um = 25.0
+            [controller]
+            kind = "pid"
+            kp = 0.05
+            ki = 0.01
+            kd = 0.0
+        "#;
+        ExperimentFile::parse(text).unwrap()
+    }
+
+    fn ki_range() -> Vec<ParamRange> {
+        vec![ParamRange::closed("ki", 0.001, 1.0).unwrap()]
+    }
+
+    /// An evaluator on a serial link to `emu`, one session a particle.
+    fn serial_evaluator(file: &ExperimentFile, emu: &Emulator) -> StageEvaluator {
+        let link: SharedLink = Arc::new(Mutex::new(SerialLink::open(&emu.path).unwrap()));
+        let opts = SerialOptions::default();
+        StageEvaluator::new(
+            file,
+            &ki_range(),
+            Objective::Itae,
+            Box::new(move |exp| {
+                SerialStage::session(Arc::clone(&link), exp, &opts)
+                    .map(|s| Box::new(s) as Box<dyn Stage>)
+            }),
+        )
+    }
+
+    fn emulator_of(file: &ExperimentFile) -> Emulator {
+        Emulator::spawn(EmuOptions {
+            stage: file.stage.clone(),
+            file_ts: Some(file.run.sample_time_s),
+            realtime: false,
+            encoding: Encoding::F64,
+            garbage_every: None,
+        })
+    }
+
+    /// On the sim backend the stage evaluator costs exactly what core's
+    /// simulated evaluator does; through the emulator too, on one link
+    /// reused for every particle.
+    #[test]
+    fn stage_evaluator_costs_what_the_sim_costs() {
+        let file = step_file();
+        let exp = Experiment::new(file.clone()).unwrap();
+        let mut sim = SimEvaluator::new(exp, &ki_range(), Objective::Itae).unwrap();
+        let mut on_sim = StageEvaluator::new(
+            &file,
+            &ki_range(),
+            Objective::Itae,
+            Box::new(crate::backend::sim::open),
+        );
+        let emu = emulator_of(&file);
+        let mut on_serial = serial_evaluator(&file, &emu);
+        for ki in [0.005, 0.02, 0.01] {
+            let want = sim.evaluate(&[ki]).unwrap();
+            assert_eq!(on_sim.evaluate(&[ki]).unwrap().to_bits(), want.to_bits());
+            assert_eq!(on_serial.evaluate(&[ki]).unwrap().to_bits(), want.to_bits());
+        }
+        assert_eq!((on_serial.runs, on_serial.failed), (3, 0));
+    }
+
+    /// A particle whose run leaves the travel trips the device: it is
+    /// refused (the swarm gives it FAIL_COST), and the next particle runs on
+    /// the same link as if nothing happened.
+    #[test]
+    fn a_tripping_particle_is_refused_and_the_tuning_goes_on() {
+        let file = step_file();
+        let emu = emulator_of(&file);
+        let mut e = serial_evaluator(&file, &emu);
+        let calm = e.evaluate(&[0.005]).unwrap();
+        match e.evaluate(&[1.0]) {
+            Err(EvalError::Refused(m)) => {
+                assert!(m.contains("a reading outside the travel (fault 2)"), "{m}")
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(e.evaluate(&[0.005]).unwrap().to_bits(), calm.to_bits());
+        assert_eq!((e.runs, e.failed), (3, 1));
+        // Through the swarm: a small one, every cost finite, the trips at FAIL_COST.
+        let spec = TuneSpec {
+            ranges: ki_range(),
+            pso: PsoConfig {
+                population: 3,
+                iterations: 1,
+                ..PsoConfig::default()
+            },
+            objective: Objective::Itae,
+            start_from_file: true,
+        };
+        let t = tune::tune_with(&file, &spec, &mut e, &mut |_| Flow::Continue).unwrap();
+        assert!(t.best_cost < FAIL_COST);
+        assert!(t.pso.history.iter().all(|c| c.is_finite()));
+    }
+
+    /// A lost link stops the tuning.
+    #[test]
+    fn a_lost_link_is_fatal() {
+        let file = step_file();
+        let emu = emulator_of(&file);
+        let mut e = serial_evaluator(&file, &emu);
+        e.evaluate(&[0.005]).unwrap();
+        drop(emu);
+        match e.evaluate(&[0.005]) {
+            Err(EvalError::Fatal(m)) => assert!(m.contains("stage link"), "{m}"),
+            other => panic!("{other:?}"),
         }
     }
 }
