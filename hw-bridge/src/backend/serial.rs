@@ -32,6 +32,16 @@
 //! was applied); `park` sends `Park` and waits for its `Ack`, which the
 //! device sends once its ramp has reached the safe output.
 //!
+//! Streaming, behind [`SerialOptions::streaming`]
+//! ([`StageTiming::DevicePaced`]): after `Configure`, `StreamStart`; the
+//! device samples on its own clock; `read` blocks until its next `Sample`
+//! (or takes the newest already received, counting those skipped), `write`
+//! answers it with `SetOutput { k }` for that sample's k, and a `Sample`
+//! whose `late` count grew shows that the device held its output
+//! ([`LinkCounters::held`]). Through `emulate-stage` (lock-step) a
+//! streaming run gives the sim's bits too; `emulate-stage --realtime`
+//! paces the ticks at Ts.
+//!
 //! Errors: a `Fault` from the device (its own trip: travel, watchdog, …)
 //! is `StageError::Device(code)` with the fault's code; a `Nak` is
 //! `StageError::Device(NAK_BASE + code)` ([`NAK_BASE`]); a deadline missed
@@ -100,6 +110,11 @@ pub struct SerialOptions {
     pub watchdog_ms: u16,
     /// How long `read` waits for its `Sample`; None: max(10 Ts, 50 ms).
     pub timeout: Option<Duration>,
+    /// Streaming instead of host-paced: the device samples on its own
+    /// clock (`StreamStart` after `Configure`), `read` blocks until its next
+    /// `Sample` and `write` answers it (`SetOutput { k }` for that sample's
+    /// k); [`StageTiming::DevicePaced`]. Off by default.
+    pub streaming: bool,
 }
 
 impl Default for SerialOptions {
@@ -107,6 +122,7 @@ impl Default for SerialOptions {
         Self {
             watchdog_ms: 500,
             timeout: None,
+            streaming: false,
         }
     }
 }
@@ -123,6 +139,11 @@ pub struct LinkCounters {
     pub stale: u64,
     /// Device frames received and decoded.
     pub frames_rx: u64,
+    /// Streaming: samples the host skipped to answer the newest (it fell behind).
+    pub skipped: u64,
+    /// Streaming: samples whose `late` count had grown, i.e. the device
+    /// held its output because the host's answer came after the tick.
+    pub held: u64,
 }
 
 /// A serial link that sessions share ([`SerialStage::session`]): one open
@@ -370,6 +391,10 @@ pub struct SerialStage {
     park_timeout: Duration,
     /// Written since the last park: dropping it parks it.
     driven: bool,
+    /// Streaming (see [`SerialOptions::streaming`]).
+    streaming: bool,
+    /// Streaming: the `late` count of the last sample.
+    late: Option<u16>,
 }
 
 impl SerialStage {
@@ -449,8 +474,25 @@ impl SerialStage {
             }
             (caps, cfg)
         };
-        info.timing = StageTiming::HostPaced {
-            min_ts_s: f64::from(caps.min_ts_ns) / 1e9,
+        info.timing = if opts.streaming {
+            lock(&link)
+                .and_then(|mut l| {
+                    let seq = l.send(&HostMsg::StreamStart)?;
+                    l.await_ack(seq, Instant::now() + Duration::from_millis(1000))
+                })
+                .map_err(|e| open_error(Path::new(&path), &e))?;
+            let on_wire = f64::from(cfg.ts_ns) / 1e9;
+            if on_wire != ts {
+                eprintln!(
+                    "hw-bridge: warning: Ts = {ts} s is not a whole number of ns: serial:{path} samples every {} ns",
+                    cfg.ts_ns
+                );
+            }
+            StageTiming::DevicePaced { ts_s: on_wire }
+        } else {
+            StageTiming::HostPaced {
+                min_ts_s: f64::from(caps.min_ts_ns) / 1e9,
+            }
         };
         let timeout = opts
             .timeout
@@ -467,6 +509,8 @@ impl SerialStage {
             timeout,
             park_timeout,
             driven: false,
+            streaming: opts.streaming,
+            late: None,
         })
     }
 
@@ -517,6 +561,9 @@ impl Stage for SerialStage {
     }
 
     fn read(&mut self) -> Result<f64, StageError> {
+        if self.streaming {
+            return self.read_streaming();
+        }
         let deadline = Instant::now() + self.timeout;
         let want = self.k;
         let caps = self.caps;
@@ -580,6 +627,63 @@ impl Stage for SerialStage {
         drop(l);
         self.driven = false;
         Ok(())
+    }
+}
+
+impl SerialStage {
+    /// Streaming `read`: the device's next `Sample` (blocking up to the
+    /// timeout), or the newest of those already received if the host fell
+    /// behind (the older ones are skipped and counted).
+    fn read_streaming(&mut self) -> Result<f64, StageError> {
+        let deadline = Instant::now() + self.timeout;
+        let caps = self.caps;
+        let want = self.k;
+        let mut l = self.lock()?;
+        if let Some(code) = l.fault {
+            return Err(StageError::Device(code.code()));
+        }
+        let mut got: Option<(u32, f64, u16)> = None;
+        loop {
+            // Once a sample is in hand, only what is already buffered is read.
+            let until = if got.is_some() {
+                Instant::now()
+            } else {
+                deadline
+            };
+            match l.next_frame(until) {
+                Ok(DeviceMsg::Sample { k, y, late, .. }) => {
+                    if (k.wrapping_sub(want) as i32) < 0 {
+                        l.counters.stale += 1;
+                        continue;
+                    }
+                    if got.is_some() {
+                        l.counters.skipped += 1;
+                    }
+                    got = Some((k, caps.y_um(y), late));
+                }
+                Ok(DeviceMsg::Fault { code }) => return Err(StageError::Device(code.code())),
+                Ok(DeviceMsg::Nak { code, .. }) => {
+                    return Err(StageError::Device(NAK_BASE + code.code()));
+                }
+                Ok(_) => {}
+                Err(StageError::Timeout) if got.is_some() => break,
+                Err(e) => return Err(e),
+            }
+        }
+        let Some((k, y, late)) = got else {
+            return Err(StageError::Timeout);
+        };
+        if self.late.is_some_and(|l0| l0 != late) {
+            l.counters.held += 1;
+        }
+        drop(l);
+        self.late = Some(late);
+        self.k = k.wrapping_add(1);
+        if y.is_finite() {
+            Ok(y)
+        } else {
+            Err(StageError::NotFinite)
+        }
     }
 }
 
@@ -686,6 +790,71 @@ mod tests {
             .unwrap();
         assert_eq!(e.exit_code(), 2, "{e}");
         assert!(e.to_string().contains("refused the configuration"), "{e}");
+    }
+
+    /// Streaming through the lock-step emulator (tick k + 1 waits for the
+    /// output of tick k) gives the sim's bits as well.
+    #[test]
+    fn streaming_in_lock_step_gives_the_sim_digest() {
+        let Some(exp) = example("sine-pid.toml") else {
+            return;
+        };
+        let emu = Emulator::ps1h80();
+        let opts = SerialOptions {
+            streaming: true,
+            ..SerialOptions::default()
+        };
+        let stage = SerialStage::open(&emu.path, &exp, &opts).unwrap();
+        assert_eq!(
+            stage.info().timing,
+            StageTiming::DevicePaced { ts_s: 0.0005 }
+        );
+        let mut l = Loop::with_stage(&exp, Box::new(stage)).unwrap();
+        l.run_to_end();
+        l.stage_mut().park().unwrap();
+        let out = l.finish();
+        assert_eq!(out.stopped, None);
+        assert_eq!(
+            out.summary.digest,
+            runner::run(&exp).unwrap().summary.digest
+        );
+    }
+
+    /// Streaming against `emulate-stage --realtime` (ticks paced at Ts on
+    /// the clock): every sample of the run arrives and is answered; the
+    /// outputs the host answered after their tick are counted as held.
+    #[test]
+    fn streaming_paced_by_the_device_clock() {
+        let mut f = piezolab_core::ExperimentFile::default();
+        f.run.duration_s = 0.2;
+        f.run.steady_state_from_s = 0.1;
+        let exp = Experiment::new(f).unwrap();
+        let emu = Emulator::spawn(crate::emulate::EmuOptions {
+            stage: StageConfig::default(),
+            file_ts: None,
+            realtime: true,
+            encoding: Encoding::F64,
+            garbage_every: None,
+        });
+        let opts = SerialOptions {
+            streaming: true,
+            ..SerialOptions::default()
+        };
+        let stage = SerialStage::open(&emu.path, &exp, &opts).unwrap();
+        let link = stage.link();
+        let mut l = Loop::with_stage(&exp, Box::new(stage)).unwrap();
+        l.run_to_end();
+        l.stage_mut().park().unwrap();
+        let out = l.finish();
+        assert_eq!(out.stopped, None, "{:?}", out.summary.warnings);
+        assert_eq!(out.summary.samples, exp.samples);
+        assert!(out.summary.metrics.itae.is_finite());
+        let c = link.lock().unwrap().counters();
+        println!(
+            "streaming at 2 kHz: {} samples, {} skipped, {} held, {} bad",
+            exp.samples, c.skipped, c.held, c.frames_bad
+        );
+        assert_eq!(c.frames_bad, 0);
     }
 
     /// A path that is no device is a link error.
