@@ -13,8 +13,10 @@
 //! - Lock-step (default): virtual time. The model advances by one Ts in
 //!   each applied `SetOutput`, as the sim stage does in `write`, so a
 //!   host-paced run (`Read`, then `SetOutput`, each sample) gives the sim
-//!   backend's bits with `f64` values (the default; `--codes` sends
-//!   converter codes instead, quantised as the real DAQ's). Streaming is
+//!   backend's bits with `f64` values (the default). `--codes` sends
+//!   16-bit converter codes instead: the emulated converters are the sim's
+//!   own DAQ grid ([`caps`]), so the examples keep their digest even so.
+//!   Streaming is
 //!   lock-step too: tick k + 1 waits for `SetOutput { k }`. Ramps (park,
 //!   trip) run at once, one tick per step. The host watchdog runs on the
 //!   wall clock.

@@ -857,6 +857,29 @@ mod tests {
         assert_eq!(c.frames_bad, 0);
     }
 
+    /// With converter codes on the wire the examples still give the sim's
+    /// digest: the emulated converters are the sim's own DAQ grid (16 bit
+    /// over ±10 V, times the amplifier's 15 for u and the conditioner's
+    /// 10 µm/V for y), so a reading converts to its code and back exactly,
+    /// and an output's code is the one the sim's DAQ model rounds it to.
+    #[test]
+    fn converter_codes_on_the_sim_grid_keep_the_digest() {
+        for name in ["sine-pid.toml", "step-ppf-dsmc.toml"] {
+            let Some(exp) = example(name) else { continue };
+            let emu = Emulator::spawn(crate::emulate::EmuOptions {
+                stage: StageConfig::default(),
+                file_ts: None,
+                realtime: false,
+                encoding: Encoding::Codes,
+                garbage_every: None,
+            });
+            let serial = run_serial(&emu.path, &exp);
+            assert_eq!(serial.stopped, None, "{name}");
+            let sim = runner::run(&exp).unwrap();
+            assert_eq!(serial.summary.digest, sim.summary.digest, "{name}");
+        }
+    }
+
     /// A path that is no device is a link error.
     #[test]
     fn a_missing_device_is_a_link_error() {
