@@ -412,3 +412,18 @@ fn a_real_device_answers() {
         DeviceMsg::Stats(_)
     ));
 }
+
+/// A bad preset, a missing or invalid stage file are refused input (status
+/// 2, one line), before any device path is printed.
+#[test]
+fn emulate_stage_refuses_bad_input() {
+    let line = common::refused(&["emulate-stage", "--preset", "ps2"]);
+    assert!(line.contains("expected ps1h80 or nominal"), "{line}");
+    let line = common::refused(&["emulate-stage", "--stage", "/nonexistent/x.toml"]);
+    assert!(line.contains("/nonexistent/x.toml"), "{line}");
+    let bad = common::file("bad.toml", "[stage]\nnoise_um = -1.0\n");
+    let line = common::refused(&["emulate-stage", "--stage", bad.to_str().unwrap()]);
+    assert!(line.contains("stage.noise_um"), "{line}");
+    let line = common::refused(&["emulate-stage", "--preset", "nominal", "--stage", "x"]);
+    assert!(line.contains("cannot be used with"), "{line}");
+}
