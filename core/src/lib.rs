@@ -13,7 +13,8 @@
 //! - [`experiment`]: the experiment file (the public contract), validated.
 //! - [`stage`]: the [`stage::Stage`] trait and the simulated stage.
 //! - [`control`]: the [`control::Controller`] trait and every law of the thesis.
-//! - [`reference`], [`metrics`], [`runner`]: the closed loop and its figures.
+//! - [`reference`], [`metrics`], [`runner`]: the closed loop and its figures;
+//!   [`safety`]: the output clamp, slew limit, trips and park ramp.
 //! - [`ident`]: least-squares ARX identification; [`tune`]: PSO; [`analysis`]:
 //!   closed-loop analysis of the linear laws.
 #![no_std]
@@ -34,6 +35,7 @@ pub mod params;
 pub mod reference;
 pub mod rng;
 pub mod runner;
+pub mod safety;
 pub mod stage;
 pub mod tune;
 

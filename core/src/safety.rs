@@ -1,0 +1,484 @@
+//! What stands between a control law and the amplifier: the output clamp,
+//! the slew-rate limit, the travel and sensor checks that trip the loop, and
+//! the ramp that parks the output at its safe value.
+//!
+//! The same code runs in the host's closed loop ([`crate::runner::ClosedLoop`])
+//! and, later, in the DAQ's firmware: it is `no_std`, keeps no heap, and
+//! every method here is O(1) with no allocation (a [`TripReason`] built
+//! from a [`StageError::Link`] carries the error's message, allocated by
+//! whoever produced that error, not here).
+//!
+//! Choices made here (not from the thesis, which clamps the actuator
+//! voltage and says no more, Sec. 2.3.1):
+//! - The law's raw u goes through, in this order: non-finite → hold the last
+//!   applied u; clamp to `[u_min, u_max]`; limit the step from the last
+//!   applied u to ±`slew_per_sample`; clamp again (only binds before the
+//!   first sample, when the start value may lie outside the range). Within
+//!   the limits the law's u passes bit for bit.
+//! - A reading that is not finite, or outside the travel `[y_min, y_max]`,
+//!   trips; the loop then ramps u to `u_safe` at the slew limit, one sample a
+//!   step, and parks the stage ([`crate::stage::Stage::park`]).
+//! - The park ramp moves by at most one slew step a sample and lands exactly
+//!   on `u_safe` (the last step is shortened, never overshoots).
+
+use core::fmt;
+
+use crate::error::ConfigError;
+use crate::stage::{StageError, StageInfo};
+
+/// The limits the guard enforces, from a stage's [`StageInfo`] and the
+/// sample time. Built once, checked once ([`Limits::new`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limits {
+    /// Lowest output, V.
+    pub u_min: f64,
+    /// Highest output, V.
+    pub u_max: f64,
+    /// The output a parked stage holds, V (in `[u_min, u_max]`).
+    pub u_safe: f64,
+    /// Largest change of u from one sample to the next, V:
+    /// `slew_v_per_s · Ts` (`f64::INFINITY`: no slew limit).
+    pub slew_per_sample: f64,
+    /// Lowest reading inside the travel, µm (may be `-inf`).
+    pub y_min: f64,
+    /// Highest reading inside the travel, µm (may be `inf`).
+    pub y_max: f64,
+}
+
+impl Limits {
+    /// The limits of a stage sampled every `ts` seconds. Refused (naming
+    /// the stage field) unless the range is finite and ordered, the safe
+    /// value lies in it, the slew rate is positive (infinity allowed) and
+    /// the travel is ordered (infinite ends allowed).
+    pub fn new(info: &StageInfo, ts: f64) -> Result<Self, ConfigError> {
+        let bad = |path: &str, reason: &str| Err(ConfigError::invalid(path, reason));
+        if !(ts.is_finite() && ts > 0.0) {
+            return Err(ConfigError::OutOfRange {
+                path: "run.sample_time_s".into(),
+                value: ts,
+                range: "(0, inf)".into(),
+                equation: "",
+            });
+        }
+        if !(info.u_min_v.is_finite() && info.u_max_v.is_finite() && info.u_min_v <= info.u_max_v) {
+            return bad(
+                "stage.u_max_v",
+                "the stage's output range must be finite with u_min_v <= u_max_v",
+            );
+        }
+        if !(info.u_safe_v >= info.u_min_v && info.u_safe_v <= info.u_max_v) {
+            return bad(
+                "stage.u_safe_v",
+                "the stage's safe output must lie inside its output range",
+            );
+        }
+        if info.slew_v_per_s.is_nan() || info.slew_v_per_s <= 0.0 {
+            return bad(
+                "stage.slew_v_per_s",
+                "the stage's slew limit must be positive (infinity: none)",
+            );
+        }
+        if info.y_min_um.is_nan() || info.y_max_um.is_nan() || info.y_min_um >= info.y_max_um {
+            return bad(
+                "stage.y_max_um",
+                "the stage's travel must have y_min_um < y_max_um",
+            );
+        }
+        Ok(Self {
+            u_min: info.u_min_v,
+            u_max: info.u_max_v,
+            u_safe: info.u_safe_v,
+            slew_per_sample: info.slew_v_per_s * ts,
+            y_min: info.y_min_um,
+            y_max: info.y_max_um,
+        })
+    }
+
+    /// Samples a full park ramp takes at most from anywhere in the range
+    /// (1 with no slew limit): a bound for buffers that record the ramp.
+    pub fn max_ramp_samples(&self) -> usize {
+        let span = self.u_max - self.u_min;
+        if span <= 0.0 || !self.slew_per_sample.is_finite() {
+            return 1;
+        }
+        let n = libm::ceil(span / self.slew_per_sample);
+        if n >= usize::MAX as f64 {
+            usize::MAX
+        } else {
+            n as usize + 1
+        }
+    }
+}
+
+/// Why the loop stopped driving the stage and parked it.
+///
+/// [`TripReason::code`] is the stable number that goes into records and
+/// onto the wire; [`fmt::Display`] is the sentence for people.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TripReason {
+    /// A reading outside the stage's travel, µm.
+    Travel {
+        /// The reading that tripped, µm.
+        y_um: f64,
+    },
+    /// A reading that is not a finite number.
+    SensorNotFinite,
+    /// The stage could not be read or written (the sample was lost).
+    Stage(StageError),
+    /// The controlling client went silent while driving (the bridge's watchdog).
+    Watchdog,
+    /// An emergency stop.
+    EStop,
+    /// A reason of the host's own, by its code (at least [`TripReason::HOST_MIN`]).
+    Host(u16),
+}
+
+impl TripReason {
+    /// [`TripReason::Travel`].
+    pub const TRAVEL: u16 = 1;
+    /// [`TripReason::SensorNotFinite`].
+    pub const SENSOR_NOT_FINITE: u16 = 2;
+    /// [`TripReason::Watchdog`].
+    pub const WATCHDOG: u16 = 3;
+    /// [`TripReason::EStop`].
+    pub const ESTOP: u16 = 4;
+    /// [`TripReason::Stage`] with [`StageError::Link`].
+    pub const STAGE_LINK: u16 = 16;
+    /// [`TripReason::Stage`] with [`StageError::Timeout`].
+    pub const STAGE_TIMEOUT: u16 = 17;
+    /// [`TripReason::Stage`] with [`StageError::NotFinite`].
+    pub const STAGE_NOT_FINITE: u16 = 18;
+    /// [`TripReason::Stage`] with [`StageError::Overrun`].
+    pub const STAGE_OVERRUN: u16 = 19;
+    /// [`TripReason::Stage`] with [`StageError::Device`] (the device's own
+    /// code is in the message).
+    pub const STAGE_DEVICE: u16 = 20;
+    /// The smallest code of a [`TripReason::Host`] reason: core's codes are
+    /// all below it, so a host picks its own from here on.
+    pub const HOST_MIN: u16 = 256;
+
+    /// The stable code: see the associated constants. `Host(c)` gives `c`.
+    pub fn code(&self) -> u16 {
+        match self {
+            Self::Travel { .. } => Self::TRAVEL,
+            Self::SensorNotFinite => Self::SENSOR_NOT_FINITE,
+            Self::Watchdog => Self::WATCHDOG,
+            Self::EStop => Self::ESTOP,
+            Self::Stage(e) => match e {
+                StageError::Link(_) => Self::STAGE_LINK,
+                StageError::Timeout => Self::STAGE_TIMEOUT,
+                StageError::NotFinite => Self::STAGE_NOT_FINITE,
+                StageError::Overrun => Self::STAGE_OVERRUN,
+                StageError::Device(_) => Self::STAGE_DEVICE,
+            },
+            Self::Host(c) => *c,
+        }
+    }
+
+    /// True when the stage can no longer be driven sample by sample (its
+    /// link is gone, or the device tripped by itself and ramps on its own):
+    /// the loop then parks at once instead of ramping.
+    pub fn link_lost(&self) -> bool {
+        matches!(
+            self,
+            Self::Stage(StageError::Link(_)) | Self::Stage(StageError::Device(_))
+        )
+    }
+}
+
+impl fmt::Display for TripReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Travel { y_um } => {
+                write!(f, "the reading y = {y_um} µm is outside the stage's travel")
+            }
+            Self::SensorNotFinite => f.write_str("the sensor gave a non-finite reading"),
+            Self::Stage(e) => write!(f, "{e}"),
+            Self::Watchdog => f.write_str("watchdog: the controlling client went silent"),
+            Self::EStop => f.write_str("emergency stop"),
+            Self::Host(c) => write!(f, "stopped by the host (code {c})"),
+        }
+    }
+}
+
+/// Turns the law's raw output into the output the stage may apply, and
+/// checks every reading. Counts what it changed.
+#[derive(Clone, Debug)]
+pub struct Guard {
+    limits: Limits,
+    last: f64,
+    held: u64,
+    clamped: u64,
+    slewed: u64,
+}
+
+impl Guard {
+    /// A guard whose last applied output is `u_start` (clamped into the
+    /// range): the value the stage holds before the first sample (0 V for
+    /// a stage at rest, as the experiment format starts every run).
+    pub fn new(limits: Limits, u_start: f64) -> Self {
+        let last = if u_start.is_finite() {
+            u_start.clamp(limits.u_min, limits.u_max)
+        } else {
+            limits.u_safe
+        };
+        Self {
+            limits,
+            last,
+            held: 0,
+            clamped: 0,
+            slewed: 0,
+        }
+    }
+
+    /// The limits.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// The last output applied ([`Guard::commit`]), V.
+    #[inline]
+    pub fn last(&self) -> f64 {
+        self.last
+    }
+
+    /// Checks a reading: `Ok(y)` inside the travel, else the trip.
+    #[inline]
+    pub fn check(&self, y: f64) -> Result<f64, TripReason> {
+        if !y.is_finite() {
+            Err(TripReason::SensorNotFinite)
+        } else if y < self.limits.y_min || y > self.limits.y_max {
+            Err(TripReason::Travel { y_um: y })
+        } else {
+            Ok(y)
+        }
+    }
+
+    /// The output to apply for the law's `raw` u: a non-finite value holds
+    /// the last applied u; otherwise clamp, then slew-limit against the last
+    /// applied u (module doc). Call [`Guard::commit`] once it is written.
+    #[inline]
+    pub fn limit(&mut self, raw: f64) -> f64 {
+        let l = &self.limits;
+        if !raw.is_finite() {
+            self.held += 1;
+            return self.last;
+        }
+        let target = raw.clamp(l.u_min, l.u_max);
+        if target != raw {
+            self.clamped += 1;
+        }
+        let d = target - self.last;
+        let u = if d > l.slew_per_sample {
+            self.slewed += 1;
+            self.last + l.slew_per_sample
+        } else if d < -l.slew_per_sample {
+            self.slewed += 1;
+            self.last - l.slew_per_sample
+        } else {
+            target
+        };
+        u.clamp(l.u_min, l.u_max)
+    }
+
+    /// Records that `u` was applied (written to the stage).
+    #[inline]
+    pub fn commit(&mut self, u: f64) {
+        self.last = u;
+    }
+
+    /// Samples whose raw u was not finite (the last u was held).
+    pub fn held(&self) -> u64 {
+        self.held
+    }
+
+    /// Samples whose raw u lay outside the range.
+    pub fn clamped(&self) -> u64 {
+        self.clamped
+    }
+
+    /// Samples whose step was cut by the slew limit.
+    pub fn slewed(&self) -> u64 {
+        self.slewed
+    }
+
+    /// A park ramp from the last applied output to the safe one.
+    pub fn ramp(&self) -> Ramp {
+        Ramp::new(self.last, &self.limits)
+    }
+}
+
+/// Moves u toward the safe output by at most one slew step a sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ramp {
+    u: f64,
+    target: f64,
+    step: f64,
+}
+
+impl Ramp {
+    /// A ramp from `from` (clamped into the range; a non-finite start goes
+    /// straight to the safe value) to `limits.u_safe`.
+    pub fn new(from: f64, limits: &Limits) -> Self {
+        let u = if from.is_finite() {
+            from.clamp(limits.u_min, limits.u_max)
+        } else {
+            limits.u_safe
+        };
+        Self {
+            u,
+            target: limits.u_safe,
+            step: limits.slew_per_sample,
+        }
+    }
+
+    /// The output of the next sample: one step closer to the safe value,
+    /// landing on it exactly.
+    #[inline]
+    pub fn next_u(&mut self) -> f64 {
+        let d = self.target - self.u;
+        self.u = if d > self.step {
+            self.u + self.step
+        } else if d < -self.step {
+            self.u - self.step
+        } else {
+            self.target
+        };
+        self.u
+    }
+
+    /// The output of the last sample, V.
+    pub fn u(&self) -> f64 {
+        self.u
+    }
+
+    /// True once the output is the safe value.
+    pub fn done(&self) -> bool {
+        self.u == self.target
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::stage::StageTiming;
+
+    fn info() -> StageInfo {
+        StageInfo {
+            name: "test",
+            u_min_v: 0.0,
+            u_max_v: 65.0,
+            u_safe_v: 0.0,
+            slew_v_per_s: 1.5e5,
+            y_min_um: -3.0,
+            y_max_um: 33.0,
+            timing: StageTiming::Simulated,
+        }
+    }
+
+    /// At 20 kHz the ps1h80 slew rate allows 7.5 V a sample.
+    #[test]
+    fn slew_per_sample_is_rate_times_ts() {
+        let l = Limits::new(&info(), 5e-5).unwrap();
+        assert_eq!(l.slew_per_sample, 1.5e5 * 5e-5);
+        assert_eq!(l.max_ramp_samples(), 10); // ceil(65 / 7.5) + 1
+    }
+
+    /// Inconsistent stage facts are refused, naming the field.
+    #[test]
+    fn bad_limits_refused() {
+        let mut i = info();
+        i.u_safe_v = 70.0;
+        assert_eq!(Limits::new(&i, 1e-3).unwrap_err().path(), "stage.u_safe_v");
+        let mut i = info();
+        i.slew_v_per_s = f64::NAN;
+        assert_eq!(
+            Limits::new(&i, 1e-3).unwrap_err().path(),
+            "stage.slew_v_per_s"
+        );
+        let mut i = info();
+        i.y_min_um = 40.0;
+        assert_eq!(Limits::new(&i, 1e-3).unwrap_err().path(), "stage.y_max_um");
+        let mut i = info();
+        i.u_min_v = f64::NEG_INFINITY;
+        assert_eq!(Limits::new(&i, 1e-3).unwrap_err().path(), "stage.u_max_v");
+    }
+
+    /// Within the limits the law's u passes bit for bit; outside, clamp
+    /// first, then the slew step from the last applied u.
+    #[test]
+    fn limit_clamps_then_slews() {
+        let mut g = Guard::new(Limits::new(&info(), 5e-5).unwrap(), 0.0);
+        let u = g.limit(3.25);
+        assert_eq!(u, 3.25);
+        g.commit(u);
+        assert_eq!(g.limit(100.0), 3.25 + 7.5); // clamped to 65, then slewed
+        assert_eq!((g.clamped(), g.slewed()), (1, 1));
+        g.commit(10.75);
+        assert_eq!(g.limit(-5.0), 3.25);
+        assert_eq!((g.clamped(), g.slewed()), (2, 2));
+    }
+
+    /// A non-finite raw u holds the last applied u and is counted.
+    #[test]
+    fn non_finite_holds() {
+        let mut g = Guard::new(Limits::new(&info(), 5e-4).unwrap(), 0.0);
+        g.commit(12.0);
+        assert_eq!(g.limit(f64::NAN), 12.0);
+        assert_eq!(g.limit(f64::INFINITY), 12.0);
+        assert_eq!(g.held(), 2);
+        assert_eq!(g.clamped(), 0);
+    }
+
+    /// A start value outside the range is clamped in: every output stays
+    /// inside the range whatever the slew limit.
+    #[test]
+    fn start_outside_range() {
+        let mut i = info();
+        i.u_min_v = 10.0;
+        i.u_safe_v = 10.0;
+        let mut g = Guard::new(Limits::new(&i, 5e-5).unwrap(), 0.0);
+        assert_eq!(g.last(), 10.0);
+        assert_eq!(g.limit(0.0), 10.0);
+    }
+
+    /// Readings: non-finite and out of travel trip, with stable codes.
+    #[test]
+    fn check_trips() {
+        let g = Guard::new(Limits::new(&info(), 5e-4).unwrap(), 0.0);
+        assert_eq!(g.check(5.0), Ok(5.0));
+        assert_eq!(g.check(33.0), Ok(33.0));
+        let t = g.check(33.5).unwrap_err();
+        assert_eq!(t, TripReason::Travel { y_um: 33.5 });
+        assert_eq!(t.code(), TripReason::TRAVEL);
+        assert_eq!(g.check(f64::NAN).unwrap_err().code(), 2);
+        assert_eq!(
+            TripReason::Stage(StageError::Overrun).code(),
+            TripReason::STAGE_OVERRUN
+        );
+        assert_eq!(TripReason::Host(300).code(), 300);
+        assert!(TripReason::Stage(StageError::Link("gone".into())).link_lost());
+        assert!(!TripReason::Stage(StageError::Timeout).link_lost());
+        assert_eq!(
+            alloc::format!("{}", TripReason::Travel { y_um: 40.0 }),
+            "the reading y = 40 µm is outside the stage's travel"
+        );
+    }
+
+    /// The park ramp moves by the slew step and lands on u_safe exactly.
+    #[test]
+    fn ramp_lands_on_safe() {
+        let l = Limits::new(&info(), 5e-5).unwrap();
+        let mut r = Ramp::new(20.0, &l);
+        let us: alloc::vec::Vec<f64> = (0..4).map(|_| r.next_u()).collect();
+        assert_eq!(us, [12.5, 5.0, 0.0, 0.0]);
+        assert!(r.done());
+        // No slew limit: one sample.
+        let mut i = info();
+        i.slew_v_per_s = f64::INFINITY;
+        let mut r = Ramp::new(20.0, &Limits::new(&i, 5e-5).unwrap());
+        assert_eq!(r.next_u(), 0.0);
+        assert!(r.done());
+    }
+}
