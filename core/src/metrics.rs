@@ -1,4 +1,9 @@
 //! Tracking metrics exactly as the experiment format defines them.
+//!
+//! Two ways to the same figures: the batch functions over whole columns
+//! ([`compute`], [`rmste`], …) and [`StreamMetrics`], which takes one sample
+//! at a time in constant memory (what a run of hours needs). Both sum in the
+//! same order (k = 0, 1, …, from 0.0), so they agree to the bit.
 
 use serde::{Deserialize, Serialize};
 
@@ -32,7 +37,7 @@ pub fn rmste(e: &[f64], k_ss: usize) -> f64 {
     if tail.is_empty() {
         return 0.0;
     }
-    libm::sqrt(tail.iter().map(|x| x * x).sum::<f64>() / tail.len() as f64)
+    libm::sqrt(tail.iter().fold(0.0, |s, x| s + x * x) / tail.len() as f64)
 }
 
 /// MAXTE: max |e| of `e[k_ss..]`.
@@ -47,8 +52,7 @@ pub fn itae(e: &[f64], ts: f64) -> f64 {
     ts * e
         .iter()
         .enumerate()
-        .map(|(k, x)| k as f64 * ts * x.abs())
-        .sum::<f64>()
+        .fold(0.0, |s, (k, x)| s + k as f64 * ts * x.abs())
 }
 
 /// Overshoot (%) and 2 % settling time (s, from the step) of a step from
@@ -102,6 +106,144 @@ pub fn compute(
     }
 }
 
+/// The step figures of [`step_response`], one sample at a time.
+#[derive(Clone, Copy, Debug)]
+struct StepStream {
+    to: f64,
+    size: f64,
+    dir: f64,
+    band: f64,
+    k_step: usize,
+    /// Samples from `k_step` on.
+    after: usize,
+    peak: f64,
+    /// The last sample (counted from `k_step`) outside the band.
+    last_out: Option<usize>,
+}
+
+/// Every figure of [`compute`], computed as samples stream in, in constant
+/// memory: push e_k, y_k, u_k for k = 0, 1, … and read [`StreamMetrics::metrics`]
+/// at any time. The result equals [`compute`] over the same columns bit for
+/// bit (same operations, same order).
+#[derive(Clone, Copy, Debug)]
+pub struct StreamMetrics {
+    ts: f64,
+    k_ss: usize,
+    n: usize,
+    sum_e2: f64,
+    max_e: f64,
+    n_ss: usize,
+    sum_e2_ss: f64,
+    max_e_ss: f64,
+    itae_sum: f64,
+    u_min: f64,
+    u_max: f64,
+    step: Option<StepStream>,
+}
+
+impl StreamMetrics {
+    /// Figures of a run sampled every `ts`, whose steady state starts at
+    /// sample `k_ss`, with the step `(from, to, at_s)` for a step reference.
+    pub fn new(ts: f64, k_ss: usize, step: Option<(f64, f64, f64)>) -> Self {
+        let step = step.map(|(from, to, at)| {
+            let size = to - from;
+            StepStream {
+                to,
+                size,
+                dir: size.signum(),
+                band: 0.02 * size.abs(),
+                k_step: libm::round(at / ts) as usize,
+                after: 0,
+                peak: f64::MIN,
+                last_out: None,
+            }
+        });
+        Self {
+            ts,
+            k_ss,
+            n: 0,
+            sum_e2: 0.0,
+            max_e: 0.0,
+            n_ss: 0,
+            sum_e2_ss: 0.0,
+            max_e_ss: 0.0,
+            itae_sum: 0.0,
+            u_min: f64::INFINITY,
+            u_max: f64::NEG_INFINITY,
+            step,
+        }
+    }
+
+    /// Takes sample k = [`StreamMetrics::count`]: its error e_k, output y_k
+    /// and applied input u_k.
+    #[inline]
+    pub fn push_sample(&mut self, e: f64, y: f64, u: f64) {
+        let k = self.n;
+        let e2 = e * e;
+        let ea = e.abs();
+        self.sum_e2 += e2;
+        self.max_e = self.max_e.max(ea);
+        if k >= self.k_ss {
+            self.n_ss += 1;
+            self.sum_e2_ss += e2;
+            self.max_e_ss = self.max_e_ss.max(ea);
+        }
+        self.itae_sum += k as f64 * self.ts * ea;
+        self.u_min = f64::min(self.u_min, u);
+        self.u_max = f64::max(self.u_max, u);
+        if let Some(s) = &mut self.step
+            && k >= s.k_step
+        {
+            s.peak = s.peak.max(s.dir * (y - s.to));
+            if (y - s.to).abs() > s.band {
+                s.last_out = Some(s.after);
+            }
+            s.after += 1;
+        }
+        self.n += 1;
+    }
+
+    /// Samples taken.
+    pub fn count(&self) -> usize {
+        self.n
+    }
+
+    /// The figures of the samples taken so far.
+    pub fn metrics(&self) -> Metrics {
+        let rms = |sum: f64, n: usize| {
+            if n == 0 {
+                0.0
+            } else {
+                libm::sqrt(sum / n as f64)
+            }
+        };
+        let (overshoot_pct, settling_time_s) = match &self.step {
+            None => (None, None),
+            Some(s) if s.size == 0.0 || s.after == 0 => (Some(0.0), Some(0.0)),
+            Some(s) => {
+                let overshoot = (s.peak / s.size.abs() * 100.0).max(0.0);
+                let settling = match s.last_out {
+                    None => Some(0.0),
+                    Some(i) if i + 1 >= s.after => None,
+                    Some(i) => Some((i + 1) as f64 * self.ts),
+                };
+                (Some(overshoot), settling)
+            }
+        };
+        Metrics {
+            rmste_um: rms(self.sum_e2, self.n),
+            maxte_um: self.max_e,
+            rmste_ss_um: rms(self.sum_e2_ss, self.n_ss),
+            maxte_ss_um: self.max_e_ss,
+            itae: self.ts * self.itae_sum,
+            overshoot_pct,
+            settling_time_s,
+            u_min_v: self.u_min,
+            u_max_v: self.u_max,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -128,5 +270,34 @@ mod tests {
         let (o, s) = step_response(&y, 0.5, 0.0, 1.0, 0);
         assert!((o - 10.0).abs() < 1e-9);
         assert_eq!(s, Some(2.0)); // last outside the band is index 3 (1.05) → settled at k = 4
+    }
+
+    /// The streaming figures equal the batch ones bit for bit, step
+    /// reference or not, steady state inside the run or past its end.
+    #[test]
+    fn stream_equals_batch() {
+        let n = 500;
+        let e: alloc::vec::Vec<f64> = (0..n)
+            .map(|k| libm::sin(0.37 * k as f64) * libm::exp(-0.01 * k as f64))
+            .collect();
+        let y: alloc::vec::Vec<f64> = e.iter().map(|x| 5.0 - x).collect();
+        let u: alloc::vec::Vec<f64> = (0..n).map(|k| libm::cos(0.11 * k as f64) * 9.0).collect();
+        for (k_ss, step) in [
+            (100, None),
+            (0, Some((0.0, 5.0, 0.0))),
+            (250, Some((0.0, 5.0, 0.01))),
+            (10, Some((5.0, 5.0, 0.0))),
+            (499, Some((2.0, 5.0, 10.0))),
+        ] {
+            let mut s = StreamMetrics::new(1e-3, k_ss, step);
+            for k in 0..n {
+                s.push_sample(e[k], y[k], u[k]);
+            }
+            let a = s.metrics();
+            let b = compute(&e, &y, &u, 1e-3, k_ss, step);
+            assert_eq!(alloc::format!("{a:?}"), alloc::format!("{b:?}"));
+            assert_eq!(a.itae.to_bits(), b.itae.to_bits());
+            assert_eq!(a.rmste_ss_um.to_bits(), b.rmste_ss_um.to_bits());
+        }
     }
 }
