@@ -137,6 +137,17 @@ impl Controller for Dsmc {
         &self.sig
     }
 
+    /// λ and K_sw change in place: (3.10) holds no state that depends on
+    /// them (the disturbance estimate and e_{k−1} are kept).
+    fn set_param(&mut self, name: &str, value: f64) -> bool {
+        match name {
+            "lambda" => self.lambda = value,
+            "k_sw" => self.k_sw = value,
+            _ => return false,
+        }
+        true
+    }
+
     fn reset(&mut self) {
         self.nom.reset();
         self.e1 = None;

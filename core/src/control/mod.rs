@@ -56,9 +56,10 @@ impl Sample<'_> {
 /// A discrete-time control law.
 ///
 /// Contract: [`Controller::step`] is called once per sample, in order, never
-/// allocates and never blocks; it may return any f64 (the runner clamps it to
-/// the actuator range and holds the last value if it is not finite, and tells
-/// the law the value really applied through the next [`Sample::u_prev`]).
+/// allocates and never blocks; it may return any f64 (the runner's
+/// [`crate::safety::Guard`] clamps it to the actuator range, limits its slew
+/// and holds the last value if it is not finite, and tells the law the value
+/// really applied through the next [`Sample::u_prev`]).
 pub trait Controller: Send {
     /// The control input u_k for sample k, V.
     fn step(&mut self, s: &Sample<'_>) -> f64;
@@ -77,6 +78,17 @@ pub trait Controller: Send {
 
     /// Back to the state right after construction.
     fn reset(&mut self);
+
+    /// Changes the parameter `name` (a key of [`LawInfo::params`]) to
+    /// `value` in place, keeping the law's state, between two samples; true
+    /// if the law did. `value` was validated already (the runner builds the
+    /// law with it first, see `runner::prepare_param`). Never allocates. The
+    /// default changes nothing and returns false: the runner then replaces
+    /// the law by one built with the new value, whose state starts at rest.
+    fn set_param(&mut self, name: &str, value: f64) -> bool {
+        let _ = (name, value);
+        false
+    }
 }
 
 /// Everything a law's constructor may need besides its own parameters.

@@ -213,6 +213,19 @@ impl Controller for Pid {
         &self.sig
     }
 
+    /// K_P, K_I and K_D change in place: (3.109) is incremental, so the
+    /// next increment uses the new gains on the kept e_{k−1}, e_{k−2} and the
+    /// applied u_{k−1}, and the output moves on without a jump (bumpless).
+    fn set_param(&mut self, name: &str, value: f64) -> bool {
+        match name {
+            "kp" => self.kp = value,
+            "ki" => self.ki = value,
+            "kd" => self.kd = value,
+            _ => return false,
+        }
+        true
+    }
+
     fn reset(&mut self) {
         self.e1 = 0.0;
         self.e2 = 0.0;
