@@ -76,9 +76,9 @@ fn report(
             path: "stdout".into(),
             source,
         })?;
-    match out.stopped {
+    match &out.trip {
         None => Ok(()),
-        Some(e) => Err(BridgeError::Other(format!(
+        Some((_, e)) => Err(BridgeError::Other(format!(
             "the run stopped at sample {} of {}: {e}{}",
             out.summary.samples,
             exp.samples,

@@ -1,33 +1,36 @@
 //! No allocation per control step: a counting global allocator proves that
 //! `runner::Loop::step` (stage read, control law, clamp, stage write, trace
 //! row) allocates nothing after the first step, for every available law of
-//! `piezolab_core::control::LAWS` on the nominal and the ps1h80 stages.
+//! `piezolab_core::control::LAWS` on the nominal and the ps1h80 stages; so
+//! does `runner::ClosedLoop::step` (what the real-time thread runs) with
+//! the streaming metrics, a trip's ramp, and `ClosedLoop::apply` of a
+//! parameter change, live or rebuilt.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use piezolab_core::control::LAWS;
 use piezolab_core::experiment::{ExperimentFile, RunConfig};
 use piezolab_core::params::{Params, Value};
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
-use piezolab_core::runner::Loop;
+use piezolab_core::runner::{self, Applied, ClosedLoop, Loop, Sink, StreamMetrics};
+use piezolab_core::safety::TripReason;
 use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, Preset, StageConfig};
 use piezolab_core::{ConfigError, Experiment};
-
-/// Allocations (alloc, alloc_zeroed, realloc) made by a measuring thread.
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
 thread_local! {
     /// True on the thread that is measuring: other test-harness threads may
     /// allocate meanwhile and must not be counted.
     static MEASURING: Cell<bool> = const { Cell::new(false) };
+    /// Allocations (alloc, alloc_zeroed, realloc) made by this thread while
+    /// measuring: per thread, so tests measuring in parallel do not mix.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
 }
 
 fn count() {
     // `try_with`: never panic inside the allocator, even during thread teardown.
     if MEASURING.try_with(Cell::get).unwrap_or(false) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
     }
 }
 
@@ -38,9 +41,10 @@ struct Counting;
 // implements `GlobalAlloc` soundly, and returns System's result unchanged, so
 // each of GlobalAlloc's contracts (layout honoured, pointers from this
 // allocator only freed or resized by it, no unwinding) holds because it holds
-// for System. The only extra work is a relaxed atomic increment and a read of
-// a const-initialised thread-local `Cell<bool>` (no destructor, no lazy
-// initialisation, so it never allocates or recurses into the allocator).
+// for System. The only extra work is a read of a const-initialised
+// thread-local `Cell<bool>` and an increment of a const-initialised
+// thread-local `Cell<usize>` (no destructor, no lazy initialisation, so it
+// never allocates or recurses into the allocator).
 #[allow(unsafe_code)]
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
@@ -72,11 +76,11 @@ static GLOBAL: Counting = Counting;
 
 /// Allocations made by `f` on this thread.
 fn allocations_in(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = ALLOCATIONS.with(Cell::get);
     MEASURING.with(|m| m.set(true));
     f();
     MEASURING.with(|m| m.set(false));
-    ALLOCATIONS.load(Ordering::Relaxed) - before
+    ALLOCATIONS.with(Cell::get) - before
 }
 
 fn experiment(kind: &str, preset: Preset) -> Result<Experiment, ConfigError> {
@@ -152,4 +156,70 @@ fn no_allocation_per_step() {
     // The counter does count: a Vec on this thread is seen.
     let n = allocations_in(|| drop(std::hint::black_box(vec![1u8; 16])));
     assert_eq!(n, 1);
+}
+
+/// `ClosedLoop::step` into the streaming metrics, every law, every stage,
+/// then a trip's ramp to the park: zero allocations after the first step.
+#[test]
+fn no_allocation_closed_loop_and_sinks() {
+    let mut checked = 0;
+    for info in LAWS {
+        for preset in [Preset::Nominal, Preset::Ps1h80] {
+            let exp = match experiment(info.kind, preset) {
+                Ok(e) => e,
+                Err(e) if e.to_string().contains("not available") => continue,
+                Err(e) => panic!("{}: {e}", info.kind),
+            };
+            let mut cl = ClosedLoop::new_sim(&exp).expect("validated");
+            let mut m = StreamMetrics::new(exp.ts, exp.k_ss, None);
+            assert!(cl.step().is_some());
+            let mut rows = 0;
+            let n = allocations_in(|| {
+                while !cl.finished() {
+                    if let Some(r) = cl.step() {
+                        m.push(&r);
+                        rows += 1;
+                    }
+                    if rows == exp.samples / 2 {
+                        cl.trip(TripReason::EStop);
+                    }
+                }
+            });
+            assert!(cl.trip_info().is_some(), "{}", info.kind);
+            assert_eq!(
+                n, 0,
+                "{} on {preset:?}: {n} allocations in {rows} rows",
+                info.kind
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 2, "no law available");
+}
+
+/// A parameter change prepared off the loop goes in without allocating,
+/// live (PID's gains) or by swapping in the rebuilt law (DISMC).
+#[test]
+fn no_allocation_applying_a_change() {
+    for (kind, key, value, how) in [
+        ("pid", "kd", 0.5, Applied::Live),
+        ("dismc", "chi", 0.5, Applied::Rebuilt),
+    ] {
+        let exp = experiment(kind, Preset::Ps1h80).expect("valid");
+        let mut cl = ClosedLoop::new_sim(&exp).expect("validated");
+        assert!(cl.step().is_some());
+        let mut ch = runner::prepare_param(&exp, cl.stage_info(), key, Value::Float(value))
+            .expect("in range");
+        let mut got = Applied::Refused;
+        let n = allocations_in(|| {
+            got = cl.apply(&mut ch);
+            for _ in 0..10 {
+                assert!(cl.step().is_some());
+            }
+        });
+        assert_eq!(got, how, "{kind}");
+        assert_eq!(n, 0, "{kind}: {n} allocations");
+        // The controller no longer used is dropped here, off the loop.
+        drop(ch);
+    }
 }

@@ -4,7 +4,9 @@
 //! runs, sometimes with a hit. Properties: u is always finite and within the
 //! actuator range, the law never returns a non-finite u (the runner would
 //! have to hold), its signals are finite, nothing panics, and the same inputs
-//! give bit-identical traces.
+//! give bit-identical traces. Far-too-large gains may drive the ps1h80 out of
+//! its travel: the loop then trips and ramps to the safe output, which is
+//! fine and counted; the properties hold for every row that ran.
 //!
 //! A law still stubbed (refusing "not available") is skipped, so the test
 //! picks up the other laws as they land; a law that refuses a random
@@ -17,6 +19,7 @@ use piezolab_core::control::{self, Controller, Design, LAWS, LawInfo, Sample};
 use piezolab_core::experiment::{ExperimentFile, RunConfig};
 use piezolab_core::params::{Bound, ParamKind, Params, Value};
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
+use piezolab_core::safety::TripReason;
 use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, Preset, StageConfig};
 use piezolab_core::{ConfigError, Experiment, runner};
 use proptest::prelude::*;
@@ -200,6 +203,7 @@ fn file(preset: Preset, seed: u64, r: ReferenceConfig, ctrl: Params) -> Experime
 struct Tally {
     ran: usize,
     refused: usize,
+    tripped: usize,
 }
 
 /// The properties for one law on one stage; returns what happened.
@@ -245,7 +249,14 @@ fn check_law(info: &'static LawInfo, preset: Preset) -> Option<Tally> {
         let one = runner::run(&exp).expect("built once already");
         let two = runner::run(&exp).expect("built once already");
         let t = &one.trace;
-        prop_assert_eq!(t.len(), exp.samples);
+        match &one.trip {
+            None => prop_assert_eq!(t.len(), exp.samples),
+            Some((k, TripReason::Travel { .. })) => {
+                prop_assert_eq!(t.run_len, *k);
+                tally_cell.borrow_mut().tripped += 1;
+            }
+            Some((k, r)) => prop_assert!(false, "{}: tripped at {}: {}", info.kind, k, r),
+        }
         for (k, &u) in t.u.iter().enumerate() {
             prop_assert!(
                 u.is_finite() && u >= info_stage.u_min_v && u <= info_stage.u_max_v,
@@ -270,7 +281,7 @@ fn check_law(info: &'static LawInfo, preset: Preset) -> Option<Tally> {
         // What the lab plots is finite too.
         for (name, col) in t.signal_names.iter().zip(&t.signals) {
             prop_assert!(
-                col.iter().all(|x| x.is_finite()),
+                col[..t.run_len].iter().all(|x| x.is_finite()),
                 "{}: signal {} not finite",
                 info.kind,
                 name
@@ -301,8 +312,8 @@ fn every_law(preset: Preset) {
             Some(t) => {
                 ran_any = true;
                 eprintln!(
-                    "{:>12} on {preset:?}: {} runs, {} random combinations refused",
-                    info.kind, t.ran, t.refused
+                    "{:>12} on {preset:?}: {} runs ({} tripped out of travel), {} random combinations refused",
+                    info.kind, t.ran, t.tripped, t.refused
                 );
             }
         }

@@ -23,6 +23,7 @@ use crate::experiment::{Experiment, ExperimentFile};
 use crate::metrics::Metrics;
 use crate::params::{Bound, ParamKind, ParamSpec, Params, Value, format_range, in_range};
 use crate::runner::Loop;
+use crate::safety::TripReason;
 use crate::stage::StageError;
 
 pub mod autotune;
@@ -461,14 +462,19 @@ impl Evaluator for SimEvaluator {
         let mut l = Loop::new(&self.exp).map_err(|e| EvalError::Refused(e.to_string()))?;
         l.run_to_end();
         let out = l.finish();
-        match out.stopped {
+        match &out.trip {
             None => {}
-            Some(StageError::NotFinite) => {
-                return Err(EvalError::Refused(
-                    "the stage output went non-finite".into(),
-                ));
+            // A link that failed ends the tuning; any other trip (out of
+            // travel, a non-finite output) ends this particle only, with
+            // the failure cost.
+            Some((_, TripReason::Stage(e))) if *e != StageError::NotFinite => {
+                return Err(EvalError::Fatal(e.to_string()));
             }
-            Some(e) => return Err(EvalError::Fatal(e.to_string())),
+            Some((k, r)) => {
+                return Err(EvalError::Refused(format!(
+                    "the run tripped at sample {k}: {r}"
+                )));
+            }
         }
         self.last = Some(out.summary.metrics);
         Ok(self.objective.cost(&out.summary.metrics))

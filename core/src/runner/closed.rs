@@ -1,0 +1,1071 @@
+//! The closed loop in constant memory: one sample a [`ClosedLoop::step`],
+//! the reference produced on the fly, the [`Guard`] between the law and the
+//! stage, the park ramp after a trip or a stop, and live parameter changes
+//! swapped in between samples.
+
+use alloc::boxed::Box;
+use alloc::string::String;
+use alloc::vec;
+use alloc::vec::Vec;
+
+use crate::control::{self, Controller, Design, LawInfo, Sample};
+use crate::error::{ConfigError, Warning};
+use crate::experiment::Experiment;
+use crate::params::{ParamKind, Params, Value};
+use crate::reference::ReferenceConfig;
+use crate::safety::{Guard, Limits, Ramp, TripReason};
+use crate::stage::{self, Stage, StageError, StageInfo};
+
+/// The reference with preview, produced one value a sample.
+///
+/// Holds the `preview + 1` values `y_{d,k} … y_{d,k+preview}` in a ring
+/// written twice (at `i` and `i + preview + 1`), so the window is always one
+/// contiguous slice. Each value is [`ReferenceConfig::value`]`(k, ts)`, the
+/// same call [`ReferenceConfig::samples`] makes, so the window at k equals
+/// `samples(..)[k..=k + preview]` value for value (a `samples` list holds
+/// its last value past its end, as `value` does).
+#[derive(Clone, Debug)]
+pub struct Preview {
+    reference: ReferenceConfig,
+    ts: f64,
+    buf: Vec<f64>,
+    w: usize,
+    head: usize,
+    next_k: usize,
+}
+
+impl Preview {
+    /// The window at k = 0 of `reference` sampled every `ts`, `preview`
+    /// samples ahead.
+    pub fn new(reference: ReferenceConfig, ts: f64, preview: usize) -> Self {
+        let w = preview + 1;
+        let mut buf = vec![0.0; 2 * w];
+        for j in 0..w {
+            let v = reference.value(j, ts);
+            buf[j] = v;
+            buf[j + w] = v;
+        }
+        Self {
+            reference,
+            ts,
+            buf,
+            w,
+            head: 0,
+            next_k: w,
+        }
+    }
+
+    /// `y_{d,k} … y_{d,k+preview}` of the current sample k.
+    #[inline]
+    pub fn window(&self) -> &[f64] {
+        &self.buf[self.head..self.head + self.w]
+    }
+
+    /// On to sample k + 1 (computes `y_{d,k+1+preview}`). Never allocates.
+    #[inline]
+    pub fn advance(&mut self) {
+        let v = self.reference.value(self.next_k, self.ts);
+        self.buf[self.head] = v;
+        self.buf[self.head + self.w] = v;
+        self.head += 1;
+        if self.head == self.w {
+            self.head = 0;
+        }
+        self.next_k += 1;
+    }
+
+    /// Samples of preview beyond y_{d,k}.
+    pub fn preview(&self) -> usize {
+        self.w - 1
+    }
+}
+
+/// Which part of a run a row belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// The experiment: the law drove the stage.
+    Run,
+    /// The ramp to the safe output after a trip or a stop: the law did not run.
+    Ramp,
+}
+
+/// One sample as the stage saw it.
+#[derive(Clone, Copy, Debug)]
+pub struct Row<'a> {
+    /// The sample index (t = k·Ts).
+    pub k: usize,
+    /// Run or ramp.
+    pub phase: Phase,
+    /// y_{d,k}, µm.
+    pub y_d: f64,
+    /// y_k as read, µm.
+    pub y: f64,
+    /// u_k as applied, V.
+    pub u: f64,
+    /// e_k = y_{d,k} − y_k, µm.
+    pub e: f64,
+    /// The law's signals, in the order of [`ClosedLoop::signal_names`]
+    /// (NaN in ramp rows).
+    pub signals: &'a [f64],
+}
+
+/// Where a [`ClosedLoop`] is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum State {
+    /// The law drives the stage.
+    Running,
+    /// After a trip or a stop: u ramps to the safe value, a sample a step.
+    Ramping,
+    /// The ramp ended (or could not run) and [`Stage::park`] was called.
+    Parked,
+    /// Every sample ran; the stage holds the last u (a caller that wants it
+    /// parked calls [`ClosedLoop::stop`] and steps on).
+    Done,
+}
+
+/// A request taken at the next step.
+#[derive(Clone, Debug)]
+enum Pending {
+    Stop,
+    Trip(TripReason),
+}
+
+/// How [`ClosedLoop::apply`] took a [`ParamChange`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Applied {
+    /// The running law changed the value in place, keeping its state
+    /// ([`Controller::set_param`]).
+    Live,
+    /// The law was replaced by the rebuilt one, whose state starts at rest.
+    Rebuilt,
+    /// Not taken: the change was prepared for another law or preview, or
+    /// was applied already. The loop is unchanged.
+    Refused,
+}
+
+/// A controller parameter change, validated and built off the real-time
+/// thread by [`prepare_param`], taken by [`ClosedLoop::apply`] between
+/// samples without allocating. After `apply` it holds the controller that
+/// is no longer used (the old one, or the unused rebuilt one): drop it off
+/// the real-time thread too.
+pub struct ParamChange {
+    name: String,
+    live_value: Option<f64>,
+    kind: &'static str,
+    preview: usize,
+    controller: Box<dyn Controller>,
+    table: Params,
+    warnings: Vec<Warning>,
+    spent: bool,
+}
+
+impl core::fmt::Debug for ParamChange {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("ParamChange")
+            .field("name", &self.name)
+            .field("live_value", &self.live_value)
+            .field("kind", &self.kind)
+            .field("spent", &self.spent)
+            .finish()
+    }
+}
+
+impl ParamChange {
+    /// The key changed, e.g. `kp`.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The whole `[controller]` table with the new value: the caller's
+    /// experiment takes it once the change is applied.
+    pub fn table(&self) -> &Params {
+        &self.table
+    }
+
+    /// Guarantee conditions that fail with the new value (the change goes on).
+    pub fn warnings(&self) -> &[Warning] {
+        &self.warnings
+    }
+
+    /// True once [`ClosedLoop::apply`] took it.
+    pub fn is_spent(&self) -> bool {
+        self.spent
+    }
+}
+
+/// Validates a change of the running law's parameter `name` to `value`
+/// through the law's [`crate::params::ParamSpec`]s (the same build as the
+/// experiment's, so a refusal names the key, e.g. `controller.kp`, with its
+/// range and equation), and builds the law with it. Allocates: call it off
+/// the real-time thread, then hand the result to [`ClosedLoop::apply`].
+/// `stage` gives the actuator range the law is designed for.
+///
+/// Refused: `kind` (another law is another experiment), an unknown key, a
+/// value out of range, and a change of the law's preview (e.g. an MPC
+/// horizon): the loop's reference window has a fixed size.
+pub fn prepare_param(
+    exp: &Experiment,
+    stage: &StageInfo,
+    name: &str,
+    value: Value,
+) -> Result<ParamChange, ConfigError> {
+    if name == "kind" {
+        return Err(ConfigError::invalid(
+            "controller.kind",
+            "the law cannot change during a run (load another experiment)",
+        ));
+    }
+    let design = |warnings: &mut Vec<Warning>, table: &Params| {
+        let mut d = Design {
+            ts: exp.ts,
+            u_min: stage.u_min_v,
+            u_max: stage.u_max_v,
+            y_d0: exp.file.reference.value(0, exp.ts),
+            warnings,
+        };
+        control::build(table, &mut d)
+    };
+    let mut old_warnings = Vec::new();
+    let old = design(&mut old_warnings, &exp.file.controller)?;
+    let mut table = exp.file.controller.clone();
+    let live_value = match old.info.params.iter().find(|p| p.name == name) {
+        Some(p) if matches!(p.kind, ParamKind::Real { .. } | ParamKind::Int { .. }) => {
+            value.as_f64()
+        }
+        _ => None,
+    };
+    table.insert(name.into(), value);
+    let mut warnings = Vec::new();
+    let new = design(&mut warnings, &table)?;
+    let preview = new.controller.preview();
+    if preview != old.controller.preview() {
+        return Err(ConfigError::invalid(
+            alloc::format!("controller.{name}"),
+            alloc::format!(
+                "changes the law's preview from {} to {preview} samples, which cannot change during a run",
+                old.controller.preview()
+            ),
+        ));
+    }
+    Ok(ParamChange {
+        name: name.into(),
+        live_value,
+        kind: new.info.kind,
+        preview,
+        controller: new.controller,
+        table,
+        warnings,
+        spent: false,
+    })
+}
+
+/// The closed loop of one experiment on one stage, in constant memory.
+///
+/// Per [`ClosedLoop::step`], in the [`State::Running`] state: read y_k;
+/// check it ([`Guard::check`]: a non-finite reading or one outside the
+/// travel trips); the law's raw u_k; the guard's applied u_k (hold, clamp,
+/// slew); write it, held until the next sample. The reference comes from a
+/// [`Preview`] ring. Nothing grows with the run's length, and `step` never
+/// allocates.
+///
+/// Trips and stops:
+/// - A bad reading at sample k trips at k; that same step is the first ramp
+///   row (y_k recorded, u_k one slew step toward the safe value).
+/// - [`ClosedLoop::trip`] (watchdog, e-stop) and [`ClosedLoop::stop`] take
+///   effect at the next step, which is the first ramp row.
+/// - A stage error on read or write loses sample k (no row) and trips at k.
+///   When the link is gone ([`TripReason::link_lost`]: a link error, or the
+///   device tripped by itself and ramps on its own) the loop calls
+///   [`Stage::park`] at once; otherwise the next step ramps. Any stage
+///   error during the ramp parks at once.
+/// - The ramp moves u to `u_safe` by the slew step, one row a step
+///   ([`Phase::Ramp`], the law's signals NaN); the step that reaches it
+///   calls [`Stage::park`] once: [`State::Parked`].
+///
+/// At the end of a run ([`State::Done`]) the stage keeps the last u: the
+/// simulation's trace ends exactly as before. A caller driving a real stage
+/// parks it by [`ClosedLoop::stop`] and stepping until [`State::Parked`].
+pub struct ClosedLoop {
+    stage: Box<dyn Stage>,
+    info: StageInfo,
+    ctrl: Box<dyn Controller>,
+    law: &'static LawInfo,
+    preview: Preview,
+    guard: Guard,
+    ramp: Ramp,
+    state: State,
+    pending: Option<Pending>,
+    trip: Option<(usize, TripReason)>,
+    stopped_at: Option<usize>,
+    park_error: Option<StageError>,
+    k: usize,
+    n: usize,
+    run_rows: usize,
+    ts: f64,
+    nan_signals: Vec<f64>,
+    warnings: Vec<Warning>,
+}
+
+impl core::fmt::Debug for ClosedLoop {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("ClosedLoop")
+            .field("law", &self.law.kind)
+            .field("stage", &self.info.name)
+            .field("k", &self.k)
+            .field("n", &self.n)
+            .field("state", &self.state)
+            .finish()
+    }
+}
+
+impl ClosedLoop {
+    /// The loop of a validated experiment on its own simulated stage.
+    pub fn new_sim(exp: &Experiment) -> Result<Self, ConfigError> {
+        let stage = stage::build(&exp.file.stage, exp.ts)?;
+        Self::new(exp, stage)
+    }
+
+    /// The loop of a validated experiment on the given stage: the law is
+    /// built for the stage's actuator range, the guard from its limits.
+    pub fn new(exp: &Experiment, stage: Box<dyn Stage>) -> Result<Self, ConfigError> {
+        let info = stage.info();
+        let limits = Limits::new(&info, exp.ts)?;
+        let mut warnings = Vec::new();
+        let mut design = Design {
+            ts: exp.ts,
+            u_min: info.u_min_v,
+            u_max: info.u_max_v,
+            y_d0: exp.file.reference.value(0, exp.ts),
+            warnings: &mut warnings,
+        };
+        let built = control::build(&exp.file.controller, &mut design)?;
+        let preview = Preview::new(
+            exp.file.reference.clone(),
+            exp.ts,
+            built.controller.preview(),
+        );
+        // The stage starts at rest, u = 0 (the experiment format's start).
+        let guard = Guard::new(limits, 0.0);
+        Ok(Self {
+            stage,
+            info,
+            ramp: guard.ramp(),
+            ctrl: built.controller,
+            law: built.info,
+            preview,
+            guard,
+            state: State::Running,
+            pending: None,
+            trip: None,
+            stopped_at: None,
+            park_error: None,
+            k: 0,
+            n: exp.samples,
+            run_rows: 0,
+            ts: exp.ts,
+            nan_signals: vec![f64::NAN; built.info.signals.len()],
+            warnings,
+        })
+    }
+
+    /// The next sample's index (past `len()` while a ramp after the end runs).
+    pub fn k(&self) -> usize {
+        self.k
+    }
+
+    /// Samples of the run, N.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// True for a run of no sample (never: experiments have at least one).
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Ts, s.
+    pub fn ts(&self) -> f64 {
+        self.ts
+    }
+
+    /// The names of the law's signals (the columns after `e` in a row).
+    pub fn signal_names(&self) -> &'static [&'static str] {
+        self.law.signals
+    }
+
+    /// The law's registry entry.
+    pub fn law(&self) -> &'static LawInfo {
+        self.law
+    }
+
+    /// Where the loop is.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// True once no more row will come: [`State::Done`] or [`State::Parked`].
+    pub fn finished(&self) -> bool {
+        matches!(self.state, State::Done | State::Parked)
+    }
+
+    /// The first trip and its sample, if the loop tripped.
+    pub fn trip_info(&self) -> Option<(usize, &TripReason)> {
+        self.trip.as_ref().map(|(k, r)| (*k, r))
+    }
+
+    /// The sample at which a [`ClosedLoop::stop`] took effect, if one did.
+    pub fn stopped_at(&self) -> Option<usize> {
+        self.stopped_at
+    }
+
+    /// The error [`Stage::park`] returned, if it failed.
+    pub fn park_error(&self) -> Option<&StageError> {
+        self.park_error.as_ref()
+    }
+
+    /// Run rows produced so far (the experiment's samples that ran).
+    pub fn run_rows(&self) -> usize {
+        self.run_rows
+    }
+
+    /// The stage's facts (read once at construction).
+    pub fn stage_info(&self) -> &StageInfo {
+        &self.info
+    }
+
+    /// The stage (to hit it, in the lab).
+    pub fn stage_mut(&mut self) -> &mut dyn Stage {
+        &mut *self.stage
+    }
+
+    /// The guard: its limits and what it held, clamped and slewed.
+    pub fn guard(&self) -> &Guard {
+        &self.guard
+    }
+
+    /// Guarantee conditions the law's build reported.
+    pub fn warnings(&self) -> &[Warning] {
+        &self.warnings
+    }
+
+    /// Trips the loop (watchdog, e-stop, a host reason): the next step is
+    /// the first ramp row. A trip replaces a pending stop; the first trip is
+    /// the one recorded. Ignored once parked; during a ramp it is recorded
+    /// if it is the first trip, and the ramp goes on.
+    pub fn trip(&mut self, reason: TripReason) {
+        match self.state {
+            State::Parked => {}
+            State::Ramping => {
+                if self.trip.is_none() {
+                    self.trip = Some((self.k, reason));
+                }
+            }
+            State::Running | State::Done => {
+                if !matches!(self.pending, Some(Pending::Trip(_))) {
+                    self.pending = Some(Pending::Trip(reason));
+                }
+            }
+        }
+    }
+
+    /// Ends the run early (or parks the stage after the end): the next step
+    /// is the first ramp row. Ignored while ramping or parked.
+    pub fn stop(&mut self) {
+        if matches!(self.state, State::Running | State::Done) && self.pending.is_none() {
+            self.pending = Some(Pending::Stop);
+        }
+    }
+
+    /// Swaps in a parameter change between samples, without allocating:
+    /// first through [`Controller::set_param`] (the law keeps its state:
+    /// [`Applied::Live`]), else by replacing the law with the rebuilt one
+    /// ([`Applied::Rebuilt`]). `change` keeps the controller no longer
+    /// used; drop it off the real-time thread.
+    pub fn apply(&mut self, change: &mut ParamChange) -> Applied {
+        if change.spent || change.kind != self.law.kind || change.preview != self.preview.preview()
+        {
+            return Applied::Refused;
+        }
+        change.spent = true;
+        if let Some(x) = change.live_value
+            && self.ctrl.set_param(&change.name, x)
+        {
+            return Applied::Live;
+        }
+        core::mem::swap(&mut self.ctrl, &mut change.controller);
+        Applied::Rebuilt
+    }
+
+    /// One sample; `None` when no row came: the loop is finished, or the
+    /// stage failed this sample ([`ClosedLoop::state`] and
+    /// [`ClosedLoop::trip_info`] say which). Never allocates.
+    pub fn step(&mut self) -> Option<Row<'_>> {
+        match self.state {
+            State::Parked => None,
+            State::Ramping => self.ramp_step(),
+            State::Running | State::Done => match self.pending.take() {
+                Some(p) => {
+                    self.begin(p);
+                    if self.state == State::Ramping {
+                        self.ramp_step()
+                    } else {
+                        None
+                    }
+                }
+                None if self.state == State::Done => None,
+                None => self.run_step(),
+            },
+        }
+    }
+
+    fn begin(&mut self, p: Pending) {
+        match p {
+            Pending::Stop => {
+                self.stopped_at = Some(self.k);
+                self.start_ramp();
+            }
+            Pending::Trip(r) => self.trip_at(r),
+        }
+    }
+
+    /// Records the trip (the first one) at the current sample, then ramps,
+    /// or parks at once when the link is gone.
+    fn trip_at(&mut self, r: TripReason) {
+        let lost = r.link_lost();
+        if self.trip.is_none() {
+            self.trip = Some((self.k, r));
+        }
+        if lost {
+            self.park();
+        } else {
+            self.start_ramp();
+        }
+    }
+
+    fn start_ramp(&mut self) {
+        self.ramp = self.guard.ramp();
+        self.state = State::Ramping;
+    }
+
+    fn park(&mut self) {
+        if let Err(e) = self.stage.park() {
+            self.park_error = Some(e);
+        }
+        self.state = State::Parked;
+    }
+
+    /// A sample lost to a stage error: time moves on.
+    fn lose(&mut self, e: StageError) {
+        self.trip_at(TripReason::Stage(e));
+        self.k += 1;
+        self.preview.advance();
+    }
+
+    fn run_step(&mut self) -> Option<Row<'_>> {
+        let k = self.k;
+        let y = match self.stage.read() {
+            Ok(y) => y,
+            Err(e) => {
+                self.lose(e);
+                return None;
+            }
+        };
+        if let Err(r) = self.guard.check(y) {
+            self.trip_at(r);
+            return self.ramp_with(y);
+        }
+        let y_d = self.preview.window();
+        let y_d0 = y_d[0];
+        let s = Sample {
+            k,
+            y,
+            u_prev: self.guard.last(),
+            y_d,
+        };
+        let raw = self.ctrl.step(&s);
+        let u = self.guard.limit(raw);
+        if let Err(e) = self.stage.write(u) {
+            self.lose(e);
+            return None;
+        }
+        self.guard.commit(u);
+        self.k += 1;
+        self.run_rows += 1;
+        self.preview.advance();
+        if self.k >= self.n {
+            self.state = State::Done;
+        }
+        let sig = self.ctrl.signals();
+        Some(Row {
+            k,
+            phase: Phase::Run,
+            y_d: y_d0,
+            y,
+            u,
+            e: y_d0 - y,
+            signals: &sig[..sig.len().min(self.nan_signals.len())],
+        })
+    }
+
+    fn ramp_step(&mut self) -> Option<Row<'_>> {
+        match self.stage.read() {
+            Ok(y) => self.ramp_with(y),
+            Err(e) => {
+                self.stage_error_in_ramp(e);
+                None
+            }
+        }
+    }
+
+    fn stage_error_in_ramp(&mut self, e: StageError) {
+        if self.trip.is_none() {
+            self.trip = Some((self.k, TripReason::Stage(e)));
+        }
+        self.park();
+    }
+
+    /// A ramp row with the reading `y` of this sample.
+    fn ramp_with(&mut self, y: f64) -> Option<Row<'_>> {
+        let k = self.k;
+        let u = self.ramp.next_u();
+        if let Err(e) = self.stage.write(u) {
+            self.stage_error_in_ramp(e);
+            return None;
+        }
+        self.guard.commit(u);
+        let y_d0 = self.preview.window()[0];
+        self.k += 1;
+        self.preview.advance();
+        if self.ramp.done() {
+            self.park();
+        }
+        Some(Row {
+            k,
+            phase: Phase::Ramp,
+            y_d: y_d0,
+            y,
+            u,
+            e: y_d0 - y,
+            signals: &self.nan_signals,
+        })
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::experiment::{ExperimentFile, RunConfig};
+    use crate::reference::SineComponent;
+    use crate::stage::{Preset, StageConfig};
+    use alloc::sync::Arc;
+    use alloc::vec::Vec;
+    use core::sync::atomic::{AtomicUsize, Ordering};
+
+    /// The simulated stage with other limits, scripted failures and a
+    /// count of `park` calls.
+    struct Scripted {
+        inner: Box<dyn Stage>,
+        info: StageInfo,
+        k: usize,
+        read_fail: Option<(usize, StageError, usize)>,
+        write_fail: Option<(usize, StageError)>,
+        nan_at: Option<usize>,
+        parks: Arc<AtomicUsize>,
+    }
+
+    impl Scripted {
+        fn new(exp: &Experiment) -> Self {
+            let inner = stage::build(&exp.file.stage, exp.ts).unwrap();
+            Self {
+                info: inner.info(),
+                inner,
+                k: 0,
+                read_fail: None,
+                write_fail: None,
+                nan_at: None,
+                parks: Arc::new(AtomicUsize::new(0)),
+            }
+        }
+    }
+
+    impl Stage for Scripted {
+        fn info(&self) -> StageInfo {
+            self.info
+        }
+        fn read(&mut self) -> Result<f64, StageError> {
+            // Fails `times` reads from sample `at` on.
+            if let Some((at, e, times)) = &mut self.read_fail
+                && self.k >= *at
+                && *times > 0
+            {
+                *times -= 1;
+                self.k += 1;
+                return Err(e.clone());
+            }
+            if self.nan_at == Some(self.k) {
+                return Ok(f64::NAN);
+            }
+            self.inner.read()
+        }
+        fn write(&mut self, u: f64) -> Result<(), StageError> {
+            if let Some((at, e)) = &self.write_fail
+                && self.k == *at
+            {
+                return Err(e.clone());
+            }
+            self.k += 1;
+            self.inner.write(u)
+        }
+        fn park(&mut self) -> Result<(), StageError> {
+            self.parks.fetch_add(1, Ordering::Relaxed);
+            Ok(())
+        }
+    }
+
+    fn nominal_exp(
+        controller: &[(&str, Value)],
+        reference: ReferenceConfig,
+        n: usize,
+    ) -> Experiment {
+        let mut c = Params::new();
+        for (k, v) in controller {
+            c.insert((*k).into(), v.clone());
+        }
+        Experiment::new(ExperimentFile {
+            run: RunConfig {
+                sample_time_s: 0.0005,
+                duration_s: n as f64 * 0.0005,
+                steady_state_from_s: 0.0,
+            },
+            stage: StageConfig {
+                preset: Preset::Nominal,
+                ..StageConfig::default()
+            },
+            reference,
+            controller: c,
+        })
+        .unwrap()
+    }
+
+    fn pid() -> Vec<(&'static str, Value)> {
+        alloc::vec![("kind", Value::Str("pid".into()))]
+    }
+
+    fn step_ref() -> ReferenceConfig {
+        ReferenceConfig::Step {
+            from_um: 0.0,
+            to_um: 10.0,
+            at_s: 0.0,
+        }
+    }
+
+    /// Runs to the end, collecting (k, phase, u) of every row.
+    fn rows(cl: &mut ClosedLoop, limit: usize) -> Vec<(usize, Phase, f64, f64)> {
+        let mut out = Vec::new();
+        for _ in 0..limit {
+            match cl.step().map(|r| (r.k, r.phase, r.u, r.y)) {
+                Some(r) => out.push(r),
+                None if cl.finished() => break,
+                None => {}
+            }
+        }
+        out
+    }
+
+    /// The preview window at every k equals `samples(..)[k..=k+P]`, bit for
+    /// bit, for every reference kind (a `samples` list shorter than the run
+    /// holds its last value), at several previews, past the run's end.
+    #[test]
+    fn preview_equals_samples() {
+        let refs = [
+            step_ref(),
+            ReferenceConfig::Step {
+                from_um: 1.0,
+                to_um: -2.0,
+                at_s: 0.0123,
+            },
+            ReferenceConfig::default(),
+            ReferenceConfig::Multisine {
+                offset_um: 6.0,
+                component: alloc::vec![
+                    SineComponent {
+                        amplitude_um: 3.0,
+                        frequency_hz: 10.0,
+                        phase_rad: 0.0,
+                    },
+                    SineComponent {
+                        amplitude_um: 1.0,
+                        frequency_hz: 45.0,
+                        phase_rad: 1.0,
+                    },
+                ],
+            },
+            ReferenceConfig::Chirp {
+                amplitude_um: 4.0,
+                amplitude_rate_um_per_s: -1.0,
+                frequency_hz: 1.0,
+                frequency_rate_hz_per_s: 50.0,
+                phase_rad: 0.2,
+                offset_um: 6.0,
+            },
+            ReferenceConfig::Sawtooth {
+                low_um: 2.0,
+                high_um: 10.0,
+                frequency_hz: 7.0,
+            },
+            ReferenceConfig::Triangle {
+                low_um: 2.0,
+                high_um: 10.0,
+                frequency_hz: 7.0,
+            },
+            ReferenceConfig::Samples {
+                values_um: Some(alloc::vec![1.0, 2.5, -3.0, 4.0, 7.25]),
+                file: None,
+            },
+            ReferenceConfig::Samples {
+                values_um: Some(alloc::vec![3.0]),
+                file: None,
+            },
+        ];
+        let (n, ts) = (300, 0.0005);
+        for r in &refs {
+            for p in [0, 1, 2, 7, 30] {
+                let whole = r.samples(n + p + 1, ts);
+                let mut w = Preview::new(r.clone(), ts, p);
+                assert_eq!(w.preview(), p);
+                for k in 0..n {
+                    let got: Vec<u64> = w.window().iter().map(|x| x.to_bits()).collect();
+                    let want: Vec<u64> = whole[k..=k + p].iter().map(|x| x.to_bits()).collect();
+                    assert_eq!(got, want, "{} preview {p} at k = {k}", r.kind());
+                    w.advance();
+                }
+            }
+        }
+    }
+
+    /// Every law's row carries exactly its named signals.
+    #[test]
+    fn rows_carry_the_named_signals() {
+        for info in control::LAWS {
+            let exp = nominal_exp(&[("kind", Value::Str(info.kind.into()))], step_ref(), 5);
+            let mut cl = ClosedLoop::new_sim(&exp).unwrap();
+            let r = cl.step().unwrap();
+            assert_eq!(r.signals.len(), info.signals.len(), "{}", info.kind);
+        }
+    }
+
+    /// A reading outside the travel trips at its sample: that row is the
+    /// first of the ramp, which moves u to the safe value by the slew step
+    /// and parks the stage once.
+    #[test]
+    fn travel_trip_ramps_and_parks() {
+        let exp = nominal_exp(&pid(), step_ref(), 2000);
+        let mut st = Scripted::new(&exp);
+        let parks = st.parks.clone();
+        st.info.y_max_um = 5.0;
+        st.info.slew_v_per_s = 4000.0; // 2 V a sample
+        let mut cl = ClosedLoop::new(&exp, Box::new(st)).unwrap();
+        let rs = rows(&mut cl, 10_000);
+        let (k, r) = cl.trip_info().unwrap();
+        assert!(
+            matches!(r, TripReason::Travel { y_um } if *y_um > 5.0),
+            "{r}"
+        );
+        assert_eq!(r.code(), TripReason::TRAVEL);
+        let first = rs.iter().position(|r| r.1 == Phase::Ramp).unwrap();
+        assert_eq!(first, k);
+        assert_eq!(rs[first].0, k);
+        assert!(rs[first].3 > 5.0); // the tripping reading is recorded
+        assert_eq!(cl.run_rows(), k);
+        // Each ramp step is at most 2 V, the last one lands on 0.
+        let mut u_prev = rs[k - 1].2;
+        for r in &rs[k..] {
+            assert_eq!(r.1, Phase::Ramp);
+            assert!((u_prev - r.2).abs() <= 2.0 + 1e-12);
+            u_prev = r.2;
+        }
+        assert_eq!(u_prev, 0.0);
+        assert_eq!(cl.state(), State::Parked);
+        assert!(cl.step().is_none());
+        assert_eq!(parks.load(Ordering::Relaxed), 1);
+    }
+
+    /// A non-finite reading trips with its own reason.
+    #[test]
+    fn non_finite_reading_trips() {
+        let exp = nominal_exp(&pid(), step_ref(), 100);
+        let mut st = Scripted::new(&exp);
+        let parks = st.parks.clone();
+        st.nan_at = Some(40);
+        let mut cl = ClosedLoop::new(&exp, Box::new(st)).unwrap();
+        let rs = rows(&mut cl, 1000);
+        assert_eq!(
+            cl.trip_info().map(|(k, r)| (k, r.clone())),
+            Some((40, TripReason::SensorNotFinite))
+        );
+        assert_eq!(rs.len(), 41); // no slew limit: one ramp row
+        assert!(rs[40].3.is_nan());
+        assert_eq!(rs[40].2, 0.0);
+        assert_eq!(parks.load(Ordering::Relaxed), 1);
+    }
+
+    /// An e-stop takes effect at the next step; a stop ramps without a trip.
+    #[test]
+    fn estop_and_stop_take_effect_next_step() {
+        let exp = nominal_exp(&pid(), step_ref(), 100);
+        let mut cl = ClosedLoop::new_sim(&exp).unwrap();
+        for _ in 0..30 {
+            cl.step();
+        }
+        cl.stop();
+        cl.trip(TripReason::EStop); // replaces the pending stop
+        let r = cl.step().unwrap();
+        assert_eq!((r.k, r.phase), (30, Phase::Ramp));
+        assert!(r.signals.iter().all(|s| s.is_nan()));
+        assert_eq!(
+            cl.trip_info().map(|(k, r)| (k, r.code())),
+            Some((30, TripReason::ESTOP))
+        );
+        assert_eq!(cl.state(), State::Parked);
+
+        let mut cl = ClosedLoop::new_sim(&exp).unwrap();
+        for _ in 0..30 {
+            cl.step();
+        }
+        cl.stop();
+        let r = cl.step().unwrap();
+        assert_eq!((r.k, r.phase), (30, Phase::Ramp));
+        assert!(cl.trip_info().is_none());
+        assert_eq!(cl.stopped_at(), Some(30));
+        assert_eq!(cl.state(), State::Parked);
+    }
+
+    /// At the end the stage keeps its last u (Done); a stop then ramps it
+    /// down past the run's last sample and parks.
+    #[test]
+    fn done_holds_then_stop_parks() {
+        let exp = nominal_exp(&pid(), step_ref(), 50);
+        let mut st = Scripted::new(&exp);
+        st.info.slew_v_per_s = 2000.0; // 1 V a sample
+        let mut cl = ClosedLoop::new(&exp, Box::new(st)).unwrap();
+        let rs = rows(&mut cl, 1000);
+        assert_eq!(rs.len(), 50);
+        assert_eq!(cl.state(), State::Done);
+        assert!(cl.step().is_none());
+        let last = rs[49].2;
+        cl.stop();
+        let ramp = rows(&mut cl, 1000);
+        assert_eq!(ramp[0].0, 50);
+        assert_eq!(ramp.len(), libm::ceil(last / 1.0) as usize);
+        assert!(ramp.iter().all(|r| r.1 == Phase::Ramp));
+        assert_eq!(ramp.last().unwrap().2, 0.0);
+        assert_eq!(cl.state(), State::Parked);
+        assert_eq!(cl.run_rows(), 50);
+    }
+
+    /// A dead link loses its sample and parks at once: no ramp row.
+    #[test]
+    fn link_error_parks_at_once() {
+        let exp = nominal_exp(&pid(), step_ref(), 100);
+        let mut st = Scripted::new(&exp);
+        let parks = st.parks.clone();
+        st.read_fail = Some((37, StageError::Link("cable pulled".into()), usize::MAX));
+        let mut cl = ClosedLoop::new(&exp, Box::new(st)).unwrap();
+        let rs = rows(&mut cl, 1000);
+        assert_eq!(rs.len(), 37);
+        assert_eq!(cl.state(), State::Parked);
+        assert_eq!(parks.load(Ordering::Relaxed), 1);
+        let (k, r) = cl.trip_info().unwrap();
+        assert_eq!((k, r.code()), (37, TripReason::STAGE_LINK));
+        assert_eq!(alloc::format!("{r}"), "stage link: cable pulled");
+    }
+
+    /// A transient error loses its sample; the next step ramps.
+    #[test]
+    fn transient_error_then_ramp() {
+        let exp = nominal_exp(&pid(), step_ref(), 100);
+        let mut st = Scripted::new(&exp);
+        st.read_fail = Some((20, StageError::Overrun, 1));
+        let mut cl = ClosedLoop::new(&exp, Box::new(st)).unwrap();
+        let rs = rows(&mut cl, 1000);
+        assert_eq!(rs.len(), 21);
+        assert_eq!(rs[20].0, 21); // sample 20 was lost
+        assert_eq!(rs[20].1, Phase::Ramp);
+        assert_eq!(
+            cl.trip_info().map(|(k, r)| (k, r.code())),
+            Some((20, TripReason::STAGE_OVERRUN))
+        );
+        // A write failure trips the same way.
+        let mut st = Scripted::new(&exp);
+        st.write_fail = Some((10, StageError::Timeout));
+        let mut cl = ClosedLoop::new(&exp, Box::new(st)).unwrap();
+        let rs = rows(&mut cl, 1000);
+        assert_eq!(
+            cl.trip_info().map(|(k, r)| (k, r.code())),
+            Some((10, TripReason::STAGE_TIMEOUT))
+        );
+        assert_eq!(rs.iter().filter(|r| r.1 == Phase::Run).count(), 10);
+    }
+
+    /// PID's gains change live: the row after the change uses the new K_P on
+    /// the kept e_{k−1} (bumpless), and the change holds the unused law.
+    #[test]
+    fn pid_gain_changes_live() {
+        let exp = nominal_exp(&pid(), ReferenceConfig::default(), 400);
+        let mut cl = ClosedLoop::new_sim(&exp).unwrap();
+        let mut e_prev = 0.0;
+        for _ in 0..200 {
+            e_prev = cl.step().unwrap().e;
+        }
+        let mut ch = prepare_param(&exp, cl.stage_info(), "kp", Value::Float(0.3)).unwrap();
+        assert_eq!(ch.name(), "kp");
+        assert_eq!(ch.table().get("kp"), Some(&Value::Float(0.3)));
+        assert_eq!(cl.apply(&mut ch), Applied::Live);
+        assert!(ch.is_spent());
+        assert_eq!(cl.apply(&mut ch), Applied::Refused);
+        let r = cl.step().unwrap();
+        assert_eq!(r.signals[0], 0.3 * (r.e - e_prev)); // p_term (3.109)
+    }
+
+    /// A law that cannot change in place is rebuilt between samples; its
+    /// state starts at rest; the old law comes back in the change.
+    #[test]
+    fn other_laws_are_rebuilt() {
+        let c = [("kind", Value::Str("dismc".into()))];
+        let exp = nominal_exp(&c, ReferenceConfig::default(), 400);
+        let mut cl = ClosedLoop::new_sim(&exp).unwrap();
+        for _ in 0..100 {
+            cl.step();
+        }
+        let mut ch = prepare_param(&exp, cl.stage_info(), "chi", Value::Float(0.5)).unwrap();
+        assert_eq!(cl.apply(&mut ch), Applied::Rebuilt);
+        assert!(cl.step().is_some());
+        // Another law's change is refused and leaves the loop as it was.
+        let pexp = nominal_exp(&pid(), ReferenceConfig::default(), 400);
+        let mut other = prepare_param(&pexp, cl.stage_info(), "kp", Value::Float(0.2)).unwrap();
+        assert_eq!(cl.apply(&mut other), Applied::Refused);
+        assert!(!other.is_spent());
+    }
+
+    /// Out of range, unknown, `kind` and a new preview are refused, naming the key.
+    #[test]
+    fn bad_changes_refused() {
+        let exp = nominal_exp(&pid(), ReferenceConfig::default(), 100);
+        let info = ClosedLoop::new_sim(&exp).unwrap().info;
+        let e = prepare_param(&exp, &info, "kp", Value::Float(-1.0)).unwrap_err();
+        assert_eq!(e.path(), "controller.kp");
+        assert_eq!(
+            alloc::format!("{e}"),
+            "controller.kp = -1: out of range, allowed [0, inf) (3.109)"
+        );
+        let e = prepare_param(&exp, &info, "kq", Value::Float(1.0)).unwrap_err();
+        assert_eq!(e.path(), "controller.kq");
+        let e = prepare_param(&exp, &info, "kind", Value::Str("dsmc".into())).unwrap_err();
+        assert_eq!(e.path(), "controller.kind");
+        let mpc = [("kind", Value::Str("mpc".into()))];
+        let mexp = nominal_exp(&mpc, ReferenceConfig::default(), 100);
+        let e = prepare_param(&mexp, &info, "horizon", Value::Int(3)).unwrap_err();
+        assert_eq!(e.path(), "controller.horizon", "{e}");
+    }
+}

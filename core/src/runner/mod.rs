@@ -1,0 +1,451 @@
+//! The closed loop and what consumes it.
+//!
+//! - [`ClosedLoop`]: one experiment on one stage, a sample a
+//!   [`ClosedLoop::step`], in constant memory: read, guard, law, guard,
+//!   write, hold; the reference with preview produced on the fly; trips,
+//!   stops and the park ramp ([`crate::safety`]); live parameter changes
+//!   ([`prepare_param`], [`ClosedLoop::apply`]). What the real-time thread
+//!   of `hw-bridge` and the firmware run.
+//! - [`Sink`]s of its [`Row`]s: [`StreamMetrics`] (every figure of
+//!   [`crate::metrics::compute`], bit-identical, as rows stream), [`Trace`]
+//!   (every row).
+//! - [`Loop`]: the convenience of the lab, the tuner and the tests: a
+//!   `ClosedLoop` with metrics and the trace; [`run`] runs an experiment to
+//!   the end with it.
+//!
+//! Only [`Phase::Run`] rows are the experiment: the metrics, the digest and
+//! `samples` count them. The ramp rows after a trip or a stop are recorded
+//! (the stage saw them) but are not part of the run's figures.
+
+use alloc::boxed::Box;
+use alloc::string::{String, ToString};
+use alloc::vec::Vec;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ConfigError;
+use crate::experiment::Experiment;
+use crate::metrics::Metrics;
+use crate::safety::TripReason;
+use crate::stage::{Stage, StageError};
+
+mod closed;
+mod sink;
+
+pub use crate::metrics::StreamMetrics;
+pub use closed::{Applied, ClosedLoop, ParamChange, Phase, Preview, Row, State, prepare_param};
+pub use sink::{Sink, Trace, csv_header};
+
+/// Timing of a paced run, filled by the host that paces it (core keeps no
+/// clock): `{"rate_hz", "jitter_us": {"p50", "p99", "p999", "max"}, "overruns"}`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TimingSummary {
+    /// The sample rate the loop was paced at, Hz.
+    pub rate_hz: f64,
+    /// The period jitter's percentiles, µs.
+    pub jitter_us: JitterUs,
+    /// Samples whose deadline was missed.
+    pub overruns: u64,
+}
+
+/// Percentiles of the period jitter, µs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JitterUs {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+/// A trip as reported: its sample, its stable code and its sentence.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TripRecord {
+    /// The sample at which it took effect.
+    pub k: usize,
+    /// [`TripReason::code`].
+    pub code: u16,
+    /// [`TripReason`]'s `Display`.
+    pub reason: String,
+}
+
+impl TripRecord {
+    /// The record of `reason` at sample `k`.
+    pub fn new(k: usize, reason: &TripReason) -> Self {
+        Self {
+            k,
+            code: reason.code(),
+            reason: reason.to_string(),
+        }
+    }
+}
+
+/// What `hw-bridge run --json` prints (the trace goes to `--csv`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// The controller's kind.
+    pub controller: String,
+    /// Samples of the run that ran (its [`Phase::Run`] rows).
+    pub samples: usize,
+    /// The figures.
+    pub metrics: Metrics,
+    /// Guarantee conditions that failed, and run events (held samples).
+    pub warnings: Vec<String>,
+    /// The stage, e.g. `sim:ps1h80` (extension).
+    pub stage: String,
+    /// The trace digest as 16 hex digits (extension: the determinism golden).
+    pub digest: String,
+    /// The pacing's timing, when a host paced the run in real time
+    /// (extension; absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timing: Option<TimingSummary>,
+    /// The trips of the run (extension; absent when none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub trips: Vec<TripRecord>,
+}
+
+/// A finished run.
+#[derive(Clone, Debug)]
+pub struct RunOutput {
+    /// The JSON summary.
+    pub summary: Summary,
+    /// Every row (run and ramp).
+    pub trace: Trace,
+    /// The stage error that stopped the run early, if any (the trace keeps
+    /// what was recorded); a non-finite reading shows as
+    /// [`StageError::NotFinite`]. See `trip` for every reason.
+    pub stopped: Option<StageError>,
+    /// The trip that ended the run early, and its sample, if any.
+    pub trip: Option<(usize, TripReason)>,
+}
+
+/// The closed loop with its metrics and trace, one sample at a time: the lab animates it, the tuner runs it, [`run`] runs it
+/// to the end. `hw-bridge`'s real-time thread drives a [`ClosedLoop`] and
+/// its own sinks instead.
+pub struct Loop {
+    cl: ClosedLoop,
+    metrics: StreamMetrics,
+    trace: Trace,
+}
+
+impl core::fmt::Debug for Loop {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Loop")
+            .field("closed_loop", &self.cl)
+            .finish()
+    }
+}
+
+impl Loop {
+    /// The loop of a validated experiment on its own (simulated) stage.
+    pub fn new(exp: &Experiment) -> Result<Self, ConfigError> {
+        Self::from_closed_loop(ClosedLoop::new_sim(exp)?, exp)
+    }
+
+    /// The loop of a validated experiment on the given stage (a real one).
+    pub fn with_stage(exp: &Experiment, stage: Box<dyn Stage>) -> Result<Self, ConfigError> {
+        Self::from_closed_loop(ClosedLoop::new(exp, stage)?, exp)
+    }
+
+    /// Wraps a closed loop built from `exp` (metrics take `exp`'s
+    /// steady-state start and step), reserving the whole trace.
+    pub fn from_closed_loop(cl: ClosedLoop, exp: &Experiment) -> Result<Self, ConfigError> {
+        let ramp = cl.guard().limits().max_ramp_samples().min(exp.samples);
+        let rows = exp.samples.saturating_add(ramp);
+        Ok(Self {
+            metrics: StreamMetrics::new(exp.ts, exp.k_ss, exp.file.reference.as_step()),
+            trace: Trace::with_capacity(exp.ts, rows, cl.signal_names()),
+            cl,
+        })
+    }
+
+    /// The sample index of the next step.
+    pub fn k(&self) -> usize {
+        self.cl.k()
+    }
+
+    /// Total samples of the run.
+    pub fn len(&self) -> usize {
+        self.cl.len()
+    }
+
+    /// True for a run of no sample (never: experiments have at least one).
+    pub fn is_empty(&self) -> bool {
+        self.cl.is_empty()
+    }
+
+    /// True once no more row will come: every sample ran, or the loop
+    /// tripped (or was stopped) and parked the stage.
+    pub fn done(&self) -> bool {
+        self.cl.finished()
+    }
+
+    /// The trace so far.
+    pub fn trace(&self) -> &Trace {
+        &self.trace
+    }
+
+    /// The metrics so far.
+    pub fn metrics(&self) -> Metrics {
+        self.metrics.metrics()
+    }
+
+    /// The stage (to hit it, in the lab).
+    pub fn stage_mut(&mut self) -> &mut dyn Stage {
+        self.cl.stage_mut()
+    }
+
+    /// The closed loop (state, trip, guard counts).
+    pub fn closed_loop(&self) -> &ClosedLoop {
+        &self.cl
+    }
+
+    /// The closed loop, to trip, stop or apply a parameter change.
+    pub fn closed_loop_mut(&mut self) -> &mut ClosedLoop {
+        &mut self.cl
+    }
+
+    /// One sample: [`ClosedLoop::step`], its row into the metrics and the
+    /// trace. Returns false when the run is over ([`Loop::done`]).
+    /// Never allocates.
+    pub fn step(&mut self) -> bool {
+        if let Some(row) = self.cl.step() {
+            self.metrics.push(&row);
+            self.trace.push(&row);
+        }
+        !self.done()
+    }
+
+    /// Runs every remaining sample.
+    pub fn run_to_end(&mut self) {
+        while self.step() {}
+    }
+
+    /// The summary and the trace (of what ran, if stopped early).
+    pub fn finish(self) -> RunOutput {
+        let cl = &self.cl;
+        let n = cl.len();
+        let mut warnings: Vec<String> = cl.warnings().iter().map(|w| w.message.clone()).collect();
+        let g = cl.guard();
+        if g.held() > 0 {
+            warnings.push(alloc::format!(
+                "the controller returned a non-finite u in {} samples; the last input was held",
+                g.held()
+            ));
+        }
+        if g.slewed() > 0 {
+            warnings.push(alloc::format!(
+                "the slew limit ({} V/s) cut u in {} samples",
+                cl.stage_info().slew_v_per_s,
+                g.slewed()
+            ));
+        }
+        if let Some((k, r)) = cl.trip_info() {
+            warnings.push(alloc::format!("the run stopped at sample {k} of {n}: {r}"));
+        } else if let Some(k) = cl.stopped_at().filter(|&k| k < n) {
+            warnings.push(alloc::format!("the run was stopped at sample {k} of {n}"));
+        }
+        if let Some(e) = cl.park_error() {
+            warnings.push(alloc::format!("parking the stage failed: {e}"));
+        }
+        let trip = cl.trip_info().map(|(k, r)| (k, r.clone()));
+        let stopped = match &trip {
+            Some((_, TripReason::Stage(e))) => Some(e.clone()),
+            Some((_, TripReason::SensorNotFinite)) => Some(StageError::NotFinite),
+            _ => None,
+        };
+        RunOutput {
+            summary: Summary {
+                controller: cl.law().kind.to_string(),
+                samples: self.metrics.count(),
+                metrics: self.metrics.metrics(),
+                warnings,
+                stage: cl.stage_info().name.to_string(),
+                digest: alloc::format!("{:016x}", self.trace.digest()),
+                timing: None,
+                trips: trip.iter().map(|(k, r)| TripRecord::new(*k, r)).collect(),
+            },
+            trace: self.trace,
+            stopped,
+            trip,
+        }
+    }
+}
+
+/// Runs a validated experiment on its simulated stage, to the end,
+/// recording the trace.
+pub fn run(exp: &Experiment) -> Result<RunOutput, ConfigError> {
+    let mut l = Loop::new(exp)?;
+    l.run_to_end();
+    Ok(l.finish())
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::experiment::{ExperimentFile, RunConfig};
+    use crate::metrics;
+    use crate::params::{Params, Value};
+    use crate::reference::{ReferenceConfig, SineComponent};
+    use crate::stage::{Preset, StageConfig};
+
+    fn exp(kind: &str, preset: Preset, reference: ReferenceConfig, dur: f64) -> Experiment {
+        let mut c = Params::new();
+        c.insert("kind".into(), Value::Str(kind.into()));
+        Experiment::new(ExperimentFile {
+            run: RunConfig {
+                sample_time_s: 0.0005,
+                duration_s: dur,
+                steady_state_from_s: dur / 4.0,
+            },
+            stage: StageConfig {
+                preset,
+                ..StageConfig::default()
+            },
+            reference,
+            controller: c,
+        })
+        .unwrap()
+    }
+
+    fn several() -> Vec<Experiment> {
+        let step = ReferenceConfig::Step {
+            from_um: 1.0,
+            to_um: 8.0,
+            at_s: 0.01,
+        };
+        let multi = ReferenceConfig::Multisine {
+            offset_um: 6.0,
+            component: alloc::vec![
+                SineComponent {
+                    amplitude_um: 3.0,
+                    frequency_hz: 10.0,
+                    phase_rad: 0.0,
+                },
+                SineComponent {
+                    amplitude_um: 1.0,
+                    frequency_hz: 45.0,
+                    phase_rad: 1.0,
+                },
+            ],
+        };
+        alloc::vec![
+            exp("pid", Preset::Ps1h80, ReferenceConfig::default(), 0.5),
+            exp("pid", Preset::Ps1h80, step.clone(), 0.3),
+            exp("dsmc", Preset::Nominal, step.clone(), 0.2),
+            exp("ppf-dsmc", Preset::Ps1h80, step, 0.3),
+            exp("fopid", Preset::Ps1h80, multi.clone(), 0.3),
+            exp("mpc", Preset::Nominal, multi, 0.2),
+        ]
+    }
+
+    /// The streaming metrics equal the batch functions over the trace's
+    /// columns, bit for bit, on several experiments (step figures included).
+    #[test]
+    fn streaming_metrics_equal_batch() {
+        for e in several() {
+            let out = run(&e).unwrap();
+            let t = &out.trace;
+            let batch =
+                metrics::compute(&t.e, &t.y, &t.u, e.ts, e.k_ss, e.file.reference.as_step());
+            let s = out.summary.metrics;
+            assert_eq!(
+                alloc::format!("{s:?}"),
+                alloc::format!("{batch:?}"),
+                "{}",
+                e.controller_kind()
+            );
+            for (a, b) in [
+                (s.rmste_um, batch.rmste_um),
+                (s.rmste_ss_um, batch.rmste_ss_um),
+                (s.itae, batch.itae),
+                (s.maxte_ss_um, batch.maxte_ss_um),
+            ] {
+                assert_eq!(a.to_bits(), b.to_bits());
+            }
+        }
+    }
+
+    /// One CSV writer: a row's line is the trace's line for it.
+    #[test]
+    fn row_csv_is_trace_csv() {
+        let e = &several()[2];
+        let mut cl = ClosedLoop::new_sim(e).unwrap();
+        let mut t = Trace::with_capacity(e.ts, e.samples, cl.signal_names());
+        let mut lines = String::from(csv_header(cl.signal_names()).as_str());
+        lines.push('\n');
+        while let Some(r) = cl.step() {
+            t.push(&r);
+            r.write_csv(&mut lines, e.ts).unwrap();
+            lines.push('\n');
+        }
+        let mut whole = String::new();
+        t.write_csv(&mut whole).unwrap();
+        assert_eq!(whole, lines);
+    }
+
+    /// A trip shows in the summary: trips, the warning, and `samples`
+    /// counting the run rows only (the ramp is recorded in the trace).
+    #[test]
+    fn trip_in_summary() {
+        let e = exp("pid", Preset::Ps1h80, ReferenceConfig::default(), 0.2);
+        let mut l = Loop::new(&e).unwrap();
+        for _ in 0..100 {
+            l.step();
+        }
+        l.closed_loop_mut().trip(TripReason::Watchdog);
+        l.run_to_end();
+        let out = l.finish();
+        assert_eq!(out.summary.samples, 100);
+        assert_eq!(out.trace.run_len, 100);
+        assert_eq!(out.trace.len(), 101);
+        assert_eq!(
+            out.summary.trips,
+            [TripRecord {
+                k: 100,
+                code: TripReason::WATCHDOG,
+                reason: "watchdog: the controlling client went silent".into()
+            }]
+        );
+        assert!(out.stopped.is_none());
+        assert!(
+            out.summary
+                .warnings
+                .iter()
+                .any(|w| w.starts_with("the run stopped at sample 100 of 400")),
+            "{:?}",
+            out.summary.warnings
+        );
+    }
+
+    /// The JSON summary of a normal run has no extension it did not use;
+    /// `timing` and `trips` appear as the bridge's format says.
+    #[cfg(feature = "text")]
+    #[test]
+    fn summary_json_extensions() {
+        let e = exp("pid", Preset::Ps1h80, ReferenceConfig::default(), 0.05);
+        let mut s = run(&e).unwrap().summary;
+        let j = serde_json::to_value(&s).unwrap();
+        assert!(j.get("timing").is_none() && j.get("trips").is_none());
+        s.timing = Some(TimingSummary {
+            rate_hz: 20000.0,
+            jitter_us: JitterUs {
+                p50: 1.0,
+                p99: 2.0,
+                p999: 3.0,
+                max: 4.0,
+            },
+            overruns: 0,
+        });
+        s.trips.push(TripRecord::new(3, &TripReason::EStop));
+        let j = serde_json::to_value(&s).unwrap();
+        assert_eq!(j["timing"]["jitter_us"]["p999"], 3.0);
+        assert_eq!(j["trips"][0]["code"], 4);
+        let back: Summary = serde_json::from_value(j).unwrap();
+        assert_eq!(back, s);
+    }
+}
