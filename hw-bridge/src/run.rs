@@ -46,7 +46,12 @@ pub fn main(args: RunArgs) -> Result<(), BridgeError> {
         )),
         None => None,
     };
-    let out = runner::run(&exp)?;
+    // `--json` alone keeps no trace: bounded memory however long the run.
+    let out = if csv.is_some() {
+        runner::run(&exp)?
+    } else {
+        runner::run_untraced(&exp)?
+    };
     report(&args, &exp, out, csv)
 }
 

@@ -15,6 +15,17 @@ fn bits(col: &[f64]) -> Vec<u64> {
     col.iter().map(|x| x.to_bits()).collect()
 }
 
+/// The golden digest: the first word of the first line of
+/// tests/golden/digest.txt that is not a comment.
+fn golden() -> &'static str {
+    include_str!("../golden/digest.txt")
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty() && !l.starts_with('#'))
+        .and_then(|l| l.split_whitespace().next())
+        .unwrap()
+}
+
 /// Two runs of the golden file give identical bits in every column, and the
 /// same digest.
 #[test]
@@ -65,7 +76,7 @@ fn noise_free_run_independent_of_seed() {
 /// change is deliberate, update digest.txt in the same commit and say why.
 #[test]
 fn golden_digest() {
-    let want = include_str!("../golden/digest.txt").trim();
+    let want = golden();
     let out = run(GOLDEN);
     assert_eq!(out.trace.len(), 1000);
     assert_eq!(
@@ -73,4 +84,37 @@ fn golden_digest() {
         "the golden trace moved (RMSTE {} um)",
         out.summary.metrics.rmste_um
     );
+}
+
+/// The trace did not move when the digest's definition changed (word-wise,
+/// row-major and streamed, instead of byte-wise FNV-1a over each column in
+/// turn): under the old definition the golden trace still hashes to the old
+/// golden, 3d51248c0cc25a65. When the trace moves deliberately, delete this
+/// test with the old golden.
+#[test]
+fn trace_unchanged_by_the_digest_change() {
+    let out = run(GOLDEN);
+    let t = &out.trace;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for col in [&t.y_d, &t.y, &t.u, &t.e].into_iter().chain(&t.signals) {
+        for x in col {
+            for b in x.to_bits().to_le_bytes() {
+                h ^= u64::from(b);
+                h = h.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        }
+    }
+    assert_eq!(format!("{h:016x}"), "3d51248c0cc25a65");
+}
+
+/// The streamed digest is the trace's, row by row: the same experiment
+/// gives one digest through `Loop` with and without a trace.
+#[test]
+fn streamed_digest_is_the_traces() {
+    let exp = Experiment::new(ExperimentFile::from_toml(GOLDEN).unwrap()).unwrap();
+    let traced = runner::run(&exp).unwrap();
+    let untraced = runner::run_untraced(&exp).unwrap();
+    assert_eq!(format!("{:016x}", traced.trace.digest()), golden());
+    assert_eq!(untraced.summary.digest, golden());
+    assert!(untraced.trace.is_empty());
 }

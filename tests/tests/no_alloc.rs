@@ -2,9 +2,9 @@
 //! `runner::Loop::step` (stage read, control law, clamp, stage write, trace
 //! row) allocates nothing after the first step, for every available law of
 //! `piezolab_core::control::LAWS` on the nominal and the ps1h80 stages; so
-//! does `runner::ClosedLoop::step` (what the real-time thread runs) with
-//! the streaming metrics, a trip's ramp, and `ClosedLoop::apply` of a
-//! parameter change, live or rebuilt.
+//! does `runner::ClosedLoop::step` (what the real-time thread runs), the
+//! untraced `Loop`, a trip's ramp, and `ClosedLoop::apply` of a parameter
+//! change, live or rebuilt.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -13,7 +13,7 @@ use piezolab_core::control::LAWS;
 use piezolab_core::experiment::{ExperimentFile, RunConfig};
 use piezolab_core::params::{Params, Value};
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
-use piezolab_core::runner::{self, Applied, ClosedLoop, Loop, Sink, StreamMetrics};
+use piezolab_core::runner::{self, Applied, ClosedLoop, Digest, Loop, Sink, StreamMetrics};
 use piezolab_core::safety::TripReason;
 use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, Preset, StageConfig};
 use piezolab_core::{ConfigError, Experiment};
@@ -158,8 +158,9 @@ fn no_allocation_per_step() {
     assert_eq!(n, 1);
 }
 
-/// `ClosedLoop::step` into the streaming metrics, every law, every stage,
-/// then a trip's ramp to the park: zero allocations after the first step.
+/// `ClosedLoop::step` into the streaming sinks (metrics, digest), every law,
+/// every stage, then a trip's ramp to the park: zero allocations after the
+/// first step. The untraced `Loop` likewise.
 #[test]
 fn no_allocation_closed_loop_and_sinks() {
     let mut checked = 0;
@@ -172,12 +173,14 @@ fn no_allocation_closed_loop_and_sinks() {
             };
             let mut cl = ClosedLoop::new_sim(&exp).expect("validated");
             let mut m = StreamMetrics::new(exp.ts, exp.k_ss, None);
+            let mut d = Digest::new();
             assert!(cl.step().is_some());
             let mut rows = 0;
             let n = allocations_in(|| {
                 while !cl.finished() {
                     if let Some(r) = cl.step() {
                         m.push(&r);
+                        d.push(&r);
                         rows += 1;
                     }
                     if rows == exp.samples / 2 {
@@ -191,6 +194,10 @@ fn no_allocation_closed_loop_and_sinks() {
                 "{} on {preset:?}: {n} allocations in {rows} rows",
                 info.kind
             );
+            let mut l = Loop::untraced(&exp).expect("validated");
+            assert!(l.step());
+            let n = allocations_in(|| l.run_to_end());
+            assert_eq!(n, 0, "{} on {preset:?}: untraced Loop", info.kind);
             checked += 1;
         }
     }

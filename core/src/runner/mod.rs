@@ -7,11 +7,12 @@
 //!   ([`prepare_param`], [`ClosedLoop::apply`]). What the real-time thread
 //!   of `hw-bridge` and the firmware run.
 //! - [`Sink`]s of its [`Row`]s: [`StreamMetrics`] (every figure of
-//!   [`crate::metrics::compute`], bit-identical, as rows stream), [`Trace`]
-//!   (every row).
+//!   [`crate::metrics::compute`], bit-identical, as rows stream), [`Digest`]
+//!   (the determinism golden, streamable), [`Trace`] (every row, only where
+//!   someone wants the whole trace).
 //! - [`Loop`]: the convenience of the lab, the tuner and the tests: a
-//!   `ClosedLoop` with metrics and the trace; [`run`] runs an experiment to
-//!   the end with it.
+//!   `ClosedLoop` with metrics, digest and, unless [`Loop::untraced`], the
+//!   trace; [`run`] runs an experiment to the end with it.
 //!
 //! Only [`Phase::Run`] rows are the experiment: the metrics, the digest and
 //! `samples` count them. The ramp rows after a trip or a stop are recorded
@@ -34,7 +35,7 @@ mod sink;
 
 pub use crate::metrics::StreamMetrics;
 pub use closed::{Applied, ClosedLoop, ParamChange, Phase, Preview, Row, State, prepare_param};
-pub use sink::{Sink, Trace, csv_header};
+pub use sink::{Digest, Sink, Trace, csv_header};
 
 /// Timing of a paced run, filled by the host that paces it (core keeps no
 /// clock): `{"rate_hz", "jitter_us": {"p50", "p99", "p999", "max"}, "overruns"}`.
@@ -96,7 +97,7 @@ pub struct Summary {
     pub warnings: Vec<String>,
     /// The stage, e.g. `sim:ps1h80` (extension).
     pub stage: String,
-    /// The trace digest as 16 hex digits (extension: the determinism golden).
+    /// The run's [`Digest`] as 16 hex digits (extension: the determinism golden).
     pub digest: String,
     /// The pacing's timing, when a host paced the run in real time
     /// (extension; absent otherwise).
@@ -112,7 +113,7 @@ pub struct Summary {
 pub struct RunOutput {
     /// The JSON summary.
     pub summary: Summary,
-    /// Every row (run and ramp).
+    /// Every row (run and ramp); empty for an untraced run ([`Loop::untraced`]).
     pub trace: Trace,
     /// The stage error that stopped the run early, if any (the trace keeps
     /// what was recorded); a non-finite reading shows as
@@ -122,42 +123,65 @@ pub struct RunOutput {
     pub trip: Option<(usize, TripReason)>,
 }
 
-/// The closed loop with its metrics and trace, one sample at a time: the lab animates it, the tuner runs it, [`run`] runs it
+/// The closed loop with its metrics, digest and (optionally) trace, one
+/// sample at a time: the lab animates it, the tuner runs it, [`run`] runs it
 /// to the end. `hw-bridge`'s real-time thread drives a [`ClosedLoop`] and
 /// its own sinks instead.
 pub struct Loop {
     cl: ClosedLoop,
     metrics: StreamMetrics,
+    digest: Digest,
     trace: Trace,
+    traced: bool,
 }
 
 impl core::fmt::Debug for Loop {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("Loop")
             .field("closed_loop", &self.cl)
+            .field("traced", &self.traced)
             .finish()
     }
 }
 
 impl Loop {
-    /// The loop of a validated experiment on its own (simulated) stage.
+    /// The loop of a validated experiment on its own (simulated) stage,
+    /// recording the trace.
     pub fn new(exp: &Experiment) -> Result<Self, ConfigError> {
-        Self::from_closed_loop(ClosedLoop::new_sim(exp)?, exp)
+        Self::from_closed_loop(ClosedLoop::new_sim(exp)?, exp, true)
     }
 
-    /// The loop of a validated experiment on the given stage (a real one).
+    /// The loop of a validated experiment on the given stage (a real one),
+    /// recording the trace.
     pub fn with_stage(exp: &Experiment, stage: Box<dyn Stage>) -> Result<Self, ConfigError> {
-        Self::from_closed_loop(ClosedLoop::new(exp, stage)?, exp)
+        Self::from_closed_loop(ClosedLoop::new(exp, stage)?, exp, true)
+    }
+
+    /// The loop on the simulated stage without a trace: metrics and digest
+    /// only, in constant memory whatever the run's length.
+    pub fn untraced(exp: &Experiment) -> Result<Self, ConfigError> {
+        Self::from_closed_loop(ClosedLoop::new_sim(exp)?, exp, false)
     }
 
     /// Wraps a closed loop built from `exp` (metrics take `exp`'s
-    /// steady-state start and step), reserving the whole trace.
-    pub fn from_closed_loop(cl: ClosedLoop, exp: &Experiment) -> Result<Self, ConfigError> {
-        let ramp = cl.guard().limits().max_ramp_samples().min(exp.samples);
-        let rows = exp.samples.saturating_add(ramp);
+    /// steady-state start and step); `trace` reserves the whole trace.
+    pub fn from_closed_loop(
+        cl: ClosedLoop,
+        exp: &Experiment,
+        trace: bool,
+    ) -> Result<Self, ConfigError> {
+        let rows = if trace {
+            let ramp = cl.guard().limits().max_ramp_samples().min(exp.samples);
+            exp.samples.saturating_add(ramp)
+        } else {
+            0
+        };
+        let trace_buf = Trace::with_capacity(exp.ts, rows, cl.signal_names());
         Ok(Self {
             metrics: StreamMetrics::new(exp.ts, exp.k_ss, exp.file.reference.as_step()),
-            trace: Trace::with_capacity(exp.ts, rows, cl.signal_names()),
+            digest: Digest::new(),
+            trace: trace_buf,
+            traced: trace,
             cl,
         })
     }
@@ -183,7 +207,7 @@ impl Loop {
         self.cl.finished()
     }
 
-    /// The trace so far.
+    /// The trace so far (empty for an untraced loop).
     pub fn trace(&self) -> &Trace {
         &self.trace
     }
@@ -208,13 +232,16 @@ impl Loop {
         &mut self.cl
     }
 
-    /// One sample: [`ClosedLoop::step`], its row into the metrics and the
-    /// trace. Returns false when the run is over ([`Loop::done`]).
+    /// One sample: [`ClosedLoop::step`], its row into the metrics, the
+    /// digest and the trace. Returns false when the run is over ([`Loop::done`]).
     /// Never allocates.
     pub fn step(&mut self) -> bool {
         if let Some(row) = self.cl.step() {
             self.metrics.push(&row);
-            self.trace.push(&row);
+            self.digest.push(&row);
+            if self.traced {
+                self.trace.push(&row);
+            }
         }
         !self.done()
     }
@@ -264,7 +291,7 @@ impl Loop {
                 metrics: self.metrics.metrics(),
                 warnings,
                 stage: cl.stage_info().name.to_string(),
-                digest: alloc::format!("{:016x}", self.trace.digest()),
+                digest: self.digest.hex(),
                 timing: None,
                 trips: trip.iter().map(|(k, r)| TripRecord::new(*k, r)).collect(),
             },
@@ -279,6 +306,14 @@ impl Loop {
 /// recording the trace.
 pub fn run(exp: &Experiment) -> Result<RunOutput, ConfigError> {
     let mut l = Loop::new(exp)?;
+    l.run_to_end();
+    Ok(l.finish())
+}
+
+/// [`run`] without the trace: the summary only, in constant memory
+/// (`RunOutput::trace` is empty).
+pub fn run_untraced(exp: &Experiment) -> Result<RunOutput, ConfigError> {
+    let mut l = Loop::untraced(exp)?;
     l.run_to_end();
     Ok(l.finish())
 }
@@ -370,6 +405,23 @@ mod tests {
         }
     }
 
+    /// The streamed digest is the trace's; an untraced run gives the same
+    /// summary as a traced one and keeps no row.
+    #[test]
+    fn untraced_summary_and_digest_agree() {
+        for e in several() {
+            let a = run(&e).unwrap();
+            let b = run_untraced(&e).unwrap();
+            assert_eq!(a.summary, b.summary);
+            assert_eq!(
+                a.summary.digest,
+                alloc::format!("{:016x}", a.trace.digest())
+            );
+            assert!(b.trace.is_empty());
+            assert_eq!(a.trace.run_len, a.trace.len());
+        }
+    }
+
     /// One CSV writer: a row's line is the trace's line for it.
     #[test]
     fn row_csv_is_trace_csv() {
@@ -428,7 +480,7 @@ mod tests {
     #[test]
     fn summary_json_extensions() {
         let e = exp("pid", Preset::Ps1h80, ReferenceConfig::default(), 0.05);
-        let mut s = run(&e).unwrap().summary;
+        let mut s = run_untraced(&e).unwrap().summary;
         let j = serde_json::to_value(&s).unwrap();
         assert!(j.get("timing").is_none() && j.get("trips").is_none());
         s.timing = Some(TimingSummary {

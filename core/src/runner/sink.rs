@@ -1,5 +1,5 @@
-//! What consumes the closed loop's rows: the streaming metrics, the full
-//! trace. Each is a [`Sink`]; none allocates per row (the trace
+//! What consumes the closed loop's rows: the streaming metrics, the digest,
+//! the full trace. Each is a [`Sink`]; none allocates per row (the trace
 //! reserves its rows up front, see [`Trace::with_capacity`]).
 
 use alloc::string::{String, ToString};
@@ -27,6 +27,98 @@ impl Sink for StreamMetrics {
     fn push(&mut self, row: &Row<'_>) {
         if row.phase == Phase::Run {
             self.push_sample(row.e, row.y, row.u);
+        }
+    }
+}
+
+/// The multiplier of the digest's word step (FxHash's 64-bit constant).
+const DIGEST_K: u64 = 0x517c_c1b7_2722_0a95;
+/// The digest's start value (FNV-1a's 64-bit offset basis).
+const DIGEST_SEED: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// The determinism golden: a 64-bit hash of every [`Phase::Run`] row's bits,
+/// computed as the rows stream (row-major, one 64-bit word at a time).
+///
+/// Definition (what a firmware or a script must compute to agree):
+/// - start with `h = 0xcbf2_9ce4_8422_2325`;
+/// - for each run row k = 0, 1, …, for each word `w` of the row in this
+///   order: `y_d, y, u, e`, then the controller's signals in the order of
+///   `signal_names`, each as `f64::to_bits`:
+///   `h = (h.rotate_left(5) ^ w).wrapping_mul(0x517c_c1b7_2722_0a95)`;
+/// - then `h ^= rows` (the number of rows) and the avalanche of
+///   MurmurHash3's `fmix64`: `h ^= h >> 33; h *= 0xff51_afd7_ed55_8ccd;
+///   h ^= h >> 33; h *= 0xc4ce_b9fe_1a85_ec53; h ^= h >> 33` (wrapping).
+///
+/// Printed as 16 lower-case hex digits. Each word step is a bijection of
+/// `h` for a fixed `w`, and of `w` for a fixed `h`, so a run that differs
+/// from another in a single word always gets another digest. It replaced
+/// a byte-wise, column-major FNV-1a, which needed the whole trace in
+/// memory and cost a multiply per byte.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Digest {
+    h: u64,
+    rows: u64,
+}
+
+impl Default for Digest {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Digest {
+    /// The digest of no row yet.
+    pub const fn new() -> Self {
+        Self {
+            h: DIGEST_SEED,
+            rows: 0,
+        }
+    }
+
+    #[inline(always)]
+    fn word(&mut self, x: f64) {
+        self.h = (self.h.rotate_left(5) ^ x.to_bits()).wrapping_mul(DIGEST_K);
+    }
+
+    /// Adds one run row given by its values.
+    #[inline]
+    pub fn push_values(&mut self, y_d: f64, y: f64, u: f64, e: f64, signals: &[f64]) {
+        self.word(y_d);
+        self.word(y);
+        self.word(u);
+        self.word(e);
+        for &s in signals {
+            self.word(s);
+        }
+        self.rows += 1;
+    }
+
+    /// Rows hashed.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// The digest of the rows so far.
+    pub fn value(&self) -> u64 {
+        let mut h = self.h ^ self.rows;
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+        h ^ (h >> 33)
+    }
+
+    /// [`Digest::value`] as 16 hex digits, as `summary.digest` prints it.
+    pub fn hex(&self) -> String {
+        alloc::format!("{:016x}", self.value())
+    }
+}
+
+impl Sink for Digest {
+    #[inline]
+    fn push(&mut self, row: &Row<'_>) {
+        if row.phase == Phase::Run {
+            self.push_values(row.y_d, row.y, row.u, row.e, row.signals);
         }
     }
 }
@@ -92,27 +184,17 @@ impl Trace {
         self.y.is_empty()
     }
 
-    /// A 64-bit FNV-1a digest of every column's bits over the run's rows
-    /// (the first `run_len`): the determinism golden.
+    /// The [`Digest`] of the run's rows (the first `run_len`): the same
+    /// value as the streaming digest of the same run.
     pub fn digest(&self) -> u64 {
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        let n = self.run_len.min(self.len());
-        let mut eat = |col: &[f64]| {
-            for x in &col[..n] {
-                for b in x.to_bits().to_le_bytes() {
-                    h ^= u64::from(b);
-                    h = h.wrapping_mul(0x0000_0100_0000_01b3);
-                }
-            }
-        };
-        eat(&self.y_d);
-        eat(&self.y);
-        eat(&self.u);
-        eat(&self.e);
-        for s in &self.signals {
-            eat(s);
+        let mut d = Digest::new();
+        let mut sig = Vec::with_capacity(self.signals.len());
+        for k in 0..self.run_len.min(self.len()) {
+            sig.clear();
+            sig.extend(self.signals.iter().map(|c| c[k]));
+            d.push_values(self.y_d[k], self.y[k], self.u[k], self.e[k], &sig);
         }
-        h
+        d.value()
     }
 
     /// The CSV header: `t_s,y_d_um,y_um,u_v,e_um` then the controller's signals.

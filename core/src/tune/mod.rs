@@ -457,9 +457,10 @@ impl Evaluator for SimEvaluator {
         )
         .map_err(|e| EvalError::Refused(e.to_string()))?;
         // Only the controller table changed since the experiment was
-        // validated: `Loop::new` builds (and so validates) the controller
-        // again, and the stage from the unchanged, validated `[stage]`.
-        let mut l = Loop::new(&self.exp).map_err(|e| EvalError::Refused(e.to_string()))?;
+        // validated: `Loop::untraced` builds (and so validates) the
+        // controller again, and the stage from the unchanged, validated
+        // `[stage]`. The cost needs the metrics only: no trace is kept.
+        let mut l = Loop::untraced(&self.exp).map_err(|e| EvalError::Refused(e.to_string()))?;
         l.run_to_end();
         let out = l.finish();
         match &out.trip {
