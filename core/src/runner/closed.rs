@@ -844,6 +844,16 @@ mod tests {
         }
     }
 
+    /// The loop and a prepared change move between threads (the bridge
+    /// builds them off the real-time thread and hands them over).
+    #[test]
+    fn loop_and_change_are_send() {
+        fn send<T: Send>() {}
+        send::<ClosedLoop>();
+        send::<ParamChange>();
+        send::<TripReason>();
+    }
+
     /// Every law's row carries exactly its named signals.
     #[test]
     fn rows_carry_the_named_signals() {
