@@ -46,7 +46,12 @@ pub fn main(args: RunArgs) -> Result<(), BridgeError> {
         )),
         None => None,
     };
-    let out = runner::run(&exp)?;
+    // `--json` alone keeps no trace: bounded memory however long the run.
+    let out = if csv.is_some() {
+        runner::run(&exp)?
+    } else {
+        runner::run_untraced(&exp)?
+    };
     report(&args, &exp, out, csv)
 }
 
@@ -76,9 +81,9 @@ fn report(
             path: "stdout".into(),
             source,
         })?;
-    match out.stopped {
+    match &out.trip {
         None => Ok(()),
-        Some(e) => Err(BridgeError::Other(format!(
+        Some((_, e)) => Err(BridgeError::Other(format!(
             "the run stopped at sample {} of {}: {e}{}",
             out.summary.samples,
             exp.samples,
