@@ -14,6 +14,11 @@ mod analyze;
 mod autotune;
 mod error;
 mod identify;
+// Parts of their API wait for the session hub and `run --paced` to use them.
+#[allow(dead_code, unused_imports)]
+mod realtime;
+#[allow(dead_code)]
+mod record;
 mod run;
 mod serve;
 mod tune;
@@ -42,6 +47,12 @@ enum Command {
     Autotune(autotune::AutotuneArgs),
     /// Serve the browser lab on 127.0.0.1.
     Serve(serve::ServeArgs),
+    /// Jitter benchmark of the real-time thread (developers).
+    #[command(hide = true)]
+    RtBench(realtime::bench::RtBenchArgs),
+    /// Paces synthetic rows through the recorder (developers, the kill -9 test).
+    #[command(hide = true)]
+    RecordDemo(realtime::bench::RecordDemoArgs),
 }
 
 fn main() -> ExitCode {
@@ -80,6 +91,8 @@ fn main() -> ExitCode {
         Command::Analyze(a) => analyze::main(a),
         Command::Autotune(a) => autotune::main(a),
         Command::Serve(a) => serve::main(a),
+        Command::RtBench(a) => realtime::bench::rt_bench(a),
+        Command::RecordDemo(a) => realtime::bench::record_demo(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

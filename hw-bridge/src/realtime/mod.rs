@@ -1,0 +1,620 @@
+//! The real-time thread: runs a body once per sample time Ts against an
+//! absolute monotonic deadline, measures its own jitter and overruns, and is
+//! never blocked by the network or the disk.
+//!
+//! ```text
+//!            commands: Flag (atomics), queue::spsc          snapshots: TimingWatch
+//!  server ───────────────────────────────► [ rt thread ] ──► stats thread ──► telemetry
+//!                                          body(&Tick)  ──► queue::spsc / record::RowSink ──► hub, disk
+//! ```
+//!
+//! * Schedule: deadline_k = t0 + k·Ts on `CLOCK_MONOTONIC`, slept to with
+//!   `clock_nanosleep(TIMER_ABSTIME)` ([`pacer`]); t0 is one period after the
+//!   thread's setup.
+//! * Jitter: the wake-up lateness, actual start − deadline_k, of every
+//!   sample, in a histogram allocated before the loop ([`Timing`]).
+//! * Overrun: a sample whose body ended after deadline_{k+1}. What follows
+//!   an overrun: the schedule stays absolute and the late samples run at
+//!   once, back to back, until the thread has caught up; no sample is ever
+//!   skipped, because the control law's Ts is the law's (a skipped sample
+//!   would change the discrete-time system the law was designed for, and
+//!   the record would have a hole). Each late sample shows in the jitter.
+//! * Unpaced ([`RtConfig::paced`] false): the same body, back to back,
+//!   never sleeping; `rate_hz` is what was achieved, jitter is zero.
+//! * Real-time scheduling where the OS allows ([`RtSetup`]): SCHED_FIFO for
+//!   the thread, `mlockall(MCL_CURRENT | MCL_FUTURE)` for the process, a
+//!   pre-faulted stack; a refusal is one warning line on stderr and an entry
+//!   in [`RtSetup::warnings`].
+//! * Data leaves the thread only through lock-free SPSC queues ([`queue`],
+//!   [`crate::record::RowSink`]); commands enter through [`Flag`]s and
+//!   queues. An emergency stop is a [`Flag`] the body reads at the top of
+//!   every sample: raised at any time during sample k−1, it is seen by sample
+//!   k, within one sample.
+//! * Live statistics: a helper thread drains the per-sample lateness from a
+//!   queue and publishes a [`Timing`] about every 100 ms ([`TimingWatch`]);
+//!   the real-time thread computes no percentile while it runs.
+
+pub mod bench;
+mod os;
+mod pacer;
+pub mod queue;
+mod stats;
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+pub use queue::{Flag, Rx, Tx, spsc};
+pub use stats::{Jitter, Timing, TimingWatch};
+
+use stats::{Counters, LateStats};
+
+/// How long before each deadline the thread stops sleeping and spins.
+///
+/// Measured with `hw-bridge rt-bench` on the 2-core development VM (see
+/// the commit that set it): with SCHED_FIFO the kernel's wake-up latency
+/// is what a spin can hide, and a spin of 0 was kept because
+/// the lateness it removes is smaller than the load it adds; see
+/// [`bench`] for the measurement.
+pub const DEFAULT_SPIN: Duration = Duration::ZERO;
+
+/// SCHED_FIFO priority of the real-time thread (1–99): above ordinary
+/// threads and below the kernel's highest (migration, watchdog at 99), as
+/// `cyclictest` is commonly run.
+pub const DEFAULT_FIFO_PRIORITY: u8 = 80;
+
+/// How the real-time thread runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RtConfig {
+    /// The sample time Ts (typically 50 µs to 1 ms: 20 kHz to 1 kHz). Must
+    /// be > 0 when `paced`.
+    pub period: Duration,
+    /// True: one sample per `period` on the absolute schedule. False: the
+    /// same body, back to back, as fast as it goes.
+    pub paced: bool,
+    /// Ask for SCHED_FIFO at [`RtConfig::fifo_priority`] (a warning where refused).
+    pub realtime_priority: bool,
+    /// Ask for `mlockall(MCL_CURRENT | MCL_FUTURE)` (a warning where refused).
+    pub lock_memory: bool,
+    /// SCHED_FIFO priority, 1–99 (default [`DEFAULT_FIFO_PRIORITY`]).
+    pub fifo_priority: u8,
+    /// Spin this long before each deadline instead of sleeping (0 to a few
+    /// tens of µs; default [`DEFAULT_SPIN`]). Clamped to the period.
+    pub spin: Duration,
+}
+
+impl Default for RtConfig {
+    /// Paced at 2 kHz (the thesis's rate, Sec. 5.2), real-time priority and
+    /// locked memory asked for, [`DEFAULT_SPIN`].
+    fn default() -> Self {
+        Self {
+            period: Duration::from_micros(500),
+            paced: true,
+            realtime_priority: true,
+            lock_memory: true,
+            fifo_priority: DEFAULT_FIFO_PRIORITY,
+            spin: DEFAULT_SPIN,
+        }
+    }
+}
+
+impl RtConfig {
+    /// Paced at `period`, everything else default.
+    pub fn paced(period: Duration) -> Self {
+        Self {
+            period,
+            ..Self::default()
+        }
+    }
+
+    /// As fast as possible, everything else default (priority and locked
+    /// memory are still asked for: the same thread, only not sleeping).
+    pub fn unpaced() -> Self {
+        Self {
+            paced: false,
+            ..Self::default()
+        }
+    }
+}
+
+/// What the body tells the thread after a sample.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Flow {
+    /// Run the next sample.
+    Continue,
+    /// This was the last sample.
+    Stop,
+}
+
+/// One sample's timing, handed to the body.
+#[derive(Clone, Copy, Debug)]
+pub struct Tick {
+    /// The sample index k, 0, 1, 2, … (never skipping one).
+    pub k: u64,
+    /// deadline_k = t0 + k·Ts (unpaced: when the sample started).
+    pub deadline: Instant,
+    /// How late the sample started, actual start − deadline, ns (unpaced: 0).
+    pub late_ns: u64,
+}
+
+/// The work done once per sample, on the real-time thread. A closure
+/// `FnMut(&Tick) -> Flow` is a body; a struct implementing it gets its state
+/// back from [`RtHandle::join`]. MUST NOT block, allocate or take a lock
+/// shared with another thread: everything in or out goes through
+/// [`queue`], [`Flag`]s and [`crate::record::RowSink`].
+pub trait Body: Send + 'static {
+    /// Runs sample `tick.k`.
+    fn tick(&mut self, tick: &Tick) -> Flow;
+}
+
+impl<F: FnMut(&Tick) -> Flow + Send + 'static> Body for F {
+    fn tick(&mut self, tick: &Tick) -> Flow {
+        self(tick)
+    }
+}
+
+/// What the OS granted the thread.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RtSetup {
+    /// The thread runs under SCHED_FIFO.
+    pub fifo: bool,
+    /// The process's memory is locked (`mlockall`).
+    pub memory_locked: bool,
+    /// One line per refusal (what was refused, why, what it costs), for the
+    /// run's summary; the same lines went to stderr once per process.
+    pub warnings: Vec<String>,
+}
+
+/// Why the real-time thread could not start or did not end well.
+#[derive(Debug, thiserror::Error)]
+pub enum RtError {
+    /// The configuration cannot be run.
+    #[error("real-time loop: {0}")]
+    Config(String),
+    /// The OS would not start a thread.
+    #[error("real-time loop: cannot start a thread: {0}")]
+    Spawn(std::io::Error),
+    /// The monotonic clock cannot be read.
+    #[error("real-time loop: CLOCK_MONOTONIC: {0}")]
+    Clock(nix::errno::Errno),
+    /// The body panicked (the message, if it was a string).
+    #[error("real-time loop: the body panicked: {0}")]
+    Panicked(String),
+}
+
+/// The running thread.
+pub struct RtHandle<B> {
+    thread: JoinHandle<(Timing, B)>,
+    stats: Option<JoinHandle<()>>,
+    setup: RtSetup,
+    stop: Flag,
+    counters: Arc<Counters>,
+    watch: TimingWatch,
+}
+
+impl<B> RtHandle<B> {
+    /// What the OS granted.
+    pub fn setup(&self) -> &RtSetup {
+        &self.setup
+    }
+
+    /// The refusals, one line each (also in [`RtHandle::setup`]).
+    pub fn warnings(&self) -> &[String] {
+        &self.setup.warnings
+    }
+
+    /// Asks the thread to stop before its next sample (the sample running
+    /// now completes). To stop a control loop safely, ask the body instead
+    /// (a [`Flag`] it reads), so that it ramps the output down first.
+    pub fn stop(&self) {
+        self.stop.raise();
+    }
+
+    /// The flag [`RtHandle::stop`] raises, for another thread to hold.
+    pub fn stop_flag(&self) -> Flag {
+        self.stop.clone()
+    }
+
+    /// The live timing snapshots (about every 100 ms), for telemetry.
+    pub fn timing_watch(&self) -> TimingWatch {
+        self.watch.clone()
+    }
+
+    /// The latest live snapshot, if one was published yet.
+    pub fn live_timing(&self) -> Option<Timing> {
+        self.watch.latest().map(|(_, t)| t)
+    }
+
+    /// Samples run so far.
+    pub fn samples(&self) -> u64 {
+        self.counters.samples.load(Ordering::Relaxed)
+    }
+
+    /// True once the loop has ended ([`RtHandle::join`] will not wait).
+    pub fn is_finished(&self) -> bool {
+        self.thread.is_finished()
+    }
+
+    /// Waits for the loop to end; returns its exact timing and the body.
+    pub fn join(mut self) -> Result<(Timing, B), RtError> {
+        let out = self.thread.join().map_err(|p| {
+            // The loop died: let the statistics thread end too.
+            self.counters.done.store(true, Ordering::Release);
+            RtError::Panicked(panic_message(&*p))
+        });
+        if let Some(s) = self.stats.take() {
+            let _ = s.join();
+        }
+        out
+    }
+}
+
+fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = p.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = p.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "(no message)".to_string()
+    }
+}
+
+/// Starts the real-time thread running `body` once per sample; returns when
+/// the thread is set up (priority, memory, stack) and about to run sample 0,
+/// one period later.
+pub fn spawn<B: Body>(cfg: RtConfig, body: B) -> Result<RtHandle<B>, RtError> {
+    if cfg.paced && cfg.period.is_zero() {
+        return Err(RtError::Config("the period must be > 0 when paced".into()));
+    }
+    // Allocated and touched here, before the loop: nothing on the hot path
+    // allocates or takes a first-touch page fault.
+    let late = LateStats::new().map_err(RtError::Config)?;
+    let live_cap = if cfg.paced {
+        let per_s = 1.0 / cfg.period.as_secs_f64();
+        (per_s * 0.5).clamp(4096.0, 131_072.0) as usize
+    } else {
+        1
+    };
+    let (mut live_tx, mut live_rx) = rtrb::RingBuffer::<u64>::new(live_cap);
+    while live_tx.push(0).is_ok() {}
+    while live_rx.pop().is_ok() {}
+
+    let counters = Arc::new(Counters::default());
+    let stop = Flag::new();
+    let watch = TimingWatch::default();
+    let (setup_tx, setup_rx) = mpsc::sync_channel(1);
+
+    let thread = {
+        let counters = Arc::clone(&counters);
+        let stop = stop.clone();
+        std::thread::Builder::new()
+            .name("hw-bridge-rt".into())
+            .stack_size(os::STACK_BYTES)
+            .spawn(move || rt_main(cfg, body, setup_tx, stop, counters, live_tx, late))
+            .map_err(RtError::Spawn)?
+    };
+    let (setup, t0) = match setup_rx.recv() {
+        Ok(Ok(s)) => s,
+        Ok(Err(e)) => {
+            let _ = thread.join();
+            return Err(e);
+        }
+        Err(_) => {
+            return Err(match thread.join() {
+                Err(p) => RtError::Panicked(panic_message(&*p)),
+                Ok(_) => RtError::Config("the thread ended during setup".into()),
+            });
+        }
+    };
+    let stats = {
+        let counters = Arc::clone(&counters);
+        let watch = watch.clone();
+        std::thread::Builder::new()
+            .name("hw-bridge-rt-stats".into())
+            .spawn(move || stats::live_loop(live_rx, counters, watch, t0))
+            .map_err(RtError::Spawn)
+    };
+    let stats = match stats {
+        Ok(s) => Some(s),
+        Err(e) => {
+            stop.raise();
+            let _ = thread.join();
+            return Err(e);
+        }
+    };
+    Ok(RtHandle {
+        thread,
+        stats,
+        setup,
+        stop,
+        counters,
+        watch,
+    })
+}
+
+type SetupReply = Result<(RtSetup, Instant), RtError>;
+
+/// The thread: setup, then the loop.
+fn rt_main<B: Body>(
+    cfg: RtConfig,
+    mut body: B,
+    setup_tx: mpsc::SyncSender<SetupReply>,
+    stop: Flag,
+    counters: Arc<Counters>,
+    mut live_tx: rtrb::Producer<u64>,
+    mut late: LateStats,
+) -> (Timing, B) {
+    let mut setup = RtSetup::default();
+    if cfg.realtime_priority {
+        match os::set_fifo(cfg.fifo_priority) {
+            Ok(()) => setup.fifo = true,
+            Err(w) => {
+                os::warn_once(&os::FIFO_WARNED, &w);
+                setup.warnings.push(w);
+            }
+        }
+    }
+    if cfg.lock_memory {
+        match os::lock_memory() {
+            Ok(()) => setup.memory_locked = true,
+            Err(w) => {
+                os::warn_once(&os::MLOCK_WARNED, &w);
+                setup.warnings.push(w);
+            }
+        }
+    }
+    os::no_timer_slack();
+    os::prefault_stack();
+    let spin = cfg.spin.min(cfg.period);
+    let pacer = match pacer::Pacer::new(cfg.period, spin, cfg.period) {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = setup_tx.send(Err(RtError::Clock(e)));
+            counters.done.store(true, Ordering::Release);
+            return (Timing::default(), body);
+        }
+    };
+    let t0 = pacer.deadline(0);
+    let _ = setup_tx.send(Ok((setup, t0)));
+    drop(setup_tx);
+
+    let paced = cfg.paced;
+    let mut k: u64 = 0;
+    let mut overruns: u64 = 0;
+    let mut first_start: Option<Instant> = None;
+    let mut last_start = t0;
+    loop {
+        if stop.is_raised() {
+            break;
+        }
+        let (deadline, start) = if paced {
+            let d = pacer.deadline(k);
+            pacer.wait(k, d);
+            (d, Instant::now())
+        } else {
+            let now = Instant::now();
+            (now, now)
+        };
+        let late_ns =
+            u64::try_from(start.saturating_duration_since(deadline).as_nanos()).unwrap_or(u64::MAX);
+        first_start.get_or_insert(start);
+        last_start = start;
+        let flow = body.tick(&Tick {
+            k,
+            deadline,
+            late_ns,
+        });
+        if paced {
+            if Instant::now() > pacer.deadline(k + 1) {
+                overruns += 1;
+                counters.overruns.store(overruns, Ordering::Relaxed);
+            }
+            late.record(late_ns);
+            if live_tx.push(late_ns).is_err() {
+                counters.live_lost.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        k += 1;
+        counters.samples.store(k, Ordering::Relaxed);
+        if flow == Flow::Stop {
+            break;
+        }
+    }
+    counters.done.store(true, Ordering::Release);
+    let span = first_start.map_or(Duration::ZERO, |f| last_start - f);
+    let timing = Timing {
+        rate_hz: stats::rate_hz(k, span),
+        jitter_us: late.jitter(),
+        overruns,
+        samples: k,
+    };
+    (timing, body)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn quiet(period: Duration) -> RtConfig {
+        RtConfig {
+            realtime_priority: false,
+            lock_memory: false,
+            ..RtConfig::paced(period)
+        }
+    }
+
+    /// Each sample starts at or after its deadline, and `late_ns` is how
+    /// much after.
+    #[test]
+    fn samples_start_at_or_after_their_deadline() {
+        let h = spawn(quiet(Duration::from_micros(500)), |t: &Tick| {
+            let now = Instant::now();
+            assert!(now >= t.deadline);
+            let late = now.duration_since(t.deadline).as_nanos() as u64;
+            assert!(late >= t.late_ns);
+            if t.k == 99 {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
+        })
+        .unwrap();
+        let (timing, _body) = h.join().unwrap();
+        assert_eq!(timing.samples, 100);
+        assert!(timing.rate_hz > 0.0);
+    }
+
+    /// A body struct gets its state back, and deadlines are exactly k·Ts apart.
+    #[test]
+    fn struct_body_returns_its_state() {
+        struct Rec(Vec<(u64, Instant)>);
+        impl Body for Rec {
+            fn tick(&mut self, t: &Tick) -> Flow {
+                self.0.push((t.k, t.deadline));
+                if self.0.len() == 50 {
+                    Flow::Stop
+                } else {
+                    Flow::Continue
+                }
+            }
+        }
+        let period = Duration::from_micros(333);
+        let h = spawn(quiet(period), Rec(Vec::with_capacity(50))).unwrap();
+        let (timing, Rec(seen)) = h.join().unwrap();
+        assert_eq!(timing.samples, 50);
+        let (_, d0) = seen[0];
+        for (i, (k, d)) in seen.iter().enumerate() {
+            assert_eq!(*k, i as u64);
+            assert_eq!(*d - d0, period * i as u32);
+        }
+    }
+
+    /// An overrun is counted, and no sample is skipped after it: the late
+    /// samples run at once (catch-up) on the same schedule.
+    #[test]
+    fn overrun_counted_and_caught_up() {
+        let period = Duration::from_micros(200);
+        struct Slow(Vec<(u64, u64)>);
+        impl Body for Slow {
+            fn tick(&mut self, t: &Tick) -> Flow {
+                self.0.push((t.k, t.late_ns));
+                if t.k == 5 {
+                    // Five periods of work: samples 6..=9 are due before it ends.
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                if t.k == 19 {
+                    Flow::Stop
+                } else {
+                    Flow::Continue
+                }
+            }
+        }
+        let h = spawn(quiet(period), Slow(Vec::with_capacity(20))).unwrap();
+        let (timing, Slow(seen)) = h.join().unwrap();
+        assert_eq!(timing.samples, 20);
+        assert!(timing.overruns >= 1, "{timing:?}");
+        let ks: Vec<u64> = seen.iter().map(|(k, _)| *k).collect();
+        assert_eq!(ks, (0..20).collect::<Vec<_>>());
+        // Sample 6 was due 200 µs after 5 started but 5 took ≥ 1 ms.
+        assert!(seen[6].1 >= 600_000, "{:?}", seen[6]);
+        assert!(timing.jitter_us.max >= 600.0, "{timing:?}");
+    }
+
+    /// Unpaced: the same body, no sleeping, zero jitter, an achieved rate.
+    #[test]
+    fn unpaced_runs_back_to_back() {
+        let cfg = RtConfig {
+            realtime_priority: false,
+            lock_memory: false,
+            ..RtConfig::unpaced()
+        };
+        let h = spawn(cfg, |t: &Tick| {
+            assert_eq!(t.late_ns, 0);
+            if t.k == 9_999 {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
+        })
+        .unwrap();
+        let (timing, _) = h.join().unwrap();
+        assert_eq!(timing.samples, 10_000);
+        assert_eq!(timing.jitter_us, Jitter::default());
+        assert_eq!(timing.overruns, 0);
+        assert!(timing.rate_hz > 0.0);
+    }
+
+    /// A flag raised from another thread is seen by the next sample: the body
+    /// that checks it at the top of every sample reacts within one sample.
+    #[test]
+    fn flag_seen_by_the_next_sample() {
+        let estop = Flag::new();
+        let raised_at = Arc::new(std::sync::atomic::AtomicU64::new(u64::MAX));
+        let body = {
+            let estop = estop.clone();
+            let raised_at = Arc::clone(&raised_at);
+            move |t: &Tick| {
+                if estop.is_raised() {
+                    // The raiser wrote the sample count it saw before raising.
+                    let at = raised_at.load(Ordering::Acquire);
+                    assert!(t.k <= at + 1, "raised at {at}, seen at {}", t.k);
+                    return Flow::Stop;
+                }
+                Flow::Continue
+            }
+        };
+        let h = spawn(quiet(Duration::from_micros(200)), body).unwrap();
+        while h.samples() < 100 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        // The sample running now is at most `samples()`.
+        raised_at.store(h.samples(), Ordering::Release);
+        estop.raise();
+        let (timing, _) = h.join().unwrap();
+        assert!(timing.samples >= 100);
+    }
+
+    /// `stop` ends the loop before its next sample; live snapshots appear.
+    #[test]
+    fn stop_and_live_snapshots() {
+        let h = spawn(quiet(Duration::from_micros(100)), |_: &Tick| Flow::Continue).unwrap();
+        let watch = h.timing_watch();
+        while watch.latest().is_none() {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let (seq, live) = watch.latest().unwrap();
+        assert!(seq >= 1);
+        assert!(live.samples > 0);
+        h.stop();
+        let (timing, _) = h.join().unwrap();
+        assert!(timing.samples >= live.samples);
+    }
+
+    /// A panicking body is an error from join, not a panic of the caller.
+    #[test]
+    fn panic_is_an_error() {
+        let h = spawn(quiet(Duration::from_micros(100)), |t: &Tick| {
+            if t.k == 3 {
+                panic!("boom");
+            }
+            Flow::Continue
+        })
+        .unwrap();
+        match h.join() {
+            Err(RtError::Panicked(m)) => assert_eq!(m, "boom"),
+            other => panic!("{:?}", other.map(|(t, _)| t)),
+        }
+    }
+
+    /// A zero period cannot be paced.
+    #[test]
+    fn zero_period_refused() {
+        let e = spawn(quiet(Duration::ZERO), |_: &Tick| Flow::Stop)
+            .err()
+            .unwrap();
+        assert!(matches!(e, RtError::Config(_)));
+    }
+}
