@@ -15,7 +15,7 @@
 //!
 //! What survives a crash: the writer formats rows into its own buffer and
 //! hands the kernel only whole rows, at least every [`FLUSH_INTERVAL`] (with
-//! [`POLL`], a row reaches the file about 7 ms after its push at most, when
+//! [`POLL`], a row reaches the file about 4 ms after its push at most, when
 //! the writer gets the CPU). After `kill -9` the file holds every row up to
 //! that moment and no torn row: the page cache outlives the process (a
 //! power cut is another matter: only `finish` fsyncs). A `write()` of a
@@ -44,12 +44,18 @@ use serde_json::{Map, Value, json};
 use crate::realtime::Timing;
 
 /// The writer hands the kernel what it has at least this often.
-pub const FLUSH_INTERVAL: Duration = Duration::from_millis(5);
+pub const FLUSH_INTERVAL: Duration = Duration::from_millis(2);
 /// The writer looks at its queue this often.
 pub const POLL: Duration = Duration::from_millis(1);
 /// The queue holds this many seconds of rows (at the run's Ts), so that a
 /// writer late by far more than its flush cadence drops nothing.
 pub const QUEUE_SECONDS: f64 = 1.0;
+/// The writer thread's SCHED_FIFO priority where the OS allows (below the
+/// real-time loop's [`crate::realtime::DEFAULT_FIFO_PRIORITY`]): a build
+/// loading every core cannot then delay a flush past its cadence. The
+/// writer sleeps between polls and spends a few % of a core formatting at
+/// 20 kHz, so it cannot starve ordinary threads.
+pub const WRITER_FIFO_PRIORITY: u8 = 10;
 /// Columns before the controller's signals: t_s, y_d_um, y_um, u_v, e_um.
 pub const FIXED_COLUMNS: usize = 5;
 
@@ -442,7 +448,10 @@ fn start_writer(
     };
     let handle = std::thread::Builder::new()
         .name("hw-bridge-record".into())
-        .spawn(move || writer.run())
+        .spawn(move || {
+            crate::realtime::try_fifo(WRITER_FIFO_PRIORITY);
+            writer.run()
+        })
         .map_err(|e| RecordError::Thread {
             path,
             why: e.to_string(),

@@ -65,6 +65,15 @@ pub const DEFAULT_SPIN: Duration = Duration::ZERO;
 /// `cyclictest` is commonly run.
 pub const DEFAULT_FIFO_PRIORITY: u8 = 80;
 
+/// Puts the calling thread (a helper of the loop, such as the recorder's
+/// writer) under SCHED_FIFO at `priority`, below the loop's, where the OS
+/// allows; silently stays as it is where not (the loop's own refusal is the
+/// one warned about). Returns whether it was granted.
+pub(crate) fn try_fifo(priority: u8) -> bool {
+    os::no_timer_slack();
+    os::set_fifo(priority).is_ok()
+}
+
 /// How the real-time thread runs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RtConfig {
