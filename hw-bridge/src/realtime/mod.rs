@@ -51,14 +51,22 @@ pub use stats::{Jitter, Timing, TimingWatch};
 
 use stats::{Counters, LateStats};
 
-/// How long before each deadline the thread stops sleeping and spins.
+/// How long before each deadline the thread stops sleeping and spins
+/// (capped at half the period, see [`RtConfig::spin`]).
 ///
-/// Measured with `hw-bridge rt-bench` on the 2-core development VM (see
-/// the commit that set it): with SCHED_FIFO the kernel's wake-up latency
-/// is what a spin can hide, and a spin of 0 was kept because
-/// the lateness it removes is smaller than the load it adds; see
-/// [`bench`] for the measurement.
-pub const DEFAULT_SPIN: Duration = Duration::ZERO;
+/// Measured with `hw-bridge rt-bench` on the 2-core development VM
+/// (SCHED_FIFO granted, 10 s runs): a thread woken by `clock_nanosleep`
+/// starts a median 21–23 µs late at 10 and 20 kHz, 30–40 µs at 2 kHz (the
+/// VM's timer path; SCHED_FIFO and `/dev/cpu_dma_latency` = 0 do not
+/// shorten it), so with no spin the median alone exceeds the 20 µs
+/// budget. Waking 25 µs early and spinning the rest brings the median to
+/// 0.1 µs at 10 and 20 kHz and halves p99 and the overruns at 20 kHz
+/// (p99 181 → 82 µs, overruns 5.3 % → 1.7 % with other builds running). It
+/// costs the spin on one core each sample: 50 % of a core at 20 kHz, 5 % at
+/// 2 kHz. It does not remove the tail: the millisecond stalls seen under
+/// load come from the kernel (PREEMPT_NONE here) and the hypervisor, and
+/// hit a spinning thread too.
+pub const DEFAULT_SPIN: Duration = Duration::from_micros(25);
 
 /// SCHED_FIFO priority of the real-time thread (1–99): above ordinary
 /// threads and below the kernel's highest (migration, watchdog at 99), as
@@ -90,7 +98,8 @@ pub struct RtConfig {
     /// SCHED_FIFO priority, 1–99 (default [`DEFAULT_FIFO_PRIORITY`]).
     pub fifo_priority: u8,
     /// Spin this long before each deadline instead of sleeping (0 to a few
-    /// tens of µs; default [`DEFAULT_SPIN`]). Clamped to the period.
+    /// tens of µs; default [`DEFAULT_SPIN`]). Capped at half the period, so
+    /// that the thread leaves its core at least half of every period.
     pub spin: Duration,
 }
 
@@ -376,7 +385,7 @@ fn rt_main<B: Body>(
     }
     os::no_timer_slack();
     os::prefault_stack();
-    let spin = cfg.spin.min(cfg.period);
+    let spin = cfg.spin.min(cfg.period / 2);
     let pacer = match pacer::Pacer::new(cfg.period, spin, cfg.period) {
         Ok(p) => p,
         Err(e) => {
