@@ -93,7 +93,9 @@ pub struct RtConfig {
     pub paced: bool,
     /// Ask for SCHED_FIFO at [`RtConfig::fifo_priority`] (a warning where refused).
     pub realtime_priority: bool,
-    /// Ask for `mlockall(MCL_CURRENT | MCL_FUTURE)` (a warning where refused).
+    /// Ask for `mlockall(MCL_CURRENT | MCL_FUTURE)` (a warning where
+    /// refused). Process-wide and for the rest of the process: every later
+    /// allocation is resident at once (size buffers accordingly).
     pub lock_memory: bool,
     /// SCHED_FIFO priority, 1–99 (default [`DEFAULT_FIFO_PRIORITY`]).
     pub fifo_priority: u8,
@@ -202,7 +204,9 @@ pub enum RtError {
     Panicked(String),
 }
 
-/// The running thread.
+/// The running thread. Dropping the handle without [`RtHandle::join`]
+/// detaches the thread: it runs on until its body returns [`Flow::Stop`]
+/// (a control loop is not cut off mid-run without its safe stop).
 pub struct RtHandle<B> {
     thread: JoinHandle<(Timing, B)>,
     stats: Option<JoinHandle<()>>,
@@ -257,11 +261,10 @@ impl<B> RtHandle<B> {
 
     /// Waits for the loop to end; returns its exact timing and the body.
     pub fn join(mut self) -> Result<(Timing, B), RtError> {
-        let out = self.thread.join().map_err(|p| {
-            // The loop died: let the statistics thread end too.
-            self.counters.done.store(true, Ordering::Release);
-            RtError::Panicked(panic_message(&*p))
-        });
+        let out = self
+            .thread
+            .join()
+            .map_err(|p| RtError::Panicked(panic_message(&*p)));
         if let Some(s) = self.stats.take() {
             let _ = s.join();
         }
@@ -364,6 +367,15 @@ fn rt_main<B: Body>(
     mut live_tx: rtrb::Producer<u64>,
     mut late: LateStats,
 ) -> (Timing, B) {
+    // However the thread ends (a return, a panicking body), the statistics
+    // thread is told, so that it ends too.
+    struct DoneOnDrop(Arc<Counters>);
+    impl Drop for DoneOnDrop {
+        fn drop(&mut self) {
+            self.0.done.store(true, Ordering::Release);
+        }
+    }
+    let _done = DoneOnDrop(Arc::clone(&counters));
     let mut setup = RtSetup::default();
     if cfg.realtime_priority {
         match os::set_fifo(cfg.fifo_priority) {
@@ -390,7 +402,6 @@ fn rt_main<B: Body>(
         Ok(p) => p,
         Err(e) => {
             let _ = setup_tx.send(Err(RtError::Clock(e)));
-            counters.done.store(true, Ordering::Release);
             return (Timing::default(), body);
         }
     };
