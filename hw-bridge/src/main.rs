@@ -14,6 +14,11 @@ mod analyze;
 mod autotune;
 mod error;
 mod identify;
+// Parts of their API wait for the session hub and `run --paced` to use them.
+#[allow(dead_code, unused_imports)]
+mod realtime;
+#[allow(dead_code)]
+mod record;
 mod run;
 mod serve;
 mod server;
@@ -43,6 +48,12 @@ enum Command {
     Autotune(autotune::AutotuneArgs),
     /// Serve the browser lab, and a stage to it over WebSocket (loopback only by default).
     Serve(serve::ServeArgs),
+    /// Jitter benchmark of the real-time thread (developers).
+    #[command(hide = true)]
+    RtBench(realtime::bench::RtBenchArgs),
+    /// Paces synthetic rows through the recorder (developers, the kill -9 test).
+    #[command(hide = true)]
+    RecordDemo(realtime::bench::RecordDemoArgs),
 }
 
 fn main() -> ExitCode {
@@ -81,6 +92,8 @@ fn main() -> ExitCode {
         Command::Analyze(a) => analyze::main(a),
         Command::Autotune(a) => autotune::main(a),
         Command::Serve(a) => serve::main(a),
+        Command::RtBench(a) => realtime::bench::rt_bench(a),
+        Command::RecordDemo(a) => realtime::bench::record_demo(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
