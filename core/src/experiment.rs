@@ -13,9 +13,16 @@ use crate::params::{Params, Value};
 use crate::reference::ReferenceConfig;
 use crate::stage::StageConfig;
 
-/// The most samples one run may have (memory for the trace is reserved up
-/// front: 10 M samples ≈ 400 MB of columns).
-pub const MAX_SAMPLES: usize = 10_000_000;
+/// The most samples one run may have: one hour at 20 kHz. A run streams in
+/// constant memory (`runner::ClosedLoop`), so only its time is bounded;
+/// keeping the whole trace in memory is bounded by [`MAX_TRACE_SAMPLES`].
+pub const MAX_SAMPLES: usize = 72_000_000;
+
+/// The most samples of a run whose whole trace is kept in memory (the lab,
+/// `identify`; the trace is reserved up front: 10 M samples ≈ 400 MB of
+/// columns). `hw-bridge run --json`, `--csv` and `--record-dir` stream
+/// instead and take any run up to [`MAX_SAMPLES`].
+pub const MAX_TRACE_SAMPLES: usize = 10_000_000;
 
 /// The `[run]` table.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

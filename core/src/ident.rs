@@ -101,15 +101,17 @@ impl Excitation {
             ));
         }
         let n = self.duration_s / ts;
-        if !(self.duration_s.is_finite() && n >= 1.0 && n <= crate::experiment::MAX_SAMPLES as f64)
+        if !(self.duration_s.is_finite()
+            && n >= 1.0
+            && n <= crate::experiment::MAX_TRACE_SAMPLES as f64)
         {
             return Err(out_of_range(
                 "excitation.duration_s",
                 self.duration_s,
                 format!(
                     "[{ts}, {}] (1 to {} samples at Ts = {ts} s)",
-                    ts * crate::experiment::MAX_SAMPLES as f64,
-                    crate::experiment::MAX_SAMPLES
+                    ts * crate::experiment::MAX_TRACE_SAMPLES as f64,
+                    crate::experiment::MAX_TRACE_SAMPLES
                 ),
             ));
         }
@@ -124,7 +126,7 @@ impl Excitation {
 pub fn random_steps(exc: &Excitation, ts: f64) -> Vec<f64> {
     let n = libm::round(exc.duration_s / ts);
     let n = if n.is_finite() && n >= 1.0 {
-        (n as usize).min(crate::experiment::MAX_SAMPLES)
+        (n as usize).min(crate::experiment::MAX_TRACE_SAMPLES)
     } else {
         0
     };

@@ -12,16 +12,15 @@ use clap::{Parser, Subcommand};
 
 mod analyze;
 mod autotune;
+mod backend;
 mod error;
 mod identify;
-// Parts of their API wait for the session hub and `run --paced` to use them.
-#[allow(dead_code, unused_imports)]
 mod realtime;
-#[allow(dead_code)]
 mod record;
 mod run;
 mod serve;
 mod server;
+mod session;
 mod tune;
 
 pub use error::BridgeError;

@@ -215,11 +215,6 @@ impl RowSink {
         }
         self.push(k, y_d, y, u, e, signals)
     }
-
-    /// Rows dropped so far (by this sink and by a failed writer).
-    pub fn dropped(&self) -> u64 {
-        self.shared.rows_dropped.load(Ordering::Relaxed)
-    }
 }
 
 /// A record being written: the files, the writer thread, the meta data.

@@ -10,11 +10,17 @@ use std::fmt::Write as _;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
 use piezolab_core::reference::ReferenceConfig;
-use piezolab_core::runner::{self, RunOutput, Summary};
-use piezolab_core::{ConfigError, Experiment, ExperimentFile, Trace};
+use piezolab_core::runner::{self, Loop, Row, RunOutput, Sink, Summary};
+use piezolab_core::{ConfigError, Experiment, ExperimentFile};
 
 use crate::BridgeError;
+use crate::backend::Backend;
+use crate::session::{LiveRun, Plan};
 
 /// Options of `hw-bridge run`.
 #[derive(clap::Args, Debug)]
@@ -25,55 +31,148 @@ pub struct RunArgs {
     #[arg(long)]
     pub json: bool,
     /// Write the trace as CSV to this file (header `t_s,y_d_um,y_um,u_v,e_um`
-    /// then the controller's own signals).
+    /// then the controller's own signals), streamed as the run goes.
     #[arg(long, value_name = "OUT")]
     pub csv: Option<PathBuf>,
+    /// Pace the run in real time at Ts on the real-time thread (the JSON
+    /// gains `timing`: rate, jitter percentiles, overruns).
+    #[arg(long)]
+    pub paced: bool,
+    /// Run at this sample rate instead of the file's `run.sample_time_s`
+    /// (Ts = 1/R; the run keeps its duration), Hz.
+    #[arg(long, value_name = "R")]
+    pub rate_hz: Option<f64>,
+    /// The stage: `sim` (the file's simulated stage) or `serial:PATH` (a DAQ
+    /// microcontroller, or `hw-bridge emulate-stage`).
+    #[arg(long, value_name = "sim | serial:PATH", default_value = "sim",
+          value_parser = crate::serve::parse_backend)]
+    pub backend: Backend,
+    /// Record every sample to `DIR/NAME.csv` and the summary to
+    /// `DIR/NAME.json` as the run goes (flushed every few ms).
+    #[arg(long, value_name = "DIR")]
+    pub record_dir: Option<PathBuf>,
 }
 
 /// Runs `hw-bridge run`.
 pub fn main(args: RunArgs) -> Result<(), BridgeError> {
-    let file = load(&args.file)?;
+    let mut file = load(&args.file)?;
+    if let Some(r) = args.rate_hz {
+        if !(r.is_finite() && r > 0.0) {
+            return Err(ConfigError::invalid(
+                "--rate-hz",
+                format!("{r}: expected a rate above 0 Hz"),
+            )
+            .into());
+        }
+        file.run.sample_time_s = 1.0 / r;
+    }
     let exp = Experiment::new(file)?;
+    let live = args.paced || args.backend != Backend::Sim || args.record_dir.is_some();
+    if live {
+        if args.csv.is_some() {
+            return Err(ConfigError::invalid(
+                "--csv",
+                "with --paced, --backend or --record-dir, the trace is recorded by \
+                 --record-dir (the same columns): give that instead",
+            )
+            .into());
+        }
+        return run_live(&args, exp);
+    }
     // Open the CSV before the run: an unwritable path fails at once, not
     // after the run's time is spent.
     let csv = match &args.csv {
-        Some(path) => Some((
-            path,
-            std::fs::File::create(path).map_err(|source| BridgeError::Write {
-                path: path.display().to_string(),
-                source,
-            })?,
-        )),
+        Some(path) => Some(CsvSink::create(path, exp.ts)?),
         None => None,
     };
-    // `--json` alone keeps no trace: bounded memory however long the run.
-    let out = if csv.is_some() {
-        runner::run(&exp)?
-    } else {
-        runner::run_untraced(&exp)?
-    };
-    report(&args, &exp, out, csv)
+    // No trace in memory: the CSV streams, the metrics and the digest too,
+    // so memory stays bounded however long the run.
+    let lp = Loop::untraced(&exp)?;
+    let (out, csv) = run_to_end(lp, csv);
+    if let Some(c) = csv {
+        c.finish()?;
+    }
+    report(
+        &args,
+        &exp,
+        &out.summary,
+        out.trip.as_ref().map(|t| t.1.to_string()),
+    )
 }
 
-/// Writes the CSV (every recorded row, even of a run stopped early), prints
-/// the summary, and turns an early stop into an error (exit status 1).
+/// Runs a loop to its end, streaming its rows into the CSV, if any.
+fn run_to_end(mut lp: Loop, mut csv: Option<CsvSink>) -> (RunOutput, Option<CsvSink>) {
+    match &mut csv {
+        Some(c) => {
+            c.header(lp.closed_loop().signal_names());
+            while lp.step_with(c) {}
+        }
+        None => lp.run_to_end(),
+    }
+    (lp.finish(), csv)
+}
+
+/// The run on the real-time thread (`--paced`, `--backend`, `--record-dir`):
+/// the same path `hw-bridge serve` runs experiments on. SIGINT and SIGTERM
+/// stop the run: the output ramps to the safe value, the stage is parked,
+/// the record is closed with every sample, and the status is 1.
+fn run_live(args: &RunArgs, exp: Experiment) -> Result<(), BridgeError> {
+    let signalled = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&signalled))
+            .map_err(|e| BridgeError::Other(format!("signal handlers: {e}")))?;
+    }
+    let samples = exp.samples;
+    let plan = Plan {
+        exp: exp.clone(),
+        backend: args.backend.clone(),
+        paced: args.paced,
+        record_dir: args.record_dir.clone(),
+        record_tag: "run".into(),
+        watchdog: None,
+    };
+    let live = LiveRun::start(plan)?;
+    let controls = live.controls();
+    while !live.is_finished() {
+        if signalled.load(Ordering::Relaxed) {
+            controls.stop.raise();
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let out = live.finish()?;
+    if let Some(r) = &out.record {
+        eprintln!(
+            "hw-bridge: recorded {} and {}",
+            r.csv.display(),
+            r.json.display()
+        );
+    }
+    let mut stopped = out.summary.trips.first().map(|t| t.reason.clone());
+    if stopped.is_none() && out.summary.samples < samples {
+        stopped = Some(if signalled.load(Ordering::Relaxed) {
+            "stopped by a signal".to_string()
+        } else {
+            "stopped".to_string()
+        });
+    }
+    report(args, &exp, &out.summary, stopped)
+}
+
+/// Prints the summary, and turns an early stop into an error (exit status 1).
 fn report(
     args: &RunArgs,
     exp: &Experiment,
-    out: RunOutput,
-    csv: Option<(&PathBuf, std::fs::File)>,
+    summary: &Summary,
+    stopped: Option<String>,
 ) -> Result<(), BridgeError> {
-    if let Some((path, f)) = csv {
-        write_csv(&out.trace, path, f)?;
-    }
     let stdout = std::io::stdout();
     let mut w = stdout.lock();
     let printed = if args.json {
-        serde_json::to_writer(&mut w, &out.summary)
+        serde_json::to_writer(&mut w, summary)
             .map_err(std::io::Error::other)
             .and_then(|()| writeln!(w))
     } else {
-        w.write_all(human(&args.file, exp, &out.summary).as_bytes())
+        w.write_all(human(&args.file, exp, summary).as_bytes())
     };
     printed
         .and_then(|()| w.flush())
@@ -81,13 +180,13 @@ fn report(
             path: "stdout".into(),
             source,
         })?;
-    match &out.trip {
+    match stopped {
         None => Ok(()),
-        Some((_, e)) => Err(BridgeError::Other(format!(
+        Some(e) => Err(BridgeError::Other(format!(
             "the run stopped at sample {} of {}: {e}{}",
-            out.summary.samples,
+            summary.samples,
             exp.samples,
-            if args.csv.is_some() {
+            if args.csv.is_some() || args.record_dir.is_some() {
                 " (the CSV holds every sample recorded)"
             } else {
                 ""
@@ -204,7 +303,7 @@ pub fn parse_reference_csv(text: &str, ts: f64) -> Result<Vec<f64>, (Option<usiz
     Ok(values)
 }
 
-/// `io::Write` seen as `fmt::Write` for [`Trace::write_csv`], keeping the I/O error.
+/// `io::Write` seen as `fmt::Write` for core's row formatting, keeping the I/O error.
 struct FmtIo<W: Write> {
     inner: W,
     err: Option<std::io::Error>,
@@ -212,6 +311,9 @@ struct FmtIo<W: Write> {
 
 impl<W: Write> std::fmt::Write for FmtIo<W> {
     fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        if self.err.is_some() {
+            return Err(std::fmt::Error);
+        }
         self.inner.write_all(s.as_bytes()).map_err(|e| {
             self.err = Some(e);
             std::fmt::Error
@@ -219,27 +321,62 @@ impl<W: Write> std::fmt::Write for FmtIo<W> {
     }
 }
 
-/// Writes the trace (every recorded row) through a buffer.
-fn write_csv(trace: &Trace, path: &Path, f: std::fs::File) -> Result<(), BridgeError> {
-    let fail = |source| BridgeError::Write {
-        path: path.display().to_string(),
-        source,
-    };
-    let mut w = FmtIo {
-        inner: BufWriter::new(f),
-        err: None,
-    };
-    if trace.write_csv(&mut w).is_err() {
-        return Err(fail(w.err.unwrap_or_else(|| {
-            std::io::Error::other("formatting the trace failed")
-        })));
+/// `--csv`: every row as the run streams it, formatted by core (the same
+/// line as [`piezolab_core::Trace::write_csv`]), through a buffer. The
+/// first write error is kept and reported at the end; the run goes on.
+struct CsvSink {
+    path: PathBuf,
+    w: FmtIo<BufWriter<std::fs::File>>,
+    ts: f64,
+}
+
+impl CsvSink {
+    fn create(path: &Path, ts: f64) -> Result<Self, BridgeError> {
+        let f = std::fs::File::create(path).map_err(|source| BridgeError::Write {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            w: FmtIo {
+                inner: BufWriter::with_capacity(1 << 16, f),
+                err: None,
+            },
+            ts,
+        })
     }
-    w.inner.flush().map_err(fail)?;
-    w.inner
-        .into_inner()
-        .map_err(|e| fail(e.into_error()))?
-        .sync_all()
-        .map_err(fail)
+
+    fn header(&mut self, signals: &[&str]) {
+        use std::fmt::Write as _;
+        let _ = writeln!(self.w, "{}", runner::csv_header(signals));
+    }
+
+    fn finish(mut self) -> Result<(), BridgeError> {
+        let path = self.path.display().to_string();
+        let fail = |source| BridgeError::Write {
+            path: path.clone(),
+            source,
+        };
+        if let Some(e) = self.w.err.take() {
+            return Err(fail(e));
+        }
+        self.w.inner.flush().map_err(fail)?;
+        self.w
+            .inner
+            .into_inner()
+            .map_err(|e| fail(e.into_error()))?
+            .sync_all()
+            .map_err(fail)
+    }
+}
+
+impl Sink for CsvSink {
+    fn push(&mut self, row: &Row<'_>) {
+        use std::fmt::Write as _;
+        let _ = row
+            .write_csv(&mut self.w, self.ts)
+            .and_then(|()| self.w.write_char('\n'));
+    }
 }
 
 /// The short human-readable summary printed without `--json`.
@@ -324,9 +461,12 @@ mod tests {
             k: 0,
             fail_at: 37,
         });
-        let mut l = Loop::with_stage(&exp, stage).unwrap();
-        l.run_to_end();
-        let out = l.finish();
+        let dir = std::env::temp_dir().join(format!("hw-bridge-stop-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("trace.csv");
+        let l = Loop::with_stage(&exp, stage).unwrap();
+        let (out, csv) = run_to_end(l, Some(CsvSink::create(&path, exp.ts).unwrap()));
+        csv.unwrap().finish().unwrap();
         assert_eq!(out.summary.samples, 37);
         assert!(
             out.summary
@@ -334,16 +474,17 @@ mod tests {
                 .iter()
                 .any(|w| w.contains("stopped at sample 37"))
         );
-        let dir = std::env::temp_dir().join(format!("hw-bridge-stop-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("trace.csv");
         let args = RunArgs {
             file: "x.toml".into(),
             json: true,
             csv: Some(path.clone()),
+            paced: false,
+            rate_hz: None,
+            backend: Backend::Sim,
+            record_dir: None,
         };
-        let file = std::fs::File::create(&path).unwrap();
-        let e = report(&args, &exp, out, Some((&path, file))).unwrap_err();
+        let why = out.trip.as_ref().map(|t| t.1.to_string());
+        let e = report(&args, &exp, &out.summary, why).unwrap_err();
         assert_eq!(e.exit_code(), 1);
         assert!(e.one_line().contains("stopped at sample 37 of 100"), "{e}");
         let text = std::fs::read_to_string(&path).unwrap();

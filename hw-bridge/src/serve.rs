@@ -3,9 +3,8 @@
 //! This file is the command line and the wiring: it checks the options,
 //! binds the socket, prints the two URLs, and runs [`crate::server::serve`]
 //! until SIGINT or SIGTERM. The server itself (files, checks, limits) is
-//! `server/`; the session layer that will drive the stage gets
-//! [`SessionConfig`] and implements [`SessionHandler`]; until it exists,
-//! `/ws` is served by [`EchoStandIn`].
+//! `server/`; the session layer that drives the stage ([`Hub`]) gets
+//! [`SessionConfig`] and implements [`SessionHandler`].
 //!
 //! stdout is exactly two lines, each flushed as written:
 //! `http://127.0.0.1:PORT/?token=TOKEN` (the page to open; with `--listen`,
@@ -22,7 +21,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::BridgeError;
-use crate::server::{self, EchoStandIn, Origin, ServerConfig, SessionHandler, Token, WwwRoot, log};
+use crate::server::{self, Origin, ServerConfig, SessionHandler, Token, WwwRoot, log};
+use crate::session::Hub;
 
 /// The stage a `serve` session drives.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -44,7 +44,7 @@ impl fmt::Display for Backend {
 }
 
 /// Parses `--backend`: `sim` or `serial:PATH`.
-fn parse_backend(s: &str) -> Result<Backend, String> {
+pub fn parse_backend(s: &str) -> Result<Backend, String> {
     match s.split_once(':') {
         None if s == "sim" => Ok(Backend::Sim),
         Some(("serial", path)) if !path.is_empty() => Ok(Backend::Serial(PathBuf::from(path))),
@@ -217,16 +217,15 @@ async fn run(
             None => "not recording".into(),
         }
     ));
-    // The stand-in until the session hub is built from `session`.
-    log(format_args!(
-        "no session layer yet: /ws echoes binary messages (stand-in)"
-    ));
-    let handler: Arc<dyn SessionHandler> = Arc::new(EchoStandIn);
-    server::serve(cfg, listener, handler, shutdown)
-        .await
-        .map_err(|e| BridgeError::Other(format!("server: {e}")))?;
-    // Here the session layer parks the stage, then closes its clients.
-    Ok(())
+    let facts = crate::backend::facts(&session.backend)?;
+    let hub = Hub::new(session, facts);
+    hub.start();
+    let handler: Arc<dyn SessionHandler> = Arc::new(Arc::clone(&hub));
+    let served = server::serve(cfg, listener, handler, shutdown).await;
+    // The server has stopped accepting: park the stage (ramp at the slew
+    // limit), close the record, then let the runtime cut the clients.
+    hub.shutdown().await;
+    served.map_err(|e| BridgeError::Other(format!("server: {e}")))
 }
 
 /// Resolves on the first SIGINT or SIGTERM (handlers installed now).

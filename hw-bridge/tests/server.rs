@@ -17,6 +17,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use futures_util::{SinkExt, StreamExt};
+use piezolab_core::protocol::lab::{ClientMsg, ServerMsg};
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::http::HeaderValue;
 use tokio_tungstenite::tungstenite::{Error as WsError, Message};
@@ -579,7 +580,7 @@ async fn websocket_refusals() {
 }
 
 /// The right token from the bridge's own origin gets through (101) and the
-/// stand-in session echoes; so does an `--allow-origin` origin, exactly.
+/// session welcomes it; so does an `--allow-origin` origin, exactly.
 #[tokio::test]
 async fn authorised_client_gets_through() {
     let b = Bridge::start(&["--allow-origin", "https://Lab.Example.org/"]);
@@ -594,9 +595,13 @@ async fn authorised_client_gets_through() {
                 .await
                 .unwrap();
         assert_eq!(resp.status().as_u16(), 101);
-        ws.send(Message::binary(vec![1u8, 2, 3])).await.unwrap();
-        let echo = ws.next().await.unwrap().unwrap();
-        assert_eq!(echo, Message::binary(vec![1u8, 2, 3]), "{origin}");
+        // The session answers a Hello with its Welcome.
+        ws.send(Message::binary(hello(7))).await.unwrap();
+        let reply = next_binary(&mut ws).await;
+        assert!(
+            matches!(ServerMsg::decode(&reply), Ok(ServerMsg::Welcome { .. })),
+            "{origin}: {reply:?}"
+        );
         ws.send(Message::Close(None)).await.unwrap();
         // The server answers the Close and the stream ends.
         while let Some(m) = ws.next().await {
@@ -618,21 +623,26 @@ async fn authorised_client_gets_through() {
 }
 
 /// A WebSocket message over the cap closes the socket instead of being
-/// buffered; one under it is echoed.
+/// buffered; one under it is read (and answered as the bad frame it is).
 #[tokio::test]
 async fn websocket_message_size_is_capped() {
     const MAX: usize = 8 << 20;
     let b = Bridge::start(&[]);
     let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
     let (mut ws, _) = tokio_tungstenite::connect_async(req).await.unwrap();
+    // 1 MiB of garbage is a malformed frame: an Error reply, the socket stays up.
     let ok = vec![7u8; 1 << 20];
-    ws.send(Message::binary(ok.clone())).await.unwrap();
-    assert_eq!(ws.next().await.unwrap().unwrap(), Message::binary(ok));
+    ws.send(Message::binary(ok)).await.unwrap();
+    let reply = next_binary(&mut ws).await;
+    assert!(
+        matches!(ServerMsg::decode(&reply), Ok(ServerMsg::Error { .. })),
+        "{reply:?}"
+    );
     // The send itself may fail once the server has closed.
     let _ = ws.send(Message::binary(vec![0u8; MAX + 1])).await;
     loop {
         match ws.next().await {
-            Some(Ok(Message::Binary(_))) => panic!("an oversized message was echoed"),
+            Some(Ok(Message::Binary(_))) => panic!("an oversized message was answered"),
             Some(Ok(_)) => {}
             Some(Err(_)) | None => break,
         }
@@ -712,8 +722,9 @@ fn slow_headers_are_cut() {
 }
 
 /// The idle timeout (here 800 ms, with a long header timeout): a silent
-/// TCP connection and a silent WebSocket are closed; a WebSocket that talks
-/// more often than the timeout stays up for several timeouts.
+/// TCP connection and a half-sent request are closed; a WebSocket that
+/// talks stays up for several timeouts, and so does a quiet one, which the
+/// session pings more often than the timeout.
 #[tokio::test]
 async fn idle_connections_are_closed() {
     let b = Bridge::start(&["--idle-timeout-ms", "800", "--header-timeout-ms", "60000"]);
@@ -734,21 +745,23 @@ async fn idle_connections_are_closed() {
     let (mut talker, _) = tokio_tungstenite::connect_async(req()).await.unwrap();
     let (mut quiet, _) = tokio_tungstenite::connect_async(req()).await.unwrap();
     let t0 = Instant::now();
-    // 20 messages 100 ms apart: 2 s, two and a half idle timeouts.
-    for i in 0..20u8 {
-        talker.send(Message::binary(vec![i])).await.unwrap();
-        assert_eq!(
-            talker.next().await.unwrap().unwrap(),
-            Message::binary(vec![i])
-        );
+    // 20 requests 100 ms apart: 2 s, two and a half idle timeouts.
+    for i in 0..20u32 {
+        talker.send(Message::binary(hello(i))).await.unwrap();
+        let reply = next_binary(&mut talker).await;
+        assert!(ServerMsg::decode(&reply).is_ok(), "{reply:?}");
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     assert!(t0.elapsed() > Duration::from_millis(1900));
-    // The quiet one was cut meanwhile.
-    let end = tokio::time::timeout(Duration::from_secs(8), quiet.next()).await;
+    // The quiet WebSocket is kept up by the session's pings (a third of the
+    // idle timeout): it still answers after 2 s of saying nothing.
+    quiet.send(Message::binary(hello(1))).await.unwrap();
+    let reply = tokio::time::timeout(Duration::from_secs(8), next_binary(&mut quiet))
+        .await
+        .expect("the quiet WebSocket was cut although the session pings it");
     assert!(
-        matches!(end, Ok(None | Some(Err(_)))),
-        "the silent WebSocket is still up: {end:?}"
+        matches!(ServerMsg::decode(&reply), Ok(ServerMsg::Welcome { .. })),
+        "{reply:?}"
     );
     let (silent_closed, partial_closed) = raw.await.unwrap();
     assert!(silent_closed, "a silent connection was kept");
@@ -957,10 +970,11 @@ async fn listen_address() {
     assert_eq!(evil.status, 403);
     let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
     let (mut ws, _) = tokio_tungstenite::connect_async(req).await.unwrap();
-    ws.send(Message::binary(vec![9u8])).await.unwrap();
-    assert_eq!(
-        ws.next().await.unwrap().unwrap(),
-        Message::binary(vec![9u8])
+    ws.send(Message::binary(hello(9))).await.unwrap();
+    let reply = next_binary(&mut ws).await;
+    assert!(
+        matches!(ServerMsg::decode(&reply), Ok(ServerMsg::Welcome { .. })),
+        "{reply:?}"
     );
     // Loopback stays quiet.
     let lo = Bridge::start(&["--listen", "127.0.0.1"]);
@@ -1009,5 +1023,30 @@ fn command_line() {
         all.extend_from_slice(args);
         let line = refused(&all);
         assert!(line.contains(want), "{args:?}: {line}");
+    }
+}
+
+/// A Hello frame of the lab protocol.
+fn hello(seq: u32) -> Vec<u8> {
+    let mut v = Vec::new();
+    ClientMsg::Hello {
+        version: piezolab_core::protocol::lab::VERSION,
+        name: "server test".into(),
+    }
+    .encode(seq, &mut v);
+    v
+}
+
+/// The next binary message (pings and pongs skipped).
+async fn next_binary<S>(ws: &mut S) -> Vec<u8>
+where
+    S: futures_util::Stream<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
+{
+    loop {
+        match ws.next().await {
+            Some(Ok(Message::Binary(b))) => return b.to_vec(),
+            Some(Ok(_)) => {}
+            other => panic!("no binary message: {other:?}"),
+        }
     }
 }

@@ -170,6 +170,19 @@ impl Loop {
         exp: &Experiment,
         trace: bool,
     ) -> Result<Self, ConfigError> {
+        if trace && exp.samples > crate::experiment::MAX_TRACE_SAMPLES {
+            return Err(ConfigError::invalid(
+                "run.duration_s",
+                alloc::format!(
+                    "gives {} samples; a run whose whole trace is kept in memory holds at \
+                     most {} (hw-bridge run --json, --csv and --record-dir stream any \
+                     length up to {})",
+                    exp.samples,
+                    crate::experiment::MAX_TRACE_SAMPLES,
+                    crate::experiment::MAX_SAMPLES
+                ),
+            ));
+        }
         let rows = if trace {
             let ramp = cl.guard().limits().max_ramp_samples().min(exp.samples);
             exp.samples.saturating_add(ramp)
@@ -242,6 +255,20 @@ impl Loop {
             if self.traced {
                 self.trace.push(&row);
             }
+        }
+        !self.done()
+    }
+
+    /// [`Loop::step`], with each row also handed to `extra` (the bridge's
+    /// record and telemetry queues). Never allocates (unless `extra` does).
+    pub fn step_with(&mut self, extra: &mut dyn Sink) -> bool {
+        if let Some(row) = self.cl.step() {
+            self.metrics.push(&row);
+            self.digest.push(&row);
+            if self.traced {
+                self.trace.push(&row);
+            }
+            extra.push(&row);
         }
         !self.done()
     }

@@ -3,9 +3,9 @@
 //! never blocked by the network or the disk.
 //!
 //! ```text
-//!            commands: Flag (atomics), queue::spsc          snapshots: TimingWatch
+//!            commands: Flag (atomics), rtrb queues          snapshots: TimingWatch
 //!  server ───────────────────────────────► [ rt thread ] ──► stats thread ──► telemetry
-//!                                          body(&Tick)  ──► queue::spsc / record::RowSink ──► hub, disk
+//!                                          body(&Tick)  ──► rtrb queues / record::RowSink ──► hub, disk
 //! ```
 //!
 //! * Schedule: deadline_k = t0 + k·Ts on `CLOCK_MONOTONIC`, slept to with
@@ -46,8 +46,10 @@ use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-pub use queue::{Flag, Rx, Tx, spsc};
-pub use stats::{Jitter, Timing, TimingWatch};
+pub use queue::Flag;
+#[cfg(test)]
+use stats::Jitter;
+pub use stats::{Timing, TimingWatch};
 
 use stats::{Counters, LateStats};
 
@@ -230,16 +232,13 @@ impl<B> RtHandle<B> {
     /// Asks the thread to stop before its next sample (the sample running
     /// now completes). To stop a control loop safely, ask the body instead
     /// (a [`Flag`] it reads), so that it ramps the output down first.
+    #[cfg_attr(not(test), allow(dead_code))] // the tests and rt-bench use it
     pub fn stop(&self) {
         self.stop.raise();
     }
 
-    /// The flag [`RtHandle::stop`] raises, for another thread to hold.
-    pub fn stop_flag(&self) -> Flag {
-        self.stop.clone()
-    }
-
     /// The live timing snapshots (about every 100 ms), for telemetry.
+    #[cfg_attr(not(test), allow(dead_code))] // the tests and rt-bench use it
     pub fn timing_watch(&self) -> TimingWatch {
         self.watch.clone()
     }
@@ -250,6 +249,7 @@ impl<B> RtHandle<B> {
     }
 
     /// Samples run so far.
+    #[cfg_attr(not(test), allow(dead_code))] // the tests and rt-bench use it
     pub fn samples(&self) -> u64 {
         self.counters.samples.load(Ordering::Relaxed)
     }

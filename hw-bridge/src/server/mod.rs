@@ -76,11 +76,9 @@ use tower_http::limit::RequestBodyLimitLayer;
 pub mod auth;
 pub mod files;
 pub mod net;
-mod standin;
 
 pub use auth::{Origin, Token};
 pub use files::WwwRoot;
-pub use standin::EchoStandIn;
 
 use auth::Gate;
 use net::{AcceptBackoff, CapEpisode, IdleTimeout};
@@ -164,7 +162,7 @@ pub struct ClientInfo {
 
 /// The session layer, as the server sees it: it receives each authorised
 /// WebSocket and runs it. Implemented by the session hub; until that exists,
-/// by [`EchoStandIn`].
+/// by the session hub.
 pub trait SessionHandler: Send + Sync + 'static {
     /// Runs one WebSocket client to its end (the server holds no other state
     /// about it). The socket counts against

@@ -1,0 +1,552 @@
+//! One run on a stage in real time: core's closed loop on the real-time
+//! thread, its rows streamed to the record on disk and to the telemetry,
+//! its safety inputs (e-stop, stop, the watchdog, parameter changes) taken
+//! at sample boundaries. `hw-bridge serve` (the hub) and `hw-bridge run
+//! --paced / --backend / --record-dir` both run experiments through it.
+//!
+//! On the real-time thread, per sample: e-stop flag → trip; stop flag →
+//! stop; watchdog (the controlling client's last frame older than the
+//! limit) → trip; a prepared parameter change → applied; then core's
+//! [`ClosedLoop::step`] (read, guard, law, guard, write) and its row into
+//! the metrics, the digest, the record queue and the telemetry queue. None
+//! of it allocates, locks or waits: everything crosses through lock-free
+//! SPSC queues and atomics. A trip or stop ramps u to the safe value at the
+//! slew limit, then parks the stage (core's [`piezolab_core::safety`]).
+
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant};
+
+use piezolab_core::ConfigError;
+use piezolab_core::experiment::Experiment;
+use piezolab_core::params::Value;
+use piezolab_core::runner::{
+    Applied, ClosedLoop, JitterUs, Loop, ParamChange, Phase, Row, Sink, Summary, TimingSummary,
+    prepare_param,
+};
+use piezolab_core::safety::TripReason;
+use piezolab_core::stage::{Stage, StageInfo};
+use serde_json::json;
+
+use crate::BridgeError;
+use crate::backend::{self, Backend};
+use crate::realtime::{self, Body, Flag, Flow, RtConfig, RtHandle, Tick, Timing};
+use crate::record::{self, RecordEnd, RecordFiles, Recorder, RowSink};
+
+/// What to run, where, and how.
+#[derive(Debug)]
+pub struct Plan {
+    /// The validated experiment.
+    pub exp: Experiment,
+    /// The stage behind it.
+    pub backend: Backend,
+    /// Paced in real time at Ts (false: as fast as the stage answers).
+    pub paced: bool,
+    /// Record every sample here (`NAME.csv`, `NAME.json`).
+    pub record_dir: Option<PathBuf>,
+    /// A short tag for the record's name (e.g. `r3`).
+    pub record_tag: String,
+    /// Trip when the controlling client is silent this long (None: no
+    /// client, no watchdog: `hw-bridge run`).
+    pub watchdog: Option<Duration>,
+}
+
+/// The watchdog's food: when the controlling client was last heard from,
+/// ns since the run's epoch (an atomic: fed from the socket tasks, read on
+/// the real-time thread).
+#[derive(Debug)]
+pub struct Heartbeat {
+    epoch: Instant,
+    last_ns: AtomicU64,
+}
+
+impl Heartbeat {
+    fn new(epoch: Instant) -> Self {
+        Self {
+            epoch,
+            last_ns: AtomicU64::new(0),
+        }
+    }
+
+    /// The client was heard from now.
+    pub fn feed(&self) {
+        let ns = u64::try_from(self.epoch.elapsed().as_nanos()).unwrap_or(u64::MAX);
+        self.last_ns.fetch_max(ns, Ordering::Relaxed);
+    }
+
+    fn silent_for_ns(&self, now: Instant) -> u64 {
+        let now_ns =
+            u64::try_from(now.saturating_duration_since(self.epoch).as_nanos()).unwrap_or(u64::MAX);
+        now_ns.saturating_sub(self.last_ns.load(Ordering::Relaxed))
+    }
+}
+
+/// The run's safety and tuning inputs, shared with the hub.
+pub struct Controls {
+    /// Emergency stop: trips at the next sample.
+    pub estop: Flag,
+    /// Stop: ends the run at the next sample (ramp, park).
+    pub stop: Flag,
+    /// The controlling client's liveness.
+    pub heartbeat: Heartbeat,
+    info: StageInfo,
+    params: Mutex<ParamQueue>,
+}
+
+impl std::fmt::Debug for Controls {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Controls").finish_non_exhaustive()
+    }
+}
+
+/// The hub's end of the parameter queue (behind a lock the real-time
+/// thread never takes).
+struct ParamQueue {
+    tx: rtrb::Producer<ParamChange>,
+    /// Changes given back by the real-time thread, dropped here.
+    spent: rtrb::Consumer<ParamChange>,
+    /// Names and values sent, in order, for the events.
+    sent: VecDeque<(String, f64)>,
+    /// The experiment with every change sent so far (each change builds
+    /// on the last).
+    exp: Experiment,
+}
+
+impl Controls {
+    /// Validates a parameter change through the law's `ParamSpec` and
+    /// builds the changed law here, off the real-time thread, which swaps
+    /// it in at its next sample.
+    pub fn set_param(&self, name: &str, value: f64) -> Result<(), ConfigError> {
+        let mut q = self.params.lock().unwrap_or_else(PoisonError::into_inner);
+        while q.spent.pop().is_ok() {}
+        if q.tx.is_full() {
+            return Err(ConfigError::invalid(
+                format!("controller.{name}"),
+                "too many parameter changes at once: wait for the last one to apply",
+            ));
+        }
+        // An integer parameter arrives as a whole f64 from the wire.
+        let v = if value.fract() == 0.0 && value.abs() < 9.0e15 {
+            Value::Int(value as i64)
+        } else {
+            Value::Float(value)
+        };
+        let change = prepare_param(&q.exp, &self.info, name, v)?;
+        q.exp.file.controller = change.table().clone();
+        if q.tx.push(change).is_err() {
+            return Err(ConfigError::invalid(
+                format!("controller.{name}"),
+                "the run has ended",
+            ));
+        }
+        q.sent.push_back((name.to_string(), value));
+        Ok(())
+    }
+}
+
+/// What happened on the real-time thread, for the clients.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Event {
+    /// The loop tripped at sample `k` (code: [`TripReason::code`]).
+    Trip {
+        /// The sample.
+        k: u64,
+        /// The stable code.
+        code: u16,
+        /// What it means.
+        message: String,
+    },
+    /// A parameter change took effect.
+    Param {
+        /// The key.
+        name: String,
+        /// The value.
+        value: f64,
+        /// True: the law kept its state; false: it was rebuilt.
+        live: bool,
+    },
+}
+
+/// What the real-time thread reports, allocation-free.
+#[derive(Clone, Copy, Debug)]
+enum RawEvent {
+    Trip { k: u64, code: u16 },
+    Param { live: bool, taken: bool },
+}
+
+/// How a run ended.
+#[derive(Debug)]
+pub struct Outcome {
+    /// The `run --json` object (with `timing` and `trips`).
+    pub summary: Summary,
+    /// The same as JSON text.
+    pub json: String,
+    /// The run tripped.
+    pub tripped: bool,
+    /// Where it was recorded.
+    pub record: Option<RecordFiles>,
+}
+
+/// The real-time thread's work.
+struct LiveBody {
+    lp: Loop,
+    controls: Arc<Controls>,
+    telemetry: rtrb::Producer<f64>,
+    telemetry_dropped: u64,
+    record: Option<RowSink>,
+    paced: bool,
+    events: rtrb::Producer<RawEvent>,
+    params: rtrb::Consumer<ParamChange>,
+    spent: rtrb::Producer<ParamChange>,
+    watchdog_ns: Option<u64>,
+    trip_seen: bool,
+}
+
+/// The extra consumers of each row, on the real-time thread.
+struct Fanout<'a> {
+    telemetry: &'a mut rtrb::Producer<f64>,
+    telemetry_dropped: &'a mut u64,
+    record: Option<&'a mut RowSink>,
+    paced: bool,
+}
+
+impl Sink for Fanout<'_> {
+    fn push(&mut self, row: &Row<'_>) {
+        if let Some(r) = self.record.as_deref_mut() {
+            let k = row.k as u64;
+            if self.paced {
+                r.push(k, row.y_d, row.y, row.u, row.e, row.signals);
+            } else {
+                r.push_wait(k, row.y_d, row.y, row.u, row.e, row.signals);
+            }
+        }
+        // Telemetry carries the experiment's rows; the ramp is in the record.
+        if row.phase != Phase::Run {
+            return;
+        }
+        let width = 4 + row.signals.len();
+        match self.telemetry.write_chunk_uninit(width) {
+            Ok(chunk) => {
+                chunk.fill_from_iter(
+                    [row.y_d, row.y, row.u, row.e]
+                        .into_iter()
+                        .chain(row.signals.iter().copied()),
+                );
+            }
+            Err(_) => *self.telemetry_dropped += 1,
+        }
+    }
+}
+
+impl Body for LiveBody {
+    fn tick(&mut self, tick: &Tick) -> Flow {
+        let cl = self.lp.closed_loop_mut();
+        if self.controls.estop.is_raised() {
+            cl.trip(TripReason::EStop);
+        }
+        if self.controls.stop.is_raised() {
+            cl.stop();
+        }
+        if let Some(limit) = self.watchdog_ns
+            && self
+                .controls
+                .heartbeat
+                .silent_for_ns(tick.deadline + Duration::from_nanos(tick.late_ns))
+                > limit
+        {
+            cl.trip(TripReason::Watchdog);
+        }
+        if let Ok(mut change) = self.params.pop() {
+            let applied = cl.apply(&mut change);
+            let _ = self.events.push(RawEvent::Param {
+                live: applied == Applied::Live,
+                taken: applied != Applied::Refused,
+            });
+            // Dropped by the hub's thread, not here.
+            let _ = self.spent.push(change);
+        }
+        let mut fan = Fanout {
+            telemetry: &mut self.telemetry,
+            telemetry_dropped: &mut self.telemetry_dropped,
+            record: self.record.as_mut(),
+            paced: self.paced,
+        };
+        self.lp.step_with(&mut fan);
+        if !self.trip_seen
+            && let Some((k, r)) = self.lp.closed_loop().trip_info()
+        {
+            self.trip_seen = true;
+            let _ = self.events.push(RawEvent::Trip {
+                k: k as u64,
+                code: r.code(),
+            });
+        }
+        if self.lp.done() {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    }
+}
+
+/// A run in progress.
+pub struct LiveRun {
+    rt: RtHandle<LiveBody>,
+    controls: Arc<Controls>,
+    columns: Vec<String>,
+    telemetry: rtrb::Consumer<f64>,
+    events: rtrb::Consumer<RawEvent>,
+    recorder: Option<Recorder>,
+    exp_json: serde_json::Value,
+    ts: f64,
+}
+
+impl std::fmt::Debug for LiveRun {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveRun")
+            .field("columns", &self.columns)
+            .finish_non_exhaustive()
+    }
+}
+
+impl LiveRun {
+    /// Opens the stage, builds the loop, starts the record and the
+    /// real-time thread. Blocking (opening a serial device): call it off
+    /// the async runtime.
+    pub fn start(plan: Plan) -> Result<Self, BridgeError> {
+        let exp = plan.exp;
+        let stage: Box<dyn Stage> = backend::open(&plan.backend, &exp)?;
+        let cl = ClosedLoop::new(&exp, stage)?;
+        let info = *cl.stage_info();
+        let signals = cl.signal_names();
+        let lp = Loop::from_closed_loop(cl, &exp, false)?;
+        let mut columns: Vec<String> = ["y_d_um", "y_um", "u_v", "e_um"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        columns.extend(signals.iter().map(|s| s.to_string()));
+        let exp_json: serde_json::Value =
+            serde_json::from_str(&exp.file.to_json()).unwrap_or(serde_json::Value::Null);
+        let (recorder, record) = match &plan.record_dir {
+            Some(dir) => {
+                let label = format!("{}-{}", plan.record_tag, exp.controller_kind());
+                let meta = json!({
+                    "experiment": exp_json,
+                    "backend": plan.backend.to_string(),
+                    "stage": info.name,
+                    "paced": plan.paced,
+                });
+                let (r, s) =
+                    Recorder::start(dir, &label, &record::csv_columns(signals), exp.ts, meta)
+                        .map_err(|e| BridgeError::Other(e.to_string()))?;
+                (Some(r), Some(s))
+            }
+            None => (None, None),
+        };
+        // One second of telemetry rows; a consumer that falls further behind
+        // loses telemetry (counted), never recorded samples.
+        let width = columns.len();
+        let rows = ((1.0 / exp.ts).ceil() as usize).clamp(4096, 1 << 18);
+        let (telemetry_tx, telemetry) = rtrb::RingBuffer::<f64>::new(rows * width);
+        let (events_tx, events) = rtrb::RingBuffer::new(64);
+        let (params_tx, params_rx) = rtrb::RingBuffer::new(4);
+        let (spent_tx, spent_rx) = rtrb::RingBuffer::new(8);
+        let epoch = Instant::now();
+        let controls = Arc::new(Controls {
+            estop: Flag::new(),
+            stop: Flag::new(),
+            heartbeat: Heartbeat::new(epoch),
+            info,
+            params: Mutex::new(ParamQueue {
+                tx: params_tx,
+                spent: spent_rx,
+                sent: VecDeque::new(),
+                exp: exp.clone(),
+            }),
+        });
+        controls.heartbeat.feed();
+        let body = LiveBody {
+            lp,
+            controls: Arc::clone(&controls),
+            telemetry: telemetry_tx,
+            telemetry_dropped: 0,
+            record,
+            paced: plan.paced,
+            events: events_tx,
+            params: params_rx,
+            spent: spent_tx,
+            watchdog_ns: plan
+                .watchdog
+                .map(|w| u64::try_from(w.as_nanos()).unwrap_or(u64::MAX)),
+            trip_seen: false,
+        };
+        let period = Duration::from_secs_f64(exp.ts);
+        let cfg = if plan.paced {
+            RtConfig::paced(period)
+        } else {
+            RtConfig {
+                period,
+                ..RtConfig::unpaced()
+            }
+        };
+        let rt = realtime::spawn(cfg, body).map_err(|e| BridgeError::Other(e.to_string()))?;
+        Ok(Self {
+            rt,
+            controls,
+            columns,
+            telemetry,
+            events,
+            recorder,
+            exp_json,
+            ts: exp.ts,
+        })
+    }
+
+    /// The run's safety and tuning inputs.
+    pub fn controls(&self) -> Arc<Controls> {
+        Arc::clone(&self.controls)
+    }
+
+    /// The telemetry columns: `y_d_um, y_um, u_v, e_um`, then the law's signals.
+    pub fn columns(&self) -> &[String] {
+        &self.columns
+    }
+
+    /// Moves up to `max_rows` whole rows of telemetry into `out`; returns
+    /// how many.
+    pub fn drain_telemetry(&mut self, out: &mut Vec<f64>, max_rows: usize) -> usize {
+        let width = self.columns.len();
+        let rows = (self.telemetry.slots() / width).min(max_rows);
+        if rows == 0 {
+            return 0;
+        }
+        if let Ok(chunk) = self.telemetry.read_chunk(rows * width) {
+            let (a, b) = chunk.as_slices();
+            out.extend_from_slice(a);
+            out.extend_from_slice(b);
+            chunk.commit_all();
+        }
+        rows
+    }
+
+    /// The events since the last call.
+    pub fn drain_events(&mut self) -> Vec<Event> {
+        let mut out = Vec::new();
+        while let Ok(ev) = self.events.pop() {
+            match ev {
+                RawEvent::Trip { k, code } => out.push(Event::Trip {
+                    k,
+                    code,
+                    message: trip_text(code).to_string(),
+                }),
+                RawEvent::Param { live, taken } => {
+                    let sent = self
+                        .controls
+                        .params
+                        .lock()
+                        .unwrap_or_else(PoisonError::into_inner)
+                        .sent
+                        .pop_front();
+                    if let (Some((name, value)), true) = (sent, taken) {
+                        out.push(Event::Param { name, value, live });
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The latest live timing (about every 100 ms).
+    pub fn live_timing(&self) -> Option<Timing> {
+        self.rt.live_timing()
+    }
+
+    /// True once the loop has ended (the stage is parked or the run done).
+    pub fn is_finished(&self) -> bool {
+        self.rt.is_finished()
+    }
+
+    /// Waits for the loop to end, closes the record, returns the summary.
+    pub fn finish(mut self) -> Result<Outcome, BridgeError> {
+        let rt_warnings = self.rt.warnings().to_vec();
+        let (timing, body) = self
+            .rt
+            .join()
+            .map_err(|e| BridgeError::Other(e.to_string()))?;
+        let LiveBody {
+            lp,
+            telemetry_dropped,
+            record,
+            ..
+        } = body;
+        drop(record);
+        let paced = timing.jitter_us.max > 0.0 || timing.jitter_us.p50 > 0.0;
+        let mut out = lp.finish();
+        let s = &mut out.summary;
+        s.warnings.extend(rt_warnings);
+        if telemetry_dropped > 0 {
+            s.warnings.push(format!(
+                "{telemetry_dropped} rows did not fit the telemetry queue (the record has them)"
+            ));
+        }
+        s.timing = Some(timing_summary(&timing, paced, self.ts));
+        let tripped = out.trip.is_some();
+        let json = serde_json::to_string(&out.summary)
+            .map_err(|e| BridgeError::Other(format!("summary: {e}")))?;
+        let record = match self.recorder.take() {
+            Some(r) => {
+                let files = r.files().clone();
+                let end = RecordEnd {
+                    summary: serde_json::from_str(&json).unwrap_or(serde_json::Value::Null),
+                    timing: Some(timing),
+                    trips: serde_json::to_value(&out.summary.trips)
+                        .unwrap_or(serde_json::Value::Null),
+                };
+                r.finish(end)
+                    .map_err(|e| BridgeError::Other(e.to_string()))?;
+                Some(files)
+            }
+            None => None,
+        };
+        let _ = &self.exp_json;
+        Ok(Outcome {
+            summary: out.summary,
+            json,
+            tripped,
+            record,
+        })
+    }
+}
+
+/// core's timing summary from the real-time thread's.
+fn timing_summary(t: &Timing, _paced: bool, _ts: f64) -> TimingSummary {
+    TimingSummary {
+        rate_hz: t.rate_hz,
+        jitter_us: JitterUs {
+            p50: t.jitter_us.p50,
+            p99: t.jitter_us.p99,
+            p999: t.jitter_us.p999,
+            max: t.jitter_us.max,
+        },
+        overruns: t.overruns,
+    }
+}
+
+/// What a trip code means, for the live message (the summary has the full
+/// sentence, with the reading or the device's code).
+pub fn trip_text(code: u16) -> &'static str {
+    match code {
+        TripReason::TRAVEL => "a reading outside the stage's travel",
+        TripReason::SENSOR_NOT_FINITE => "a reading that is not a finite number",
+        TripReason::WATCHDOG => "the controlling client went silent (watchdog)",
+        TripReason::ESTOP => "emergency stop",
+        TripReason::STAGE_LINK => "the link to the stage failed",
+        TripReason::STAGE_TIMEOUT => "the stage did not answer in time",
+        TripReason::STAGE_NOT_FINITE => "the stage returned a non-finite reading",
+        TripReason::STAGE_OVERRUN => "a sample deadline was missed",
+        TripReason::STAGE_DEVICE => "the device reported a fault",
+        _ => "a host trip",
+    }
+}
