@@ -9,183 +9,26 @@
 //! child is killed when its guard drops, so a failing test leaks no process.
 #![allow(clippy::unwrap_used)]
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::net::{IpAddr, SocketAddr, TcpStream};
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use futures_util::{SinkExt, StreamExt};
-use piezolab_core::protocol::lab::{ClientMsg, ServerMsg};
-use tokio_tungstenite::tungstenite::client::IntoClientRequest;
-use tokio_tungstenite::tungstenite::http::HeaderValue;
+use piezolab_core::protocol::lab::ServerMsg;
 use tokio_tungstenite::tungstenite::{Error as WsError, Message};
 
 mod common;
 
+use common::serve::{Bridge, WASM_LEN, hello, make_www, next_binary};
 use common::{BIN, refused, tmpdir};
 
-/// A WASM-like file of this many bytes, compressible (the lab's is 906 KB).
-const WASM_LEN: usize = 64 * 1024;
-
-/// A running `hw-bridge serve`; killed on drop.
-struct Bridge {
-    child: Child,
-    /// The bound address, from the first stdout line.
-    addr: SocketAddr,
-    token: String,
-    /// stdout line 1 and line 2.
-    page: String,
-    ws: String,
-    /// Everything the child wrote on stderr so far.
-    err: Arc<Mutex<String>>,
-    www: PathBuf,
+/// A plain GET of the bridge under test.
+trait Get {
+    fn get(&self, target: &str) -> Resp;
 }
 
-impl Drop for Bridge {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-/// A www folder with the files the lab needs, a secret beside it and two
-/// links out of it (a file link and a folder link).
-fn make_www() -> PathBuf {
-    let root = tmpdir("www");
-    let www = root.join("www");
-    std::fs::create_dir_all(www.join("pkg")).unwrap();
-    std::fs::write(www.join("index.html"), "<!doctype html><title>lab</title>").unwrap();
-    let mut wasm = b"\0asm\x01\0\0\0".to_vec();
-    wasm.extend((0..WASM_LEN - 8).map(|i| (i % 7) as u8));
-    std::fs::write(www.join("pkg/core_bg.wasm"), wasm).unwrap();
-    std::fs::write(www.join("app.js"), "console.log('lab');\n".repeat(20)).unwrap();
-    std::fs::write(www.join("main.mjs"), "export {};").unwrap();
-    std::fs::write(root.join("secret.txt"), "the secret").unwrap();
-    std::os::unix::fs::symlink(root.join("secret.txt"), www.join("leak.txt")).unwrap();
-    std::os::unix::fs::symlink(&root, www.join("out")).unwrap();
-    www
-}
-
-impl Bridge {
-    /// `hw-bridge serve --port 0 --www <fresh www> ARGS...`.
-    fn start(args: &[&str]) -> Self {
-        let www = make_www();
-        let mut c = Command::new(BIN);
-        c.args(["serve", "--port", "0", "--www"])
-            .arg(&www)
-            .args(args);
-        Self::spawn(c, www)
-    }
-
-    /// Spawns `c`, reads the two stdout lines, collects stderr in the
-    /// background.
-    fn spawn(mut c: Command, www: PathBuf) -> Self {
-        let mut child = c
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let err = Arc::new(Mutex::new(String::new()));
-        let mut stderr = BufReader::new(child.stderr.take().unwrap());
-        let sink = err.clone();
-        std::thread::spawn(move || {
-            let mut line = String::new();
-            while stderr.read_line(&mut line).is_ok_and(|n| n > 0) {
-                sink.lock().unwrap().push_str(&line);
-                line.clear();
-            }
-        });
-        let mut out = BufReader::new(child.stdout.take().unwrap());
-        let (mut page, mut ws) = (String::new(), String::new());
-        out.read_line(&mut page).unwrap();
-        out.read_line(&mut ws).unwrap();
-        let (page, ws) = (page.trim().to_string(), ws.trim().to_string());
-        let (base, token) = page
-            .split_once("/?token=")
-            .unwrap_or_else(|| panic!("first line {page:?}, stderr {:?}", err.lock().unwrap()));
-        let addr: SocketAddr = base.strip_prefix("http://").unwrap().parse().unwrap();
-        let token = token.to_string();
-        // Nothing else ever comes on stdout: drain it and check, in the background.
-        std::thread::spawn(move || {
-            let mut rest = String::new();
-            let _ = out.read_to_string(&mut rest);
-            assert!(rest.is_empty(), "more on stdout: {rest:?}");
-        });
-        Self {
-            child,
-            addr,
-            token,
-            page,
-            ws,
-            err,
-            www,
-        }
-    }
-
-    fn port(&self) -> u16 {
-        self.addr.port()
-    }
-
-    /// The Host a browser on this machine sends.
-    fn host(&self) -> String {
-        self.addr.to_string()
-    }
-
-    /// The bridge's own origin.
-    fn origin(&self) -> String {
-        format!("http://{}", self.addr)
-    }
-
-    fn stderr(&self) -> String {
-        self.err.lock().unwrap().clone()
-    }
-
-    /// Waits (up to 10 s) until stderr has a line containing `what`.
-    fn wait_log(&self, what: &str) -> String {
-        let t0 = Instant::now();
-        loop {
-            let e = self.stderr();
-            if e.contains(what) {
-                return e;
-            }
-            assert!(
-                t0.elapsed() < Duration::from_secs(10),
-                "no {what:?} in stderr: {e}"
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    /// Waits (up to 10 s) until `n` lines of stderr contain `what`; returns
-    /// them.
-    fn wait_lines(&self, what: &str, n: usize) -> Vec<String> {
-        let t0 = Instant::now();
-        loop {
-            let lines = self.log_lines(what);
-            if lines.len() >= n {
-                return lines;
-            }
-            assert!(
-                t0.elapsed() < Duration::from_secs(10),
-                "not {n} {what:?} lines: {}",
-                self.stderr()
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    /// The lines of stderr containing `what`.
-    fn log_lines(&self, what: &str) -> Vec<String> {
-        self.stderr()
-            .lines()
-            .filter(|l| l.contains(what))
-            .map(String::from)
-            .collect()
-    }
-
+impl Get for Bridge {
     /// A plain GET with the right Host; `Connection: close`.
     fn get(&self, target: &str) -> Resp {
         http(
@@ -195,30 +38,6 @@ impl Bridge {
                 self.host()
             ),
         )
-    }
-
-    /// A WebSocket handshake request to `/ws?QUERY` with these headers.
-    fn ws_request(
-        &self,
-        query: &str,
-        origin: Option<&str>,
-        host: Option<&str>,
-    ) -> tokio_tungstenite::tungstenite::handshake::client::Request {
-        let mut req = format!("{}{query}", self.ws).into_client_request().unwrap();
-        if let Some(o) = origin {
-            req.headers_mut()
-                .insert("Origin", HeaderValue::from_str(o).unwrap());
-        }
-        if let Some(h) = host {
-            req.headers_mut()
-                .insert("Host", HeaderValue::from_str(h).unwrap());
-        }
-        req
-    }
-
-    /// `?token=TOKEN`.
-    fn token_query(&self) -> String {
-        format!("?token={}", self.token)
     }
 }
 
@@ -1023,30 +842,5 @@ fn command_line() {
         all.extend_from_slice(args);
         let line = refused(&all);
         assert!(line.contains(want), "{args:?}: {line}");
-    }
-}
-
-/// A Hello frame of the lab protocol.
-fn hello(seq: u32) -> Vec<u8> {
-    let mut v = Vec::new();
-    ClientMsg::Hello {
-        version: piezolab_core::protocol::lab::VERSION,
-        name: "server test".into(),
-    }
-    .encode(seq, &mut v);
-    v
-}
-
-/// The next binary message (pings and pongs skipped).
-async fn next_binary<S>(ws: &mut S) -> Vec<u8>
-where
-    S: futures_util::Stream<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
-{
-    loop {
-        match ws.next().await {
-            Some(Ok(Message::Binary(b))) => return b.to_vec(),
-            Some(Ok(_)) => {}
-            other => panic!("no binary message: {other:?}"),
-        }
     }
 }

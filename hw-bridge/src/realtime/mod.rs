@@ -158,6 +158,7 @@ pub struct Tick {
     /// deadline_k = t0 + k·Ts (unpaced: when the sample started).
     pub deadline: Instant,
     /// How late the sample started, actual start − deadline, ns (unpaced: 0).
+    #[cfg_attr(not(test), allow(dead_code))] // the tests and rt-bench read it
     pub late_ns: u64,
 }
 

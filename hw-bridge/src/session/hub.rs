@@ -383,8 +383,9 @@ impl Hub {
                     Some(r) => {
                         r.controls.estop.raise();
                         log(format_args!(
-                            "client {id}: EMERGENCY STOP of run {}",
-                            r.info.run
+                            "client {id}: EMERGENCY STOP of run {} raised after sample {}",
+                            r.info.run,
+                            r.controls.progress()
                         ));
                     }
                     None => log(format_args!("client {id}: emergency stop (no run)")),
@@ -568,7 +569,9 @@ impl Hub {
             for ev in live.drain_events() {
                 let f = encode(&match ev {
                     live::Event::Trip { k, code, message } => {
-                        log(format_args!("run {run} tripped at sample {k}: {message}"));
+                        log(format_args!(
+                            "run {run} tripped at sample {k} (code {code}): {message}"
+                        ));
                         ServerMsg::Trip {
                             run,
                             k,
@@ -719,16 +722,10 @@ impl Hub {
                     continue;
                 }
                 Ok(Message::Close(_)) | Err(_) => break,
-                Ok(Message::Ping(_) | Message::Pong(_)) => {
-                    // A pong proves the controlling client alive too.
-                    let st = self.lock();
-                    if st.controller == Some(id)
-                        && let Some(r) = &st.running
-                    {
-                        r.controls.heartbeat.feed();
-                    }
-                    continue;
-                }
+                // Pings and pongs prove the socket alive, not the client:
+                // only its own frames feed the watchdog (a frozen page's
+                // browser still answers pings).
+                Ok(Message::Ping(_) | Message::Pong(_)) => continue,
             };
             let reply = match ClientMsg::decode(&bytes) {
                 Ok((seq, msg)) => self.request(id, seq, msg),

@@ -91,6 +91,8 @@ pub struct Controls {
     pub stop: Flag,
     /// The controlling client's liveness.
     pub heartbeat: Heartbeat,
+    /// The last sample the real-time thread started (for the e-stop's log).
+    progress: AtomicU64,
     info: StageInfo,
     params: Mutex<ParamQueue>,
 }
@@ -115,6 +117,11 @@ struct ParamQueue {
 }
 
 impl Controls {
+    /// The sample the real-time thread ran last.
+    pub fn progress(&self) -> u64 {
+        self.progress.load(Ordering::Relaxed)
+    }
+
     /// Validates a parameter change through the law's `ParamSpec` and
     /// builds the changed law here, off the real-time thread, which swaps
     /// it in at its next sample.
@@ -172,7 +179,7 @@ pub enum Event {
 /// What the real-time thread reports, allocation-free.
 #[derive(Clone, Copy, Debug)]
 enum RawEvent {
-    Trip { k: u64, code: u16 },
+    Trip { k: u64, code: u16, late_ns: u64 },
     Param { live: bool, taken: bool },
 }
 
@@ -201,6 +208,8 @@ struct LiveBody {
     params: rtrb::Consumer<ParamChange>,
     spent: rtrb::Producer<ParamChange>,
     watchdog_ns: Option<u64>,
+    /// How far past the watchdog's limit its trip was taken, ns.
+    watchdog_late_ns: u64,
     trip_seen: bool,
 }
 
@@ -249,14 +258,19 @@ impl Body for LiveBody {
         if self.controls.stop.is_raised() {
             cl.stop();
         }
+        self.controls.progress.store(tick.k, Ordering::Relaxed);
+        // The watchdog looks at the sample's deadline: it trips at the
+        // first sample whose deadline is past the limit, so its latency is
+        // under one sample of the schedule (a stalled thread runs that
+        // sample late, as every other).
         if let Some(limit) = self.watchdog_ns
-            && self
-                .controls
-                .heartbeat
-                .silent_for_ns(tick.deadline + Duration::from_nanos(tick.late_ns))
-                > limit
+            && !self.trip_seen
         {
-            cl.trip(TripReason::Watchdog);
+            let silent = self.controls.heartbeat.silent_for_ns(tick.deadline);
+            if silent > limit {
+                self.watchdog_late_ns = silent - limit;
+                cl.trip(TripReason::Watchdog);
+            }
         }
         if let Ok(mut change) = self.params.pop() {
             let applied = cl.apply(&mut change);
@@ -281,6 +295,7 @@ impl Body for LiveBody {
             let _ = self.events.push(RawEvent::Trip {
                 k: k as u64,
                 code: r.code(),
+                late_ns: self.watchdog_late_ns,
             });
         }
         if self.lp.done() {
@@ -299,8 +314,8 @@ pub struct LiveRun {
     telemetry: rtrb::Consumer<f64>,
     events: rtrb::Consumer<RawEvent>,
     recorder: Option<Recorder>,
-    exp_json: serde_json::Value,
     ts: f64,
+    watchdog_ms: u128,
 }
 
 impl std::fmt::Debug for LiveRun {
@@ -358,6 +373,7 @@ impl LiveRun {
             estop: Flag::new(),
             stop: Flag::new(),
             heartbeat: Heartbeat::new(epoch),
+            progress: AtomicU64::new(0),
             info,
             params: Mutex::new(ParamQueue {
                 tx: params_tx,
@@ -380,6 +396,7 @@ impl LiveRun {
             watchdog_ns: plan
                 .watchdog
                 .map(|w| u64::try_from(w.as_nanos()).unwrap_or(u64::MAX)),
+            watchdog_late_ns: 0,
             trip_seen: false,
         };
         let period = Duration::from_secs_f64(exp.ts);
@@ -399,8 +416,8 @@ impl LiveRun {
             telemetry,
             events,
             recorder,
-            exp_json,
             ts: exp.ts,
+            watchdog_ms: plan.watchdog.map_or(0, |w| w.as_millis()),
         })
     }
 
@@ -436,10 +453,19 @@ impl LiveRun {
         let mut out = Vec::new();
         while let Ok(ev) = self.events.pop() {
             match ev {
-                RawEvent::Trip { k, code } => out.push(Event::Trip {
+                RawEvent::Trip { k, code, late_ns } => out.push(Event::Trip {
                     k,
                     code,
-                    message: trip_text(code).to_string(),
+                    message: if code == TripReason::WATCHDOG {
+                        format!(
+                            "{} for longer than {} ms; tripped {:.1} samples after the limit",
+                            trip_text(code),
+                            self.watchdog_ms,
+                            late_ns as f64 * 1e-9 / self.ts
+                        )
+                    } else {
+                        trip_text(code).to_string()
+                    },
                 }),
                 RawEvent::Param { live, taken } => {
                     let sent = self
@@ -510,7 +536,6 @@ impl LiveRun {
             }
             None => None,
         };
-        let _ = &self.exp_json;
         Ok(Outcome {
             summary: out.summary,
             json,

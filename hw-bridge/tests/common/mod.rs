@@ -3,6 +3,8 @@
 // Each test file uses its own subset.
 #![allow(dead_code, clippy::unwrap_used)]
 
+pub mod serve;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};

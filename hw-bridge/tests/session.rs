@@ -1,0 +1,442 @@
+//! `hw-bridge serve`'s session, from outside: WebSocket clients of the lab
+//! protocol run experiments on the simulated stage and watch them; the
+//! watchdog, the e-stop, control hand-over and bad frames.
+#![allow(clippy::unwrap_used)]
+
+use std::time::{Duration, Instant};
+
+use futures_util::{SinkExt, StreamExt};
+use piezolab_core::protocol::lab::{self, ClientMsg, ErrorCode, Role, ServerMsg};
+use piezolab_core::runner::Digest;
+use piezolab_core::safety::TripReason;
+use tokio_tungstenite::tungstenite::Message;
+
+mod common;
+
+use common::serve::Bridge;
+use common::{file, json, tmpdir};
+
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// A lab-protocol client.
+struct Lab {
+    ws: Ws,
+    seq: u32,
+    /// Pushes received while waiting for a reply, in order.
+    pushed: Vec<ServerMsg>,
+}
+
+impl Lab {
+    async fn connect(b: &Bridge) -> Self {
+        let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
+        let (ws, _) = tokio_tungstenite::connect_async(req).await.unwrap();
+        Self {
+            ws,
+            seq: 0,
+            pushed: Vec::new(),
+        }
+    }
+
+    /// Connects and says Hello; returns the client and its role.
+    async fn hello(b: &Bridge) -> (Self, Role) {
+        let mut c = Self::connect(b).await;
+        let replies = c
+            .request(ClientMsg::Hello {
+                version: lab::VERSION,
+                name: "session test".into(),
+            })
+            .await
+            .unwrap();
+        let role = replies
+            .iter()
+            .find_map(|m| match m {
+                ServerMsg::Welcome { role, .. } => Some(*role),
+                _ => None,
+            })
+            .expect("a Welcome");
+        (c, role)
+    }
+
+    async fn send_raw(&mut self, bytes: Vec<u8>) {
+        self.ws.send(Message::binary(bytes)).await.unwrap();
+    }
+
+    async fn send(&mut self, m: &ClientMsg) -> u32 {
+        self.seq += 1;
+        let mut v = Vec::new();
+        m.encode(self.seq, &mut v);
+        self.send_raw(v).await;
+        self.seq
+    }
+
+    /// The next server message (pings skipped), within 10 s.
+    async fn recv(&mut self) -> ServerMsg {
+        loop {
+            let m = tokio::time::timeout(Duration::from_secs(10), self.ws.next())
+                .await
+                .expect("a message within 10 s")
+                .expect("the socket open")
+                .unwrap();
+            if let Message::Binary(b) = m {
+                return ServerMsg::decode(&b).unwrap();
+            }
+        }
+    }
+
+    /// Sends a request; returns every message up to its Ack (Ok) or its
+    /// Error (Err: code, message).
+    async fn request(&mut self, m: ClientMsg) -> Result<Vec<ServerMsg>, (ErrorCode, String)> {
+        let seq = self.send(&m).await;
+        let mut got = Vec::new();
+        loop {
+            match self.recv().await {
+                ServerMsg::Ack { seq: s } if s == seq => {
+                    self.pushed.extend(got.iter().cloned());
+                    return Ok(got);
+                }
+                ServerMsg::Error {
+                    seq: s,
+                    code,
+                    message,
+                    ..
+                } if s == seq => return Err((code, message)),
+                other => got.push(other),
+            }
+        }
+    }
+}
+
+/// What a client saw of one run.
+#[derive(Debug, Default)]
+struct Seen {
+    columns: Vec<String>,
+    rows: u64,
+    digest: Digest,
+    gaps: u64,
+    trips: Vec<(u64, u16, String)>,
+    summary: Option<serde_json::Value>,
+    timing: u64,
+}
+
+impl Seen {
+    /// Takes one message; true once the run's Summary came.
+    fn take(&mut self, m: &ServerMsg) -> bool {
+        match m {
+            ServerMsg::RunStarted { columns, .. } => self.columns = columns.clone(),
+            ServerMsg::Telemetry {
+                first_k,
+                cols,
+                values,
+                ..
+            } => {
+                if *first_k != self.rows {
+                    self.gaps += 1;
+                }
+                for row in values.chunks(usize::from(*cols)) {
+                    self.digest
+                        .push_values(row[0], row[1], row[2], row[3], &row[4..]);
+                    self.rows += 1;
+                }
+            }
+            ServerMsg::Trip {
+                k, reason, message, ..
+            } => self.trips.push((*k, *reason, message.clone())),
+            ServerMsg::Timing { .. } => self.timing += 1,
+            ServerMsg::Summary { json, .. } => {
+                self.summary = Some(serde_json::from_str(json).unwrap());
+                return true;
+            }
+            _ => {}
+        }
+        false
+    }
+
+    fn summary(&self) -> &serde_json::Value {
+        self.summary.as_ref().unwrap()
+    }
+}
+
+/// Watches until the Summary; the controller also sends a Heartbeat every
+/// 100 ms (as the lab does) unless `silent`.
+async fn watch(c: &mut Lab, silent: bool) -> Seen {
+    let mut seen = Seen::default();
+    for m in std::mem::take(&mut c.pushed) {
+        if seen.take(&m) {
+            return seen;
+        }
+    }
+    let mut beat = tokio::time::interval(Duration::from_millis(100));
+    loop {
+        tokio::select! {
+            _ = beat.tick(), if !silent => { c.send(&ClientMsg::Heartbeat).await; }
+            m = c.recv() => if seen.take(&m) { return seen; },
+        }
+    }
+}
+
+/// A short PID run on the simulated stage at `ts`, as a file for `hw-bridge run`.
+fn experiment(duration_s: f64, ts: f64) -> String {
+    format!(
+        "[run]\nsample_time_s = {ts}\nduration_s = {duration_s}\nsteady_state_from_s = 0.0\n\n\
+         [reference]\nkind = \"sine\"\namplitude_um = 2.0\nfrequency_hz = 10.0\noffset_um = 5.0\n\n\
+         [controller]\nkind = \"pid\"\nkp = 0.1\nki = 0.05\nkd = 0.0\n"
+    )
+}
+
+/// A client runs an experiment and receives every sample; an observer does
+/// too; the digest of what they received, the Summary's digest and `hw-bridge
+/// run --json`'s of the same file are one.
+#[tokio::test]
+async fn a_run_reaches_every_client_whole() {
+    let text = experiment(0.5, 5e-4);
+    let path = file("exp.toml", &text);
+    let want = json(&["run", path.to_str().unwrap(), "--json"]);
+    let b = Bridge::start(&[]);
+    let (mut c, role) = Lab::hello(&b).await;
+    assert_eq!(role, Role::Controller);
+    let (mut o, role) = Lab::hello(&b).await;
+    assert_eq!(role, Role::Observer);
+    c.request(ClientMsg::Load { text: text.clone() })
+        .await
+        .unwrap();
+    c.request(ClientMsg::Start).await.unwrap();
+    let (mine, theirs) = tokio::join!(watch(&mut c, false), watch(&mut o, true));
+    for seen in [&mine, &theirs] {
+        assert_eq!(seen.rows, 1000);
+        assert_eq!(seen.gaps, 0);
+        assert_eq!(&seen.columns[..4], ["y_d_um", "y_um", "u_v", "e_um"]);
+        assert_eq!(seen.summary()["digest"], want["digest"]);
+        assert_eq!(seen.digest.hex(), want["digest"].as_str().unwrap());
+        assert_eq!(seen.summary()["metrics"], want["metrics"]);
+        assert!(seen.trips.is_empty(), "{:?}", seen.trips);
+        assert!(seen.timing > 0, "no Timing message");
+        let t = &seen.summary()["timing"];
+        assert!(t["rate_hz"].as_f64().unwrap() > 1500.0, "{t}");
+    }
+}
+
+/// Malformed, truncated, unknown and text frames each get an Error and the
+/// connection stays up; a request before Hello is out of order.
+#[tokio::test]
+async fn bad_frames_get_errors_and_the_socket_stays_up() {
+    let b = Bridge::start(&[]);
+    let mut c = Lab::connect(&b).await;
+    // Before Hello.
+    let err = c.request(ClientMsg::Start).await.unwrap_err();
+    assert_eq!(err.0, ErrorCode::OutOfOrder);
+    let mut hello = Vec::new();
+    ClientMsg::Hello {
+        version: lab::VERSION,
+        name: "x".into(),
+    }
+    .encode(5, &mut hello);
+    let mut unknown = hello.clone();
+    unknown[0] = 0xEE;
+    for bad in [
+        vec![],
+        vec![1, 2, 3],
+        hello[..hello.len() - 1].to_vec(),
+        unknown,
+        vec![0xFF; 4096],
+    ] {
+        c.send_raw(bad.clone()).await;
+        let m = c.recv().await;
+        assert!(matches!(m, ServerMsg::Error { .. }), "{bad:?}: {m:?}");
+    }
+    c.ws.send(Message::text("hello")).await.unwrap();
+    assert!(matches!(c.recv().await, ServerMsg::Error { .. }));
+    // A bad experiment is refused naming its key.
+    c.request(ClientMsg::Hello {
+        version: lab::VERSION,
+        name: "x".into(),
+    })
+    .await
+    .unwrap();
+    let (code, message) = c
+        .request(ClientMsg::Load {
+            text: "[run]\nsample_time_s = -1\n".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(code, ErrorCode::Refused);
+    assert!(message.contains("sample_time_s"), "{message}");
+    // Still up.
+    c.request(ClientMsg::QueueStatus).await.unwrap();
+}
+
+/// A controlling client that goes silent while driving trips the watchdog
+/// within a sample of its limit; the output then ramps to the safe value
+/// at the slew limit, and the record holds every sample, ramp included.
+#[tokio::test]
+async fn a_silent_controller_trips_the_watchdog() {
+    let dir = tmpdir("rec");
+    let b = Bridge::start(&[
+        "--watchdog-ms",
+        "200",
+        "--record-dir",
+        dir.to_str().unwrap(),
+    ]);
+    let (mut c, _) = Lab::hello(&b).await;
+    c.request(ClientMsg::Load {
+        text: experiment(5.0, 5e-4),
+    })
+    .await
+    .unwrap();
+    c.request(ClientMsg::Start).await.unwrap();
+    let seen = watch(&mut c, true).await;
+    assert_eq!(seen.trips.len(), 1, "{:?}", seen.trips);
+    let (k, code, message) = &seen.trips[0];
+    assert_eq!(*code, TripReason::WATCHDOG);
+    // Silent since the run began: 200 ms is 400 samples at 2 kHz.
+    assert!((380..=402).contains(k), "tripped at {k}");
+    let after: f64 = message
+        .split("tripped ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(after <= 2.0, "{message}");
+    assert_eq!(seen.summary()["samples"].as_u64(), Some(*k));
+    // The record: every run row, then the ramp down to u_safe = 0 V.
+    let csv = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "csv"))
+        .unwrap();
+    let text = std::fs::read_to_string(csv).unwrap();
+    let u: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(3).unwrap().parse().unwrap())
+        .collect();
+    assert!(u.len() as u64 > *k, "no ramp rows recorded");
+    let slew = 1.5e5 * 5e-4;
+    for w in u[*k as usize..].windows(2) {
+        assert!(w[1] <= w[0] && w[0] - w[1] <= slew + 1e-9, "{w:?}");
+    }
+    assert_eq!(*u.last().unwrap(), 0.0);
+}
+
+/// An e-stop from any client (here an observer) trips the run at the next
+/// sample after it was raised.
+#[tokio::test]
+async fn estop_takes_effect_within_one_sample() {
+    let b = Bridge::start(&[]);
+    let (mut c, _) = Lab::hello(&b).await;
+    let (mut o, _) = Lab::hello(&b).await;
+    c.request(ClientMsg::Load {
+        text: experiment(5.0, 5e-4),
+    })
+    .await
+    .unwrap();
+    c.request(ClientMsg::Start).await.unwrap();
+    let controller = tokio::spawn(async move { watch(&mut c, false).await });
+    // Let it run a little, then stop it from the observer.
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_millis(300) {
+        o.recv().await;
+    }
+    o.request(ClientMsg::EStop).await.unwrap();
+    let seen = controller.await.unwrap();
+    assert_eq!(seen.trips.len(), 1);
+    let (k, code, _) = &seen.trips[0];
+    assert_eq!(*code, TripReason::ESTOP);
+    let line = b.wait_log("EMERGENCY STOP");
+    let raised: u64 = line
+        .lines()
+        .find(|l| l.contains("EMERGENCY STOP"))
+        .and_then(|l| l.rsplit(' ').next())
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(
+        *k >= raised && *k - raised <= 1,
+        "raised after {raised}, tripped at {k}"
+    );
+}
+
+/// Control passes on when the controller releases it or disconnects, and a
+/// run it drives is stopped (parked) first; an observer cannot start runs.
+#[tokio::test]
+async fn control_passes_on_and_parks_first() {
+    let b = Bridge::start(&[]);
+    let (mut a, _) = Lab::hello(&b).await;
+    let (mut o, role) = Lab::hello(&b).await;
+    assert_eq!(role, Role::Observer);
+    assert_eq!(
+        o.request(ClientMsg::Start).await.unwrap_err().0,
+        ErrorCode::NotController
+    );
+    a.request(ClientMsg::Load {
+        text: experiment(5.0, 5e-4),
+    })
+    .await
+    .unwrap();
+    a.request(ClientMsg::Start).await.unwrap();
+    // Wait until the run is on, then the controller disconnects.
+    loop {
+        if matches!(a.recv().await, ServerMsg::Telemetry { .. }) {
+            break;
+        }
+    }
+    drop(a);
+    let mut seen = Seen::default();
+    let mut role = None;
+    while seen.summary.is_none() || role.is_none() {
+        let m = o.recv().await;
+        if let ServerMsg::Role { role: r } = m {
+            role = Some(r);
+        }
+        seen.take(&m);
+    }
+    assert_eq!(role, Some(Role::Controller));
+    let s = seen.summary();
+    assert!(s["samples"].as_u64().unwrap() < 10_000, "{s}");
+    assert!(
+        s["warnings"].to_string().contains("stopped at sample"),
+        "{s}"
+    );
+    b.wait_log("disconnected while run 1 drives the stage: stopping it");
+}
+
+/// Ten observers while the loop runs at 10 kHz: each receives every sample,
+/// and the loop keeps its schedule (overruns are this machine's own, see
+/// `rt-bench`; here only a gross loss would fail).
+#[tokio::test]
+async fn ten_observers_at_10_khz() {
+    let b = Bridge::start(&[]);
+    let (mut c, _) = Lab::hello(&b).await;
+    let mut observers = Vec::new();
+    for _ in 0..10 {
+        observers.push(Lab::hello(&b).await.0);
+    }
+    c.request(ClientMsg::Load {
+        text: experiment(1.0, 1e-4),
+    })
+    .await
+    .unwrap();
+    c.request(ClientMsg::Start).await.unwrap();
+    let t0 = Instant::now();
+    let mut tasks = Vec::new();
+    for mut o in observers {
+        tasks.push(tokio::spawn(async move { watch(&mut o, true).await }));
+    }
+    let mine = watch(&mut c, false).await;
+    let wall = t0.elapsed();
+    for t in tasks {
+        let seen = t.await.unwrap();
+        assert_eq!(seen.rows, 10_000);
+        assert_eq!(seen.gaps, 0);
+        assert_eq!(seen.digest.hex(), mine.digest.hex());
+    }
+    let timing = &mine.summary()["timing"];
+    let overruns = timing["overruns"].as_u64().unwrap();
+    eprintln!(
+        "10 observers at 10 kHz: {} rows each in {wall:?} ({:.0} rows/s to every observer), timing {timing}",
+        mine.rows,
+        mine.rows as f64 / wall.as_secs_f64()
+    );
+    assert!(overruns < 500, "{timing}");
+}
