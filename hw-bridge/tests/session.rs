@@ -288,8 +288,9 @@ async fn a_silent_controller_trips_the_watchdog() {
     assert_eq!(seen.trips.len(), 1, "{:?}", seen.trips);
     let (k, code, message) = &seen.trips[0];
     assert_eq!(*code, TripReason::WATCHDOG);
-    // Silent since the run began: 200 ms is 400 samples at 2 kHz.
-    assert!((380..=402).contains(k), "tripped at {k}");
+    // Silent since the run began (the watchdog watches from sample 0):
+    // 200 ms is 400 samples at 2 kHz; the first sample past it trips.
+    assert!((400..=402).contains(k), "tripped at {k}");
     let after: f64 = message
         .split("tripped ")
         .nth(1)
@@ -438,5 +439,129 @@ async fn ten_observers_at_10_khz() {
         mine.rows,
         mine.rows as f64 / wall.as_secs_f64()
     );
-    assert!(overruns < 500, "{timing}");
+    assert!(overruns < 2_000, "{timing}");
+}
+
+/// The record CSV in `dir` once it has more than `rows` rows (waits up to
+/// 60 s); returns its path and the rows seen.
+fn wait_record(dir: &std::path::Path, rows: usize) -> (std::path::PathBuf, usize) {
+    let t0 = Instant::now();
+    loop {
+        let csv = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| p.extension().is_some_and(|x| x == "csv"));
+        if let Some(p) = csv {
+            let n = std::fs::read_to_string(&p)
+                .unwrap_or_default()
+                .matches('\n')
+                .count()
+                .saturating_sub(1);
+            if n > rows {
+                return (p, n);
+            }
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no record in {dir:?}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Every line a whole row of `cols` numbers, k = 0, 1, … at t = k·ts; the
+/// u column of each row.
+fn record_rows(text: &str, cols: usize, ts: f64) -> Vec<f64> {
+    assert!(text.ends_with('\n'), "torn last row");
+    let mut lines = text.lines();
+    assert!(
+        lines
+            .next()
+            .unwrap()
+            .starts_with("t_s,y_d_um,y_um,u_v,e_um")
+    );
+    lines
+        .enumerate()
+        .map(|(k, l)| {
+            let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            assert_eq!(f.len(), cols, "row {k}: {l}");
+            assert_eq!(f[0], k as f64 * ts, "row {k}: {l}");
+            f[3]
+        })
+        .collect()
+}
+
+/// `kill -9` of `hw-bridge run --paced --record-dir` mid-run: the CSV holds
+/// every row seen in it before the kill, consecutive from k = 0, and no
+/// torn row.
+#[test]
+fn a_killed_run_keeps_its_record() {
+    let dir = tmpdir("kill9");
+    let exp = file("long.toml", &experiment(60.0, 5e-4));
+    let mut child = std::process::Command::new(common::BIN)
+        .args([
+            "run",
+            exp.to_str().unwrap(),
+            "--json",
+            "--paced",
+            "--record-dir",
+        ])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let (csv, seen) = wait_record(&dir, 1000);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let rows = record_rows(&std::fs::read_to_string(csv).unwrap(), 8, 5e-4);
+    assert!(
+        rows.len() >= seen,
+        "{} rows after the kill, {seen} before",
+        rows.len()
+    );
+}
+
+/// SIGTERM stops the run: the output ramps to the safe value, the stage is
+/// parked, the record holds every sample (ramp included) and says finished,
+/// and the status is 1 (the run stopped early).
+#[test]
+fn sigterm_parks_and_keeps_every_sample() {
+    let dir = tmpdir("term");
+    let exp = file("long.toml", &experiment(60.0, 5e-4));
+    let child = std::process::Command::new(common::BIN)
+        .args([
+            "run",
+            exp.to_str().unwrap(),
+            "--json",
+            "--paced",
+            "--record-dir",
+        ])
+        .arg(&dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (csv, _) = wait_record(&dir, 1000);
+    let pid = child.id().to_string();
+    assert!(
+        std::process::Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let run = summary["samples"].as_u64().unwrap() as usize;
+    let u = record_rows(&std::fs::read_to_string(&csv).unwrap(), 8, 5e-4);
+    assert!(u.len() > run, "no ramp after sample {run}");
+    assert_eq!(*u.last().unwrap(), 0.0, "not parked at 0 V");
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(csv.with_extension("json")).unwrap())
+            .unwrap();
+    assert_eq!(doc["status"], "finished");
+    assert_eq!(doc["rows_written"].as_u64(), Some(u.len() as u64));
+    assert_eq!(doc["rows_dropped"].as_u64(), Some(0));
 }

@@ -76,6 +76,14 @@ impl Heartbeat {
         self.last_ns.fetch_max(ns, Ordering::Relaxed);
     }
 
+    /// The client counts as heard from at `at` (the first sample: the
+    /// watchdog watches from the moment the loop drives the stage).
+    fn feed_at(&self, at: Instant) {
+        let ns =
+            u64::try_from(at.saturating_duration_since(self.epoch).as_nanos()).unwrap_or(u64::MAX);
+        self.last_ns.fetch_max(ns, Ordering::Relaxed);
+    }
+
     fn silent_for_ns(&self, now: Instant) -> u64 {
         let now_ns =
             u64::try_from(now.saturating_duration_since(self.epoch).as_nanos()).unwrap_or(u64::MAX);
@@ -259,6 +267,9 @@ impl Body for LiveBody {
             cl.stop();
         }
         self.controls.progress.store(tick.k, Ordering::Relaxed);
+        if tick.k == 0 {
+            self.controls.heartbeat.feed_at(tick.deadline);
+        }
         // The watchdog looks at the sample's deadline: it trips at the
         // first sample whose deadline is past the limit, so its latency is
         // under one sample of the schedule (a stalled thread runs that
