@@ -17,9 +17,12 @@ mod backend;
 mod emulate;
 mod error;
 mod identify;
+mod realtime;
+mod record;
 mod run;
 mod serve;
 mod server;
+mod session;
 mod tune;
 
 pub use error::BridgeError;
@@ -48,6 +51,12 @@ enum Command {
     Serve(serve::ServeArgs),
     /// Play a DAQ microcontroller over a pseudo-terminal, the simulated stage behind it.
     EmulateStage(emulate::EmulateArgs),
+    /// Jitter benchmark of the real-time thread (developers).
+    #[command(hide = true)]
+    RtBench(realtime::bench::RtBenchArgs),
+    /// Paces synthetic rows through the recorder (developers, the kill -9 test).
+    #[command(hide = true)]
+    RecordDemo(realtime::bench::RecordDemoArgs),
 }
 
 fn main() -> ExitCode {
@@ -87,6 +96,8 @@ fn main() -> ExitCode {
         Command::Autotune(a) => autotune::main(a),
         Command::Serve(a) => serve::main(a),
         Command::EmulateStage(a) => emulate::main(a),
+        Command::RtBench(a) => realtime::bench::rt_bench(a),
+        Command::RecordDemo(a) => realtime::bench::record_demo(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -15,7 +15,8 @@ use std::path::PathBuf;
 use std::str::FromStr;
 
 use piezolab_core::Experiment;
-use piezolab_core::stage::Stage;
+use piezolab_core::protocol::lab::StageFacts;
+use piezolab_core::stage::{self, Stage, StageConfig, StageInfo, StageTiming};
 
 use crate::BridgeError;
 
@@ -23,6 +24,9 @@ pub mod serial;
 pub mod sim;
 
 pub use serial::{SerialOptions, SerialStage};
+
+/// The name the session, `run` and `serve` use for [`BackendSpec`].
+pub use self::BackendSpec as Backend;
 
 /// The stage a command drives (`--backend`).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -67,10 +71,6 @@ pub fn parse_backend(s: &str) -> Result<BackendSpec, String> {
 /// `Sim` builds the file's simulated stage at the experiment's Ts; `Serial`
 /// opens the device, checks its protocol version and configures it with
 /// the experiment's Ts and limits ([`serial::stage_limits`]).
-#[allow(
-    dead_code,
-    reason = "the entry point of `run --backend` and `serve`, wired by their owners"
-)]
 pub fn open(spec: &BackendSpec, exp: &Experiment) -> Result<Box<dyn Stage>, BridgeError> {
     match spec {
         BackendSpec::Sim => sim::open(exp),
@@ -80,6 +80,23 @@ pub fn open(spec: &BackendSpec, exp: &Experiment) -> Result<Box<dyn Stage>, Brid
             &SerialOptions::default(),
         )?)),
     }
+}
+
+/// The stage's limits as the lab shows them before any run (the `Welcome`
+/// message): the default simulated stage's for `sim`; for `serial`, the
+/// limits the backend configures for a default `[stage]` table
+/// ([`serial::stage_limits`]), with `min_ts_s` 0 (the device's shortest
+/// sample time is known only from a run's handshake; the device is not
+/// opened here, so an emulator waiting for its host is left waiting).
+pub fn facts(spec: &BackendSpec) -> Result<StageFacts, BridgeError> {
+    let info = match spec {
+        BackendSpec::Sim => stage::build(&StageConfig::default(), 5e-4)?.info(),
+        BackendSpec::Serial(_) => StageInfo {
+            timing: StageTiming::HostPaced { min_ts_s: 0.0 },
+            ..serial::stage_limits(&StageConfig::default())
+        },
+    };
+    Ok(StageFacts::from_info(&info))
 }
 
 #[cfg(test)]
