@@ -38,7 +38,8 @@ use std::path::{Path, PathBuf};
 use piezolab_core::control;
 use piezolab_core::metrics::Metrics;
 use piezolab_core::params::Params;
-use piezolab_core::runner::{self, Loop, RunOutput};
+use piezolab_core::runner::{self, ClosedLoop, Loop, RunOutput};
+use piezolab_core::safety::TripReason;
 use piezolab_core::stage::{Stage, StageError};
 use piezolab_core::tune::{
     self, EvalError, Evaluator, FAIL_COST, Flow, Objective, ParamRange, Progress, PsoConfig,
@@ -401,14 +402,15 @@ pub fn tune_error(e: tune::TuneError) -> BridgeError {
 pub type OpenStage = Box<dyn FnMut(&Experiment) -> Result<Box<dyn Stage>, BridgeError>>;
 
 /// The bridge's [`Evaluator`]: each particle is a real closed-loop run
-/// (`runner::Loop::with_stage`) on a stage opened for it (a serial session on
+/// (core's `ClosedLoop` with metrics, no trace) on a stage opened for it (a serial session on
 /// the tuning's one link; any backend), parked after the run.
 ///
 /// The particle's values are written into the controller table (core's
 /// `tune::apply`) and the file validated again (a value the law refuses is
 /// refused here, as by core's `SimEvaluator`); the cost is the objective of
-/// the run's metrics. A run that trips or stops on a stage error (the
-/// device's fault, a missed deadline, a non-finite reading) is
+/// the run's metrics. A run that trips (core's guard: a reading outside the
+/// travel or not finite; a stage error: the device's own fault, a missed
+/// deadline) is
 /// [`EvalError::Refused`] (the swarm gives it `FAIL_COST` and goes on) with
 /// one line on stderr; a lost link, or a stage that cannot be opened or
 /// parked, is [`EvalError::Fatal`].
@@ -447,11 +449,14 @@ impl StageEvaluator {
     /// link was lost, the park failed.
     pub fn run(&mut self, exp: &Experiment) -> Result<RunOutput, EvalError> {
         let stage = (self.open)(exp).map_err(|e| EvalError::Fatal(e.one_line()))?;
-        let mut l = Loop::with_stage(exp, stage).map_err(|e| EvalError::Refused(e.to_string()))?;
+        // The cost needs the metrics only: no trace is kept (constant memory).
+        let mut l = ClosedLoop::new(exp, stage)
+            .and_then(|cl| Loop::from_closed_loop(cl, exp, false))
+            .map_err(|e| EvalError::Refused(e.to_string()))?;
         l.run_to_end();
         let parked = l.stage_mut().park();
         let out = l.finish();
-        if let Some(StageError::Link(m)) = &out.stopped {
+        if let Some((_, TripReason::Stage(StageError::Link(m)))) = &out.trip {
             return Err(EvalError::Fatal(format!("the link was lost: {m}")));
         }
         parked.map_err(|e| EvalError::Fatal(format!("the stage did not park: {e}")))?;
@@ -480,14 +485,18 @@ impl Evaluator for StageEvaluator {
             Err(EvalError::Refused(m)) => return Err(self.fail(&format!("refused: {m}"))),
             Err(fatal) => return Err(fatal),
         };
-        match &out.stopped {
+        match &out.trip {
             None => Ok(self.objective.cost(&out.summary.metrics)),
-            Some(e) => Err(self.fail(&format!(
-                "the run stopped at sample {} of {}: {}",
-                out.summary.samples,
-                exp.samples,
-                describe(e)
-            ))),
+            Some((k, r)) => {
+                let why = match r {
+                    TripReason::Stage(e) => describe(e),
+                    r => r.to_string(),
+                };
+                Err(self.fail(&format!(
+                    "the run tripped at sample {k} of {}: {why}",
+                    exp.samples
+                )))
+            }
         }
     }
 }
@@ -587,7 +596,8 @@ mod tests {
         let calm = e.evaluate(&[0.005]).unwrap();
         match e.evaluate(&[1.0]) {
             Err(EvalError::Refused(m)) => {
-                assert!(m.contains("a reading outside the travel (fault 2)"), "{m}")
+                // The host's guard sees the reading first; the device trips too.
+                assert!(m.contains("is outside the stage's travel"), "{m}")
             }
             other => panic!("{other:?}"),
         }

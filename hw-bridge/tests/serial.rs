@@ -319,7 +319,7 @@ fn tune_through_the_emulator() {
     assert!(
         err.lines()
             .filter(|l| l.contains("it costs 1e12"))
-            .all(|l| l.contains("a reading outside the travel (fault 2)")),
+            .all(|l| l.contains("is outside the stage's travel")),
         "{err}"
     );
     assert_eq!(serial["evaluations"], 6);
@@ -378,7 +378,6 @@ fn tune_where_every_particle_trips() {
 /// `run --backend serial:PATH --json` through the emulator gives the sim
 /// backend's digest.
 #[test]
-#[ignore = "needs run --backend (lead)"]
 fn run_through_the_emulator_gives_the_sim_digest() {
     let Some(dir) = examples_dir() else {
         eprintln!("skipped: the spec's examples were not found");

@@ -26,7 +26,7 @@
 //!
 //! Lock-step, host-paced ([`StageTiming::HostPaced`] with the caps'
 //! `min_ts_ns`): `read` sends `Read` and waits for its `Sample` (deadline
-//! [`SerialOptions::timeout`], default max(10 Ts, 50 ms): a loaded PC
+//! [`SerialOptions::timeout`], default max(10 Ts, 100 ms): a loaded PC
 //! schedules the two ends of a pseudo-terminal tens of ms apart); `write`
 //! sends `SetOutput { k, u }` and does not wait (the next `Sample` says what
 //! was applied); `park` sends `Park` and waits for its `Ack`, which the
@@ -108,7 +108,7 @@ pub struct SerialOptions {
     /// The host watchdog the device enforces, ms (0: off). Default 500, as
     /// the bridge's own client watchdog.
     pub watchdog_ms: u16,
-    /// How long `read` waits for its `Sample`; None: max(10 Ts, 50 ms).
+    /// How long `read` waits for its `Sample`; None: max(10 Ts, 100 ms).
     pub timeout: Option<Duration>,
     /// Streaming instead of host-paced: the device samples on its own
     /// clock (`StreamStart` after `Configure`), `read` blocks until its next
@@ -496,7 +496,7 @@ impl SerialStage {
         };
         let timeout = opts
             .timeout
-            .unwrap_or_else(|| Duration::from_secs_f64((10.0 * ts).max(0.05)));
+            .unwrap_or_else(|| Duration::from_secs_f64((10.0 * ts).max(0.1)));
         // The longest ramp: the whole range at the slew limit, one step a sample.
         let steps = ((cfg.u_max_v - cfg.u_min_v) / cfg.slew_v_per_sample).ceil();
         let ramp_s = if steps.is_finite() { steps * ts } else { 0.0 };
