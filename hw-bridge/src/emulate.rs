@@ -7,7 +7,9 @@
 //! (exactly the stage that file's sim run uses) or of the preset's
 //! defaults. The first stdout line is the device path (`/dev/pts/N`),
 //! flushed; every log line goes to stderr. It exits, parking the stage, on
-//! SIGINT, SIGTERM, or when the host that opened the path closes it.
+//! SIGINT, SIGTERM, or when the host that opened the path closes it; with
+//! `--stay` a closing host only parks it, and it waits for the next host
+//! (`serve`, which opens the device for each run) until SIGINT or SIGTERM.
 //!
 //! Time:
 //! - Lock-step (default): virtual time. The model advances by one Ts in
@@ -64,6 +66,10 @@ pub struct EmulateArgs {
     /// Send values as 16-bit converter codes (default: f64, bit-identical runs).
     #[arg(long)]
     pub codes: bool,
+    /// Keep playing the device after the host closes it, for the next host
+    /// (`serve` opens the device for every run); exit on SIGINT or SIGTERM only.
+    #[arg(long)]
+    pub stay: bool,
     /// Test knob: write a garbage burst before every Nth batch of replies.
     #[arg(long, hide = true, value_name = "N")]
     pub inject_garbage: Option<u32>,
@@ -90,6 +96,8 @@ pub struct EmuOptions {
     pub encoding: Encoding,
     /// Write a garbage burst before every Nth batch of replies.
     pub garbage_every: Option<u32>,
+    /// Keep serving after a host closes the device, for the next one.
+    pub stay: bool,
 }
 
 /// The Ts the stage is built with before the first `Configure`, s.
@@ -213,16 +221,47 @@ pub enum Ended {
     Stopped,
 }
 
+/// Parks the device at once (virtual time: the ramp's ticks in a row).
+fn park_now(dev: &mut Device<EmuStage>, now_us: u64) {
+    dev.park();
+    dev.stage_mut().set_paced(false);
+    let mut n = 0;
+    while dev.is_ramping() && n < 1_000_000 {
+        dev.tick(now_us);
+        n += 1;
+    }
+}
+
+/// Our own handle on the slave end while no host has it open: the master
+/// sees no hang-up while it is held. Opened without a lock, so the next
+/// host's exclusive open succeeds; what the last host left unread is dropped.
+fn hold_slave(path: &str) -> Result<std::os::fd::OwnedFd, BridgeError> {
+    use nix::fcntl::{OFlag, open};
+    let fd = open(
+        path,
+        OFlag::O_RDWR | OFlag::O_NOCTTY | OFlag::O_CLOEXEC,
+        nix::sys::stat::Mode::empty(),
+    )
+    .map_err(|e| BridgeError::Other(format!("emulate-stage: {path}: {e}")))?;
+    let _ = nix::sys::termios::tcflush(&fd, nix::sys::termios::FlushArg::TCIFLUSH);
+    Ok(fd)
+}
+
 /// Plays the device on the master end of a pseudo-terminal until the host
-/// closes the slave end (after it opened it) or `stop` is set. `slave` is
-/// our own handle on the slave end, kept until the host's first byte so
-/// that the master does not see a hang-up before the host opens it.
+/// closes the slave end (after it opened it) or `stop` is set; with
+/// [`EmuOptions::stay`], a closing host parks the device and the next host
+/// is awaited, until `stop`. `slave` is our own handle on the slave end,
+/// kept until the host's first byte so that the master does not see a
+/// hang-up before the host opens it.
 pub fn serve(
     master: &mut TTYPort,
-    mut slave: Option<TTYPort>,
+    slave: Option<TTYPort>,
     opts: &EmuOptions,
     stop: &AtomicBool,
 ) -> Result<Ended, BridgeError> {
+    let path = slave.as_ref().and_then(|s| s.name());
+    let mut hold: Option<Box<dyn std::any::Any>> =
+        slave.map(|s| Box::new(s) as Box<dyn std::any::Any>);
     let stage = EmuStage::new(opts.stage.clone(), opts.file_ts)?;
     let mut dev = Device::new(stage, caps(opts.encoding, opts.realtime))
         .with_configure_hook(EmuStage::configure);
@@ -243,19 +282,32 @@ pub fn serve(
         master
             .set_timeout(wait.max(Duration::from_micros(1)))
             .map_err(|e| BridgeError::Other(format!("emulate-stage: pty: {e}")))?;
-        match master.read(&mut buf) {
-            Ok(0) => break Ended::HostClosed,
+        let closed = match master.read(&mut buf) {
+            Ok(0) => true,
             Ok(n) => {
                 // The host has the slave open: let its close be a hang-up.
-                slave = None;
+                hold = None;
                 dev.receive(buf.get(..n).unwrap_or_default(), now_us());
+                false
             }
-            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe && slave.is_none() => {
-                break Ended::HostClosed;
-            }
+            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => false,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => false,
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe && hold.is_none() => true,
             Err(e) => return Err(io(e)),
+        };
+        if closed {
+            let Some(path) = path.as_deref().filter(|_| opts.stay) else {
+                break Ended::HostClosed;
+            };
+            park_now(&mut dev, now_us());
+            let _ = flush(master, &mut dev, None, &mut batches);
+            hold = Some(Box::new(hold_slave(path)?));
+            next_tick = None;
+            eprintln!(
+                "hw-bridge: emulate-stage: the host closed the device (output parked at {} V); waiting for the next",
+                dev.output_v()
+            );
+            continue;
         }
         let now = now_us();
         dev.poll(now);
@@ -290,13 +342,7 @@ pub fn serve(
         flush(master, &mut dev, opts.garbage_every, &mut batches).map_err(io)?;
     };
     // Park before leaving (virtual time: at once).
-    dev.park();
-    dev.stage_mut().set_paced(false);
-    let mut n = 0;
-    while dev.is_ramping() && n < 1_000_000 {
-        dev.tick(now_us());
-        n += 1;
-    }
+    park_now(&mut dev, now_us());
     let _ = flush(master, &mut dev, None, &mut batches);
     let s = dev.stats();
     eprintln!(
@@ -380,6 +426,7 @@ pub fn main(args: EmulateArgs) -> Result<(), BridgeError> {
             Encoding::F64
         },
         garbage_every: args.inject_garbage,
+        stay: args.stay,
     };
     // Refuse a bad stage before printing a path.
     EmuStage::new(opts.stage.clone(), opts.file_ts)?;
@@ -449,6 +496,7 @@ impl Emulator {
             realtime: false,
             encoding: Encoding::F64,
             garbage_every: None,
+            stay: false,
         })
     }
 

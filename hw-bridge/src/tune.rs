@@ -558,6 +558,7 @@ mod tests {
             realtime: false,
             encoding: Encoding::F64,
             garbage_every: None,
+            stay: false,
         })
     }
 

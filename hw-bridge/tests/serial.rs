@@ -426,3 +426,26 @@ fn emulate_stage_refuses_bad_input() {
     let line = common::refused(&["emulate-stage", "--preset", "nominal", "--stage", "x"]);
     assert!(line.contains("cannot be used with"), "{line}");
 }
+
+/// With `--stay`, host after host: two runs on one emulator (as `serve`
+/// opens the device for each run), both with the sim's digest; SIGTERM ends it.
+#[test]
+fn emulate_stage_stays_for_the_next_host() {
+    let Some(dir) = examples_dir() else {
+        eprintln!("skipped: the spec's examples were not found");
+        return;
+    };
+    let f = dir.join("step-ppf-dsmc.toml");
+    let f = f.to_str().unwrap();
+    let sim = common::json(&["run", f, "--json"]);
+    let emu = Emulator::start(&["--stay"]);
+    for _ in 0..2 {
+        let serial = common::json(&["run", f, "--backend", &emu.arg(), "--json"]);
+        assert_eq!(serial["digest"], sim["digest"]);
+    }
+    let pid = nix::unistd::Pid::from_raw(emu.child.id() as i32);
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
+    let (code, err) = emu.wait();
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(err.matches("waiting for the next").count(), 2, "{err}");
+}

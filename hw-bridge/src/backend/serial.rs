@@ -835,6 +835,7 @@ mod tests {
             realtime: true,
             encoding: Encoding::F64,
             garbage_every: None,
+            stay: false,
         });
         let opts = SerialOptions {
             streaming: true,
@@ -872,6 +873,7 @@ mod tests {
                 realtime: false,
                 encoding: Encoding::Codes,
                 garbage_every: None,
+                stay: false,
             });
             let serial = run_serial(&emu.path, &exp);
             assert_eq!(serial.stopped, None, "{name}");
