@@ -38,7 +38,7 @@ use std::path::{Path, PathBuf};
 use piezolab_core::control;
 use piezolab_core::metrics::Metrics;
 use piezolab_core::params::Params;
-use piezolab_core::runner::{self, ClosedLoop, Loop, RunOutput};
+use piezolab_core::runner::{self, ClosedLoop, Loop, RunOutput, Summary};
 use piezolab_core::safety::TripReason;
 use piezolab_core::stage::{Stage, StageError};
 use piezolab_core::tune::{
@@ -183,7 +183,7 @@ pub struct TuneReport {
 }
 
 /// Builds the report of a finished tuning from `out`, a run of the tuned file.
-pub fn report(t: Tuned, pso: &PsoConfig, out: RunOutput) -> Result<TuneReport, BridgeError> {
+pub fn report(t: Tuned, pso: &PsoConfig, out: Summary) -> Result<TuneReport, BridgeError> {
     Ok(TuneReport {
         controller: t.controller,
         objective: t.objective,
@@ -203,8 +203,8 @@ pub fn report(t: Tuned, pso: &PsoConfig, out: RunOutput) -> Result<TuneReport, B
         history: t.pso.history,
         evaluations: t.pso.evaluations,
         stopped: t.pso.stopped,
-        metrics: out.summary.metrics,
-        warnings: out.summary.warnings,
+        metrics: out.metrics,
+        warnings: out.warnings,
         toml: t.file.to_toml(),
         file: t.file,
     })
@@ -364,7 +364,7 @@ pub fn main(args: TuneArgs) -> Result<(), BridgeError> {
             (tuned, out)
         }
     };
-    let r = report(tuned, &pso, out)?;
+    let r = report(tuned, &pso, out.summary)?;
     if let Some(out) = &args.out {
         write_file(out, &r.toml)?;
     }

@@ -565,3 +565,74 @@ fn sigterm_parks_and_keeps_every_sample() {
     assert_eq!(doc["rows_written"].as_u64(), Some(u.len() as u64));
     assert_eq!(doc["rows_dropped"].as_u64(), Some(0));
 }
+
+/// The lab's PSO through the bridge: a queued tuning runs every particle on
+/// the stage as a run of its own (streamed like any), reports its progress
+/// after each iteration and its result to every client.
+#[tokio::test]
+async fn a_tuning_runs_its_particles_on_the_stage() {
+    let b = Bridge::start(&[]);
+    let (mut c, _) = Lab::hello(&b).await;
+    let (o, _) = Lab::hello(&b).await;
+    let request = r#"{"population": 2, "iterations": 1, "seed": 3, "objective": "rmste"}"#;
+    // A bad request is refused naming what is wrong.
+    let (code, message) = c
+        .request(ClientMsg::Tune {
+            text: experiment(0.05, 5e-4),
+            request: r#"{"populaton": 2}"#.into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(code, ErrorCode::Refused);
+    assert!(message.contains("populaton"), "{message}");
+    c.request(ClientMsg::Tune {
+        text: experiment(0.05, 5e-4),
+        request: request.into(),
+    })
+    .await
+    .unwrap();
+    c.request(ClientMsg::Start).await.unwrap();
+    let watch_tuning = |mut l: Lab, beat: bool| async move {
+        let (mut progress, mut summaries) = (Vec::new(), 0);
+        let mut tick = tokio::time::interval(Duration::from_millis(100));
+        let mut pending = std::mem::take(&mut l.pushed);
+        pending.reverse();
+        loop {
+            let m = match pending.pop() {
+                Some(m) => m,
+                None => tokio::select! {
+                    _ = tick.tick(), if beat => { l.send(&ClientMsg::Heartbeat).await; continue; }
+                    m = l.recv() => m,
+                },
+            };
+            match m {
+                ServerMsg::TuneProgress {
+                    iteration,
+                    evaluations,
+                    best_cost,
+                    ..
+                } => {
+                    progress.push((iteration, evaluations, best_cost));
+                }
+                ServerMsg::Summary { .. } => summaries += 1,
+                ServerMsg::TuneResult { json, .. } => {
+                    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+                    return (progress, summaries, v);
+                }
+                _ => {}
+            }
+        }
+    };
+    let (mine, theirs) = tokio::join!(watch_tuning(c, true), watch_tuning(o, false));
+    for (progress, summaries, result) in [mine, theirs] {
+        assert_eq!(progress.iter().map(|p| p.0).collect::<Vec<_>>(), [0, 1]);
+        assert_eq!(progress.last().unwrap().1, 4);
+        // Four particles and the tuned file's closing run, each a run.
+        assert_eq!(summaries, 5);
+        assert_eq!(result["evaluations"], 4);
+        assert_eq!(result["objective"], "rmste");
+        let best = result["best_cost"].as_f64().unwrap();
+        assert_eq!(best, progress.last().unwrap().2);
+        assert!(best.is_finite() && best < 1.0, "{result}");
+    }
+}

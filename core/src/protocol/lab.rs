@@ -309,6 +309,17 @@ pub enum ClientMsg {
         /// The run's id.
         run: u32,
     },
+    /// 0x0C: queue a PSO tuning (4.26)–(4.32) of the experiment's controller
+    /// on the bridge's stage: every particle is a real run (the lab's PSO
+    /// tab on a stage). Queued and run like a `Load`.
+    Tune {
+        /// The experiment file (TOML or JSON).
+        text: String,
+        /// The tuning request as JSON (core's `tune::TuneRequest`:
+        /// population, iterations, objective, seed, c1, c2, params with
+        /// ranges, start_from_file); `{}` for the defaults.
+        request: String,
+    },
 }
 
 /// A message from the bridge to a lab client.
@@ -429,6 +440,26 @@ pub enum ServerMsg {
         /// true: changed live; false: the law was rebuilt and its state reset.
         live: bool,
     },
+    /// 0x8C: a tuning's progress, after each iteration.
+    TuneProgress {
+        /// The tuning's run id.
+        run: u32,
+        /// Iterations done (0: the initial evaluation).
+        iteration: u32,
+        /// Iterations in all.
+        iterations: u32,
+        /// Particle runs so far.
+        evaluations: u32,
+        /// The best cost so far.
+        best_cost: f64,
+    },
+    /// 0x8D: a tuning's result as JSON (`hw-bridge tune --json`'s object).
+    TuneResult {
+        /// The tuning's run id.
+        run: u32,
+        /// The result.
+        json: String,
+    },
 }
 
 mod kind {
@@ -443,6 +474,7 @@ mod kind {
     pub const HEARTBEAT: u8 = 0x09;
     pub const QUEUE_STATUS: u8 = 0x0A;
     pub const CANCEL: u8 = 0x0B;
+    pub const TUNE: u8 = 0x0C;
 
     pub const WELCOME: u8 = 0x81;
     pub const ACK: u8 = 0x82;
@@ -455,6 +487,8 @@ mod kind {
     pub const TIMING: u8 = 0x89;
     pub const SUMMARY: u8 = 0x8A;
     pub const PARAM_SET: u8 = 0x8B;
+    pub const TUNE_PROGRESS: u8 = 0x8C;
+    pub const TUNE_RESULT: u8 = 0x8D;
 }
 
 fn header(w: &mut Writer<'_>, kind: u8, seq: u32) {
@@ -547,6 +581,7 @@ impl ClientMsg {
             Self::Heartbeat => kind::HEARTBEAT,
             Self::QueueStatus => kind::QUEUE_STATUS,
             Self::Cancel { .. } => kind::CANCEL,
+            Self::Tune { .. } => kind::TUNE,
         }
     }
 
@@ -565,6 +600,10 @@ impl ClientMsg {
                 w.f64(*value);
             }
             Self::Cancel { run } => w.u32(*run),
+            Self::Tune { text, request } => {
+                w.str(Prefix::U32, text);
+                w.str(Prefix::U32, request);
+            }
             Self::Start
             | Self::Stop
             | Self::EStop
@@ -600,6 +639,10 @@ impl ClientMsg {
             kind::HEARTBEAT => Self::Heartbeat,
             kind::QUEUE_STATUS => Self::QueueStatus,
             kind::CANCEL => Self::Cancel { run: r.u32()? },
+            kind::TUNE => Self::Tune {
+                text: string(&mut r, "experiment text", MAX_TEXT)?,
+                request: string(&mut r, "tuning request", MAX_MESSAGE)?,
+            },
             kind => return Err(DecodeError::UnknownKind { kind, at: 0 }),
         };
         r.finish()?;
@@ -621,6 +664,8 @@ impl ServerMsg {
             Self::Timing { .. } => kind::TIMING,
             Self::Summary { .. } => kind::SUMMARY,
             Self::ParamSet { .. } => kind::PARAM_SET,
+            Self::TuneProgress { .. } => kind::TUNE_PROGRESS,
+            Self::TuneResult { .. } => kind::TUNE_RESULT,
         }
     }
 
@@ -731,6 +776,23 @@ impl ServerMsg {
                 w.u64(*samples);
             }
             Self::Summary { run, json } => {
+                w.u32(*run);
+                w.str(Prefix::U32, json);
+            }
+            Self::TuneProgress {
+                run,
+                iteration,
+                iterations,
+                evaluations,
+                best_cost,
+            } => {
+                w.u32(*run);
+                w.u32(*iteration);
+                w.u32(*iterations);
+                w.u32(*evaluations);
+                w.f64(*best_cost);
+            }
+            Self::TuneResult { run, json } => {
                 w.u32(*run);
                 w.str(Prefix::U32, json);
             }
@@ -853,6 +915,17 @@ impl ServerMsg {
                 name: string(&mut r, "parameter name", MAX_KEY)?,
                 value: r.f64()?,
                 live: r.bool("live flag")?,
+            },
+            kind::TUNE_PROGRESS => Self::TuneProgress {
+                run: r.u32()?,
+                iteration: r.u32()?,
+                iterations: r.u32()?,
+                evaluations: r.u32()?,
+                best_cost: r.f64()?,
+            },
+            kind::TUNE_RESULT => Self::TuneResult {
+                run: r.u32()?,
+                json: string(&mut r, "tuning result JSON", MAX_TEXT)?,
             },
             kind => return Err(DecodeError::UnknownKind { kind, at: 0 }),
         };

@@ -87,6 +87,7 @@ pub(crate) mod arb {
             Just(C::Heartbeat),
             Just(C::QueueStatus),
             any::<u32>().prop_map(|run| C::Cancel { run }),
+            (text(), text()).prop_map(|(text, request)| C::Tune { text, request }),
         ];
         (any::<u32>(), msg)
     }
@@ -185,6 +186,19 @@ pub(crate) mod arb {
                     live,
                 }
             }),
+            (
+                any::<u32>(),
+                [any::<u32>(), any::<u32>(), any::<u32>()],
+                float()
+            )
+                .prop_map(|(run, n, best_cost)| S::TuneProgress {
+                    run,
+                    iteration: n[0],
+                    iterations: n[1],
+                    evaluations: n[2],
+                    best_cost,
+                }),
+            (any::<u32>(), text()).prop_map(|(run, json)| S::TuneResult { run, json }),
         ]
     }
 

@@ -34,6 +34,11 @@ use piezolab_core::experiment::{Experiment, ExperimentFile};
 use piezolab_core::protocol::lab::{
     self, ClientMsg, ErrorCode, MAX_FRAME, Role, RunInfo, ServerMsg, StageFacts,
 };
+use piezolab_core::safety::TripReason;
+use piezolab_core::tune::{
+    self, EvalError, Evaluator, FAIL_COST, Flow, Objective, ParamRange, Progress, TuneRequest,
+    TuneSpec,
+};
 use tokio::sync::{Notify, mpsc};
 
 use super::live::{self, Controls, LiveRun, Plan};
@@ -65,10 +70,12 @@ struct Client {
     lagged: u64,
 }
 
-/// A validated experiment waiting in the queue.
+/// A validated job waiting in the queue.
 struct Queued {
     info: RunInfo,
     exp: Experiment,
+    /// Some: a PSO tuning of the experiment's controller on the stage.
+    tune: Option<TuneSpec>,
 }
 
 /// The run on the stage.
@@ -90,6 +97,8 @@ struct State {
     /// True until the controller says Start, and again after Stop/EStop.
     paused: bool,
     next_run: u32,
+    /// The run id of the tuning in progress, if any.
+    tuning: Option<u32>,
     shutting_down: bool,
 }
 
@@ -350,7 +359,11 @@ impl Hub {
                     samples: exp.samples as u64,
                     ts_s: exp.ts,
                 };
-                st.queue.push_back(Queued { info, exp });
+                st.queue.push_back(Queued {
+                    info,
+                    exp,
+                    tune: None,
+                });
                 let q = Self::queue_msg(&st);
                 Self::broadcast(&mut st, &q);
                 drop(st);
@@ -436,6 +449,65 @@ impl Hub {
                 Self::send_to(&mut st, id, &q);
                 ServerMsg::Ack { seq }
             }
+            ClientMsg::Tune { text, request } => {
+                if st.shutting_down {
+                    return error(seq, ErrorCode::Busy, "", "the bridge is shutting down");
+                }
+                if st.queue.len() >= MAX_QUEUE {
+                    return error(seq, ErrorCode::Busy, "", "the queue is full");
+                }
+                let exp = match ExperimentFile::parse(&text).and_then(Experiment::new) {
+                    Ok(e) => e,
+                    Err(e) => return lab::refusal(seq, &e),
+                };
+                let req: TuneRequest = match serde_json::from_str(&request) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        return error(
+                            seq,
+                            ErrorCode::Refused,
+                            "tune",
+                            &format!("the tuning request: {e}"),
+                        );
+                    }
+                };
+                let spec = match req.spec(&exp.file) {
+                    Ok(s) => s,
+                    Err(e) => return lab::refusal(seq, &e),
+                };
+                let particles = spec.pso.population * (spec.pso.iterations + 1) + 1;
+                if exp.samples.saturating_mul(particles) > MAX_RUN_SAMPLES {
+                    return error(
+                        seq,
+                        ErrorCode::Refused,
+                        "tune",
+                        &format!(
+                            "{particles} runs of {} samples: a tuning on the stage holds at \
+                             most {MAX_RUN_SAMPLES} samples in all (one hour at 20 kHz)",
+                            exp.samples
+                        ),
+                    );
+                }
+                let run = st.next_run;
+                st.next_run = st.next_run.wrapping_add(1).max(1);
+                let info = RunInfo {
+                    run,
+                    owner: id,
+                    controller_kind: format!("{} (tune)", exp.controller_kind()),
+                    samples: (exp.samples * particles) as u64,
+                    ts_s: exp.ts,
+                };
+                st.queue.push_back(Queued {
+                    info,
+                    exp,
+                    tune: Some(spec),
+                });
+                let q = Self::queue_msg(&st);
+                Self::broadcast(&mut st, &q);
+                drop(st);
+                self.wake.notify_one();
+                ServerMsg::Ack { seq }
+            }
             ClientMsg::Cancel { run } => {
                 let Some(i) = st.queue.iter().position(|q| q.info.run == run) else {
                     return error(
@@ -478,17 +550,31 @@ impl Hub {
                 }
             };
             match next {
-                Some(q) => self.run_one(q).await,
+                Some(mut q) => match q.tune.take() {
+                    Some(spec) => self.tune_one(q.info, q.exp, spec).await,
+                    None => {
+                        let _ = self.run_one(q.info.run, q.info, q.exp).await;
+                    }
+                },
                 None => notified.await,
             }
         }
     }
 
-    /// Runs one experiment on the stage, streaming it to every client.
-    async fn run_one(self: &Arc<Self>, q: Queued) {
-        let run = q.info.run;
+    /// Runs one experiment on the stage, streaming it to every client as
+    /// run `run` (a tuning's particles are runs of their own, each under
+    /// the tuning's `info`); returns how it ended (None: it did not start
+    /// or failed).
+    async fn run_one(
+        self: &Arc<Self>,
+        run: u32,
+        info: RunInfo,
+        exp: Experiment,
+    ) -> Option<live::Outcome> {
+        let samples = exp.samples as u64;
+        let ts_s = exp.ts;
         let plan = Plan {
-            exp: q.exp,
+            exp,
             backend: self.cfg.backend.clone(),
             paced: true,
             record_dir: self.cfg.record_dir.clone(),
@@ -511,11 +597,11 @@ impl Hub {
                 Self::broadcast(&mut st, &f);
                 let qm = Self::queue_msg(&st);
                 Self::broadcast(&mut st, &qm);
-                return;
+                return None;
             }
             Err(e) => {
                 log(format_args!("run {run}: start task failed: {e}"));
-                return;
+                return None;
             }
         };
         let columns = live.columns().to_vec();
@@ -523,13 +609,13 @@ impl Hub {
         {
             let mut st = self.lock();
             st.running = Some(Running {
-                info: q.info.clone(),
+                info: info.clone(),
                 controls: live.controls(),
             });
             let f = encode(&ServerMsg::RunStarted {
                 run,
-                samples: q.info.samples,
-                ts_s: q.info.ts_s,
+                samples,
+                ts_s,
                 columns,
             });
             Self::broadcast(&mut st, &f);
@@ -541,10 +627,7 @@ impl Hub {
                 live.controls().stop.raise();
             }
         }
-        log(format_args!(
-            "run {run} started ({} samples)",
-            q.info.samples
-        ));
+        log(format_args!("run {run} started ({samples} samples)"));
         let mut values: Vec<f64> = Vec::with_capacity(1 << 16);
         let mut frame: Vec<u8> = Vec::with_capacity(1 << 19);
         let mut next_k: u64 = 0;
@@ -612,7 +695,7 @@ impl Hub {
         let outcome = tokio::task::spawn_blocking(move || live.finish()).await;
         let mut st = self.lock();
         st.running = None;
-        match outcome {
+        let result = match outcome {
             Ok(Ok(out)) => {
                 log(format_args!(
                     "run {run} done: {} samples, digest {}{}",
@@ -623,14 +706,15 @@ impl Hub {
                         .map(|r| format!(", recorded as {}", r.csv.display()))
                         .unwrap_or_default()
                 ));
-                if out.tripped {
+                if out.tripped && info.run == run {
                     st.paused = true;
                 }
                 let f = encode(&ServerMsg::Summary {
                     run,
-                    json: out.json,
+                    json: out.json.clone(),
                 });
                 Self::broadcast(&mut st, &f);
+                Some(out)
             }
             Ok(Err(e)) => {
                 st.paused = true;
@@ -642,9 +726,13 @@ impl Hub {
                     message: format!("run {run} failed: {}", e.one_line()),
                 });
                 Self::broadcast(&mut st, &f);
+                None
             }
-            Err(e) => log(format_args!("run {run}: finish task failed: {e}")),
-        }
+            Err(e) => {
+                log(format_args!("run {run}: finish task failed: {e}"));
+                None
+            }
+        };
         let lagged: Vec<(u32, u64)> = st
             .clients
             .iter_mut()
@@ -661,6 +749,82 @@ impl Hub {
         Self::broadcast(&mut st, &qm);
         drop(st);
         self.idle.notify_waiters();
+        result
+    }
+
+    /// Runs a tuning on the stage: every particle a real run (its own run
+    /// id, streamed like any run), a trip the failure cost, a Stop or an
+    /// EStop the end of the tuning with the best so far; progress after each
+    /// iteration and the result to every client.
+    async fn tune_one(self: &Arc<Self>, info: RunInfo, exp: Experiment, spec: TuneSpec) {
+        let run = info.run;
+        log(format_args!(
+            "tuning {run}: {} particles, {} iterations, objective {:?}",
+            spec.pso.population, spec.pso.iterations, spec.objective
+        ));
+        {
+            let mut st = self.lock();
+            st.tuning = Some(run);
+        }
+        let hub = Arc::clone(self);
+        let handle = tokio::runtime::Handle::current();
+        let job = tokio::task::spawn_blocking(move || {
+            let mut eval = HubEvaluator {
+                hub: Arc::clone(&hub),
+                handle: handle.clone(),
+                info: info.clone(),
+                file: exp.file.clone(),
+                ranges: spec.ranges.clone(),
+                objective: spec.objective,
+                failed: 0,
+            };
+            let mut progress = |p: &Progress| {
+                let f = encode(&ServerMsg::TuneProgress {
+                    run,
+                    iteration: u32::try_from(p.iteration).unwrap_or(u32::MAX),
+                    iterations: u32::try_from(p.iterations).unwrap_or(u32::MAX),
+                    evaluations: u32::try_from(p.evaluations).unwrap_or(u32::MAX),
+                    best_cost: p.best_cost,
+                });
+                let mut st = hub.lock();
+                Self::broadcast(&mut st, &f);
+                if st.paused || st.shutting_down {
+                    Flow::Stop
+                } else {
+                    Flow::Continue
+                }
+            };
+            let tuned = tune::tune_with(&exp.file, &spec, &mut eval, &mut progress)
+                .map_err(crate::tune::tune_error)?;
+            // The tuned file, once more on the stage, for its figures.
+            let tuned_exp = Experiment::new(tuned.file.clone())?;
+            let last = eval.particle(tuned_exp)?;
+            let report = crate::tune::report(tuned, &spec.pso, last.summary)?;
+            crate::tune::json_line(&report)
+        })
+        .await;
+        let mut st = self.lock();
+        st.tuning = None;
+        let f = match job {
+            Ok(Ok(json)) => {
+                log(format_args!("tuning {run} done"));
+                encode(&ServerMsg::TuneResult { run, json })
+            }
+            Ok(Err(e)) => {
+                log(format_args!("tuning {run} failed: {}", e.one_line()));
+                encode(&ServerMsg::Error {
+                    seq: 0,
+                    code: ErrorCode::Internal,
+                    path: String::new(),
+                    message: format!("tuning {run} failed: {}", e.one_line()),
+                })
+            }
+            Err(e) => {
+                log(format_args!("tuning {run}: task failed: {e}"));
+                return;
+            }
+        };
+        Self::broadcast(&mut st, &f);
     }
 
     /// One client's connection, to its end.
@@ -749,6 +913,74 @@ impl Hub {
     fn reply(&self, id: u32, msg: ServerMsg) -> bool {
         let f = encode(&msg);
         Self::send_to(&mut self.lock(), id, &f)
+    }
+}
+
+/// The bridge's evaluator for a tuning through the hub: each particle is a
+/// run on the stage, queued ahead of nothing (the tuning holds the stage),
+/// streamed to every client, with the session's safety (watchdog, e-stop).
+struct HubEvaluator {
+    hub: Arc<Hub>,
+    handle: tokio::runtime::Handle,
+    info: RunInfo,
+    file: ExperimentFile,
+    ranges: Vec<ParamRange>,
+    objective: Objective,
+    failed: usize,
+}
+
+impl HubEvaluator {
+    /// One particle run, on this blocking thread.
+    fn particle(&mut self, exp: Experiment) -> Result<live::Outcome, crate::BridgeError> {
+        let run = {
+            let mut st = self.hub.lock();
+            let r = st.next_run;
+            st.next_run = st.next_run.wrapping_add(1).max(1);
+            r
+        };
+        let hub = Arc::clone(&self.hub);
+        let info = self.info.clone();
+        self.handle
+            .block_on(async move { hub.run_one(run, info, exp).await })
+            .ok_or_else(|| {
+                crate::BridgeError::Other(format!("particle run {run} did not run on the stage"))
+            })
+    }
+}
+
+impl Evaluator for HubEvaluator {
+    fn evaluate(&mut self, params: &[f64]) -> Result<f64, EvalError> {
+        let exp = tune::apply(&self.file, &self.ranges, params)
+            .and_then(Experiment::new)
+            .map_err(|e| EvalError::Refused(e.to_string()))?;
+        if self.hub.lock().paused {
+            return Err(EvalError::Fatal("the tuning was stopped".into()));
+        }
+        let out = self
+            .particle(exp)
+            .map_err(|e| EvalError::Fatal(e.one_line()))?;
+        match out.summary.trips.first() {
+            None => Ok(self.objective.cost(&out.summary.metrics)),
+            Some(t) => {
+                self.failed += 1;
+                log(format_args!(
+                    "tuning {}: a particle tripped at sample {}: {}; it costs {FAIL_COST:e}",
+                    self.info.run, t.k, t.reason
+                ));
+                // A stop or an e-stop ends the tuning; any other trip only
+                // this particle (the stage is parked either way).
+                if t.code == TripReason::ESTOP
+                    || self.hub.lock().paused && t.code != TripReason::TRAVEL
+                {
+                    Err(EvalError::Fatal(format!(
+                        "the tuning was stopped: {}",
+                        t.reason
+                    )))
+                } else {
+                    Err(EvalError::Refused(t.reason.clone()))
+                }
+            }
+        }
     }
 }
 
