@@ -299,6 +299,7 @@ async fn a_silent_controller_trips_the_watchdog() {
         .parse()
         .unwrap();
     assert!(after <= 2.0, "{message}");
+    eprintln!("watchdog: tripped at sample {k}, {after} samples after the limit");
     assert_eq!(seen.summary()["samples"].as_u64(), Some(*k));
     // The record: every run row, then the ramp down to u_safe = 0 V.
     let csv = std::fs::read_dir(&dir)
@@ -356,6 +357,7 @@ async fn estop_takes_effect_within_one_sample() {
         *k >= raised && *k - raised <= 1,
         "raised after {raised}, tripped at {k}"
     );
+    eprintln!("e-stop: raised after sample {raised}, tripped at sample {k}");
 }
 
 /// Control passes on when the controller releases it or disconnects, and a
