@@ -4,15 +4,19 @@
 //! - `cargo xtask test`: every test, in order, stopping at the first failure:
 //!   install what is missing, rustfmt, clippy, the native tests, the no_std
 //!   and wasm checks of the core, the benchmarks in smoke mode, the wasm build
-//!   and the browser tests. `--quick` skips the wasm build and the browser.
+//!   and the browser tests, then the core on an emulated Cortex-M7 under
+//!   QEMU (the golden digest; every law's digest and instructions per step).
+//!   `--quick` skips the wasm build, the browser and QEMU.
 //! - `cargo xtask lab`: builds the wasm (release) and serves the lab with
 //!   `hw-bridge serve`.
 //! - `cargo xtask web`: only the wasm build and the browser tests.
+//! - `cargo xtask firmware`: only the core on the emulated Cortex-M7.
 //! - `cargo xtask setup`: only the install step (what `test` does first).
 //!
 //! Never sets RUSTFLAGS: it would replace `.cargo/config.toml`'s rustflags
 //! (the `web_sys_unstable_apis` cfg), and a value inherited from the caller
 //! is removed for the same reason.
+mod firmware;
 mod web;
 
 use std::path::{Path, PathBuf};
@@ -40,12 +44,18 @@ fn main() -> ExitCode {
             steps.extend(web_steps());
             run_steps(&steps)
         }
+        ["firmware"] => {
+            let mut steps = vec![step("rustup targets and components", ensure_targets)];
+            steps.extend(firmware_steps());
+            run_steps(&steps)
+        }
         ["lab", rest @ ..] => lab(rest),
         _ => {
             eprintln!(
                 "usage: cargo xtask test [--quick]   every test (--quick: no wasm build, no browser)\n\
                  \x20      cargo xtask lab [--port N]   build the wasm and serve the lab\n\
                  \x20      cargo xtask web              only the wasm build and the browser tests\n\
+                 \x20      cargo xtask firmware         only the core under QEMU (Cortex-M7)\n\
                  \x20      cargo xtask setup            install the targets and tools the tests need"
             );
             return ExitCode::from(2);
@@ -205,6 +215,7 @@ fn test(quick: bool) -> Result<(), String> {
     ]);
     if !quick {
         steps.extend(web_steps());
+        steps.extend(firmware_steps());
     }
     run_steps(&steps)
 }
@@ -214,6 +225,20 @@ fn web_steps() -> [Step; 2] {
     [
         step("wasm build (release)", || web::build(true)),
         step("browser tests", web::test),
+    ]
+}
+
+/// The core on an emulated Cortex-M7 under QEMU (`hw-bridge/firmware-qemu`).
+fn firmware_steps() -> [Step; 2] {
+    [
+        step(
+            "core on Cortex-M7 under QEMU (golden digest)",
+            firmware::golden,
+        ),
+        step(
+            "every law on Cortex-M7 under QEMU (digests, instructions per step)",
+            firmware::laws,
+        ),
     ]
 }
 
