@@ -54,7 +54,9 @@ fn build_and_run(bin: &str) -> Result<String, String> {
     eprintln!("$ {shown}");
     // cargo execs the runner, so the child is QEMU itself: killing it on
     // a timeout leaves nothing behind.
+    // No stdin: `-nographic` would otherwise put a terminal into raw mode.
     let mut child = cmd
+        .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .spawn()
         .map_err(|e| format!("could not start {shown}: {e}"))?;

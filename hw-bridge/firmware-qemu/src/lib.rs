@@ -5,8 +5,9 @@
 //! The machine is QEMU's `mps2-an500` (a Cortex-M7 with the FPv5
 //! double-precision FPU, 4 MiB of code memory at 0, 4 MiB of RAM at
 //! 0x2000_0000) with semihosting: the firmware prints on the host's
-//! stdout and exits with a status. Nothing here is board glue for a real
-//! board: that is the heap, the exit, the fault handlers and one timer.
+//! stdout and exits with a status. The only machine-specific parts are the
+//! heap, the exit, the fault handler and one timer: none of it is a real
+//! board's glue.
 //!
 //! What it provides:
 //! - a heap for core's `alloc` ([`init_heap`], [`heap_peak`]);
