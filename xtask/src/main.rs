@@ -188,11 +188,13 @@ fn test(quick: bool) -> Result<(), String> {
         ),
         cargo_step("native tests", &["test", "--workspace"]),
         cargo_step(
-            "core on thumbv7em (no_std)",
+            "core and the device library on thumbv7em (no_std)",
             &[
                 "check",
                 "-p",
                 "piezolab-core",
+                "-p",
+                "piezolab-device",
                 "--no-default-features",
                 "--target",
                 "thumbv7em-none-eabihf",
