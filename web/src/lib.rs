@@ -7,6 +7,10 @@
 //! is the key path at fault (e.g. `controller.kp`), so the lab can show it at
 //! the field.
 //!
+//! [`bridge`] carries the lab protocol (the lab ⇄ `hw-bridge serve`):
+//! requests from small JS objects into frames, frames into plain JS objects,
+//! every byte layout core's.
+//!
 //! Nothing here reads a clock: the lab times runs with `performance.now` and
 //! paces animated runs with `requestAnimationFrame`; core only counts samples.
 #![deny(clippy::unwrap_used)]
@@ -23,6 +27,8 @@ use piezolab_core::tune::{self, Objective, PsoConfig, PsoResult, SimEvaluator, S
 use piezolab_core::{analysis, ident};
 use serde::Serialize;
 use wasm_bindgen::prelude::*;
+
+pub mod bridge;
 
 /// A refusal as a JS `Error` carrying core's message and, as `path`, the key.
 fn refuse(e: &ConfigError) -> JsValue {
