@@ -2,10 +2,11 @@
 // linked plots, compare, tuning, identification, analysis, lessons.
 
 import { loadCore, Engine } from "./engine.js";
-import { TimePlots, xyPlot, barChart, linePlot, COLORS, fmt } from "./plots.js";
+import { TimePlots, Decimator, DECIMATE_BUCKETS, xyPlot, barChart, linePlot, COLORS, fmt } from "./plots.js";
 import { el, field, showMessage, getPath, setPath, normPath, rangeText } from "./form.js";
 import { lessonList, loadLesson, markdown } from "./lessons.js";
 import { download, encodeShare, decodeShare, parseReferenceCsv } from "./share.js";
+import { setupStage } from "./stage.js";
 
 const $ = (s) => document.querySelector(s);
 const t0Core = performance.now();
@@ -253,7 +254,7 @@ function changed({ rerender = false } = {}) {
   validateNow();
   // "Run on every change": a 2 s run costs about a millisecond, so the plots
   // follow the panels (not during an animation, nor for a long experiment).
-  if (valid && !anim && $("#auto").checked && document.body.dataset.booted && valid.samples <= 200000) {
+  if (valid && !anim && !stage?.busy() && $("#auto").checked && document.body.dataset.booted && valid.samples <= 200000) {
     clearTimeout(autoTimer);
     autoTimer = setTimeout(runNow, 30);
   }
@@ -413,26 +414,39 @@ function metricsTable(runs) {
   return el("div", { class: "table-wrap" }, el("table", { class: "metrics" }, el("thead", {}, head), el("tbody", {}, rows)));
 }
 
+/**
+ * Shows a finished run: plots, metrics, digest. `r`: {summary, cols, ms?,
+ * runId?} from the worker, or a stage run {summary, cols (null when only
+ * its metrics are in the page), label, short, stage: {run, backend, timing,
+ * trip}}; `e`: its experiment (null for a run another client queued).
+ */
 function showRun(r, e) {
   const n = r.summary.samples;
-  current = { ...r, exp: clone(e), label: labelOf(e), t: timeOf(n, r.cols.ts) };
+  current = { ...r, exp: e ? clone(e) : null, label: r.stage ? r.label : labelOf(e), t: r.cols ? timeOf(n, r.cols.ts) : null };
   plots.xRange = null;
   plots.zoomed = false;
-  draw(r.cols, n, current.t, true);
-  if (!$("#tab-loop").hidden) drawLoop(r.cols, n);
+  if (r.cols) draw(r.cols, n, current.t, true);
+  if (r.cols && !$("#tab-loop").hidden) drawLoop(r.cols, n);
   const box = $("#metrics");
-  box.replaceChildren(metricsTable([current]), el("p", { class: "hint" }, `trace digest `, el("code", { "data-key": "digest", text: r.summary.digest }), r.ms === undefined ? "" : ` · the core ran ${r.summary.samples} samples in ${fmt(r.ms, 3)} ms`));
+  const where = r.stage
+    ? ` · run #${r.stage.run} on the stage ${r.stage.backend}${r.stage.timing ? `, period jitter p99.9 ${fmt(r.stage.timing.p999_us, 3)} µs, ${r.stage.timing.overruns} overruns` : ""}${r.stage.trip ? ` · tripped at sample ${r.stage.trip.k}` : ""}`
+    : r.ms === undefined ? "" : ` · the core ran ${r.summary.samples} samples in ${fmt(r.ms, 3)} ms`;
+  box.replaceChildren(metricsTable([current]), el("p", { class: "hint" }, `trace digest `, el("code", { "data-key": "digest", text: r.summary.digest }), where));
   box.dataset.summary = JSON.stringify(r.summary);
   const w = $("#warnings");
-  w.replaceChildren(...r.summary.warnings.map((m) => el("li", { text: m })));
-  w.hidden = !r.summary.warnings.length;
+  const warnings = r.summary.warnings ?? [];
+  w.replaceChildren(...warnings.map((m) => el("li", { text: m })));
+  w.hidden = !warnings.length;
   $("#keep").disabled = false;
-  $("#csv").disabled = false;
+  // A stage run's complete record is the bridge's (--record-dir), not the worker's.
+  $("#csv").disabled = r.runId === undefined;
+  $("#csv").title = r.runId === undefined ? "a stage run's complete record is on the bridge's disk (hw-bridge serve --record-dir)" : "";
 }
 
 async function runNow() {
   if (!valid) return;
   stopAnim();
+  stage?.detach();
   const e = clone(exp);
   status("Running…");
   try {
@@ -457,6 +471,7 @@ function stopAnim() {
 async function animate() {
   if (!valid) return;
   stopAnim();
+  stage?.detach();
   const e = clone(exp);
   const text = JSON.stringify(e);
   let samples;
@@ -528,54 +543,6 @@ async function animate() {
   status(`Animated run at ×${$("#speed").value} real time: H hits the stage, Space pauses`);
 }
 
-/** Buckets of the animation's min/max envelope: more than a plot has pixels. */
-const DECIMATE_BUCKETS = 500;
-
-/**
- * The min/max envelope of a run's columns, filled as samples arrive: bucket b
- * holds samples b·size..(b+1)·size and becomes two points (its min, then its
- * max) per series, at the bucket's start and middle.
- */
-class Decimator {
-  constructor(n, buckets, ts, signals) {
-    this.size = Math.ceil(n / buckets);
-    this.B = Math.ceil(n / this.size);
-    this.t = new Float64Array(2 * this.B);
-    for (let b = 0; b < this.B; b++) {
-      this.t[2 * b] = b * this.size * ts;
-      this.t[2 * b + 1] = (b * this.size + this.size / 2) * ts;
-    }
-    const mk = () => new Float64Array(2 * this.B);
-    this.cols = { ts, y_d: mk(), y: mk(), u: mk(), e: mk(), signals: Object.fromEntries(signals.map((k) => [k, mk()])) };
-    this.k = 0;
-  }
-
-  length() {
-    return 2 * Math.ceil(this.k / this.size);
-  }
-
-  push(c) {
-    const pairs = [["y_d", c.y_d], ["y", c.y], ["u", c.u], ["e", c.e]].map(([k, v]) => [this.cols[k], v]);
-    for (const [k, v] of Object.entries(c.signals)) pairs.push([this.cols.signals[k], v]);
-    const n = c.y.length;
-    for (const [dst, src] of pairs) {
-      for (let i = 0; i < n; i++) {
-        const k = c.k0 + i;
-        const b = 2 * Math.floor(k / this.size);
-        const v = src[i];
-        if (k % this.size === 0) {
-          dst[b] = v;
-          dst[b + 1] = v;
-        } else {
-          if (v < dst[b]) dst[b] = v;
-          if (v > dst[b + 1]) dst[b + 1] = v;
-        }
-      }
-    }
-    this.k = c.k0 + n;
-  }
-}
-
 async function finishAnim(a) {
   if (a !== anim) return;
   a.stopped = true;
@@ -622,7 +589,7 @@ function keep(r = current) {
   if (!r) return;
   const color = COLORS[keptSeq % COLORS.length];
   keptSeq += 1;
-  kept.push({ ...r, color, visible: true, label: `${r.label} #${keptSeq}`, short: `${r.exp.controller.kind} #${keptSeq}` });
+  kept.push({ ...r, color, visible: true, label: `${r.label} #${keptSeq}`, short: `${r.short ?? r.exp.controller.kind} #${keptSeq}` });
   renderCompare();
   status(`Kept ${r.label} for comparison (${kept.length} kept)`);
 }
@@ -636,7 +603,8 @@ function renderCompare() {
         {},
         el("span", { class: "swatch", style: `background:${r.color}` }),
         el("label", {}, (() => { const c = el("input", { type: "checkbox" }); c.checked = r.visible; c.addEventListener("change", () => { r.visible = c.checked; renderCompare(); }); return c; })(), ` ${r.label}`),
-        el("button", { type: "button", class: "small", text: "Load", title: "load its experiment into the panels", onclick: () => { exp = clone(r.exp); changed({ rerender: true }); } }),
+        r.stage ? el("span", { class: "badge", title: `run #${r.stage.run} on the stage ${r.stage.backend}`, text: "stage run" }) : null,
+        el("button", { type: "button", class: "small", text: "Load", title: r.exp ? "load its experiment into the panels" : "another client queued this run: its experiment is not in this page", disabled: !r.exp, onclick: () => { exp = clone(r.exp); changed({ rerender: true }); } }),
         el("button", { type: "button", class: "small", text: "Remove", onclick: () => { kept.splice(i, 1); renderCompare(); } }),
       ),
     ),
@@ -648,17 +616,19 @@ function renderCompare() {
     return;
   }
   // Overlay: align every run on the longest time axis (same Ts assumed; shorter runs end early).
-  const n = Math.max(...vis.map((r) => r.summary.samples));
-  const ts = vis[0].cols.ts;
-  const t = timeOf(n, ts);
+  // A stage run too long to keep whole in the page is in the bars and the table only.
+  const traced = vis.filter((r) => r.cols);
+  const n = Math.max(0, ...traced.map((r) => r.summary.samples));
   const pad = (a) => (a.length === n ? a : Array.from({ length: n }, (_, k) => (k < a.length ? a[k] : null)));
-  compareOverlay.set(
-    [
-      { id: "y", title: "Position y of each kept run, and y_d (µm)", unit: "µm", series: [{ label: "y_d", color: "#444", dash: [6, 4] }, ...vis.map((r) => ({ label: r.label, color: r.color }))] },
-      { id: "e", title: "Tracking error e of each kept run (µm)", unit: "µm", series: vis.map((r) => ({ label: r.label, color: r.color })) },
-    ],
-    { t, y: [pad(vis[0].cols.y_d), ...vis.map((r) => pad(r.cols.y))], e: vis.map((r) => pad(r.cols.e)) },
-  );
+  if (traced.length) {
+    compareOverlay.set(
+      [
+        { id: "y", title: "Position y of each kept run, and y_d (µm)", unit: "µm", series: [{ label: "y_d", color: "#444", dash: [6, 4] }, ...traced.map((r) => ({ label: r.label, color: r.color }))] },
+        { id: "e", title: "Tracking error e of each kept run (µm)", unit: "µm", series: traced.map((r) => ({ label: r.label, color: r.color })) },
+      ],
+      { t: timeOf(n, traced[0].cols.ts), y: [pad(traced[0].cols.y_d), ...traced.map((r) => pad(r.cols.y))], e: traced.map((r) => pad(r.cols.e)) },
+    );
+  }
   barChart($("#compare-bars"), { yLabel: "RMSTE (2.95), steady state (µm)", bars: vis.map((r) => ({ label: r.short, value: r.summary.metrics.rmste_ss_um, color: r.color })) });
   $("#compare-table").replaceChildren(metricsTable(vis));
 }
@@ -752,7 +722,7 @@ function showTab(name) {
     b.tabIndex = on ? 0 : -1;
     $(`#tab-${t}`).hidden = !on;
   }
-  if (name === "loop" && current) drawLoop(current.cols, current.summary.samples);
+  if (name === "loop" && current?.cols) drawLoop(current.cols, current.summary.samples);
   if (name === "compare") renderCompare();
   if (name === "analysis") analyze();
   if (name === "plots") plots.resize();
@@ -893,7 +863,7 @@ async function analyze() {
       el("div", { class: "analysis-grid" }, el("div", { id: "poles-plot" }), el("div", {}, el("div", { id: "bode-mag" }), el("div", { id: "bode-phase" }))),
       el("div", { id: "impulse-plot" }),
       el("div", { class: "facts-row" }, facts("Theorem 3.1 (DSMC)", a.dsmc), facts("Theorem 3.3 (PPF-DSMC)", a.ppf_dsmc)),
-      (a.dsmc || a.ppf_dsmc) && current?.exp.controller.kind === a.controller
+      (a.dsmc || a.ppf_dsmc) && current?.exp?.controller.kind === a.controller
         ? el("p", {}, el("strong", { text: "Measured on the last run: " }), `MAXTE from steady_state_from_s on = ${fmt(current.summary.metrics.maxte_ss_um)} µm (on ${current.summary.stage}; the bounds above are for the nominal model with |p̃| ≤ ε)`)
         : "",
       a.notes.length ? el("ul", { class: "hint" }, a.notes.map((n) => el("li", { text: n }))) : "",
@@ -987,7 +957,7 @@ async function share() {
 }
 
 async function exportCsv() {
-  if (!current) return;
+  if (current?.runId === undefined) return;
   const csv = await engine.call("csv", { runId: current.runId });
   download(`${current.exp.controller.kind}-trace.csv`, csv, "text/csv");
 }
@@ -1048,12 +1018,29 @@ function wire() {
   setupKeys();
 }
 
+/** The "Connect to a stage" panel (stage.js): set up in boot. */
+let stage = null;
+
 async function boot() {
   if (localStorage.getItem("piezolab.projector")) {
     document.body.classList.add("projector");
     $("#projector").checked = true;
   }
   wire();
+  stage = setupStage({
+    core,
+    status,
+    experiment: () => clone(exp),
+    isValid: () => valid !== null,
+    stopLocal: stopAnim,
+    plots,
+    draw: (cols, n, t) => draw(cols, n, t),
+    showRun,
+    keep,
+    labelOf,
+    timeOf,
+    showTab,
+  });
   try {
     const shared = await decodeShare(location.hash);
     if (shared) exp = JSON.parse(core.toJson(shared));

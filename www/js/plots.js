@@ -415,3 +415,51 @@ export function barChart(root, { bars, yLabel, height }) {
   c.setAttribute("aria-label", `${yLabel}: ${bars.map((b) => `${b.label} ${fmt(b.value)}`).join(", ")}`);
   return c;
 }
+
+/** Buckets of a live run's min/max envelope (animations, stage runs): more than a plot has pixels. */
+export const DECIMATE_BUCKETS = 500;
+
+/**
+ * The min/max envelope of a run's columns, filled as samples arrive: bucket b
+ * holds samples b·size..(b+1)·size and becomes two points (its min, then its
+ * max) per series, at the bucket's start and middle.
+ */
+export class Decimator {
+  constructor(n, buckets, ts, signals) {
+    this.size = Math.ceil(n / buckets);
+    this.B = Math.ceil(n / this.size);
+    this.t = new Float64Array(2 * this.B);
+    for (let b = 0; b < this.B; b++) {
+      this.t[2 * b] = b * this.size * ts;
+      this.t[2 * b + 1] = (b * this.size + this.size / 2) * ts;
+    }
+    const mk = () => new Float64Array(2 * this.B);
+    this.cols = { ts, y_d: mk(), y: mk(), u: mk(), e: mk(), signals: Object.fromEntries(signals.map((k) => [k, mk()])) };
+    this.k = 0;
+  }
+
+  length() {
+    return 2 * Math.ceil(this.k / this.size);
+  }
+
+  push(c) {
+    const pairs = [["y_d", c.y_d], ["y", c.y], ["u", c.u], ["e", c.e]].map(([k, v]) => [this.cols[k], v]);
+    for (const [k, v] of Object.entries(c.signals)) pairs.push([this.cols.signals[k], v]);
+    const n = c.y.length;
+    for (const [dst, src] of pairs) {
+      for (let i = 0; i < n; i++) {
+        const k = c.k0 + i;
+        const b = 2 * Math.floor(k / this.size);
+        const v = src[i];
+        if (k % this.size === 0) {
+          dst[b] = v;
+          dst[b + 1] = v;
+        } else {
+          if (v < dst[b]) dst[b] = v;
+          if (v > dst[b + 1]) dst[b + 1] = v;
+        }
+      }
+    }
+    this.k = c.k0 + n;
+  }
+}
