@@ -3,7 +3,8 @@
 //! [`build`]: the core in WebAssembly for the lab (`www/pkg/`), the plotting
 //! library from npm (`www/vendor/`), wasm-opt when npm's binaryen is present.
 //! [`test`]: the wasm-bindgen tests in headless Chromium, then the end-to-end
-//! test of the lab (playwright-core driving the system Chromium).
+//! tests of the lab and of the lab on a stage through `hw-bridge serve`
+//! (playwright-core driving the system Chromium).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -123,7 +124,8 @@ fn ensure_chromium() -> Result<(), String> {
 
 /// The browser tests: wasm-bindgen-test in headless Chromium (bindings,
 /// stepping protocol, determinism digest), then the end-to-end test of the
-/// lab against `hw-bridge run`. Expects [`build`] to have run.
+/// lab against `hw-bridge run`, then the lab on a stage through `hw-bridge
+/// serve` (`tests/e2e/bridge.mjs`). Expects [`build`] to have run.
 pub fn test() -> Result<(), String> {
     let root = root();
     ensure_chromium()?;
@@ -142,7 +144,8 @@ pub fn test() -> Result<(), String> {
         .current_dir(&root))?;
     let e2e = root.join("tests").join("e2e");
     ensure_npm(&e2e, "playwright-core")?;
-    run(Command::new("node")
-        .arg(e2e.join("lab.mjs"))
-        .current_dir(&root))
+    for test in ["lab.mjs", "bridge.mjs"] {
+        run(Command::new("node").arg(e2e.join(test)).current_dir(&root))?;
+    }
+    Ok(())
 }
