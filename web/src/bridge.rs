@@ -15,91 +15,100 @@
 //!   in one go. A frame that does not decode throws a JS `Error` with core's
 //!   message and, as `code`, the error code a bridge would answer it with.
 //!
-//! The JS objects are described by [`Request`] and [`ServerView`], which
-//! are plain serde types so that the native tests check them too.
+//! Requests are read by [`request`]; the decoded objects are [`ServerView`],
+//! a plain serde type, so that the native tests check them too.
 
 use js_sys::{Float64Array, Reflect, Uint8Array};
 use piezolab_core::protocol::DecodeError;
 use piezolab_core::protocol::lab::{
     self, ClientMsg, ErrorCode, Role, RunInfo, ServerMsg, StageFacts, TelemetryView,
 };
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use wasm_bindgen::prelude::*;
 
-/// A request as the lab writes it in JS: `{kind: "setParam", name, value}`.
-/// Each variant is the [`ClientMsg`] of the same name.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(tag = "kind", rename_all = "camelCase", deny_unknown_fields)]
-pub enum Request {
-    /// `{kind: "hello", name, version?}`; `version` defaults to [`lab::VERSION`].
-    Hello {
-        /// The protocol version the client speaks.
-        #[serde(default = "version")]
-        version: u16,
-        /// A name for the bridge's log and queue.
-        name: String,
-    },
-    /// `{kind: "load", text}`: an experiment file, TOML or JSON.
-    Load {
-        /// The file's text.
-        text: String,
-    },
-    /// `{kind: "start"}`.
-    Start,
-    /// `{kind: "stop"}`.
-    Stop,
-    /// `{kind: "estop"}`.
-    #[serde(rename = "estop")]
-    EStop,
-    /// `{kind: "setParam", name, value}`.
-    SetParam {
-        /// The parameter's name, as in the law's `ParamSpec`.
-        name: String,
-        /// Its new value.
-        value: f64,
-    },
-    /// `{kind: "takeControl"}`.
-    TakeControl,
-    /// `{kind: "release"}`.
-    Release,
-    /// `{kind: "heartbeat"}`.
-    Heartbeat,
-    /// `{kind: "queueStatus"}`.
-    QueueStatus,
-    /// `{kind: "cancel", run}`.
-    Cancel {
-        /// The run's id.
-        run: u32,
-    },
-}
+/// The request kinds, as JS names them (`{kind: "setParam", …}`), each the
+/// [`ClientMsg`] of the same name.
+pub const REQUEST_KINDS: [&str; 11] = [
+    "hello",
+    "load",
+    "start",
+    "stop",
+    "estop",
+    "setParam",
+    "takeControl",
+    "release",
+    "heartbeat",
+    "queueStatus",
+    "cancel",
+];
 
-fn version() -> u16 {
-    lab::VERSION
-}
-
-impl From<Request> for ClientMsg {
-    fn from(r: Request) -> Self {
-        match r {
-            Request::Hello { version, name } => Self::Hello { version, name },
-            Request::Load { text } => Self::Load { text },
-            Request::Start => Self::Start,
-            Request::Stop => Self::Stop,
-            Request::EStop => Self::EStop,
-            Request::SetParam { name, value } => Self::SetParam { name, value },
-            Request::TakeControl => Self::TakeControl,
-            Request::Release => Self::Release,
-            Request::Heartbeat => Self::Heartbeat,
-            Request::QueueStatus => Self::QueueStatus,
-            Request::Cancel { run } => Self::Cancel { run },
-        }
+/// Reads a request from its JS object: `{kind: "hello", name, version?}`
+/// (`version` defaults to [`lab::VERSION`]), `{kind: "load", text}`,
+/// `{kind: "setParam", name, value}`, `{kind: "cancel", run}`, or
+/// `{kind}` alone for the others. Other properties are ignored.
+///
+/// Read with `Reflect` rather than serde-wasm-bindgen, whose reader of a
+/// tagged enum adds 35 KB to the module.
+pub fn request(o: &JsValue) -> Result<ClientMsg, String> {
+    if !o.is_object() {
+        return Err("a request is an object {kind, …}".into());
     }
-}
-
-/// The frame of a request with header `seq` (core's [`ClientMsg::encode`]).
-pub fn encode(req: Request, seq: u32) -> Vec<u8> {
-    let mut out = Vec::new();
-    ClientMsg::from(req).encode(seq, &mut out);
-    out
+    let field = |k: &str| {
+        Reflect::get(o, &k.into())
+            .ok()
+            .filter(|v| !v.is_undefined())
+    };
+    let string = |k: &str| {
+        field(k)
+            .and_then(|v| v.as_string())
+            .ok_or_else(|| format!("`{k}` must be a string"))
+    };
+    let number = |k: &str| {
+        field(k)
+            .and_then(|v| v.as_f64())
+            .ok_or_else(|| format!("`{k}` must be a number"))
+    };
+    let integer = |k: &str, max: u32| {
+        number(k).and_then(|x| {
+            if x.fract() == 0.0 && (0.0..=f64::from(max)).contains(&x) {
+                Ok(x as u32)
+            } else {
+                Err(format!("`{k}` must be an integer in [0, {max}], not {x}"))
+            }
+        })
+    };
+    Ok(match string("kind")?.as_str() {
+        "hello" => ClientMsg::Hello {
+            version: match field("version") {
+                Some(_) => integer("version", u16::MAX.into())? as u16,
+                None => lab::VERSION,
+            },
+            name: string("name")?,
+        },
+        "load" => ClientMsg::Load {
+            text: string("text")?,
+        },
+        "start" => ClientMsg::Start,
+        "stop" => ClientMsg::Stop,
+        "estop" => ClientMsg::EStop,
+        "setParam" => ClientMsg::SetParam {
+            name: string("name")?,
+            value: number("value")?,
+        },
+        "takeControl" => ClientMsg::TakeControl,
+        "release" => ClientMsg::Release,
+        "heartbeat" => ClientMsg::Heartbeat,
+        "queueStatus" => ClientMsg::QueueStatus,
+        "cancel" => ClientMsg::Cancel {
+            run: integer("run", u32::MAX)?,
+        },
+        k => {
+            return Err(format!(
+                "unknown kind `{k}`, expected one of {}",
+                REQUEST_KINDS.join(", ")
+            ));
+        }
+    })
 }
 
 /// A role as JS sees it.
@@ -455,9 +464,10 @@ pub fn protocol_version() -> u16 {
 /// `seq` as one frame. Throws on an unknown kind or a missing field.
 #[wasm_bindgen(js_name = encodeClient)]
 pub fn encode_client(msg: JsValue, seq: u32) -> Result<Vec<u8>, JsValue> {
-    let req: Request = serde_wasm_bindgen::from_value(msg)
-        .map_err(|e| js_sys::Error::new(&format!("not a lab request: {e}")))?;
-    Ok(encode(req, seq))
+    let m = request(&msg).map_err(|e| js_sys::Error::new(&format!("not a lab request: {e}")))?;
+    let mut out = Vec::new();
+    m.encode(seq, &mut out);
+    Ok(out)
 }
 
 /// Decodes one frame from the bridge into a plain JS object (see

@@ -1,62 +1,19 @@
-//! The lab protocol at the JS edge: requests written as the lab writes them
-//! become core's frames, and every server message becomes the plain object
-//! the lab reads. Natively through serde (the same types the wasm exports
-//! serialise), and in headless Chromium through the exported functions.
+//! The lab protocol at the JS edge: every server message becomes the plain
+//! object the lab reads (natively through serde, the same type the wasm
+//! export serialises, and in headless Chromium through the export), and
+//! requests written as the lab writes them become core's frames (in
+//! Chromium: they are JS objects).
 
 use piezolab_core::protocol::lab::{
-    self, ClientMsg, ErrorCode, Role, RunInfo, ServerMsg, StageFacts, encode_telemetry,
+    self, ErrorCode, Role, RunInfo, ServerMsg, StageFacts, encode_telemetry,
 };
-use piezolab_web::bridge::{self, Request};
+use piezolab_web::bridge;
 use serde_json::{Value, json};
 
 #[cfg(target_arch = "wasm32")]
 use wasm_bindgen_test::{wasm_bindgen_test, wasm_bindgen_test_configure};
 #[cfg(target_arch = "wasm32")]
 wasm_bindgen_test_configure!(run_in_browser);
-
-/// The lab's request objects (as JSON) and the message each one is.
-fn requests() -> Vec<(Value, ClientMsg)> {
-    vec![
-        (
-            json!({"kind": "hello", "name": "lab"}),
-            ClientMsg::Hello {
-                version: lab::VERSION,
-                name: "lab".into(),
-            },
-        ),
-        (
-            json!({"kind": "hello", "name": "x", "version": 7}),
-            ClientMsg::Hello {
-                version: 7,
-                name: "x".into(),
-            },
-        ),
-        (
-            json!({"kind": "load", "text": "[run]\nduration_s = 1\n"}),
-            ClientMsg::Load {
-                text: "[run]\nduration_s = 1\n".into(),
-            },
-        ),
-        (json!({"kind": "start"}), ClientMsg::Start),
-        (json!({"kind": "stop"}), ClientMsg::Stop),
-        (json!({"kind": "estop"}), ClientMsg::EStop),
-        (
-            json!({"kind": "setParam", "name": "kp", "value": 0.25}),
-            ClientMsg::SetParam {
-                name: "kp".into(),
-                value: 0.25,
-            },
-        ),
-        (json!({"kind": "takeControl"}), ClientMsg::TakeControl),
-        (json!({"kind": "release"}), ClientMsg::Release),
-        (json!({"kind": "heartbeat"}), ClientMsg::Heartbeat),
-        (json!({"kind": "queueStatus"}), ClientMsg::QueueStatus),
-        (
-            json!({"kind": "cancel", "run": 12}),
-            ClientMsg::Cancel { run: 12 },
-        ),
-    ]
-}
 
 /// One message of every server kind, and the object the lab reads for it.
 fn server_messages() -> Vec<(ServerMsg, Value)> {
@@ -205,45 +162,6 @@ fn frame(m: &ServerMsg) -> Vec<u8> {
     f
 }
 
-fn client_frame(seq: u32, m: &ClientMsg) -> Vec<u8> {
-    let mut f = Vec::new();
-    m.encode(seq, &mut f);
-    f
-}
-
-/// Each request object encodes to core's frame of its message, with its seq.
-#[test]
-fn requests_encode_as_core_frames() {
-    for (i, (obj, msg)) in requests().into_iter().enumerate() {
-        let seq = 100 + i as u32;
-        let req: Request = serde_json::from_value(obj.clone()).expect("a lab request");
-        let f = bridge::encode(req, seq);
-        assert_eq!(f, client_frame(seq, &msg), "{obj}");
-        assert_eq!(ClientMsg::decode(&f), Ok((seq, msg)), "{obj}");
-    }
-}
-
-/// An unknown kind, a missing field, a stray field or a wrong type is
-/// refused before anything is encoded. (serde ignores stray fields beside
-/// the kind of a request that has no field, e.g. `{kind: "start", x: 1}`.)
-#[test]
-fn bad_requests_are_refused() {
-    for bad in [
-        json!({"kind": "fly"}),
-        json!({"kind": "load"}),
-        json!({"kind": "load", "txt": "x"}),
-        json!({"kind": "load", "text": "x", "seq": 3}),
-        json!({"kind": "cancel", "run": -1}),
-        json!({"kind": "setParam", "name": "kp", "value": "big"}),
-        json!({"text": "x"}),
-    ] {
-        assert!(
-            serde_json::from_value::<Request>(bad.clone()).is_err(),
-            "{bad} was accepted"
-        );
-    }
-}
-
 /// Every server message, after a trip through core's bytes, is the object
 /// the lab reads.
 #[test]
@@ -298,10 +216,17 @@ mod browser {
     //! The exported functions in Chromium: what the lab's bridge.js calls.
     use super::*;
     use js_sys::{Float64Array, JSON, Reflect, Uint8Array};
+    use piezolab_core::protocol::lab::ClientMsg;
     use wasm_bindgen::{JsCast, JsValue};
 
     fn js(v: &Value) -> JsValue {
         JSON::parse(&v.to_string()).unwrap()
+    }
+
+    fn client_frame(seq: u32, m: &ClientMsg) -> Vec<u8> {
+        let mut f = Vec::new();
+        m.encode(seq, &mut f);
+        f
     }
 
     fn back(o: &JsValue) -> Value {
@@ -312,17 +237,106 @@ mod browser {
         Reflect::get(o, &k.into()).unwrap()
     }
 
-    /// encodeClient turns the lab's objects into core's frames.
+    /// The lab's request objects (as JSON) and the message each one is.
+    fn requests() -> Vec<(Value, ClientMsg)> {
+        vec![
+            (
+                json!({"kind": "hello", "name": "lab"}),
+                ClientMsg::Hello {
+                    version: lab::VERSION,
+                    name: "lab".into(),
+                },
+            ),
+            (
+                json!({"kind": "hello", "name": "x", "version": 7}),
+                ClientMsg::Hello {
+                    version: 7,
+                    name: "x".into(),
+                },
+            ),
+            (
+                json!({"kind": "load", "text": "[run]\nduration_s = 1\n"}),
+                ClientMsg::Load {
+                    text: "[run]\nduration_s = 1\n".into(),
+                },
+            ),
+            (json!({"kind": "start"}), ClientMsg::Start),
+            (json!({"kind": "stop"}), ClientMsg::Stop),
+            (json!({"kind": "estop"}), ClientMsg::EStop),
+            (
+                json!({"kind": "setParam", "name": "kp", "value": 0.25}),
+                ClientMsg::SetParam {
+                    name: "kp".into(),
+                    value: 0.25,
+                },
+            ),
+            (json!({"kind": "takeControl"}), ClientMsg::TakeControl),
+            (json!({"kind": "release"}), ClientMsg::Release),
+            (json!({"kind": "heartbeat"}), ClientMsg::Heartbeat),
+            (json!({"kind": "queueStatus"}), ClientMsg::QueueStatus),
+            (
+                json!({"kind": "cancel", "run": 12}),
+                ClientMsg::Cancel { run: 12 },
+            ),
+        ]
+    }
+
+    /// encodeClient turns each of the lab's objects into core's frame of its
+    /// message, with its seq; every kind is covered.
     #[wasm_bindgen_test]
     fn encode_client_writes_core_frames() {
+        let mut kinds = Vec::new();
         for (i, (obj, msg)) in requests().into_iter().enumerate() {
             let seq = 7 + i as u32;
             let bytes = piezolab_web::bridge::encode_client(js(&obj), seq).unwrap();
             assert_eq!(bytes, client_frame(seq, &msg), "{obj}");
+            assert_eq!(ClientMsg::decode(&bytes), Ok((seq, msg)), "{obj}");
+            kinds.push(obj["kind"].as_str().unwrap().to_string());
         }
-        let e = piezolab_web::bridge::encode_client(js(&json!({"kind": "fly"})), 1).unwrap_err();
-        let msg = String::from(e.dyn_into::<js_sys::Error>().unwrap().message());
-        assert!(msg.starts_with("not a lab request"), "{msg}");
+        kinds.dedup();
+        assert_eq!(kinds, bridge::REQUEST_KINDS);
+    }
+
+    /// An unknown kind, a missing field or a wrong type is refused, with
+    /// what was wrong.
+    #[wasm_bindgen_test]
+    fn bad_requests_are_refused() {
+        for (bad, why) in [
+            (
+                json!({"kind": "fly"}),
+                "unknown kind `fly`, expected one of hello, load,",
+            ),
+            (json!({"kind": "load"}), "`text` must be a string"),
+            (
+                json!({"kind": "load", "txt": "x"}),
+                "`text` must be a string",
+            ),
+            (
+                json!({"kind": "cancel", "run": -1}),
+                "`run` must be an integer in [0, 4294967295], not -1",
+            ),
+            (
+                json!({"kind": "cancel", "run": 1.5}),
+                "`run` must be an integer",
+            ),
+            (
+                json!({"kind": "setParam", "name": "kp", "value": "big"}),
+                "`value` must be a number",
+            ),
+            (
+                json!({"kind": "hello", "name": "x", "version": 70000}),
+                "`version` must be an integer in [0, 65535]",
+            ),
+            (json!({"text": "x"}), "`kind` must be a string"),
+            (json!("load"), "a request is an object"),
+        ] {
+            let e = piezolab_web::bridge::encode_client(js(&bad), 1).unwrap_err();
+            let msg = String::from(e.dyn_into::<js_sys::Error>().unwrap().message());
+            assert!(
+                msg.starts_with(&format!("not a lab request: {why}")),
+                "{bad}: {msg}"
+            );
+        }
     }
 
     /// decodeServer gives the plain object of every message; a telemetry
