@@ -33,6 +33,8 @@ export function setupStage(ctx) {
   let live = null; // the run on the stage, as it arrives
   let timing = null;
   const ours = new Map(); // run id → {exp, text} of runs this page queued
+  const unnamed = []; // {exp, text} of loads the queue has not named yet
+  let firstQueue = true;
   const runs = []; // finished stage runs: {run, summary, trip, observed}
   const trips = [];
   const state = () => document.body.dataset.bridge ?? "offline";
@@ -101,6 +103,7 @@ export function setupStage(ctx) {
       return;
     }
     setState("connecting");
+    firstQueue = true;
     say(`Connecting to ${bridgeUrl("").split("?")[0]}…`);
     const c = new WebSocketStage(ctx.core, { token, name: "lab" });
     wire(c);
@@ -180,6 +183,13 @@ export function setupStage(ctx) {
       );
     }
     $("#bridge-queue").replaceChildren(...(items.length ? items : [el("li", { class: "empty", text: "empty: the stage is idle" })]));
+    // The first queue after connecting: a run already going is not plotted (its start was missed).
+    if (firstQueue && q.running) $("#bridge-live").textContent = `run #${q.running.run} was already on the stage when this page connected: its summary comes to Compare at its end, the next run is plotted live`;
+    firstQueue = false;
+    // A load whose run id the queue did not name at once: the oldest such text goes to this page's oldest unnamed run.
+    for (const r of [...(q.running ? [q.running] : []), ...q.waiting].sort((x, y) => x.run - y.run)) {
+      if (r.owner === me && !ours.has(r.run) && unnamed.length) ours.set(r.run, unnamed.shift());
+    }
   }
 
   function showTiming(m) {
@@ -289,12 +299,14 @@ export function setupStage(ctx) {
     const e = mine?.exp ?? null;
     const trip = l?.trip ?? trips.find((t) => t.run === m.run) ?? null;
     const backend = client?.welcome?.backend ?? "the stage";
-    const label = `stage #${m.run} · ${e ? ctx.labelOf(e) : s.controller}${trip ? " · tripped" : ""}`;
+    const label = `stage run ${m.run}: ${e ? ctx.labelOf(e) : s.controller}${trip ? ", tripped" : ""}`;
     // Every sample, when the run was kept whole and none went missing.
     const cols = l?.whole && l.received >= Math.min(l.n, s.samples) ? l.cols : null;
-    const r = { summary: s, cols, label, short: `stage #${m.run}`, stage: { run: m.run, backend, timing, trip } };
+    const r = { summary: s, cols, exp: e, label, short: "stage", stage: { run: m.run, backend, timing, trip } };
     runs.push({ run: m.run, summary: s, trip, observed: !mine });
-    if (l?.shown !== false) ctx.showRun(r, e);
+    // On the time plots only if its live plot is there (not for a run joined
+    // late, nor one a local run took the plots from).
+    if (l?.shown) ctx.showRun(r, e);
     ctx.keep(r);
     $("#bridge-live").textContent = `run #${m.run} done: ${s.samples} samples, RMSTE ${fmt(s.metrics.rmste_ss_um)} µm, digest ${s.digest}`;
     ctx.status(`Stage run #${m.run} on ${backend} done: ${s.samples} samples · RMSTE ${fmt(s.metrics.rmste_ss_um)} µm · kept in Compare${cols ? "" : " (metrics only: the bridge's record has the samples)"}`);
@@ -312,6 +324,7 @@ export function setupStage(ctx) {
     try {
       const id = await client.load(text);
       if (id !== null) ours.set(id, { exp: e, text });
+      else unnamed.push({ exp: e, text });
       if (ctl) {
         await client.start();
         say(`Run #${id ?? "?"} queued and the queue started.`);
