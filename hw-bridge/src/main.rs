@@ -2,7 +2,8 @@
 //!
 //! Subcommands: `run` (an experiment, headless), `identify` (least-squares
 //! ARX model of a stage or a CSV), `tune` (PSO), `analyze` (closed-loop
-//! analysis), `autotune` (identify + tune, end to end), `serve` (the lab).
+//! analysis), `autotune` (identify + tune, end to end), `serve` (the lab),
+//! `emulate-stage` (a DAQ microcontroller over a pseudo-terminal).
 //! Exit status: 0 success, 2 refused input (one line on stderr), 1 other failure.
 #![deny(clippy::unwrap_used)]
 
@@ -12,11 +13,16 @@ use clap::{Parser, Subcommand};
 
 mod analyze;
 mod autotune;
+mod backend;
+mod emulate;
 mod error;
 mod identify;
+mod realtime;
+mod record;
 mod run;
 mod serve;
 mod server;
+mod session;
 mod tune;
 
 pub use error::BridgeError;
@@ -43,6 +49,14 @@ enum Command {
     Autotune(autotune::AutotuneArgs),
     /// Serve the browser lab, and a stage to it over WebSocket (loopback only by default).
     Serve(serve::ServeArgs),
+    /// Play a DAQ microcontroller over a pseudo-terminal, the simulated stage behind it.
+    EmulateStage(emulate::EmulateArgs),
+    /// Jitter benchmark of the real-time thread (developers).
+    #[command(hide = true)]
+    RtBench(realtime::bench::RtBenchArgs),
+    /// Paces synthetic rows through the recorder (developers, the kill -9 test).
+    #[command(hide = true)]
+    RecordDemo(realtime::bench::RecordDemoArgs),
 }
 
 fn main() -> ExitCode {
@@ -81,6 +95,9 @@ fn main() -> ExitCode {
         Command::Analyze(a) => analyze::main(a),
         Command::Autotune(a) => autotune::main(a),
         Command::Serve(a) => serve::main(a),
+        Command::EmulateStage(a) => emulate::main(a),
+        Command::RtBench(a) => realtime::bench::rt_bench(a),
+        Command::RecordDemo(a) => realtime::bench::record_demo(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

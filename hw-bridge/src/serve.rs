@@ -3,16 +3,14 @@
 //! This file is the command line and the wiring: it checks the options,
 //! binds the socket, prints the two URLs, and runs [`crate::server::serve`]
 //! until SIGINT or SIGTERM. The server itself (files, checks, limits) is
-//! `server/`; the session layer that will drive the stage gets
-//! [`SessionConfig`] and implements [`SessionHandler`]; until it exists,
-//! `/ws` is served by [`EchoStandIn`].
+//! `server/`; the session layer that drives the stage ([`Hub`]) gets
+//! [`SessionConfig`] and implements [`SessionHandler`].
 //!
 //! stdout is exactly two lines, each flushed as written:
 //! `http://127.0.0.1:PORT/?token=TOKEN` (the page to open; with `--listen`,
 //! that address) and `ws://127.0.0.1:PORT/ws` (without the token). Every
 //! log line goes to stderr.
 
-use std::fmt;
 use std::future::Future;
 use std::io::Write;
 use std::net::{IpAddr, SocketAddr};
@@ -22,36 +20,11 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::BridgeError;
-use crate::server::{self, EchoStandIn, Origin, ServerConfig, SessionHandler, Token, WwwRoot, log};
-
-/// The stage a `serve` session drives.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Backend {
-    /// The simulated stage (the default: `cargo xtask lab` works with
-    /// nothing plugged in).
-    Sim,
-    /// A DAQ microcontroller on this serial device (the device protocol).
-    Serial(PathBuf),
-}
-
-impl fmt::Display for Backend {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Sim => f.write_str("sim"),
-            Self::Serial(p) => write!(f, "serial:{}", p.display()),
-        }
-    }
-}
-
-/// Parses `--backend`: `sim` or `serial:PATH`.
-fn parse_backend(s: &str) -> Result<Backend, String> {
-    match s.split_once(':') {
-        None if s == "sim" => Ok(Backend::Sim),
-        Some(("serial", path)) if !path.is_empty() => Ok(Backend::Serial(PathBuf::from(path))),
-        Some(("serial", _)) => Err("serial needs a device path: serial:PATH".into()),
-        _ => Err("expected sim or serial:PATH".into()),
-    }
-}
+// The backend's type and parser live in `backend/`; re-exported for the
+// subcommands that name them through `serve`.
+pub use crate::backend::{BackendSpec as Backend, parse_backend};
+use crate::server::{self, Origin, ServerConfig, SessionHandler, Token, WwwRoot, log};
+use crate::session::Hub;
 
 /// Parses `--listen`: an IP address, not a wildcard.
 fn parse_listen(s: &str) -> Result<IpAddr, String> {
@@ -217,16 +190,15 @@ async fn run(
             None => "not recording".into(),
         }
     ));
-    // The stand-in until the session hub is built from `session`.
-    log(format_args!(
-        "no session layer yet: /ws echoes binary messages (stand-in)"
-    ));
-    let handler: Arc<dyn SessionHandler> = Arc::new(EchoStandIn);
-    server::serve(cfg, listener, handler, shutdown)
-        .await
-        .map_err(|e| BridgeError::Other(format!("server: {e}")))?;
-    // Here the session layer parks the stage, then closes its clients.
-    Ok(())
+    let facts = crate::backend::facts(&session.backend)?;
+    let hub = Hub::new(session, facts);
+    hub.start();
+    let handler: Arc<dyn SessionHandler> = Arc::new(Arc::clone(&hub));
+    let served = server::serve(cfg, listener, handler, shutdown).await;
+    // The server has stopped accepting: park the stage (ramp at the slew
+    // limit), close the record, then let the runtime cut the clients.
+    hub.shutdown().await;
+    served.map_err(|e| BridgeError::Other(format!("server: {e}")))
 }
 
 /// Resolves on the first SIGINT or SIGTERM (handlers installed now).

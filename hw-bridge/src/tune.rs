@@ -11,6 +11,21 @@
 //! (repeatable) replaces the defaults: when given, exactly the named
 //! parameters are searched, the others keep the file's values.
 //!
+//! `--backend serial:PATH` runs every particle on a real stage (or
+//! `emulate-stage`) instead of the simulation, through [`StageEvaluator`]:
+//! each particle is a real closed-loop run on one serial link opened for the
+//! whole tuning (a new session, `Hello` and `Configure`, each particle, so
+//! every run starts from a parked, reconfigured device; an emulator
+//! rebuilds its simulated stage at rest), parked after it. The safe zone
+//! (4.33)–(4.37) bounds the search as on the sim; a particle whose run
+//! trips (the device's own travel, watchdog or output fault, a missed
+//! deadline, a non-finite reading) or whose values the law refuses ends
+//! with the failure cost `FAIL_COST` and one line on stderr, and the swarm
+//! goes on; a lost link stops the tuning (exit status 1) with the stage
+//! parked by the device's own safety. The tuned file's closing run (its
+//! metrics in the report) is on the stage too. The default, `sim`, is the
+//! simulated evaluator of core, unchanged.
+//!
 //! `--json` prints one object: the best parameters, the cost history (one
 //! value after the initial evaluation and one after each iteration, Fig. 4.7),
 //! the tuned run's metrics, and the tuned experiment file as a JSON object
@@ -23,14 +38,19 @@ use std::path::{Path, PathBuf};
 use piezolab_core::control;
 use piezolab_core::metrics::Metrics;
 use piezolab_core::params::Params;
-use piezolab_core::runner;
+use piezolab_core::runner::{self, ClosedLoop, Loop, RunOutput};
+use piezolab_core::safety::TripReason;
+use piezolab_core::stage::{Stage, StageError};
 use piezolab_core::tune::{
-    self, Flow, Objective, ParamRange, Progress, PsoConfig, TuneSpec, Tuned,
+    self, EvalError, Evaluator, FAIL_COST, Flow, Objective, ParamRange, Progress, PsoConfig,
+    TuneSpec, Tuned,
 };
 use piezolab_core::{ConfigError, Experiment, ExperimentFile};
 use serde::Serialize;
 
 use crate::BridgeError;
+use crate::backend::serial::{SerialLink, SerialOptions, SerialStage, SharedLink, describe};
+use crate::backend::{BackendSpec, parse_backend};
 
 /// Options of `hw-bridge tune`.
 #[derive(clap::Args, Debug)]
@@ -68,6 +88,10 @@ pub struct TuneArgs {
     /// Write the tuned experiment file (TOML) here.
     #[arg(long, value_name = "OUT")]
     pub out: Option<PathBuf>,
+    /// Where each particle runs: `sim` (the file's simulated stage) or
+    /// `serial:PATH` (a DAQ microcontroller, or `emulate-stage`).
+    #[arg(long, value_name = "sim | serial:PATH", default_value = "sim", value_parser = parse_backend)]
+    pub backend: BackendSpec,
 }
 
 /// Parses `NAME=LO:HI` into a range checked against the law's parameter.
@@ -158,10 +182,8 @@ pub struct TuneReport {
     pub toml: String,
 }
 
-/// Builds the report of a finished tuning (runs the tuned file once).
-pub fn report(t: Tuned, pso: &PsoConfig) -> Result<TuneReport, BridgeError> {
-    let exp = Experiment::new(t.file.clone())?;
-    let out = runner::run(&exp)?;
+/// Builds the report of a finished tuning from `out`, a run of the tuned file.
+pub fn report(t: Tuned, pso: &PsoConfig, out: RunOutput) -> Result<TuneReport, BridgeError> {
     Ok(TuneReport {
         controller: t.controller,
         objective: t.objective,
@@ -297,9 +319,52 @@ pub fn main(args: TuneArgs) -> Result<(), BridgeError> {
         objective,
         start_from_file: args.from_file,
     };
-    let tuned =
-        tune::tune(&file, &spec, &mut |p| progress_line(p, objective)).map_err(tune_error)?;
-    let r = report(tuned, &pso)?;
+    let (tuned, out) = match &args.backend {
+        BackendSpec::Sim => {
+            let tuned = tune::tune(&file, &spec, &mut |p| progress_line(p, objective))
+                .map_err(tune_error)?;
+            let out = runner::run(&Experiment::new(tuned.file.clone())?)?;
+            (tuned, out)
+        }
+        BackendSpec::Serial(path) => {
+            let link: SharedLink = std::sync::Arc::new(std::sync::Mutex::new(
+                SerialLink::open(path)
+                    .map_err(|e| BridgeError::Other(format!("serial:{}: {e}", path.display())))?,
+            ));
+            let opts = SerialOptions::default();
+            let shared = std::sync::Arc::clone(&link);
+            let mut eval = StageEvaluator::new(
+                &file,
+                &spec.ranges,
+                objective,
+                Box::new(move |exp| {
+                    SerialStage::session(std::sync::Arc::clone(&shared), exp, &opts)
+                        .map(|s| Box::new(s) as Box<dyn Stage>)
+                }),
+            );
+            let tuned = tune::tune_with(&file, &spec, &mut eval, &mut |p| {
+                progress_line(p, objective)
+            })
+            .map_err(tune_error)?;
+            let out = eval
+                .run(&Experiment::new(tuned.file.clone())?)
+                .map_err(|e| BridgeError::Other(format!("the tuned run failed: {e}")))?;
+            if let Ok(l) = link.lock() {
+                let c = l.counters();
+                eprintln!(
+                    "hw-bridge: tune: serial:{}: {} runs, {} failed; {} frames from the device, {} bad, {} lost",
+                    path.display(),
+                    eval.runs,
+                    eval.failed,
+                    c.frames_rx,
+                    c.frames_bad,
+                    c.lost
+                );
+            }
+            (tuned, out)
+        }
+    };
+    let r = report(tuned, &pso, out)?;
     if let Some(out) = &args.out {
         write_file(out, &r.toml)?;
     }
@@ -330,5 +395,242 @@ pub fn tune_error(e: tune::TuneError) -> BridgeError {
     match e {
         tune::TuneError::Config(c) => BridgeError::Config(c),
         tune::TuneError::Evaluator(m) => BridgeError::Other(format!("tuning stopped: {m}")),
+    }
+}
+
+/// Opens a stage, at rest and configured, for one run of an experiment.
+pub type OpenStage = Box<dyn FnMut(&Experiment) -> Result<Box<dyn Stage>, BridgeError>>;
+
+/// The bridge's [`Evaluator`]: each particle is a real closed-loop run
+/// (core's `ClosedLoop` with metrics, no trace) on a stage opened for it (a serial session on
+/// the tuning's one link; any backend), parked after the run.
+///
+/// The particle's values are written into the controller table (core's
+/// `tune::apply`) and the file validated again (a value the law refuses is
+/// refused here, as by core's `SimEvaluator`); the cost is the objective of
+/// the run's metrics. A run that trips (core's guard: a reading outside the
+/// travel or not finite; a stage error: the device's own fault, a missed
+/// deadline) is
+/// [`EvalError::Refused`] (the swarm gives it `FAIL_COST` and goes on) with
+/// one line on stderr; a lost link, or a stage that cannot be opened or
+/// parked, is [`EvalError::Fatal`].
+pub struct StageEvaluator {
+    file: ExperimentFile,
+    ranges: Vec<ParamRange>,
+    objective: Objective,
+    open: OpenStage,
+    /// Particles evaluated so far.
+    pub runs: usize,
+    /// Particles that ended with the failure cost.
+    pub failed: usize,
+}
+
+impl StageEvaluator {
+    /// An evaluator of `file`'s controller over `ranges`, running on the
+    /// stages `open` gives.
+    pub fn new(
+        file: &ExperimentFile,
+        ranges: &[ParamRange],
+        objective: Objective,
+        open: OpenStage,
+    ) -> Self {
+        Self {
+            file: file.clone(),
+            ranges: ranges.to_vec(),
+            objective,
+            open,
+            runs: 0,
+            failed: 0,
+        }
+    }
+
+    /// One run of `exp` on a freshly opened stage, parked at the end. Errors
+    /// are those that end the tuning: the stage could not be opened, the
+    /// link was lost, the park failed.
+    pub fn run(&mut self, exp: &Experiment) -> Result<RunOutput, EvalError> {
+        let stage = (self.open)(exp).map_err(|e| EvalError::Fatal(e.one_line()))?;
+        // The cost needs the metrics only: no trace is kept (constant memory).
+        let mut l = ClosedLoop::new(exp, stage)
+            .and_then(|cl| Loop::from_closed_loop(cl, exp, false))
+            .map_err(|e| EvalError::Refused(e.to_string()))?;
+        l.run_to_end();
+        let parked = l.stage_mut().park();
+        let out = l.finish();
+        if let Some((_, TripReason::Stage(StageError::Link(m)))) = &out.trip {
+            return Err(EvalError::Fatal(format!("the link was lost: {m}")));
+        }
+        parked.map_err(|e| EvalError::Fatal(format!("the stage did not park: {e}")))?;
+        Ok(out)
+    }
+
+    fn fail(&mut self, why: &str) -> EvalError {
+        self.failed += 1;
+        eprintln!(
+            "hw-bridge: tune: particle run {} failed: {why}; it costs {FAIL_COST:e}",
+            self.runs
+        );
+        EvalError::Refused(why.to_string())
+    }
+}
+
+impl Evaluator for StageEvaluator {
+    fn evaluate(&mut self, params: &[f64]) -> Result<f64, EvalError> {
+        self.runs += 1;
+        let exp = match tune::apply(&self.file, &self.ranges, params).and_then(Experiment::new) {
+            Ok(exp) => exp,
+            Err(e) => return Err(self.fail(&format!("refused: {e}"))),
+        };
+        let out = match self.run(&exp) {
+            Ok(out) => out,
+            Err(EvalError::Refused(m)) => return Err(self.fail(&format!("refused: {m}"))),
+            Err(fatal) => return Err(fatal),
+        };
+        match &out.trip {
+            None => Ok(self.objective.cost(&out.summary.metrics)),
+            Some((k, r)) => {
+                let why = match r {
+                    TripReason::Stage(e) => describe(e),
+                    r => r.to_string(),
+                };
+                Err(self.fail(&format!(
+                    "the run tripped at sample {k} of {}: {why}",
+                    exp.samples
+                )))
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::emulate::{EmuOptions, Emulator};
+    use piezolab_core::protocol::device::Encoding;
+    use piezolab_core::tune::SimEvaluator;
+    use std::sync::{Arc, Mutex};
+
+    /// A step to 25 µm with the PID on a stage allowed 0–140 V: a large
+    /// integral gain drives y far past the 33 µm travel, a small one does not.
+    fn step_file() -> ExperimentFile {
+        let text = r#"
+            [run]
+            sample_time_s = 0.0005
+            duration_s = 0.05
+            steady_state_from_s = 0.025
+            [stage]
+            u_max_v = 140.0
+            [reference]
+            kind = "step"
+            to_um = 25.0
+            [controller]
+            kind = "pid"
+            kp = 0.05
+            ki = 0.01
+            kd = 0.0
+        "#;
+        ExperimentFile::parse(text).unwrap()
+    }
+
+    fn ki_range() -> Vec<ParamRange> {
+        vec![ParamRange::closed("ki", 0.001, 1.0).unwrap()]
+    }
+
+    /// An evaluator on a serial link to `emu`, one session a particle.
+    fn serial_evaluator(file: &ExperimentFile, emu: &Emulator) -> StageEvaluator {
+        let link: SharedLink = Arc::new(Mutex::new(SerialLink::open(&emu.path).unwrap()));
+        let opts = SerialOptions::default();
+        StageEvaluator::new(
+            file,
+            &ki_range(),
+            Objective::Itae,
+            Box::new(move |exp| {
+                SerialStage::session(Arc::clone(&link), exp, &opts)
+                    .map(|s| Box::new(s) as Box<dyn Stage>)
+            }),
+        )
+    }
+
+    fn emulator_of(file: &ExperimentFile) -> Emulator {
+        Emulator::spawn(EmuOptions {
+            stage: file.stage.clone(),
+            file_ts: Some(file.run.sample_time_s),
+            realtime: false,
+            encoding: Encoding::F64,
+            garbage_every: None,
+            stay: false,
+        })
+    }
+
+    /// On the sim backend the stage evaluator costs exactly what core's
+    /// simulated evaluator does; through the emulator too, on one link
+    /// reused for every particle.
+    #[test]
+    fn stage_evaluator_costs_what_the_sim_costs() {
+        let file = step_file();
+        let exp = Experiment::new(file.clone()).unwrap();
+        let mut sim = SimEvaluator::new(exp, &ki_range(), Objective::Itae).unwrap();
+        let mut on_sim = StageEvaluator::new(
+            &file,
+            &ki_range(),
+            Objective::Itae,
+            Box::new(crate::backend::sim::open),
+        );
+        let emu = emulator_of(&file);
+        let mut on_serial = serial_evaluator(&file, &emu);
+        for ki in [0.005, 0.02, 0.01] {
+            let want = sim.evaluate(&[ki]).unwrap();
+            assert_eq!(on_sim.evaluate(&[ki]).unwrap().to_bits(), want.to_bits());
+            assert_eq!(on_serial.evaluate(&[ki]).unwrap().to_bits(), want.to_bits());
+        }
+        assert_eq!((on_serial.runs, on_serial.failed), (3, 0));
+    }
+
+    /// A particle whose run leaves the travel trips the device: it is
+    /// refused (the swarm gives it FAIL_COST), and the next particle runs on
+    /// the same link as if nothing happened.
+    #[test]
+    fn a_tripping_particle_is_refused_and_the_tuning_goes_on() {
+        let file = step_file();
+        let emu = emulator_of(&file);
+        let mut e = serial_evaluator(&file, &emu);
+        let calm = e.evaluate(&[0.005]).unwrap();
+        match e.evaluate(&[1.0]) {
+            Err(EvalError::Refused(m)) => {
+                // The host's guard sees the reading first; the device trips too.
+                assert!(m.contains("is outside the stage's travel"), "{m}")
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(e.evaluate(&[0.005]).unwrap().to_bits(), calm.to_bits());
+        assert_eq!((e.runs, e.failed), (3, 1));
+        // Through the swarm: a small one, every cost finite, the trips at FAIL_COST.
+        let spec = TuneSpec {
+            ranges: ki_range(),
+            pso: PsoConfig {
+                population: 3,
+                iterations: 1,
+                ..PsoConfig::default()
+            },
+            objective: Objective::Itae,
+            start_from_file: true,
+        };
+        let t = tune::tune_with(&file, &spec, &mut e, &mut |_| Flow::Continue).unwrap();
+        assert!(t.best_cost < FAIL_COST);
+        assert!(t.pso.history.iter().all(|c| c.is_finite()));
+    }
+
+    /// A lost link stops the tuning.
+    #[test]
+    fn a_lost_link_is_fatal() {
+        let file = step_file();
+        let emu = emulator_of(&file);
+        let mut e = serial_evaluator(&file, &emu);
+        e.evaluate(&[0.005]).unwrap();
+        drop(emu);
+        match e.evaluate(&[0.005]) {
+            Err(EvalError::Fatal(m)) => assert!(m.contains("stage link"), "{m}"),
+            other => panic!("{other:?}"),
+        }
     }
 }

@@ -9,182 +9,26 @@
 //! child is killed when its guard drops, so a failing test leaks no process.
 #![allow(clippy::unwrap_used)]
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::net::{IpAddr, SocketAddr, TcpStream};
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use futures_util::{SinkExt, StreamExt};
-use tokio_tungstenite::tungstenite::client::IntoClientRequest;
-use tokio_tungstenite::tungstenite::http::HeaderValue;
+use piezolab_core::protocol::lab::ServerMsg;
 use tokio_tungstenite::tungstenite::{Error as WsError, Message};
 
 mod common;
 
+use common::serve::{Bridge, WASM_LEN, hello, make_www, next_binary};
 use common::{BIN, refused, tmpdir};
 
-/// A WASM-like file of this many bytes, compressible (the lab's is 906 KB).
-const WASM_LEN: usize = 64 * 1024;
-
-/// A running `hw-bridge serve`; killed on drop.
-struct Bridge {
-    child: Child,
-    /// The bound address, from the first stdout line.
-    addr: SocketAddr,
-    token: String,
-    /// stdout line 1 and line 2.
-    page: String,
-    ws: String,
-    /// Everything the child wrote on stderr so far.
-    err: Arc<Mutex<String>>,
-    www: PathBuf,
+/// A plain GET of the bridge under test.
+trait Get {
+    fn get(&self, target: &str) -> Resp;
 }
 
-impl Drop for Bridge {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-/// A www folder with the files the lab needs, a secret beside it and two
-/// links out of it (a file link and a folder link).
-fn make_www() -> PathBuf {
-    let root = tmpdir("www");
-    let www = root.join("www");
-    std::fs::create_dir_all(www.join("pkg")).unwrap();
-    std::fs::write(www.join("index.html"), "<!doctype html><title>lab</title>").unwrap();
-    let mut wasm = b"\0asm\x01\0\0\0".to_vec();
-    wasm.extend((0..WASM_LEN - 8).map(|i| (i % 7) as u8));
-    std::fs::write(www.join("pkg/core_bg.wasm"), wasm).unwrap();
-    std::fs::write(www.join("app.js"), "console.log('lab');\n".repeat(20)).unwrap();
-    std::fs::write(www.join("main.mjs"), "export {};").unwrap();
-    std::fs::write(root.join("secret.txt"), "the secret").unwrap();
-    std::os::unix::fs::symlink(root.join("secret.txt"), www.join("leak.txt")).unwrap();
-    std::os::unix::fs::symlink(&root, www.join("out")).unwrap();
-    www
-}
-
-impl Bridge {
-    /// `hw-bridge serve --port 0 --www <fresh www> ARGS...`.
-    fn start(args: &[&str]) -> Self {
-        let www = make_www();
-        let mut c = Command::new(BIN);
-        c.args(["serve", "--port", "0", "--www"])
-            .arg(&www)
-            .args(args);
-        Self::spawn(c, www)
-    }
-
-    /// Spawns `c`, reads the two stdout lines, collects stderr in the
-    /// background.
-    fn spawn(mut c: Command, www: PathBuf) -> Self {
-        let mut child = c
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let err = Arc::new(Mutex::new(String::new()));
-        let mut stderr = BufReader::new(child.stderr.take().unwrap());
-        let sink = err.clone();
-        std::thread::spawn(move || {
-            let mut line = String::new();
-            while stderr.read_line(&mut line).is_ok_and(|n| n > 0) {
-                sink.lock().unwrap().push_str(&line);
-                line.clear();
-            }
-        });
-        let mut out = BufReader::new(child.stdout.take().unwrap());
-        let (mut page, mut ws) = (String::new(), String::new());
-        out.read_line(&mut page).unwrap();
-        out.read_line(&mut ws).unwrap();
-        let (page, ws) = (page.trim().to_string(), ws.trim().to_string());
-        let (base, token) = page
-            .split_once("/?token=")
-            .unwrap_or_else(|| panic!("first line {page:?}, stderr {:?}", err.lock().unwrap()));
-        let addr: SocketAddr = base.strip_prefix("http://").unwrap().parse().unwrap();
-        let token = token.to_string();
-        // Nothing else ever comes on stdout: drain it and check, in the background.
-        std::thread::spawn(move || {
-            let mut rest = String::new();
-            let _ = out.read_to_string(&mut rest);
-            assert!(rest.is_empty(), "more on stdout: {rest:?}");
-        });
-        Self {
-            child,
-            addr,
-            token,
-            page,
-            ws,
-            err,
-            www,
-        }
-    }
-
-    fn port(&self) -> u16 {
-        self.addr.port()
-    }
-
-    /// The Host a browser on this machine sends.
-    fn host(&self) -> String {
-        self.addr.to_string()
-    }
-
-    /// The bridge's own origin.
-    fn origin(&self) -> String {
-        format!("http://{}", self.addr)
-    }
-
-    fn stderr(&self) -> String {
-        self.err.lock().unwrap().clone()
-    }
-
-    /// Waits (up to 10 s) until stderr has a line containing `what`.
-    fn wait_log(&self, what: &str) -> String {
-        let t0 = Instant::now();
-        loop {
-            let e = self.stderr();
-            if e.contains(what) {
-                return e;
-            }
-            assert!(
-                t0.elapsed() < Duration::from_secs(10),
-                "no {what:?} in stderr: {e}"
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    /// Waits (up to 10 s) until `n` lines of stderr contain `what`; returns
-    /// them.
-    fn wait_lines(&self, what: &str, n: usize) -> Vec<String> {
-        let t0 = Instant::now();
-        loop {
-            let lines = self.log_lines(what);
-            if lines.len() >= n {
-                return lines;
-            }
-            assert!(
-                t0.elapsed() < Duration::from_secs(10),
-                "not {n} {what:?} lines: {}",
-                self.stderr()
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    /// The lines of stderr containing `what`.
-    fn log_lines(&self, what: &str) -> Vec<String> {
-        self.stderr()
-            .lines()
-            .filter(|l| l.contains(what))
-            .map(String::from)
-            .collect()
-    }
-
+impl Get for Bridge {
     /// A plain GET with the right Host; `Connection: close`.
     fn get(&self, target: &str) -> Resp {
         http(
@@ -194,30 +38,6 @@ impl Bridge {
                 self.host()
             ),
         )
-    }
-
-    /// A WebSocket handshake request to `/ws?QUERY` with these headers.
-    fn ws_request(
-        &self,
-        query: &str,
-        origin: Option<&str>,
-        host: Option<&str>,
-    ) -> tokio_tungstenite::tungstenite::handshake::client::Request {
-        let mut req = format!("{}{query}", self.ws).into_client_request().unwrap();
-        if let Some(o) = origin {
-            req.headers_mut()
-                .insert("Origin", HeaderValue::from_str(o).unwrap());
-        }
-        if let Some(h) = host {
-            req.headers_mut()
-                .insert("Host", HeaderValue::from_str(h).unwrap());
-        }
-        req
-    }
-
-    /// `?token=TOKEN`.
-    fn token_query(&self) -> String {
-        format!("?token={}", self.token)
     }
 }
 
@@ -579,7 +399,7 @@ async fn websocket_refusals() {
 }
 
 /// The right token from the bridge's own origin gets through (101) and the
-/// stand-in session echoes; so does an `--allow-origin` origin, exactly.
+/// session welcomes it; so does an `--allow-origin` origin, exactly.
 #[tokio::test]
 async fn authorised_client_gets_through() {
     let b = Bridge::start(&["--allow-origin", "https://Lab.Example.org/"]);
@@ -594,9 +414,13 @@ async fn authorised_client_gets_through() {
                 .await
                 .unwrap();
         assert_eq!(resp.status().as_u16(), 101);
-        ws.send(Message::binary(vec![1u8, 2, 3])).await.unwrap();
-        let echo = ws.next().await.unwrap().unwrap();
-        assert_eq!(echo, Message::binary(vec![1u8, 2, 3]), "{origin}");
+        // The session answers a Hello with its Welcome.
+        ws.send(Message::binary(hello(7))).await.unwrap();
+        let reply = next_binary(&mut ws).await;
+        assert!(
+            matches!(ServerMsg::decode(&reply), Ok(ServerMsg::Welcome { .. })),
+            "{origin}: {reply:?}"
+        );
         ws.send(Message::Close(None)).await.unwrap();
         // The server answers the Close and the stream ends.
         while let Some(m) = ws.next().await {
@@ -618,21 +442,26 @@ async fn authorised_client_gets_through() {
 }
 
 /// A WebSocket message over the cap closes the socket instead of being
-/// buffered; one under it is echoed.
+/// buffered; one under it is read (and answered as the bad frame it is).
 #[tokio::test]
 async fn websocket_message_size_is_capped() {
     const MAX: usize = 8 << 20;
     let b = Bridge::start(&[]);
     let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
     let (mut ws, _) = tokio_tungstenite::connect_async(req).await.unwrap();
+    // 1 MiB of garbage is a malformed frame: an Error reply, the socket stays up.
     let ok = vec![7u8; 1 << 20];
-    ws.send(Message::binary(ok.clone())).await.unwrap();
-    assert_eq!(ws.next().await.unwrap().unwrap(), Message::binary(ok));
+    ws.send(Message::binary(ok)).await.unwrap();
+    let reply = next_binary(&mut ws).await;
+    assert!(
+        matches!(ServerMsg::decode(&reply), Ok(ServerMsg::Error { .. })),
+        "{reply:?}"
+    );
     // The send itself may fail once the server has closed.
     let _ = ws.send(Message::binary(vec![0u8; MAX + 1])).await;
     loop {
         match ws.next().await {
-            Some(Ok(Message::Binary(_))) => panic!("an oversized message was echoed"),
+            Some(Ok(Message::Binary(_))) => panic!("an oversized message was answered"),
             Some(Ok(_)) => {}
             Some(Err(_)) | None => break,
         }
@@ -712,8 +541,9 @@ fn slow_headers_are_cut() {
 }
 
 /// The idle timeout (here 800 ms, with a long header timeout): a silent
-/// TCP connection and a silent WebSocket are closed; a WebSocket that talks
-/// more often than the timeout stays up for several timeouts.
+/// TCP connection and a half-sent request are closed; a WebSocket that
+/// talks stays up for several timeouts, and so does a quiet one, which the
+/// session pings more often than the timeout.
 #[tokio::test]
 async fn idle_connections_are_closed() {
     let b = Bridge::start(&["--idle-timeout-ms", "800", "--header-timeout-ms", "60000"]);
@@ -734,21 +564,23 @@ async fn idle_connections_are_closed() {
     let (mut talker, _) = tokio_tungstenite::connect_async(req()).await.unwrap();
     let (mut quiet, _) = tokio_tungstenite::connect_async(req()).await.unwrap();
     let t0 = Instant::now();
-    // 20 messages 100 ms apart: 2 s, two and a half idle timeouts.
-    for i in 0..20u8 {
-        talker.send(Message::binary(vec![i])).await.unwrap();
-        assert_eq!(
-            talker.next().await.unwrap().unwrap(),
-            Message::binary(vec![i])
-        );
+    // 20 requests 100 ms apart: 2 s, two and a half idle timeouts.
+    for i in 0..20u32 {
+        talker.send(Message::binary(hello(i))).await.unwrap();
+        let reply = next_binary(&mut talker).await;
+        assert!(ServerMsg::decode(&reply).is_ok(), "{reply:?}");
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     assert!(t0.elapsed() > Duration::from_millis(1900));
-    // The quiet one was cut meanwhile.
-    let end = tokio::time::timeout(Duration::from_secs(8), quiet.next()).await;
+    // The quiet WebSocket is kept up by the session's pings (a third of the
+    // idle timeout): it still answers after 2 s of saying nothing.
+    quiet.send(Message::binary(hello(1))).await.unwrap();
+    let reply = tokio::time::timeout(Duration::from_secs(8), next_binary(&mut quiet))
+        .await
+        .expect("the quiet WebSocket was cut although the session pings it");
     assert!(
-        matches!(end, Ok(None | Some(Err(_)))),
-        "the silent WebSocket is still up: {end:?}"
+        matches!(ServerMsg::decode(&reply), Ok(ServerMsg::Welcome { .. })),
+        "{reply:?}"
     );
     let (silent_closed, partial_closed) = raw.await.unwrap();
     assert!(silent_closed, "a silent connection was kept");
@@ -957,10 +789,11 @@ async fn listen_address() {
     assert_eq!(evil.status, 403);
     let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
     let (mut ws, _) = tokio_tungstenite::connect_async(req).await.unwrap();
-    ws.send(Message::binary(vec![9u8])).await.unwrap();
-    assert_eq!(
-        ws.next().await.unwrap().unwrap(),
-        Message::binary(vec![9u8])
+    ws.send(Message::binary(hello(9))).await.unwrap();
+    let reply = next_binary(&mut ws).await;
+    assert!(
+        matches!(ServerMsg::decode(&reply), Ok(ServerMsg::Welcome { .. })),
+        "{reply:?}"
     );
     // Loopback stays quiet.
     let lo = Bridge::start(&["--listen", "127.0.0.1"]);

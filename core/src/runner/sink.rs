@@ -1,0 +1,263 @@
+//! What consumes the closed loop's rows: the streaming metrics, the digest,
+//! the full trace. Each is a [`Sink`]; none allocates per row (the trace
+//! reserves its rows up front, see [`Trace::with_capacity`]).
+
+use alloc::string::{String, ToString};
+use alloc::vec::Vec;
+
+use super::closed::{Phase, Row};
+use crate::metrics::StreamMetrics;
+
+/// Takes the closed loop's rows, one a sample, in order.
+pub trait Sink {
+    /// One row ([`Phase::Run`] rows first, then the ramp's, if any).
+    fn push(&mut self, row: &Row<'_>);
+}
+
+impl<S: Sink + ?Sized> Sink for &mut S {
+    fn push(&mut self, row: &Row<'_>) {
+        (**self).push(row);
+    }
+}
+
+/// The metrics of the run: only [`Phase::Run`] rows count (the ramp after a
+/// trip or a stop is recorded, but it is not the experiment).
+impl Sink for StreamMetrics {
+    #[inline]
+    fn push(&mut self, row: &Row<'_>) {
+        if row.phase == Phase::Run {
+            self.push_sample(row.e, row.y, row.u);
+        }
+    }
+}
+
+/// The multiplier of the digest's word step (FxHash's 64-bit constant).
+const DIGEST_K: u64 = 0x517c_c1b7_2722_0a95;
+/// The digest's start value (FNV-1a's 64-bit offset basis).
+const DIGEST_SEED: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// The determinism golden: a 64-bit hash of every [`Phase::Run`] row's bits,
+/// computed as the rows stream (row-major, one 64-bit word at a time).
+///
+/// Definition (what a firmware or a script must compute to agree):
+/// - start with `h = 0xcbf2_9ce4_8422_2325`;
+/// - for each run row k = 0, 1, …, for each word `w` of the row in this
+///   order: `y_d, y, u, e`, then the controller's signals in the order of
+///   `signal_names`, each as `f64::to_bits`:
+///   `h = (h.rotate_left(5) ^ w).wrapping_mul(0x517c_c1b7_2722_0a95)`;
+/// - then `h ^= rows` (the number of rows) and the avalanche of
+///   MurmurHash3's `fmix64`: `h ^= h >> 33; h *= 0xff51_afd7_ed55_8ccd;
+///   h ^= h >> 33; h *= 0xc4ce_b9fe_1a85_ec53; h ^= h >> 33` (wrapping).
+///
+/// Printed as 16 lower-case hex digits. Each word step is a bijection of
+/// `h` for a fixed `w`, and of `w` for a fixed `h`, so a run that differs
+/// from another in a single word always gets another digest. It replaced
+/// a byte-wise, column-major FNV-1a, which needed the whole trace in
+/// memory and cost a multiply per byte.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Digest {
+    h: u64,
+    rows: u64,
+}
+
+impl Default for Digest {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Digest {
+    /// The digest of no row yet.
+    pub const fn new() -> Self {
+        Self {
+            h: DIGEST_SEED,
+            rows: 0,
+        }
+    }
+
+    #[inline(always)]
+    fn word(&mut self, x: f64) {
+        self.h = (self.h.rotate_left(5) ^ x.to_bits()).wrapping_mul(DIGEST_K);
+    }
+
+    /// Adds one run row given by its values.
+    #[inline]
+    pub fn push_values(&mut self, y_d: f64, y: f64, u: f64, e: f64, signals: &[f64]) {
+        self.word(y_d);
+        self.word(y);
+        self.word(u);
+        self.word(e);
+        for &s in signals {
+            self.word(s);
+        }
+        self.rows += 1;
+    }
+
+    /// Rows hashed.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// The digest of the rows so far.
+    pub fn value(&self) -> u64 {
+        let mut h = self.h ^ self.rows;
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+        h ^ (h >> 33)
+    }
+
+    /// [`Digest::value`] as 16 hex digits, as `summary.digest` prints it.
+    pub fn hex(&self) -> String {
+        alloc::format!("{:016x}", self.value())
+    }
+}
+
+impl Sink for Digest {
+    #[inline]
+    fn push(&mut self, row: &Row<'_>) {
+        if row.phase == Phase::Run {
+            self.push_values(row.y_d, row.y, row.u, row.e, row.signals);
+        }
+    }
+}
+
+/// The CSV header of `hw-bridge run --csv`: `t_s,y_d_um,y_um,u_v,e_um`, then
+/// the controller's signals.
+pub fn csv_header<S: AsRef<str>>(signal_names: &[S]) -> String {
+    let mut h = String::from("t_s,y_d_um,y_um,u_v,e_um");
+    for n in signal_names {
+        h.push(',');
+        h.push_str(n.as_ref());
+    }
+    h
+}
+
+/// The recorded run, one column a signal, one row a sample: every row the
+/// loop produced, the [`Phase::Run`] rows first (`run_len` of them), then
+/// the ramp to the safe output after a trip or a stop, if any (whose
+/// controller signals are NaN: the law did not run).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Trace {
+    /// Ts, s (row k is at t = kTs).
+    pub ts: f64,
+    /// y_{d,k}, µm.
+    pub y_d: Vec<f64>,
+    /// y_k as measured, µm.
+    pub y: Vec<f64>,
+    /// u_k as applied (clamped and slew-limited), V.
+    pub u: Vec<f64>,
+    /// e_k = y_{d,k} − y_k, µm.
+    pub e: Vec<f64>,
+    /// Names of the controller's own signals (snake_case).
+    pub signal_names: Vec<String>,
+    /// The controller's signals, one column each.
+    pub signals: Vec<Vec<f64>>,
+    /// How many rows (from the first) are the run itself; the rest are the
+    /// ramp after a trip or a stop.
+    pub run_len: usize,
+}
+
+impl Trace {
+    /// An empty trace with room for `n` rows, so that pushing never allocates.
+    pub fn with_capacity(ts: f64, n: usize, names: &[&str]) -> Self {
+        Self {
+            ts,
+            y_d: Vec::with_capacity(n),
+            y: Vec::with_capacity(n),
+            u: Vec::with_capacity(n),
+            e: Vec::with_capacity(n),
+            signal_names: names.iter().map(|s| s.to_string()).collect(),
+            signals: names.iter().map(|_| Vec::with_capacity(n)).collect(),
+            run_len: 0,
+        }
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.y.len()
+    }
+
+    /// True when no row was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.y.is_empty()
+    }
+
+    /// The [`Digest`] of the run's rows (the first `run_len`): the same
+    /// value as the streaming digest of the same run.
+    pub fn digest(&self) -> u64 {
+        let mut d = Digest::new();
+        let mut sig = Vec::with_capacity(self.signals.len());
+        for k in 0..self.run_len.min(self.len()) {
+            sig.clear();
+            sig.extend(self.signals.iter().map(|c| c[k]));
+            d.push_values(self.y_d[k], self.y[k], self.u[k], self.e[k], &sig);
+        }
+        d.value()
+    }
+
+    /// The CSV header: `t_s,y_d_um,y_um,u_v,e_um` then the controller's signals.
+    pub fn csv_header(&self) -> String {
+        csv_header(&self.signal_names)
+    }
+
+    /// Writes the trace as CSV (header first), one row a sample.
+    pub fn write_csv<W: core::fmt::Write>(&self, w: &mut W) -> core::fmt::Result {
+        writeln!(w, "{}", self.csv_header())?;
+        for k in 0..self.len() {
+            write!(
+                w,
+                "{},{},{},{},{}",
+                k as f64 * self.ts,
+                self.y_d[k],
+                self.y[k],
+                self.u[k],
+                self.e[k]
+            )?;
+            for s in &self.signals {
+                write!(w, ",{}", s[k])?;
+            }
+            writeln!(w)?;
+        }
+        Ok(())
+    }
+}
+
+impl Sink for Trace {
+    /// Appends the row (every phase). Never allocates while within the
+    /// reserved capacity.
+    #[inline]
+    fn push(&mut self, row: &Row<'_>) {
+        if row.phase == Phase::Run && self.run_len == self.y.len() {
+            self.run_len += 1;
+        }
+        self.y_d.push(row.y_d);
+        self.y.push(row.y);
+        self.u.push(row.u);
+        self.e.push(row.e);
+        for (col, v) in self.signals.iter_mut().zip(row.signals) {
+            col.push(*v);
+        }
+    }
+}
+
+impl Row<'_> {
+    /// Writes the row as one CSV line (no newline) in the columns of
+    /// [`csv_header`], t = k·`ts`: what [`Trace::write_csv`] writes for it.
+    pub fn write_csv<W: core::fmt::Write>(&self, w: &mut W, ts: f64) -> core::fmt::Result {
+        write!(
+            w,
+            "{},{},{},{},{}",
+            self.k as f64 * ts,
+            self.y_d,
+            self.y,
+            self.u,
+            self.e
+        )?;
+        for s in self.signals {
+            write!(w, ",{s}")?;
+        }
+        Ok(())
+    }
+}
