@@ -18,8 +18,8 @@
 // equal `hw-bridge run --json` of the very text the page loaded, and every
 // sample of y arrived; the run is in Compare as a stage run on both pages;
 // the loop timing is shown; an e-stop from the observer trips a longer run
-// and both pages show the trip with its sample; control passes by release
-// and take; a disconnect and the bridge going away each show a clear
+// and both pages show the trip with its sample; control passes on by
+// release, and cannot be taken while another client has it; a disconnect and the bridge going away each show a clear
 // message. Screenshots in tests/e2e/out/.
 //
 // Until the session hub lands, the bridge's /ws is an echo stand-in: the
@@ -247,12 +247,18 @@ async function stageChecks(name, a, b, goAway, hub) {
   say(`an e-stop from the observer trips the run: ${trip.text}`);
   await setField(a, "run.duration_s", 2);
 
-  // Control passes by release and take.
+  // Control passes on by release, to the next client in line; taking it
+  // while another client has it is refused.
   await a.click("#bridge-release");
   await untilState(a, ["observer"]);
-  await b.click("#bridge-take");
   await untilState(b, ["controller"]);
-  say("control passes: the first page releases it, the second takes it");
+  await a.click("#bridge-take");
+  await a.waitForFunction(() => /another client controls the stage/.test(document.querySelector("#bridge-msg").textContent));
+  const busy = await message(a);
+  await b.click("#bridge-release");
+  await untilState(b, ["observer"]);
+  await untilState(a, ["controller"]);
+  say(`control passes on by release, both ways; taking it from another client: "${busy}"`);
 
   // A disconnect, then the bridge going away.
   await b.click("#bridge-disconnect");

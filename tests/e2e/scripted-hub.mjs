@@ -77,6 +77,7 @@ export class ScriptedHub {
     this.nextClient = 1;
     this.nextRun = 1;
     this.controller = null;
+    this.order = []; // clients in order of their Hello: control passes to the first
     this.waiting = [];
     this.running = null; // {info, trace, summary, k, timer}
     this.log = [];
@@ -130,11 +131,13 @@ export class ScriptedHub {
     switch (m.kind) {
       case K.HELLO: {
         c.hello = true;
+        this.order.push(c.id);
         if (this.controller === null) this.controller = c.id;
         c.last = Date.now();
         const w = new Frame(K.WELCOME).u16(VERSION).u32(c.id).u8(this.role(c)).str(this.backend);
         for (const v of [-10, 100, 0, 1.5e5, -3, 33, 0]) w.f64(v);
         this.send(c, w.u32(this.watchdogMs).u32(8 * 1024 * 1024));
+        this.send(c, this.queueFrame());
         return this.ack(c, m.seq);
       }
       case K.LOAD:
@@ -155,15 +158,18 @@ export class ScriptedHub {
         if (this.running) this.trip(TRIP.ESTOP, `emergency stop from client ${c.id}`);
         return this.ack(c, m.seq);
       case K.TAKE:
-        if (this.controller !== null && this.controller !== c.id) return this.error(c, m.seq, ERR.BUSY, `client ${this.controller} controls the stage`);
-        this.controller = c.id;
-        c.last = Date.now();
-        this.send(c, new Frame(K.ROLE).u8(1));
+        if (this.controller === c.id) return this.ack(c, m.seq);
+        if (this.controller !== null) return this.error(c, m.seq, ERR.BUSY, "another client controls the stage: it must release it first");
+        this.order = [c.id, ...this.order.filter((x) => x !== c.id)];
+        this.handOver();
         return this.ack(c, m.seq);
       case K.RELEASE:
+        // As the bridge's hub: to the back of the line, and control passes on.
         if (needCtl()) return;
-        this.controller = null;
+        this.leave(c.id);
+        this.order.push(c.id);
         this.send(c, new Frame(K.ROLE).u8(0));
+        this.handOver();
         return this.ack(c, m.seq);
       case K.HEARTBEAT:
         return this.ack(c, m.seq);
@@ -197,13 +203,32 @@ export class ScriptedHub {
     if (this.started) this.next();
   }
 
-  gone(c) {
-    this.clients.delete(c.id);
-    if (this.controller === c.id) {
-      this.controller = null;
+  /** The controller leaves control: its run stops, the queue pauses. */
+  leave(id) {
+    if (this.controller !== id) return;
+    this.controller = null;
+    this.started = false;
+    this.order = this.order.filter((x) => x !== id);
+    if (this.running) {
       this.halt();
       this.all(this.queueFrame());
     }
+  }
+
+  /** Control to the first client in line, if nobody has it. */
+  handOver() {
+    if (this.controller !== null || !this.order.length) return;
+    this.controller = this.order[0];
+    const c = this.clients.get(this.controller);
+    c.last = Date.now();
+    this.send(c, new Frame(K.ROLE).u8(1));
+  }
+
+  gone(c) {
+    this.clients.delete(c.id);
+    this.leave(c.id);
+    this.order = this.order.filter((x) => x !== c.id);
+    this.handOver();
   }
 
   /** Runs the next waiting run: RunStarted, telemetry in real time, timing, Summary. */
