@@ -7,10 +7,10 @@
 //!   WebSocket binary message. Kinds: `hello` (`name`, optional `version`),
 //!   `load` (`text`), `start`, `stop`, `estop`, `setParam` (`name`,
 //!   `value`), `takeControl`, `release`, `heartbeat`, `queueStatus`,
-//!   `cancel` (`run`).
+//!   `cancel` (`run`), `tune` (`text`, optional `request`).
 //! - `decodeServer(bytes)` → `{kind: "welcome" | "ack" | "error" | "role" |
 //!   "queue" | "runStarted" | "telemetry" | "trip" | "timing" | "summary" |
-//!   "paramSet", …}` with core's field names; a telemetry batch's values are
+//!   "paramSet" | "tuneProgress" | "tuneResult", …}` with core's field names; a telemetry batch's values are
 //!   one `Float64Array` (row-major, `rows × cols`), copied out of the frame
 //!   in one go. A frame that does not decode throws a JS `Error` with core's
 //!   message and, as `code`, the error code a bridge would answer it with.
@@ -28,7 +28,7 @@ use wasm_bindgen::prelude::*;
 
 /// The request kinds, as JS names them (`{kind: "setParam", …}`), each the
 /// [`ClientMsg`] of the same name.
-pub const REQUEST_KINDS: [&str; 11] = [
+pub const REQUEST_KINDS: [&str; 12] = [
     "hello",
     "load",
     "start",
@@ -40,12 +40,15 @@ pub const REQUEST_KINDS: [&str; 11] = [
     "heartbeat",
     "queueStatus",
     "cancel",
+    "tune",
 ];
 
 /// Reads a request from its JS object: `{kind: "hello", name, version?}`
 /// (`version` defaults to [`lab::VERSION`]), `{kind: "load", text}`,
-/// `{kind: "setParam", name, value}`, `{kind: "cancel", run}`, or
-/// `{kind}` alone for the others. Other properties are ignored.
+/// `{kind: "setParam", name, value}`, `{kind: "cancel", run}`,
+/// `{kind: "tune", text, request?}` (`request`: core's `TuneRequest` as
+/// JSON text, default `{}`), or `{kind}` alone for the others. Other
+/// properties are ignored.
 ///
 /// Read with `Reflect` rather than serde-wasm-bindgen, whose reader of a
 /// tagged enum adds 35 KB to the module.
@@ -101,6 +104,13 @@ pub fn request(o: &JsValue) -> Result<ClientMsg, String> {
         "queueStatus" => ClientMsg::QueueStatus,
         "cancel" => ClientMsg::Cancel {
             run: integer("run", u32::MAX)?,
+        },
+        "tune" => ClientMsg::Tune {
+            text: string("text")?,
+            request: match field("request") {
+                Some(_) => string("request")?,
+                None => "{}".into(),
+            },
         },
         k => {
             return Err(format!(
@@ -323,6 +333,26 @@ pub enum ServerView<'a> {
         /// true: changed live; false: the law was rebuilt.
         live: bool,
     },
+    /// [`ServerMsg::TuneProgress`].
+    TuneProgress {
+        /// The tuning's run id.
+        run: u32,
+        /// Iterations done (0: the initial evaluation).
+        iteration: u32,
+        /// Iterations in all.
+        iterations: u32,
+        /// Particle runs so far.
+        evaluations: u32,
+        /// The best cost so far.
+        best_cost: f64,
+    },
+    /// [`ServerMsg::TuneResult`].
+    TuneResult {
+        /// The tuning's run id.
+        run: u32,
+        /// `hw-bridge tune --json`'s object, as text.
+        json: &'a str,
+    },
 }
 
 /// The JS view of a decoded message.
@@ -427,6 +457,20 @@ pub fn view(m: &ServerMsg) -> ServerView<'_> {
             value: *value,
             live: *live,
         },
+        ServerMsg::TuneProgress {
+            run,
+            iteration,
+            iterations,
+            evaluations,
+            best_cost,
+        } => ServerView::TuneProgress {
+            run: *run,
+            iteration: *iteration,
+            iterations: *iterations,
+            evaluations: *evaluations,
+            best_cost: *best_cost,
+        },
+        ServerMsg::TuneResult { run, json } => ServerView::TuneResult { run: *run, json },
     }
 }
 

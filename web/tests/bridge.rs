@@ -153,6 +153,24 @@ fn server_messages() -> Vec<(ServerMsg, Value)> {
             },
             json!({"kind": "paramSet", "run": 1, "name": "kp", "value": 0.2, "live": true}),
         ),
+        (
+            ServerMsg::TuneProgress {
+                run: 3,
+                iteration: 2,
+                iterations: 15,
+                evaluations: 15,
+                best_cost: 0.125,
+            },
+            json!({"kind": "tuneProgress", "run": 3, "iteration": 2, "iterations": 15,
+                   "evaluations": 15, "best_cost": 0.125}),
+        ),
+        (
+            ServerMsg::TuneResult {
+                run: 3,
+                json: "{\"best_cost\":0.1}".into(),
+            },
+            json!({"kind": "tuneResult", "run": 3, "json": "{\"best_cost\":0.1}"}),
+        ),
     ]
 }
 
@@ -277,6 +295,20 @@ mod browser {
             (
                 json!({"kind": "cancel", "run": 12}),
                 ClientMsg::Cancel { run: 12 },
+            ),
+            (
+                json!({"kind": "tune", "text": "", "request": "{\"population\": 4}"}),
+                ClientMsg::Tune {
+                    text: String::new(),
+                    request: "{\"population\": 4}".into(),
+                },
+            ),
+            (
+                json!({"kind": "tune", "text": "[run]\n"}),
+                ClientMsg::Tune {
+                    text: "[run]\n".into(),
+                    request: "{}".into(),
+                },
             ),
         ]
     }
