@@ -10,6 +10,8 @@
 //   disconnect()           closes; the "close" event follows
 //   run(text)            → Promise<run id>   load, then start (the controller's road)
 //   load(text)           → Promise<run id | null>  queue an experiment file (TOML or JSON)
+//   tune(text, request) → Promise<run id | null>  queue a PSO tuning on the stage
+//                          (request: core's TuneRequest, {} for the defaults)
 //   start() stop() estop() setParam(name, value) takeControl() release()
 //   queueStatus() cancel(run)
 //                        → Promise, resolved by the stage's Ack, rejected
@@ -24,6 +26,10 @@
 //     trip       {run, k, reason, message}
 //     summary    {run, json, summary: the `hw-bridge run --json` object}
 //     paramSet   {run, name, value, live}
+//     tuneProgress {run, iteration, iterations, evaluations, best_cost}
+//     tuneResult {run, json, result: the `hw-bridge tune --json` object}
+//                (a tuning's particles are runs of their own: runStarted …
+//                summary, while the queue's running entry is the tuning)
 //     error      StageError: a push the stage could not be understood by, or
 //                a refusal of a request nobody waits for
 //     close      {code, reason, byUser} (after a completed connect())
@@ -207,9 +213,19 @@ export class WebSocketStage extends Events {
   }
 
   /** Queues an experiment file; resolves with its run id (from the queue the bridge pushed), or null. */
-  async load(text) {
+  load(text) {
+    return this.queued({ kind: "load", text });
+  }
+
+  /** Queues a PSO tuning of the experiment's controller on the stage; resolves like load(). */
+  tune(text, request = {}) {
+    return this.queued({ kind: "tune", text, request: JSON.stringify(request) });
+  }
+
+  /** Sends a request that queues a run; its id is the new run of ours in the queue pushed before the Ack. */
+  async queued(msg) {
     const before = new Set(this.runs().map((r) => r.run));
-    await this.request({ kind: "load", text }, LOAD_MS);
+    await this.request(msg, LOAD_MS);
     const mine = this.runs().filter((r) => r.owner === this.welcome?.client && !before.has(r.run));
     return mine.length ? Math.max(...mine.map((r) => r.run)) : null;
   }
@@ -327,12 +343,13 @@ export class WebSocketStage extends Events {
         this.queue = m;
         return this.emit("queue", m);
       case "summary":
+      case "tuneResult":
         try {
-          m.summary = JSON.parse(m.json);
+          m[m.kind === "summary" ? "summary" : "result"] = JSON.parse(m.json);
         } catch (e) {
-          return this.emit("error", new StageError(`the summary of run ${m.run} is not JSON: ${e.message}`, { code: "malformed" }));
+          return this.emit("error", new StageError(`the ${m.kind} of run ${m.run} is not JSON: ${e.message}`, { code: "malformed" }));
         }
-        return this.emit("summary", m);
+        return this.emit(m.kind, m);
       default:
         return this.emit(m.kind, m);
     }

@@ -451,6 +451,9 @@ async function runNow() {
   status("Running…");
   try {
     const r = await engine.call("run", { text: JSON.stringify(e) });
+    // A stage run that started meanwhile keeps the plots (and the page's
+    // time: a long draw now would hold up its heartbeat).
+    if (stage?.busy()) return;
     showRun(r, e);
     status(`Ran ${r.summary.samples} samples in ${fmt(r.ms, 3)} ms (${fmt((r.ms * 1e6) / r.summary.samples, 3)} ns a step) · RMSTE ${fmt(r.summary.metrics.rmste_ss_um)} µm`);
     $("#results").dataset.state = "done";
@@ -1040,6 +1043,7 @@ async function boot() {
     labelOf,
     timeOf,
     showTab,
+    cancelAutoRun: () => clearTimeout(autoTimer),
   });
   try {
     const shared = await decodeShare(location.hash);

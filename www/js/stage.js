@@ -24,7 +24,7 @@ const TOKEN_KEY = "piezolab.bridge.token";
 /**
  * Wires the panel. `ctx` is the lab's side: {core, status, experiment(),
  * isValid(), stopLocal(), plots, draw(cols, n, t), showRun(r, e), keep(r),
- * labelOf(e), timeOf(n, ts), showTab(name)}. Returns {busy(), detach()}:
+ * labelOf(e), timeOf(n, ts), showTab(name), cancelAutoRun()}. Returns {busy(), detach()}:
  * whether a stage run is drawing on the time plots, and a way for a local
  * run to take them back.
  */
@@ -135,6 +135,8 @@ export function setupStage(ctx) {
     c.on("timing", showTiming);
     c.on("trip", showTrip);
     c.on("summary", finishLive);
+    c.on("tuneProgress", (m) => say(`Tuning #${m.run} on the stage: iteration ${m.iteration} of ${m.iterations}, ${m.evaluations} particle runs, best cost ${fmt(m.best_cost)}`));
+    c.on("tuneResult", (m) => say(`Tuning #${m.run} done: best cost ${fmt(m.result.best_cost)} with ${Object.entries(m.result.best ?? {}).map(([k, v]) => `${k} = ${fmt(v, 5)}`).join(", ")}${m.result.stopped ? " (stopped early)" : ""}`));
     c.on("paramSet", (m) => say(`Run #${m.run}: ${m.name} = ${fmt(m.value, 6)}${m.live ? " (live)" : " (the law was rebuilt, its state reset)"}`));
     c.on("error", (e) => say(e.message, "error"));
     c.on("close", (ev) => {
@@ -295,6 +297,14 @@ export function setupStage(ctx) {
     const s = m.summary;
     const l = live?.run === m.run ? live : null;
     if (l) l.ended = true;
+    // A tuning's particle: a run of its own while the queue runs the tuning.
+    // Plotted live, not kept (a swarm would fill Compare); the tuning's
+    // result comes as tuneResult.
+    const running = client?.queue.running;
+    if (running && running.run !== m.run) {
+      $("#bridge-live").textContent = `particle run ${m.run} of tuning #${running.run}: RMSTE ${fmt(s.metrics.rmste_ss_um)} µm${s.trips?.length ? ", tripped" : ""}`;
+      return;
+    }
     const mine = ours.get(m.run);
     const e = mine?.exp ?? null;
     const trip = l?.trip ?? trips.find((t) => t.run === m.run) ?? null;
@@ -317,6 +327,8 @@ export function setupStage(ctx) {
 
   async function runOnStage() {
     if (!client?.connected || !ctx.isValid()) return;
+    // The stage's run takes the plots: a local run on the last change is not wanted now.
+    ctx.cancelAutoRun();
     const e = ctx.experiment();
     const text = JSON.stringify(e);
     const ctl = client.role === "controller";
