@@ -233,6 +233,9 @@ async function stageChecks(name, a, b, goAway, hub) {
   // An e-stop from the observer trips a longer run; both pages show it.
   const tripsBefore = await a.evaluate(() => window.piezolab.stage.trips.length);
   await setField(a, "run.duration_s", 20);
+  // The local run of the change first (a page drawing 40000 points on a
+  // loaded machine is slow, and the stage's watchdog is 500 ms).
+  await a.waitForFunction(() => window.piezolab.current?.summary.samples === 40000 && !window.piezolab.current.stage);
   await a.click("#bridge-run");
   await b.waitForFunction(() => { const l = window.piezolab.stage.live; return l && l.samples === 40000 && l.k > 1000 && !l.ended; }, null, { timeout: 20000 });
   await b.click("#estop");
@@ -245,6 +248,8 @@ async function stageChecks(name, a, b, goAway, hub) {
   assert.match(trip.message, /stop/i, "the trip is the e-stop's");
   await a.screenshot({ path: shot("trip") });
   say(`an e-stop from the observer trips the run: ${trip.text}`);
+  const all = await a.evaluate(() => window.heartbeats);
+  say(`heartbeats over both runs: ${all.length}, at most ${Math.max(...all.slice(1).map((t, i) => t - all[i])).toFixed(0)} ms apart`);
   await setField(a, "run.duration_s", 2);
 
   // Control passes on by release, to the next client in line; taking it
