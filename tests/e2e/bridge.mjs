@@ -252,6 +252,26 @@ async function stageChecks(name, a, b, goAway, hub) {
   say(`heartbeats over both runs: ${all.length}, at most ${Math.max(...all.slice(1).map((t, i) => t - all[i])).toFixed(0)} ms apart`);
   await setField(a, "run.duration_s", 2);
 
+  // The PSO tab on the stage (the bridge's hub): a tuning queued from the
+  // page runs every particle on the stage and its result comes back.
+  if (!hub) {
+    await setField(a, "run.duration_s", 0.1);
+    await a.waitForFunction(() => window.piezolab.current?.summary.samples === 200 && !window.piezolab.current.stage);
+    await a.click("#tabbtn-tune");
+    assert.ok(await a.isVisible("#pso-stage"), "Tune on the stage shows while connected");
+    await a.fill("#pso-pop", "2");
+    await a.fill("#pso-iter", "1");
+    await a.click("#pso-stage");
+    await a.waitForFunction(() => /on the stage after 4 particle runs/.test(document.querySelector("#pso-status").textContent), null, { timeout: 30000 });
+    const tuned = await a.textContent("#pso-status");
+    assert.match(tuned, /^Done on the stage after 4 particle runs: best itae /);
+    assert.ok(await a.isVisible("#tune-out button"), "the tuned parameters can be used");
+    await a.screenshot({ path: shot("tune") });
+    say(`the PSO tab on the stage: ${tuned}`);
+    await a.click("#tabbtn-plots");
+    await setField(a, "run.duration_s", 2);
+  }
+
   // Control passes on by release, to the next client in line; taking it
   // while another client has it is refused.
   await a.click("#bridge-release");

@@ -760,6 +760,45 @@ function unavailable(box, what) {
 }
 
 let tuneJob = null;
+// The PSO tab on the connected stage: the same swarm settings, queued on
+// the bridge, every particle a real run there (progress and result come as
+// the stage's tuneProgress / tuneResult).
+let stageTune = null; // {hist, objective} of the tuning this page queued
+async function tuneOnStage() {
+  if (!valid) return $("#tune-out").replaceChildren(el("p", { class: "error", text: "The experiment is refused: fix it first." }));
+  const opts = { population: Number($("#pso-pop").value), iterations: Number($("#pso-iter").value), objective: $("#pso-obj").value, seed: Number($("#pso-seed").value) };
+  stageTune = { hist: [], objective: opts.objective };
+  $("#pso-progress").value = 0;
+  $("#tune-out").replaceChildren();
+  $("#pso-status").textContent = "Queued on the stage…";
+  try {
+    const id = await stage.tune(JSON.stringify(exp), opts);
+    stageTune.run = id;
+    $("#pso-status").textContent = `Tuning #${id} queued on the stage: every particle is a real run there.`;
+  } catch (err) {
+    stageTune = null;
+    $("#pso-status").textContent = err.message;
+  }
+}
+
+function stageTuneProgress(m) {
+  if (!stageTune || (stageTune.run != null && stageTune.run !== m.run)) return;
+  stageTune.hist.push(m.best_cost);
+  $("#pso-progress").value = m.iteration / Math.max(1, m.iterations);
+  $("#pso-status").textContent = `On the stage: iteration ${m.iteration} of ${m.iterations} · ${m.evaluations} particle runs · best ${stageTune.objective} ${fmt(m.best_cost)}`;
+  const h = stageTune.hist;
+  linePlot($("#pso-plot"), { xLabel: "iteration", yLabel: `best ${stageTune.objective}`, series: [{ label: "global best cost on the stage (Fig. 4.7)", points: true }] }, [h.map((_, i) => i), h]);
+}
+
+function stageTuneResult(m) {
+  if (!stageTune || (stageTune.run != null && stageTune.run !== m.run)) return;
+  const r = m.result;
+  stageTune = null;
+  $("#pso-progress").value = 1;
+  $("#pso-status").textContent = `${r.stopped ? "Stopped" : "Done"} on the stage after ${r.evaluations} particle runs: best ${r.objective} ${fmt(r.best_cost)} with ${Object.entries(r.best).map(([k, v]) => `${k} = ${fmt(v, 5)}`).join(", ")}`;
+  $("#tune-out").replaceChildren(el("button", { type: "button", class: "primary", text: "Use the tuned parameters", onclick: () => { exp = r.file; changed({ rerender: true }); } }));
+}
+
 async function tune() {
   const box = $("#tune-out");
   if (!features.tune) return unavailable(box, "PSO tuning (Sec. 4.4.3)");
@@ -1013,6 +1052,7 @@ function wire() {
   $("#clear-kept").addEventListener("click", () => { kept.length = 0; renderCompare(); });
   $("#reset-zoom").addEventListener("click", () => plots.resetZoom());
   $("#pso-run").addEventListener("click", tune);
+  $("#pso-stage").addEventListener("click", tuneOnStage);
   $("#pso-cancel").addEventListener("click", () => tuneJob && engine.cancel(tuneJob.id));
   $("#id-run").addEventListener("click", identify);
   $("#an-run").addEventListener("click", analyze);
@@ -1044,6 +1084,8 @@ async function boot() {
     timeOf,
     showTab,
     cancelAutoRun: () => clearTimeout(autoTimer),
+    tuneProgress: stageTuneProgress,
+    tuneResult: stageTuneResult,
   });
   try {
     const shared = await decodeShare(location.hash);

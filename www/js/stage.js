@@ -24,7 +24,8 @@ const TOKEN_KEY = "piezolab.bridge.token";
 /**
  * Wires the panel. `ctx` is the lab's side: {core, status, experiment(),
  * isValid(), stopLocal(), plots, draw(cols, n, t), showRun(r, e), keep(r),
- * labelOf(e), timeOf(n, ts), showTab(name), cancelAutoRun()}. Returns {busy(), detach()}:
+ * labelOf(e), timeOf(n, ts), showTab(name), cancelAutoRun(), tuneProgress(m),
+ * tuneResult(m)}. Returns {connected(), tune(text, request), busy(), detach()}:
  * whether a stage run is drawing on the time plots, and a way for a local
  * run to take them back.
  */
@@ -64,6 +65,7 @@ export function setupStage(ctx) {
     $("#bridge-offline").hidden = on;
     $("#bridge-online").hidden = !on;
     $("#estop").hidden = !on;
+    $("#pso-stage").hidden = !on;
     $("#bridge-connect").disabled = s === "connecting";
     $("#bridge-connect").textContent = s === "connecting" ? "Connecting…" : "Connect";
     const ctl = s === "controller";
@@ -135,8 +137,14 @@ export function setupStage(ctx) {
     c.on("timing", showTiming);
     c.on("trip", showTrip);
     c.on("summary", finishLive);
-    c.on("tuneProgress", (m) => say(`Tuning #${m.run} on the stage: iteration ${m.iteration} of ${m.iterations}, ${m.evaluations} particle runs, best cost ${fmt(m.best_cost)}`));
-    c.on("tuneResult", (m) => say(`Tuning #${m.run} done: best cost ${fmt(m.result.best_cost)} with ${Object.entries(m.result.best ?? {}).map(([k, v]) => `${k} = ${fmt(v, 5)}`).join(", ")}${m.result.stopped ? " (stopped early)" : ""}`));
+    c.on("tuneProgress", (m) => {
+      say(`Tuning #${m.run} on the stage: iteration ${m.iteration} of ${m.iterations}, ${m.evaluations} particle runs, best cost ${fmt(m.best_cost)}`);
+      ctx.tuneProgress?.(m);
+    });
+    c.on("tuneResult", (m) => {
+      say(`Tuning #${m.run} done: best cost ${fmt(m.result.best_cost)} with ${Object.entries(m.result.best ?? {}).map(([k, v]) => `${k} = ${fmt(v, 5)}`).join(", ")}${m.result.stopped ? " (stopped early)" : ""}`);
+      ctx.tuneResult?.(m);
+    });
     c.on("paramSet", (m) => say(`Run #${m.run}: ${m.name} = ${fmt(m.value, 6)}${m.live ? " (live)" : " (the law was rebuilt, its state reset)"}`));
     c.on("error", (e) => say(e.message, "error"));
     c.on("close", (ev) => {
@@ -368,6 +376,15 @@ export function setupStage(ctx) {
   setState("offline");
 
   return {
+    /** True while connected to a stage (controller or observer). */
+    connected: () => client !== null && (state() === "controller" || state() === "observer"),
+    /** Queues a PSO tuning of `text` on the stage (`request`: core's
+     * TuneRequest) and, for the controller, starts the queue. */
+    async tune(text, request) {
+      const id = await client.tune(text, request);
+      if (client.role === "controller") await client.start();
+      return id;
+    },
     busy: () => live !== null && !live.ended && live.shown,
     detach: () => { if (live) live.shown = false; },
   };
