@@ -255,14 +255,18 @@ async function stageChecks(name, a, b, goAway, hub) {
   // The PSO tab on the stage (the bridge's hub): a tuning queued from the
   // page runs every particle on the stage and its result comes back.
   if (!hub) {
+    await setField(a, "run.steady_state_from_s", 0.05);
     await setField(a, "run.duration_s", 0.1);
-    await a.waitForFunction(() => window.piezolab.current?.summary.samples === 200 && !window.piezolab.current.stage);
+    // The local run of the change (200 samples) is quick; the stage's run
+    // before must have ended.
+    await a.waitForFunction(() => { const l = window.piezolab.stage.live; return !l || l.ended; });
     await a.click("#tabbtn-tune");
     assert.ok(await a.isVisible("#pso-stage"), "Tune on the stage shows while connected");
     await a.fill("#pso-pop", "2");
     await a.fill("#pso-iter", "1");
     await a.click("#pso-stage");
-    await a.waitForFunction(() => /on the stage after 4 particle runs/.test(document.querySelector("#pso-status").textContent), null, { timeout: 30000 });
+    await a.waitForFunction(() => /on the stage after 4 particle runs/.test(document.querySelector("#pso-status").textContent), null, { timeout: 30000 })
+      .catch(async (e) => { throw new Error(`no tuning result on the stage: the PSO tab says "${await a.textContent("#pso-status")}", the stage panel "${await message(a)}" (${e.message})`); });
     const tuned = await a.textContent("#pso-status");
     assert.match(tuned, /^Done on the stage after 4 particle runs: best itae /);
     assert.ok(await a.isVisible("#tune-out button"), "the tuned parameters can be used");
@@ -270,6 +274,7 @@ async function stageChecks(name, a, b, goAway, hub) {
     say(`the PSO tab on the stage: ${tuned}`);
     await a.click("#tabbtn-plots");
     await setField(a, "run.duration_s", 2);
+    await setField(a, "run.steady_state_from_s", 1);
   }
 
   // Control passes on by release, to the next client in line; taking it
