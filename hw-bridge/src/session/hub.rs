@@ -30,7 +30,7 @@ use std::time::Duration;
 use axum::extract::ws::{Message, WebSocket};
 use futures_util::future::BoxFuture;
 use futures_util::{SinkExt, StreamExt};
-use piezolab_core::experiment::{Experiment, ExperimentFile};
+use piezolab_core::experiment::{Experiment, ExperimentFile, MAX_SAMPLES};
 use piezolab_core::protocol::lab::{
     self, ClientMsg, ErrorCode, MAX_FRAME, Role, RunInfo, ServerMsg, StageFacts,
 };
@@ -49,9 +49,6 @@ use crate::server::{ClientInfo, SessionHandler, log};
 /// telemetry beyond it is dropped for that client (counted), a control
 /// message beyond it disconnects the client.
 const CLIENT_QUEUE: usize = 4096;
-/// The longest run a queue entry may hold, samples: one hour at 20 kHz
-/// (a run streams in constant memory; this bounds what one click can ask).
-const MAX_RUN_SAMPLES: usize = 72_000_000;
 /// The most runs waiting at once (the protocol's limit).
 const MAX_QUEUE: usize = lab::MAX_QUEUE;
 /// How often telemetry is batched into frames.
@@ -327,49 +324,15 @@ impl Hub {
                 Self::send_to(&mut st, id, &q);
                 ServerMsg::Ack { seq }
             }
-            ClientMsg::Load { text } => {
-                if st.shutting_down {
-                    return error(seq, ErrorCode::Busy, "", "the bridge is shutting down");
+            ClientMsg::Load { text } => match Self::admit(&st, seq, &text) {
+                Ok(exp) => {
+                    let samples = exp.samples as u64;
+                    let kind = exp.controller_kind();
+                    self.enqueue(st, id, exp, None, kind, samples);
+                    ServerMsg::Ack { seq }
                 }
-                if st.queue.len() >= MAX_QUEUE {
-                    return error(seq, ErrorCode::Busy, "", "the queue is full");
-                }
-                let exp = match ExperimentFile::parse(&text).and_then(Experiment::new) {
-                    Ok(e) => e,
-                    Err(e) => return lab::refusal(seq, &e),
-                };
-                if exp.samples > MAX_RUN_SAMPLES {
-                    return error(
-                        seq,
-                        ErrorCode::Refused,
-                        "run.duration_s",
-                        &format!(
-                            "{} samples: a run on the stage holds at most {MAX_RUN_SAMPLES} \
-                             (one hour at 20 kHz)",
-                            exp.samples
-                        ),
-                    );
-                }
-                let run = st.next_run;
-                st.next_run = st.next_run.wrapping_add(1).max(1);
-                let info = RunInfo {
-                    run,
-                    owner: id,
-                    controller_kind: exp.controller_kind(),
-                    samples: exp.samples as u64,
-                    ts_s: exp.ts,
-                };
-                st.queue.push_back(Queued {
-                    info,
-                    exp,
-                    tune: None,
-                });
-                let q = Self::queue_msg(&st);
-                Self::broadcast(&mut st, &q);
-                drop(st);
-                self.wake.notify_one();
-                ServerMsg::Ack { seq }
-            }
+                Err(reply) => reply,
+            },
             ClientMsg::Start => {
                 if !is_controller {
                     return not_controller(seq);
@@ -450,15 +413,9 @@ impl Hub {
                 ServerMsg::Ack { seq }
             }
             ClientMsg::Tune { text, request } => {
-                if st.shutting_down {
-                    return error(seq, ErrorCode::Busy, "", "the bridge is shutting down");
-                }
-                if st.queue.len() >= MAX_QUEUE {
-                    return error(seq, ErrorCode::Busy, "", "the queue is full");
-                }
-                let exp = match ExperimentFile::parse(&text).and_then(Experiment::new) {
+                let exp = match Self::admit(&st, seq, &text) {
                     Ok(e) => e,
-                    Err(e) => return lab::refusal(seq, &e),
+                    Err(reply) => return reply,
                 };
                 let req: TuneRequest = match serde_json::from_str(&request) {
                     Ok(r) => r,
@@ -475,37 +432,23 @@ impl Hub {
                     Ok(s) => s,
                     Err(e) => return lab::refusal(seq, &e),
                 };
-                let particles = spec.pso.population * (spec.pso.iterations + 1) + 1;
-                if exp.samples.saturating_mul(particles) > MAX_RUN_SAMPLES {
+                // Every particle, and the tuned file's closing run.
+                let runs = spec.pso.population * (spec.pso.iterations + 1) + 1;
+                let total = exp.samples.saturating_mul(runs);
+                if total > MAX_SAMPLES {
                     return error(
                         seq,
                         ErrorCode::Refused,
                         "tune",
                         &format!(
-                            "{particles} runs of {} samples: a tuning on the stage holds at \
-                             most {MAX_RUN_SAMPLES} samples in all (one hour at 20 kHz)",
+                            "{runs} runs of {} samples: a tuning on the stage holds at most \
+                             {MAX_SAMPLES} samples in all, as one run does (one hour at 20 kHz)",
                             exp.samples
                         ),
                     );
                 }
-                let run = st.next_run;
-                st.next_run = st.next_run.wrapping_add(1).max(1);
-                let info = RunInfo {
-                    run,
-                    owner: id,
-                    controller_kind: format!("{} (tune)", exp.controller_kind()),
-                    samples: (exp.samples * particles) as u64,
-                    ts_s: exp.ts,
-                };
-                st.queue.push_back(Queued {
-                    info,
-                    exp,
-                    tune: Some(spec),
-                });
-                let q = Self::queue_msg(&st);
-                Self::broadcast(&mut st, &q);
-                drop(st);
-                self.wake.notify_one();
+                let kind = format!("{} (tune)", exp.controller_kind());
+                self.enqueue(st, id, exp, Some(spec), kind, total as u64);
                 ServerMsg::Ack { seq }
             }
             ClientMsg::Cancel { run } => {
@@ -531,6 +474,53 @@ impl Hub {
                 ServerMsg::Ack { seq }
             }
         }
+    }
+
+    /// The checks every queued job passes first: the bridge is not
+    /// shutting down, the queue has room, core validates the experiment
+    /// (at most `MAX_SAMPLES`, one hour at 20 kHz). Err: the reply.
+    fn admit(st: &State, seq: u32, text: &str) -> Result<Experiment, ServerMsg> {
+        if st.shutting_down {
+            return Err(error(
+                seq,
+                ErrorCode::Busy,
+                "",
+                "the bridge is shutting down",
+            ));
+        }
+        if st.queue.len() >= MAX_QUEUE {
+            return Err(error(seq, ErrorCode::Busy, "", "the queue is full"));
+        }
+        ExperimentFile::parse(text)
+            .and_then(Experiment::new)
+            .map_err(|e| lab::refusal(seq, &e))
+    }
+
+    /// Appends an admitted job to the queue, tells every client, wakes the
+    /// supervisor.
+    fn enqueue(
+        &self,
+        mut st: MutexGuard<'_, State>,
+        owner: u32,
+        exp: Experiment,
+        tune: Option<TuneSpec>,
+        controller_kind: String,
+        samples: u64,
+    ) {
+        let run = st.next_run;
+        st.next_run = st.next_run.wrapping_add(1).max(1);
+        let info = RunInfo {
+            run,
+            owner,
+            controller_kind,
+            samples,
+            ts_s: exp.ts,
+        };
+        st.queue.push_back(Queued { info, exp, tune });
+        let q = Self::queue_msg(&st);
+        Self::broadcast(&mut st, &q);
+        drop(st);
+        self.wake.notify_one();
     }
 
     /// Runs the queue: one run at a time, while unpaused and controlled.
