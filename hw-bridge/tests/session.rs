@@ -638,3 +638,53 @@ async fn a_tuning_runs_its_particles_on_the_stage() {
         assert!(best.is_finite() && best < 1.0, "{result}");
     }
 }
+
+/// SIGTERM to `serve` while a run drives the stage: the run is stopped, the
+/// output ramps to the safe value, the stage is parked and the record
+/// closed with every sample before the process exits.
+#[tokio::test]
+async fn sigterm_to_serve_parks_the_running_stage() {
+    let dir = tmpdir("serve-term");
+    let mut b = Bridge::start(&["--record-dir", dir.to_str().unwrap()]);
+    let (mut c, _) = Lab::hello(&b).await;
+    c.request(ClientMsg::Load {
+        text: experiment(60.0, 5e-4),
+    })
+    .await
+    .unwrap();
+    c.request(ClientMsg::Start).await.unwrap();
+    let beat = tokio::spawn(async move {
+        loop {
+            c.send(&ClientMsg::Heartbeat).await;
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    });
+    let (csv, _) = tokio::task::spawn_blocking({
+        let dir = dir.clone();
+        move || wait_record(&dir, 1000)
+    })
+    .await
+    .unwrap();
+    let pid = b.child.id().to_string();
+    assert!(
+        std::process::Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let status = tokio::task::spawn_blocking(move || b.child.wait().unwrap())
+        .await
+        .unwrap();
+    beat.abort();
+    assert_eq!(status.code(), Some(0));
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(csv.with_extension("json")).unwrap())
+            .unwrap();
+    assert_eq!(doc["status"], "finished");
+    let run = doc["summary"]["samples"].as_u64().unwrap() as usize;
+    assert!(run < 120_000, "the run was not stopped: {run}");
+    let u = record_rows(&std::fs::read_to_string(&csv).unwrap(), 8, 5e-4);
+    assert!(u.len() > run, "no ramp after sample {run}");
+    assert_eq!(*u.last().unwrap(), 0.0, "not parked at 0 V");
+}
