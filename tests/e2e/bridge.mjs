@@ -238,6 +238,15 @@ async function stageChecks(name, a, b, goAway, hub) {
   await a.waitForFunction(() => window.piezolab.current?.summary.samples === 40000 && !window.piezolab.current.stage);
   await a.click("#bridge-run");
   await b.waitForFunction(() => { const l = window.piezolab.stage.live; return l && l.samples === 40000 && l.k > 1000 && !l.ended; }, null, { timeout: 20000 });
+  if (!hub) {
+    // A controller parameter changed in the panel during the run goes to
+    // the run live: PID keeps its state (ParamSet live), every page hears.
+    await setField(a, "controller.kp", 0.12);
+    for (const p of [a, b]) {
+      await p.waitForFunction(() => /kp = 0\.12 \(live\)/.test(document.querySelector("#bridge-msg").textContent), null, { timeout: 10000 });
+    }
+    say(`a parameter changed during the run: "${await message(a)}"`);
+  }
   await b.click("#estop");
   for (const p of [a, b]) {
     await p.waitForFunction((n) => window.piezolab.stage.trips.length > n, tripsBefore, { timeout: 10000 });

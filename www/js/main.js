@@ -46,6 +46,11 @@ function reg(f) {
 function onSet(path, rerender = false) {
   return (v) => {
     setPath(exp, path, v);
+    // A controller parameter changed while this page drives a run on the
+    // stage goes to that run too, live (validated there by the law's
+    // ParamSpec; the stage panel says how it was taken).
+    const key = path.startsWith("controller.") ? path.slice("controller.".length) : null;
+    if (key && !key.includes(".") && typeof v === "number" && stage?.drivingLive()) stage.setParam(key, v);
     changed({ rerender });
   };
 }

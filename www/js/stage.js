@@ -25,7 +25,8 @@ const TOKEN_KEY = "piezolab.bridge.token";
  * Wires the panel. `ctx` is the lab's side: {core, status, experiment(),
  * isValid(), stopLocal(), plots, draw(cols, n, t), showRun(r, e), keep(r),
  * labelOf(e), timeOf(n, ts), showTab(name), cancelAutoRun(), tuneProgress(m),
- * tuneResult(m)}. Returns {connected(), tune(text, request), busy(), detach()}:
+ * tuneResult(m)}. Returns {connected(), tune(text, request), drivingLive(),
+ * setParam(name, value), busy(), detach()}:
  * whether a stage run is drawing on the time plots, and a way for a local
  * run to take them back.
  */
@@ -384,6 +385,12 @@ export function setupStage(ctx) {
       const id = await client.tune(text, request);
       if (client.role === "controller") await client.start();
       return id;
+    },
+    /** True while this page controls the stage and a run of it is live. */
+    drivingLive: () => client?.role === "controller" && live !== null && !live.ended,
+    /** Changes a parameter of the live run (the answer shows in the panel). */
+    setParam(name, value) {
+      client.setParam(name, value).catch((e) => say(`${name}: ${e.message}`, "error"));
     },
     busy: () => live !== null && !live.ended && live.shown,
     detach: () => { if (live) live.shown = false; },
