@@ -241,12 +241,18 @@ impl Hub {
         }
     }
 
-    /// The controller leaves control (release or disconnect): the run on the
-    /// stage stops first (ramp and park), the queue pauses, control passes on.
-    fn leave_control(&self, st: &mut State, id: u32, why: &str) {
+    /// The controller leaves control (`released`: by Release, and it stays
+    /// connected; else it disconnected): the run on the stage stops first
+    /// (ramp and park), the queue pauses, control passes on.
+    fn leave_control(&self, st: &mut State, id: u32, released: bool) {
         if st.controller != Some(id) {
             return;
         }
+        let why = if released {
+            "released control"
+        } else {
+            "disconnected"
+        };
         if let Some(r) = &st.running {
             log(format_args!(
                 "client {id} {why} while run {} drives the stage: stopping it",
@@ -257,7 +263,7 @@ impl Hub {
         st.paused = true;
         st.controller = None;
         st.order.retain(|&c| c != id);
-        if why == "released control" {
+        if released {
             // Back of the line: it may take control again later.
             st.order.push_back(id);
             let f = encode(&ServerMsg::Role {
@@ -401,7 +407,7 @@ impl Hub {
                 if !is_controller {
                     return not_controller(seq);
                 }
-                self.leave_control(&mut st, id, "released control");
+                self.leave_control(&mut st, id, true);
                 drop(st);
                 self.wake.notify_one();
                 ServerMsg::Ack { seq }
@@ -891,7 +897,7 @@ impl Hub {
         }
         {
             let mut st = self.lock();
-            self.leave_control(&mut st, id, "disconnected");
+            self.leave_control(&mut st, id, false);
             st.order.retain(|&c| c != id);
             st.clients.remove(&id);
         }
