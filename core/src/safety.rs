@@ -175,6 +175,26 @@ impl TripReason {
         }
     }
 
+    /// What a trip code means, without the details only the reason itself
+    /// holds (the reading, the device's code): for a host that learns of a
+    /// trip by its code alone, e.g. from the real-time thread, which sends
+    /// the code and never formats. The full sentence is the reason's
+    /// `Display`.
+    pub fn describe_code(code: u16) -> &'static str {
+        match code {
+            Self::TRAVEL => "a reading outside the stage's travel",
+            Self::SENSOR_NOT_FINITE => "the sensor gave a non-finite reading",
+            Self::WATCHDOG => "watchdog: the controlling client went silent",
+            Self::ESTOP => "emergency stop",
+            Self::STAGE_LINK => "the link to the stage failed",
+            Self::STAGE_TIMEOUT => "the stage did not answer in time",
+            Self::STAGE_NOT_FINITE => "the stage returned a non-finite reading",
+            Self::STAGE_OVERRUN => "a sample deadline was missed",
+            Self::STAGE_DEVICE => "the device reported a fault",
+            _ => "stopped by the host",
+        }
+    }
+
     /// True when the stage can no longer be driven sample by sample (its
     /// link is gone, or the device tripped by itself and ramps on its own):
     /// the loop then parks at once instead of ramping.
@@ -374,6 +394,24 @@ mod tests {
             y_min_um: -3.0,
             y_max_um: 33.0,
             timing: StageTiming::Simulated,
+        }
+    }
+
+    /// A code's description is the reason's own sentence where the reason
+    /// holds no detail, and every code core gives has a description of its
+    /// own, not the host's.
+    #[test]
+    fn code_descriptions_agree_with_the_reasons() {
+        for r in [
+            TripReason::SensorNotFinite,
+            TripReason::Watchdog,
+            TripReason::EStop,
+        ] {
+            assert_eq!(TripReason::describe_code(r.code()), alloc::format!("{r}"));
+        }
+        let host = TripReason::describe_code(TripReason::HOST_MIN);
+        for c in [1, 2, 3, 4, 16, 17, 18, 19, 20] {
+            assert_ne!(TripReason::describe_code(c), host, "code {c}");
         }
     }
 

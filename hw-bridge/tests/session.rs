@@ -471,6 +471,33 @@ fn wait_record(dir: &std::path::Path, rows: usize) -> (std::path::PathBuf, usize
     }
 }
 
+/// `hw-bridge run FILE --json --paced --record-dir DIR`, stdout to `out`.
+fn recorded_run(
+    dir: &std::path::Path,
+    exp: &std::path::Path,
+    out: std::process::Stdio,
+) -> std::process::Child {
+    std::process::Command::new(common::BIN)
+        .arg("run")
+        .arg(exp)
+        .args(["--json", "--paced", "--record-dir"])
+        .arg(dir)
+        .stdout(out)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// Sends SIGTERM to a process.
+fn sigterm(pid: u32) {
+    let ok = std::process::Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -TERM {pid}");
+}
+
 /// Every line a whole row of `cols` numbers, k = 0, 1, … at t = k·ts; the
 /// u column of each row.
 fn record_rows(text: &str, cols: usize, ts: f64) -> Vec<f64> {
@@ -500,19 +527,7 @@ fn record_rows(text: &str, cols: usize, ts: f64) -> Vec<f64> {
 fn a_killed_run_keeps_its_record() {
     let dir = tmpdir("kill9");
     let exp = file("long.toml", &experiment(60.0, 5e-4));
-    let mut child = std::process::Command::new(common::BIN)
-        .args([
-            "run",
-            exp.to_str().unwrap(),
-            "--json",
-            "--paced",
-            "--record-dir",
-        ])
-        .arg(&dir)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = recorded_run(&dir, &exp, std::process::Stdio::null());
     let (csv, seen) = wait_record(&dir, 1000);
     child.kill().unwrap();
     child.wait().unwrap();
@@ -531,28 +546,9 @@ fn a_killed_run_keeps_its_record() {
 fn sigterm_parks_and_keeps_every_sample() {
     let dir = tmpdir("term");
     let exp = file("long.toml", &experiment(60.0, 5e-4));
-    let child = std::process::Command::new(common::BIN)
-        .args([
-            "run",
-            exp.to_str().unwrap(),
-            "--json",
-            "--paced",
-            "--record-dir",
-        ])
-        .arg(&dir)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = recorded_run(&dir, &exp, std::process::Stdio::piped());
     let (csv, _) = wait_record(&dir, 1000);
-    let pid = child.id().to_string();
-    assert!(
-        std::process::Command::new("kill")
-            .args(["-TERM", &pid])
-            .status()
-            .unwrap()
-            .success()
-    );
+    sigterm(child.id());
     let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(1));
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -665,14 +661,7 @@ async fn sigterm_to_serve_parks_the_running_stage() {
     })
     .await
     .unwrap();
-    let pid = b.child.id().to_string();
-    assert!(
-        std::process::Command::new("kill")
-            .args(["-TERM", &pid])
-            .status()
-            .unwrap()
-            .success()
-    );
+    sigterm(b.child.id());
     let status = tokio::task::spawn_blocking(move || b.child.wait().unwrap())
         .await
         .unwrap();

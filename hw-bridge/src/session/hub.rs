@@ -27,6 +27,7 @@ use std::collections::{BTreeMap, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
+use axum::body::Bytes;
 use axum::extract::ws::{Message, WebSocket};
 use futures_util::future::BoxFuture;
 use futures_util::{SinkExt, StreamExt};
@@ -56,8 +57,9 @@ const TELEMETRY_PERIOD: Duration = Duration::from_millis(20);
 /// How often timing statistics go out during a run.
 const TIMING_PERIOD: Duration = Duration::from_millis(100);
 
-/// One frame for a client: encoded once, shared by every receiver.
-type Frame = Arc<Vec<u8>>;
+/// One frame for a client: encoded once, shared by every receiver and sent
+/// as it is (a reference-counted buffer: no copy per client).
+type Frame = Bytes;
 
 /// A connected client.
 struct Client {
@@ -94,8 +96,6 @@ struct State {
     /// True until the controller says Start, and again after Stop/EStop.
     paused: bool,
     next_run: u32,
-    /// The run id of the tuning in progress, if any.
-    tuning: Option<u32>,
     shutting_down: bool,
 }
 
@@ -183,7 +183,7 @@ impl Hub {
         let Some(c) = st.clients.get(&id) else {
             return false;
         };
-        match c.tx.try_send(Arc::clone(frame)) {
+        match c.tx.try_send(frame.clone()) {
             Ok(()) => true,
             Err(mpsc::error::TrySendError::Full(_)) => {
                 log(format_args!(
@@ -213,7 +213,7 @@ impl Hub {
     /// (counted), never the connection (the record on disk is complete).
     fn broadcast_lossy(st: &mut State, frame: &Frame) {
         for c in st.clients.values_mut().filter(|c| c.hello) {
-            if c.tx.try_send(Arc::clone(frame)).is_err() {
+            if c.tx.try_send(frame.clone()).is_err() {
                 c.lagged += 1;
             }
         }
@@ -642,7 +642,7 @@ impl Hub {
                 frame.clear();
                 lab::encode_telemetry(&mut frame, run, next_k, cols, &values);
                 next_k += rows as u64;
-                let f = Arc::new(frame.clone());
+                let f = Bytes::copy_from_slice(&frame);
                 Self::broadcast_lossy(&mut self.lock(), &f);
             }
             for ev in live.drain_events() {
@@ -758,10 +758,6 @@ impl Hub {
             "tuning {run}: {} particles, {} iterations, objective {:?}",
             spec.pso.population, spec.pso.iterations, spec.objective
         ));
-        {
-            let mut st = self.lock();
-            st.tuning = Some(run);
-        }
         let hub = Arc::clone(self);
         let handle = tokio::runtime::Handle::current();
         let job = tokio::task::spawn_blocking(move || {
@@ -800,7 +796,6 @@ impl Hub {
         })
         .await;
         let mut st = self.lock();
-        st.tuning = None;
         let f = match job {
             Ok(Ok(json)) => {
                 log(format_args!("tuning {run} done"));
@@ -851,7 +846,7 @@ impl Hub {
                 tokio::select! {
                     f = rx.recv() => match f {
                         Some(f) => {
-                            if sink.send(Message::Binary(f.as_slice().to_vec().into())).await.is_err() {
+                            if sink.send(Message::Binary(f)).await.is_err() {
                                 break;
                             }
                         }
@@ -989,7 +984,7 @@ impl SessionHandler for Arc<Hub> {
 fn encode(m: &ServerMsg) -> Frame {
     let mut v = Vec::new();
     m.encode(&mut v);
-    Arc::new(v)
+    Bytes::from(v)
 }
 
 fn error(seq: u32, code: ErrorCode, path: &str, message: &str) -> ServerMsg {

@@ -72,8 +72,7 @@ impl Heartbeat {
 
     /// The client was heard from now.
     pub fn feed(&self) {
-        let ns = u64::try_from(self.epoch.elapsed().as_nanos()).unwrap_or(u64::MAX);
-        self.last_ns.fetch_max(ns, Ordering::Relaxed);
+        self.feed_at(Instant::now());
     }
 
     /// The client counts as heard from at `at` (the first sample: the
@@ -142,13 +141,8 @@ impl Controls {
                 "too many parameter changes at once: wait for the last one to apply",
             ));
         }
-        // An integer parameter arrives as a whole f64 from the wire.
-        let v = if value.fract() == 0.0 && value.abs() < 9.0e15 {
-            Value::Int(value as i64)
-        } else {
-            Value::Float(value)
-        };
-        let change = prepare_param(&q.exp, &self.info, name, v)?;
+        // An integer parameter arrives as a whole f64: core's reader takes it.
+        let change = prepare_param(&q.exp, &self.info, name, Value::Float(value))?;
         q.exp.file.controller = change.table().clone();
         if q.tx.push(change).is_err() {
             return Err(ConfigError::invalid(
@@ -470,12 +464,12 @@ impl LiveRun {
                     message: if code == TripReason::WATCHDOG {
                         format!(
                             "{} for longer than {} ms; tripped {:.1} samples after the limit",
-                            trip_text(code),
+                            TripReason::describe_code(code),
                             self.watchdog_ms,
                             late_ns as f64 * 1e-9 / self.ts
                         )
                     } else {
-                        trip_text(code).to_string()
+                        TripReason::describe_code(code).to_string()
                     },
                 }),
                 RawEvent::Param { live, taken } => {
@@ -519,7 +513,6 @@ impl LiveRun {
             ..
         } = body;
         drop(record);
-        let paced = timing.jitter_us.max > 0.0 || timing.jitter_us.p50 > 0.0;
         let mut out = lp.finish();
         let s = &mut out.summary;
         s.warnings.extend(rt_warnings);
@@ -528,7 +521,7 @@ impl LiveRun {
                 "{telemetry_dropped} rows did not fit the telemetry queue (the record has them)"
             ));
         }
-        s.timing = Some(timing_summary(&timing, paced, self.ts));
+        s.timing = Some(timing_summary(&timing));
         let tripped = out.trip.is_some();
         let json = serde_json::to_string(&out.summary)
             .map_err(|e| BridgeError::Other(format!("summary: {e}")))?;
@@ -557,7 +550,7 @@ impl LiveRun {
 }
 
 /// core's timing summary from the real-time thread's.
-fn timing_summary(t: &Timing, _paced: bool, _ts: f64) -> TimingSummary {
+fn timing_summary(t: &Timing) -> TimingSummary {
     TimingSummary {
         rate_hz: t.rate_hz,
         jitter_us: JitterUs {
@@ -567,22 +560,5 @@ fn timing_summary(t: &Timing, _paced: bool, _ts: f64) -> TimingSummary {
             max: t.jitter_us.max,
         },
         overruns: t.overruns,
-    }
-}
-
-/// What a trip code means, for the live message (the summary has the full
-/// sentence, with the reading or the device's code).
-pub fn trip_text(code: u16) -> &'static str {
-    match code {
-        TripReason::TRAVEL => "a reading outside the stage's travel",
-        TripReason::SENSOR_NOT_FINITE => "a reading that is not a finite number",
-        TripReason::WATCHDOG => "the controlling client went silent (watchdog)",
-        TripReason::ESTOP => "emergency stop",
-        TripReason::STAGE_LINK => "the link to the stage failed",
-        TripReason::STAGE_TIMEOUT => "the stage did not answer in time",
-        TripReason::STAGE_NOT_FINITE => "the stage returned a non-finite reading",
-        TripReason::STAGE_OVERRUN => "a sample deadline was missed",
-        TripReason::STAGE_DEVICE => "the device reported a fault",
-        _ => "a host trip",
     }
 }
