@@ -677,3 +677,45 @@ async fn sigterm_to_serve_parks_the_running_stage() {
     assert!(u.len() > run, "no ramp after sample {run}");
     assert_eq!(*u.last().unwrap(), 0.0, "not parked at 0 V");
 }
+
+/// A Stop during a tuning on the stage ends it with the best so far: the
+/// particle it cut short is the last run, and the result says stopped.
+#[tokio::test]
+async fn a_stopped_tuning_keeps_its_best() {
+    let b = Bridge::start(&[]);
+    let (mut c, _) = Lab::hello(&b).await;
+    c.request(ClientMsg::Tune {
+        text: experiment(0.2, 5e-4),
+        request: r#"{"population": 2, "iterations": 5, "seed": 3}"#.into(),
+    })
+    .await
+    .unwrap();
+    c.request(ClientMsg::Start).await.unwrap();
+    // After the initial evaluation, stop (as the lab's Stop button does).
+    loop {
+        if matches!(c.recv().await, ServerMsg::TuneProgress { .. }) {
+            break;
+        }
+    }
+    c.request(ClientMsg::Stop).await.unwrap();
+    let mut started_after_stop = 0;
+    let result = loop {
+        match c.recv().await {
+            ServerMsg::RunStarted { .. } => started_after_stop += 1,
+            ServerMsg::TuneResult { json, .. } => {
+                break serde_json::from_str::<serde_json::Value>(&json).unwrap();
+            }
+            ServerMsg::Error { message, .. } => panic!("{message}"),
+            _ => {}
+        }
+        c.send(&ClientMsg::Heartbeat).await;
+    };
+    assert!(
+        started_after_stop <= 1,
+        "{started_after_stop} runs after the Stop"
+    );
+    assert_eq!(result["stopped"], true, "{result}");
+    assert!(result["evaluations"].as_u64().unwrap() < 12, "{result}");
+    assert!(result["best_cost"].as_f64().unwrap() < 1.0, "{result}");
+    assert!(result["metrics"]["rmste_um"].as_f64().unwrap().is_finite());
+}

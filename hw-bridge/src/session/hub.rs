@@ -35,7 +35,6 @@ use piezolab_core::experiment::{Experiment, ExperimentFile, MAX_SAMPLES};
 use piezolab_core::protocol::lab::{
     self, ClientMsg, ErrorCode, MAX_FRAME, Role, RunInfo, ServerMsg, StageFacts,
 };
-use piezolab_core::safety::TripReason;
 use piezolab_core::tune::{
     self, EvalError, Evaluator, FAIL_COST, Flow, Objective, ParamRange, Progress, TuneRequest,
     TuneSpec,
@@ -45,6 +44,7 @@ use tokio::sync::{Notify, mpsc};
 use super::live::{self, Controls, LiveRun, Plan};
 use crate::serve::SessionConfig;
 use crate::server::{ClientInfo, SessionHandler, log};
+use piezolab_core::runner::Summary;
 
 /// Frames waiting for one client before it counts as hopelessly behind:
 /// telemetry beyond it is dropped for that client (counted), a control
@@ -768,7 +768,7 @@ impl Hub {
                 file: exp.file.clone(),
                 ranges: spec.ranges.clone(),
                 objective: spec.objective,
-                failed: 0,
+                best: None,
             };
             let mut progress = |p: &Progress| {
                 let f = encode(&ServerMsg::TuneProgress {
@@ -788,10 +788,19 @@ impl Hub {
             };
             let tuned = tune::tune_with(&exp.file, &spec, &mut eval, &mut progress)
                 .map_err(crate::tune::tune_error)?;
-            // The tuned file, once more on the stage, for its figures.
-            let tuned_exp = Experiment::new(tuned.file.clone())?;
-            let last = eval.particle(tuned_exp)?;
-            let report = crate::tune::report(tuned, &spec.pso, last.summary)?;
+            // The tuned file, once more on the stage, for its figures; after
+            // a Stop, no further run: the figures of the best particle's run
+            // (a run of the same values).
+            let summary = if hub.lock().paused {
+                eval.best.take().map(|(_, s)| s).ok_or_else(|| {
+                    crate::BridgeError::Other(
+                        "the tuning was stopped before any particle ran".into(),
+                    )
+                })?
+            } else {
+                eval.particle(Experiment::new(tuned.file.clone())?)?.summary
+            };
+            let report = crate::tune::report(tuned, &spec.pso, summary)?;
             crate::tune::json_line(&report)
         })
         .await;
@@ -917,7 +926,8 @@ struct HubEvaluator {
     file: ExperimentFile,
     ranges: Vec<ParamRange>,
     objective: Objective,
-    failed: usize,
+    /// The cheapest particle so far: its cost and its run's summary.
+    best: Option<(f64, Summary)>,
 }
 
 impl HubEvaluator {
@@ -944,32 +954,34 @@ impl Evaluator for HubEvaluator {
         let exp = tune::apply(&self.file, &self.ranges, params)
             .and_then(Experiment::new)
             .map_err(|e| EvalError::Refused(e.to_string()))?;
+        // A Stop or an EStop (both pause the queue) ends the tuning with the
+        // best so far: no particle runs after it, and the one it cut short
+        // has the failure cost; the swarm stops at the end of the iteration.
+        let stopped = || EvalError::Refused("the tuning was stopped".into());
         if self.hub.lock().paused {
-            return Err(EvalError::Fatal("the tuning was stopped".into()));
+            return Err(stopped());
         }
         let out = self
             .particle(exp)
             .map_err(|e| EvalError::Fatal(e.one_line()))?;
+        if self.hub.lock().paused {
+            return Err(stopped());
+        }
         match out.summary.trips.first() {
-            None => Ok(self.objective.cost(&out.summary.metrics)),
+            None => {
+                let cost = self.objective.cost(&out.summary.metrics);
+                if self.best.as_ref().is_none_or(|(c, _)| cost < *c) {
+                    self.best = Some((cost, out.summary));
+                }
+                Ok(cost)
+            }
+            // Any other trip fails this particle only (the stage is parked).
             Some(t) => {
-                self.failed += 1;
                 log(format_args!(
                     "tuning {}: a particle tripped at sample {}: {}; it costs {FAIL_COST:e}",
                     self.info.run, t.k, t.reason
                 ));
-                // A stop or an e-stop ends the tuning; any other trip only
-                // this particle (the stage is parked either way).
-                if t.code == TripReason::ESTOP
-                    || self.hub.lock().paused && t.code != TripReason::TRAVEL
-                {
-                    Err(EvalError::Fatal(format!(
-                        "the tuning was stopped: {}",
-                        t.reason
-                    )))
-                } else {
-                    Err(EvalError::Refused(t.reason.clone()))
-                }
+                Err(EvalError::Refused(t.reason.clone()))
             }
         }
     }
