@@ -9,6 +9,10 @@
 //! - [`laws`]: its `steps` binary runs every law's default experiment and
 //!   prints the instructions per control step (QEMU `-icount`) with each
 //!   run's digest, which must be `hw-bridge run`'s of the same experiment.
+//! - [`stm32`]: the board firmware `hw-bridge/firmware-stm32` (its own
+//!   workspace too) built in release for the NUCLEO-H743ZI2, with its
+//!   flash and RAM read from the ELF's section headers. Not run: it needs
+//!   the board.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -18,16 +22,21 @@ use std::time::{Duration, Instant};
 /// How long one emulated run may take (it takes a few seconds).
 const RUN_TIMEOUT: Duration = Duration::from_secs(120);
 
-/// The firmware crate's folder.
-fn crate_dir() -> PathBuf {
-    crate::root().join("hw-bridge").join("firmware-qemu")
+/// The QEMU firmware's folder under `hw-bridge/`.
+const QEMU: &str = "firmware-qemu";
+/// The NUCLEO-H743ZI2 firmware's folder under `hw-bridge/`.
+const STM32: &str = "firmware-stm32";
+
+/// A firmware crate's folder, `hw-bridge/<name>`.
+fn crate_dir(name: &str) -> PathBuf {
+    crate::root().join("hw-bridge").join(name)
 }
 
-/// `cargo` in the firmware's folder, so that its `.cargo/config.toml`
-/// (target, rustflags, QEMU runner) applies.
-fn cargo(args: &[&str]) -> Command {
+/// `cargo` in the firmware crate `name`'s folder, so that its
+/// `.cargo/config.toml` (target, rustflags, runner) applies.
+fn cargo(name: &str, args: &[&str]) -> Command {
     let mut c = crate::cargo(args);
-    c.current_dir(crate_dir());
+    c.current_dir(crate_dir(name));
     c
 }
 
@@ -47,9 +56,9 @@ fn ensure_qemu() -> Result<(), String> {
 fn build_and_run(bin: &str) -> Result<String, String> {
     ensure_qemu()?;
     // Not a workspace member: the rustfmt step's `cargo fmt --all` does not see it.
-    crate::run(cargo(&["fmt", "--", "--check"]))?;
-    crate::run(cargo(&["build", "--release"]))?;
-    let mut cmd = cargo(&["run", "--release", "--quiet", "--bin", bin]);
+    crate::run(cargo(QEMU, &["fmt", "--", "--check"]))?;
+    crate::run(cargo(QEMU, &["build", "--release"]))?;
+    let mut cmd = cargo(QEMU, &["run", "--release", "--quiet", "--bin", bin]);
     let shown = crate::shown(&cmd);
     eprintln!("$ {shown}");
     // cargo execs the runner, so the child is QEMU itself: killing it on
@@ -237,4 +246,153 @@ pub fn laws() -> Result<(), String> {
     } else {
         Err(format!("digests differ: {}", bad.join("; ")))
     }
+}
+
+/// The step "firmware for the NUCLEO-H743ZI2 builds": rustfmt's check and
+/// a release build of `hw-bridge/firmware-stm32`, then its flash and RAM
+/// from the ELF (no binutils needed).
+pub fn stm32() -> Result<(), String> {
+    // Not a workspace member: the rustfmt step's `cargo fmt --all` does not see it.
+    crate::run(cargo(STM32, &["fmt", "--", "--check"]))?;
+    crate::run(cargo(STM32, &["build", "--release"]))?;
+    // The crate's config puts its output in target/firmware-stm32; a
+    // CARGO_TARGET_DIR from the environment overrides that, as for cargo.
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| crate::root().join("target").join(STM32));
+    let elf = target
+        .join("thumbv7em-none-eabihf")
+        .join("release")
+        .join("piezolab-firmware-stm32");
+    let bytes = std::fs::read(&elf).map_err(|e| {
+        format!(
+            "{}: {e} (the build succeeded, so the ELF should be there)",
+            elf.display()
+        )
+    })?;
+    let sections = elf_sections(&bytes).map_err(|e| format!("{}: {e}", elf.display()))?;
+    let size = |names: &[&str]| -> u64 {
+        sections
+            .iter()
+            .filter(|s| names.contains(&s.name.as_str()))
+            .map(|s| s.size)
+            .sum()
+    };
+    for s in sections.iter().filter(|s| s.alloc() && s.size > 0) {
+        eprintln!("  {:<16} {:>8} B  at {:#010x}", s.name, s.size, s.addr);
+    }
+    // Flash holds everything loaded (.data's initial values too); RAM is
+    // every writable section (the TLSF heap is a static, in .bss).
+    let flash: u64 = sections
+        .iter()
+        .filter(|s| s.in_flash())
+        .map(|s| s.size)
+        .sum();
+    let ram: u64 = sections
+        .iter()
+        .filter(|s| s.alloc() && s.writable())
+        .map(|s| s.size)
+        .sum();
+    eprintln!(
+        "flash {flash} B (.vector_table + .text + .rodata {} B, .data's image {} B) of {} KiB",
+        size(&[".vector_table", ".text", ".rodata"]),
+        size(&[".data"]),
+        STM32_FLASH_BYTES / 1024
+    );
+    eprintln!(
+        "RAM {ram} B of {} KiB (.data {} B, .bss {} B with the heap, .uninit {} B); \
+         the stack has the remaining {} B",
+        STM32_RAM_BYTES / 1024,
+        size(&[".data"]),
+        size(&[".bss"]),
+        size(&[".uninit"]),
+        STM32_RAM_BYTES.saturating_sub(ram)
+    );
+    if flash == 0 || flash > STM32_FLASH_BYTES || ram > STM32_RAM_BYTES {
+        return Err(format!(
+            "the image does not fit the STM32H743ZI: flash {flash} B of {STM32_FLASH_BYTES}, \
+             RAM {ram} B of {STM32_RAM_BYTES}"
+        ));
+    }
+    Ok(())
+}
+
+/// The STM32H743ZI's flash (both banks) and the RAM its firmware links
+/// into (the 512 KiB AXI SRAM), as embassy-stm32's generated memory.x says.
+const STM32_FLASH_BYTES: u64 = 2048 * 1024;
+const STM32_RAM_BYTES: u64 = 512 * 1024;
+
+/// One section header of an ELF file.
+struct Section {
+    name: String,
+    kind: u32,
+    flags: u64,
+    addr: u64,
+    size: u64,
+}
+
+impl Section {
+    /// SHF_ALLOC: occupies memory on the target.
+    fn alloc(&self) -> bool {
+        self.flags & 0x2 != 0
+    }
+    /// SHF_WRITE: in RAM.
+    fn writable(&self) -> bool {
+        self.flags & 0x1 != 0
+    }
+    /// Loaded and with contents (not SHT_NOBITS): in the flash image.
+    fn in_flash(&self) -> bool {
+        self.alloc() && self.kind != 8
+    }
+}
+
+/// The section headers of a 32-bit little-endian ELF file (an ARM
+/// firmware), with their names.
+fn elf_sections(b: &[u8]) -> Result<Vec<Section>, String> {
+    let u16_at = |o: usize| -> Result<u64, String> {
+        b.get(o..o + 2)
+            .map(|s| u64::from(u16::from_le_bytes([s[0], s[1]])))
+            .ok_or_else(|| format!("truncated ELF (offset {o})"))
+    };
+    let u32_at = |o: usize| -> Result<u64, String> {
+        b.get(o..o + 4)
+            .map(|s| u64::from(u32::from_le_bytes([s[0], s[1], s[2], s[3]])))
+            .ok_or_else(|| format!("truncated ELF (offset {o})"))
+    };
+    if b.get(..4) != Some(b"\x7fELF".as_slice()) {
+        return Err("not an ELF file".into());
+    }
+    // EI_CLASS 1: 32 bit; EI_DATA 1: little-endian.
+    if b.get(4) != Some(&1) || b.get(5) != Some(&1) {
+        return Err("not a 32-bit little-endian ELF file".into());
+    }
+    let shoff = u32_at(0x20)? as usize;
+    let shentsize = u16_at(0x2E)? as usize;
+    let shnum = u16_at(0x30)? as usize;
+    let shstrndx = u16_at(0x32)? as usize;
+    if shentsize < 40 || shstrndx >= shnum {
+        return Err(format!(
+            "bad section header table (entry size {shentsize}, {shnum} entries, names in {shstrndx})"
+        ));
+    }
+    let header = |i: usize| shoff + i * shentsize;
+    let names_at = u32_at(header(shstrndx) + 16)? as usize;
+    let mut out = Vec::with_capacity(shnum);
+    for i in 0..shnum {
+        let h = header(i);
+        let name_off = names_at + u32_at(h)? as usize;
+        let name = b
+            .get(name_off..)
+            .and_then(|s| s.split(|&c| c == 0).next())
+            .map(|s| String::from_utf8_lossy(s).into_owned())
+            .ok_or_else(|| format!("section {i}: name outside the file"))?;
+        out.push(Section {
+            name,
+            kind: u32_at(h + 4)? as u32,
+            flags: u32_at(h + 8)?,
+            addr: u32_at(h + 12)?,
+            size: u32_at(h + 20)?,
+        });
+    }
+    Ok(out)
 }

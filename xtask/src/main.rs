@@ -230,8 +230,9 @@ fn web_steps() -> [Step; 2] {
     ]
 }
 
-/// The core on an emulated Cortex-M7 under QEMU (`hw-bridge/firmware-qemu`).
-fn firmware_steps() -> [Step; 2] {
+/// The core on an emulated Cortex-M7 under QEMU (`hw-bridge/firmware-qemu`)
+/// and the board firmware's build (`hw-bridge/firmware-stm32`).
+fn firmware_steps() -> [Step; 3] {
     [
         step(
             "core on Cortex-M7 under QEMU (golden digest)",
@@ -241,6 +242,7 @@ fn firmware_steps() -> [Step; 2] {
             "every law on Cortex-M7 under QEMU (digests, instructions per step)",
             firmware::laws,
         ),
+        step("firmware for the NUCLEO-H743ZI2 builds", firmware::stm32),
     ]
 }
 
