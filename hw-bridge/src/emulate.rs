@@ -42,7 +42,6 @@ use std::time::{Duration, Instant};
 
 use piezolab_core::Experiment;
 use piezolab_core::protocol::device::{Caps, Config, Encoding, NakCode};
-use piezolab_core::stage::sim::{AMP_GAIN, CONDITIONER_UM_PER_V, DAQ_RANGE_V};
 use piezolab_core::stage::{self, Preset, Stage, StageConfig, StageError, StageInfo};
 use piezolab_device::Device;
 use serialport::{SerialPort, TTYPort};
@@ -103,22 +102,11 @@ pub struct EmuOptions {
 /// The Ts the stage is built with before the first `Configure`, s.
 const DEFAULT_TS: f64 = 0.0005;
 
-/// The emulated DAQ's converters: the thesis's AIO-163202F-PE (±10 V,
-/// 16 bit) before the amplifier's gain of 15 (u = −150 V at code 0, 0 V at
-/// code 32768) and after the conditioner's 10 µm/V (y = −100 µm at code 0).
+/// The emulated DAQ's converters (`piezolab_device::sim_caps`): lock-step
+/// serves any Ts the experiment format allows (≥ 1 µs); paced on a PC's
+/// clock, 20 kHz.
 pub fn caps(encoding: Encoding, realtime: bool) -> Caps {
-    Caps {
-        dac_bits: 16,
-        dac_v_per_code: AMP_GAIN * DAQ_RANGE_V / 32768.0,
-        dac_offset_v: -AMP_GAIN * DAQ_RANGE_V,
-        adc_bits: 16,
-        adc_um_per_code: CONDITIONER_UM_PER_V * DAQ_RANGE_V / 32768.0,
-        adc_offset_um: -CONDITIONER_UM_PER_V * DAQ_RANGE_V,
-        // Lock-step serves any Ts the experiment format allows (≥ 1 µs);
-        // paced on a PC's clock, 20 kHz.
-        min_ts_ns: if realtime { 50_000 } else { 1_000 },
-        encoding,
-    }
+    piezolab_device::sim_caps(encoding, if realtime { 50_000 } else { 1_000 })
 }
 
 /// The stage behind the emulated device: a simulated stage, rebuilt at rest

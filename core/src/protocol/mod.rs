@@ -2,6 +2,7 @@
 
 pub mod device;
 pub mod lab;
+pub mod stream;
 pub mod wire;
 
 pub use wire::DecodeError;

@@ -328,8 +328,20 @@ impl ClosedLoop {
     /// The loop of a validated experiment on the given stage: the law is
     /// built for the stage's actuator range, the guard from its limits.
     pub fn new(exp: &Experiment, stage: Box<dyn Stage>) -> Result<Self, ConfigError> {
+        Self::try_new(exp, stage).map_err(|(e, _)| e)
+    }
+
+    /// [`ClosedLoop::new`], giving the stage back with the refusal (a
+    /// board's converters outlive a refused experiment).
+    pub fn try_new(
+        exp: &Experiment,
+        stage: Box<dyn Stage>,
+    ) -> Result<Self, (ConfigError, Box<dyn Stage>)> {
         let info = stage.info();
-        let limits = Limits::new(&info, exp.ts)?;
+        let limits = match Limits::new(&info, exp.ts) {
+            Ok(l) => l,
+            Err(e) => return Err((e, stage)),
+        };
         let mut warnings = Vec::new();
         let mut design = Design {
             ts: exp.ts,
@@ -338,7 +350,10 @@ impl ClosedLoop {
             y_d0: exp.file.reference.value(0, exp.ts),
             warnings: &mut warnings,
         };
-        let built = control::build(&exp.file.controller, &mut design)?;
+        let built = match control::build(&exp.file.controller, &mut design) {
+            Ok(b) => b,
+            Err(e) => return Err((e, stage)),
+        };
         let preview = Preview::new(
             exp.file.reference.clone(),
             exp.ts,
@@ -366,6 +381,13 @@ impl ClosedLoop {
             nan_signals: vec![f64::NAN; built.info.signals.len()],
             warnings,
         })
+    }
+
+    /// Gives the stage back (a board's converters outlive its runs). Call
+    /// it once the loop is [`State::Parked`] or [`State::Done`]: the stage
+    /// holds the last output applied.
+    pub fn into_stage(self) -> Box<dyn Stage> {
+        self.stage
     }
 
     /// The next sample's index (past `len()` while a ramp after the end runs).

@@ -163,6 +163,18 @@ impl Loop {
         Self::from_closed_loop(ClosedLoop::new_sim(exp)?, exp, false)
     }
 
+    /// Wraps a closed loop built from `exp` without a trace: metrics and
+    /// digest only, in constant memory (a board's run). Cannot fail.
+    pub fn untraced_from(cl: ClosedLoop, exp: &Experiment) -> Self {
+        Self {
+            metrics: StreamMetrics::new(exp.ts, exp.k_ss, exp.file.reference.as_step()),
+            digest: Digest::new(),
+            trace: Trace::with_capacity(exp.ts, 0, cl.signal_names()),
+            traced: false,
+            cl,
+        }
+    }
+
     /// Wraps a closed loop built from `exp` (metrics take `exp`'s
     /// steady-state start and step); `trace` reserves the whole trace.
     pub fn from_closed_loop(
@@ -280,6 +292,12 @@ impl Loop {
 
     /// The summary and the trace (of what ran, if stopped early).
     pub fn finish(self) -> RunOutput {
+        self.finish_with_stage().0
+    }
+
+    /// [`Loop::finish`], giving the stage back too (see
+    /// [`ClosedLoop::into_stage`]).
+    pub fn finish_with_stage(self) -> (RunOutput, Box<dyn Stage>) {
         let cl = &self.cl;
         let n = cl.len();
         let mut warnings: Vec<String> = cl.warnings().iter().map(|w| w.message.clone()).collect();
@@ -311,7 +329,7 @@ impl Loop {
             Some((_, TripReason::SensorNotFinite)) => Some(StageError::NotFinite),
             _ => None,
         };
-        RunOutput {
+        let out = RunOutput {
             summary: Summary {
                 controller: cl.law().kind.to_string(),
                 samples: self.metrics.count(),
@@ -325,7 +343,8 @@ impl Loop {
             trace: self.trace,
             stopped,
             trip,
-        }
+        };
+        (out, self.cl.into_stage())
     }
 }
 

@@ -64,6 +64,26 @@ use piezolab_core::stage::Stage;
 /// its sequence numbers.
 pub const TX_CAPACITY: usize = 1024;
 
+/// The converters of the simulated PS1H80 chain's DAQ: the thesis's
+/// AIO-163202F-PE (±10 V, 16 bit) before the amplifier's gain of 15
+/// (u = −150 V at code 0, 0 V at code 32768) and after the conditioner's
+/// 10 µm/V (y = −100 µm at code 0); `min_ts_ns` is the shortest sample
+/// time the device's clock serves. What `hw-bridge emulate-stage` and the
+/// simulated board announce.
+pub fn sim_caps(encoding: piezolab_core::protocol::device::Encoding, min_ts_ns: u32) -> Caps {
+    use piezolab_core::stage::sim::{AMP_GAIN, CONDITIONER_UM_PER_V, DAQ_RANGE_V};
+    Caps {
+        dac_bits: 16,
+        dac_v_per_code: AMP_GAIN * DAQ_RANGE_V / 32768.0,
+        dac_offset_v: -AMP_GAIN * DAQ_RANGE_V,
+        adc_bits: 16,
+        adc_um_per_code: CONDITIONER_UM_PER_V * DAQ_RANGE_V / 32768.0,
+        adc_offset_um: -CONDITIONER_UM_PER_V * DAQ_RANGE_V,
+        min_ts_ns,
+        encoding,
+    }
+}
+
 /// Called on every valid `Configure`, before it is answered: the glue's
 /// chance to set its sample clock or, in an emulator, to rebuild the
 /// simulated stage for the new sample time. `Ok(Some(u))` says the stage
@@ -194,6 +214,29 @@ impl<S: Stage> Device<S> {
     pub fn with_configure_hook(mut self, hook: ConfigureHook<S>) -> Self {
         self.hook = Some(hook);
         self
+    }
+
+    /// Says the stage holds output `u_v` now (a board whose stage comes
+    /// from another mode, parked there), so that the slew limit counts
+    /// from it rather than from the unpowered 0 V.
+    pub fn holding(mut self, u_v: f64) -> Self {
+        if u_v.is_finite() {
+            self.u = u_v;
+            self.u_tick = u_v;
+        }
+        self
+    }
+
+    /// True while the device neither drives the stage nor streams nor
+    /// ramps nor holds back an answer: the stage may be handed to another
+    /// user ([`Device::into_stage`]) without a jump in its output.
+    pub fn is_idle(&self) -> bool {
+        !self.streaming && !self.ramping && !self.driven && self.held.is_none()
+    }
+
+    /// Gives the stage back (see [`Device::is_idle`]).
+    pub fn into_stage(self) -> S {
+        self.stage
     }
 
     /// The stage behind the device.
