@@ -149,11 +149,13 @@ unsafe fn UART4() {
 /// and the watchdog fed every [`FEED_EVERY_POLLS`] polls while the board
 /// is healthy and no job has overrun [`JOB_DEADLINE_US`]. A sample clock
 /// that stopped ticking, a hung job or a hung USB executor all starve the
-/// watchdog, which then resets the chip (parked, see the crate doc).
+/// watchdog, which then resets the chip (parked, see the crate doc); the
+/// first two also park the board at once ([`Board::park`]).
 #[embassy_executor::task]
 async fn housekeeping(mut watchdog: IndependentWatchdog<'static, IWDG1>) {
     let mut backlog: VecDeque<Job> = VecDeque::new();
     let mut polls: u32 = 0;
+    let mut parked = false;
     loop {
         let now = now_us();
         if let Some(job) = with_board(|b| b.poll(now)) {
@@ -172,8 +174,14 @@ async fn housekeeping(mut watchdog: IndependentWatchdog<'static, IWDG1>) {
             let job_ok = !JOB_RUNNING.load(Ordering::Acquire)
                 || (now as u32).wrapping_sub(JOB_STARTED_US.load(Ordering::Relaxed))
                     < JOB_DEADLINE_US;
-            if job_ok && with_board(|b| b.healthy(now)) {
+            if parked {
+                // Unhealthy once: the reset comes, whatever follows.
+            } else if job_ok && with_board(|b| b.healthy(now)) {
                 watchdog.pet();
+            } else {
+                // Park now, not when the reset comes up to 50 ms later.
+                with_board(Board::park);
+                parked = true;
             }
         }
         Timer::after_millis(POLL_MS).await;

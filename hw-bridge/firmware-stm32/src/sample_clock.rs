@@ -21,8 +21,6 @@ use embassy_stm32::peripherals::TIM2;
 use embassy_stm32::timer::low_level::{RoundTo, Timer};
 use piezolab_firmware::Board;
 
-use crate::analog::CAPS;
-
 /// The board, once [`install`] has run.
 static BOARD: Mutex<RefCell<Option<Board>>> = Mutex::new(RefCell::new(None));
 /// TIM2, once [`install`] has run.
@@ -54,9 +52,10 @@ impl SampleClock {
             self.period_ns = 0;
             return;
         }
-        // Never faster than the converters and the laws allow: a faster
-        // clock would starve thread mode (and then trip the watchdog).
-        let period_ns = period_ns.max(CAPS.min_ts_ns);
+        // Not clamped to CAPS.min_ts_ns: a run's Ts is what its law was
+        // designed for, and running it at another would silently change
+        // the loop. A clock too fast for the tick starves the tasks, the
+        // watchdog goes unfed and the reset parks the output.
         let f = u64::from(self.timer.get_clock_frequency().0);
         // 5 ns a clock at 200 MHz: a 32-bit period reaches 21 s.
         let clocks = (u64::from(period_ns) * f).div_ceil(1_000_000_000);

@@ -171,6 +171,9 @@ pub async fn run(otg: Peri<'static, USB_OTG_FS>, dp: Peri<'static, PA12>, dm: Pe
                 ),
             )
             .await;
+            // The endpoint went away (cable, bus reset, the host
+            // deconfigured us): a run trips, the session ends.
+            with_board(Board::lab_closed);
         }
     };
     let daq = async {
