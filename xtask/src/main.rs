@@ -10,7 +10,8 @@
 //! - `cargo xtask lab`: builds the wasm (release) and serves the lab with
 //!   `hw-bridge serve`.
 //! - `cargo xtask web`: only the wasm build and the browser tests.
-//! - `cargo xtask firmware`: only the core on the emulated Cortex-M7.
+//! - `cargo xtask firmware`: only the core on the emulated Cortex-M7 and
+//!   the NUCLEO-H743ZI2 firmware's build.
 //! - `cargo xtask setup`: only the install step (what `test` does first).
 //!
 //! Never sets RUSTFLAGS: it would replace `.cargo/config.toml`'s rustflags
@@ -55,7 +56,7 @@ fn main() -> ExitCode {
                 "usage: cargo xtask test [--quick]   every test (--quick: no wasm build, no browser)\n\
                  \x20      cargo xtask lab [--port N]   build the wasm and serve the lab\n\
                  \x20      cargo xtask web              only the wasm build and the browser tests\n\
-                 \x20      cargo xtask firmware         only the core under QEMU (Cortex-M7)\n\
+                 \x20      cargo xtask firmware         only the core under QEMU (Cortex-M7), the board firmware's build\n\
                  \x20      cargo xtask setup            install the targets and tools the tests need"
             );
             return ExitCode::from(2);
