@@ -67,10 +67,10 @@ use static_cell::StaticCell;
 
 use sample_clock::{now_us, with_board};
 
-/// The heap's size, bytes: the experiment file, the controller, the run's
-/// summary. Core's laws take 2.5 to 18 KB at their defaults (the QEMU
-/// figures); the rest is margin for the library's buffers. Half of the
-/// 512 KiB AXI SRAM; the stack has most of the other half.
+/// The heap's size, bytes: the library's lab buffers (a frame in of up to
+/// 64 KiB, 48 KiB of telemetry out), the experiment, the law (2.5 to
+/// 18 KB at core's defaults, the QEMU figures), a run's summary. Half of
+/// the 512 KiB AXI SRAM; the stack has most of the other half.
 const HEAP_BYTES: usize = 256 * 1024;
 
 /// How often the housekeeping task polls the board and may feed the
@@ -78,10 +78,11 @@ const HEAP_BYTES: usize = 256 * 1024;
 const POLL_MS: u64 = 1;
 /// How often the watchdog is fed (while the board is healthy), in polls.
 const FEED_EVERY_POLLS: u32 = 5;
-/// The longest a job may run before the firmware counts as hung and the
-/// watchdog is left to reset it, µs. Parsing a file or building a
-/// controller takes milliseconds; thread mode stuck for 2 s is a bug.
-const JOB_DEADLINE_US: u32 = 2_000_000;
+/// The longest a job may run before the firmware counts as hung, parks
+/// and lets the watchdog reset it, µs. Generous: while a job runs the tick
+/// still drives the loop with its guard, so only a job stuck for good
+/// should end here, never a slow one.
+const JOB_DEADLINE_US: u32 = 10_000_000;
 
 /// The board's facts, as the device protocol reports them.
 const FACTS: BoardFacts = BoardFacts {
