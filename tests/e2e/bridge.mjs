@@ -28,13 +28,12 @@
 // own hub.
 
 import { spawn, execFileSync } from "node:child_process";
-import { createServer } from "node:http";
-import { mkdirSync, writeFileSync, existsSync, readFileSync, statSync } from "node:fs";
-import { dirname, join, normalize, extname } from "node:path";
+import { mkdirSync, writeFileSync, existsSync, readFileSync } from "node:fs";
+import { dirname, join } from "node:path";
 import { loadavg } from "node:os";
 import { fileURLToPath } from "node:url";
 import assert from "node:assert/strict";
-import { chromium } from "playwright-core";
+import { launch, staticServer } from "./common.mjs";
 import { ScriptedHub } from "./scripted-hub.mjs";
 
 const here = dirname(fileURLToPath(import.meta.url));
@@ -70,26 +69,7 @@ function serve() {
   });
 }
 
-/** A plain static server of www/ (what a static host does: no /ws). */
-function staticServer() {
-  const types = { ".html": "text/html", ".js": "text/javascript", ".mjs": "text/javascript", ".css": "text/css", ".wasm": "application/wasm", ".json": "application/json", ".md": "text/markdown", ".toml": "text/plain" };
-  const server = createServer((req, res) => {
-    const path = decodeURIComponent(new URL(req.url, "http://x").pathname);
-    let file = normalize(join(www, path));
-    if (!file.startsWith(www)) return res.writeHead(403).end();
-    if (existsSync(file) && statSync(file).isDirectory()) file = join(file, "index.html");
-    if (!existsSync(file)) return res.writeHead(404).end("not found");
-    res.writeHead(200, { "content-type": types[extname(file)] ?? "application/octet-stream" });
-    res.end(readFileSync(file));
-  });
-  return new Promise((resolve) => server.listen(0, "127.0.0.1", () => resolve({ server, url: `http://127.0.0.1:${server.address().port}/` })));
-}
-
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
-  headless: true,
-  args: ["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"],
-});
+const browser = await launch();
 const problems = [];
 
 /**
@@ -314,7 +294,7 @@ async function stageChecks(name, a, b, goAway, hub) {
 
 const { child, url, base } = await serve();
 step(`serving at ${base} (the token is on the first line)`);
-const stat = await staticServer();
+const stat = await staticServer(www);
 let pass = false;
 
 try {

@@ -9,7 +9,8 @@
 //!
 //! [`bridge`] carries the lab protocol (the lab ⇄ `hw-bridge serve`):
 //! requests from small JS objects into frames, frames into plain JS objects,
-//! every byte layout core's.
+//! every byte layout core's. [`usb`] is the same protocol's WebUSB road to
+//! a board, and the board's firmware logic for the browser test's double.
 //!
 //! Nothing here reads a clock: the lab times runs with `performance.now` and
 //! paces animated runs with `requestAnimationFrame`; core only counts samples.
@@ -29,6 +30,7 @@ use serde::Serialize;
 use wasm_bindgen::prelude::*;
 
 pub mod bridge;
+pub mod usb;
 
 /// A refusal as a JS `Error` carrying core's message and, as `path`, the key.
 fn refuse(e: &ConfigError) -> JsValue {
@@ -654,4 +656,43 @@ pub mod testing {
         }
         Ok(lp.finish().summary.digest)
     }
+}
+
+/// The CSV of a stage run's telemetry as it reached the page (core's trace
+/// CSV, the format of `hw-bridge run --csv`): `columns` as `RunStarted`
+/// named them (`y_d_um, y_um, u_v, e_um`, then the law's signals),
+/// `values` row-major from sample 0. What a page keeps of a run whose
+/// stage went away mid-run (a board unplugged).
+#[wasm_bindgen(js_name = telemetryCsv)]
+pub fn telemetry_csv(ts_s: f64, columns: Vec<String>, values: &[f64]) -> Result<String, JsValue> {
+    const BASE: [&str; 4] = ["y_d_um", "y_um", "u_v", "e_um"];
+    if columns.len() < BASE.len() || columns[..4] != BASE {
+        return Err(js_sys::Error::new(
+            "telemetry columns must start with y_d_um, y_um, u_v, e_um",
+        )
+        .into());
+    }
+    let c = columns.len();
+    let names: Vec<&str> = columns[4..].iter().map(String::as_str).collect();
+    let rows = values.len() / c;
+    let mut trace = Trace::with_capacity(ts_s, rows, &names);
+    for (k, row) in values.chunks_exact(c).enumerate() {
+        runner::Sink::push(
+            &mut trace,
+            &runner::Row {
+                k,
+                phase: runner::Phase::Run,
+                y_d: row[0],
+                y: row[1],
+                u: row[2],
+                e: row[3],
+                signals: &row[4..],
+            },
+        );
+    }
+    let mut out = String::new();
+    trace
+        .write_csv(&mut out)
+        .map_err(|_| js_sys::Error::new("the CSV could not be written"))?;
+    Ok(out)
 }

@@ -1,7 +1,8 @@
 // The lab's road to a real stage: one client interface, one transport a road.
-// This file holds the interface's contract and its WebSocket transport to
-// `hw-bridge serve`; a WebUSB transport to a DAQ board implements the same
-// interface. The bytes are core's: every frame is encoded and decoded by the
+// This file holds the interface's contract (LabClient) and its two
+// transports: WebSocketStage to `hw-bridge serve`, WebUsbStage to a
+// piezolab board that runs the law itself (web/src/usb.rs frames the same
+// lab protocol for USB). The bytes are core's: every frame is encoded and decoded by the
 // page's copy of the wasm (engine.js `core`: encodeClient, decodeServer), so
 // nothing here knows a byte layout (core/src/protocol/PROTOCOL.md does).
 //
@@ -130,20 +131,27 @@ class Ticker {
   }
 }
 
-/** The stage behind `hw-bridge serve`, over its WebSocket (binary frames of the lab protocol). */
-export class WebSocketStage extends Events {
+/**
+ * The lab protocol's client, whatever carries its frames: requests,
+ * replies, pushes, the handshake and the heartbeat. A transport (a
+ * subclass) opens and closes its road and moves whole frames:
+ *   openTransport(h)   opens; then h.onOpen(), h.onFrame(bytes) for every
+ *                      frame received, h.onClose({code, reason}, opened) once
+ *   isOpen()           true while frames can go
+ *   sendFrame(bytes)   sends one frame
+ *   closeTransport(r)  closes (h.onClose follows)
+ *   unreachable(ev)    the StageError of a road that did not open
+ */
+class LabClient extends Events {
   /**
    * @param core the page's wasm (engine.js `core`)
-   * @param {{token: string, url?: string, name?: string}} o the token (from
-   *   the page's URL or pasted), the WebSocket URL (default: this page's
-   *   origin + /ws), a name for the bridge's log and queue
+   * @param {{name?: string}} o a name for the stage's log and queue
    */
-  constructor(core, { token, url = bridgeUrl(token), name = "lab" }) {
+  constructor(core, { name = "lab" } = {}) {
     super();
     this.core = core;
-    this.url = url;
     this.name = name;
-    this.ws = null;
+    this.opening = false;
     this.seq = 0;
     this.pending = new Map(); // seq → {resolve, reject, timer, kind}
     this.quiet = new Set(); // seqs of heartbeats: their Acks are expected and dropped
@@ -156,18 +164,15 @@ export class WebSocketStage extends Events {
   }
 
   get connected() {
-    return this.welcome !== null && this.ws?.readyState === WebSocket.OPEN;
+    return this.welcome !== null && this.isOpen();
   }
 
-  /** Opens the socket and says Hello; resolves with the Welcome once it is acknowledged. */
+  /** Opens the road and says Hello; resolves with the Welcome once it is acknowledged. */
   connect() {
-    if (this.ws) return Promise.reject(new StageError("already connected", { code: "busy" }));
-    const ws = new WebSocket(this.url);
-    ws.binaryType = "arraybuffer";
-    this.ws = ws;
+    if (this.opening || this.isOpen()) return Promise.reject(new StageError("already connected", { code: "busy" }));
+    this.opening = true;
     this.byUser = false;
     return new Promise((resolve, reject) => {
-      let opened = false;
       let settled = false;
       this.handshake = (err) => {
         if (settled) return;
@@ -175,41 +180,43 @@ export class WebSocketStage extends Events {
         this.handshake = null;
         if (err) {
           reject(err);
-          ws.close(1000, "not a lab protocol peer");
+          this.closeTransport("not a lab protocol peer");
         } else {
           this.ready = true;
+          this.opening = false;
           resolve(this.welcome);
         }
       };
-      ws.onopen = () => {
-        opened = true;
-        this.hello = this.core.encodeClient({ kind: "hello", name: this.name }, this.nextSeq());
-        const seq = this.seq;
-        this.expect(seq, "hello", HELLO_MS).then(
-          () => this.handshake?.(this.welcome ? null : new StageError("the stage acknowledged Hello without a Welcome", { code: "protocol" })),
-          (e) => this.handshake?.(e),
-        );
-        ws.send(this.hello);
-      };
-      ws.onmessage = (ev) => this.receive(ev.data);
-      // The close event that follows an error says what happened.
-      ws.onerror = () => {};
-      ws.onclose = (ev) => {
-        this.handshake?.(
-          opened
-            ? new StageError(`the bridge closed the connection during the handshake (code ${ev.code}${ev.reason ? `: ${ev.reason}` : ""})`, { code: "closed" })
-            : new StageError(`could not open ${shown(this.url)}`, { code: "unreachable" }),
-        );
-        this.closed(ev);
-      };
+      // Called at once, inside the caller's user gesture (WebUSB's chooser needs it).
+      this.openTransport({
+        onOpen: () => {
+          this.hello = this.core.encodeClient({ kind: "hello", name: this.name }, this.nextSeq());
+          const seq = this.seq;
+          this.expect(seq, "hello", HELLO_MS).then(
+            () => this.handshake?.(this.welcome ? null : new StageError("the stage acknowledged Hello without a Welcome", { code: "protocol" })),
+            (e) => this.handshake?.(e),
+          );
+          this.sendFrame(this.hello);
+        },
+        onFrame: (bytes) => this.receive(bytes),
+        onClose: (ev, opened) => {
+          this.opening = false;
+          this.handshake?.(
+            opened
+              ? new StageError(`the stage closed the connection during the handshake (code ${ev.code}${ev.reason ? `: ${ev.reason}` : ""})`, { code: "closed" })
+              : this.unreachable(ev),
+          );
+          this.closed(ev);
+        },
+      });
     });
   }
 
-  /** Closes the connection (the bridge parks the stage if this client drove it). */
+  /** Closes the connection (the stage parks if this client drove it). */
   disconnect() {
     this.byUser = true;
     this.ticker.stop();
-    this.ws?.close(1000, "the lab disconnected");
+    this.closeTransport("the lab disconnected");
   }
 
   /** Queues an experiment file; resolves with its run id (from the queue the bridge pushed), or null. */
@@ -276,14 +283,14 @@ export class WebSocketStage extends Events {
     if (!this.connected) return Promise.reject(new StageError("not connected to a stage", { code: "closed" }));
     const frame = this.core.encodeClient(msg, this.nextSeq());
     const p = this.expect(this.seq, msg.kind, ms);
-    this.ws.send(frame);
+    this.sendFrame(frame);
     return p;
   }
 
   /** Feeds the watchdog; its Ack is dropped. */
   heartbeat() {
     if (!this.connected || this.role !== "controller") return;
-    this.ws.send(this.core.encodeClient({ kind: "heartbeat" }, this.nextSeq()));
+    this.sendFrame(this.core.encodeClient({ kind: "heartbeat" }, this.nextSeq()));
     this.quiet.add(this.seq);
     // A bridge that never answers must not make this set grow.
     if (this.quiet.size > 64) this.quiet.delete(this.quiet.values().next().value);
@@ -295,9 +302,7 @@ export class WebSocketStage extends Events {
     else this.ticker.stop();
   }
 
-  receive(data) {
-    if (typeof data === "string") return this.emit("error", new StageError("the bridge sent a text message: not part of the lab protocol", { code: "malformed" }));
-    const bytes = new Uint8Array(data);
+  receive(bytes) {
     let m;
     try {
       m = this.core.decodeServer(bytes);
@@ -363,12 +368,156 @@ export class WebSocketStage extends Events {
     }
     this.pending.clear();
     this.quiet.clear();
-    this.ws = null;
     const was = this.ready;
     this.ready = false;
     this.welcome = null;
     this.role = null;
     // A failed handshake is connect()'s rejection; a close after it, an event.
-    if (was) this.emit("close", { code: ev.code, reason: ev.reason, byUser: this.byUser });
+    if (was) this.emit("close", { code: ev.code, reason: ev.reason, byUser: this.byUser, transport: this.transport });
+  }
+}
+
+/** The stage behind `hw-bridge serve`, over its WebSocket (binary frames of the lab protocol). */
+export class WebSocketStage extends LabClient {
+  /**
+   * @param core the page's wasm (engine.js `core`)
+   * @param {{token: string, url?: string, name?: string}} o the token (from
+   *   the page's URL or pasted), the WebSocket URL (default: this page's
+   *   origin + /ws), a name for the bridge's log and queue
+   */
+  constructor(core, { token, url = bridgeUrl(token), name = "lab" }) {
+    super(core, { name });
+    this.url = url;
+    this.ws = null;
+    this.transport = "websocket";
+  }
+
+  isOpen() {
+    return this.ws?.readyState === WebSocket.OPEN;
+  }
+
+  openTransport(h) {
+    const ws = new WebSocket(this.url);
+    ws.binaryType = "arraybuffer";
+    this.ws = ws;
+    let opened = false;
+    ws.onopen = () => {
+      opened = true;
+      h.onOpen();
+    };
+    ws.onmessage = (ev) => {
+      if (typeof ev.data === "string") return this.emit("error", new StageError("the bridge sent a text message: not part of the lab protocol", { code: "malformed" }));
+      h.onFrame(new Uint8Array(ev.data));
+    };
+    // The close event that follows an error says what happened.
+    ws.onerror = () => {};
+    ws.onclose = (ev) => {
+      this.ws = null;
+      h.onClose({ code: ev.code, reason: ev.reason }, opened);
+    };
+  }
+
+  unreachable() {
+    return new StageError(`could not open ${shown(this.url)}`, { code: "unreachable" });
+  }
+
+  sendFrame(bytes) {
+    this.ws?.send(bytes);
+  }
+
+  closeTransport(reason) {
+    this.ws?.close(1000, reason);
+  }
+}
+
+/** True if this browser can reach a board over WebUSB (Chrome, Edge; not Firefox or Safari). */
+export function webUsbAvailable(core) {
+  return core.usbAvailable();
+}
+
+/**
+ * A piezolab board over WebUSB: the board runs the law itself and speaks
+ * the same lab protocol, framed for USB by core (web/src/usb.rs). No
+ * program on the PC. connect() must be called from a user gesture (the
+ * browser's device chooser). An unplugged board closes with
+ * {code: 0, reason: "the board was unplugged…"}.
+ */
+export class WebUsbStage extends LabClient {
+  constructor(core, { name = "lab" } = {}) {
+    super(core, { name });
+    this.link = null;
+    this.h = null;
+    this.transport = "usb";
+    this.onDisconnect = null;
+  }
+
+  isOpen() {
+    return this.link !== null;
+  }
+
+  openTransport(h) {
+    this.h = h;
+    let chosen;
+    try {
+      chosen = this.core.requestBoard();
+    } catch (e) {
+      queueMicrotask(() => h.onClose({ code: 0, reason: e.message }, false));
+      return;
+    }
+    chosen.then(
+      (link) => {
+        this.link = link;
+        this.onDisconnect = (ev) => {
+          if (this.link && this.link.isDevice(ev.device)) this.end("the board was unplugged");
+        };
+        navigator.usb.addEventListener("disconnect", this.onDisconnect);
+        this.readLoop(link);
+        h.onOpen();
+      },
+      (e) => h.onClose({ code: 0, reason: e.message }, false),
+    );
+  }
+
+  async readLoop(link) {
+    while (this.link === link) {
+      let frames;
+      try {
+        frames = await link.receive();
+      } catch (e) {
+        if (this.link === link) this.end(e.message);
+        return;
+      }
+      for (const f of frames) {
+        if (this.link !== link) return;
+        if (f instanceof Uint8Array) this.h.onFrame(f);
+        else this.emit("error", new StageError(f.message, { code: "malformed" }));
+      }
+    }
+  }
+
+  unreachable(ev) {
+    return new StageError(`could not open a board over USB: ${ev.reason}`, { code: "unreachable" });
+  }
+
+  sendFrame(bytes) {
+    const link = this.link;
+    link?.send(bytes).catch((e) => {
+      if (this.link === link) this.end(e.message);
+    });
+  }
+
+  closeTransport(reason) {
+    this.end(reason);
+  }
+
+  /** Ends the link once: closes the device, then the client's close. */
+  end(reason) {
+    const link = this.link;
+    if (!link) return;
+    this.link = null;
+    if (this.onDisconnect) navigator.usb.removeEventListener("disconnect", this.onDisconnect);
+    this.onDisconnect = null;
+    link.close().catch(() => {}).finally(() => link.free?.());
+    this.h?.onClose({ code: 0, reason }, true);
   }
 }

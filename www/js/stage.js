@@ -5,10 +5,12 @@
 // animation rate, every sample kept for Compare up to KEEP_WHOLE; the
 // bridge's record on disk has them all); jitter, trips and the e-stop; each
 // finished run in Compare beside the local ones. Other clients' runs on the
-// same stage are watched the same way. The transport is bridge.js; without
-// a connection the lab works as before.
+// same stage are watched the same way. Two roads, one client (bridge.js):
+// hw-bridge's WebSocket, or a piezolab board over WebUSB that runs the law
+// itself; everything after connecting is shared. Without a connection the
+// lab works as before.
 
-import { WebSocketStage, tokenFromUrl, bridgeUrl } from "./bridge.js";
+import { WebSocketStage, WebUsbStage, webUsbAvailable, tokenFromUrl, bridgeUrl } from "./bridge.js";
 import { Decimator, DECIMATE_BUCKETS, fmt } from "./plots.js";
 import { el } from "./form.js";
 
@@ -20,6 +22,8 @@ const KEEP_WHOLE = 1_000_000;
 const BASE = { y_d_um: "y_d", y_um: "y", u_v: "u", e_um: "e" };
 /** The token a tab was opened with, kept for reloads once it is out of the address bar. */
 const TOKEN_KEY = "piezolab.bridge.token";
+/** What a browser without WebUSB says, and where it points. */
+const NO_WEBUSB = "This browser has no WebUSB (Firefox and Safari do not offer it), so it cannot reach a board over USB: open the lab in Chrome or Edge, or run hw-bridge serve --backend serial:PATH on this computer with the board in DAQ mode and connect with its token above.";
 
 /**
  * Wires the panel. `ctx` is the lab's side: {core, status, experiment(),
@@ -68,6 +72,7 @@ export function setupStage(ctx) {
     $("#estop").hidden = !on;
     $("#pso-stage").hidden = !on;
     $("#bridge-connect").disabled = s === "connecting";
+    $("#usb-connect").disabled = s === "connecting" || !webUsbAvailable(ctx.core);
     $("#bridge-connect").textContent = s === "connecting" ? "Connecting…" : "Connect";
     const ctl = s === "controller";
     $("#bridge-run").textContent = ctl ? "Run on stage" : "Queue on stage";
@@ -127,6 +132,32 @@ export function setupStage(ctx) {
     c.queueStatus().catch((e) => say(e.message, "error"));
   }
 
+  /** A board over WebUSB: the browser's chooser opens from this click. */
+  async function connectUsb() {
+    if (!webUsbAvailable(ctx.core)) {
+      say(NO_WEBUSB, "error");
+      return;
+    }
+    setState("connecting");
+    firstQueue = true;
+    say("Choose the board in the browser's list…");
+    const c = new WebUsbStage(ctx.core, { name: "lab" });
+    wire(c);
+    try {
+      // connect() asks for the device before its first await: still inside the click.
+      await c.connect();
+    } catch (e) {
+      setState("offline");
+      say(`${e.message}. A board shows in the list when it is plugged in and runs the piezolab firmware (hw-bridge/firmware-stm32); on Linux, a udev rule may be needed to let the browser open it.`, "error");
+      return;
+    }
+    client = c;
+    setState(c.role);
+    say(`Connected to the board ${c.welcome.backend} over USB: it runs the law itself, the page loads, starts, stops and watches.`);
+    ctx.status(`Connected to the board ${c.welcome.backend} over USB`);
+    c.queueStatus().catch((e) => say(e.message, "error"));
+  }
+
   function wire(c) {
     c.on("role", ({ role }) => {
       setState(role);
@@ -155,8 +186,17 @@ export function setupStage(ctx) {
         live.ended = true;
         live.cut = true;
       }
-      const cut = live?.cut ? ` The live run #${live.run} was cut off at sample ${live.k}; the bridge parks the stage when its controlling client goes, and its record on disk is complete.` : "";
-      say(ev.byUser ? `Disconnected from the stage.${cut}` : `The connection to the stage closed (code ${ev.code}${ev.reason ? `: ${ev.reason}` : ""}): the bridge stopped or restarted, or the network went away.${cut} Connect again to go on.`, ev.byUser ? "info" : "error");
+      const usb = ev.transport === "usb";
+      const kept = live?.received ? ` The ${live.received} samples that reached this page are kept: Save received (CSV).` : "";
+      const cut = live?.cut
+        ? usb
+          ? ` The live run #${live.run} was cut off at sample ${live.k}: the board parks the stage itself when its host goes silent (its watchdog), or its output is at the safe value already if it lost power.${kept}`
+          : ` The live run #${live.run} was cut off at sample ${live.k}; the bridge parks the stage when its controlling client goes, and its record on disk is complete.${kept}`
+        : "";
+      const lost = usb
+        ? `The board went away (${ev.reason || "closed"}).${cut} Plug it in and connect again to go on.`
+        : `The connection to the stage closed (code ${ev.code}${ev.reason ? `: ${ev.reason}` : ""}): the bridge stopped or restarted, or the network went away.${cut} Connect again to go on.`;
+      say(ev.byUser ? `Disconnected from the stage.${cut}` : lost, ev.byUser ? "info" : "error");
       ctx.status(ev.byUser ? "Disconnected from the stage" : "The connection to the stage closed", ev.byUser ? "info" : "error");
     });
   }
@@ -287,6 +327,7 @@ export function setupStage(ctx) {
     }
     l.k = Math.max(l.k, m.first_k + rows);
     l.received += rows;
+    $("#bridge-save").hidden = !l.whole;
     l.dirty = true;
   }
 
@@ -365,7 +406,33 @@ export function setupStage(ctx) {
     }
   };
 
+  /** The samples of the last live run that reached the page, as core's trace CSV. */
+  function saveReceived() {
+    const l = live;
+    if (!l?.whole || !l.received) return;
+    const n = l.k;
+    const c = l.columns.length;
+    const values = new Float64Array(n * c);
+    for (let j = 0; j < c; j++) {
+      const col = l.dst[j];
+      for (let r = 0; r < n; r++) values[r * c + j] = col[r];
+    }
+    const csv = ctx.core.telemetryCsv(l.ts, l.columns, values);
+    const a = el("a", { href: URL.createObjectURL(new Blob([csv], { type: "text/csv" })), download: `stage-run-${l.run}-received.csv` });
+    a.click();
+    setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+    window.piezolab.stage.saved = csv;
+  }
+
   $("#bridge-connect").addEventListener("click", connect);
+  $("#usb-connect").addEventListener("click", connectUsb);
+  $("#bridge-save").addEventListener("click", saveReceived);
+  if (!webUsbAvailable(ctx.core)) {
+    $("#usb-connect").disabled = true;
+    $("#usb-hint").textContent = NO_WEBUSB;
+  } else {
+    $("#usb-hint").textContent = "A piezolab board (a NUCLEO-H743ZI2 with the firmware of hw-bridge/firmware-stm32) runs the law itself and talks to this page over WebUSB: nothing to install on this computer.";
+  }
   $("#bridge-token").addEventListener("keydown", (ev) => { if (ev.key === "Enter") connect(); });
   $("#bridge-disconnect").addEventListener("click", () => client?.disconnect());
   $("#bridge-run").addEventListener("click", runOnStage);

@@ -144,7 +144,7 @@ pub fn test() -> Result<(), String> {
         .current_dir(&root))?;
     let e2e = root.join("tests").join("e2e");
     ensure_npm(&e2e, "playwright-core")?;
-    for test in ["lab.mjs", "bridge.mjs"] {
+    for test in ["lab.mjs", "bridge.mjs", "usb.mjs"] {
         run(Command::new("node").arg(e2e.join(test)).current_dir(&root))?;
     }
     Ok(())

@@ -80,6 +80,14 @@ use piezolab_device::Device;
 use jitter::Jitter;
 use telemetry::Ring;
 
+/// The board's USB vendor id: pid.codes, the open-hardware vendor id
+/// (its product ids are given to open projects).
+pub const USB_VID: u16 = 0x1209;
+
+/// The class code of the board's WebUSB interface (vendor-specific): the
+/// lab asks the browser for devices of [`USB_VID`] with such an interface.
+pub const VENDOR_CLASS: u8 = 0xFF;
+
 /// The host watchdog of controller mode: a run whose host has said nothing
 /// (the lab sends a heartbeat every 100 ms) for this long trips, ms. As
 /// `hw-bridge serve`'s default.
@@ -117,6 +125,11 @@ pub struct BoardFacts {
     /// Its converters, as DAQ mode announces them (`HelloAck`).
     pub caps: Caps,
 }
+
+/// How the board reads an experiment file: core's
+/// [`ExperimentFile::parse`] on the board; the lab's wasm passes its own
+/// (one typed reader of the schema instead of two, the same errors).
+pub type Parser = fn(&str) -> Result<ExperimentFile, ConfigError>;
 
 /// A run waiting for the stage.
 #[derive(Debug)]
@@ -162,6 +175,7 @@ enum JobKind {
     Parse {
         seq: u32,
         text: String,
+        parse: Parser,
     },
     Build {
         queued: Box<Queued>,
@@ -211,11 +225,9 @@ impl Job {
     /// Does the work (thread mode; may take milliseconds and allocate).
     pub fn run(self) -> Done {
         Done(match self.0 {
-            JobKind::Parse { seq, text } => DoneKind::Parsed {
+            JobKind::Parse { seq, text, parse } => DoneKind::Parsed {
                 seq,
-                result: ExperimentFile::parse(&text)
-                    .and_then(Experiment::new)
-                    .map(Box::new),
+                result: parse(&text).and_then(Experiment::new).map(Box::new),
             },
             JobKind::Build { queued, stage, sim } => {
                 let result = build_live(&queued, stage, sim);
@@ -300,6 +312,7 @@ pub struct Board {
     holder: Holder,
     /// Controller mode runs each experiment on its own simulated stage.
     sim: bool,
+    parse: Parser,
     // ---- the lab link (controller mode)
     lab_rx: StreamDecoder,
     lab_tx: Vec<u8>,
@@ -329,11 +342,25 @@ pub struct Board {
 impl Board {
     /// A board whose converters are `stage` (holding its safe output).
     pub fn new(stage: Box<dyn Stage>, facts: BoardFacts) -> Self {
+        Self::with_parser(stage, facts, false, ExperimentFile::parse)
+    }
+
+    /// A simulated board: each run of controller mode uses the
+    /// experiment's own simulated stage (its `[stage]` section, built for
+    /// its sample time), as `hw-bridge --backend sim` does; `stage` is what
+    /// DAQ mode and the `Welcome` see. For the lab's WebUSB test double and
+    /// the host tests; `parse` reads the experiment files.
+    pub fn simulated(stage: Box<dyn Stage>, facts: BoardFacts, parse: Parser) -> Self {
+        Self::with_parser(stage, facts, true, parse)
+    }
+
+    fn with_parser(stage: Box<dyn Stage>, facts: BoardFacts, sim: bool, parse: Parser) -> Self {
         Self {
             facts,
             info: stage.info(),
             holder: Holder::Idle(stage),
-            sim: false,
+            sim,
+            parse,
             lab_rx: StreamDecoder::new(MAX_FRAME),
             lab_tx: Vec::with_capacity(LAB_TX_CAPACITY),
             scratch: Vec::with_capacity(ROWS_PER_FRAME * 8 * 16 + 64),
@@ -350,17 +377,6 @@ impl Board {
             daq_tx: Vec::new(),
             last_tick_us: None,
         }
-    }
-
-    /// A simulated board: each run of controller mode uses the
-    /// experiment's own simulated stage (its `[stage]` section, built for
-    /// its sample time), as `hw-bridge --backend sim` does; `stage` is what
-    /// DAQ mode and the `Welcome` see. For the lab's WebUSB test double and
-    /// the host tests.
-    pub fn simulated(stage: Box<dyn Stage>, facts: BoardFacts) -> Self {
-        let mut b = Self::new(stage, facts);
-        b.sim = true;
-        b
     }
 
     /// The board's facts.
@@ -763,7 +779,11 @@ impl Board {
             }
             ClientMsg::Load { text } => {
                 self.job_out = true;
-                Some(Job(JobKind::Parse { seq, text }))
+                Some(Job(JobKind::Parse {
+                    seq,
+                    text,
+                    parse: self.parse,
+                }))
             }
             ClientMsg::Start => {
                 self.started = true;

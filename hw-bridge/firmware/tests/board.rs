@@ -44,7 +44,7 @@ impl Host {
             caps: piezolab_device::sim_caps(Encoding::F64, 10_000),
         };
         let board = if sim {
-            Board::simulated(st, facts)
+            Board::simulated(st, facts, ExperimentFile::parse)
         } else {
             Board::new(st, facts)
         };
