@@ -4,7 +4,8 @@
 //!   platform descriptor with the landing page, no endpoints);
 //! - interface 1: the lab link, vendor class, bulk IN and OUT of 64 bytes,
 //!   carrying [`Board::lab_receive`] / [`Board::lab_outgoing`] (the lab's
-//!   WebUSB transport claims this one);
+//!   WebUSB transport claims the first vendor-class interface with bulk
+//!   endpoints: this one);
 //! - interfaces 2 and 3: CDC-ACM, the serial device of
 //!   `hw-bridge --backend serial:PATH`, carrying [`Board::daq_receive`] /
 //!   [`Board::daq_outgoing`].
@@ -31,16 +32,16 @@ use embassy_usb::driver::{Endpoint, EndpointError, EndpointIn, EndpointOut};
 use embassy_usb::msos::{self, windows_version};
 use embassy_usb::types::InterfaceNumber;
 use embassy_usb::{Builder, UsbVersion};
-use piezolab_firmware::Board;
+use piezolab_firmware::{Board, USB_VID, VENDOR_CLASS};
 use static_cell::StaticCell;
 
 use crate::sample_clock::{now_us, with_board};
 
-/// pid.codes, the open-source hardware vendor ID.
-pub const USB_VID: u16 = 0x1209;
-/// Our product ID under pid.codes. TO BE REGISTERED (a pull request to
-/// pid.codes' registry) before any board ships; until then it is only
-/// picked, and must be checked free there.
+/// Our product ID under pid.codes (the library's [`USB_VID`]). TO BE
+/// REGISTERED (a pull request to pid.codes' registry) before any board
+/// ships; until then it is only picked, and must be checked free there.
+/// The lab does not filter on it: it asks for [`USB_VID`] with a
+/// vendor-class interface.
 pub const USB_PID: u16 = 0x9E20;
 /// The lab, offered by Chrome as the landing page when the board is
 /// plugged in.
@@ -140,14 +141,14 @@ pub async fn run(otg: Peri<'static, USB_OTG_FS>, dp: Peri<'static, PA12>, dm: Pe
 
     // Interface 1: the lab link.
     let (mut lab_in, mut lab_out) = {
-        let mut func = builder.function(0xFF, 0x00, 0x00);
+        let mut func = builder.function(VENDOR_CLASS, 0x00, 0x00);
         func.msos_feature(msos::CompatibleIdFeatureDescriptor::new("WINUSB", ""));
         func.msos_feature(msos::RegistryPropertyFeatureDescriptor::new(
             "DeviceInterfaceGUIDs",
             msos::PropertyData::RegMultiSz(DEVICE_INTERFACE_GUIDS),
         ));
         let mut iface = func.interface();
-        let mut alt = iface.alt_setting(0xFF, 0x00, 0x00, None);
+        let mut alt = iface.alt_setting(VENDOR_CLASS, 0x00, 0x00, None);
         let ep_in = alt.endpoint_bulk_in(None, PACKET as u16);
         let ep_out = alt.endpoint_bulk_out(None, PACKET as u16);
         (ep_in, ep_out)
