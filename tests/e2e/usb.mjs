@@ -133,8 +133,12 @@ try {
   // Unplugged mid-run.
   await p.fill('[data-path="run.duration_s"] input', "20");
   await p.locator('[data-path="run.duration_s"] input').blur();
+  // The panels take the change (validated) before the run goes.
+  await p.waitForFunction(() => window.piezolab.experiment.run.duration_s === 20 && !document.querySelector("#bridge-run").disabled, null, { timeout: 10000 });
   await p.click("#bridge-run");
-  await p.waitForFunction(() => { const l = window.piezolab.stage.live; return l && !l.ended && l.received > 400; }, null, { timeout: 30000 });
+  await p.waitForFunction(() => { const l = window.piezolab.stage.live; return l && !l.ended && l.received > 400; }, null, { timeout: 30000 }).catch(async (e) => {
+    throw new Error(`${e.message}: the live run ${JSON.stringify(await p.evaluate(() => window.piezolab.stage.live))}, the panel says "${await message(p)}", the board ${JSON.stringify(await p.evaluate(() => window.__usbDouble.board))}`);
+  });
   const before = await p.evaluate(() => window.piezolab.stage.live);
   await p.evaluate(() => window.__usbDouble.unplug(1000));
   await untilState(p, ["offline"]);
