@@ -201,6 +201,16 @@ fn test(quick: bool) -> Result<(), String> {
             ],
         ),
         cargo_step(
+            "the board firmware's library on thumbv7em (no_std, core reading files)",
+            &[
+                "check",
+                "-p",
+                "piezolab-firmware",
+                "--target",
+                "thumbv7em-none-eabihf",
+            ],
+        ),
+        cargo_step(
             "core on wasm32",
             &[
                 "check",
