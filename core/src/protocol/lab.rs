@@ -530,6 +530,14 @@ fn read_header(r: &mut Reader<'_>, frame_len: usize) -> Result<(u8, u32), Decode
     Ok((kind, seq))
 }
 
+/// True for a `Load` or `Tune` frame, read from its header alone: the
+/// requests that carry a whole experiment file, which an end with a
+/// real-time loop (a board) may refuse cheaply while a run is live rather
+/// than copy and parse the file beside its sample clock.
+pub fn carries_file(frame: &[u8]) -> bool {
+    matches!(frame.first(), Some(&kind::LOAD | &kind::TUNE))
+}
+
 /// The `seq` of a frame's header, or 0 if it is too short to have one: the
 /// seq an error reply to a frame that failed to decode echoes.
 pub fn seq_of(frame: &[u8]) -> u32 {

@@ -135,21 +135,27 @@ impl BoardStage {
 }
 
 impl Stage for BoardStage {
+    /// The limits controller mode's guard enforces on the board: those of
+    /// the stage the thesis measured and this board is wired to, the
+    /// PS1H80-030U behind a PH301 (core's preset constants, the simulated
+    /// stage's own): its output range, its amplifier's slew limit
+    /// (0.3 A into about 2 µF) and its travel with a 10 % margin, each
+    /// inside what the converters can say (the travel one code inside the
+    /// ADC's ends, so that a saturated converter, a sensor unplugged,
+    /// reads outside and trips). DAQ mode takes its limits from the host's
+    /// `Configure` instead.
     fn info(&self) -> StageInfo {
+        use piezolab_core::stage::sim::{PS1H80_SLEW_V_PER_S, PS1H80_TRAVEL_UM, PS1H80_U_RANGE};
         let dac = CAPS.dac();
         let adc = CAPS.adc();
         StageInfo {
             name: "board:nucleo-h743zi2",
-            u_min_v: dac.from_code(0),
-            u_max_v: dac.from_code(dac.max_code()),
+            u_min_v: dac.from_code(0).max(PS1H80_U_RANGE.0),
+            u_max_v: dac.from_code(dac.max_code()).min(PS1H80_U_RANGE.1),
             u_safe_v: U_SAFE_V,
-            // The converter adds no slew limit of its own; the host's
-            // Configure sets the one the amplifier and stage need.
-            slew_v_per_s: f64::INFINITY,
-            // One code inside either end: a saturated converter (sensor
-            // unplugged, conditioner overloaded) reads outside and trips.
-            y_min_um: adc.from_code(1),
-            y_max_um: adc.from_code(adc.max_code() - 1),
+            slew_v_per_s: PS1H80_SLEW_V_PER_S,
+            y_min_um: adc.from_code(1).max(PS1H80_TRAVEL_UM.0),
+            y_max_um: adc.from_code(adc.max_code() - 1).min(PS1H80_TRAVEL_UM.1),
             timing: StageTiming::HostPaced {
                 min_ts_s: f64::from(CAPS.min_ts_ns) * 1e-9,
             },

@@ -488,7 +488,17 @@ impl Board {
         self.lab_heard_us = now_us;
         let mut replies: Vec<ServerMsg> = Vec::new();
         let inbox = &mut self.inbox;
+        // A file is taken between runs only: copying and reading it would
+        // share the processor with a running law's sample clock.
+        let running = matches!(self.holder, Holder::Run(_) | Holder::Lent);
         self.lab_rx.feed(bytes, |r| match r {
+            Ok(frame) if running && lab::carries_file(frame) => replies.push(error(
+                lab::seq_of(frame),
+                ErrorCode::Busy,
+                "",
+                "the board takes a new experiment between runs only: wait for the run's \
+                 summary (or stop it)",
+            )),
             Ok(frame) => match ClientMsg::decode(frame) {
                 Ok((seq, msg)) => inbox.push_back((seq, msg)),
                 Err(e) => replies.push(lab::error_reply(lab::seq_of(frame), &e)),
@@ -616,7 +626,7 @@ impl Board {
     pub fn complete(&mut self, done: Done, now_us: u64) {
         self.job_out = false;
         match done.0 {
-            DoneKind::Parsed { seq, result } => match result {
+            DoneKind::Parsed { seq, result } => match result.and_then(|e| self.fits(e)) {
                 Ok(exp) => {
                     if self.waiting.len() >= MAX_WAITING {
                         self.send(&error(
@@ -729,6 +739,26 @@ impl Board {
     }
 
     // ------------------------------------------------------------ internals
+
+    /// An experiment this board can run: its sample time no shorter than
+    /// the converters and the sample clock serve (a real board's
+    /// `min_ts_s`; a simulated one runs any).
+    fn fits(&self, exp: Box<Experiment>) -> Result<Box<Experiment>, ConfigError> {
+        if let stage::StageTiming::HostPaced { min_ts_s } = self.info.timing
+            && exp.ts < min_ts_s * (1.0 - 1e-12)
+        {
+            return Err(ConfigError::invalid(
+                "run.sample_time_s",
+                format!(
+                    "{} s is shorter than this board serves: at least {} s ({} kHz at most)",
+                    exp.ts,
+                    min_ts_s,
+                    1e-3 / min_ts_s
+                ),
+            ));
+        }
+        Ok(exp)
+    }
 
     /// Controller mode would take the stage: a run waits and the queue runs.
     fn wants_stage(&self) -> bool {

@@ -10,7 +10,7 @@ use piezolab_core::protocol::lab::{ClientMsg, ErrorCode, ServerMsg};
 use piezolab_core::protocol::stream::{self, StreamDecoder};
 use piezolab_core::runner;
 use piezolab_core::safety::TripReason;
-use piezolab_core::stage::{self, StageConfig};
+use piezolab_core::stage::{self, Stage, StageConfig, StageError, StageInfo, StageTiming};
 use piezolab_firmware::{Board, BoardFacts, MAX_FRAME, WATCHDOG_MS};
 
 const GOLDEN: &str = include_str!("../../../tests/golden/experiment.toml");
@@ -507,4 +507,77 @@ fn healthy_follows_the_clock() {
     h.ticks(10);
     assert!(h.board.healthy(h.now_us + 1000));
     assert!(!h.board.healthy(h.now_us + 100_000));
+}
+
+/// A file arriving while a run is live is refused at once, from its
+/// header, without being read: reading it would share the processor with
+/// the law's sample clock. Between runs it is taken.
+#[test]
+fn a_file_during_a_run_is_refused_busy() {
+    let mut h = Host::new(false);
+    h.hello();
+    h.load_and_start(&short("kind = \"pid\"\nkp = 0.1\nki = 0.75\nkd = 1.0", 0.2));
+    h.ticks(20);
+    let s = h.send(ClientMsg::Load {
+        text: GOLDEN.into(),
+    });
+    let (code, _, msg) = h.error_of(s).unwrap();
+    assert_eq!(code, ErrorCode::Busy, "{msg}");
+    assert!(msg.contains("between runs"), "{msg}");
+    h.run_to_summary(2000);
+    let s = h.send(ClientMsg::Load {
+        text: GOLDEN.into(),
+    });
+    assert!(h.acked(s), "{:?}", h.error_of(s));
+}
+
+/// A real board serves sample times down to its converters' and clock's
+/// limit: a faster experiment is refused at `Load`, naming the key.
+#[test]
+fn a_board_refuses_a_sample_time_it_cannot_serve() {
+    struct Slow(Box<dyn Stage>);
+    impl Stage for Slow {
+        fn info(&self) -> StageInfo {
+            StageInfo {
+                timing: StageTiming::HostPaced { min_ts_s: 50e-6 },
+                ..self.0.info()
+            }
+        }
+        fn read(&mut self) -> Result<f64, StageError> {
+            self.0.read()
+        }
+        fn write(&mut self, u_v: f64) -> Result<(), StageError> {
+            self.0.write(u_v)
+        }
+    }
+    let st = Slow(stage::build(&StageConfig::default(), 0.0005).unwrap());
+    let facts = BoardFacts {
+        name: "board:slow",
+        caps: piezolab_device::sim_caps(Encoding::Codes, 50_000),
+    };
+    let mut h = Host::new(false);
+    h.board = Board::new(Box::new(st), facts);
+    h.hello();
+    let s = h.send(ClientMsg::Load {
+        text: at_ts(
+            "kind = \"pid\"\nkp = 0.1\nki = 0.75\nkd = 1.0",
+            0.01,
+            0.00001,
+        ),
+    });
+    let (code, path, msg) = h.error_of(s).unwrap();
+    assert_eq!(
+        (code, path.as_str()),
+        (ErrorCode::Refused, "run.sample_time_s"),
+        "{msg}"
+    );
+    assert!(msg.contains("20 kHz at most"), "{msg}");
+    let s = h.send(ClientMsg::Load {
+        text: at_ts(
+            "kind = \"pid\"\nkp = 0.1\nki = 0.75\nkd = 1.0",
+            0.01,
+            0.00005,
+        ),
+    });
+    assert!(h.acked(s), "{:?}", h.error_of(s));
 }
