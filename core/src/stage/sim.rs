@@ -90,8 +90,42 @@ pub const PS1H80_MECHANICS: Mechanics = Mechanics {
     gain_um_per_v: 0.7131,
 };
 
+/// The parts of the chain that the experiment file does not reach, gathered
+/// so that calibration and diagnosis (docs/calibration.md) can change or
+/// switch off one of them at a time. [`Chain::PS1H80`] is the preset.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Chain {
+    /// The mechanics.
+    pub mechanics: Mechanics,
+    /// The amplifier's first-order pole, Hz; `f64::INFINITY` takes it out
+    /// (the amplifier output follows the DAQ at once).
+    pub amp_bandwidth_hz: f64,
+    /// The DAQ's 16-bit output and input and the sensor's 2 nm resolution;
+    /// false: no quantisation anywhere (diagnosis only).
+    pub quantise: bool,
+    /// The sensor noise's corner, Hz: the noise is white noise through a
+    /// first-order low-pass at this frequency, scaled to keep `noise_um`
+    /// RMS; `f64::INFINITY`: white.
+    pub noise_corner_hz: f64,
+    /// The amplifier's output noise, RMS V at the piezo, drawn once a sample
+    /// and held: a real motion of the stage, filtered by the mechanics.
+    pub amp_noise_v: f64,
+}
+
+impl Chain {
+    /// The `ps1h80` preset's chain.
+    pub const PS1H80: Chain = Chain {
+        mechanics: PS1H80_MECHANICS,
+        amp_bandwidth_hz: AMP_BANDWIDTH_HZ,
+        quantise: true,
+        noise_corner_hz: f64::INFINITY,
+        amp_noise_v: 0.0,
+    };
+}
+
 /// Stream ids of [`Rng::stream`] for the stage's random sources.
 const STREAM_SENSOR: u64 = 1;
+const STREAM_AMPLIFIER: u64 = 2;
 
 type M4 = [[f64; 4]; 4];
 
@@ -281,6 +315,12 @@ pub struct SimStage {
     noise: f64,
     rng: Rng,
     range: (f64, f64),
+    /// [`Chain::quantise`].
+    quantise: bool,
+    /// Coloured sensor noise: (pole ρ, input scale √(1 − ρ²), state); ρ = 0: white.
+    colour: (f64, f64, f64),
+    /// [`Chain::amp_noise_v`] and its stream.
+    amp_noise: (f64, Rng),
 }
 
 /// The end of sub-step `i` (1..=n) of a sample of `ts` s: the grid on which
@@ -341,6 +381,22 @@ impl SimStage {
         substeps: usize,
         mech: &Mechanics,
     ) -> Result<Self, ConfigError> {
+        let chain = Chain {
+            mechanics: *mech,
+            ..Chain::PS1H80
+        };
+        Self::with_chain(cfg, ts, substeps, &chain)
+    }
+
+    /// As [`SimStage::new`] with another [`Chain`] (for calibration and
+    /// diagnosis: one part changed or switched off at a time).
+    pub fn with_chain(
+        cfg: &StageConfig,
+        ts: f64,
+        substeps: usize,
+        chain: &Chain,
+    ) -> Result<Self, ConfigError> {
+        let mech = &chain.mechanics;
         cfg.validate()?;
         if !(ts.is_finite() && ts > 0.0) {
             return Err(ConfigError::OutOfRange {
@@ -403,7 +459,20 @@ impl SimStage {
         } else {
             None
         };
-        let tau = 1.0 / (core::f64::consts::TAU * AMP_BANDWIDTH_HZ);
+        if !(chain.amp_bandwidth_hz > 0.0) {
+            return Err(ConfigError::OutOfRange {
+                path: "stage.amp_bandwidth_hz".into(),
+                value: chain.amp_bandwidth_hz,
+                range: "(0, inf]".into(),
+                equation: "",
+            });
+        }
+        // No pole: a time constant far below every sub-step (0.1 ns).
+        let tau = if chain.amp_bandwidth_hz.is_finite() {
+            1.0 / (core::f64::consts::TAU * chain.amp_bandwidth_hz)
+        } else {
+            1e-10
+        };
         let mut disc = alloc::vec::Vec::with_capacity(substeps);
         let mut amp_decay = alloc::vec::Vec::with_capacity(substeps);
         let mut t0 = 0.0;
@@ -430,6 +499,16 @@ impl SimStage {
             noise: cfg.noise_um.unwrap_or(PS1H80_NOISE_UM),
             rng: Rng::stream(cfg.seed, STREAM_SENSOR),
             range: (lo, hi),
+            quantise: chain.quantise,
+            colour: {
+                let rho = if chain.noise_corner_hz.is_finite() {
+                    libm::exp(-core::f64::consts::TAU * chain.noise_corner_hz * ts)
+                } else {
+                    0.0
+                };
+                (rho, libm::sqrt(1.0 - rho * rho), 0.0)
+            },
+            amp_noise: (chain.amp_noise_v, Rng::stream(cfg.seed, STREAM_AMPLIFIER)),
         };
         s.h = s.hyst.update(0.0);
         Ok(s)
@@ -480,10 +559,18 @@ impl Stage for SimStage {
     fn read(&mut self) -> Result<f64, StageError> {
         let mut y = self.x[0];
         if self.noise > 0.0 {
-            y += self.noise * self.rng.normal();
+            let w = self.rng.normal();
+            let (rho, scale, n) = self.colour;
+            let n = if rho > 0.0 { rho * n + scale * w } else { w };
+            self.colour.2 = n;
+            y += self.noise * n;
         }
-        let y = quantise(y, SENSOR_RESOLUTION_UM);
-        let y = daq(y / CONDITIONER_UM_PER_V) * CONDITIONER_UM_PER_V;
+        let y = if self.quantise {
+            let y = quantise(y, SENSOR_RESOLUTION_UM);
+            daq(y / CONDITIONER_UM_PER_V) * CONDITIONER_UM_PER_V
+        } else {
+            y
+        };
         if y.is_finite() {
             Ok(y)
         } else {
@@ -495,7 +582,17 @@ impl Stage for SimStage {
         if !u_v.is_finite() {
             return Err(StageError::NotFinite);
         }
-        let target = (daq(u_v / AMP_GAIN) * AMP_GAIN).clamp(AMP_RANGE_V.0, AMP_RANGE_V.1);
+        let dac = if self.quantise {
+            daq(u_v / AMP_GAIN) * AMP_GAIN
+        } else {
+            u_v
+        };
+        let dac = if self.amp_noise.0 > 0.0 {
+            dac + self.amp_noise.0 * self.amp_noise.1.normal()
+        } else {
+            dac
+        };
+        let target = dac.clamp(AMP_RANGE_V.0, AMP_RANGE_V.1);
         let f = self.force();
         let c = self.creep.as_ref().map_or(0.0, Creep::output);
         let (mut x0, mut x1) = (self.x[0], self.x[1]);
