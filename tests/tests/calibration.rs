@@ -432,3 +432,15 @@ fn explore() {
     let id = identify(&v);
     print_rows(&v, &r, &id);
 }
+
+/// The calibration of the ps1h80 preset's mechanics ([`Chain::PS1H80`]'s):
+/// `cargo test --release -p piezolab-tests --test calibration -- --ignored --nocapture calibrate_ps1h80`.
+#[test]
+#[ignore]
+fn calibrate_ps1h80() {
+    let v = default_variant();
+    let m = calibrate_mechanics(&v, [580.4, 0.295, 0.7131]);
+    let mut c = v.clone();
+    c.chain.mechanics = m;
+    println!("identified {:?}", identify(&c));
+}

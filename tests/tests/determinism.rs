@@ -86,27 +86,6 @@ fn golden_digest() {
     );
 }
 
-/// The trace did not move when the digest's definition changed (word-wise,
-/// row-major and streamed, instead of byte-wise FNV-1a over each column in
-/// turn): under the old definition the golden trace still hashes to the old
-/// golden, 3d51248c0cc25a65. When the trace moves deliberately, delete this
-/// test with the old golden.
-#[test]
-fn trace_unchanged_by_the_digest_change() {
-    let out = run(GOLDEN);
-    let t = &out.trace;
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for col in [&t.y_d, &t.y, &t.u, &t.e].into_iter().chain(&t.signals) {
-        for x in col {
-            for b in x.to_bits().to_le_bytes() {
-                h ^= u64::from(b);
-                h = h.wrapping_mul(0x0000_0100_0000_01b3);
-            }
-        }
-    }
-    assert_eq!(format!("{h:016x}"), "3d51248c0cc25a65");
-}
-
 /// The streamed digest is the trace's, row by row: the same experiment
 /// gives one digest through `Loop` with and without a trace.
 #[test]

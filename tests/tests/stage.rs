@@ -2,7 +2,7 @@
 //! convergence, external forces.
 
 use piezolab_core::ident::{self, Excitation};
-use piezolab_core::stage::sim::{Mechanics, SUBSTEPS, SimStage};
+use piezolab_core::stage::sim::{SUBSTEPS, SimStage};
 use piezolab_core::stage::{
     DisturbanceConfig, DisturbanceKind, HysteresisKind, Stage, StageConfig,
 };
@@ -10,141 +10,16 @@ use piezolab_core::stage::{
 const TS: f64 = 5e-4;
 const THESIS: [f64; 4] = [0.1993, 0.3411, 0.4283, 0.2873];
 
-fn identify_with(cfg: &StageConfig, mech: &Mechanics, exc: &Excitation) -> ident::ArxFit {
-    let mut st = SimStage::with(cfg, TS, SUBSTEPS, mech).unwrap();
-    let u = ident::random_steps(exc, TS);
-    let mut y = Vec::with_capacity(u.len());
-    for &uk in &u {
-        y.push(st.read().unwrap());
-        st.write(uk).unwrap();
-    }
-    ident::fit_arx(&u, &y, 2, 2).unwrap()
-}
-
 fn coeffs(f: &ident::ArxFit) -> [f64; 4] {
     [f.model.a[0], f.model.a[1], f.model.b[0], f.model.b[1]]
 }
 
-fn cost(cfg: &StageConfig, x: &[f64; 3]) -> f64 {
-    let mech = Mechanics {
-        wn_rad_s: std::f64::consts::TAU * x[0],
-        zeta: x[1],
-        gain_um_per_v: x[2],
-    };
-    if !(x[0] > 100.0 && x[1] > 0.01 && x[1] < 1.0 && x[2] > 0.0) {
-        return 1e9;
-    }
-    let mut c = 0.0;
-    for seed in 1..=3 {
-        let exc = Excitation {
-            seed,
-            ..Excitation::default()
-        };
-        let f = identify_with(cfg, &mech, &exc);
-        let th = coeffs(&f);
-        for i in 0..4 {
-            c += (th[i] - THESIS[i]).powi(2);
-        }
-        let g = f.model.static_gain() / 0.4646 - 1.0;
-        c += g * g;
-    }
-    c
-}
-
-/// The calibration procedure of the ps1h80 preset's mechanics (run with
-/// `cargo test --release -p piezolab-tests --test stage -- --ignored --nocapture calibrate`):
-/// Nelder-Mead over (f_n, ζ, K) minimising the squared distance of the
-/// identified coefficients (three excitation seeds) to (2.2), plus the squared
-/// relative static-gain error.
-#[test]
-#[ignore]
-fn calibrate_ps1h80() {
-    let cfg = StageConfig::default();
-    let mut simplex: Vec<[f64; 3]> = vec![
-        [580.4, 0.295, 0.7],
-        [620.0, 0.295, 0.7],
-        [580.4, 0.25, 0.7],
-        [580.4, 0.295, 0.75],
-    ];
-    let mut f: Vec<f64> = simplex.iter().map(|x| cost(&cfg, x)).collect();
-    for it in 0..200 {
-        let mut idx: Vec<usize> = (0..4).collect();
-        idx.sort_by(|&a, &b| f[a].total_cmp(&f[b]));
-        simplex = idx.iter().map(|&i| simplex[i]).collect();
-        f = idx.iter().map(|&i| f[i]).collect();
-        if it % 20 == 0 {
-            println!("{it}: {:?} {}", simplex[0], f[0]);
-        }
-        let mut c = [0.0; 3];
-        for p in &simplex[..3] {
-            for j in 0..3 {
-                c[j] += p[j] / 3.0;
-            }
-        }
-        let lerp = |t: f64| -> [f64; 3] {
-            let mut r = [0.0; 3];
-            for j in 0..3 {
-                r[j] = c[j] + t * (simplex[3][j] - c[j]);
-            }
-            r
-        };
-        let xr = lerp(-1.0);
-        let fr = cost(&cfg, &xr);
-        if fr < f[0] {
-            let xe = lerp(-2.0);
-            let fe = cost(&cfg, &xe);
-            if fe < fr {
-                simplex[3] = xe;
-                f[3] = fe;
-            } else {
-                simplex[3] = xr;
-                f[3] = fr;
-            }
-        } else if fr < f[2] {
-            simplex[3] = xr;
-            f[3] = fr;
-        } else {
-            let xc = lerp(0.5);
-            let fc = cost(&cfg, &xc);
-            if fc < f[3] {
-                simplex[3] = xc;
-                f[3] = fc;
-            } else {
-                let best = simplex[0];
-                for i in 1..4 {
-                    for (x, b) in simplex[i].iter_mut().zip(best) {
-                        *x = b + 0.5 * (*x - b);
-                    }
-                    f[i] = cost(&cfg, &simplex[i]);
-                }
-            }
-        }
-    }
-    let best = simplex[0];
-    println!(
-        "best f_n = {} Hz, zeta = {}, K = {} um/V, cost {}",
-        best[0], best[1], best[2], f[0]
-    );
-    let mech = Mechanics {
-        wn_rad_s: std::f64::consts::TAU * best[0],
-        zeta: best[1],
-        gain_um_per_v: best[2],
-    };
-    let fit = identify_with(&cfg, &mech, &Excitation::default());
-    println!(
-        "identified {:?} gain {} fit {} res {}",
-        coeffs(&fit),
-        fit.model.static_gain(),
-        fit.fit_pct,
-        fit.residual_rms_um
-    );
-}
-
 /// Calibration (Sec. 2.3.2): the thesis's own identification (random steps
 /// 0–5 V held 10–50 ms, 2 kHz, least squares, n = m = 2) on the full default
-/// chain (Prandtl-Ishlinskii hysteresis, creep, 3 nm noise, quantisation)
+/// chain (Prandtl-Ishlinskii hysteresis, creep, 2 nm noise, quantisation)
 /// gives back (2.2): each coefficient within 0.02 and the static gain within
-/// 3 %. Before calibration (the mechanics of (2.2) itself in the chain) a1
+/// 3 % (the calibration is `calibrate_ps1h80` in tests/tests/calibration.rs).
+/// Before calibration (the mechanics of (2.2) itself in the chain) a1
 /// came out 0.10 and the gain 0.30 µm/V, so the bounds are far tighter than
 /// the effect calibrated away, and ~4× the seed-to-seed spread (≈ 0.005).
 #[test]
@@ -269,8 +144,9 @@ fn mean_reading(st: &mut SimStage, u: f64, n: usize) -> f64 {
 }
 
 /// Creep (Sec. 1.2.2): under a held 20 V step from rest, the default stage
-/// drifts by 1–2 % of its displacement per decade of time (0.2 → 2 s and
-/// 2 → 20 s, readings averaged over 10 ms), the size real stacks show; with
+/// drifts by 1–2 % of its displacement per decade of time (1 → 10 s and
+/// 10 → 100 s, readings averaged over 10 ms; the bank's fastest element is
+/// 0.5 s), the size real stacks show; with
 /// `creep = false` it does not drift (< 0.05 %).
 #[test]
 fn creep_drift_per_decade_in_band() {
@@ -287,12 +163,12 @@ fn creep_drift_per_decade_in_band() {
         k += 20;
         mean_reading(st, 20.0, 20)
     };
-    let y = [at(&mut st, 0.2), at(&mut st, 2.0), at(&mut st, 20.0)];
+    let y = [at(&mut st, 1.0), at(&mut st, 10.0), at(&mut st, 100.0)];
     for w in y.windows(2) {
         drift.push((w[1] - w[0]) / w[0]);
     }
     println!(
-        "y(0.2, 2, 20 s) = {y:.4?} um, drift per decade {:.3?} %",
+        "y(1, 10, 100 s) = {y:.4?} um, drift per decade {:.3?} %",
         drift.iter().map(|d| d * 100.0).collect::<Vec<_>>()
     );
     for d in &drift {
@@ -474,8 +350,9 @@ fn major_loop_through_the_chain() {
 /// Every hysteresis model runs in the chain (creep off, no noise): the
 /// hysteretic ones give a loop 8–16 % of the stroke wide at mid-range (each
 /// is normalised to the same ≈ 12 % default major loop), `none` gives no
-/// loop; the stroke is the same ≈ 46 µm for all (the normalisation contract
-/// of the hysteresis module), and doubling the sub-steps moves none of these
+/// loop; the stroke is the same ≈ 46 µm for all hysteretic ones (the
+/// normalisation contract of the hysteresis module), and ≈ 30 µm for `none`,
+/// the linear stage at the small-signal gain (0.46 µm/V × 65 V), and doubling the sub-steps moves none of these
 /// figures by more than 1e-6.
 #[test]
 fn every_hysteresis_model_in_the_chain() {
@@ -503,7 +380,12 @@ fn every_hysteresis_model_in_the_chain() {
         } else {
             assert!((0.08..=0.16).contains(&gap), "{kind:?}: {gap}");
         }
-        assert!((top - 46.36).abs() < 0.5, "{kind:?}: {top}");
+        let stroke = if kind == HysteresisKind::None {
+            46.36 * piezolab_core::stage::sim::small_signal_fraction()
+        } else {
+            46.36
+        };
+        assert!((top - stroke).abs() < 0.5, "{kind:?}: {top}");
         assert!(end.abs() < 0.05, "{kind:?}: {end}");
         for (a, b) in [(top, top2), (gap, gap2), (end, end2)] {
             assert!((a - b).abs() < 1e-6, "{kind:?}: {a} vs {b}");

@@ -25,7 +25,10 @@ pub enum Preset {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum HysteresisKind {
-    /// A linear stage.
+    /// A linear stage. On `ps1h80`: linear at the small-signal gain (the
+    /// Prandtl-Ishlinskii model's slope after a reversal times the
+    /// mechanics' gain, ≈ 0.46 µm/V, the gain of (2.2)), so a law designed
+    /// on (2.2) controls it; see [`super::sim::small_signal_fraction`].
     None,
     /// Prandtl-Ishlinskii (1.2)–(1.5).
     PrandtlIshlinskii,
@@ -117,7 +120,7 @@ pub struct StageConfig {
     /// Creep on or off; preset's if absent (ps1h80: on; nominal: off).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub creep: Option<bool>,
-    /// Sensor noise, RMS µm; preset's if absent (ps1h80: 0.003; nominal: 0).
+    /// Sensor noise, RMS µm; preset's if absent (ps1h80: 0.002; nominal: 0).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub noise_um: Option<f64>,
     /// The seed of every random draw of the run.

@@ -18,7 +18,7 @@
 //! ρ = 2.
 //!
 //! Every element is slow against the sample period (τ_min ≥ 2 ms by
-//! validation, 0.1 s by default, against Ts = 0.5 ms): the bank is updated
+//! validation, 0.5 s by default, against Ts = 0.5 ms): the bank is updated
 //! once per sample, not per sub-step, by the exact discretisation for an
 //! input held over the sample (`xᵢ += (1 − e^{−Ts/τᵢ})(h − xᵢ)`, factors
 //! computed at construction), with h the hysteresis output at the end of the
@@ -42,7 +42,12 @@ pub struct CreepParams {
     /// of the step per decade); typical 0.01–0.02, allowed [0, 0.1].
     pub rate_per_decade: f64,
     /// The fastest element's time constant, s: creep starts being visible
-    /// about this long after a step; default 0.1 s, allowed [0.002, 1000].
+    /// about this long after a step; default 0.5 s, allowed [0.002, 1000].
+    /// Chosen (the thesis gives no creep data): 0.5 s keeps the fast end of
+    /// the bank out of the identification's 10–50 ms holds (Sec. 2.3.2);
+    /// with 0.1 s the 2nd-order ARX fit absorbed the creep by pulling a1 from
+    /// 0.20 to 0.10, which the mechanics then had to compensate by a lower
+    /// damping that made the sliding-mode laws ring (docs/calibration.md).
     pub tau_min_s: f64,
     /// The slowest element's time constant, s: creep stops after a few of
     /// these; default 1000 s, allowed (tau_min_s, 1e7].
@@ -56,7 +61,7 @@ impl Default for CreepParams {
     fn default() -> Self {
         Self {
             rate_per_decade: 0.015,
-            tau_min_s: 0.1,
+            tau_min_s: 0.5,
             tau_max_s: 1000.0,
             elements_per_decade: 2,
         }
@@ -200,7 +205,11 @@ mod tests {
     /// time for every decade well inside [τ_min, τ_max] (the log(t) law).
     #[test]
     fn drift_per_decade_is_gamma() {
-        let p = CreepParams::default();
+        // The law holds for τ_min ≪ t ≪ τ_max: a bank from 0.1 s, read from 0.1 s.
+        let p = CreepParams {
+            tau_min_s: 0.1,
+            ..CreepParams::default()
+        };
         // The update is exact for any step: 1 ms steps, 2000 s of time.
         let ts = 1e-3;
         let mut c = Creep::new(&p, ts).unwrap();

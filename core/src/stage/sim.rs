@@ -66,8 +66,13 @@ pub const DAQ_BITS: u32 = 16;
 pub const SENSOR_RESOLUTION_UM: f64 = 0.002;
 /// The signal conditioner's scale, µm per V (SAB101: 0–100 µm to 0–10 V).
 pub const CONDITIONER_UM_PER_V: f64 = 10.0;
-/// The default sensor noise, RMS µm.
-pub const PS1H80_NOISE_UM: f64 = 0.003;
+/// The default sensor noise, RMS µm: fitted to Fig. 2.6 (Sec. 2.6.1), where
+/// the pseudo MPC holds a 5 µm step with a steady RMSTE of 0.0035 µm and a
+/// MAXTE of 0.01 µm, "almost same as noise level"; the same law on this
+/// chain gives 0.0037 µm and 0.013 µm with 2 nm RMS (with the former 3 nm:
+/// 0.0050 and 0.017 µm). 2 nm is also the sensor's stated resolution
+/// (Sec. 2.3.1).
+pub const PS1H80_NOISE_UM: f64 = 0.002;
 
 /// The mass-spring-damper of the stage: `ẍ + 2ζωₙẋ + ωₙ²x = ωₙ²(K·v_eff + f)`
 /// with v_eff the effective voltage out of hysteresis and creep (V) and f the
@@ -82,12 +87,14 @@ pub struct Mechanics {
     pub gain_um_per_v: f64,
 }
 
-/// The calibrated mechanics of the `ps1h80` preset: f_n = ωₙ/2π = 600.45 Hz,
-/// ζ = 0.2600, K = 0.7131 µm/V (see [`SimStage`], "Calibration").
+/// The calibrated mechanics of the `ps1h80` preset: f_n = ωₙ/2π = 591.89 Hz,
+/// ζ = 0.2819, K = 0.7194 µm/V, fitted so that the identification of
+/// Sec. 2.3.2 gives (2.2) (see [`SimStage`], "Calibration"); close to the
+/// resonance of (2.2) itself (580.4 Hz, ζ = 0.295, THESIS-NOTES).
 pub const PS1H80_MECHANICS: Mechanics = Mechanics {
-    wn_rad_s: 2.0 * core::f64::consts::PI * 600.45,
-    zeta: 0.2600,
-    gain_um_per_v: 0.7131,
+    wn_rad_s: 2.0 * core::f64::consts::PI * 591.89,
+    zeta: 0.2819,
+    gain_um_per_v: 0.7194,
 };
 
 /// The parts of the chain that the experiment file does not reach, gathered
@@ -240,8 +247,8 @@ impl Discrete {
 /// ([`PS1H80_U_RANGE`]) is 30 µm at 0.4646 µm/V; `u_min_v`/`u_max_v` override it
 /// (the amplifier still saturates at 0 and 150 V). The identification's
 /// "0–5 V" (Sec. 2.3.2) is then 0–5 V at the piezo, ≈ 0–2.3 µm. With
-/// the calibrated chain the major-loop gain is 0.71 µm/V (see Calibration),
-/// so the 65 V range is ample (≈ 46 µm on the major loop).
+/// the calibrated chain the major-loop gain is 0.72 µm/V (see Calibration),
+/// so the 65 V range is ample (≈ 47 µm on the major loop).
 ///
 /// # The chain
 /// - Amplifier: first-order pole at 6 kHz ([`AMP_BANDWIDTH_HZ`]).
@@ -256,7 +263,7 @@ impl Discrete {
 ///   drive of the mechanics as output-equivalent displacement, so a static
 ///   force of A µm deflects by A µm; evaluated at the start of each sample and
 ///   held over it.
-/// - Sensor: Gaussian noise of `noise_um` RMS (default 0.003 µm, stream 1 of
+/// - Sensor: Gaussian noise of `noise_um` RMS (default 0.002 µm, stream 1 of
 ///   the seed), rounded to the sensor's 2 nm resolution, then the conditioner
 ///   (10 µm/V) and the DAQ input (±10 V, 16 bit, ≈ 3.05 nm a code).
 ///
@@ -268,28 +275,36 @@ impl Discrete {
 /// creep, noise, quantisation all on) gives back (2.2).
 ///
 /// Why the mechanics are not simply those of (2.2) (ωₙ = 2π·580.4 rad/s,
-/// ζ = 0.295, K = 0.4646 µm/V, THESIS-NOTES): in that chain the identification
-/// returns a = (0.10, 0.32), b = (0.26, 0.17), gain 0.30 µm/V. Three effects
-/// bias it: the Prandtl-Ishlinskii model's play operators do not engage on
-/// 0–5 V excursions from rest, so the small-signal gain is its linear term
-/// (0.64 of the major-loop slope); creep's slow rise, which a second-order
-/// ARX model can only absorb by pulling its poles (a1 drops by ≈ 0.1); and
-/// the 6 kHz amplifier pole, which moves weight from b1 to b2.
+/// ζ = 0.295, K = 0.4646 µm/V, THESIS-NOTES): three effects bias the
+/// identification. The Prandtl-Ishlinskii model's play operators do not
+/// engage on 0–5 V excursions from rest, so the small-signal gain is its
+/// linear term (0.64 of the major-loop slope): K is raised by 1/0.64. The
+/// 6 kHz amplifier pole moves weight from b1 to b2 (to about (0.400, 0.314),
+/// THESIS-NOTES). Creep's slow rise, which a second-order ARX model can only
+/// absorb by pulling its poles: with the creep bank's fastest element at
+/// 0.1 s (the former default) a1 dropped from 0.20 to 0.10, and the
+/// calibration compensated it with f_n = 600.45 Hz, ζ = 0.26, mechanics
+/// whose closed loop differed from (2.2) enough to make DSMC with λ = 0.1
+/// overshoot 18 % (docs/calibration.md). With the fastest element at 0.5 s
+/// ([`super::creep::CreepParams`]) the bias is small and the calibrated
+/// mechanics stay near (2.2)'s.
 ///
-/// Procedure (`calibrate_ps1h80` in tests/tests/stage.rs, ignored by
+/// Procedure (`calibrate_ps1h80` in tests/tests/calibration.rs, ignored by
 /// default, run with `--ignored --nocapture`): Nelder-Mead over (f_n, ζ, K)
-/// minimising, summed over three excitation seeds, the squared distance of
-/// the identified (a1, a2, b1, b2) to (2.2) plus the squared relative
-/// static-gain error. Result: f_n = 600.45 Hz, ζ = 0.2600, K = 0.7131 µm/V
-/// ([`PS1H80_MECHANICS`]). Identified with the default excitation (seed 1):
-/// a = (0.2056, 0.3425), b = (0.4288, 0.2901), static gain 0.4644 µm/V,
-/// simulated-output fit 97.2 %, one-step residual 0.026 µm (the test
-/// `calibration_identifies_thesis_model` asserts every coefficient within
-/// 0.02 and the gain within 3 %).
+/// minimising, summed over three excitation seeds, the squared relative
+/// distance of the identified (a1, a2, b1, b2) to (2.2) plus the squared
+/// relative static-gain error. Result: f_n = 591.89 Hz, ζ = 0.2819,
+/// K = 0.7194 µm/V ([`PS1H80_MECHANICS`]). Identified with the default
+/// excitation (seed 1): a = (0.2035, 0.3339), b = (0.4145, 0.3002), static
+/// gain 0.4649 µm/V (every coefficient within 4.5 % of (2.2)),
+/// simulated-output fit 98.2 %, one-step residual 0.018 µm (before: a =
+/// (0.2056, 0.3425), b = (0.4288, 0.2901), fit 97.2 %, residual 0.026 µm).
+/// The test `calibration_identifies_thesis_model` asserts every coefficient
+/// within 0.02 and the gain within 3 %.
 ///
 /// Consequence, by design: the stage's gain is amplitude dependent, as the
-/// thesis observes (Sec. 2.3.2): 0.46 µm/V on small excursions, 0.71 µm/V on
-/// the major loop (≈ 46 µm at 65 V; the nominal 30 µm are reached at ≈ 42 V
+/// thesis observes (Sec. 2.3.2): 0.46 µm/V on small excursions, 0.72 µm/V on
+/// the major loop (≈ 47 µm at 65 V; the nominal 30 µm are reached at ≈ 42 V
 /// on the major loop; no end stop is modelled). The thesis's references
 /// (≤ 13 µm) stay well inside the range.
 #[derive(Clone, Debug)]
@@ -341,6 +356,18 @@ fn substep_grid(i: usize, n: usize, ts: f64, tau: f64) -> f64 {
     }
     let total = -libm::expm1(-ts / tau);
     -tau * libm::log1p(-(i as f64 / n as f64) * total)
+}
+
+/// The slope of the preset's Prandtl-Ishlinskii model right after a
+/// reversal, as a fraction of its major-loop slope: its linear term K of
+/// (1.5) (0.64 with the defaults). `hysteresis = "none"` scales the
+/// mechanics' gain by it, so the linear stage is the small-signal stage.
+pub fn small_signal_fraction() -> f64 {
+    super::hysteresis::PrandtlIshlinskii::new(
+        &super::hysteresis::PiParams::default(),
+        HYSTERESIS_V_MAX,
+    )
+    .map_or(1.0, |m| m.linear_gain())
 }
 
 /// Rounds `x` to a multiple of `q`.
@@ -453,6 +480,15 @@ impl SimStage {
         let v_max = HYSTERESIS_V_MAX;
         let kind = cfg.hysteresis.unwrap_or(HysteresisKind::PrandtlIshlinskii);
         let hyst = Hysteresis::new(kind, cfg, v_max)?;
+        // `hysteresis = "none"`: the linear stage at the small-signal gain,
+        // the gain the identification of Sec. 2.3.2 sees (K_lin·K ≈ 0.46 µm/V,
+        // (2.2)'s), not the major loop's K (0.72 µm/V, 1.55 times the model:
+        // beyond what DSMC, DISMC or MPC designed on (2.2) tolerate).
+        let gain = if kind == HysteresisKind::None {
+            mech.gain_um_per_v * small_signal_fraction()
+        } else {
+            mech.gain_um_per_v
+        };
         let creep = if cfg.creep.unwrap_or(true) {
             let p = cfg.creep_model.clone().unwrap_or_default();
             Some(Creep::new(&p, ts)?)
@@ -486,7 +522,7 @@ impl SimStage {
         let mut s = Self {
             disc,
             amp_decay,
-            gain: mech.gain_um_per_v,
+            gain,
             hyst,
             creep,
             x: [0.0; 2],
@@ -695,7 +731,8 @@ mod tests {
         let mech = Mechanics {
             wn_rad_s: core::f64::consts::TAU * 580.4,
             zeta: 0.295,
-            gain_um_per_v: 0.4646,
+            // `hysteresis = "none"` runs at the small-signal fraction of K.
+            gain_um_per_v: 0.4646 / small_signal_fraction(),
         };
         let mut s = SimStage::with(&linear(), 5e-4, SUBSTEPS, &mech).unwrap();
         let (mut y0, mut y1, mut u1) = (0.0, 0.0, 0.0);
