@@ -153,6 +153,11 @@ impl Experiment {
             warnings: &mut warnings,
         };
         control::build(&file.controller, &mut design)?;
+        // A stage whose small-signal gain departs from the law's model by
+        // more than the law tolerates (crate::stage::MODEL_GAIN_TOLERANCE).
+        if let Some(w) = crate::stage::model_mismatch_warning(&file.stage, &file.controller) {
+            warnings.push(w);
+        }
         Ok(Self {
             file,
             ts,

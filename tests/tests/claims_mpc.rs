@@ -1,7 +1,7 @@
 //! The thesis's claims about MPC and pseudo MPC (Chapter 2, Sec. 2.6),
 //! reproduced on the simulated stages: `nominal` is the plant the theorems
 //! speak of (the ARX model (2.2) itself); `ps1h80` is the realistic simulated
-//! PS1H80 stage (hysteresis, creep, amplifier, sensor noise 0.003 µm RMS).
+//! PS1H80 stage (hysteresis, creep, amplifier, sensor noise 0.002 µm RMS).
 //!
 //! Each test names the figure or section it reproduces. Where the simulation
 //! does not reproduce a claim, the test is called `known_deviation_...`,
@@ -21,7 +21,7 @@ use piezolab_core::{Experiment, ExperimentFile};
 
 const TS: f64 = 0.0005;
 /// The ps1h80 stage's sensor noise, RMS µm.
-const NOISE: f64 = 0.003;
+const NOISE: f64 = 0.002;
 const PS1H80: &str = "preset = \"ps1h80\"";
 const NOMINAL: &str = "preset = \"nominal\"";
 
@@ -77,8 +77,9 @@ fn round(x: f64) -> usize {
 /// 0.0035 µm RMSTE, 0.01 µm MAXTE), both as (2.80) prints it and with this
 /// project's default disturbance estimate −q_p p̂_k, which extrapolates the
 /// sensor noise (p̂ = 2p_{k−1} − p_{k−2}) and so raises the error a little.
-/// Measured: thesis law 9 samples, RMSTE_ss 0.0039 µm, MAXTE_ss 0.017 µm;
-/// default 8 samples, RMSTE_ss 0.0051 µm.
+/// Measured (noise 2 nm RMS): thesis law 10 samples, RMSTE_ss 0.0030 µm,
+/// MAXTE_ss 0.011 µm; default 8 samples, RMSTE_ss 0.0037 µm, MAXTE_ss
+/// 0.011 µm (row 1 of tests/tests/calibration.rs checks the factor 1.5).
 #[test]
 fn pseudo_mpc_step_settles_in_about_8_samples_fig_2_6() {
     for (name, ctrl) in [("thesis (2.80)", PSEUDO_THESIS), ("default", &pseudo(5))] {

@@ -471,7 +471,7 @@ fn ppf_vs_pid_fig_3_33() {
 /// e chatters by about K_sw/(1 + λ) ≈ 0.018 µm) plus the small-λ ringing on
 /// the hysteretic stage (λ = 0.1 in Table 3.1; see
 /// `known_deviation_dsmc_small_lambda_rings_on_ps1h80`) plus the sensor
-/// noise (0.003 µm RMS) passed through the model inversion. The thesis's
+/// noise (0.002 µm RMS) passed through the model inversion. The thesis's
 /// measured errors are smaller than the chatter alone, which suggests that
 /// its sensor path filtered it.
 #[test]

@@ -178,3 +178,84 @@ pub fn build(cfg: &StageConfig, ts: f64) -> Result<Box<dyn Stage>, ConfigError> 
         Preset::Nominal => Box::new(nominal::NominalStage::new(cfg, ts)?),
     })
 }
+
+/// The small-signal static gain of the stage `cfg` describes, µm/V: what the
+/// identification of Sec. 2.3.2 sees and what a law designed on (2.1) needs
+/// its model's static gain to match. `ps1h80`: the mechanics' K times the
+/// hysteresis model's slope after a reversal (Prandtl-Ishlinskii: its linear
+/// term K of (1.5); `none`: [`sim::small_signal_fraction`]); `nominal`: its
+/// model's static gain. `None` where the model has no closed-form slope
+/// (Bouc-Wen, Preisach, Maxwell slip) or its parameters are invalid.
+pub fn small_signal_gain(cfg: &StageConfig) -> Option<f64> {
+    match cfg.preset {
+        Preset::Nominal => Some(
+            cfg.model
+                .clone()
+                .unwrap_or_else(crate::model::ArxModel::thesis)
+                .static_gain(),
+        ),
+        Preset::Ps1h80 => {
+            let k = sim::PS1H80_MECHANICS.gain_um_per_v;
+            match cfg.hysteresis.unwrap_or(HysteresisKind::PrandtlIshlinskii) {
+                HysteresisKind::None => Some(k * sim::small_signal_fraction()),
+                HysteresisKind::PrandtlIshlinskii => {
+                    let d = hysteresis::PiParams::default();
+                    let p = cfg.prandtl_ishlinskii.as_ref().unwrap_or(&d);
+                    hysteresis::PrandtlIshlinskii::new(p, sim::HYSTERESIS_V_MAX)
+                        .ok()
+                        .map(|m| k * m.linear_gain())
+                }
+                _ => None,
+            }
+        }
+    }
+}
+
+/// How far the stage's small-signal gain may stray from the law's model
+/// before the run is warned, as a ratio: ±30 %. Chosen from the laws'
+/// one-step inversion (3.10): the loop sees the gain ratio ρ = K_stage/K_model
+/// through e_{k+1} ≈ (1 − ρ)(…) and the disturbance estimate (2.16)
+/// extrapolates that miss by up to 3 at the Nyquist frequency, so
+/// |1 − ρ| · 3 < 1 is the margin (docs/calibration.md: at ρ = 1.55, the
+/// former `hysteresis = "none"`, DSMC with λ = 0.1 loses the 10 Hz sine).
+pub const MODEL_GAIN_TOLERANCE: f64 = 0.3;
+
+/// The warning `stage-model-mismatch` when the law of `controller` designs
+/// on a model (2.1) (it has a `model` parameter) whose static gain differs
+/// from the stage's small-signal gain ([`small_signal_gain`]) by more than
+/// [`MODEL_GAIN_TOLERANCE`]; `None` otherwise, or when either gain is unknown.
+pub fn model_mismatch_warning(
+    cfg: &StageConfig,
+    controller: &crate::params::Params,
+) -> Option<crate::error::Warning> {
+    use crate::params::Value;
+    let Some(Value::Str(kind)) = controller.get("kind") else {
+        return None;
+    };
+    let info = crate::control::law(kind)?;
+    if !info
+        .params
+        .iter()
+        .any(|p| p.name == crate::model::MODEL_SPEC.name)
+    {
+        return None;
+    }
+    let mut r = crate::params::ParamReader::new(controller, "controller", &["kind"]);
+    let model = crate::model::ArxModel::read(&mut r).ok()?;
+    let k_model = model.static_gain();
+    let k_stage = small_signal_gain(cfg)?;
+    let ratio = k_stage / k_model;
+    if !(ratio.is_finite() && k_model > 0.0) || (ratio - 1.0).abs() <= MODEL_GAIN_TOLERANCE {
+        return None;
+    }
+    Some(crate::error::Warning {
+        code: "stage-model-mismatch",
+        message: alloc::format!(
+            "{kind}: the stage's small-signal gain {k_stage:.4} um/V is {ratio:.2} times the \
+             static gain {k_model:.4} um/V of the law's model (2.1); beyond +/-{:.0} % the one-step \
+             inversion (3.10) with the estimate (2.16) may ring or lose the reference: identify \
+             the stage and give the law its model",
+            MODEL_GAIN_TOLERANCE * 100.0
+        ),
+    })
+}

@@ -495,7 +495,7 @@ impl SimStage {
         } else {
             None
         };
-        if !(chain.amp_bandwidth_hz > 0.0) {
+        if chain.amp_bandwidth_hz.is_nan() || chain.amp_bandwidth_hz <= 0.0 {
             return Err(ConfigError::OutOfRange {
                 path: "stage.amp_bandwidth_hz".into(),
                 value: chain.amp_bandwidth_hz,
