@@ -157,7 +157,11 @@ fn lesson1_whole_stage_loop_depends_on_rate() {
     let base = lesson(L1);
     let slow = with_line(&base, "frequency_hz = 1.0", "frequency_hz = 0.2");
     let slow = with_line(&slow, "duration_s = 2.0", "duration_s = 10.0");
-    let slow = with_line(&slow, "steady_state_from_s = 0.5", "steady_state_from_s = 5.0");
+    let slow = with_line(
+        &slow,
+        "steady_state_from_s = 0.5",
+        "steady_state_from_s = 5.0",
+    );
     let (e1, o1) = run(&base);
     let (e2, o2) = run(&slow);
     let (w1, w2) = (loop_width(&o1, e1.k_ss), loop_width(&o2, e2.k_ss));
@@ -218,7 +222,10 @@ fn lesson2_settling_samples_weights_and_poles() {
         settling_samples(&slow),
         settling_samples(&fast),
     ];
-    eprintln!("settling samples: pseudo {}, mpc {}, mpc weight_u 10 {}, poles 0.6/0.5 {}, poles 0.1 {}", s[0], s[1], s[2], s[3], s[4]);
+    eprintln!(
+        "settling samples: pseudo {}, mpc {}, mpc weight_u 10 {}, poles 0.6/0.5 {}, poles 0.1 {}",
+        s[0], s[1], s[2], s[3], s[4]
+    );
     assert!((6.0..=10.0).contains(&k), "{k}");
     assert!(s[2] > s[1], "{s:?}");
     assert!(s[3] > s[0] && s[4] <= s[0], "{s:?}");
@@ -264,7 +271,11 @@ fn signal<'a>(o: &'a RunOutput, name: &str) -> &'a [f64] {
 fn lesson3_zone_kept_and_offset_of_the_conventional_zone() {
     let base = lesson(L3);
     let (exp, o) = run(&base);
-    let (e, up, lo) = (&o.trace.e, signal(&o, "zone_upper"), signal(&o, "zone_lower"));
+    let (e, up, lo) = (
+        &o.trace.e,
+        signal(&o, "zone_upper"),
+        signal(&o, "zone_lower"),
+    );
     let out = (exp.k_ss..e.len())
         .filter(|&k| e[k] > up[k] || e[k] < lo[k])
         .count();
@@ -275,8 +286,10 @@ fn lesson3_zone_kept_and_offset_of_the_conventional_zone() {
         t.iter().sum::<f64>() / t.len() as f64
     };
     let zone = |z: &str| {
-        run(&(with_line(&base, "zone = \"modified\"", &format!("zone = \"{z}\""))
-            + "delta_upper0 = 3.0\ndelta_lower0 = 1.0\n"))
+        run(
+            &(with_line(&base, "zone = \"modified\"", &format!("zone = \"{z}\""))
+                + "delta_upper0 = 3.0\ndelta_lower0 = 1.0\n"),
+        )
     };
     let (ec, c) = zone("conventional");
     let (em, m) = zone("modified");
@@ -349,6 +362,9 @@ fn lesson3_pid_degrades_faster_than_ppf_dsmc() {
 fn lesson4_starting_experiment_settles() {
     let (_, o) = run(&lesson("04-fractional-pso-fuzzy.md"));
     let m = o.summary.metrics;
-    eprintln!("fopid step: settling {:?} s, overshoot {:?} %", m.settling_time_s, m.overshoot_pct);
+    eprintln!(
+        "fopid step: settling {:?} s, overshoot {:?} %",
+        m.settling_time_s, m.overshoot_pct
+    );
     assert!(m.settling_time_s.is_some());
 }
