@@ -7,11 +7,15 @@ pub fn repo_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// The shared spec examples folder (`../shared/spec/examples` beside the repository).
+/// The shared spec examples folder: `$PIEZOLAB_EXAMPLES` if set, else
+/// `../shared/spec/examples` beside the repository (as README says).
 pub fn spec_examples() -> PathBuf {
-    repo_root()
-        .join("..")
-        .join("shared")
-        .join("spec")
-        .join("examples")
+    match std::env::var_os("PIEZOLAB_EXAMPLES") {
+        Some(p) if !p.is_empty() => PathBuf::from(p),
+        _ => repo_root()
+            .join("..")
+            .join("shared")
+            .join("spec")
+            .join("examples"),
+    }
 }

@@ -35,7 +35,18 @@ export function markdown(src) {
   const out = [];
   let list = null;
   let para = [];
+  let quote = [];
+  // A quote that opens with **Answer:** is a question's answer: collapsed
+  // until the class asks for it.
+  const endQuote = () => {
+    if (!quote.length) return;
+    const text = quote.join(" ");
+    const m = /^\*\*Answer:\*\*\s*(.*)$/.exec(text);
+    out.push(m ? `<details class="answer"><summary>Answer</summary><p>${inline(m[1])}</p></details>` : `<blockquote>${inline(text)}</blockquote>`);
+    quote = [];
+  };
   const flush = () => {
+    endQuote();
     if (para.length) out.push(`<p>${inline(para.join(" "))}</p>`);
     para = [];
     if (list) out.push(`</${list}>`);
@@ -51,6 +62,7 @@ export function markdown(src) {
     const line = raw.trimEnd();
     let m;
     if (!line.trim()) { flush(); continue; }
+    if (!/^>/.test(line)) endQuote();
     if ((m = /^(#{1,4})\s+(.*)$/.exec(line))) {
       flush();
       const n = Math.min(4, m[1].length + 1);
@@ -61,8 +73,9 @@ export function markdown(src) {
       if (list !== kind) { if (list) out.push(`</${list}>`); out.push(`<${kind}>`); list = kind; }
       out.push(`<li>${inline(m[1])}</li>`);
     } else if ((m = /^>\s?(.*)$/.exec(line))) {
-      flush();
-      out.push(`<blockquote>${inline(m[1])}</blockquote>`);
+      // Consecutive quote lines are one quote.
+      if (!quote.length) flush();
+      quote.push(m[1].trim());
     } else {
       if (list) { out.push(`</${list}>`); list = null; }
       para.push(line.trim());
