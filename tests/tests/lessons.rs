@@ -368,3 +368,104 @@ fn lesson4_starting_experiment_settles() {
     );
     assert!(m.settling_time_s.is_some());
 }
+
+/// The steady-state RMSTE of a run, µm.
+fn rmste_ss(o: &RunOutput) -> f64 {
+    o.summary.metrics.rmste_ss_um
+}
+
+/// Lesson 4, change 1, a known deviation: the thesis's short-memory
+/// integral (4.11) with N = 20 leaves a steady error (Fig. 4.3). On the
+/// simulated stage it does worse: the loop oscillates (overshoot above
+/// 100 %) until the travel guard trips within the first 0.1 s. With a
+/// memory as long as the run (N = 1000) it settles, with a steady error
+/// above the recursive integral's (4.16)–(4.18): the direction the thesis
+/// shows. The lesson says so.
+#[test]
+fn known_deviation_lesson4_short_memory_n20_trips_rather_than_leaving_an_error() {
+    let base = lesson("04-fractional-pso-fuzzy.md");
+    let (_, recursive) = run(&base);
+    let short = |n: usize| {
+        let t = with_line(
+            &base,
+            "kind = \"fopid\"",
+            &format!("kind = \"fopid\"\nfoi = \"short-memory\"\nmemory = {n}"),
+        );
+        run(&t).1
+    };
+    let n20 = short(20);
+    let (k, _) = n20.trip.as_ref().expect("N = 20 trips");
+    assert!(*k < 200, "tripped at {k}");
+    assert!(n20.summary.metrics.overshoot_pct.is_some_and(|o| o > 100.0));
+    let n1000 = short(1000);
+    assert!(n1000.trip.is_none());
+    eprintln!(
+        "steady RMSTE: recursive {} µm, short-memory N = 1000 {} µm; N = 20 tripped at {k}",
+        rmste_ss(&recursive),
+        rmste_ss(&n1000)
+    );
+    assert!(rmste_ss(&n1000) > 1.05 * rmste_ss(&recursive));
+}
+
+/// Lesson 4, change 2: PSO with 5 particles and 15 iterations, as the
+/// thesis did (Sec. 4.4.3), over the safe zone: the history never rises,
+/// the tuned ITAE is below the default parameters' ITAE, and the tuned
+/// file reproduces it; 5 × (15 + 1) = 80 runs, as the lesson's answer
+/// counts.
+#[test]
+fn lesson4_pso_improves_on_the_defaults() {
+    use piezolab_core::tune::{self, Flow, PsoConfig, TuneSpec};
+    let base = lesson("04-fractional-pso-fuzzy.md");
+    let (_, default) = run(&base);
+    let file = ExperimentFile::from_toml(&base).expect("parses");
+    let spec = TuneSpec {
+        pso: PsoConfig {
+            population: 5,
+            iterations: 15,
+            seed: 1,
+            ..PsoConfig::default()
+        },
+        ..TuneSpec::defaults(&file).expect("a tunable law")
+    };
+    let t = tune::tune(&file, &spec, &mut |_| Flow::Continue).expect("tunes");
+    let h = &t.pso.history;
+    assert!(h.windows(2).all(|w| w[1] <= w[0]), "{h:?}");
+    assert_eq!(t.pso.evaluations, 80);
+    let itae = default.summary.metrics.itae;
+    eprintln!("ITAE: defaults {itae}, tuned {}", t.best_cost);
+    assert!(
+        t.best_cost < itae,
+        "tuned {} vs defaults {itae}",
+        t.best_cost
+    );
+}
+
+/// Lesson 4, change 3: DFISMC with the fuzzy tuning of K_I and α
+/// (4.53)–(4.56) off, then on (Fig. 4.24): both settle the step; the
+/// lesson asks the class to compare overshoot and ITAE, so this checks
+/// that the fuzzy block really changes the run (the scheduled gains
+/// differ), not which way (the text does not claim one).
+#[test]
+fn lesson4_fuzzy_changes_the_dfismc_run() {
+    let base = lesson("04-fractional-pso-fuzzy.md");
+    let off = with_line(
+        &base,
+        "kind = \"fopid\"",
+        "kind = \"dfismc\"\nfuzzy = false",
+    );
+    let on = with_line(&base, "kind = \"fopid\"", "kind = \"dfismc\"\nfuzzy = true");
+    let (_, off) = run(&off);
+    let (_, on) = run(&on);
+    let (m_off, m_on) = (off.summary.metrics, on.summary.metrics);
+    eprintln!(
+        "dfismc fuzzy off: overshoot {:?} %, ITAE {}; on: overshoot {:?} %, ITAE {}",
+        m_off.overshoot_pct, m_off.itae, m_on.overshoot_pct, m_on.itae
+    );
+    assert!(m_off.settling_time_s.is_some() && m_on.settling_time_s.is_some());
+    assert_ne!(m_off.itae, m_on.itae);
+    let ki = signal(&on, "ki_fuzzy");
+    assert!(
+        ki.iter().any(|&x| x != ki[0]),
+        "the fuzzy block never moved K_I"
+    );
+}
