@@ -208,7 +208,9 @@ try {
   // rasterises in software next to other builds, so 60 frames a second is
   // what an idle machine shows (and a GPU), not a bound CI can hold.
   figures.load_average = (await import("node:os")).loadavg();
-  assert.ok(fps.fps100k >= 30, `an animation with 100k points on screen stalled: ${fps.fps100k} frames a second`);
+  // 10 frames a second: a stall, not a slow machine (22 was seen with two
+  // other builds beside the test; an idle machine shows 60).
+  assert.ok(fps.fps100k >= 10, `an animation with 100k points on screen stalled: ${fps.fps100k} frames a second`);
   await page.fill(fieldInput("run.duration_s"), "2");
   await page.locator(fieldInput("run.duration_s")).blur();
 
