@@ -22,7 +22,7 @@ use crate::error::ConfigError;
 use crate::experiment::{Experiment, ExperimentFile};
 use crate::metrics::Metrics;
 use crate::params::{Bound, ParamKind, ParamSpec, Params, Value, format_range, in_range};
-use crate::runner::Loop;
+use crate::runner::{ClosedLoop, Sink, StreamMetrics};
 use crate::safety::TripReason;
 use crate::stage::StageError;
 
@@ -415,15 +415,27 @@ pub fn apply(
 /// (a value the law refuses, such as μ∞ ≥ μ0) is [`EvalError::Refused`]; a run
 /// that diverges still has a finite trace (the runner clamps u to the
 /// actuator range), so it simply costs much.
+///
+/// Through [`Evaluator::evaluate_below`] a run stops early once its cost is
+/// sure to reach the bound: ITAE and the steady-state maximum only grow as
+/// samples come, and the steady-state RMSTE is at least
+/// √(Σe² so far / steady-state samples of the whole run). Every sum is
+/// taken in the same order as the run's metrics, so the bound is never
+/// above the cost the whole run would give (a sum of non-negative terms, a
+/// maximum, a division and a square root are monotone in IEEE arithmetic).
 #[derive(Clone, Debug)]
 pub struct SimEvaluator {
     exp: Experiment,
     info: &'static LawInfo,
     ranges: Vec<ParamRange>,
     objective: Objective,
-    /// The metrics of the last run (None before the first or after a refusal).
+    /// The metrics of the last run (None before the first, after a refusal,
+    /// or after a run stopped early by [`Evaluator::evaluate_below`]).
     pub last: Option<Metrics>,
 }
+
+/// Samples between two checks of a run's cost against its bound.
+const BOUND_CHECK_EVERY: usize = 64;
 
 impl SimEvaluator {
     /// An evaluator of the validated experiment `exp` over `ranges` (which
@@ -443,10 +455,10 @@ impl SimEvaluator {
             last: None,
         })
     }
-}
 
-impl Evaluator for SimEvaluator {
-    fn evaluate(&mut self, params: &[f64]) -> Result<f64, EvalError> {
+    /// The cost of `params`, or a value ≥ `bound` as soon as the cost is
+    /// sure to reach it (`bound` = +∞: the whole run, the exact cost).
+    fn run(&mut self, params: &[f64], bound: f64) -> Result<f64, EvalError> {
         self.last = None;
         write_values(
             &mut self.exp.file.controller,
@@ -457,13 +469,41 @@ impl Evaluator for SimEvaluator {
         )
         .map_err(|e| EvalError::Refused(e.to_string()))?;
         // Only the controller table changed since the experiment was
-        // validated: `Loop::untraced` builds (and so validates) the
+        // validated: `ClosedLoop::new_sim` builds (and so validates) the
         // controller again, and the stage from the unchanged, validated
-        // `[stage]`. The cost needs the metrics only: no trace is kept.
-        let mut l = Loop::untraced(&self.exp).map_err(|e| EvalError::Refused(e.to_string()))?;
-        l.run_to_end();
-        let out = l.finish();
-        match &out.trip {
+        // `[stage]`. The cost needs the metrics only: no trace, no digest.
+        let exp = &self.exp;
+        let mut cl = ClosedLoop::new_sim(exp).map_err(|e| EvalError::Refused(e.to_string()))?;
+        let mut m = StreamMetrics::new(exp.ts, exp.k_ss, exp.file.reference.as_step());
+        let check = bound < f64::INFINITY;
+        // Σe² over the steady-state samples so far, as `m` sums it, and how
+        // many steady-state samples the whole run has (RMSTE's bound).
+        let mut sum_e2_ss = 0.0;
+        let n_ss = exp.samples.saturating_sub(exp.k_ss);
+        loop {
+            if let Some(row) = cl.step() {
+                if check && row.k >= exp.k_ss && row.phase == crate::runner::Phase::Run {
+                    sum_e2_ss += row.e * row.e;
+                }
+                m.push(&row);
+            }
+            if cl.finished() {
+                break;
+            }
+            if check && cl.k() % BOUND_CHECK_EVERY == 0 && cl.trip_info().is_none() {
+                let so_far = m.metrics();
+                let reached = match self.objective {
+                    Objective::Itae => so_far.itae,
+                    Objective::Maxte => so_far.maxte_ss_um,
+                    Objective::Rmste if n_ss > 0 => libm::sqrt(sum_e2_ss / n_ss as f64),
+                    Objective::Rmste => 0.0,
+                };
+                if reached >= bound {
+                    return Ok(reached);
+                }
+            }
+        }
+        match cl.trip_info() {
             None => {}
             // A link that failed ends the tuning; any other trip (out of
             // travel, a non-finite output) ends this particle only, with
@@ -477,8 +517,22 @@ impl Evaluator for SimEvaluator {
                 )));
             }
         }
-        self.last = Some(out.summary.metrics);
-        Ok(self.objective.cost(&out.summary.metrics))
+        let metrics = m.metrics();
+        self.last = Some(metrics);
+        Ok(self.objective.cost(&metrics))
+    }
+}
+
+impl Evaluator for SimEvaluator {
+    fn evaluate(&mut self, params: &[f64]) -> Result<f64, EvalError> {
+        self.run(params, f64::INFINITY)
+    }
+
+    /// Stops the run once its cost is sure to reach `bound` (see
+    /// [`SimEvaluator`]); the simulated stage never loses its link, so a
+    /// run stopped early could not have ended the tuning either.
+    fn evaluate_below(&mut self, params: &[f64], bound: f64) -> Result<f64, EvalError> {
+        self.run(params, bound)
     }
 }
 
@@ -756,6 +810,61 @@ mod tests {
         assert_eq!(s.ranges.len(), 1);
         assert_eq!(s.ranges[0].display(), "[0, 0.3]");
         assert!(serde_json::from_str::<TuneRequest>(r#"{"populaton": 7}"#).is_err());
+    }
+
+    /// Stopping runs early at the particle's best changes nothing: the swarm
+    /// through `evaluate_below` gives the result, bit for bit, of the same
+    /// swarm whose every run goes to the end, for each objective.
+    #[test]
+    fn early_stop_changes_no_result() {
+        struct Whole(SimEvaluator);
+        impl Evaluator for Whole {
+            fn evaluate(&mut self, p: &[f64]) -> Result<f64, EvalError> {
+                self.0.evaluate(p)
+            }
+        }
+        let f = pid_file();
+        for objective in [Objective::Itae, Objective::Rmste, Objective::Maxte] {
+            let spec = TuneSpec {
+                pso: PsoConfig {
+                    population: 6,
+                    iterations: 6,
+                    ..PsoConfig::default()
+                },
+                objective,
+                ..TuneSpec::defaults(&f).unwrap()
+            };
+            let eval = || {
+                SimEvaluator::new(Experiment::new(f.clone()).unwrap(), &spec.ranges, objective)
+                    .unwrap()
+            };
+            let fast = tune_with(&f, &spec, &mut eval(), &mut |_| Flow::Continue).unwrap();
+            let whole = tune_with(&f, &spec, &mut Whole(eval()), &mut |_| Flow::Continue).unwrap();
+            assert_eq!(fast.pso, whole.pso, "{objective:?}");
+            assert_eq!(fast.best_cost.to_bits(), whole.best_cost.to_bits());
+            for (a, b) in fast.pso.history.iter().zip(&whole.pso.history) {
+                assert_eq!(a.to_bits(), b.to_bits());
+            }
+        }
+    }
+
+    /// A run whose cost reaches the bound may stop early with a value at or
+    /// above it; below the bound the cost is exact.
+    #[test]
+    fn evaluate_below_bound() {
+        let f = pid_file();
+        let ranges = default_ranges(control::law("pid").unwrap()).unwrap();
+        let mut e =
+            SimEvaluator::new(Experiment::new(f).unwrap(), &ranges, Objective::Itae).unwrap();
+        let p = [0.2, 0.5, 0.0];
+        let exact = e.evaluate(&p).unwrap();
+        assert_eq!(
+            e.evaluate_below(&p, exact * 2.0).unwrap().to_bits(),
+            exact.to_bits()
+        );
+        let cut = e.evaluate_below(&p, exact / 4.0).unwrap();
+        assert!(cut >= exact / 4.0 && cut <= exact, "{cut} vs {exact}");
+        assert!(e.last.is_none());
     }
 
     /// The simulated evaluator's cost is the run's ITAE, and the tuned file carries the best values.

@@ -216,6 +216,18 @@ impl fmt::Display for EvalError {
 pub trait Evaluator {
     /// The cost of `params`; lower is better.
     fn evaluate(&mut self, params: &[f64]) -> Result<f64, EvalError>;
+
+    /// The cost of `params` when the caller only acts on a cost below
+    /// `bound` (the swarm passes the particle's own best, P_best,i's cost:
+    /// a cost at or above it changes neither best). An evaluator may stop
+    /// the run as soon as the cost is known to be ≥ `bound` and return any
+    /// value ≥ `bound` instead; the swarm's result is then the same, bit for
+    /// bit. `bound` is +∞ when the exact cost is needed. The default runs
+    /// [`Evaluator::evaluate`] to the end.
+    fn evaluate_below(&mut self, params: &[f64], bound: f64) -> Result<f64, EvalError> {
+        let _ = bound;
+        self.evaluate(params)
+    }
 }
 
 /// Why the swarm stopped without a result.
@@ -393,9 +405,11 @@ impl Swarm {
         self.initialised && self.iteration >= self.cfg.iterations
     }
 
-    fn cost(&mut self, eval: &mut dyn Evaluator, i: usize) -> Result<f64, TuneError> {
+    /// One closed-loop run of particle i; only a cost below `bound` matters
+    /// (see [`Evaluator::evaluate_below`]).
+    fn cost(&mut self, eval: &mut dyn Evaluator, i: usize, bound: f64) -> Result<f64, TuneError> {
         self.evaluations += 1;
-        match eval.evaluate(&self.x[i]) {
+        match eval.evaluate_below(&self.x[i], bound) {
             Ok(c) if c.is_finite() => Ok(c.min(FAIL_COST)),
             Ok(_) | Err(EvalError::Refused(_)) => Ok(FAIL_COST),
             Err(EvalError::Fatal(m)) => Err(TuneError::Evaluator(m)),
@@ -422,7 +436,8 @@ impl Swarm {
     /// P_best = X (1b) and G_best = the best of them.
     fn initialise(&mut self, eval: &mut dyn Evaluator) -> Result<Progress, TuneError> {
         for i in 0..self.x.len() {
-            let c = self.cost(eval, i)?;
+            // P_best,i takes this cost whatever it is: the exact one is needed.
+            let c = self.cost(eval, i, f64::INFINITY)?;
             self.pbest_cost[i] = c;
             if c < self.gbest_cost {
                 self.gbest_cost = c;
@@ -468,8 +483,11 @@ impl Swarm {
                 // 2d: position (4.31); 2e: kept inside the safe zone.
                 self.x[i][d] = (xi + vel).clamp(lo, hi);
             }
-            // 2f: one closed-loop run.
-            let c = self.cost(eval, i)?;
+            // 2f: one closed-loop run. A cost ≥ P_best,i's (≥ G_best's)
+            // changes nothing below, so the run may stop once it is known
+            // to reach it (the evaluator's choice).
+            let bound = self.pbest_cost[i];
+            let c = self.cost(eval, i, bound)?;
             // 2g and 2h as printed update the bests when the new ITAE is
             // ≥ the old one, and 2h says "personal best" for the global best
             // (THESIS-NOTES): the text minimises the ITAE, so a best is
