@@ -410,6 +410,12 @@ impl ClosedLoop {
         self.ts
     }
 
+    /// Samples of reference preview the law reads beyond y_{d,k}: the run
+    /// asks for y_d up to sample `len() + preview()`.
+    pub fn preview(&self) -> usize {
+        self.preview.preview()
+    }
+
     /// The names of the law's signals (the columns after `e` in a row).
     pub fn signal_names(&self) -> &'static [&'static str] {
         self.law.signals
