@@ -22,6 +22,7 @@ use crate::error::ConfigError;
 use crate::experiment::{Experiment, ExperimentFile};
 use crate::metrics::Metrics;
 use crate::params::{Bound, ParamKind, ParamSpec, Params, Value, format_range, in_range};
+use crate::reference::ReferenceConfig;
 use crate::runner::{ClosedLoop, Sink, StreamMetrics};
 use crate::safety::TripReason;
 use crate::stage::StageError;
@@ -425,7 +426,13 @@ pub fn apply(
 /// maximum, a division and a square root are monotone in IEEE arithmetic).
 #[derive(Clone, Debug)]
 pub struct SimEvaluator {
+    /// The experiment, its reference replaced by shared samples once
+    /// [`SimEvaluator::share_reference`] made them.
     exp: Experiment,
+    /// The experiment's own reference.
+    reference: ReferenceConfig,
+    /// The number of shared reference samples, when in use.
+    table: Option<usize>,
     info: &'static LawInfo,
     ranges: Vec<ParamRange>,
     objective: Objective,
@@ -436,6 +443,10 @@ pub struct SimEvaluator {
 
 /// Samples between two checks of a run's cost against its bound.
 const BOUND_CHECK_EVERY: usize = 64;
+
+/// The longest run whose reference the evaluator samples once for every
+/// particle (8 MB of samples); longer runs compute it as they go.
+const SHARED_REFERENCE_MAX: usize = 1 << 20;
 
 impl SimEvaluator {
     /// An evaluator of the validated experiment `exp` over `ranges` (which
@@ -448,12 +459,39 @@ impl SimEvaluator {
         let info = law_of(&exp.file)?;
         check_ranges(info, ranges)?;
         Ok(Self {
+            reference: exp.file.reference.clone(),
+            table: None,
             exp,
             info,
             ranges: ranges.to_vec(),
             objective,
             last: None,
         })
+    }
+
+    /// Gives every particle's run the reference as samples computed once:
+    /// `len` values of `reference.value(k, ts)`, k = 0..len, the very calls
+    /// a run's preview makes, so each run sees the same bits without
+    /// computing a sine a sample. Only where that pays (not for a step or a
+    /// list of samples) and for runs of at most [`SHARED_REFERENCE_MAX`]
+    /// samples; `len` ≥ samples + preview + 1 covers every value a run asks
+    /// for (past the list's end a samples reference holds its last value,
+    /// which only the ramp after a trip would read, and a trip costs
+    /// [`FAIL_COST`] whatever the ramp does).
+    fn share_reference(&mut self, len: usize) {
+        let worth = !matches!(
+            self.reference,
+            ReferenceConfig::Step { .. } | ReferenceConfig::Samples { .. }
+        );
+        if !worth || len > SHARED_REFERENCE_MAX {
+            return;
+        }
+        let values = self.reference.samples(len, self.exp.ts);
+        self.exp.file.reference = ReferenceConfig::Samples {
+            values_um: Some(values),
+            file: None,
+        };
+        self.table = Some(len);
     }
 
     /// The cost of `params`, or a value ≥ `bound` as soon as the cost is
@@ -472,9 +510,20 @@ impl SimEvaluator {
         // validated: `ClosedLoop::new_sim` builds (and so validates) the
         // controller again, and the stage from the unchanged, validated
         // `[stage]`. The cost needs the metrics only: no trace, no digest.
+        let mut cl =
+            ClosedLoop::new_sim(&self.exp).map_err(|e| EvalError::Refused(e.to_string()))?;
+        let need = self.exp.samples + cl.preview() + 1;
+        if self.table.is_none_or(|len| len < need) {
+            let had = self.table;
+            self.share_reference(need.max(self.exp.samples + 64));
+            if self.table != had {
+                cl = ClosedLoop::new_sim(&self.exp)
+                    .map_err(|e| EvalError::Refused(e.to_string()))?;
+            }
+        }
         let exp = &self.exp;
-        let mut cl = ClosedLoop::new_sim(exp).map_err(|e| EvalError::Refused(e.to_string()))?;
-        let mut m = StreamMetrics::new(exp.ts, exp.k_ss, exp.file.reference.as_step());
+        // The metrics see the experiment's own reference (a step's figures).
+        let mut m = StreamMetrics::new(exp.ts, exp.k_ss, self.reference.as_step());
         let check = bound < f64::INFINITY;
         // Σe² over the steady-state samples so far, as `m` sums it, and how
         // many steady-state samples the whole run has (RMSTE's bound).
@@ -846,6 +895,29 @@ mod tests {
                 assert_eq!(a.to_bits(), b.to_bits());
             }
         }
+    }
+
+    /// The reference sampled once for every particle gives each run the
+    /// bits of a plain run, for a law that previews the reference (MPC) too.
+    #[test]
+    fn shared_reference_same_cost() {
+        let mut f = pid_file();
+        f.controller.insert("kind".into(), Value::Str("mpc".into()));
+        let ranges = [ParamRange::closed("weight_u", 0.01, 1.0).unwrap()];
+        let mut e = SimEvaluator::new(
+            Experiment::new(f.clone()).unwrap(),
+            &ranges,
+            Objective::Itae,
+        )
+        .unwrap();
+        for w in [0.05, 0.5] {
+            let c = e.evaluate(&[w]).unwrap();
+            let file = apply(&f, &ranges, &[w]).unwrap();
+            let plain = crate::runner::run(&Experiment::new(file).unwrap()).unwrap();
+            assert_eq!(c.to_bits(), plain.summary.metrics.itae.to_bits());
+            assert_eq!(e.last, Some(plain.summary.metrics));
+        }
+        assert!(e.table.is_some());
     }
 
     /// A run whose cost reaches the bound may stop early with a value at or
