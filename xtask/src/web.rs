@@ -58,10 +58,15 @@ fn ensure_npm(dir: &Path, probe: &str) -> Result<(), String> {
         .current_dir(dir))
 }
 
+/// The cargo profile of the lab's release wasm (root Cargo.toml): the
+/// release profile optimised for size, see there why.
+const WASM_PROFILE: &str = "wasm-release";
+
 /// Builds the lab's wasm into `www/pkg/` and its plotting library into
-/// `www/vendor/`: cargo for wasm32, wasm-bindgen `--target web`, wasm-opt -O3
-/// when npm's binaryen is installed (Debian's is too old: its output does not
-/// load in Chromium). Prints the size of the `.wasm`.
+/// `www/vendor/`: cargo for wasm32 (profile [`WASM_PROFILE`] in release),
+/// wasm-bindgen `--target web`, wasm-opt when npm's binaryen is installed
+/// (Debian's is too old: its output does not load in Chromium). Prints the
+/// size of the `.wasm`, raw and gzipped.
 pub fn build(release: bool) -> Result<(), String> {
     let root = root();
     let www = root.join("www");
@@ -76,10 +81,10 @@ pub fn build(release: bool) -> Result<(), String> {
         "wasm32-unknown-unknown",
     ]);
     if release {
-        c.arg("--release");
+        c.args(["--profile", WASM_PROFILE]);
     }
     run(c.current_dir(&root))?;
-    let profile = if release { "release" } else { "debug" };
+    let profile = if release { WASM_PROFILE } else { "debug" };
     let wasm = target_dir()
         .join("wasm32-unknown-unknown")
         .join(profile)
@@ -103,8 +108,18 @@ pub fn build(release: bool) -> Result<(), String> {
         std::fs::copy(&from, vendor.join(f)).map_err(|e| format!("{}: {e}", from.display()))?;
     }
     let size = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
+    // What a browser downloads from a server that gzips (`hw-bridge serve`
+    // does): `gzip -9`'s output length, when gzip is installed.
+    let gz = Command::new("gzip")
+        .args(["-9", "-c"])
+        .arg(&out)
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| format!(", {:.0} KB gzipped", o.stdout.len() as f64 / 1024.0))
+        .unwrap_or_default();
     eprintln!(
-        "xtask: {} is {} bytes ({:.0} KB)",
+        "xtask: {} is {} bytes ({:.0} KB{gz})",
         out.display(),
         size,
         size as f64 / 1024.0
