@@ -530,6 +530,32 @@ fn read_header(r: &mut Reader<'_>, frame_len: usize) -> Result<(u8, u32), Decode
     Ok((kind, seq))
 }
 
+/// An [`ServerMsg::Error`] reply to request `seq` (0: a push), naming the
+/// key `path` at fault (or empty): what every end refuses with.
+pub fn error(seq: u32, code: ErrorCode, path: &str, message: &str) -> ServerMsg {
+    ServerMsg::Error {
+        seq,
+        code,
+        path: path.into(),
+        message: message.into(),
+    }
+}
+
+/// A [`ServerMsg::Timing`] push of run `run`: its timing so far as core's
+/// summary says it, over `samples` periods measured.
+pub fn timing(run: u32, t: &crate::runner::TimingSummary, samples: u64) -> ServerMsg {
+    ServerMsg::Timing {
+        run,
+        rate_hz: t.rate_hz,
+        p50_us: t.jitter_us.p50,
+        p99_us: t.jitter_us.p99,
+        p999_us: t.jitter_us.p999,
+        max_us: t.jitter_us.max,
+        overruns: t.overruns,
+        samples,
+    }
+}
+
 /// True for a `Load` or `Tune` frame, read from its header alone: the
 /// requests that carry a whole experiment file, which an end with a
 /// real-time loop (a board) may refuse cheaply while a run is live rather

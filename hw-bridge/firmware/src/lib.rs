@@ -69,7 +69,7 @@ use piezolab_core::experiment::{Experiment, ExperimentFile};
 use piezolab_core::params::Value;
 use piezolab_core::protocol::device::{Caps, HostMsg};
 use piezolab_core::protocol::lab::{
-    self, ClientMsg, ErrorCode, Role, RunInfo, ServerMsg, StageFacts,
+    self, ClientMsg, ErrorCode, Role, RunInfo, ServerMsg, StageFacts, error,
 };
 use piezolab_core::protocol::stream::{self, StreamDecoder};
 use piezolab_core::runner::{Applied, ClosedLoop, Loop, ParamChange, State, prepare_param};
@@ -958,17 +958,7 @@ impl Board {
         }
         if now_us.saturating_sub(l.last_timing_us) >= TIMING_EVERY_US && l.jitter.samples() > 0 {
             l.last_timing_us = now_us;
-            let t = l.jitter.summary();
-            out.push(ServerMsg::Timing {
-                run,
-                rate_hz: t.rate_hz,
-                p50_us: t.jitter_us.p50,
-                p99_us: t.jitter_us.p99,
-                p999_us: t.jitter_us.p999,
-                max_us: t.jitter_us.max,
-                overruns: t.overruns,
-                samples: l.jitter.samples(),
-            });
+            out.push(lab::timing(run, &l.jitter.summary(), l.jitter.samples()));
         }
         // Telemetry, while its share of the buffer has room.
         loop {
@@ -1046,13 +1036,4 @@ fn live_columns(l: &Live) -> Vec<String> {
                 .map(|s| (*s).to_string()),
         )
         .collect()
-}
-
-fn error(seq: u32, code: ErrorCode, path: &str, message: &str) -> ServerMsg {
-    ServerMsg::Error {
-        seq,
-        code,
-        path: path.to_string(),
-        message: message.to_string(),
-    }
 }

@@ -33,7 +33,7 @@ use futures_util::future::BoxFuture;
 use futures_util::{SinkExt, StreamExt};
 use piezolab_core::experiment::{Experiment, ExperimentFile, MAX_SAMPLES};
 use piezolab_core::protocol::lab::{
-    self, ClientMsg, ErrorCode, MAX_FRAME, Role, RunInfo, ServerMsg, StageFacts,
+    self, ClientMsg, ErrorCode, MAX_FRAME, Role, RunInfo, ServerMsg, StageFacts, error,
 };
 use piezolab_core::tune::{
     self, EvalError, Evaluator, FAIL_COST, Flow, Objective, ParamRange, Progress, TuneRequest,
@@ -671,16 +671,7 @@ impl Hub {
             if since_timing >= TIMING_PERIOD || finished {
                 since_timing = Duration::ZERO;
                 if let Some(t) = live.live_timing() {
-                    let f = encode(&ServerMsg::Timing {
-                        run,
-                        rate_hz: t.rate_hz,
-                        p50_us: t.jitter_us.p50,
-                        p99_us: t.jitter_us.p99,
-                        p999_us: t.jitter_us.p999,
-                        max_us: t.jitter_us.max,
-                        overruns: t.overruns,
-                        samples: t.samples,
-                    });
+                    let f = encode(&lab::timing(run, &live::timing_summary(&t), t.samples));
                     Self::broadcast(&mut self.lock(), &f);
                 }
             }
@@ -997,15 +988,6 @@ fn encode(m: &ServerMsg) -> Frame {
     let mut v = Vec::new();
     m.encode(&mut v);
     Bytes::from(v)
-}
-
-fn error(seq: u32, code: ErrorCode, path: &str, message: &str) -> ServerMsg {
-    ServerMsg::Error {
-        seq,
-        code,
-        path: path.into(),
-        message: message.into(),
-    }
 }
 
 fn not_controller(seq: u32) -> ServerMsg {

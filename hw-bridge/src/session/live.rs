@@ -550,7 +550,7 @@ impl LiveRun {
 }
 
 /// core's timing summary from the real-time thread's.
-fn timing_summary(t: &Timing) -> TimingSummary {
+pub(crate) fn timing_summary(t: &Timing) -> TimingSummary {
     TimingSummary {
         rate_hz: t.rate_hz,
         jitter_us: JitterUs {
