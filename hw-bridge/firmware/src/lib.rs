@@ -331,8 +331,7 @@ pub struct Board {
     next_run: u32,
     /// `Start` was said and no `Stop` since: the queue runs.
     started: bool,
-    /// A parameter change to ask for once the job slot is free.
-    // ---- DAQ mode
+    /// Reads DAQ frames while a run holds the stage (each answered `Nak(Busy)`).
     daq_rx_refusal: piezolab_core::protocol::device::FrameDecoder<HostMsg>,
     daq_tx: Vec<u8>,
     // ---- the clock
