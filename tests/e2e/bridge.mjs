@@ -28,23 +28,14 @@
 // own hub.
 
 import { spawn, execFileSync } from "node:child_process";
-import { mkdirSync, writeFileSync, existsSync, readFileSync } from "node:fs";
-import { dirname, join } from "node:path";
+import { writeFileSync, readFileSync } from "node:fs";
+import { join } from "node:path";
 import { loadavg } from "node:os";
-import { fileURLToPath } from "node:url";
 import assert from "node:assert/strict";
-import { launch, staticServer } from "./common.mjs";
+import { launch, paths, staticServer } from "./common.mjs";
 import { ScriptedHub } from "./scripted-hub.mjs";
 
-const here = dirname(fileURLToPath(import.meta.url));
-const root = join(here, "..", "..");
-const www = join(root, "www");
-const out = join(here, "out");
-mkdirSync(out, { recursive: true });
-const target = process.env.CARGO_TARGET_DIR ?? join(root, "target");
-const bridge = join(target, "debug", "hw-bridge");
-assert.ok(existsSync(bridge), `${bridge} missing: cargo build -p piezolab-hw-bridge`);
-assert.ok(existsSync(join(www, "pkg", "piezolab_web_bg.wasm")), "www/pkg missing: cargo xtask lab (or the wasm build step)");
+const { www, out, bridge } = paths();
 const standinOk = process.env.PIEZOLAB_E2E_STANDIN === "1";
 
 const step = (name) => console.log(`e2e bridge: ${name}`);

@@ -2,9 +2,28 @@
 // Chromium as this machine runs it headless.
 
 import { createServer } from "node:http";
-import { existsSync, readFileSync, statSync } from "node:fs";
-import { join, normalize, extname } from "node:path";
+import { existsSync, mkdirSync, readFileSync, statSync } from "node:fs";
+import { dirname, join, normalize, extname } from "node:path";
+import { fileURLToPath } from "node:url";
+import assert from "node:assert/strict";
 import { chromium } from "playwright-core";
+
+/**
+ * The folders a test beside this file uses (`tests/e2e/out` made), with the
+ * built `hw-bridge` and the lab's wasm checked to be there.
+ */
+export function paths() {
+  const here = dirname(fileURLToPath(import.meta.url));
+  const root = join(here, "..", "..");
+  const www = join(root, "www");
+  const out = join(here, "out");
+  mkdirSync(out, { recursive: true });
+  const target = process.env.CARGO_TARGET_DIR ?? join(root, "target");
+  const bridge = join(target, "debug", "hw-bridge");
+  assert.ok(existsSync(bridge), `${bridge} missing: cargo build -p piezolab-hw-bridge`);
+  assert.ok(existsSync(join(www, "pkg", "piezolab_web_bg.wasm")), "www/pkg missing: cargo xtask lab (or the wasm build step)");
+  return { here, root, www, out, bridge };
+}
 
 /** A plain static server of `www` (what a static host does: no /ws). */
 export function staticServer(www) {

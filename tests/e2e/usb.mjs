@@ -25,21 +25,12 @@
 // Screenshots in tests/e2e/out/.
 
 import { execFileSync } from "node:child_process";
-import { mkdirSync, writeFileSync, existsSync, readFileSync } from "node:fs";
-import { dirname, join } from "node:path";
-import { fileURLToPath } from "node:url";
+import { writeFileSync, readFileSync } from "node:fs";
+import { join } from "node:path";
 import assert from "node:assert/strict";
-import { launch, staticServer } from "./common.mjs";
+import { launch, paths, staticServer } from "./common.mjs";
 
-const here = dirname(fileURLToPath(import.meta.url));
-const root = join(here, "..", "..");
-const www = join(root, "www");
-const out = join(here, "out");
-mkdirSync(out, { recursive: true });
-const target = process.env.CARGO_TARGET_DIR ?? join(root, "target");
-const bridge = join(target, "debug", "hw-bridge");
-assert.ok(existsSync(bridge), `${bridge} missing: cargo build -p piezolab-hw-bridge`);
-assert.ok(existsSync(join(www, "pkg", "piezolab_web_bg.wasm")), "www/pkg missing: cargo xtask lab (or the wasm build step)");
+const { here, root, www, out, bridge } = paths();
 const golden = readFileSync(join(root, "tests", "golden", "experiment.toml"), "utf8");
 const goldenDigest = readFileSync(join(root, "tests", "golden", "digest.txt"), "utf8")
   .split("\n")

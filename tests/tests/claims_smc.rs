@@ -69,13 +69,9 @@ fn ppf(zone: &str, du: f64, dl: f64) -> String {
 const PID_3_33: &str = "kind = \"pid\"\nkp = 0.1\nki = 0.75\nkd = 1.0";
 
 fn signal<'a>(o: &'a RunOutput, name: &str) -> &'a [f64] {
-    let i = o
-        .trace
-        .signal_names
-        .iter()
-        .position(|n| n == name)
-        .unwrap_or_else(|| panic!("no signal {name}"));
-    &o.trace.signals[i]
+    o.trace
+        .signal(name)
+        .unwrap_or_else(|| panic!("no signal {name}"))
 }
 
 /// The largest |p_k − p̂_k| of a run on the nominal stage: the ε of (3.6)

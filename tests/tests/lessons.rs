@@ -254,13 +254,9 @@ fn lesson2_force_rejected() {
 const L3: &str = "03-sliding-mode.md";
 
 fn signal<'a>(o: &'a RunOutput, name: &str) -> &'a [f64] {
-    let i = o
-        .trace
-        .signal_names
-        .iter()
-        .position(|n| n == name)
-        .expect("signal");
-    &o.trace.signals[i]
+    o.trace
+        .signal(name)
+        .unwrap_or_else(|| panic!("no signal {name}"))
 }
 
 /// Lesson 3, "Look": the PPF-DSMC error stays inside its zone after the

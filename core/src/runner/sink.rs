@@ -174,6 +174,12 @@ impl Trace {
         }
     }
 
+    /// The controller's signal `name`, one value a row, if the law has it.
+    pub fn signal(&self, name: &str) -> Option<&[f64]> {
+        let i = self.signal_names.iter().position(|n| n == name)?;
+        self.signals.get(i).map(Vec::as_slice)
+    }
+
     /// Number of rows.
     pub fn len(&self) -> usize {
         self.y.len()

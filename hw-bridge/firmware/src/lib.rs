@@ -402,7 +402,9 @@ impl Board {
         }
     }
 
-    /// Telemetry bytes and frames the link did not take in time.
+    /// Replies and pushes dropped because the host stopped reading (the
+    /// transmit buffer was full); telemetry rows the link lost are counted
+    /// in the run's summary.
     pub fn lab_dropped(&self) -> u64 {
         self.lab_dropped
     }
