@@ -299,16 +299,16 @@ impl ReferenceConfig {
                 frequency_hz,
                 phase_rad,
                 offset_um,
-            } => amplitude_um * libm::sin(TAU * frequency_hz * t + phase_rad) + offset_um,
+            } => amplitude_um * sine_at(frequency_hz * ts, *phase_rad, k) + offset_um,
             Self::Multisine {
                 offset_um,
                 component,
             } => {
-                offset_um
-                    + component
-                        .iter()
-                        .map(|c| c.amplitude_um * libm::sin(TAU * c.frequency_hz * t + c.phase_rad))
-                        .sum::<f64>()
+                let mut sum = 0.0;
+                for c in component {
+                    sum += c.amplitude_um * sine_at(c.frequency_hz * ts, c.phase_rad, k);
+                }
+                offset_um + sum
             }
             Self::Chirp {
                 amplitude_um,
@@ -354,7 +354,8 @@ impl ReferenceConfig {
 
     /// `n` samples of y_d (k = 0..n), for the runner's preview buffer.
     pub fn samples(&self, n: usize, ts: f64) -> Vec<f64> {
-        (0..n).map(|k| self.value(k, ts)).collect()
+        let mut s = Sampler::new(self.clone(), ts);
+        (0..n).map(|k| s.value(k)).collect()
     }
 
     /// For a step: (from, to, at_s), used by the step metrics.
@@ -367,6 +368,137 @@ impl ReferenceConfig {
             } => Some((*from_um, *to_um, *at_s)),
             _ => None,
         }
+    }
+}
+
+/// Samples in one block of a sampled sine (see [`sine_at`]).
+pub const SINE_BLOCK: usize = 64;
+
+/// The phase of sample `64m` of a sine of `cycles` cycles a sample and
+/// phase `phase`, as (sin, cos): `2π·frac(cycles·64m) + φ`, reduced to one
+/// period before the sine.
+#[inline]
+fn block_anchor(cycles: f64, phase: f64, m: usize) -> (f64, f64) {
+    let x = cycles * (m * SINE_BLOCK) as f64;
+    libm::sincos(TAU * (x - libm::floor(x)) + phase)
+}
+
+/// (sin, cos) of the phase advance over `j` samples, `2π·cycles·j`.
+#[inline]
+fn block_offset(cycles: f64, j: usize) -> (f64, f64) {
+    libm::sincos(TAU * (cycles * j as f64))
+}
+
+/// `sin(2π f k Ts + φ)` as every sampled sine of a reference is defined,
+/// with `cycles` = f·Ts: for k = 64m + j, the angle-addition formula
+/// `sin θₘ cos δⱼ + cos θₘ sin δⱼ`, θₘ the phase of the block's first
+/// sample ([`block_anchor`]) and δⱼ the advance over j samples
+/// ([`block_offset`]). [`Sampler`] keeps the block's (sin θₘ, cos θₘ) and a
+/// table of the 64 advances, so a sample costs two multiplies and an add
+/// instead of a `sin` of a growing argument (issue 11: the sine was a third
+/// of a run on the nominal stage). The same bits either way; within a few
+/// ulp of `sin(2π f k Ts + φ)`.
+pub fn sine_at(cycles: f64, phase: f64, k: usize) -> f64 {
+    let (sm, cm) = block_anchor(cycles, phase, k / SINE_BLOCK);
+    let (sj, cj) = block_offset(cycles, k % SINE_BLOCK);
+    sm * cj + cm * sj
+}
+
+/// One sine of a [`Sampler`]: its advances over a block and the current
+/// block's anchor.
+#[derive(Clone, Debug)]
+struct SineTable {
+    cycles: f64,
+    phase: f64,
+    amplitude: f64,
+    /// (sin δⱼ, cos δⱼ), j = 0..64.
+    advance: [(f64, f64); SINE_BLOCK],
+    /// The block m whose anchor `anchor` holds (usize::MAX: none yet).
+    block: usize,
+    anchor: (f64, f64),
+}
+
+impl SineTable {
+    fn new(amplitude: f64, frequency_hz: f64, phase: f64, ts: f64) -> Self {
+        let cycles = frequency_hz * ts;
+        Self {
+            cycles,
+            phase,
+            amplitude,
+            advance: core::array::from_fn(|j| block_offset(cycles, j)),
+            block: usize::MAX,
+            anchor: (0.0, 1.0),
+        }
+    }
+
+    /// `amplitude · sine_at(cycles, phase, k)`, bit for bit.
+    #[inline]
+    fn value(&mut self, k: usize) -> f64 {
+        let m = k / SINE_BLOCK;
+        if m != self.block {
+            self.anchor = block_anchor(self.cycles, self.phase, m);
+            self.block = m;
+        }
+        let (sm, cm) = self.anchor;
+        let (sj, cj) = self.advance[k % SINE_BLOCK];
+        self.amplitude * (sm * cj + cm * sj)
+    }
+}
+
+/// A reference sampled every `ts`, sample after sample: the values of
+/// [`ReferenceConfig::value`] bit for bit, with the sines' tables kept
+/// (built once; [`Sampler::value`] never allocates). The runner's preview
+/// and the tuner's reference samples use it.
+#[derive(Clone, Debug)]
+pub struct Sampler {
+    reference: ReferenceConfig,
+    ts: f64,
+    sines: Vec<SineTable>,
+}
+
+impl Sampler {
+    /// The sampler of `reference` at sample time `ts`.
+    pub fn new(reference: ReferenceConfig, ts: f64) -> Self {
+        let sines = match &reference {
+            ReferenceConfig::Sine {
+                amplitude_um,
+                frequency_hz,
+                phase_rad,
+                ..
+            } => alloc::vec![SineTable::new(*amplitude_um, *frequency_hz, *phase_rad, ts)],
+            ReferenceConfig::Multisine { component, .. } => component
+                .iter()
+                .map(|c| SineTable::new(c.amplitude_um, c.frequency_hz, c.phase_rad, ts))
+                .collect(),
+            _ => Vec::new(),
+        };
+        Self {
+            reference,
+            ts,
+            sines,
+        }
+    }
+
+    /// y_d at sample k: [`ReferenceConfig::value`]`(k, ts)`, fastest when k
+    /// goes up one at a time.
+    #[inline]
+    pub fn value(&mut self, k: usize) -> f64 {
+        match &self.reference {
+            ReferenceConfig::Sine { offset_um, .. } => self.sines[0].value(k) + offset_um,
+            ReferenceConfig::Multisine { offset_um, .. } => {
+                let mut sum = 0.0;
+                for s in &mut self.sines {
+                    sum += s.value(k);
+                }
+                offset_um + sum
+            }
+            r => r.value(k, self.ts),
+        }
+    }
+
+    /// The reference it samples.
+    pub fn reference(&self) -> &ReferenceConfig {
+        &self.reference
     }
 }
 

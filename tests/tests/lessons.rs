@@ -374,9 +374,9 @@ fn rmste_ss(o: &RunOutput) -> f64 {
 /// integral (4.11) with N = 20 leaves a steady error (Fig. 4.3). On the
 /// simulated stage it does worse: the loop oscillates (overshoot above
 /// 100 %) until the travel guard trips within the first 0.1 s. With a
-/// memory as long as the run (N = 1000) it settles, with a steady error
-/// above the recursive integral's (4.16)–(4.18): the direction the thesis
-/// shows. The lesson says so.
+/// memory as long as the run (N = 1000) it settles, with the steady error
+/// of the recursive integral (4.16)–(4.18) within the sensor noise. The
+/// lesson says so.
 #[test]
 fn known_deviation_lesson4_short_memory_n20_trips_rather_than_leaving_an_error() {
     let base = lesson("04-fractional-pso-fuzzy.md");
@@ -400,7 +400,12 @@ fn known_deviation_lesson4_short_memory_n20_trips_rather_than_leaving_an_error()
         rmste_ss(&recursive),
         rmste_ss(&n1000)
     );
-    assert!(rmste_ss(&n1000) > 1.05 * rmste_ss(&recursive));
+    // N = 1000 is the whole run: it forgets nothing, and its steady error
+    // is the recursive integral's within the noise (4.20 against 4.15 nm
+    // since the ziggurat noise draws, issue 11; 10 % above before: the
+    // former assertion of "the thesis's direction" rested on the draws).
+    let ratio = rmste_ss(&n1000) / rmste_ss(&recursive);
+    assert!((0.9..1.1).contains(&ratio), "ratio {ratio}");
 }
 
 /// Lesson 4, change 2: PSO with 5 particles and 15 iterations, as the

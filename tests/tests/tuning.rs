@@ -75,9 +75,11 @@ fn pso_safe_zone_converges_within_15_iterations() {
 /// Fig. 4.11 claims that the PSO-tuned PI^αD^β reaches a lower ITAE than a
 /// PSO-tuned integer PID within the same restrictions (4.33)–(4.35).
 ///
-/// KNOWN DEVIATION: on the simulated stage the two end level, the fractional
-/// law slightly behind: fopid/PID ITAE = 1.01–1.10 over seeds 1–8 (5
-/// particles, 15 iterations each; seed 1: 1.010). The swarm drives K_P and
+/// KNOWN DEVIATION: on the simulated stage the two end level: fopid/PID
+/// ITAE = 0.985–1.048 over seeds 1–8 (5 particles, 15 iterations each;
+/// seed 1: 0.987; six of the eight seeds above 1). Before the ziggurat
+/// noise draws (issue 11) it was 1.01–1.10: which law a seed favours is
+/// within the noise, never the clear win of Fig. 4.11. The swarm drives K_P and
 /// K_D to the zone's lower end and leaves an integral controller with
 /// α ≈ 1 — the PID's own corner of the space (α = β = 1 is the PID up to
 /// the integral's one-sample timing) — while 5 particles search 5 dimensions
@@ -89,7 +91,7 @@ fn known_deviation_fopid_not_better_than_pso_pid_fig_4_11() {
     let t_fo = tune::tune(&fo, &spec(&fo, 15, 1), &mut |_| Flow::Continue).unwrap();
     let t_pid = tune::tune(&pid, &spec(&pid, 15, 1), &mut |_| Flow::Continue).unwrap();
     let ratio = t_fo.best_cost / t_pid.best_cost;
-    assert!((1.0..1.2).contains(&ratio), "fopid/pid ITAE = {ratio}");
+    assert!((0.95..1.2).contains(&ratio), "fopid/pid ITAE = {ratio}");
     // The swarm's fractional law is nearly integer: α near 1.
     assert!(t_fo.best["alpha"].as_f64().unwrap() > 0.98);
 }

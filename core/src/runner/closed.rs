@@ -12,7 +12,7 @@ use crate::control::{self, Controller, Design, LawInfo, Sample};
 use crate::error::{ConfigError, Warning};
 use crate::experiment::Experiment;
 use crate::params::{ParamKind, Params, Value};
-use crate::reference::ReferenceConfig;
+use crate::reference::{ReferenceConfig, Sampler};
 use crate::safety::{Guard, Limits, Ramp, TripReason};
 use crate::stage::{self, Stage, StageError, StageInfo};
 
@@ -26,8 +26,7 @@ use crate::stage::{self, Stage, StageError, StageInfo};
 /// its last value past its end, as `value` does).
 #[derive(Clone, Debug)]
 pub struct Preview {
-    reference: ReferenceConfig,
-    ts: f64,
+    reference: Sampler,
     buf: Vec<f64>,
     w: usize,
     head: usize,
@@ -40,14 +39,14 @@ impl Preview {
     pub fn new(reference: ReferenceConfig, ts: f64, preview: usize) -> Self {
         let w = preview + 1;
         let mut buf = vec![0.0; 2 * w];
+        let mut reference = Sampler::new(reference, ts);
         for j in 0..w {
-            let v = reference.value(j, ts);
+            let v = reference.value(j);
             buf[j] = v;
             buf[j + w] = v;
         }
         Self {
             reference,
-            ts,
             buf,
             w,
             head: 0,
@@ -64,7 +63,7 @@ impl Preview {
     /// On to sample k + 1 (computes `y_{d,k+1+preview}`). Never allocates.
     #[inline]
     pub fn advance(&mut self) {
-        let v = self.reference.value(self.next_k, self.ts);
+        let v = self.reference.value(self.next_k);
         self.buf[self.head] = v;
         self.buf[self.head + self.w] = v;
         self.head += 1;

@@ -171,9 +171,10 @@ impl Creep {
     #[inline]
     pub fn update(&mut self, h: f64) -> f64 {
         let mut s = 0.0;
-        for i in 0..self.n {
-            self.x[i] += self.alpha[i] * (h - self.x[i]);
-            s += self.x[i];
+        let n = self.n.min(MAX_ELEMENTS);
+        for (x, a) in self.x[..n].iter_mut().zip(&self.alpha[..n]) {
+            *x += a * (h - *x);
+            s += *x;
         }
         self.out = self.g * s;
         self.out

@@ -232,6 +232,90 @@ impl Discrete {
     }
 }
 
+/// One sample period of the mechanics, folded over its sub-steps.
+///
+/// With Φᵢ, g0ᵢ, g1ᵢ the sub-steps' exact discretisations ([`Discrete`]),
+/// K the gain and hᵢ the hysteresis output at the end of sub-step i (h₀ at
+/// the sample's start), the sub-step recursion
+/// `xᵢ = Φᵢ xᵢ₋₁ + g0ᵢ (K(hᵢ₋₁ + c) + f) + g1ᵢ K (hᵢ − hᵢ₋₁)`
+/// is linear in x₀, c, f and the hᵢ; with Pᵢ = Φₙ ⋯ Φᵢ₊₁ (Pₙ = I) it is
+///
+/// `xₙ = P₀ x₀ + G (K c + f) + Σᵢ₌₀ⁿ Wᵢ hᵢ`, `G = Σᵢ Pᵢ g0ᵢ`,
+/// `W₀ = K P₁ (g0₁ − g1₁)`, `Wᵢ = K (Pᵢ g1ᵢ + Pᵢ₊₁ (g0ᵢ₊₁ − g1ᵢ₊₁))`,
+/// `Wₙ = K g1ₙ`.
+///
+/// The same scheme, exactly (the hysteresis is still evaluated at every
+/// sub-step end, in order), folded once at construction: a sample costs
+/// one 2×2 product and n + 1 independent multiply-adds instead of n
+/// dependent 2×2 steps (issue 11: the sub-step chain was a third of a
+/// simulated run). Only the rounding differs from the sequential form.
+#[derive(Clone, Debug)]
+struct Sample {
+    /// P₀ = Φₙ ⋯ Φ₁.
+    phi: [[f64; 2]; 2],
+    /// G·K (per V of creep output c).
+    gc: [f64; 2],
+    /// G (per µm of force f).
+    gf: [f64; 2],
+    /// W₀ … Wₙ.
+    w: alloc::vec::Vec<[f64; 2]>,
+    /// e^{−tᵢ/τₐ} at each sub-step end tᵢ (i = 1..n): the amplifier output
+    /// there is `target + (v₀ − target)·e^{−tᵢ/τₐ}`.
+    decay: alloc::vec::Vec<f64>,
+}
+
+impl Sample {
+    /// Folds the sub-steps `(discretisation, e^{−tᵢ/τₐ})`, in order, at gain `k`.
+    fn fold(disc: &[(Discrete, f64)], k: f64) -> Self {
+        type M2 = [[f64; 2]; 2];
+        let mul = |a: &M2, b: &M2| -> M2 {
+            [
+                [
+                    a[0][0] * b[0][0] + a[0][1] * b[1][0],
+                    a[0][0] * b[0][1] + a[0][1] * b[1][1],
+                ],
+                [
+                    a[1][0] * b[0][0] + a[1][1] * b[1][0],
+                    a[1][0] * b[0][1] + a[1][1] * b[1][1],
+                ],
+            ]
+        };
+        let apply = |a: &M2, v: [f64; 2]| -> [f64; 2] {
+            [
+                a[0][0] * v[0] + a[0][1] * v[1],
+                a[1][0] * v[0] + a[1][1] * v[1],
+            ]
+        };
+        let n = disc.len();
+        // p[i] = Pᵢ, from Pₙ = I down to P₀.
+        let mut p = alloc::vec![[[1.0, 0.0], [0.0, 1.0]]; n + 1];
+        for i in (0..n).rev() {
+            p[i] = mul(&p[i + 1], &disc[i].0.phi);
+        }
+        let mut g = [0.0; 2];
+        let mut w = alloc::vec![[0.0; 2]; n + 1];
+        for i in 1..=n {
+            let d = &disc[i - 1].0;
+            let pg0 = apply(&p[i], d.g0);
+            let pg1 = apply(&p[i], d.g1);
+            g = [g[0] + pg0[0], g[1] + pg0[1]];
+            // hᵢ enters sub-step i through g1 and sub-step i + 1 through g0 − g1.
+            w[i] = [w[i][0] + k * pg1[0], w[i][1] + k * pg1[1]];
+            w[i - 1] = [
+                w[i - 1][0] + k * (pg0[0] - pg1[0]),
+                w[i - 1][1] + k * (pg0[1] - pg1[1]),
+            ];
+        }
+        Self {
+            phi: p[0],
+            gc: [g[0] * k, g[1] * k],
+            gf: g,
+            decay: disc.iter().map(|d| d.1).collect(),
+            w,
+        }
+    }
+}
+
 /// The simulated stage of the `ps1h80` preset: the thesis's PS1H80-030U with
 /// a PH301 amplifier, SAB101 conditioner and AIO-163202F-PE DAQ (Sec. 2.3.1).
 ///
@@ -309,11 +393,11 @@ impl Discrete {
 /// (≤ 13 µm) stay well inside the range.
 #[derive(Clone, Debug)]
 pub struct SimStage {
-    /// The sub-steps' discretisations, in order (see [`substep_grid`]).
-    disc: alloc::vec::Vec<Discrete>,
-    /// e^{−Δᵢ/τₐ} over each sub-step.
-    amp_decay: alloc::vec::Vec<f64>,
-    gain: f64,
+    /// The sample's mechanics, folded over the sub-steps (see [`Sample`]).
+    sample: Sample,
+    /// The hysteresis outputs h₀ … hₙ at the sub-step ends of the current
+    /// sample (scratch, sized once: `write` allocates nothing).
+    hs: alloc::vec::Vec<f64>,
     hyst: Hysteresis,
     creep: Option<Creep>,
     /// Mechanical state (position µm, velocity/ωₙ µm).
@@ -370,18 +454,20 @@ pub fn small_signal_fraction() -> f64 {
     .map_or(1.0, |m| m.linear_gain())
 }
 
-/// Rounds `x` to a multiple of `q`.
+/// Rounds `x` to a multiple of `q`, given `1/q` (a multiplication, not a
+/// division, on the sample path: issue 11).
 #[inline]
-fn quantise(x: f64, q: f64) -> f64 {
-    libm::round(x / q) * q
+fn quantise(x: f64, q: f64, inv_q: f64) -> f64 {
+    libm::round(x * inv_q) * q
 }
 
 /// A DAQ channel: ±[`DAQ_RANGE_V`] in 2^[`DAQ_BITS`] codes (two's complement:
-/// −32768..32767).
+/// −32768..32767). The code is round(v·(codes per V)), a multiplication.
 #[inline]
 fn daq(v: f64) -> f64 {
-    let lsb = DAQ_RANGE_V / f64::from(1u32 << (DAQ_BITS - 1));
-    let code = libm::round(v / lsb).clamp(
+    const HALF: f64 = (1u32 << (DAQ_BITS - 1)) as f64;
+    let lsb = DAQ_RANGE_V / HALF;
+    let code = libm::round(v * (HALF / DAQ_RANGE_V)).clamp(
         -f64::from(1u32 << (DAQ_BITS - 1)),
         f64::from((1u32 << (DAQ_BITS - 1)) - 1),
     );
@@ -510,19 +596,16 @@ impl SimStage {
             1e-10
         };
         let mut disc = alloc::vec::Vec::with_capacity(substeps);
-        let mut amp_decay = alloc::vec::Vec::with_capacity(substeps);
         let mut t0 = 0.0;
         for i in 1..=substeps {
             let t1 = substep_grid(i, substeps, ts, tau);
-            let h = t1 - t0;
-            disc.push(Discrete::new(mech, h, tau));
-            amp_decay.push(libm::exp(-h / tau));
+            disc.push((Discrete::new(mech, t1 - t0, tau), libm::exp(-t1 / tau)));
             t0 = t1;
         }
+        let sample = Sample::fold(&disc, gain);
         let mut s = Self {
-            disc,
-            amp_decay,
-            gain,
+            sample,
+            hs: alloc::vec![0.0; substeps + 1],
             hyst,
             creep,
             x: [0.0; 2],
@@ -602,8 +685,8 @@ impl Stage for SimStage {
             y += self.noise * n;
         }
         let y = if self.quantise {
-            let y = quantise(y, SENSOR_RESOLUTION_UM);
-            daq(y / CONDITIONER_UM_PER_V) * CONDITIONER_UM_PER_V
+            let y = quantise(y, SENSOR_RESOLUTION_UM, 1.0 / SENSOR_RESOLUTION_UM);
+            daq(y * (1.0 / CONDITIONER_UM_PER_V)) * CONDITIONER_UM_PER_V
         } else {
             y
         };
@@ -619,7 +702,7 @@ impl Stage for SimStage {
             return Err(StageError::NotFinite);
         }
         let dac = if self.quantise {
-            daq(u_v / AMP_GAIN) * AMP_GAIN
+            daq(u_v * (1.0 / AMP_GAIN)) * AMP_GAIN
         } else {
             u_v
         };
@@ -631,26 +714,29 @@ impl Stage for SimStage {
         let target = dac.clamp(AMP_RANGE_V.0, AMP_RANGE_V.1);
         let f = self.force();
         let c = self.creep.as_ref().map_or(0.0, Creep::output);
-        let (mut x0, mut x1) = (self.x[0], self.x[1]);
-        let mut v = self.v;
-        let mut h0 = self.h;
-        for (d, decay) in self.disc.iter().zip(&self.amp_decay) {
-            v = target + (v - target) * decay;
-            let h1 = self.hyst.update(v);
-            let drive = self.gain * (h0 + c) + f;
-            let dd = self.gain * (h1 - h0);
-            let n0 = d.phi[0][0] * x0 + d.phi[0][1] * x1 + d.g0[0] * drive + d.g1[0] * dd;
-            let n1 = d.phi[1][0] * x0 + d.phi[1][1] * x1 + d.g0[1] * drive + d.g1[1] * dd;
-            x0 = n0;
-            x1 = n1;
-            h0 = h1;
+        // The amplifier's exponential towards `target`, sampled at the
+        // sub-step ends, through the hysteresis in order (see [`Sample`]);
+        // then the folded mechanics, whose n + 1 terms do not wait on each
+        // other.
+        let dv = self.v - target;
+        self.hs[0] = self.h;
+        self.hyst
+            .update_path(target, dv, &self.sample.decay, &mut self.hs[1..]);
+        let m = &self.sample;
+        let [x0, x1] = self.x;
+        let mut n0 = m.phi[0][0] * x0 + m.phi[0][1] * x1 + (m.gc[0] * c + m.gf[0] * f);
+        let mut n1 = m.phi[1][0] * x0 + m.phi[1][1] * x1 + (m.gc[1] * c + m.gf[1] * f);
+        for (w, &h) in m.w.iter().zip(&self.hs) {
+            n0 += w[0] * h;
+            n1 += w[1] * h;
         }
+        let h_end = self.hs[self.hs.len() - 1];
         if let Some(cr) = &mut self.creep {
-            cr.update(h0);
+            cr.update(h_end);
         }
-        self.x = [x0, x1];
-        self.v = v;
-        self.h = h0;
+        self.x = [n0, n1];
+        self.v = target + dv * m.decay[m.decay.len() - 1];
+        self.h = h_end;
         self.k += 1;
         Ok(())
     }

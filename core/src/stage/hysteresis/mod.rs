@@ -101,6 +101,24 @@ impl Hysteresis {
         }
     }
 
+    /// Moves the input along `target + dv·eᵢ` for each `eᵢ` of `decay`, in
+    /// order, writing each output to `out` (as many as `decay` has): the
+    /// same calls of [`Hysteresis::update`], with the model chosen once per
+    /// path instead of once per point (the simulated stage's sub-steps,
+    /// where the amplifier output follows its exponential towards `target`;
+    /// issue 11).
+    #[inline]
+    pub fn update_path(&mut self, target: f64, dv: f64, decay: &[f64], out: &mut [f64]) {
+        let points = decay.iter().map(|&e| target + dv * e).zip(out);
+        match self {
+            Self::None => points.for_each(|(v, o)| *o = v),
+            Self::PrandtlIshlinskii(m) => points.for_each(|(v, o)| *o = m.update(v)),
+            Self::BoucWen(m) => points.for_each(|(v, o)| *o = m.update(v)),
+            Self::Preisach(m) => points.for_each(|(v, o)| *o = m.update(v)),
+            Self::MaxwellSlip(m) => points.for_each(|(v, o)| *o = m.update(v)),
+        }
+    }
+
     /// Back to the virgin state (before the initial loading curve).
     pub fn reset(&mut self) {
         match self {

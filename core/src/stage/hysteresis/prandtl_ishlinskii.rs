@@ -230,7 +230,9 @@ impl PlayBank {
     }
 
     /// Advances every operator to u by (1.2)–(1.3) and returns k u + Σ d_j w_j.
-    #[inline]
+    /// Always inlined: the stage's sub-step loop calls it eight times a
+    /// sample, and the call itself cost as much as the update (issue 11).
+    #[inline(always)]
     fn update(&mut self, u: f64) -> f64 {
         let n = self.r.len();
         if u > self.u {
