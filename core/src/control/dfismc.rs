@@ -38,6 +38,7 @@ use alloc::vec::Vec;
 use super::fractional::{Window, dot, increment_weights};
 use super::fuzzy::{FuzzyConfig, FuzzyTuner};
 use super::{Controller, Design, LawInfo, Sample};
+use crate::analysis::{Form, Linear, LinearContext};
 use crate::error::{ConfigError, Warning};
 use crate::model::{ArxModel, MODEL_SPEC, Nominal};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, Value};
@@ -91,6 +92,7 @@ pub static INFO: LawInfo = LawInfo {
     params: &[KI, ALPHA, MEMORY, FUZZY, MODEL_SPEC],
     signals: &["s", "lambda_var", "foi", "ki_fuzzy", "alpha_fuzzy", "p_hat"],
     build,
+    linear,
 };
 
 /// The α grid step of the fuzzy weight tables.
@@ -132,6 +134,30 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
         d.warnings.push(w);
     }
     Ok(Box::new(c))
+}
+
+/// DFISMC's linear form at the fixed K_I and α of the file (4.48): the
+/// one-step inversion with `D = 1`, `N = Σ c_i q^i` (`e_{k+1} = Σ c_i e_{k−i}`
+/// = −G e_k, G = −Σ c_i q^i), whose error obeys (4.49) once N samples have
+/// passed.
+fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
+    let ki = r.real(&KI)?;
+    let alpha = r.real(&ALPHA)?;
+    let memory = r.int(&MEMORY)? as usize;
+    let c = error_dynamics(ki, alpha, memory, cx.exp.ts);
+    let n = crate::analysis::Poly::new(&c).scale(-1.0);
+    let d = crate::analysis::Poly::constant(1.0);
+    let mut l = Linear::new("(4.48)", Form::Inversion { n, d }).with_recursion("(4.49)", c);
+    if matches!(r.raw(&FUZZY), Some(Value::Bool(true) | Value::Table(_))) {
+        l = l.with_note(format!(
+            "dfismc: fuzzy tuning (4.53)–(4.56) varies K_I and α with |e_k|; the analysis is \
+             at the fixed K_I = {ki}, α = {alpha} of the file"
+        ));
+    }
+    Ok(l.with_note(
+        "dfismc: (4.49) holds once N samples have passed; the recursive integral (4.16) \
+         behaves as the exact one (4.11) before",
+    ))
 }
 
 /// The parameters of (4.38)–(4.56).

@@ -6,6 +6,7 @@ use alloc::boxed::Box;
 
 use super::dsmc::{finite_u, sample_finite};
 use super::{Controller, Design, LawInfo, Sample};
+use crate::analysis::{Form, Linear, LinearContext, Poly};
 use crate::error::ConfigError;
 use crate::model::{ArxModel, MODEL_SPEC, Nominal};
 use crate::params::{Bound, ParamReader, ParamSpec};
@@ -39,6 +40,7 @@ pub static INFO: LawInfo = LawInfo {
     params: &[KI, CHI, MODEL_SPEC],
     signals: &["s", "epsilon", "p_hat"],
     build,
+    linear,
 };
 
 fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
@@ -48,6 +50,26 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
     Ok(Box::new(Dismc::new(
         &model, ki, chi, d.ts, d.u_min, d.u_max,
     )))
+}
+
+/// DISMC's linear form (3.28): the one-step inversion with
+/// `G = −[e − (1 − χ)(e + ε)]/(1 + K_I Ts)`, `ε = K_I Ts e/(1 − q)`, i.e.
+/// `D = (1 + K_I Ts)(1 − q)`, `N = −[χ(1 − q) − (1 − χ) K_I Ts]`; its error
+/// obeys (3.46) with the poles of [`poles`].
+fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
+    let ki = r.real(&KI)?;
+    let chi = r.real(&CHI)?;
+    let ts = cx.exp.ts;
+    let kt = ki * ts;
+    let d = Poly::delta().scale(1.0 + kt);
+    let n = Poly::delta()
+        .scale(chi)
+        .sub(&Poly::constant((1.0 - chi) * kt))
+        .scale(-1.0);
+    let [p1, p2] = poles(ki, chi, ts);
+    // (z − p1)(z − p2): e_{k+1} = (p1 + p2) e_k − p1 p2 e_{k−1}.
+    Ok(Linear::new("(3.28)", Form::Inversion { n, d })
+        .with_recursion("(3.46)", alloc::vec![p1 + p2, -p1 * p2]))
 }
 
 /// The two closed-loop poles of DISMC on the nominal plant, from the state

@@ -4,6 +4,7 @@
 use alloc::boxed::Box;
 
 use super::{Controller, Design, LawInfo, Sample, sign};
+use crate::analysis::{Form, Linear, LinearContext, Poly, dsmc_bounds};
 use crate::error::ConfigError;
 use crate::model::{ArxModel, MODEL_SPEC, Nominal};
 use crate::params::{Bound, ParamReader, ParamSpec};
@@ -37,6 +38,7 @@ pub static INFO: LawInfo = LawInfo {
     params: &[LAMBDA, K_SW, MODEL_SPEC],
     signals: &["s", "p_hat", "u_sw"],
     build,
+    linear,
 };
 
 fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
@@ -44,6 +46,26 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
     let k_sw = r.real(&K_SW)?;
     let model = ArxModel::read(r)?;
     Ok(Box::new(Dsmc::new(&model, lambda, k_sw, d.u_min, d.u_max)))
+}
+
+/// DSMC's linear part (K_sw = 0): the one-step inversion with `N/D = −λ`
+/// (3.10), whose error obeys (3.19); the switching term keeps |S| in the
+/// band of Theorem 3.1 (3.11)–(3.12), whose numbers come with it.
+fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
+    let lambda = r.real(&LAMBDA)?;
+    let k_sw = r.real(&K_SW)?;
+    let inversion = Form::Inversion {
+        n: Poly::constant(-lambda),
+        d: Poly::constant(1.0),
+    };
+    let mut l = Linear::new("(3.10) with K_sw = 0", inversion)
+        .with_recursion("(3.19): e_{k+1} = λ e_k + S_{k+1}", alloc::vec![lambda])
+        .with_note(
+            "dsmc: the closed loop is the linear part (K_sw = 0); the switching term keeps |S| \
+             in the band (3.11) instead",
+        );
+    l.dsmc = Some(dsmc_bounds(lambda, k_sw, cx.options.epsilon_um));
+    Ok(l)
 }
 
 /// The last line of defence of every sliding-mode law here: a non-finite

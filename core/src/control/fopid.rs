@@ -38,10 +38,13 @@
 
 use alloc::boxed::Box;
 
+use super::fractional;
 use super::fractional::{GlDerivative, RecursiveFoi, ShortMemoryFoi};
 use super::{Controller, Design, LawInfo, Sample};
+use crate::analysis::{Form, Linear, LinearContext, Poly};
 use crate::error::ConfigError;
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
+use alloc::vec::Vec;
 
 const KP: ParamSpec = ParamSpec::real(
     "kp",
@@ -136,9 +139,61 @@ pub static INFO: LawInfo = LawInfo {
     params: &[KP, KI, KD, ALPHA, BETA, MEMORY, FOI, TIME_BASE],
     signals: &["p_term", "i_term", "d_term"],
     build,
+    linear,
 };
 
 fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
+    let (p, per_sample) = read_params(r)?;
+    Ok(Box::new(Fopid::new(p, if per_sample { 1.0 } else { d.ts })))
+}
+
+/// The fractional PI^αD^β's linear form (4.19)–(4.23): `R = 1 − q`,
+/// `S = T = (1 − q)(K_P + K_D G(q)) + K_I F(q)` with G the Grünwald-Letnikov
+/// sum (4.4) and F the recursive integral's increment (4.17) (exact from
+/// the first sample, the history being at rest); with
+/// `foi = "short-memory"`, `R = 1`, `S = T = K_P + K_D G + K_I W(q)`, W the
+/// truncated (4.11). Degree ≈ N: one root per sample of memory. The
+/// weights use the law's `time_base` (Ts = 1 for `"samples"`).
+fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
+    let (p, per_sample) = read_params(r)?;
+    let memory = p.memory.max(1);
+    let ts = if per_sample { 1.0 } else { cx.exp.ts };
+    // u^fD = K_D Ts^{−β} Σ_{j=0}^{N} (−1)^j C(β, j) e_{k−j} (4.22), (4.4).
+    let gl = fractional::gl_coefficients(p.beta, memory);
+    let d = Poly::new(&gl).scale(p.kd * libm::pow(ts, -p.beta));
+    let pd = d.add(&Poly::constant(p.kp));
+    let (r, s, eq) = match p.foi {
+        FoiKind::ShortMemory => {
+            // ζ_k = Σ_j Ω_j e_{k−N+j} (4.11) truncated: an FIR, R = 1.
+            let w = fractional::omega(p.alpha, memory, ts);
+            let fir: Vec<f64> = w.iter().rev().copied().collect();
+            let s = pd.add(&Poly::new(&fir).scale(p.ki));
+            (
+                Poly::constant(1.0),
+                s,
+                "(4.19)–(4.22), short-memory integral",
+            )
+        }
+        FoiKind::Recursive => {
+            // (1 − q) u^fI = K_I F(q) e (4.21): F from the increment
+            // weights of (4.17), exact from k = 0 (history at rest).
+            let v = fractional::increment_weights(p.alpha, memory, ts);
+            let f: Vec<f64> = v.iter().rev().copied().collect();
+            let s = Poly::delta().mul(&pd).add(&Poly::new(&f).scale(p.ki));
+            (
+                Poly::delta(),
+                s,
+                "(4.19)–(4.23), recursive integral (4.16)–(4.17)",
+            )
+        }
+    };
+    let t = s.clone();
+    Ok(Linear::new(eq, Form::Rst { r, s, t }))
+}
+
+/// The law's parameters from its table, and whether its weights count time
+/// in samples (`time_base = "samples"`, Ts = 1) rather than seconds.
+fn read_params(r: &mut ParamReader<'_>) -> Result<(FopidParams, bool), ConfigError> {
     let kp = r.real(&KP)?;
     let ki = r.real(&KI)?;
     let kd = r.real(&KD)?;
@@ -151,18 +206,16 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
         FoiKind::ShortMemory
     };
     let per_sample = r.choice(&TIME_BASE)? == 0;
-    Ok(Box::new(Fopid::new(
-        FopidParams {
-            kp,
-            ki,
-            kd,
-            alpha,
-            beta,
-            memory,
-            foi,
-        },
-        if per_sample { 1.0 } else { d.ts },
-    )))
+    let p = FopidParams {
+        kp,
+        ki,
+        kd,
+        alpha,
+        beta,
+        memory,
+        foi,
+    };
+    Ok((p, per_sample))
 }
 
 /// Which fractional integral the law uses.

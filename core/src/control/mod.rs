@@ -2,14 +2,16 @@
 //!
 //! A law is a type implementing [`Controller`] plus a [`LawInfo`] entry in
 //! [`LAWS`]: its `kind` name, its parameters as [`ParamSpec`]s, the names of
-//! the internal signals it exposes, and a constructor. The runner, the lab and
-//! `hw-bridge` all go through [`LAWS`], so a new law written in one file and
-//! listed here appears in all three.
+//! the internal signals it exposes, a constructor, and its linear form for
+//! the analysis. The runner, the lab, the analysis and `hw-bridge` all go
+//! through [`LAWS`], so a new law written in one file and listed here appears
+//! in all of them.
 
 use alloc::boxed::Box;
 use alloc::string::String;
 use alloc::vec::Vec;
 
+use crate::analysis::{Linear, LinearContext};
 use crate::error::{ConfigError, Warning};
 use crate::params::{ParamReader, ParamSpec, Params, Value};
 
@@ -122,11 +124,19 @@ pub struct LawInfo {
     /// Builds the law from a reader over its table; the registry calls
     /// [`ParamReader::finish`] afterwards to refuse unknown keys.
     pub build: BuildFn,
+    /// The law's linear form on the nominal model, for
+    /// [`crate::analysis::analyze`] (a nonlinear law says so, with its
+    /// theorem numbers).
+    pub linear: LinearFn,
 }
 
 /// A law's constructor: its parameters through a reader, and the design context.
 pub type BuildFn =
     fn(&mut ParamReader<'_>, &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError>;
+
+/// A law's linear form: its parameters through a reader over its (validated)
+/// table, and what else the analysis knows.
+pub type LinearFn = fn(&mut ParamReader<'_>, &LinearContext<'_>) -> Result<Linear, ConfigError>;
 
 impl core::fmt::Debug for LawInfo {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {

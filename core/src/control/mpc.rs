@@ -34,6 +34,7 @@ use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector};
 
 use super::{Controller, Design, LawInfo, Sample};
+use crate::analysis::{Form, Linear, LinearContext};
 use crate::error::{ConfigError, Warning};
 use crate::model::{ArxModel, MAX_ORDER, MODEL_SPEC, Nominal};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
@@ -98,6 +99,7 @@ pub static INFO: LawInfo = LawInfo {
     ],
     signals: &["delta", "p_hat"],
     build,
+    linear,
 };
 
 fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
@@ -123,6 +125,16 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
         });
     }
     Ok(Box::new(c))
+}
+
+/// The MPC's linear form: the NMSS law (2.43) with the polynomials
+/// (2.44)–(2.46) of [`Mpc::polynomials`], on the nominal model.
+/// `disturbance_estimate = false` is not reflected yet: q_p (which only
+/// shapes W_pin and W_pout, never P) is kept, as the analysis always did.
+fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
+    let horizon = r.int(&HORIZON)? as usize;
+    let m = Mpc::new(cx.model, horizon, r.real(&WEIGHT_X)?, r.real(&WEIGHT_U)?)?;
+    Ok(Linear::new("(2.43)–(2.52)", Form::Nmss(m.polynomials())))
 }
 
 /// Whether every root z of `zᴺ D(z⁻¹)` lies strictly inside the unit circle,

@@ -29,6 +29,7 @@ use alloc::boxed::Box;
 use alloc::format;
 
 use super::{Controller, Design, LawInfo, Sample};
+use crate::analysis::{Form, Linear, LinearContext, Poly};
 use crate::error::ConfigError;
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
 use crate::stage::hysteresis::{InversePi, PiParams};
@@ -94,6 +95,7 @@ pub static INFO: LawInfo = LawInfo {
     params: &[KP, KI, KD, FEEDFORWARD, FEEDFORWARD_MODEL],
     signals: &["p_term", "i_term", "d_term"],
     build,
+    linear,
 };
 
 fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
@@ -110,6 +112,27 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
         return Ok(Box::new(pid));
     }
     Ok(Box::new(pid.with_inverse_pi(factor, d.u_min, d.u_max)?))
+}
+
+/// The PID's linear form (3.109): `R = 1 − q`,
+/// `S = T = C(q) = (K_P + K_D) + (K_I − K_P − 2K_D) q + K_D q²`. The inverse
+/// Prandtl-Ishlinskii feedforward (Fig. 1.10) is nonlinear and left out.
+fn linear(r: &mut ParamReader<'_>, _: &LinearContext<'_>) -> Result<Linear, ConfigError> {
+    let (kp, ki, kd) = (r.real(&KP)?, r.real(&KI)?, r.real(&KD)?);
+    let c = Poly::new(&[kp + kd, ki - kp - 2.0 * kd, kd]);
+    let rst = Form::Rst {
+        r: Poly::delta(),
+        s: c.clone(),
+        t: c,
+    };
+    let l = Linear::new("(3.109): (1 − q) u = C(q) e", rst);
+    if r.choice(&FEEDFORWARD)? == 0 {
+        return Ok(l);
+    }
+    Ok(l.with_note(
+        "pid: the inverse Prandtl-Ishlinskii feedforward (Fig. 1.10) is nonlinear; the \
+         closed loop is the PID (3.109) alone on the nominal (linear) model",
+    ))
 }
 
 /// `u_k = u_{k−1} + K_P(e_k − e_{k−1}) + K_I e_{k−1} + K_D(e_k − 2e_{k−1} + e_{k−2})` (3.109).

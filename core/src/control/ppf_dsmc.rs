@@ -31,6 +31,7 @@ use alloc::format;
 
 use super::dsmc::{finite_u, sample_finite};
 use super::{Controller, Design, LawInfo, Sample, sign};
+use crate::analysis::{Form, Linear, LinearContext, ppf_bounds};
 use crate::error::{ConfigError, Warning};
 use crate::model::{ArxModel, MODEL_SPEC, Nominal};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
@@ -155,6 +156,7 @@ pub static INFO: LawInfo = LawInfo {
         "zone_lower",
     ],
     build,
+    linear,
 };
 
 /// The convergence zone.
@@ -356,7 +358,28 @@ fn num(x: f64) -> f64 {
 }
 
 fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
-    let p = PpfParams {
+    let p = read_params(r)?;
+    let model = ArxModel::read(r)?;
+    p.check("controller")?;
+    p.warnings(d.y_d0, d.warnings);
+    Ok(Box::new(PpfDsmc::new(&model, p, d.u_min, d.u_max)))
+}
+
+/// PPF-DSMC is nonlinear (τ_k (3.64) and the switching term): no linear
+/// closed loop; the numbers of Theorem 3.3 instead, with e_0 = y_{d,0}.
+fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
+    let p = read_params(r)?;
+    let e0 = cx.exp.file.reference.value(0, cx.exp.ts);
+    let mut l = Linear::new(INFO.equations, Form::Nonlinear).with_note(
+        "ppf-dsmc: nonlinear (τ_k (3.64) and the switching term); no linear closed loop",
+    );
+    l.ppf_dsmc = Some(ppf_bounds(&p, cx.options.epsilon_um, e0));
+    Ok(l)
+}
+
+/// The law's parameters from its table (unchecked: see [`PpfParams::check`]).
+fn read_params(r: &mut ParamReader<'_>) -> Result<PpfParams, ConfigError> {
+    Ok(PpfParams {
         mu0: r.real(&MU0)?,
         mu_inf: r.real(&MU_INF)?,
         kappa: r.real(&KAPPA)?,
@@ -370,11 +393,7 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
         } else {
             Zone::Conventional
         },
-    };
-    let model = ArxModel::read(r)?;
-    p.check("controller")?;
-    p.warnings(d.y_d0, d.warnings);
-    Ok(Box::new(PpfDsmc::new(&model, p, d.u_min, d.u_max)))
+    })
 }
 
 /// PPF-DSMC (3.74):
