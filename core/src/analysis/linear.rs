@@ -70,6 +70,18 @@ pub struct Linear {
     pub notes: Vec<String>,
 }
 
+/// The [`LinearFn`](crate::control::LinearFn) of a law with no linear form to
+/// give (a new law's first commit): the report says so and nothing else.
+pub fn nonlinear(
+    _: &mut crate::params::ParamReader<'_>,
+    cx: &LinearContext<'_>,
+) -> Result<Linear, crate::error::ConfigError> {
+    let kind = cx.exp.controller_kind();
+    Ok(Linear::new("", Form::Nonlinear).with_note(alloc::format!(
+        "{kind}: no linear form given; no linear closed loop"
+    )))
+}
+
 impl Linear {
     /// The form `form` from `equation`, with nothing else said.
     pub fn new(equation: impl Into<String>, form: Form) -> Self {

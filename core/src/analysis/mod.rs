@@ -54,7 +54,7 @@ pub mod poly;
 mod response;
 pub mod theorems;
 
-pub use linear::{Form, Linear, LinearContext};
+pub use linear::{Form, Linear, LinearContext, nonlinear};
 pub use poly::{Complex, Poly, from_roots, roots};
 pub use response::{Bode, ClosedLoop, ErrorDynamics, Frequency, filter};
 pub use theorems::{DsmcBounds, PpfBounds, dsmc_bounds, ppf_bounds};

@@ -200,9 +200,32 @@ pub fn build(table: &Params, design: &mut Design<'_>) -> Result<Built, ConfigErr
             ),
         )
     })?;
+    build_law(info, table, design)
+}
+
+/// Builds the law `info` from its table, and checks that it returns as many
+/// signals as its entry names: the runner pairs [`Controller::signals`] with
+/// [`LawInfo::signals`], so another count is a bug of the law, refused here
+/// (never truncated or padded).
+fn build_law(
+    info: &'static LawInfo,
+    table: &Params,
+    design: &mut Design<'_>,
+) -> Result<Built, ConfigError> {
     let mut r = ParamReader::new(table, "controller", &["kind"]);
     let controller = (info.build)(&mut r, design)?;
     r.finish()?;
+    let n = controller.signals().len();
+    if n != info.signals.len() {
+        return Err(ConfigError::invalid(
+            "controller.kind",
+            alloc::format!(
+                "internal: \"{}\" returns {n} signals but its registry entry names {}",
+                info.kind,
+                info.signals.len()
+            ),
+        ));
+    }
     Ok(Built { controller, info })
 }
 
@@ -226,4 +249,111 @@ pub(crate) fn not_yet(kind: &str) -> ConfigError {
         "controller.kind",
         alloc::format!("controller \"{kind}\" is not available in this build yet"),
     )
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use alloc::string::ToString;
+
+    fn table(pairs: &[(&str, Value)]) -> Params {
+        pairs
+            .iter()
+            .map(|(k, v)| (String::from(*k), v.clone()))
+            .collect()
+    }
+
+    fn design(warnings: &mut Vec<Warning>) -> Design<'_> {
+        Design {
+            ts: 0.0005,
+            u_min: -10.0,
+            u_max: 10.0,
+            y_d0: 1.0,
+            warnings,
+        }
+    }
+
+    /// Every law, in each of its variants, returns exactly as many signals
+    /// as its registry entry names: when built and after each step.
+    #[test]
+    fn signals_match_registry_names() {
+        let s = |x: &str| Value::Str(x.into());
+        let mut cases: Vec<Params> = LAWS.iter().map(|l| table(&[("kind", s(l.kind))])).collect();
+        cases.push(table(&[
+            ("kind", s("pid")),
+            ("feedforward", s("inverse-pi")),
+        ]));
+        cases.push(table(&[
+            ("kind", s("dfismc")),
+            ("fuzzy", Value::Bool(true)),
+        ]));
+        cases.push(table(&[("kind", s("fopid")), ("foi", s("short-memory"))]));
+        cases.push(table(&[
+            ("kind", s("ppf-dsmc")),
+            ("zone", s("conventional")),
+        ]));
+        cases.push(table(&[
+            ("kind", s("mpc")),
+            ("disturbance_estimate", Value::Bool(false)),
+        ]));
+        for t in &cases {
+            let mut w = Vec::new();
+            let mut b = build(t, &mut design(&mut w)).unwrap();
+            let want = b.info.signals.len();
+            assert_eq!(b.controller.signals().len(), want, "{t:?} built");
+            let y_d = alloc::vec![1.0; b.controller.preview() + 1];
+            let mut u: f64 = 0.0;
+            for k in 0..30 {
+                let y = 0.02 * k as f64;
+                u = b.controller.step(&Sample {
+                    k,
+                    y,
+                    u_prev: u.clamp(-10.0, 10.0),
+                    y_d: &y_d,
+                });
+                assert_eq!(b.controller.signals().len(), want, "{t:?} at {k}");
+            }
+        }
+        assert!(cases.len() > LAWS.len());
+    }
+
+    struct TwoSignals;
+
+    impl Controller for TwoSignals {
+        fn step(&mut self, _: &Sample<'_>) -> f64 {
+            0.0
+        }
+        fn signals(&self) -> &[f64] {
+            &[0.0, 0.0]
+        }
+        fn reset(&mut self) {}
+    }
+
+    static THREE_NAMES: LawInfo = LawInfo {
+        kind: "three-names",
+        title: "",
+        equations: "",
+        params: &[],
+        signals: &["a", "b", "c"],
+        build: |_, _| Ok(Box::new(TwoSignals)),
+        linear: crate::analysis::nonlinear,
+    };
+
+    /// A law that returns fewer signals than its entry names is refused by
+    /// name when built, not truncated at run time.
+    #[test]
+    fn signal_count_mismatch_refused() {
+        let mut w = Vec::new();
+        let t = table(&[("kind", Value::Str("three-names".into()))]);
+        let e = build_law(&THREE_NAMES, &t, &mut design(&mut w))
+            .err()
+            .unwrap();
+        assert_eq!(e.path(), "controller.kind");
+        assert!(
+            e.to_string()
+                .contains("\"three-names\" returns 2 signals but its registry entry names 3"),
+            "{e}"
+        );
+    }
 }

@@ -624,6 +624,9 @@ impl ClosedLoop {
             self.state = State::Done;
         }
         let sig = self.ctrl.signals();
+        // `control::build` refused a law whose count differs from its
+        // entry's names; a law that changed its count mid-run is a bug.
+        debug_assert_eq!(sig.len(), self.nan_signals.len(), "{}", self.law.kind);
         Some(Row {
             k,
             phase: Phase::Run,
