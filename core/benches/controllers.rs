@@ -91,8 +91,7 @@ fn bench(c: &mut Criterion) {
     );
     for (i, kind) in kinds.enumerate() {
         let Some((mut ctrl, note)) = build(kind) else {
-            eprintln!("{kind}: not available, skipped");
-            continue;
+            panic!("{kind}: its defaults are refused");
         };
         let need = ctrl.preview() + 1;
         if need > 64 {

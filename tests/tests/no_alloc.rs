@@ -123,18 +123,15 @@ fn experiment(kind: &str, preset: Preset) -> Result<Experiment, ConfigError> {
     })
 }
 
-/// Every available law, every stage: zero allocations across `step()` after
+/// Every law, every stage: zero allocations across `step()` after
 /// the first (construction and the first step may allocate).
 #[test]
 fn no_allocation_per_step() {
     let mut checked = 0;
     for info in LAWS {
         for preset in [Preset::Nominal, Preset::Ps1h80] {
-            let exp = match experiment(info.kind, preset) {
-                Ok(e) => e,
-                Err(e) if e.to_string().contains("not available") => continue,
-                Err(e) => panic!("{}: {e}", info.kind),
-            };
+            let exp =
+                experiment(info.kind, preset).unwrap_or_else(|e| panic!("{}: {e}", info.kind));
             let mut l = Loop::new(&exp).expect("validated");
             assert!(l.step());
             let mut steps = 0;
@@ -152,7 +149,7 @@ fn no_allocation_per_step() {
             checked += 1;
         }
     }
-    assert!(checked >= 2, "no law available");
+    assert_eq!(checked, 2 * LAWS.len());
     // The counter does count: a Vec on this thread is seen.
     let n = allocations_in(|| drop(std::hint::black_box(vec![1u8; 16])));
     assert_eq!(n, 1);
@@ -166,11 +163,8 @@ fn no_allocation_closed_loop_and_sinks() {
     let mut checked = 0;
     for info in LAWS {
         for preset in [Preset::Nominal, Preset::Ps1h80] {
-            let exp = match experiment(info.kind, preset) {
-                Ok(e) => e,
-                Err(e) if e.to_string().contains("not available") => continue,
-                Err(e) => panic!("{}: {e}", info.kind),
-            };
+            let exp =
+                experiment(info.kind, preset).unwrap_or_else(|e| panic!("{}: {e}", info.kind));
             let mut cl = ClosedLoop::new_sim(&exp).expect("validated");
             let mut m = StreamMetrics::new(exp.ts, exp.k_ss, None);
             let mut d = Digest::new();
@@ -201,7 +195,7 @@ fn no_allocation_closed_loop_and_sinks() {
             checked += 1;
         }
     }
-    assert!(checked >= 2, "no law available");
+    assert_eq!(checked, 2 * LAWS.len());
 }
 
 /// A parameter change prepared off the loop goes in without allocating,

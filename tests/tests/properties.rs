@@ -8,10 +8,9 @@
 //! its travel: the loop then trips and ramps to the safe output, which is
 //! fine and counted; the properties hold for every row that ran.
 //!
-//! A law still stubbed (refusing "not available") is skipped, so the test
-//! picks up the other laws as they land; a law that refuses a random
-//! combination with a `ConfigError` is fine (a cross-parameter condition a
-//! single range cannot state) and counted.
+//! A law that refuses a random combination with a `ConfigError` is fine (a
+//! cross-parameter condition a single range cannot state) and counted; a law
+//! whose own defaults are refused fails the test.
 //!
 //! The RNG is deterministic (fixed seed), so CI runs the same cases every time.
 
@@ -21,7 +20,7 @@ use piezolab_core::params::{Bound, ParamKind, Params, Value};
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
 use piezolab_core::safety::TripReason;
 use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, Preset, StageConfig};
-use piezolab_core::{ConfigError, Experiment, runner};
+use piezolab_core::{Experiment, runner};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 
@@ -39,13 +38,9 @@ fn runner() -> TestRunner {
     TestRunner::new_with_rng(cfg, TestRng::deterministic_rng(RngAlgorithm::ChaCha))
 }
 
-fn not_available(e: &ConfigError) -> bool {
-    e.to_string().contains("not available")
-}
-
 /// The law of `info` at its defaults, designed for Ts = 0.5 ms, u in 0..65 V
-/// and y_{d,0} = `y_d0`; None if it is not available in this build.
-fn default_law(info: &LawInfo, y_d0: f64) -> Option<Box<dyn Controller>> {
+/// and y_{d,0} = `y_d0`.
+fn default_law(info: &LawInfo, y_d0: f64) -> Box<dyn Controller> {
     let mut def = Params::new();
     def.insert("kind".into(), Value::Str(info.kind.into()));
     let mut warnings = Vec::new();
@@ -57,8 +52,7 @@ fn default_law(info: &LawInfo, y_d0: f64) -> Option<Box<dyn Controller>> {
         warnings: &mut warnings,
     };
     match control::build(&def, &mut design) {
-        Ok(b) => Some(b.controller),
-        Err(e) if not_available(&e) => None,
+        Ok(b) => b.controller,
         Err(e) => panic!("{}: {e}", info.kind),
     }
 }
@@ -207,15 +201,12 @@ struct Tally {
 }
 
 /// The properties for one law on one stage; returns what happened.
-fn check_law(info: &'static LawInfo, preset: Preset) -> Option<Tally> {
-    // Skip a law that is still a stub (its defaults refuse "not available").
+fn check_law(info: &'static LawInfo, preset: Preset) -> Tally {
+    // A law's own defaults must be valid.
     let mut def = Params::new();
     def.insert("kind".into(), Value::Str(info.kind.into()));
-    match Experiment::new(file(preset, 1, ReferenceConfig::default(), def)) {
-        Err(e) if not_available(&e) => return None,
-        // A law's own defaults must be valid.
-        Err(e) => panic!("{}: the defaults are refused: {e}", info.kind),
-        Ok(_) => {}
+    if let Err(e) = Experiment::new(file(preset, 1, ReferenceConfig::default(), def)) {
+        panic!("{}: the defaults are refused: {e}", info.kind);
     }
     let n = info.params.len();
     let strat = (
@@ -237,8 +228,7 @@ fn check_law(info: &'static LawInfo, preset: Preset) -> Option<Tally> {
         f.stage.disturbance = hit(amp);
         let exp = match Experiment::new(f) {
             Ok(e) => e,
-            Err(e) => {
-                prop_assert!(!not_available(&e));
+            Err(_) => {
                 tally_cell.borrow_mut().refused += 1;
                 return Ok(());
             }
@@ -298,50 +288,39 @@ fn check_law(info: &'static LawInfo, preset: Preset) -> Option<Tally> {
     if let Err(e) = result {
         panic!("{} on {:?}: {e}", info.kind, preset);
     }
-    Some(tally)
+    tally
 }
 
 fn every_law(preset: Preset) {
-    let mut ran_any = false;
     for info in LAWS {
-        match check_law(info, preset) {
-            None => eprintln!(
-                "{:>12} on {preset:?}: skipped (not available yet)",
-                info.kind
-            ),
-            Some(t) => {
-                ran_any = true;
-                eprintln!(
-                    "{:>12} on {preset:?}: {} runs ({} tripped out of travel), {} random combinations refused",
-                    info.kind, t.ran, t.tripped, t.refused
-                );
-            }
-        }
+        let t = check_law(info, preset);
+        eprintln!(
+            "{:>12} on {preset:?}: {} runs ({} tripped out of travel), {} random combinations refused",
+            info.kind, t.ran, t.tripped, t.refused
+        );
+        assert!(t.ran > 0, "{} on {preset:?}: no run", info.kind);
     }
-    assert!(ran_any, "no law available");
 }
 
-/// Every available law on the nominal plant (2.1): finite, in range, deterministic.
+/// Every law on the nominal plant (2.1): finite, in range, deterministic.
 #[test]
 fn every_law_on_nominal() {
     every_law(Preset::Nominal);
 }
 
-/// Every available law on the simulated PS1H80 stage: finite, in range, deterministic.
+/// Every law on the simulated PS1H80 stage: finite, in range, deterministic.
 #[test]
 fn every_law_on_ps1h80() {
     every_law(Preset::Ps1h80);
 }
 
-/// Every available law, fed directly with wild measurements (far outside the
+/// Every law, fed directly with wild measurements (far outside the
 /// stage's travel, jumping every sample), returns a finite u by itself: the
 /// runner's hold on a non-finite u is a safety net, not the law's job.
 #[test]
 fn raw_output_finite_for_wild_measurements() {
     for info in LAWS {
-        let Some(mut c) = default_law(info, 5.0) else {
-            continue;
-        };
+        let mut c = default_law(info, 5.0);
         let yd: Vec<f64> = (0..c.preview() + 1)
             .map(|i| 5.0 + i as f64 * 0.01)
             .collect();
@@ -373,15 +352,13 @@ fn raw_output_finite_for_wild_measurements() {
     }
 }
 
-/// `Controller::reset` returns every available law to its state right after
+/// `Controller::reset` returns every law to its state right after
 /// construction: the same inputs after a reset give the same outputs and
 /// signals, to the bit.
 #[test]
 fn reset_restores_the_fresh_law() {
     for info in LAWS {
-        let Some(mut c) = default_law(info, 2.0) else {
-            continue;
-        };
+        let mut c = default_law(info, 2.0);
         let n = 300;
         let yd: Vec<f64> = (0..n + c.preview() + 1)
             .map(|k| 6.0 - 4.0 * (std::f64::consts::TAU * 10.0 * k as f64 * 0.0005).cos())

@@ -20,7 +20,7 @@ use js_sys::{Float64Array, Object, Reflect};
 use piezolab_core::control::{self, LawInfo};
 use piezolab_core::error::ConfigError;
 use piezolab_core::experiment::{Experiment, ExperimentFile};
-use piezolab_core::params::{ParamSpec, Params, Value};
+use piezolab_core::params::{ParamSpec, Params};
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
 use piezolab_core::runner::{self, Loop, RunOutput, Trace};
 use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, HysteresisKind, Preset};
@@ -101,19 +101,6 @@ struct LawView {
     equations: &'static str,
     params: &'static [ParamSpec],
     signals: &'static [&'static str],
-    /// Core's refusal of the law at its defaults ("not available in this build
-    /// yet" for a law not written yet), or null.
-    refusal: Option<String>,
-}
-
-/// The default experiment with the controller replaced by `kind` at its defaults.
-fn with_law(kind: &str) -> ExperimentFile {
-    let mut c = Params::new();
-    c.insert("kind".into(), Value::Str(kind.into()));
-    ExperimentFile {
-        controller: c,
-        ..ExperimentFile::default()
-    }
 }
 
 fn law_view(l: &'static LawInfo) -> LawView {
@@ -123,15 +110,11 @@ fn law_view(l: &'static LawInfo) -> LawView {
         equations: l.equations,
         params: l.params,
         signals: l.signals,
-        refusal: Experiment::new(with_law(l.kind))
-            .err()
-            .map(|e| e.to_string()),
     }
 }
 
 /// The controller registry (`core::control::LAWS`): kind, title, equations,
-/// parameter specs (default, range, unit, equation, doc), signal names, and
-/// the refusal at defaults (null when the law is available).
+/// parameter specs (default, range, unit, equation, doc) and signal names.
 #[wasm_bindgen]
 pub fn laws() -> Result<JsValue, JsValue> {
     let v: Vec<LawView> = control::LAWS.iter().map(|l| law_view(l)).collect();

@@ -32,7 +32,6 @@ fn registry_lists_every_law() {
         .collect();
     assert_eq!(kinds, core);
     let pid = laws.get(0);
-    assert!(get(&pid, "refusal").is_null(), "PID is available");
     let params: Array = get(&pid, "params").dyn_into().unwrap();
     let kp = params.get(0);
     assert_eq!(get(&kp, "name").as_string().unwrap(), "kp");

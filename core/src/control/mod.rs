@@ -241,16 +241,6 @@ pub fn sign(x: f64) -> f64 {
     }
 }
 
-/// A law whose constructor is not written yet: refuses clearly. (Every law
-/// of the thesis is built now; kept for the next one's first commit.)
-#[allow(dead_code)]
-pub(crate) fn not_yet(kind: &str) -> ConfigError {
-    ConfigError::invalid(
-        "controller.kind",
-        alloc::format!("controller \"{kind}\" is not available in this build yet"),
-    )
-}
-
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
