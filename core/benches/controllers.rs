@@ -16,7 +16,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use piezolab_core::control::{self, Controller, Design, Sample};
+use piezolab_core::control::{self, BuildContext, Controller, Sample};
 use piezolab_core::params::{Params, Value};
 
 const TS: f64 = 5e-4;
@@ -54,7 +54,7 @@ fn table(kind: &str) -> Params {
 /// defaults; None if it does not build at all (a stub).
 fn build(kind: &str) -> Option<(Box<dyn Controller>, &'static str)> {
     let mut warnings = Vec::new();
-    let mut d = Design {
+    let mut d = BuildContext {
         ts: TS,
         u_min: 0.0,
         u_max: 65.0,

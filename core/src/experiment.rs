@@ -7,7 +7,7 @@ use alloc::vec::Vec;
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{self, Design};
+use crate::control::{self, BuildContext};
 use crate::error::{ConfigError, Warning};
 use crate::params::{Params, Value};
 use crate::reference::ReferenceConfig;
@@ -145,14 +145,14 @@ impl Experiment {
         let mut warnings = Vec::new();
         let stage = crate::stage::build(&file.stage, ts)?;
         let info = stage.info();
-        let mut design = Design {
+        let mut cx = BuildContext {
             ts,
             u_min: info.u_min_v,
             u_max: info.u_max_v,
             y_d0: file.reference.value(0, ts),
             warnings: &mut warnings,
         };
-        control::build(&file.controller, &mut design)?;
+        control::build(&file.controller, &mut cx)?;
         // A stage whose small-signal gain departs from the law's model by
         // more than the law tolerates (crate::stage::MODEL_GAIN_TOLERANCE).
         if let Some(w) = crate::stage::model_mismatch_warning(&file.stage, &file.controller) {

@@ -164,11 +164,13 @@ impl ArxModel {
     }
 }
 
-/// The model in fixed arrays, with the plant's past and the one-step-delayed
-/// disturbance estimate (2.16)–(2.17). Every model-based law owns one and calls
-/// [`Nominal::update`] once at the start of each sample.
+/// The disturbance estimator (2.16)–(2.17): the nominal model in fixed
+/// arrays with the plant's past, giving the one-step-delayed estimate p̂_k.
+/// (It is not the nominal stage, `stage::Preset::Nominal`.) Every model-based
+/// law owns one and calls [`DisturbanceEstimator::update`] once at the start
+/// of each sample.
 #[derive(Clone, Debug)]
-pub struct Nominal {
+pub struct DisturbanceEstimator {
     /// `a1..an` in `a[0..n]`.
     pub a: [f64; MAX_ORDER],
     /// `b1..bm` in `b[0..m]`.
@@ -187,8 +189,8 @@ pub struct Nominal {
     p2: f64,
 }
 
-impl Nominal {
-    /// A nominal model at rest (all past outputs and inputs zero: the stage
+impl DisturbanceEstimator {
+    /// An estimator at rest (all past outputs and inputs zero: the stage
     /// starts at rest, y = 0, u = 0). The model must have been validated.
     pub fn new(model: &ArxModel) -> Self {
         let mut a = [0.0; MAX_ORDER];
@@ -294,17 +296,17 @@ mod tests {
     #[test]
     fn estimate_exact_for_constant_disturbance() {
         let model = ArxModel::thesis();
-        let mut nom = Nominal::new(&model);
+        let mut est = DisturbanceEstimator::new(&model);
         let (a, b) = (&model.a, &model.b);
         let p = 0.7;
         let (mut y0, mut y1, mut u0, mut u1) = (0.0, 0.0, 0.0, 0.0); // y_k, y_{k-1}, u_{k-1}, u_{k-2}
         for k in 0..50 {
-            nom.update(y0, u0);
+            est.update(y0, u0);
             if k >= 3 {
                 assert!(
-                    (nom.p_hat() - p).abs() < 1e-12,
+                    (est.p_hat() - p).abs() < 1e-12,
                     "k={k} p_hat={}",
-                    nom.p_hat()
+                    est.p_hat()
                 );
             }
             let u = libm::sin(k as f64 * 0.3);

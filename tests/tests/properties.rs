@@ -14,7 +14,7 @@
 //!
 //! The RNG is deterministic (fixed seed), so CI runs the same cases every time.
 
-use piezolab_core::control::{self, Controller, Design, LAWS, LawInfo, Sample};
+use piezolab_core::control::{self, BuildContext, Controller, LAWS, LawInfo, Sample};
 use piezolab_core::experiment::{ExperimentFile, RunConfig};
 use piezolab_core::params::{Bound, ParamKind, Params, Value};
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
@@ -44,14 +44,14 @@ fn default_law(info: &LawInfo, y_d0: f64) -> Box<dyn Controller> {
     let mut def = Params::new();
     def.insert("kind".into(), Value::Str(info.kind.into()));
     let mut warnings = Vec::new();
-    let mut design = Design {
+    let mut cx = BuildContext {
         ts: 0.0005,
         u_min: 0.0,
         u_max: 65.0,
         y_d0,
         warnings: &mut warnings,
     };
-    match control::build(&def, &mut design) {
+    match control::build(&def, &mut cx) {
         Ok(b) => b.controller,
         Err(e) => panic!("{}: {e}", info.kind),
     }

@@ -37,10 +37,10 @@ use alloc::vec::Vec;
 
 use super::fractional::{Window, dot, increment_weights};
 use super::fuzzy::{FuzzyConfig, FuzzyTuner};
-use super::{Controller, Design, LawInfo, Sample};
+use super::{BuildContext, Controller, LawInfo, Sample};
 use crate::analysis::{Form, Linear, LinearContext};
 use crate::error::{ConfigError, Warning};
-use crate::model::{ArxModel, MODEL_SPEC, Nominal};
+use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, Value};
 
 const KI: ParamSpec = ParamSpec::real(
@@ -100,7 +100,10 @@ pub const ALPHA_GRID_STEP: f64 = 0.005;
 /// The most weights the fuzzy tables may hold (8 MB of f64).
 pub const MAX_TABLE_ENTRIES: usize = 1 << 20;
 
-fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
+fn build(
+    r: &mut ParamReader<'_>,
+    d: &mut BuildContext<'_>,
+) -> Result<Box<dyn Controller>, ConfigError> {
     let ki = r.real(&KI)?;
     let alpha = r.real(&ALPHA)?;
     let memory = r.int(&MEMORY)? as usize;
@@ -280,7 +283,7 @@ fn alpha_grid(lo: f64, hi: f64, n: usize) -> Vec<f64> {
 #[derive(Clone, Debug)]
 pub struct Dfismc {
     p: DfismcParams,
-    nom: Nominal,
+    est: DisturbanceEstimator,
     tuner: Option<FuzzyTuner>,
     tables: Tables,
     /// e_{k−N+2}..e_k.
@@ -306,7 +309,7 @@ impl Dfismc {
             None => (None, alloc::vec![p.alpha]),
         };
         Self {
-            nom: Nominal::new(model),
+            est: DisturbanceEstimator::new(model),
             tuner,
             tables: Tables::new(alphas, n, ts),
             hist: Window::new(n.saturating_sub(1).max(1)),
@@ -366,7 +369,7 @@ impl Dfismc {
 impl Controller for Dfismc {
     fn step(&mut self, s: &Sample<'_>) -> f64 {
         let e = s.e();
-        self.nom.update(s.y, s.u_prev);
+        self.est.update(s.y, s.u_prev);
         let (ki, alpha) = match &self.tuner {
             Some(t) => t.infer(e),
             None => (self.p.ki, self.p.alpha),
@@ -388,9 +391,9 @@ impl Controller for Dfismc {
         let part = dot(self.tables.coef(idx), self.hist.as_slice());
         // S_{k+1} = 0 (4.47) ⇔ e_{k+1} = (e_k − K_I·part)/(1 + K_I Ω_N) =: e*.
         let e_star = (e - ki * part) / (1.0 + ki * v0);
-        let p_hat = self.nom.p_hat(); // (2.16)
+        let p_hat = self.est.p_hat(); // (2.16)
         // (4.48): e_{k+1} = y_{d,k+1} + known − b1 u_k − p̂_k, solved for u_k.
-        let u = (s.y_d_ahead(1) + self.nom.known() - p_hat - e_star) / self.nom.b1();
+        let u = (s.y_d_ahead(1) + self.est.known() - p_hat - e_star) / self.est.b1();
         self.prev_ki = ki;
         self.prev_v0 = v0;
         self.prev_part = part;
@@ -403,7 +406,7 @@ impl Controller for Dfismc {
     }
 
     fn reset(&mut self) {
-        self.nom.reset();
+        self.est.reset();
         self.hist.reset();
         self.started = false;
         self.xi = 0.0;
@@ -531,7 +534,7 @@ mod tests {
             t.insert((*k).into(), v.clone());
         }
         let mut w = Vec::new();
-        let mut d = Design {
+        let mut d = BuildContext {
             ts: TS,
             u_min: 0.0,
             u_max: 65.0,

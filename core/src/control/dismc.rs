@@ -5,10 +5,10 @@
 use alloc::boxed::Box;
 
 use super::dsmc::{finite_u, sample_finite};
-use super::{Controller, Design, LawInfo, Sample};
+use super::{BuildContext, Controller, LawInfo, Sample};
 use crate::analysis::{Form, Linear, LinearContext, Poly};
 use crate::error::ConfigError;
-use crate::model::{ArxModel, MODEL_SPEC, Nominal};
+use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamReader, ParamSpec};
 
 const KI: ParamSpec = ParamSpec::real(
@@ -43,7 +43,10 @@ pub static INFO: LawInfo = LawInfo {
     linear,
 };
 
-fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
+fn build(
+    r: &mut ParamReader<'_>,
+    d: &mut BuildContext<'_>,
+) -> Result<Box<dyn Controller>, ConfigError> {
     let ki = r.real(&KI)?;
     let chi = r.real(&CHI)?;
     let model = ArxModel::read(r)?;
@@ -94,7 +97,7 @@ const EPS_LIMIT_UM: f64 = 1.0e9;
 /// (3.31), the triangular system (3.46) with poles [`poles`].
 #[derive(Clone, Debug)]
 pub struct Dismc {
-    nom: Nominal,
+    est: DisturbanceEstimator,
     /// K_I Ts.
     kits: f64,
     chi: f64,
@@ -112,12 +115,12 @@ impl Dismc {
     /// A DISMC at rest (ε_{−1} = 0) on `model` (validated), with K_I > 0,
     /// χ ∈ (0, 1), sample time `ts` and the actuator range `[lo, hi]`.
     pub fn new(model: &ArxModel, ki: f64, chi: f64, ts: f64, lo: f64, hi: f64) -> Self {
-        let nom = Nominal::new(model);
+        let est = DisturbanceEstimator::new(model);
         let kits = ki * ts;
         Self {
-            inv_b1: 1.0 / nom.b1(),
-            inv_b1k: 1.0 / (nom.b1() * (1.0 + kits)),
-            nom,
+            inv_b1: 1.0 / est.b1(),
+            inv_b1k: 1.0 / (est.b1() * (1.0 + kits)),
+            est,
             kits,
             chi,
             lo,
@@ -134,8 +137,8 @@ impl Controller for Dismc {
             return finite_u(f64::NAN, s.u_prev, self.lo, self.hi);
         }
         // Disturbance estimate (2.16)–(2.17) from the input really applied.
-        self.nom.update(s.y, s.u_prev);
-        let p_hat = self.nom.p_hat();
+        self.est.update(s.y, s.u_prev);
+        let p_hat = self.est.p_hat();
         let e = s.e();
         // (3.24), kept finite by a bound that no physical error reaches.
         self.eps = (self.eps + self.kits * e).clamp(-EPS_LIMIT_UM, EPS_LIMIT_UM);
@@ -143,7 +146,7 @@ impl Controller for Dismc {
         let sv = e + self.eps;
         // (3.28): the model inversion to y_{d,k+1} (with p̂_k), minus the
         // correction that makes S_{k+1} = χ S_k (3.27) through (3.26).
-        let u = (s.y_d_ahead(1) + self.nom.known() - p_hat) * self.inv_b1
+        let u = (s.y_d_ahead(1) + self.est.known() - p_hat) * self.inv_b1
             - (e - (1.0 - self.chi) * sv) * self.inv_b1k;
         self.sig = [sv, self.eps, p_hat];
         finite_u(u, s.u_prev, self.lo, self.hi)
@@ -154,7 +157,7 @@ impl Controller for Dismc {
     }
 
     fn reset(&mut self) {
-        self.nom.reset();
+        self.est.reset();
         self.eps = 0.0;
         self.sig = [0.0; 3];
     }

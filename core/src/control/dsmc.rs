@@ -3,10 +3,10 @@
 
 use alloc::boxed::Box;
 
-use super::{Controller, Design, LawInfo, Sample, sign};
+use super::{BuildContext, Controller, LawInfo, Sample, sign};
 use crate::analysis::{Form, Linear, LinearContext, Poly, dsmc_bounds};
 use crate::error::ConfigError;
-use crate::model::{ArxModel, MODEL_SPEC, Nominal};
+use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamReader, ParamSpec};
 
 const LAMBDA: ParamSpec = ParamSpec::real(
@@ -41,7 +41,10 @@ pub static INFO: LawInfo = LawInfo {
     linear,
 };
 
-fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
+fn build(
+    r: &mut ParamReader<'_>,
+    d: &mut BuildContext<'_>,
+) -> Result<Box<dyn Controller>, ConfigError> {
     let lambda = r.real(&LAMBDA)?;
     let k_sw = r.real(&K_SW)?;
     let model = ArxModel::read(r)?;
@@ -100,7 +103,7 @@ pub(crate) fn sample_finite(s: &Sample<'_>) -> bool {
 /// bound (2ε + γ)/(1 − λ) (3.12) (Theorem 3.1).
 #[derive(Clone, Debug)]
 pub struct Dsmc {
-    nom: Nominal,
+    est: DisturbanceEstimator,
     lambda: f64,
     k_sw: f64,
     /// 1/b1, computed once: a multiplication per step instead of a division.
@@ -116,10 +119,10 @@ impl Dsmc {
     /// A DSMC at rest on `model` (validated), with λ ∈ (0, 1), K_sw ≥ 0 and
     /// the actuator range `[lo, hi]`.
     pub fn new(model: &ArxModel, lambda: f64, k_sw: f64, lo: f64, hi: f64) -> Self {
-        let nom = Nominal::new(model);
+        let est = DisturbanceEstimator::new(model);
         Self {
-            inv_b1: 1.0 / nom.b1(),
-            nom,
+            inv_b1: 1.0 / est.b1(),
+            est,
             lambda,
             k_sw,
             lo,
@@ -137,8 +140,8 @@ impl Controller for Dsmc {
         }
         // Disturbance estimate (2.16)–(2.17): p_{k−1} is reconstructed from
         // y_k and the input really applied, p̂_k = 2p_{k−1} − p_{k−2}.
-        self.nom.update(s.y, s.u_prev);
-        let p_hat = self.nom.p_hat();
+        self.est.update(s.y, s.u_prev);
+        let p_hat = self.est.p_hat();
         let e = s.e();
         // (3.1). There is no e_{−1}: the first sample takes e_{−1} = e_0, so
         // S_0 = (1 − λ) e_0 has the sign of the initial error (the thesis is
@@ -150,7 +153,7 @@ impl Controller for Dsmc {
         let sw = self.k_sw * sign(sv);
         // (3.10): the equivalent control (3.5) that puts S_{k+1} = 0 on the
         // model with the estimated disturbance, plus the switching term.
-        let u = (-self.lambda * e + s.y_d_ahead(1) + self.nom.known() - p_hat + sw) * self.inv_b1;
+        let u = (-self.lambda * e + s.y_d_ahead(1) + self.est.known() - p_hat + sw) * self.inv_b1;
         self.sig = [sv, p_hat, sw * self.inv_b1];
         finite_u(u, s.u_prev, self.lo, self.hi)
     }
@@ -171,7 +174,7 @@ impl Controller for Dsmc {
     }
 
     fn reset(&mut self) {
-        self.nom.reset();
+        self.est.reset();
         self.e1 = None;
         self.sig = [0.0; 3];
     }

@@ -40,7 +40,7 @@ use alloc::boxed::Box;
 
 use super::fractional;
 use super::fractional::{GlDerivative, RecursiveFoi, ShortMemoryFoi};
-use super::{Controller, Design, LawInfo, Sample};
+use super::{BuildContext, Controller, LawInfo, Sample};
 use crate::analysis::{Form, Linear, LinearContext, Poly};
 use crate::error::ConfigError;
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
@@ -142,7 +142,10 @@ pub static INFO: LawInfo = LawInfo {
     linear,
 };
 
-fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
+fn build(
+    r: &mut ParamReader<'_>,
+    d: &mut BuildContext<'_>,
+) -> Result<Box<dyn Controller>, ConfigError> {
     let (p, per_sample) = read_params(r)?;
     Ok(Box::new(Fopid::new(p, if per_sample { 1.0 } else { d.ts })))
 }
@@ -443,7 +446,7 @@ mod tests {
             t.insert("kind".into(), Value::Str("fopid".into()));
             t.insert(k.into(), v);
             let mut w = alloc::vec::Vec::new();
-            let mut d = Design {
+            let mut d = BuildContext {
                 ts: TS,
                 u_min: 0.0,
                 u_max: 65.0,

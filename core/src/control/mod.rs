@@ -93,9 +93,10 @@ pub trait Controller: Send {
     }
 }
 
-/// Everything a law's constructor may need besides its own parameters.
+/// The build context: everything a law's constructor may need besides its
+/// own parameters (not the pole design of [`crate::tune::design`]).
 #[derive(Debug)]
-pub struct Design<'w> {
+pub struct BuildContext<'w> {
     /// Sample time Ts, s.
     pub ts: f64,
     /// The actuator range the runner clamps to, V.
@@ -130,9 +131,9 @@ pub struct LawInfo {
     pub linear: LinearFn,
 }
 
-/// A law's constructor: its parameters through a reader, and the design context.
+/// A law's constructor: its parameters through a reader, and the build context.
 pub type BuildFn =
-    fn(&mut ParamReader<'_>, &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError>;
+    fn(&mut ParamReader<'_>, &mut BuildContext<'_>) -> Result<Box<dyn Controller>, ConfigError>;
 
 /// A law's linear form: its parameters through a reader over its (validated)
 /// table, and what else the analysis knows.
@@ -176,7 +177,7 @@ pub struct Built {
 
 /// Builds the controller described by a `[controller]` table (`kind` plus
 /// the law's parameters).
-pub fn build(table: &Params, design: &mut Design<'_>) -> Result<Built, ConfigError> {
+pub fn build(table: &Params, cx: &mut BuildContext<'_>) -> Result<Built, ConfigError> {
     let kind = match table.get("kind") {
         Some(Value::Str(s)) => s.as_str(),
         Some(_) => {
@@ -200,7 +201,7 @@ pub fn build(table: &Params, design: &mut Design<'_>) -> Result<Built, ConfigErr
             ),
         )
     })?;
-    build_law(info, table, design)
+    build_law(info, table, cx)
 }
 
 /// Builds the law `info` from its table, and checks that it returns as many
@@ -210,10 +211,10 @@ pub fn build(table: &Params, design: &mut Design<'_>) -> Result<Built, ConfigErr
 fn build_law(
     info: &'static LawInfo,
     table: &Params,
-    design: &mut Design<'_>,
+    cx: &mut BuildContext<'_>,
 ) -> Result<Built, ConfigError> {
     let mut r = ParamReader::new(table, "controller", &["kind"]);
-    let controller = (info.build)(&mut r, design)?;
+    let controller = (info.build)(&mut r, cx)?;
     r.finish()?;
     let n = controller.signals().len();
     if n != info.signals.len() {
@@ -254,8 +255,8 @@ mod tests {
             .collect()
     }
 
-    fn design(warnings: &mut Vec<Warning>) -> Design<'_> {
-        Design {
+    fn context(warnings: &mut Vec<Warning>) -> BuildContext<'_> {
+        BuildContext {
             ts: 0.0005,
             u_min: -10.0,
             u_max: 10.0,
@@ -289,7 +290,7 @@ mod tests {
         ]));
         for t in &cases {
             let mut w = Vec::new();
-            let mut b = build(t, &mut design(&mut w)).unwrap();
+            let mut b = build(t, &mut context(&mut w)).unwrap();
             let want = b.info.signals.len();
             assert_eq!(b.controller.signals().len(), want, "{t:?} built");
             let y_d = alloc::vec![1.0; b.controller.preview() + 1];
@@ -336,7 +337,7 @@ mod tests {
     fn signal_count_mismatch_refused() {
         let mut w = Vec::new();
         let t = table(&[("kind", Value::Str("three-names".into()))]);
-        let e = build_law(&THREE_NAMES, &t, &mut design(&mut w))
+        let e = build_law(&THREE_NAMES, &t, &mut context(&mut w))
             .err()
             .unwrap();
         assert_eq!(e.path(), "controller.kind");

@@ -33,10 +33,10 @@ use alloc::vec::Vec;
 
 use nalgebra::{DMatrix, DVector};
 
-use super::{Controller, Design, LawInfo, Sample};
+use super::{BuildContext, Controller, LawInfo, Sample};
 use crate::analysis::{Form, Linear, LinearContext};
 use crate::error::{ConfigError, Warning};
-use crate::model::{ArxModel, MAX_ORDER, MODEL_SPEC, Nominal};
+use crate::model::{ArxModel, DisturbanceEstimator, MAX_ORDER, MODEL_SPEC};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
 
 /// The largest prediction horizon N_p (fixed arrays: a step never allocates).
@@ -102,7 +102,10 @@ pub static INFO: LawInfo = LawInfo {
     linear,
 };
 
-fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
+fn build(
+    r: &mut ParamReader<'_>,
+    d: &mut BuildContext<'_>,
+) -> Result<Box<dyn Controller>, ConfigError> {
     let horizon = r.int(&HORIZON)? as usize;
     let wx = r.real(&WEIGHT_X)?;
     let wu = r.real(&WEIGHT_U)?;
@@ -423,7 +426,7 @@ fn mpc_gains(
 /// `−S y − (L − 1) u + K_I δ − q_p p̂` of (2.43)/(2.80).
 #[derive(Clone, Debug)]
 pub(crate) struct NmssFeedback {
-    pub(crate) nom: Nominal,
+    pub(crate) est: DisturbanceEstimator,
     pub(crate) s: [f64; MAX_ORDER],
     /// `l[i] = l_{i+1}`, i < m − 1.
     pub(crate) l: [f64; MAX_ORDER],
@@ -441,7 +444,7 @@ impl NmssFeedback {
         ss[..s.len()].copy_from_slice(s);
         ll[..l.len()].copy_from_slice(l);
         Self {
-            nom: Nominal::new(model),
+            est: DisturbanceEstimator::new(model),
             s: ss,
             l: ll,
             k_i,
@@ -452,7 +455,7 @@ impl NmssFeedback {
     }
 
     pub(crate) fn reset(&mut self) {
-        self.nom.reset();
+        self.est.reset();
         self.delta = 0.0;
         self.raw_prev = 0.0;
     }
@@ -461,7 +464,7 @@ impl NmssFeedback {
     /// integrated conditionally (module doc).
     #[inline]
     pub(crate) fn begin(&mut self, s: &Sample<'_>) {
-        self.nom.update(s.y, s.u_prev);
+        self.est.update(s.y, s.u_prev);
         let e = s.e();
         let push = self.k_i * e;
         let clamped_high = s.u_prev < self.raw_prev && push > 0.0;
@@ -474,12 +477,12 @@ impl NmssFeedback {
     /// `−Σ q_i y_{k−i+1} − Σ l_i u_{k−i} + K_I δ_k − q_p p̂_k` (2.42)/(2.80).
     #[inline]
     pub(crate) fn feedback(&self) -> f64 {
-        let mut u = self.k_i * self.delta - self.q_p * self.nom.p_hat();
-        for i in 0..self.nom.n {
-            u -= self.s[i] * self.nom.y(i);
+        let mut u = self.k_i * self.delta - self.q_p * self.est.p_hat();
+        for i in 0..self.est.n {
+            u -= self.s[i] * self.est.y(i);
         }
-        for i in 0..self.nom.m - 1 {
-            u -= self.l[i] * self.nom.u(i);
+        for i in 0..self.est.m - 1 {
+            u -= self.l[i] * self.est.u(i);
         }
         u
     }
@@ -573,7 +576,7 @@ impl Controller for Mpc {
         for i in 0..self.rst.horizon {
             u -= self.r[i] * s.y_d_ahead(i + 1);
         }
-        self.sig = [self.fb.delta, self.fb.nom.p_hat()];
+        self.sig = [self.fb.delta, self.fb.est.p_hat()];
         self.fb.finish(u)
     }
 
@@ -674,7 +677,7 @@ mod tests {
     fn mpc_tracks_a_step_on_its_model() {
         let model = ArxModel::thesis();
         let mut c = Mpc::new(&model, 10, 1.0, 0.1).unwrap();
-        let mut nom = arx_plant(&model);
+        let mut est = arx_plant(&model);
         let yd = [5.0; 11];
         let mut u = 0.0;
         let mut y = 0.0;
@@ -685,7 +688,7 @@ mod tests {
                 u_prev: u,
                 y_d: &yd,
             });
-            y = nom(u);
+            y = est(u);
         }
         assert!((y - 5.0).abs() < 1e-6, "y = {y}");
         let d = c.polynomials().characteristic(&model);
@@ -759,7 +762,7 @@ mod tests {
         t.insert("horizon".to_string(), Value::Int(1));
         t.insert("model".to_string(), Value::Table(model));
         let mut warnings = Vec::new();
-        let mut d = Design {
+        let mut d = BuildContext {
             ts: 5e-4,
             u_min: -10.0,
             u_max: 100.0,
@@ -773,7 +776,7 @@ mod tests {
         let mut t = Params::new();
         t.insert("kind".to_string(), Value::Str("mpc".to_string()));
         let mut warnings = Vec::new();
-        let mut d = Design {
+        let mut d = BuildContext {
             ts: 5e-4,
             u_min: -10.0,
             u_max: 100.0,

@@ -12,7 +12,7 @@
 //! remove, which is why the scheme is "very sensitive to the modelling error"
 //! (Sec. 1.3.2.1).
 //! - The inverse is built on the default PI model of the `ps1h80` stage
-//!   (`PiParams::default()`) on `[0, v_max]`, `v_max = Design::u_max` (the
+//!   (`PiParams::default()`) on `[0, v_max]`, `v_max = BuildContext::u_max` (the
 //!   stage's actuator range, as the stage's hysteresis uses). It matches a
 //!   stage with default `[stage.prandtl_ishlinskii]` parameters; a stage with
 //!   other hysteresis parameters or another model is a model error.
@@ -28,7 +28,7 @@
 use alloc::boxed::Box;
 use alloc::format;
 
-use super::{Controller, Design, LawInfo, Sample};
+use super::{BuildContext, Controller, LawInfo, Sample};
 use crate::analysis::{Form, Linear, LinearContext, Poly};
 use crate::error::ConfigError;
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
@@ -98,7 +98,10 @@ pub static INFO: LawInfo = LawInfo {
     linear,
 };
 
-fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
+fn build(
+    r: &mut ParamReader<'_>,
+    d: &mut BuildContext<'_>,
+) -> Result<Box<dyn Controller>, ConfigError> {
     let pid = Pid::new(r.real(&KP)?, r.real(&KI)?, r.real(&KD)?);
     let ff = r.choice(&FEEDFORWARD)?;
     let factor = r.real(&FEEDFORWARD_MODEL)?;

@@ -30,10 +30,10 @@ use alloc::boxed::Box;
 use alloc::format;
 
 use super::dsmc::{finite_u, sample_finite};
-use super::{Controller, Design, LawInfo, Sample, sign};
+use super::{BuildContext, Controller, LawInfo, Sample, sign};
 use crate::analysis::{Form, Linear, LinearContext, ppf_bounds};
 use crate::error::{ConfigError, Warning};
-use crate::model::{ArxModel, MODEL_SPEC, Nominal};
+use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
 
 const MU0: ParamSpec = ParamSpec::real(
@@ -357,7 +357,10 @@ fn num(x: f64) -> f64 {
     if r.is_finite() { r } else { x }
 }
 
-fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
+fn build(
+    r: &mut ParamReader<'_>,
+    d: &mut BuildContext<'_>,
+) -> Result<Box<dyn Controller>, ConfigError> {
     let p = read_params(r)?;
     let model = ArxModel::read(r)?;
     p.check("controller")?;
@@ -409,7 +412,7 @@ fn read_params(r: &mut ParamReader<'_>) -> Result<PpfParams, ConfigError> {
 /// saturation margin (see the module doc).
 #[derive(Clone, Debug)]
 pub struct PpfDsmc {
-    nom: Nominal,
+    est: DisturbanceEstimator,
     p: PpfParams,
     /// 1/b1, computed once.
     inv_b1: f64,
@@ -431,10 +434,10 @@ impl PpfDsmc {
     /// with checked parameters (see [`PpfParams::check`]) and the actuator
     /// range `[lo, hi]`.
     pub fn new(model: &ArxModel, p: PpfParams, lo: f64, hi: f64) -> Self {
-        let nom = Nominal::new(model);
+        let est = DisturbanceEstimator::new(model);
         Self {
-            inv_b1: 1.0 / nom.b1(),
-            nom,
+            inv_b1: 1.0 / est.b1(),
+            est,
             p,
             lo,
             hi,
@@ -454,8 +457,8 @@ impl Controller for PpfDsmc {
         }
         let p = &self.p;
         // Disturbance estimate (2.16)–(2.17) from the input really applied.
-        self.nom.update(s.y, s.u_prev);
-        let p_hat = self.nom.p_hat();
+        self.est.update(s.y, s.u_prev);
+        let p_hat = self.est.p_hat();
         let e = s.e();
         let (mu, du, dl, g, lam) = (self.mu, self.du, self.dl, p.gamma, p.lambda);
         // The zone at k: (3.60) with the γ margin, or (3.50) without.
@@ -493,7 +496,7 @@ impl Controller for PpfDsmc {
         // Switching term (3.7), sign (3.9).
         let sw = p.k_sw * sign(sv);
         // (3.74) = (3.69) + (3.7).
-        let u = (s.y_d_ahead(1) + self.nom.known() - p_hat - e_target + sw) * self.inv_b1;
+        let u = (s.y_d_ahead(1) + self.est.known() - p_hat - e_target + sw) * self.inv_b1;
         self.sig = [
             sv,
             tau,
@@ -514,7 +517,7 @@ impl Controller for PpfDsmc {
     }
 
     fn reset(&mut self) {
-        self.nom.reset();
+        self.est.reset();
         self.mu = self.p.mu0;
         self.du = self.p.delta_upper0;
         self.dl = self.p.delta_lower0;
@@ -610,14 +613,14 @@ mod tests {
     }
 
     /// Through the registry, a refusal names the key path of the experiment
-    /// file, and the warnings land in `Design::warnings`.
+    /// file, and the warnings land in `BuildContext::warnings`.
     #[test]
     fn registry_refuses_and_warns() {
         use crate::params::{Params, Value};
         let mut t = Params::new();
         t.insert("kind".into(), Value::Str("ppf-dsmc".into()));
         let mut w = Vec::new();
-        let mut d = Design {
+        let mut d = BuildContext {
             ts: 0.0005,
             u_min: 0.0,
             u_max: 65.0,
@@ -627,7 +630,7 @@ mod tests {
         assert!(super::super::build(&t, &mut d).is_ok());
         assert_eq!(w.len(), 1);
         t.insert("kappa".into(), Value::Float(1.0));
-        let mut d = Design {
+        let mut d = BuildContext {
             ts: 0.0005,
             u_min: 0.0,
             u_max: 65.0,

@@ -56,7 +56,7 @@ use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector};
 
 use super::mpc::{DISTURBANCE_ESTIMATE, MAX_HORIZON, NmssFeedback, Rst, a_poly, b_poly, poly_mul};
-use super::{Controller, Design, LawInfo, Sample};
+use super::{BuildContext, Controller, LawInfo, Sample};
 use crate::analysis::{Form, Linear, LinearContext};
 use crate::error::ConfigError;
 use crate::model::{ArxModel, MAX_ORDER, MODEL_SPEC};
@@ -206,7 +206,10 @@ fn read_poles(r: &mut ParamReader<'_>, model: &ArxModel) -> Result<Vec<Pole>, Co
     Ok(out)
 }
 
-fn build(r: &mut ParamReader<'_>, _d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
+fn build(
+    r: &mut ParamReader<'_>,
+    _d: &mut BuildContext<'_>,
+) -> Result<Box<dyn Controller>, ConfigError> {
     let horizon = r.int(&HORIZON)? as usize;
     let lambda = r.real(&RLS_LAMBDA)?;
     let use_p = r.bool(&DISTURBANCE_ESTIMATE)?;
@@ -584,7 +587,7 @@ impl Controller for PseudoMpc {
         self.regressor(s);
         self.hist.copy_within(1..MAX_ORDER, 2);
         self.hist[1] = s.y_d[0];
-        self.sig[MAX_HORIZON] = self.fb.nom.p_hat();
+        self.sig[MAX_HORIZON] = self.fb.est.p_hat();
         self.sig[MAX_HORIZON + 1] = self.fb.delta;
         self.sig[MAX_HORIZON + 2] = -self.ff;
         self.fb.finish(u)

@@ -8,7 +8,7 @@ use alloc::string::String;
 use alloc::vec;
 use alloc::vec::Vec;
 
-use crate::control::{self, Controller, Design, LawInfo, Sample};
+use crate::control::{self, BuildContext, Controller, LawInfo, Sample};
 use crate::error::{ConfigError, Warning};
 use crate::experiment::Experiment;
 use crate::params::{ParamKind, Params, Value};
@@ -215,8 +215,8 @@ pub fn prepare_param(
             "the law cannot change during a run (load another experiment)",
         ));
     }
-    let design = |warnings: &mut Vec<Warning>, table: &Params| {
-        let mut d = Design {
+    let build = |warnings: &mut Vec<Warning>, table: &Params| {
+        let mut d = BuildContext {
             ts: exp.ts,
             u_min: stage.u_min_v,
             u_max: stage.u_max_v,
@@ -226,7 +226,7 @@ pub fn prepare_param(
         control::build(table, &mut d)
     };
     let mut old_warnings = Vec::new();
-    let old = design(&mut old_warnings, &exp.file.controller)?;
+    let old = build(&mut old_warnings, &exp.file.controller)?;
     let mut table = exp.file.controller.clone();
     let live_value = match old.info.params.iter().find(|p| p.name == name) {
         Some(p) if matches!(p.kind, ParamKind::Real { .. } | ParamKind::Int { .. }) => {
@@ -236,7 +236,7 @@ pub fn prepare_param(
     };
     table.insert(name.into(), value);
     let mut warnings = Vec::new();
-    let new = design(&mut warnings, &table)?;
+    let new = build(&mut warnings, &table)?;
     let preview = new.controller.preview();
     if preview != old.controller.preview() {
         return Err(ConfigError::invalid(
@@ -343,14 +343,14 @@ impl ClosedLoop {
             Err(e) => return Err((e, stage)),
         };
         let mut warnings = Vec::new();
-        let mut design = Design {
+        let mut cx = BuildContext {
             ts: exp.ts,
             u_min: info.u_min_v,
             u_max: info.u_max_v,
             y_d0: exp.file.reference.value(0, exp.ts),
             warnings: &mut warnings,
         };
-        let built = match control::build(&exp.file.controller, &mut design) {
+        let built = match control::build(&exp.file.controller, &mut cx) {
             Ok(b) => b,
             Err(e) => return Err((e, stage)),
         };
