@@ -217,10 +217,7 @@ pub fn laws() -> Result<(), String> {
         ));
     }
     crate::run(crate::cargo(&["build", "-p", "piezolab-hw-bridge"]))?;
-    let target = std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| crate::root().join("target"));
-    let bridge = target.join("debug").join("hw-bridge");
+    let bridge = crate::target_dir().join("debug").join("hw-bridge");
     let dir = std::env::temp_dir().join(format!("piezolab-firmware-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut bad = Vec::new();

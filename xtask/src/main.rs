@@ -17,9 +17,14 @@
 //! Never sets RUSTFLAGS: it would replace `.cargo/config.toml`'s rustflags
 //! (the `web_sys_unstable_apis` cfg), and a value inherited from the caller
 //! is removed for the same reason.
+//!
+//! One helper each, here, for every module: [`cargo`] (without RUSTFLAGS),
+//! [`run`], [`output`], [`root`], [`target_dir`] and the `ensure_*`
+//! installs; `web` and `firmware` hold only their own steps.
 mod firmware;
 mod web;
 
+use std::borrow::BorrowMut;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 use std::time::Instant;
@@ -79,6 +84,13 @@ fn root() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("."))
 }
 
+/// The cargo target folder: `$CARGO_TARGET_DIR`, else `target/` at the root.
+fn target_dir() -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target"))
+}
+
 /// `cargo` (the one running us), at the repository root, without RUSTFLAGS.
 fn cargo(args: &[&str]) -> Command {
     let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
@@ -101,9 +113,11 @@ fn shown(cmd: &Command) -> String {
     s
 }
 
-/// Runs a command with inherited stdio; an error names it.
-fn run(mut cmd: Command) -> Result<(), String> {
-    let shown = shown(&cmd);
+/// Runs a command (owned, or borrowed from a builder chain) with inherited
+/// stdio; an error names it.
+fn run(mut cmd: impl BorrowMut<Command>) -> Result<(), String> {
+    let cmd = cmd.borrow_mut();
+    let shown = shown(cmd);
     eprintln!("$ {shown}");
     let status = cmd
         .status()
@@ -319,6 +333,7 @@ fn wasm_bindgen_version() -> Result<String, String> {
         .ok_or_else(|| "no wasm-bindgen version in Cargo.lock or Cargo.toml".into())
 }
 
+/// The wasm-bindgen CLI of the crate's exact version, installed when missing.
 fn ensure_wasm_bindgen() -> Result<(), String> {
     let want = wasm_bindgen_version()?;
     let have = output("wasm-bindgen", &["--version"]);
@@ -335,6 +350,7 @@ fn ensure_wasm_bindgen() -> Result<(), String> {
     run(cargo(&["install", "wasm-bindgen-cli", "--version", &want]))
 }
 
+/// npm on PATH (the lab's build and the browser tests need it).
 fn ensure_npm() -> Result<(), String> {
     match output("npm", &["--version"]) {
         Some(v) => {
@@ -361,6 +377,7 @@ fn apt_get(args: &[&str]) -> Result<(), String> {
     run(c)
 }
 
+/// Chromium and chromedriver from Debian, installed when missing.
 fn ensure_chromium() -> Result<(), String> {
     let have = |p: &str| Path::new(p).exists();
     if have("/usr/bin/chromium") && have("/usr/bin/chromedriver") {

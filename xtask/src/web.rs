@@ -6,43 +6,15 @@
 //! tests of the lab and of the lab on a stage through `hw-bridge serve`
 //! (playwright-core driving the system Chromium).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| PathBuf::from("."))
-}
-
-fn target_dir() -> PathBuf {
-    std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join("target"))
-}
-
-/// Runs a command, failing with its name if it fails or cannot start.
-fn run(cmd: &mut Command) -> Result<(), String> {
-    let shown = format!("{cmd:?}");
-    eprintln!("xtask: {shown}");
-    let status = cmd
-        .status()
-        .map_err(|e| format!("could not start {shown}: {e}"))?;
-    if status.success() {
-        Ok(())
-    } else {
-        Err(format!("{shown} failed ({status})"))
-    }
-}
-
-fn cargo() -> Command {
-    Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
-}
+use crate::{cargo, ensure_chromium, ensure_npm, ensure_wasm_bindgen, root, run, target_dir};
 
 /// `npm ci` (or `npm install` without a lock file) in `dir` when its
 /// node_modules lacks `probe`.
-fn ensure_npm(dir: &Path, probe: &str) -> Result<(), String> {
+fn ensure_node_modules(dir: &Path, probe: &str) -> Result<(), String> {
+    ensure_npm()?;
     if dir.join("node_modules").join(probe).exists() {
         return Ok(());
     }
@@ -70,10 +42,9 @@ const WASM_PROFILE: &str = "wasm-release";
 pub fn build(release: bool) -> Result<(), String> {
     let root = root();
     let www = root.join("www");
-    ensure_npm(&www, "uplot")?;
-    crate::ensure_wasm_bindgen()?;
-    let mut c = cargo();
-    c.args([
+    ensure_node_modules(&www, "uplot")?;
+    ensure_wasm_bindgen()?;
+    let mut c = cargo(&[
         "build",
         "-p",
         "piezolab-web",
@@ -83,7 +54,7 @@ pub fn build(release: bool) -> Result<(), String> {
     if release {
         c.args(["--profile", WASM_PROFILE]);
     }
-    run(c.current_dir(&root))?;
+    run(c)?;
     let profile = if release { WASM_PROFILE } else { "debug" };
     let wasm = target_dir()
         .join("wasm32-unknown-unknown")
@@ -127,16 +98,6 @@ pub fn build(release: bool) -> Result<(), String> {
     Ok(())
 }
 
-/// Chromium and chromedriver from Debian, installed when missing.
-fn ensure_chromium() -> Result<(), String> {
-    let have = |p: &str| Path::new(p).exists();
-    if have("/usr/bin/chromium") && have("/usr/bin/chromedriver") {
-        return Ok(());
-    }
-    run(Command::new("apt-get").arg("update"))?;
-    run(Command::new("apt-get").args(["install", "-y", "chromium", "chromium-driver"]))
-}
-
 /// The browser tests: wasm-bindgen-test in headless Chromium (bindings,
 /// stepping protocol, determinism digest), then the end-to-end test of the
 /// lab against `hw-bridge run`, then the lab on a stage through `hw-bridge
@@ -144,21 +105,17 @@ fn ensure_chromium() -> Result<(), String> {
 pub fn test() -> Result<(), String> {
     let root = root();
     ensure_chromium()?;
-    crate::ensure_wasm_bindgen()?;
-    run(cargo()
-        .args([
-            "test",
-            "-p",
-            "piezolab-web",
-            "--target",
-            "wasm32-unknown-unknown",
-        ])
-        .current_dir(&root))?;
-    run(cargo()
-        .args(["build", "-p", "piezolab-hw-bridge"])
-        .current_dir(&root))?;
+    ensure_wasm_bindgen()?;
+    run(cargo(&[
+        "test",
+        "-p",
+        "piezolab-web",
+        "--target",
+        "wasm32-unknown-unknown",
+    ]))?;
+    run(cargo(&["build", "-p", "piezolab-hw-bridge"]))?;
     let e2e = root.join("tests").join("e2e");
-    ensure_npm(&e2e, "playwright-core")?;
+    ensure_node_modules(&e2e, "playwright-core")?;
     for test in ["lab.mjs", "bridge.mjs", "usb.mjs"] {
         run(Command::new("node").arg(e2e.join(test)).current_dir(&root))?;
     }
