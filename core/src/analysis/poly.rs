@@ -304,7 +304,7 @@ pub fn from_roots(poles: &[Complex]) -> Poly {
     Poly::new(&c.iter().map(|x| x.re).collect::<Vec<_>>())
 }
 
-/// Roots of `c[0] z^d + c[1] z^(d−1) + … + c[d]` (c[0] ≠ 0, c[d] ≠ 0 expected;
+/// Roots of `c[0] z^d + c[1] z^(d−1) + … + c[d]` (`c[0] ≠ 0`, `c[d] ≠ 0` expected;
 /// exact zeros at the ends are dropped first, a trailing zero being a root at 0).
 ///
 /// Aberth–Ehrlich simultaneous iteration from deterministic starting points on
