@@ -3,9 +3,10 @@
 
 use alloc::boxed::Box;
 
-use super::{Controller, Design, LawInfo, Sample, sign};
+use super::{BuildContext, Controller, LawInfo, Sample, sign};
+use crate::analysis::{Form, Linear, LinearContext, Poly, dsmc_bounds};
 use crate::error::ConfigError;
-use crate::model::{ArxModel, MODEL_SPEC, Nominal};
+use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamReader, ParamSpec};
 
 const LAMBDA: ParamSpec = ParamSpec::real(
@@ -37,13 +38,37 @@ pub static INFO: LawInfo = LawInfo {
     params: &[LAMBDA, K_SW, MODEL_SPEC],
     signals: &["s", "p_hat", "u_sw"],
     build,
+    linear,
 };
 
-fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
+fn build(
+    r: &mut ParamReader<'_>,
+    d: &mut BuildContext<'_>,
+) -> Result<Box<dyn Controller>, ConfigError> {
     let lambda = r.real(&LAMBDA)?;
     let k_sw = r.real(&K_SW)?;
     let model = ArxModel::read(r)?;
     Ok(Box::new(Dsmc::new(&model, lambda, k_sw, d.u_min, d.u_max)))
+}
+
+/// DSMC's linear part (K_sw = 0): the one-step inversion with `N/D = −λ`
+/// (3.10), whose error obeys (3.19); the switching term keeps |S| in the
+/// band of Theorem 3.1 (3.11)–(3.12), whose numbers come with it.
+fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
+    let lambda = r.real(&LAMBDA)?;
+    let k_sw = r.real(&K_SW)?;
+    let inversion = Form::Inversion {
+        n: Poly::constant(-lambda),
+        d: Poly::constant(1.0),
+    };
+    let mut l = Linear::new("(3.10) with K_sw = 0", inversion)
+        .with_recursion("(3.19): e_{k+1} = λ e_k + S_{k+1}", alloc::vec![lambda])
+        .with_note(
+            "dsmc: the closed loop is the linear part (K_sw = 0); the switching term keeps |S| \
+             in the band (3.11) instead",
+        );
+    l.dsmc = Some(dsmc_bounds(lambda, k_sw, cx.options.epsilon_um));
+    Ok(l)
 }
 
 /// The last line of defence of every sliding-mode law here: a non-finite
@@ -78,7 +103,7 @@ pub(crate) fn sample_finite(s: &Sample<'_>) -> bool {
 /// bound (2ε + γ)/(1 − λ) (3.12) (Theorem 3.1).
 #[derive(Clone, Debug)]
 pub struct Dsmc {
-    nom: Nominal,
+    est: DisturbanceEstimator,
     lambda: f64,
     k_sw: f64,
     /// 1/b1, computed once: a multiplication per step instead of a division.
@@ -94,10 +119,10 @@ impl Dsmc {
     /// A DSMC at rest on `model` (validated), with λ ∈ (0, 1), K_sw ≥ 0 and
     /// the actuator range `[lo, hi]`.
     pub fn new(model: &ArxModel, lambda: f64, k_sw: f64, lo: f64, hi: f64) -> Self {
-        let nom = Nominal::new(model);
+        let est = DisturbanceEstimator::new(model);
         Self {
-            inv_b1: 1.0 / nom.b1(),
-            nom,
+            inv_b1: 1.0 / est.b1(),
+            est,
             lambda,
             k_sw,
             lo,
@@ -115,8 +140,8 @@ impl Controller for Dsmc {
         }
         // Disturbance estimate (2.16)–(2.17): p_{k−1} is reconstructed from
         // y_k and the input really applied, p̂_k = 2p_{k−1} − p_{k−2}.
-        self.nom.update(s.y, s.u_prev);
-        let p_hat = self.nom.p_hat();
+        self.est.update(s.y, s.u_prev);
+        let p_hat = self.est.p_hat();
         let e = s.e();
         // (3.1). There is no e_{−1}: the first sample takes e_{−1} = e_0, so
         // S_0 = (1 − λ) e_0 has the sign of the initial error (the thesis is
@@ -128,7 +153,7 @@ impl Controller for Dsmc {
         let sw = self.k_sw * sign(sv);
         // (3.10): the equivalent control (3.5) that puts S_{k+1} = 0 on the
         // model with the estimated disturbance, plus the switching term.
-        let u = (-self.lambda * e + s.y_d_ahead(1) + self.nom.known() - p_hat + sw) * self.inv_b1;
+        let u = (-self.lambda * e + s.y_d_ahead(1) + self.est.known() - p_hat + sw) * self.inv_b1;
         self.sig = [sv, p_hat, sw * self.inv_b1];
         finite_u(u, s.u_prev, self.lo, self.hi)
     }
@@ -149,7 +174,7 @@ impl Controller for Dsmc {
     }
 
     fn reset(&mut self) {
-        self.nom.reset();
+        self.est.reset();
         self.e1 = None;
         self.sig = [0.0; 3];
     }

@@ -2,14 +2,16 @@
 //!
 //! A law is a type implementing [`Controller`] plus a [`LawInfo`] entry in
 //! [`LAWS`]: its `kind` name, its parameters as [`ParamSpec`]s, the names of
-//! the internal signals it exposes, and a constructor. The runner, the lab and
-//! `hw-bridge` all go through [`LAWS`], so a new law written in one file and
-//! listed here appears in all three.
+//! the internal signals it exposes, a constructor, and its linear form for
+//! the analysis. The runner, the lab, the analysis and `hw-bridge` all go
+//! through [`LAWS`], so a new law written in one file and listed here appears
+//! in all of them.
 
 use alloc::boxed::Box;
 use alloc::string::String;
 use alloc::vec::Vec;
 
+use crate::analysis::{Linear, LinearContext};
 use crate::error::{ConfigError, Warning};
 use crate::params::{ParamReader, ParamSpec, Params, Value};
 
@@ -91,9 +93,10 @@ pub trait Controller: Send {
     }
 }
 
-/// Everything a law's constructor may need besides its own parameters.
+/// The build context: everything a law's constructor may need besides its
+/// own parameters (not the pole design of [`crate::tune::design`]).
 #[derive(Debug)]
-pub struct Design<'w> {
+pub struct BuildContext<'w> {
     /// Sample time Ts, s.
     pub ts: f64,
     /// The actuator range the runner clamps to, V.
@@ -122,11 +125,19 @@ pub struct LawInfo {
     /// Builds the law from a reader over its table; the registry calls
     /// [`ParamReader::finish`] afterwards to refuse unknown keys.
     pub build: BuildFn,
+    /// The law's linear form on the nominal model, for
+    /// [`crate::analysis::analyze`] (a nonlinear law says so, with its
+    /// theorem numbers).
+    pub linear: LinearFn,
 }
 
-/// A law's constructor: its parameters through a reader, and the design context.
+/// A law's constructor: its parameters through a reader, and the build context.
 pub type BuildFn =
-    fn(&mut ParamReader<'_>, &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError>;
+    fn(&mut ParamReader<'_>, &mut BuildContext<'_>) -> Result<Box<dyn Controller>, ConfigError>;
+
+/// A law's linear form: its parameters through a reader over its (validated)
+/// table, and what else the analysis knows.
+pub type LinearFn = fn(&mut ParamReader<'_>, &LinearContext<'_>) -> Result<Linear, ConfigError>;
 
 impl core::fmt::Debug for LawInfo {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
@@ -166,7 +177,7 @@ pub struct Built {
 
 /// Builds the controller described by a `[controller]` table (`kind` plus
 /// the law's parameters).
-pub fn build(table: &Params, design: &mut Design<'_>) -> Result<Built, ConfigError> {
+pub fn build(table: &Params, cx: &mut BuildContext<'_>) -> Result<Built, ConfigError> {
     let kind = match table.get("kind") {
         Some(Value::Str(s)) => s.as_str(),
         Some(_) => {
@@ -190,9 +201,32 @@ pub fn build(table: &Params, design: &mut Design<'_>) -> Result<Built, ConfigErr
             ),
         )
     })?;
+    build_law(info, table, cx)
+}
+
+/// Builds the law `info` from its table, and checks that it returns as many
+/// signals as its entry names: the runner pairs [`Controller::signals`] with
+/// [`LawInfo::signals`], so another count is a bug of the law, refused here
+/// (never truncated or padded).
+fn build_law(
+    info: &'static LawInfo,
+    table: &Params,
+    cx: &mut BuildContext<'_>,
+) -> Result<Built, ConfigError> {
     let mut r = ParamReader::new(table, "controller", &["kind"]);
-    let controller = (info.build)(&mut r, design)?;
+    let controller = (info.build)(&mut r, cx)?;
     r.finish()?;
+    let n = controller.signals().len();
+    if n != info.signals.len() {
+        return Err(ConfigError::invalid(
+            "controller.kind",
+            alloc::format!(
+                "internal: \"{}\" returns {n} signals but its registry entry names {}",
+                info.kind,
+                info.signals.len()
+            ),
+        ));
+    }
     Ok(Built { controller, info })
 }
 
@@ -208,12 +242,109 @@ pub fn sign(x: f64) -> f64 {
     }
 }
 
-/// A law whose constructor is not written yet: refuses clearly. (Every law
-/// of the thesis is built now; kept for the next one's first commit.)
-#[allow(dead_code)]
-pub(crate) fn not_yet(kind: &str) -> ConfigError {
-    ConfigError::invalid(
-        "controller.kind",
-        alloc::format!("controller \"{kind}\" is not available in this build yet"),
-    )
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use alloc::string::ToString;
+
+    fn table(pairs: &[(&str, Value)]) -> Params {
+        pairs
+            .iter()
+            .map(|(k, v)| (String::from(*k), v.clone()))
+            .collect()
+    }
+
+    fn context(warnings: &mut Vec<Warning>) -> BuildContext<'_> {
+        BuildContext {
+            ts: 0.0005,
+            u_min: -10.0,
+            u_max: 10.0,
+            y_d0: 1.0,
+            warnings,
+        }
+    }
+
+    /// Every law, in each of its variants, returns exactly as many signals
+    /// as its registry entry names: when built and after each step.
+    #[test]
+    fn signals_match_registry_names() {
+        let s = |x: &str| Value::Str(x.into());
+        let mut cases: Vec<Params> = LAWS.iter().map(|l| table(&[("kind", s(l.kind))])).collect();
+        cases.push(table(&[
+            ("kind", s("pid")),
+            ("feedforward", s("inverse-pi")),
+        ]));
+        cases.push(table(&[
+            ("kind", s("dfismc")),
+            ("fuzzy", Value::Bool(true)),
+        ]));
+        cases.push(table(&[("kind", s("fopid")), ("foi", s("short-memory"))]));
+        cases.push(table(&[
+            ("kind", s("ppf-dsmc")),
+            ("zone", s("conventional")),
+        ]));
+        cases.push(table(&[
+            ("kind", s("mpc")),
+            ("disturbance_estimate", Value::Bool(false)),
+        ]));
+        for t in &cases {
+            let mut w = Vec::new();
+            let mut b = build(t, &mut context(&mut w)).unwrap();
+            let want = b.info.signals.len();
+            assert_eq!(b.controller.signals().len(), want, "{t:?} built");
+            let y_d = alloc::vec![1.0; b.controller.preview() + 1];
+            let mut u: f64 = 0.0;
+            for k in 0..30 {
+                let y = 0.02 * k as f64;
+                u = b.controller.step(&Sample {
+                    k,
+                    y,
+                    u_prev: u.clamp(-10.0, 10.0),
+                    y_d: &y_d,
+                });
+                assert_eq!(b.controller.signals().len(), want, "{t:?} at {k}");
+            }
+        }
+        assert!(cases.len() > LAWS.len());
+    }
+
+    struct TwoSignals;
+
+    impl Controller for TwoSignals {
+        fn step(&mut self, _: &Sample<'_>) -> f64 {
+            0.0
+        }
+        fn signals(&self) -> &[f64] {
+            &[0.0, 0.0]
+        }
+        fn reset(&mut self) {}
+    }
+
+    static THREE_NAMES: LawInfo = LawInfo {
+        kind: "three-names",
+        title: "",
+        equations: "",
+        params: &[],
+        signals: &["a", "b", "c"],
+        build: |_, _| Ok(Box::new(TwoSignals)),
+        linear: crate::analysis::nonlinear,
+    };
+
+    /// A law that returns fewer signals than its entry names is refused by
+    /// name when built, not truncated at run time.
+    #[test]
+    fn signal_count_mismatch_refused() {
+        let mut w = Vec::new();
+        let t = table(&[("kind", Value::Str("three-names".into()))]);
+        let e = build_law(&THREE_NAMES, &t, &mut context(&mut w))
+            .err()
+            .unwrap();
+        assert_eq!(e.path(), "controller.kind");
+        assert!(
+            e.to_string()
+                .contains("\"three-names\" returns 2 signals but its registry entry names 3"),
+            "{e}"
+        );
+    }
 }

@@ -12,7 +12,7 @@
 //! remove, which is why the scheme is "very sensitive to the modelling error"
 //! (Sec. 1.3.2.1).
 //! - The inverse is built on the default PI model of the `ps1h80` stage
-//!   (`PiParams::default()`) on `[0, v_max]`, `v_max = Design::u_max` (the
+//!   (`PiParams::default()`) on `[0, v_max]`, `v_max = BuildContext::u_max` (the
 //!   stage's actuator range, as the stage's hysteresis uses). It matches a
 //!   stage with default `[stage.prandtl_ishlinskii]` parameters; a stage with
 //!   other hysteresis parameters or another model is a model error.
@@ -28,7 +28,8 @@
 use alloc::boxed::Box;
 use alloc::format;
 
-use super::{Controller, Design, LawInfo, Sample};
+use super::{BuildContext, Controller, LawInfo, Sample};
+use crate::analysis::{Form, Linear, LinearContext, Poly};
 use crate::error::ConfigError;
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
 use crate::stage::hysteresis::{InversePi, PiParams};
@@ -94,9 +95,13 @@ pub static INFO: LawInfo = LawInfo {
     params: &[KP, KI, KD, FEEDFORWARD, FEEDFORWARD_MODEL],
     signals: &["p_term", "i_term", "d_term"],
     build,
+    linear,
 };
 
-fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
+fn build(
+    r: &mut ParamReader<'_>,
+    d: &mut BuildContext<'_>,
+) -> Result<Box<dyn Controller>, ConfigError> {
     let pid = Pid::new(r.real(&KP)?, r.real(&KI)?, r.real(&KD)?);
     let ff = r.choice(&FEEDFORWARD)?;
     let factor = r.real(&FEEDFORWARD_MODEL)?;
@@ -110,6 +115,27 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
         return Ok(Box::new(pid));
     }
     Ok(Box::new(pid.with_inverse_pi(factor, d.u_min, d.u_max)?))
+}
+
+/// The PID's linear form (3.109): `R = 1 − q`,
+/// `S = T = C(q) = (K_P + K_D) + (K_I − K_P − 2K_D) q + K_D q²`. The inverse
+/// Prandtl-Ishlinskii feedforward (Fig. 1.10) is nonlinear and left out.
+fn linear(r: &mut ParamReader<'_>, _: &LinearContext<'_>) -> Result<Linear, ConfigError> {
+    let (kp, ki, kd) = (r.real(&KP)?, r.real(&KI)?, r.real(&KD)?);
+    let c = Poly::new(&[kp + kd, ki - kp - 2.0 * kd, kd]);
+    let rst = Form::Rst {
+        r: Poly::delta(),
+        s: c.clone(),
+        t: c,
+    };
+    let l = Linear::new("(3.109): (1 − q) u = C(q) e", rst);
+    if r.choice(&FEEDFORWARD)? == 0 {
+        return Ok(l);
+    }
+    Ok(l.with_note(
+        "pid: the inverse Prandtl-Ishlinskii feedforward (Fig. 1.10) is nonlinear; the \
+         closed loop is the PID (3.109) alone on the nominal (linear) model",
+    ))
 }
 
 /// `u_k = u_{k−1} + K_P(e_k − e_{k−1}) + K_I e_{k−1} + K_D(e_k − 2e_{k−1} + e_{k−2})` (3.109).

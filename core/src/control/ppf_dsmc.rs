@@ -30,9 +30,10 @@ use alloc::boxed::Box;
 use alloc::format;
 
 use super::dsmc::{finite_u, sample_finite};
-use super::{Controller, Design, LawInfo, Sample, sign};
+use super::{BuildContext, Controller, LawInfo, Sample, sign};
+use crate::analysis::{Form, Linear, LinearContext, ppf_bounds};
 use crate::error::{ConfigError, Warning};
-use crate::model::{ArxModel, MODEL_SPEC, Nominal};
+use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
 
 const MU0: ParamSpec = ParamSpec::real(
@@ -155,6 +156,7 @@ pub static INFO: LawInfo = LawInfo {
         "zone_lower",
     ],
     build,
+    linear,
 };
 
 /// The convergence zone.
@@ -355,8 +357,32 @@ fn num(x: f64) -> f64 {
     if r.is_finite() { r } else { x }
 }
 
-fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controller>, ConfigError> {
-    let p = PpfParams {
+fn build(
+    r: &mut ParamReader<'_>,
+    d: &mut BuildContext<'_>,
+) -> Result<Box<dyn Controller>, ConfigError> {
+    let p = read_params(r)?;
+    let model = ArxModel::read(r)?;
+    p.check("controller")?;
+    p.warnings(d.y_d0, d.warnings);
+    Ok(Box::new(PpfDsmc::new(&model, p, d.u_min, d.u_max)))
+}
+
+/// PPF-DSMC is nonlinear (τ_k (3.64) and the switching term): no linear
+/// closed loop; the numbers of Theorem 3.3 instead, with e_0 = y_{d,0}.
+fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
+    let p = read_params(r)?;
+    let e0 = cx.exp.file.reference.value(0, cx.exp.ts);
+    let mut l = Linear::new(INFO.equations, Form::Nonlinear).with_note(
+        "ppf-dsmc: nonlinear (τ_k (3.64) and the switching term); no linear closed loop",
+    );
+    l.ppf_dsmc = Some(ppf_bounds(&p, cx.options.epsilon_um, e0));
+    Ok(l)
+}
+
+/// The law's parameters from its table (unchecked: see [`PpfParams::check`]).
+fn read_params(r: &mut ParamReader<'_>) -> Result<PpfParams, ConfigError> {
+    Ok(PpfParams {
         mu0: r.real(&MU0)?,
         mu_inf: r.real(&MU_INF)?,
         kappa: r.real(&KAPPA)?,
@@ -370,11 +396,7 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
         } else {
             Zone::Conventional
         },
-    };
-    let model = ArxModel::read(r)?;
-    p.check("controller")?;
-    p.warnings(d.y_d0, d.warnings);
-    Ok(Box::new(PpfDsmc::new(&model, p, d.u_min, d.u_max)))
+    })
 }
 
 /// PPF-DSMC (3.74):
@@ -390,7 +412,7 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
 /// saturation margin (see the module doc).
 #[derive(Clone, Debug)]
 pub struct PpfDsmc {
-    nom: Nominal,
+    est: DisturbanceEstimator,
     p: PpfParams,
     /// 1/b1, computed once.
     inv_b1: f64,
@@ -412,10 +434,10 @@ impl PpfDsmc {
     /// with checked parameters (see [`PpfParams::check`]) and the actuator
     /// range `[lo, hi]`.
     pub fn new(model: &ArxModel, p: PpfParams, lo: f64, hi: f64) -> Self {
-        let nom = Nominal::new(model);
+        let est = DisturbanceEstimator::new(model);
         Self {
-            inv_b1: 1.0 / nom.b1(),
-            nom,
+            inv_b1: 1.0 / est.b1(),
+            est,
             p,
             lo,
             hi,
@@ -435,8 +457,8 @@ impl Controller for PpfDsmc {
         }
         let p = &self.p;
         // Disturbance estimate (2.16)–(2.17) from the input really applied.
-        self.nom.update(s.y, s.u_prev);
-        let p_hat = self.nom.p_hat();
+        self.est.update(s.y, s.u_prev);
+        let p_hat = self.est.p_hat();
         let e = s.e();
         let (mu, du, dl, g, lam) = (self.mu, self.du, self.dl, p.gamma, p.lambda);
         // The zone at k: (3.60) with the γ margin, or (3.50) without.
@@ -474,7 +496,7 @@ impl Controller for PpfDsmc {
         // Switching term (3.7), sign (3.9).
         let sw = p.k_sw * sign(sv);
         // (3.74) = (3.69) + (3.7).
-        let u = (s.y_d_ahead(1) + self.nom.known() - p_hat - e_target + sw) * self.inv_b1;
+        let u = (s.y_d_ahead(1) + self.est.known() - p_hat - e_target + sw) * self.inv_b1;
         self.sig = [
             sv,
             tau,
@@ -495,7 +517,7 @@ impl Controller for PpfDsmc {
     }
 
     fn reset(&mut self) {
-        self.nom.reset();
+        self.est.reset();
         self.mu = self.p.mu0;
         self.du = self.p.delta_upper0;
         self.dl = self.p.delta_lower0;
@@ -591,14 +613,14 @@ mod tests {
     }
 
     /// Through the registry, a refusal names the key path of the experiment
-    /// file, and the warnings land in `Design::warnings`.
+    /// file, and the warnings land in `BuildContext::warnings`.
     #[test]
     fn registry_refuses_and_warns() {
         use crate::params::{Params, Value};
         let mut t = Params::new();
         t.insert("kind".into(), Value::Str("ppf-dsmc".into()));
         let mut w = Vec::new();
-        let mut d = Design {
+        let mut d = BuildContext {
             ts: 0.0005,
             u_min: 0.0,
             u_max: 65.0,
@@ -608,7 +630,7 @@ mod tests {
         assert!(super::super::build(&t, &mut d).is_ok());
         assert_eq!(w.len(), 1);
         t.insert("kappa".into(), Value::Float(1.0));
-        let mut d = Design {
+        let mut d = BuildContext {
             ts: 0.0005,
             u_min: 0.0,
             u_max: 65.0,
