@@ -359,7 +359,7 @@ impl MeasuredData {
     /// The data as CSV with the header `t_s,u_v,y_um` (what [`parse_csv`] reads).
     pub fn to_csv(&self) -> String {
         use core::fmt::Write;
-        let mut s = String::from("t_s,u_v,y_um\n");
+        let mut s = CSV_COLUMNS.join(",") + "\n";
         for k in 0..self.u.len().min(self.y.len()) {
             let _ = writeln!(s, "{},{},{}", k as f64 * self.ts, self.u[k], self.y[k]);
         }
@@ -367,82 +367,50 @@ impl MeasuredData {
     }
 }
 
-fn csv_err(line: usize, col: Option<(usize, &str)>, reason: String) -> ConfigError {
-    let path = match col {
-        Some((c, name)) => format!("csv line {line}, column {c} ({name})"),
-        None => format!("csv line {line}"),
-    };
-    ConfigError::Syntax { path, reason }
-}
+/// The columns of identification data, in the order [`MeasuredData::to_csv`]
+/// writes them (and a file without header must give them).
+pub const CSV_COLUMNS: [&str; 3] = ["t_s", "u_v", "y_um"];
 
-/// Reads measured data: a header naming the columns `t_s`, `u_v` and `y_um`
-/// (any order; other columns are ignored), then one row a sample. Blank
-/// lines and lines starting with `#` are skipped. Errors name the line (1 =
-/// the first line of the text) and the column. The sampling must be uniform:
-/// every time step within 1 % of the median step; `ts` is the mean step
-/// (t_last − t_first)/(N − 1).
+/// Reads measured data by core's one CSV reader ([`crate::csv`]: a
+/// byte-order mark, CRLF, `,` `;` or tab separators, `#` comments and blank
+/// lines skipped): a header naming the columns `t_s`, `u_v` and `y_um` (any
+/// order; other columns are ignored), or no header and exactly those three
+/// columns in that order; then one row a sample. Errors name the line (1 =
+/// the first line of the text) and the column, with the path prefix `csv`.
+/// The sampling must be uniform: every time step within 1 % of the median
+/// step; `ts` is the mean step (t_last − t_first)/(N − 1).
 pub fn parse_csv(text: &str) -> Result<MeasuredData, ConfigError> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.trim()))
-        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-    let Some((hl, header)) = lines.next() else {
-        return Err(csv_err(
-            1,
-            None,
-            "empty: expected the header t_s,u_v,y_um".into(),
-        ));
-    };
-    let names: Vec<&str> = header.split(',').map(str::trim).collect();
-    let find = |want: &str| names.iter().position(|n| *n == want);
-    let (Some(ct), Some(cu), Some(cy)) = (find("t_s"), find("u_v"), find("y_um")) else {
-        return Err(csv_err(
-            hl,
-            None,
-            format!("header must name the columns t_s, u_v and y_um, got \"{header}\""),
-        ));
-    };
-    let ncol = names.len();
-    let mut t = Vec::new();
-    let mut u = Vec::new();
-    let mut y = Vec::new();
-    let mut line_of = Vec::new();
-    for (ln, l) in lines {
-        let cells: Vec<&str> = l.split(',').map(str::trim).collect();
-        if cells.len() != ncol {
+    let table = crate::csv::parse(text).map_err(|e| e.into_syntax("csv"))?;
+    let hl = table.first_line();
+    let [ct, cu, cy] = match &table.names {
+        Some(names) => {
+            let (Some(ct), Some(cu), Some(cy)) =
+                (table.find("t_s"), table.find("u_v"), table.find("y_um"))
+            else {
+                return Err(csv_err(
+                    hl,
+                    None,
+                    format!(
+                        "header must name the columns t_s, u_v and y_um, got \"{}\"",
+                        names.join(",")
+                    ),
+                ));
+            };
+            [ct, cu, cy]
+        }
+        None if table.width == 3 => [0, 1, 2],
+        None => {
             return Err(csv_err(
-                ln,
+                hl,
                 None,
                 format!(
-                    "expected {ncol} columns as in the header, got {}",
-                    cells.len()
+                    "{} columns and no header: expected t_s,u_v,y_um",
+                    table.width
                 ),
             ));
         }
-        let get = |c: usize| -> Result<f64, ConfigError> {
-            let x: f64 = cells[c].parse().map_err(|_| {
-                csv_err(
-                    ln,
-                    Some((c + 1, names[c])),
-                    format!("not a number: \"{}\"", cells[c]),
-                )
-            })?;
-            if x.is_finite() {
-                Ok(x)
-            } else {
-                Err(csv_err(
-                    ln,
-                    Some((c + 1, names[c])),
-                    format!("not a finite number: \"{}\"", cells[c]),
-                ))
-            }
-        };
-        t.push(get(ct)?);
-        u.push(get(cu)?);
-        y.push(get(cy)?);
-        line_of.push(ln);
-    }
+    };
+    let (t, u, y) = (table.column(ct), table.column(cu), table.column(cy));
     if t.len() < 2 {
         return Err(csv_err(
             hl,
@@ -450,6 +418,7 @@ pub fn parse_csv(text: &str) -> Result<MeasuredData, ConfigError> {
             format!("{} data rows: at least 2 are needed", t.len()),
         ));
     }
+    let t_col = Some((ct + 1, "t_s"));
     // The typical step is the median one, so that a single jump is blamed on
     // its own line.
     let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
@@ -457,8 +426,8 @@ pub fn parse_csv(text: &str) -> Result<MeasuredData, ConfigError> {
     let typical = steps[steps.len() / 2];
     if !(typical.is_finite() && typical > 0.0) {
         return Err(csv_err(
-            line_of[1],
-            Some((ct + 1, "t_s")),
+            table.line(1),
+            t_col,
             format!("time must increase: typical step {typical} s"),
         ));
     }
@@ -466,8 +435,8 @@ pub fn parse_csv(text: &str) -> Result<MeasuredData, ConfigError> {
         let dt = t[k] - t[k - 1];
         if (dt - typical).abs() > 0.01 * typical {
             return Err(csv_err(
-                line_of[k],
-                Some((ct + 1, "t_s")),
+                table.line(k),
+                t_col,
                 format!(
                     "sampling is not uniform: step {dt} s here, {typical} s elsewhere (1 % allowed)"
                 ),
@@ -476,6 +445,16 @@ pub fn parse_csv(text: &str) -> Result<MeasuredData, ConfigError> {
     }
     let ts = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
     Ok(MeasuredData { ts, u, y })
+}
+
+fn csv_err(line: usize, col: Option<(usize, &str)>, reason: String) -> ConfigError {
+    crate::csv::CsvError {
+        line: Some(line),
+        column: col.map(|c| c.0),
+        name: col.map(|c| c.1.into()),
+        reason,
+    }
+    .into_syntax("csv")
 }
 
 /// Identifies the simulated stage of `stage` open loop: the excitation `exc`
@@ -640,6 +619,26 @@ mod tests {
         assert_eq!(e.path(), "csv line 1");
         let e = parse_csv("t_s,u_v,y_um\n0,1\n").unwrap_err();
         assert_eq!(e.path(), "csv line 2");
+    }
+
+    /// The shared reader's rules hold for identification data: a BOM,
+    /// CRLF and `;`, a file without header, `1e` on line 1, and a line of
+    /// text in the middle.
+    #[test]
+    fn csv_shared_rules() {
+        let d = parse_csv("\u{feff}t_s;u_v;y_um\r\n0;1;0\r\n0.5;2;3\r\n").unwrap();
+        assert_eq!(
+            (d.ts, d.u.as_slice(), d.y.as_slice()),
+            (0.5, &[1.0, 2.0][..], &[0.0, 3.0][..])
+        );
+        let d = parse_csv("0\t1\t0\n0.5\t2\t3\n").unwrap();
+        assert_eq!(d.y, [0.0, 3.0]);
+        let e = parse_csv("1e,1,0\n0.5,2,3\n").unwrap_err();
+        assert_eq!(e.path(), "csv line 1, column 1", "{e}");
+        let e = parse_csv("t_s,u_v,y_um\n0,1,0\nt_s,u_v,y_um\n1,1,0\n").unwrap_err();
+        assert_eq!(e.path(), "csv line 3, column 1 (t_s)", "{e}");
+        let e = parse_csv("0,1\n0.5,2\n").unwrap_err();
+        assert_eq!(e.path(), "csv line 1", "{e}");
     }
 
     /// to_csv and parse_csv round-trip.

@@ -28,6 +28,7 @@ extern crate std;
 
 pub mod analysis;
 pub mod control;
+pub mod csv;
 pub mod error;
 pub mod experiment;
 pub mod ident;

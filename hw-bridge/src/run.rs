@@ -214,93 +214,14 @@ pub fn load(path: &Path) -> Result<ExperimentFile, BridgeError> {
         let text = std::fs::read_to_string(&csv_path).map_err(|e| {
             ConfigError::invalid("reference.file", format!("{}: {e}", csv_path.display()))
         })?;
+        // Core's one reader, the lab's too: the same rules and words.
         let ts = file.run.sample_time_s;
-        *values_um = Some(parse_reference_csv(&text, ts).map_err(|(line, why)| {
-            let at = match line {
-                Some(n) => format!("{} line {n}", csv_path.display()),
-                None => csv_path.display().to_string(),
-            };
-            ConfigError::invalid("reference.file", format!("{at}: {why}"))
-        })?);
+        *values_um = Some(
+            piezolab_core::csv::read_reference(&text, ts)
+                .map_err(|e| e.into_reference(&csv_path.display().to_string()))?,
+        );
     }
     Ok(file)
-}
-
-/// Parses a reference CSV: one column of y_d values (µm), or two columns
-/// `t_s,y_d_um`; an optional header line; blank lines and `#` comments
-/// skipped. Values are taken one a sample; with a `t_s` column the times must
-/// step by `ts` (the run's sample time, within 1 % of Ts), so that a file
-/// recorded at another rate is refused rather than silently stretched.
-/// Errors carry the 1-based line number (None: the file as a whole).
-pub fn parse_reference_csv(text: &str, ts: f64) -> Result<Vec<f64>, (Option<usize>, String)> {
-    let mut values = Vec::new();
-    let mut t0: Option<f64> = None;
-    let mut columns: Option<usize> = None;
-    for (i, raw) in text.lines().enumerate() {
-        let n = i + 1;
-        let line = raw.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        if columns.is_none() && cells.iter().any(|c| c.parse::<f64>().is_err()) {
-            // The header: `y_d_um` (any one name) or exactly `t_s,y_d_um`.
-            match cells.as_slice() {
-                [_] => {}
-                ["t_s", "y_d_um"] => {}
-                _ => {
-                    return Err((
-                        Some(n),
-                        format!("header \"{line}\": expected one column or `t_s,y_d_um`"),
-                    ));
-                }
-            }
-            columns = Some(cells.len());
-            continue;
-        }
-        let want = *columns.get_or_insert(cells.len());
-        if cells.len() != want || want > 2 {
-            return Err((
-                Some(n),
-                format!(
-                    "{} columns, expected {}",
-                    cells.len(),
-                    if want > 2 {
-                        "1 or 2".into()
-                    } else {
-                        want.to_string()
-                    }
-                ),
-            ));
-        }
-        let mut nums = [0.0; 2];
-        for (x, c) in nums.iter_mut().zip(&cells) {
-            *x = match c.parse::<f64>() {
-                Ok(v) if v.is_finite() => v,
-                _ => return Err((Some(n), format!("\"{c}\" is not a finite number"))),
-            };
-        }
-        if want == 2 {
-            let t = nums[0];
-            let start = *t0.get_or_insert(t);
-            let expected = start + values.len() as f64 * ts;
-            if (t - expected).abs() > 0.01 * ts {
-                return Err((
-                    Some(n),
-                    format!(
-                        "t_s = {t}, expected {expected} (one value every run.sample_time_s = {ts} s)"
-                    ),
-                ));
-            }
-            values.push(nums[1]);
-        } else {
-            values.push(nums[0]);
-        }
-    }
-    if values.is_empty() {
-        return Err((None, "empty reference: the file holds no value".into()));
-    }
-    Ok(values)
 }
 
 /// `io::Write` seen as `fmt::Write` for core's row formatting, keeping the I/O error.
@@ -490,43 +411,5 @@ mod tests {
         let text = std::fs::read_to_string(&path).unwrap();
         assert_eq!(text.lines().count(), 1 + 37);
         let _ = std::fs::remove_dir_all(&dir);
-    }
-
-    /// One column with a header: every value, in order.
-    #[test]
-    fn one_column_with_header() {
-        let v = parse_reference_csv("y_d_um\n1\n2.5\n\n# c\n3\n", 0.001).unwrap();
-        assert_eq!(v, [1.0, 2.5, 3.0]);
-    }
-
-    /// `t_s,y_d_um` at the run's Ts: the y_d column.
-    #[test]
-    fn two_columns_at_ts() {
-        let v = parse_reference_csv("t_s,y_d_um\n0,1\n0.0005,2\n0.001,3\n", 0.0005).unwrap();
-        assert_eq!(v, [1.0, 2.0, 3.0]);
-    }
-
-    /// A file recorded at another rate is refused at the first bad line.
-    #[test]
-    fn wrong_rate_refused() {
-        let (line, why) = parse_reference_csv("t_s,y_d_um\n0,1\n0.001,2\n", 0.0005).unwrap_err();
-        assert_eq!(line, Some(3));
-        assert!(why.contains("t_s = 0.001"), "{why}");
-    }
-
-    /// A cell that is not a number names its line.
-    #[test]
-    fn bad_number_line() {
-        let (line, why) = parse_reference_csv("1\n2\nx3\n", 0.001).unwrap_err();
-        assert_eq!(line, Some(3));
-        assert!(why.contains("x3"), "{why}");
-    }
-
-    /// A header alone is an empty reference.
-    #[test]
-    fn empty_refused() {
-        let (line, why) = parse_reference_csv("y_d_um\n", 0.001).unwrap_err();
-        assert_eq!(line, None);
-        assert!(why.contains("empty"), "{why}");
     }
 }

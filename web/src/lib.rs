@@ -604,6 +604,19 @@ pub fn identify_csv(csv: &str, n: usize, m: usize) -> Result<JsValue, JsValue> {
     ident_view(&fit, &data)
 }
 
+/// Reads a reference CSV for a `samples` reference by core's one reader
+/// (`csv::read_reference`, the rules `hw-bridge run` applies to
+/// `reference.file`): one column of y_d (µm), or `t_s,y_d_um` stepping by
+/// the run's sample time `ts_s`; a byte-order mark, CRLF, `;` or tab
+/// separators, a header or none. The values, or core's refusal (`path`
+/// `reference.file`) naming `name` (the file's name, "" for none) and the line.
+#[wasm_bindgen(js_name = referenceCsv)]
+pub fn reference_csv(text: &str, ts_s: f64, name: &str) -> Result<Float64Array, JsValue> {
+    let v = piezolab_core::csv::read_reference(text, ts_s)
+        .map_err(|e| refuse(&e.into_reference(name)))?;
+    Ok(Float64Array::from(&v[..]))
+}
+
 /// Closed-loop analysis of the experiment's controller on its nominal model
 /// (core's `analysis::analyze`): poles, stability, W_c, W_pin, W_pout over a
 /// frequency grid, error dynamics, and Theorems 3.1 and 3.3's numbers.

@@ -215,3 +215,23 @@ fn analysis_of_the_pid() {
     let poles: Array = get(&cl, "poles").dyn_into().unwrap();
     assert!(poles.length() >= 2);
 }
+
+/// The lab's reference upload reads by core's rules, as `hw-bridge run`
+/// does: `;` and CRLF at the run's Ts give the y_d column; the same file
+/// at another rate is refused at its line with the key `reference.file`.
+#[wasm_bindgen_test]
+fn reference_csv_by_core_rules() {
+    let v = web::reference_csv("t_s;y_d_um\r\n0;1\r\n0.0005;2\r\n", 0.0005, "")
+        .unwrap()
+        .to_vec();
+    assert_eq!(v, [1.0, 2.0]);
+    let e = web::reference_csv("t_s,y_d_um\n0,1\n0.001,2\n", 0.0005, "r.csv")
+        .err()
+        .unwrap();
+    assert_eq!(get(&e, "path").as_string().unwrap(), "reference.file");
+    let msg = get(&e, "message").as_string().unwrap();
+    assert!(msg.contains("r.csv line 3, column 1 (t_s)"), "{msg}");
+    let e = web::reference_csv("1e\n2\n", 0.0005, "").err().unwrap();
+    let msg = get(&e, "message").as_string().unwrap();
+    assert!(msg.contains("line 1") && msg.contains("malformed"), "{msg}");
+}

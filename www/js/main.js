@@ -163,7 +163,7 @@ function renderReference() {
     const f = file.files?.[0];
     if (!f) return;
     try {
-      const values = parseReferenceCsv(await f.text());
+      const values = parseReferenceCsv(await f.text(), exp.run.sample_time_s);
       exp.reference = { kind: "samples", values_um: values };
       status(`Reference: ${values.length} samples from ${f.name}`);
       changed({ rerender: true });

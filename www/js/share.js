@@ -1,6 +1,8 @@
 // Files and links: download a text, a share link carrying the whole
 // experiment in the URL (base64url of deflated JSON in the hash).
 
+import { core } from "./engine.js";
+
 /** Offers `text` as a download named `name`. */
 export function download(name, text, type = "text/plain") {
   const url = URL.createObjectURL(new Blob([text], { type }));
@@ -42,20 +44,11 @@ export async function decodeShare(hash) {
   return new TextDecoder().decode(raw);
 }
 
-/** Reads a reference CSV: one column, or `t_s,y_d_um` (the last column is y_d). */
-export function parseReferenceCsv(text) {
-  const values = [];
-  for (const line of text.split(/\r?\n/)) {
-    const t = line.trim();
-    if (!t || t.startsWith("#")) continue;
-    const cells = t.split(/[,;\t ]+/);
-    const v = Number(cells[cells.length - 1]);
-    if (!Number.isFinite(v)) {
-      if (values.length === 0) continue; // a header line
-      throw new Error(`line "${t.slice(0, 40)}": not a number`);
-    }
-    values.push(v);
-  }
-  if (!values.length) throw new Error("no values in the file");
-  return values;
+/**
+ * Reads a reference CSV by core's reader (the rules of `hw-bridge run`):
+ * one column, or `t_s,y_d_um` stepping by the run's sample time `ts` (s).
+ * Throws core's refusal (`path` "reference.file"), naming `name` and the line.
+ */
+export function parseReferenceCsv(text, ts, name = "") {
+  return Array.from(core.referenceCsv(text, ts, name));
 }
