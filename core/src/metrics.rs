@@ -4,6 +4,30 @@
 //! ([`compute`], [`rmste`], …) and [`StreamMetrics`], which takes one sample
 //! at a time in constant memory (what a run of hours needs). Both sum in the
 //! same order (k = 0, 1, …, from 0.0), so they agree to the bit.
+//!
+//! # Step figures, against MATLAB's `stepinfo` and python-control's `step_info`
+//!
+//! For a step reference from `from` to `to` at `at_s` (sample k₀ =
+//! round(at_s/Ts)), with size `S = to − from`, every figure is read from the
+//! samples k ≥ k₀ and every time is counted from the step (t = (k − k₀)·Ts):
+//!
+//! | figure | here | `stepinfo` (MATLAB) | `step_info` (python-control) |
+//! |---|---|---|---|
+//! | final value | the commanded `to` | `yfinal`: the response's steady state (data: its last sample) | `yfinal`: DC gain (data: last sample) |
+//! | `overshoot_pct` | 100·max(sgn S·(y − to))/\|S\|, ≥ 0 | `Overshoot`: 100·(max y − yfinal)/(yfinal − yinit) | `Overshoot`: the same as MATLAB |
+//! | `settling_time_s` | after the last sample with \|y − to\| > 2 % of \|S\| | `SettlingTime`: \|y − yfinal\| stays below 2 % of its peak (= \|S\| from rest) | `SettlingTime`: \|y − yfinal\| stays below 2 % of \|yfinal\| |
+//! | `rise_time_s` | first sample ≥ 90 % of S minus first sample ≥ 10 % of S (in S's direction) | `RiseTime`, 10–90 % of yfinal − yinit (interpolated) | `RiseTime`, 10–90 %, at sample times |
+//! | `peak_time_s` | the first sample of the largest sgn S·(y − from) | `PeakTime`: time of max \|y\| | `PeakTime`: time of max \|y\| |
+//!
+//! So on a loop that tracks its step without steady-state error, from rest
+//! (`from` = 0, the step at t = 0), the figures equal `step_info`'s on the
+//! same samples, and `stepinfo`'s up to its interpolation (less than one Ts
+//! for the times). They differ by design where the loop does not reach `to`:
+//! here the band and the overshoot are about the reference the controller
+//! was asked to track (what a tracking error means), not about where the
+//! response happened to end. Times are at sample resolution (multiples of
+//! Ts); `settling_time_s`, `rise_time_s` and `peak_time_s` are None when the
+//! response never settles or never reaches 90 % of the step.
 
 use serde::{Deserialize, Serialize};
 
@@ -25,6 +49,16 @@ pub struct Metrics {
     /// Step references only: time from the step until y stays within 2 % of
     /// the step size around the final value, s; None if it never settles.
     pub settling_time_s: Option<f64>,
+    /// Step references only (an extension of the experiment format): the
+    /// 10–90 % rise time, s, from the first sample past 10 % of the step to
+    /// the first past 90 % (see the module doc); None if y never reaches
+    /// 90 %.
+    #[serde(default)]
+    pub rise_time_s: Option<f64>,
+    /// Step references only (an extension): time from the step to the
+    /// first sample of the largest excursion in the step's direction, s.
+    #[serde(default)]
+    pub peak_time_s: Option<f64>,
     /// Smallest applied u, V.
     pub u_min_v: f64,
     /// Largest applied u, V.
@@ -76,6 +110,82 @@ pub fn step_response(y: &[f64], ts: f64, from: f64, to: f64, k_step: usize) -> (
     (overshoot, settling)
 }
 
+/// The 10–90 % rise time and the peak time (s, from the step) of a step
+/// from `from` to `to` at sample `k_step`, by the module doc's definitions:
+/// `(rise_time_s, peak_time_s)`. A zero step gives `(Some(0), Some(0))`;
+/// a response that never reaches 90 % has no rise time.
+pub fn step_times(
+    y: &[f64],
+    ts: f64,
+    from: f64,
+    to: f64,
+    k_step: usize,
+) -> (Option<f64>, Option<f64>) {
+    let size = to - from;
+    let after = &y[k_step.min(y.len())..];
+    if size == 0.0 || after.is_empty() {
+        return (Some(0.0), Some(0.0));
+    }
+    let mut t = StepTimes::new(from, size);
+    for (i, &v) in after.iter().enumerate() {
+        t.push(i, v);
+    }
+    t.result(ts)
+}
+
+/// The running state of [`step_times`], shared by the batch and the stream.
+#[derive(Clone, Copy, Debug)]
+struct StepTimes {
+    from: f64,
+    size: f64,
+    dir: f64,
+    first10: Option<usize>,
+    first90: Option<usize>,
+    peak: f64,
+    peak_at: usize,
+}
+
+impl StepTimes {
+    fn new(from: f64, size: f64) -> Self {
+        Self {
+            from,
+            size,
+            dir: size.signum(),
+            first10: None,
+            first90: None,
+            peak: f64::MIN,
+            peak_at: 0,
+        }
+    }
+
+    /// Sample `i` (counted from the step) reads `y`.
+    #[inline]
+    fn push(&mut self, i: usize, y: f64) {
+        // Progress along the step, as a fraction of it (1 = at `to`).
+        let x = self.dir * (y - self.from);
+        let frac = x / self.size.abs();
+        if self.first10.is_none() && frac >= 0.1 {
+            self.first10 = Some(i);
+        }
+        if self.first90.is_none() && frac >= 0.9 {
+            self.first90 = Some(i);
+        }
+        // Strictly greater: the first sample of the peak.
+        if x > self.peak {
+            self.peak = x;
+            self.peak_at = i;
+        }
+    }
+
+    fn result(&self, ts: f64) -> (Option<f64>, Option<f64>) {
+        let rise = match (self.first10, self.first90) {
+            (Some(a), Some(b)) => Some((b - a) as f64 * ts),
+            _ => None,
+        };
+        (rise, Some(self.peak_at as f64 * ts))
+    }
+}
+
 /// Every metric of a trace.
 pub fn compute(
     e: &[f64],
@@ -85,13 +195,14 @@ pub fn compute(
     k_ss: usize,
     step: Option<(f64, f64, f64)>,
 ) -> Metrics {
-    let (overshoot_pct, settling_time_s) = match step {
+    let (overshoot_pct, settling_time_s, rise_time_s, peak_time_s) = match step {
         Some((from, to, at)) => {
             let k = libm::round(at / ts) as usize;
             let (o, s) = step_response(y, ts, from, to, k);
-            (Some(o), s)
+            let (r, p) = step_times(y, ts, from, to, k);
+            (Some(o), s, r, p)
         }
-        None => (None, None),
+        None => (None, None, None, None),
     };
     Metrics {
         rmste_um: rmste(e, 0),
@@ -101,6 +212,8 @@ pub fn compute(
         itae: itae(e, ts),
         overshoot_pct,
         settling_time_s,
+        rise_time_s,
+        peak_time_s,
         u_min_v: u.iter().copied().fold(f64::INFINITY, f64::min),
         u_max_v: u.iter().copied().fold(f64::NEG_INFINITY, f64::max),
     }
@@ -119,6 +232,8 @@ struct StepStream {
     peak: f64,
     /// The last sample (counted from `k_step`) outside the band.
     last_out: Option<usize>,
+    /// Rise and peak times.
+    times: StepTimes,
 }
 
 /// Every figure of [`compute`], computed as samples stream in, in constant
@@ -156,6 +271,7 @@ impl StreamMetrics {
                 after: 0,
                 peak: f64::MIN,
                 last_out: None,
+                times: StepTimes::new(from, size),
             }
         });
         Self {
@@ -198,6 +314,7 @@ impl StreamMetrics {
             if (y - s.to).abs() > s.band {
                 s.last_out = Some(s.after);
             }
+            s.times.push(s.after, y);
             s.after += 1;
         }
         self.n += 1;
@@ -216,6 +333,11 @@ impl StreamMetrics {
             } else {
                 libm::sqrt(sum / n as f64)
             }
+        };
+        let (rise_time_s, peak_time_s) = match &self.step {
+            None => (None, None),
+            Some(s) if s.size == 0.0 || s.after == 0 => (Some(0.0), Some(0.0)),
+            Some(s) => s.times.result(self.ts),
         };
         let (overshoot_pct, settling_time_s) = match &self.step {
             None => (None, None),
@@ -238,6 +360,8 @@ impl StreamMetrics {
             itae: self.ts * self.itae_sum,
             overshoot_pct,
             settling_time_s,
+            rise_time_s,
+            peak_time_s,
             u_min_v: self.u_min,
             u_max_v: self.u_max,
         }
@@ -245,6 +369,7 @@ impl StreamMetrics {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -299,5 +424,98 @@ mod tests {
             assert_eq!(a.itae.to_bits(), b.itae.to_bits());
             assert_eq!(a.rmste_ss_um.to_bits(), b.rmste_ss_um.to_bits());
         }
+    }
+
+    /// The unit step response of ω²/(s² + 2ζωs + ω²), in closed form:
+    /// 1 − e^{−ζωt}(cos ω_d t + ζ/√(1−ζ²) sin ω_d t), ω_d = ω√(1−ζ²).
+    fn second_order(zeta: f64, w: f64, t: f64) -> f64 {
+        let wd = w * libm::sqrt(1.0 - zeta * zeta);
+        1.0 - libm::exp(-zeta * w * t)
+            * (libm::cos(wd * t) + zeta / libm::sqrt(1.0 - zeta * zeta) * libm::sin(wd * t))
+    }
+
+    /// The first t in [lo, hi] where the response reaches `level`
+    /// (bisection on the closed form, which rises monotonically up to the
+    /// peak π/ω_d).
+    fn crossing(zeta: f64, w: f64, level: f64) -> f64 {
+        let wd = w * libm::sqrt(1.0 - zeta * zeta);
+        let (mut lo, mut hi) = (0.0, core::f64::consts::PI / wd);
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if second_order(zeta, w, mid) < level {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        hi
+    }
+
+    /// A sampled second-order step response (ζ = 0.3, ω = 2π·50 rad/s, a
+    /// step of 5 µm from 1 µm at k = 20) gives the closed-form figures:
+    /// overshoot 100·e^{−πζ/√(1−ζ²)} = 37.23 %, peak time π/ω_d, the 10–90 %
+    /// rise time from the exact crossings, and the 2 % settling time from a
+    /// 100× finer scan of the closed form, each within one sample; the stream
+    /// gives the same.
+    #[test]
+    fn second_order_closed_form() {
+        let (zeta, w, ts) = (0.3, 2.0 * core::f64::consts::PI * 50.0, 1e-5);
+        let (from, to, k0) = (1.0, 6.0, 20);
+        let n = 20_000;
+        let y: alloc::vec::Vec<f64> = (0..n)
+            .map(|k| {
+                if k < k0 {
+                    from
+                } else {
+                    from + (to - from) * second_order(zeta, w, (k - k0) as f64 * ts)
+                }
+            })
+            .collect();
+        let m = compute(
+            &alloc::vec![0.0; n],
+            &y,
+            &alloc::vec![0.0; n],
+            ts,
+            0,
+            Some((from, to, k0 as f64 * ts)),
+        );
+        let wd = w * libm::sqrt(1.0 - zeta * zeta);
+        let os = 100.0 * libm::exp(-core::f64::consts::PI * zeta / libm::sqrt(1.0 - zeta * zeta));
+        assert!(
+            (m.overshoot_pct.unwrap() - os).abs() < 1e-3,
+            "{m:?} vs {os}"
+        );
+        let tp = core::f64::consts::PI / wd;
+        assert!((m.peak_time_s.unwrap() - tp).abs() <= ts, "{m:?} vs {tp}");
+        let tr = crossing(zeta, w, 0.9) - crossing(zeta, w, 0.1);
+        assert!((m.rise_time_s.unwrap() - tr).abs() <= ts, "{m:?} vs {tr}");
+        // 2 % settling: after the last time |y − 1| > 0.02 on a fine grid.
+        let fine = ts / 100.0;
+        let last_out = (0..(n - k0) * 100)
+            .rev()
+            .find(|&j| (second_order(zeta, w, j as f64 * fine) - 1.0).abs() > 0.02)
+            .unwrap();
+        let tset = last_out as f64 * fine;
+        assert!(
+            (m.settling_time_s.unwrap() - tset).abs() <= ts,
+            "{m:?} vs {tset}"
+        );
+        let mut s = StreamMetrics::new(ts, 0, Some((from, to, k0 as f64 * ts)));
+        for &v in &y {
+            s.push_sample(0.0, v, 0.0);
+        }
+        assert_eq!(s.metrics(), m);
+    }
+
+    /// A step down is measured in its own direction; a response that never
+    /// reaches 90 % has no rise time (and none of the step: zero times).
+    #[test]
+    fn rise_and_peak_direction() {
+        let y = [5.0, 4.0, 2.0, 0.8, 1.0, 1.0];
+        // 5 → 1: 10 % at 4.6 (k = 1), 90 % at 1.4 (k = 3); peak 0.8 at k = 3.
+        assert_eq!(step_times(&y, 0.5, 5.0, 1.0, 0), (Some(1.0), Some(1.5)));
+        let slow = [0.0, 0.2, 0.5, 0.8, 0.85];
+        assert_eq!(step_times(&slow, 1.0, 0.0, 1.0, 0).0, None);
+        assert_eq!(step_times(&slow, 1.0, 2.0, 2.0, 0), (Some(0.0), Some(0.0)));
     }
 }

@@ -191,6 +191,8 @@ fn run_json_keys_and_samples() {
             "maxte_ss_um",
             "maxte_um",
             "overshoot_pct",
+            "peak_time_s",
+            "rise_time_s",
             "rmste_ss_um",
             "rmste_um",
             "settling_time_s",
@@ -204,6 +206,7 @@ fn run_json_keys_and_samples() {
     // Not a step reference: the step figures are null.
     assert!(v["metrics"]["overshoot_pct"].is_null());
     assert!(v["metrics"]["settling_time_s"].is_null());
+    assert!(v["metrics"]["rise_time_s"].is_null() && v["metrics"]["peak_time_s"].is_null());
     assert!(v["metrics"]["rmste_um"].as_f64().unwrap() > 0.0);
     assert_eq!(v["digest"].as_str().unwrap().len(), 16);
 }
@@ -219,6 +222,11 @@ fn run_json_step_figures() {
     assert_eq!(out.status.code(), Some(0));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(v["metrics"]["overshoot_pct"].is_number(), "{v}");
+    // The extensions: rise within the run, the peak not before it.
+    let m = &v["metrics"];
+    let rise = m["rise_time_s"].as_f64().unwrap();
+    let peak = m["peak_time_s"].as_f64().unwrap();
+    assert!(rise >= 0.0 && rise <= peak && peak > 0.0, "{v}");
 }
 
 /// `--csv` writes the header and one row a sample, t_s = k·Ts.
