@@ -16,6 +16,7 @@ use alloc::string::String;
 use alloc::vec::Vec;
 
 use nalgebra::{DMatrix, DVector};
+use serde::Serialize;
 
 use crate::error::ConfigError;
 use crate::model::{ArxModel, MAX_ORDER};
@@ -344,6 +345,83 @@ pub fn fit_arx(u: &[f64], y: &[f64], n: usize, m: usize) -> Result<ArxFit, Confi
     })
 }
 
+/// A pole of an identified model, a root of zⁿ A(z⁻¹) (2.23).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Pole {
+    /// Real part.
+    pub re: f64,
+    /// Imaginary part.
+    pub im: f64,
+    /// Modulus |z|.
+    pub abs: f64,
+}
+
+/// The roots of zⁿ + a1 zⁿ⁻¹ + … + an, i.e. the poles of 1/A(z⁻¹) (2.23),
+/// by the core's root finder (conjugate pairs with `+j` first, by
+/// decreasing modulus).
+pub fn poles(a: &[f64]) -> Vec<Pole> {
+    let mut monic = Vec::with_capacity(a.len() + 1);
+    monic.push(1.0);
+    monic.extend_from_slice(a);
+    crate::analysis::roots(&monic)
+        .into_iter()
+        .map(|z| Pole {
+            re: z.re,
+            im: z.im,
+            abs: z.abs(),
+        })
+        .collect()
+}
+
+/// The report of one identification, what `hw-bridge identify --json`
+/// prints and what the lab shows (its keys are the bridge's: the lab adds
+/// only the data columns `u`, `y`, `y_model` beside them).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct IdentReport {
+    /// Where the data came from: `sim:<preset>` or `csv:<file>`.
+    pub source: String,
+    /// [n, m].
+    pub order: [usize; 2],
+    /// Ts of the data, s.
+    pub sample_time_s: f64,
+    /// Equations of the least-squares problem.
+    pub samples: usize,
+    /// The model in the experiment format's sign convention (2.1).
+    pub model: ArxModel,
+    /// Fit of the simulated output (NRMSE), %: [`ArxFit::fit_pct`].
+    pub fit_pct: f64,
+    /// Fit of the one-step-ahead prediction, %.
+    pub one_step_fit_pct: f64,
+    /// RMS of the one-step residual, µm.
+    pub residual_rms_um: f64,
+    /// B(1)/A(1), µm/V.
+    pub static_gain_um_per_v: f64,
+    /// Roots of zⁿ A(z⁻¹) (2.23), see [`poles`].
+    pub poles: Vec<Pole>,
+    /// Every pole strictly inside the unit circle.
+    pub stable: bool,
+}
+
+impl IdentReport {
+    /// The report of `fit` to `data`, from `source`.
+    pub fn new(source: impl Into<String>, fit: &ArxFit, data: &MeasuredData) -> Self {
+        let poles = poles(&fit.model.a);
+        Self {
+            source: source.into(),
+            order: [fit.model.n(), fit.model.m()],
+            sample_time_s: data.ts,
+            samples: fit.samples,
+            static_gain_um_per_v: fit.model.static_gain(),
+            stable: poles.iter().all(|p| p.abs < 1.0),
+            poles,
+            model: fit.model.clone(),
+            fit_pct: fit.fit_pct,
+            one_step_fit_pct: fit.one_step_fit_pct,
+            residual_rms_um: fit.residual_rms_um,
+        }
+    }
+}
+
 /// Input/output data of an open-loop experiment.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct MeasuredData {
@@ -639,6 +717,76 @@ mod tests {
         assert_eq!(e.path(), "csv line 3, column 1 (t_s)", "{e}");
         let e = parse_csv("0,1\n0.5,2\n").unwrap_err();
         assert_eq!(e.path(), "csv line 1", "{e}");
+    }
+
+    /// The poles of (2.2): −0.0997 ± 0.5755j, |z| = 0.584 (THESIS-NOTES.md).
+    #[test]
+    fn poles_of_thesis_model() {
+        let p = poles(&[0.1993, 0.3411]);
+        assert_eq!(p.len(), 2);
+        assert!((p[0].re + 0.09965).abs() < 1e-9, "{p:?}");
+        assert!((p[0].im - 0.57546).abs() < 1e-4, "{p:?}");
+        assert!((p[0].abs - 0.584).abs() < 1e-3, "{p:?}");
+        assert_eq!(p[1].im, -p[0].im);
+    }
+
+    /// Real roots: (z − 0.5)(z + 0.2) = z² − 0.3 z − 0.1, largest first.
+    #[test]
+    fn real_pair() {
+        let p = poles(&[-0.3, -0.1]);
+        assert!(
+            (p[0].re - 0.5).abs() < 1e-12 && (p[1].re + 0.2).abs() < 1e-12,
+            "{p:?}"
+        );
+        assert!(p.iter().all(|p| p.im == 0.0));
+    }
+
+    /// Third order, any n: (z − 0.5)(z² + 0.25) = z³ − 0.5z² + 0.25z − 0.125.
+    #[test]
+    fn third_order_poles() {
+        let p = poles(&[-0.5, 0.25, -0.125]);
+        assert_eq!(p.len(), 3);
+        for w in [(0.0, 0.5), (0.0, -0.5), (0.5, 0.0)] {
+            let near = |q: &Pole| (q.re - w.0).abs() < 1e-9 && (q.im - w.1).abs() < 1e-9;
+            assert!(p.iter().any(near), "{w:?} not in {p:?}");
+        }
+    }
+
+    /// The report of a fit of (2.2): its order, gain, stable poles, and the
+    /// keys `identify --json` has always printed.
+    #[test]
+    fn report_of_the_thesis_model() {
+        let model = ArxModel::thesis();
+        let u = random_steps(&Excitation::default(), 5e-4);
+        let y = arx_data(&model, &u, 0.0, 0);
+        let fit = fit_arx(&u, &y, 2, 2).unwrap();
+        let data = MeasuredData { ts: 5e-4, u, y };
+        let r = IdentReport::new("sim:nominal", &fit, &data);
+        assert_eq!(r.order, [2, 2]);
+        assert!((r.static_gain_um_per_v - model.static_gain()).abs() < 1e-9);
+        assert!(r.stable && r.poles.len() == 2);
+        #[cfg(feature = "text")]
+        {
+            let v = serde_json::to_value(&r).unwrap();
+            let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+            keys.sort_unstable();
+            assert_eq!(
+                keys,
+                [
+                    "fit_pct",
+                    "model",
+                    "one_step_fit_pct",
+                    "order",
+                    "poles",
+                    "residual_rms_um",
+                    "sample_time_s",
+                    "samples",
+                    "source",
+                    "stable",
+                    "static_gain_um_per_v"
+                ]
+            );
+        }
     }
 
     /// to_csv and parse_csv round-trip.

@@ -1,17 +1,15 @@
 //! `hw-bridge identify [--sim PRESET | --csv FILE] [--json]`: least-squares
 //! ARX identification (Sec. 2.3.2) of the simulated stage, excited by the
-//! thesis's random-step signal, or of measured `t_s,u_v,y_um` data.
+//! thesis's random-step signal, or of measured `t_s,u_v,y_um` data. The
+//! report is core's [`IdentReport`], the one the lab shows.
 
 use std::fmt::Write as _;
 use std::io::Write;
 use std::path::PathBuf;
 
 use piezolab_core::ConfigError;
-use piezolab_core::analysis;
-use piezolab_core::ident::{self, ArxFit, Excitation, MeasuredData};
-use piezolab_core::model::ArxModel;
+use piezolab_core::ident::{self, Excitation, IdentReport};
 use piezolab_core::stage::{Preset, StageConfig};
-use serde::Serialize;
 
 use crate::BridgeError;
 
@@ -50,44 +48,6 @@ pub struct IdentifyArgs {
     pub json: bool,
 }
 
-/// A pole of the identified model, a root of zⁿ A(z⁻¹).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct Pole {
-    /// Real part.
-    pub re: f64,
-    /// Imaginary part.
-    pub im: f64,
-    /// Modulus |z|.
-    pub abs: f64,
-}
-
-/// What `identify --json` prints.
-#[derive(Debug, Serialize)]
-pub struct IdentifyReport {
-    /// `sim:<preset>` or `csv:<file>`.
-    pub source: String,
-    /// [n, m].
-    pub order: [usize; 2],
-    /// Ts of the data, s.
-    pub sample_time_s: f64,
-    /// Equations of the least-squares problem.
-    pub samples: usize,
-    /// The model in the experiment format's sign convention (2.1).
-    pub model: ArxModel,
-    /// Fit of the simulated output (NRMSE), %.
-    pub fit_pct: f64,
-    /// Fit of the one-step-ahead prediction, %.
-    pub one_step_fit_pct: f64,
-    /// RMS of the one-step residual, µm.
-    pub residual_rms_um: f64,
-    /// B(1)/A(1), µm/V.
-    pub static_gain_um_per_v: f64,
-    /// Roots of zⁿ A(z⁻¹).
-    pub poles: Vec<Pole>,
-    /// Every pole strictly inside the unit circle.
-    pub stable: bool,
-}
-
 /// Parses `--order N,M` (shared by the subcommands that take model orders).
 pub fn parse_order(s: &str) -> Result<(usize, usize), ConfigError> {
     let bad = || ConfigError::invalid("--order", format!("\"{s}\": expected N,M such as 2,2"));
@@ -113,17 +73,7 @@ pub fn main(args: IdentifyArgs) -> Result<(), BridgeError> {
         }
         None => {
             let name = args.sim.as_deref().unwrap_or("ps1h80");
-            let preset = match name {
-                "ps1h80" => Preset::Ps1h80,
-                "nominal" => Preset::Nominal,
-                other => {
-                    return Err(ConfigError::invalid(
-                        "--sim",
-                        format!("unknown preset \"{other}\" (expected one of: ps1h80, nominal)"),
-                    )
-                    .into());
-                }
-            };
+            let preset = Preset::parse(name, "--sim")?;
             let stage = StageConfig {
                 preset,
                 seed: args.seed,
@@ -146,7 +96,7 @@ pub fn main(args: IdentifyArgs) -> Result<(), BridgeError> {
             source,
         })?;
     }
-    let report = report(source, [n, m], &fit, &data);
+    let report = IdentReport::new(source, &fit, &data);
     let text = if args.json {
         serde_json::to_string(&report).map_err(|e| BridgeError::Other(e.to_string()))? + "\n"
     } else {
@@ -161,25 +111,7 @@ pub fn main(args: IdentifyArgs) -> Result<(), BridgeError> {
         })
 }
 
-/// The report of a fit.
-fn report(source: String, order: [usize; 2], fit: &ArxFit, data: &MeasuredData) -> IdentifyReport {
-    let poles = poles(&fit.model.a);
-    IdentifyReport {
-        source,
-        order,
-        sample_time_s: data.ts,
-        samples: fit.samples,
-        static_gain_um_per_v: fit.model.static_gain(),
-        stable: poles.iter().all(|p| p.abs < 1.0),
-        poles,
-        model: fit.model.clone(),
-        fit_pct: fit.fit_pct,
-        one_step_fit_pct: fit.one_step_fit_pct,
-        residual_rms_um: fit.residual_rms_um,
-    }
-}
-
-fn human(r: &IdentifyReport) -> String {
+fn human(r: &IdentReport) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
@@ -205,60 +137,10 @@ fn human(r: &IdentifyReport) -> String {
     o
 }
 
-/// The roots of zⁿ + a1 zⁿ⁻¹ + … + an, i.e. the poles of 1/A(z⁻¹) (2.23),
-/// by the core's root finder (conjugate pairs with `+j` first, by
-/// decreasing modulus).
-pub fn poles(a: &[f64]) -> Vec<Pole> {
-    let mut monic = Vec::with_capacity(a.len() + 1);
-    monic.push(1.0);
-    monic.extend_from_slice(a);
-    analysis::roots(&monic)
-        .into_iter()
-        .map(|z| Pole {
-            re: z.re,
-            im: z.im,
-            abs: z.abs(),
-        })
-        .collect()
-}
-
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-
-    /// The poles of (2.2): −0.0997 ± 0.5755j, |z| = 0.584 (THESIS-NOTES.md).
-    #[test]
-    fn poles_of_thesis_model() {
-        let p = poles(&[0.1993, 0.3411]);
-        assert_eq!(p.len(), 2);
-        assert!((p[0].re + 0.09965).abs() < 1e-9, "{p:?}");
-        assert!((p[0].im - 0.57546).abs() < 1e-4, "{p:?}");
-        assert!((p[0].abs - 0.584).abs() < 1e-3, "{p:?}");
-        assert_eq!(p[1].im, -p[0].im);
-    }
-
-    /// Real roots: (z − 0.5)(z + 0.2) = z² − 0.3 z − 0.1, largest first.
-    #[test]
-    fn real_pair() {
-        let p = poles(&[-0.3, -0.1]);
-        assert!(
-            (p[0].re - 0.5).abs() < 1e-12 && (p[1].re + 0.2).abs() < 1e-12,
-            "{p:?}"
-        );
-        assert!(p.iter().all(|p| p.im == 0.0));
-    }
-
-    /// Third order, any n: (z − 0.5)(z² + 0.25) = z³ − 0.5z² + 0.25z − 0.125.
-    #[test]
-    fn third_order() {
-        let p = poles(&[-0.5, 0.25, -0.125]);
-        assert_eq!(p.len(), 3);
-        for w in [(0.0, 0.5), (0.0, -0.5), (0.5, 0.0)] {
-            let near = |q: &Pole| (q.re - w.0).abs() < 1e-9 && (q.im - w.1).abs() < 1e-9;
-            assert!(p.iter().any(near), "{w:?} not in {p:?}");
-        }
-    }
 
     /// `--order` parses `N,M` and refuses anything else with its name.
     #[test]

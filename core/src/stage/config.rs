@@ -40,6 +40,59 @@ pub enum HysteresisKind {
     MaxwellSlip,
 }
 
+impl Preset {
+    /// Every preset, in the order hosts list them.
+    pub const ALL: [Self; 2] = [Self::Ps1h80, Self::Nominal];
+
+    /// Its name as the `stage.preset` key spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ps1h80 => "ps1h80",
+            Self::Nominal => "nominal",
+        }
+    }
+
+    /// The preset named `s`, or a refusal under `path` listing every name:
+    /// the one wording for every host's option or field.
+    pub fn parse(s: &str, path: &str) -> Result<Self, ConfigError> {
+        Self::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|p| p.name()).collect();
+                ConfigError::invalid(
+                    path,
+                    alloc::format!(
+                        "unknown preset \"{s}\" (expected one of: {})",
+                        names.join(", ")
+                    ),
+                )
+            })
+    }
+}
+
+impl HysteresisKind {
+    /// Every hysteresis model, in the order hosts list them.
+    pub const ALL: [Self; 5] = [
+        Self::None,
+        Self::PrandtlIshlinskii,
+        Self::BoucWen,
+        Self::Preisach,
+        Self::MaxwellSlip,
+    ];
+
+    /// Its name as the `stage.hysteresis` key spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::PrandtlIshlinskii => "prandtl-ishlinskii",
+            Self::BoucWen => "bouc-wen",
+            Self::Preisach => "preisach",
+            Self::MaxwellSlip => "maxwell-slip",
+        }
+    }
+}
+
 /// The kind of an external force.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -215,5 +268,30 @@ impl StageConfig {
     /// The sum of every external force at time t, µm.
     pub fn force(&self, t: f64) -> f64 {
         self.disturbance.iter().map(|d| d.value(t)).sum()
+    }
+}
+
+#[cfg(all(test, feature = "text"))]
+#[allow(clippy::unwrap_used)]
+mod names_tests {
+    use super::*;
+    use alloc::string::ToString;
+
+    /// Every preset's and hysteresis model's name is the one serde reads
+    /// and writes, and `Preset::parse` reads it back.
+    #[test]
+    fn names_are_the_file_keys() {
+        for p in Preset::ALL {
+            assert_eq!(serde_json::to_value(p).unwrap(), p.name());
+            assert_eq!(Preset::parse(p.name(), "x").unwrap(), p);
+        }
+        for h in HysteresisKind::ALL {
+            assert_eq!(serde_json::to_value(h).unwrap(), h.name());
+        }
+        let e = Preset::parse("nope", "--sim").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "--sim: unknown preset \"nope\" (expected one of: ps1h80, nominal)"
+        );
     }
 }
