@@ -122,15 +122,7 @@ pub fn main(args: AutotuneArgs) -> Result<(), BridgeError> {
             ),
         )
     })?;
-    let objective = Objective::parse(&args.objective).map_err(|_| {
-        ConfigError::invalid(
-            "--objective",
-            format!(
-                "unknown objective \"{}\" (expected one of: itae, rmste, maxte)",
-                args.objective
-            ),
-        )
-    })?;
+    let objective = Objective::parse_at(&args.objective, "--objective")?;
     let (n, m) = parse_order(&args.order)?;
     let mut base = match &args.file {
         Some(p) => crate::run::load(p)?,
@@ -143,17 +135,7 @@ pub fn main(args: AutotuneArgs) -> Result<(), BridgeError> {
         },
     };
     if let Some(name) = &args.sim {
-        base.stage.preset = match name.as_str() {
-            "ps1h80" => Preset::Ps1h80,
-            "nominal" => Preset::Nominal,
-            other => {
-                return Err(ConfigError::invalid(
-                    "--sim",
-                    format!("unknown preset \"{other}\" (expected one of: ps1h80, nominal)"),
-                )
-                .into());
-            }
-        };
+        base.stage.preset = Preset::parse(name, "--sim")?;
     }
     if let Some(d) = args.duration {
         if !(d.is_finite() && d > 0.0) {
@@ -206,13 +188,7 @@ pub fn main(args: AutotuneArgs) -> Result<(), BridgeError> {
     let a = autotune::autotune(&base, &spec, &mut |p| progress_line(p, objective))
         .map_err(tune_error)?;
     let r = AutotuneReport {
-        stage: format!(
-            "sim:{}",
-            match base.stage.preset {
-                Preset::Ps1h80 => "ps1h80",
-                Preset::Nominal => "nominal",
-            }
-        ),
+        stage: format!("sim:{}", base.stage.preset.name()),
         identified: a.identified,
         law: info.kind.into(),
         objective,

@@ -35,7 +35,6 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use piezolab_core::control;
 use piezolab_core::metrics::Metrics;
 use piezolab_core::params::Params;
 use piezolab_core::runner::{self, ClosedLoop, Loop, RunOutput, Summary};
@@ -43,7 +42,7 @@ use piezolab_core::safety::TripReason;
 use piezolab_core::stage::{Stage, StageError};
 use piezolab_core::tune::{
     self, EvalError, Evaluator, FAIL_COST, Flow, Objective, ParamRange, Progress, PsoConfig,
-    TuneSpec, Tuned,
+    RangeRequest, TuneRequest, Tuned,
 };
 use piezolab_core::{ConfigError, Experiment, ExperimentFile};
 use serde::Serialize;
@@ -94,48 +93,20 @@ pub struct TuneArgs {
     pub backend: BackendSpec,
 }
 
-/// Parses `NAME=LO:HI` into a range checked against the law's parameter.
-pub fn parse_param(s: &str, info: &control::LawInfo) -> Result<ParamRange, ConfigError> {
-    let bad = || {
-        ConfigError::invalid(
-            "--param",
-            format!("\"{s}\": expected NAME=LO:HI such as kp=0:0.5"),
-        )
-    };
-    let (name, range) = s.split_once('=').ok_or_else(bad)?;
-    let (lo, hi) = range.split_once(':').ok_or_else(bad)?;
-    let lo: f64 = lo.trim().parse().map_err(|_| bad())?;
-    let hi: f64 = hi.trim().parse().map_err(|_| bad())?;
-    let name = name.trim();
-    let spec = tune::param_spec(info, name).map_err(|e| match e {
-        ConfigError::UnknownKey { expected, .. } => ConfigError::UnknownKey {
-            path: format!("--param {name}"),
+/// Core's refusal of a [`TuneRequest`] with its keys as `tune`'s flags:
+/// `pso.population` as `--population` ([`rename_pso`]), an unknown
+/// parameter `tune.NAME` as `--param NAME`.
+pub fn flag_keys(e: ConfigError) -> ConfigError {
+    match e {
+        ConfigError::UnknownKey { path, expected } => ConfigError::UnknownKey {
+            path: match path.strip_prefix("tune.") {
+                Some(name) => format!("--param {name}"),
+                None => path,
+            },
             expected,
         },
-        other => other,
-    })?;
-    tune::range_for(spec, lo, hi)
-}
-
-/// The law of a file's controller.
-pub fn law_of(file: &ExperimentFile) -> Result<&'static control::LawInfo, ConfigError> {
-    let kind = match file.controller.get("kind") {
-        Some(piezolab_core::params::Value::Str(s)) => s.clone(),
-        _ => {
-            return Err(ConfigError::Missing {
-                path: "controller.kind".into(),
-            });
-        }
-    };
-    control::law(&kind).ok_or_else(|| {
-        ConfigError::invalid(
-            "controller.kind",
-            format!(
-                "unknown controller \"{kind}\" (expected one of: {})",
-                control::kinds()
-            ),
-        )
-    })
+        other => rename_pso(other),
+    }
 }
 
 /// A searched range as printed.
@@ -286,39 +257,25 @@ fn human(r: &TuneReport) -> String {
 pub fn main(args: TuneArgs) -> Result<(), BridgeError> {
     let file = crate::run::load(&args.file)?;
     Experiment::new(file.clone())?;
-    let info = law_of(&file)?;
-    let ranges = if args.params.is_empty() {
-        tune::default_ranges(info)?
-    } else {
-        args.params
+    // Core's request, as the lab and the hub send it: core's checks and
+    // words, only the keys named as this command's flags.
+    let request = TuneRequest {
+        population: Some(args.population),
+        iterations: Some(args.iterations),
+        objective: Some(Objective::parse_at(&args.objective, "--objective")?),
+        seed: Some(args.seed),
+        c1: Some(args.c1),
+        c2: Some(args.c2),
+        params: args
+            .params
             .iter()
-            .map(|p| parse_param(p, info))
-            .collect::<Result<Vec<_>, _>>()?
-    };
-    let pso = PsoConfig {
-        population: args.population,
-        iterations: args.iterations,
-        c1: args.c1,
-        c2: args.c2,
-        seed: args.seed,
-        ..PsoConfig::default()
-    };
-    pso.validate().map_err(rename_pso)?;
-    let objective = Objective::parse(&args.objective).map_err(|_| {
-        ConfigError::invalid(
-            "--objective",
-            format!(
-                "unknown objective \"{}\" (expected one of: itae, rmste, maxte)",
-                args.objective
-            ),
-        )
-    })?;
-    let spec = TuneSpec {
-        ranges,
-        pso: pso.clone(),
-        objective,
+            .map(|p| RangeRequest::parse(p, "--param"))
+            .collect::<Result<_, _>>()?,
         start_from_file: args.from_file,
     };
+    let spec = request.spec(&file).map_err(flag_keys)?;
+    let pso = spec.pso.clone();
+    let objective = spec.objective;
     let (tuned, out) = match &args.backend {
         BackendSpec::Sim => {
             let tuned = tune::tune(&file, &spec, &mut |p| progress_line(p, objective))
@@ -605,7 +562,7 @@ mod tests {
         assert_eq!(e.evaluate(&[0.005]).unwrap().to_bits(), calm.to_bits());
         assert_eq!((e.runs, e.failed), (3, 1));
         // Through the swarm: a small one, every cost finite, the trips at FAIL_COST.
-        let spec = TuneSpec {
+        let spec = tune::TuneSpec {
             ranges: ki_range(),
             pso: PsoConfig {
                 population: 3,

@@ -24,7 +24,7 @@ use piezolab_core::params::{ParamSpec, Params, Value};
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
 use piezolab_core::runner::{self, Loop, RunOutput, Trace};
 use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, HysteresisKind, Preset};
-use piezolab_core::tune::{self, Objective, PsoConfig, PsoResult, SimEvaluator, Swarm};
+use piezolab_core::tune::{self, Objective, PsoResult, SimEvaluator, Swarm, TuneRequest};
 use piezolab_core::{analysis, ident};
 use serde::Serialize;
 use wasm_bindgen::prelude::*;
@@ -174,14 +174,8 @@ pub fn choices() -> Result<JsValue, JsValue> {
         phase_rad: 0.0,
     };
     to_js(&Choices {
-        presets: vec![Preset::Ps1h80, Preset::Nominal],
-        hysteresis: vec![
-            HysteresisKind::None,
-            HysteresisKind::PrandtlIshlinskii,
-            HysteresisKind::BoucWen,
-            HysteresisKind::Preisach,
-            HysteresisKind::MaxwellSlip,
-        ],
+        presets: Preset::ALL.to_vec(),
+        hysteresis: HysteresisKind::ALL.to_vec(),
         references: vec![
             ReferenceConfig::Step {
                 from_um: 0.0,
@@ -454,35 +448,30 @@ impl Tuner {
         ranges: JsValue,
     ) -> Result<Tuner, JsValue> {
         let x = experiment(text).map_err(|e| refuse(&e))?;
-        let info = control::law(&x.controller_kind())
-            .ok_or_else(|| refuse(&ConfigError::invalid("controller.kind", "unknown law")))?;
-        let ranges = if ranges.is_null() || ranges.is_undefined() {
-            tune::default_ranges(info).map_err(|e| refuse(&e))?
+        // Core's request, as `hw-bridge tune` and the hub build it: the
+        // ranges, the objective and the swarm checked and worded by core.
+        let params = if ranges.is_null() || ranges.is_undefined() {
+            Vec::new()
         } else {
             let rs: Vec<(String, f64, f64)> = serde_wasm_bindgen::from_value(ranges)
                 .map_err(|e| js_sys::Error::new(&format!("ranges: {e}")))?;
-            let spec = |n: &str| info.params.iter().find(|p| p.name == n);
-            rs.iter()
-                .map(|(n, lo, hi)| match spec(n) {
-                    Some(s) => tune::range_for(s, *lo, *hi),
-                    None => Err(ConfigError::UnknownKey {
-                        path: format!("tune.{n}"),
-                        expected: tune::tunable(info).join(", "),
-                    }),
-                })
-                .collect::<Result<_, _>>()
-                .map_err(|e| refuse(&e))?
+            rs.into_iter()
+                .map(|(name, lo, hi)| tune::RangeRequest { name, lo, hi })
+                .collect()
         };
-        let objective = Objective::parse(objective).map_err(|e| refuse(&e))?;
-        let cfg = PsoConfig {
-            population,
-            iterations,
-            seed: u64::from(seed),
-            ..PsoConfig::default()
+        let request = TuneRequest {
+            population: Some(population),
+            iterations: Some(iterations),
+            objective: Some(Objective::parse(objective).map_err(|e| refuse(&e))?),
+            seed: Some(u64::from(seed)),
+            params,
+            ..TuneRequest::default()
         };
+        let spec = request.spec(&x.file).map_err(|e| refuse(&e))?;
+        let objective = spec.objective;
         let file = x.file.clone();
-        let eval = SimEvaluator::new(x, &ranges, objective).map_err(|e| refuse(&e))?;
-        let swarm = Swarm::new(ranges, cfg, None).map_err(|e| refuse(&e))?;
+        let eval = SimEvaluator::new(x, &spec.ranges, objective).map_err(|e| refuse(&e))?;
+        let swarm = Swarm::new(spec.ranges, spec.pso, None).map_err(|e| refuse(&e))?;
         Ok(Self {
             file,
             swarm,
@@ -540,29 +529,17 @@ impl Tuner {
     }
 }
 
-/// An identified model with its data, as the lab plots it (Fig. 2.4).
-fn ident_view(fit: &ident::ArxFit, data: &ident::MeasuredData) -> Result<JsValue, JsValue> {
+/// An identified model with its data, as the lab plots it (Fig. 2.4):
+/// core's [`ident::IdentReport`], the keys `hw-bridge identify --json`
+/// prints, plus the columns `u`, `y` and `y_model` (typed arrays).
+fn ident_view(
+    source: String,
+    fit: &ident::ArxFit,
+    data: &ident::MeasuredData,
+) -> Result<JsValue, JsValue> {
     let init = fit.model.n().max(fit.model.m()).min(data.y.len());
     let y_model = ident::simulate(&fit.model, &data.u, &data.y[..init]);
-    #[derive(Serialize)]
-    struct Fit<'a> {
-        model: &'a piezolab_core::model::ArxModel,
-        fit_pct: f64,
-        one_step_fit_pct: f64,
-        residual_rms_um: f64,
-        samples: usize,
-        ts: f64,
-        static_gain: f64,
-    }
-    let o = to_js(&Fit {
-        model: &fit.model,
-        fit_pct: fit.fit_pct,
-        one_step_fit_pct: fit.one_step_fit_pct,
-        residual_rms_um: fit.residual_rms_um,
-        samples: fit.samples,
-        ts: data.ts,
-        static_gain: fit.model.static_gain(),
-    })?;
+    let o = to_js(&ident::IdentReport::new(source, fit, data))?;
     for (k, c) in [("u", &data.u), ("y", &data.y), ("y_model", &y_model)] {
         let _ = Reflect::set(&o, &k.into(), &Float64Array::from(&c[..]));
     }
@@ -571,7 +548,8 @@ fn ident_view(fit: &ident::ArxFit, data: &ident::MeasuredData) -> Result<JsValue
 
 /// Identifies the experiment's simulated stage (Sec. 2.3.2): random steps
 /// of `low_v`..`high_v` for `duration_s`, then least squares of orders
-/// (n, m). `{model: {a, b}, fit_pct, …, u, y, y_model}` (typed arrays).
+/// (n, m). `{source: "sim:<preset>", order, sample_time_s, model: {a, b},
+/// fit_pct, …, poles, stable, u, y, y_model}` (see [`ident::IdentReport`]).
 #[wasm_bindgen]
 pub fn identify(
     text: &str,
@@ -592,7 +570,7 @@ pub fn identify(
     };
     let (fit, data) = ident::identify_sim(&file.stage, &exc, file.run.sample_time_s, n, m)
         .map_err(|e| refuse(&e))?;
-    ident_view(&fit, &data)
+    ident_view(format!("sim:{}", file.stage.preset.name()), &fit, &data)
 }
 
 /// Identifies a model of orders (n, m) from measured data: a CSV with the
@@ -601,7 +579,7 @@ pub fn identify(
 pub fn identify_csv(csv: &str, n: usize, m: usize) -> Result<JsValue, JsValue> {
     let data = ident::parse_csv(csv).map_err(|e| refuse(&e))?;
     let fit = ident::fit_arx(&data.u, &data.y, n, m).map_err(|e| refuse(&e))?;
-    ident_view(&fit, &data)
+    ident_view("csv".into(), &fit, &data)
 }
 
 /// Reads a reference CSV for a `samples` reference by core's one reader

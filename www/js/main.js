@@ -864,12 +864,12 @@ function showIdent(r, source) {
   box.replaceChildren(
     el("p", {}, el("strong", { text: `Identified from ${source}: ` }), `y_{k+1} = ${poly(r.model.a.map((x) => -x), "y")} ${poly(r.model.b, "u")}`),
     el("p", { class: "mono", text: `a = [${r.model.a.map((x) => fmt(x, 5)).join(", ")}]   b = [${r.model.b.map((x) => fmt(x, 5)).join(", ")}]   (thesis (2.2): a = [0.1993, 0.3411], b = [0.4283, 0.2873])` }),
-    el("p", { text: `Fit of the simulated output ${fmt(r.fit_pct, 4)} % · one-step fit ${fmt(r.one_step_fit_pct, 4)} % · residual ${fmt(r.residual_rms_um * 1000, 3)} nm RMS · static gain ${fmt(r.static_gain, 4)} µm/V · ${r.samples} equations` }),
+    el("p", { text: `Fit of the simulated output ${fmt(r.fit_pct, 4)} % · one-step fit ${fmt(r.one_step_fit_pct, 4)} % · residual ${fmt(r.residual_rms_um * 1000, 3)} nm RMS · static gain ${fmt(r.static_gain_um_per_v, 4)} µm/V · ${r.samples} equations` }),
     el("div", { class: "buttons" }, el("button", { type: "button", text: "Use this model in the controller", onclick: () => { exp.controller.model = r.model; changed({ rerender: true }); status("The controller now uses the identified model"); } })),
     el("div", { id: "ident-plot" }),
   );
   const n = r.y.length;
-  const t = timeOf(n, r.ts);
+  const t = timeOf(n, r.sample_time_s);
   linePlot($("#ident-plot"), { xLabel: "t (s)", yLabel: "y (µm)", series: [{ label: "measured y", color: COLORS[0] }, { label: "model output (Fig. 2.4)", color: COLORS[1], dash: [6, 3] }, { label: "u (V)", color: "#999" }] }, [t, r.y, r.y_model, r.u]);
 }
 

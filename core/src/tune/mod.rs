@@ -50,17 +50,30 @@ pub enum Objective {
 }
 
 impl Objective {
-    /// The objective named `itae`, `rmste` or `maxte`.
+    /// Every objective, in the order hosts list them.
+    pub const ALL: [Self; 3] = [Self::Itae, Self::Rmste, Self::Maxte];
+
+    /// The objective named `itae`, `rmste` or `maxte` (key `tune.objective`).
     pub fn parse(s: &str) -> Result<Self, ConfigError> {
-        match s {
-            "itae" => Ok(Self::Itae),
-            "rmste" => Ok(Self::Rmste),
-            "maxte" => Ok(Self::Maxte),
-            _ => Err(ConfigError::invalid(
-                "tune.objective",
-                format!("unknown objective \"{s}\" (expected one of: itae, rmste, maxte)"),
-            )),
-        }
+        Self::parse_at(s, "tune.objective")
+    }
+
+    /// The objective named `s`, or a refusal under `path` (a host's own
+    /// option name) listing every name: one wording for every host.
+    pub fn parse_at(s: &str, path: &str) -> Result<Self, ConfigError> {
+        Self::ALL
+            .into_iter()
+            .find(|o| o.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|o| o.name()).collect();
+                ConfigError::invalid(
+                    path,
+                    format!(
+                        "unknown objective \"{s}\" (expected one of: {})",
+                        names.join(", ")
+                    ),
+                )
+            })
     }
 
     /// Its name.
@@ -627,6 +640,26 @@ pub struct RangeRequest {
     pub hi: f64,
 }
 
+impl RangeRequest {
+    /// Parses `NAME=LO:HI` (what `hw-bridge tune --param` takes); refused
+    /// under `path` in the one wording every host shows.
+    pub fn parse(s: &str, path: &str) -> Result<Self, ConfigError> {
+        let bad = || {
+            ConfigError::invalid(
+                path,
+                format!("\"{s}\": expected NAME=LO:HI such as kp=0:0.5"),
+            )
+        };
+        let (name, range) = s.split_once('=').ok_or_else(bad)?;
+        let (lo, hi) = range.split_once(':').ok_or_else(bad)?;
+        Ok(Self {
+            name: name.trim().into(),
+            lo: lo.trim().parse().map_err(|_| bad())?,
+            hi: hi.trim().parse().map_err(|_| bad())?,
+        })
+    }
+}
+
 /// A tuning request as the lab or the bridge sends it (JSON): every field
 /// optional, the thesis's defaults otherwise (5 particles, 15 iterations,
 /// ITAE, the law's [`default_ranges`]).
@@ -859,6 +892,29 @@ mod tests {
         assert_eq!(s.ranges.len(), 1);
         assert_eq!(s.ranges[0].display(), "[0, 0.3]");
         assert!(serde_json::from_str::<TuneRequest>(r#"{"populaton": 7}"#).is_err());
+    }
+
+    /// `NAME=LO:HI` parses into a range request; anything else is refused
+    /// with the example, under the caller's key. An unknown objective names
+    /// every known one, under the caller's key too.
+    #[test]
+    fn range_and_objective_text() {
+        let r = RangeRequest::parse(" kp = 0 : 0.5", "--param").unwrap();
+        assert_eq!((r.name.as_str(), r.lo, r.hi), ("kp", 0.0, 0.5));
+        for bad in ["kp", "kp=1", "kp=a:1", "=:"] {
+            let e = RangeRequest::parse(bad, "--param").unwrap_err();
+            assert_eq!(e.path(), "--param");
+            assert!(e.to_string().contains("NAME=LO:HI"), "{e}");
+        }
+        assert_eq!(Objective::parse("rmste").unwrap(), Objective::Rmste);
+        let e = Objective::parse_at("iae", "--objective").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "--objective: unknown objective \"iae\" (expected one of: itae, rmste, maxte)"
+        );
+        for o in Objective::ALL {
+            assert_eq!(Objective::parse(o.name()).unwrap(), o);
+        }
     }
 
     /// Stopping runs early at the particle's best changes nothing: the swarm
