@@ -1,5 +1,44 @@
 //! # piezolab-core
 //!
+//! ```
+//! use piezolab_core::{Experiment, ExperimentFile, runner};
+//!
+//! // An experiment file (TOML or JSON, the format every front end shares):
+//! // the thesis's PID (3.109) at its defaults tracking a 5 µm step.
+//! let file = ExperimentFile::parse(
+//!     r#"
+//! [run]
+//! duration_s = 0.1
+//! steady_state_from_s = 0.05
+//!
+//! [reference]
+//! kind = "step"
+//! to_um = 5.0
+//! at_s = 0.01
+//!
+//! [controller]
+//! kind = "pid"
+//! "#,
+//! )?;
+//! // Validated once; a refusal names the key, the value and the equation.
+//! let exp = Experiment::new(file)?;
+//! assert_eq!(exp.samples, 200); // round(0.1 s / 0.5 ms)
+//!
+//! // Run on the simulated stage: core reads no clock, Ts is the file's.
+//! let out = runner::run(&exp)?;
+//! let m = &out.summary.metrics;
+//! assert!(m.overshoot_pct.is_some() && m.rmste_ss_um < 0.1);
+//!
+//! // The trace's digest: the same bits natively, in wasm and on the board.
+//! assert_eq!(out.summary.digest.len(), 16);
+//! assert_eq!(out.summary.digest, runner::run(&exp)?.summary.digest);
+//!
+//! // A value outside its range is refused with its key.
+//! let bad = ExperimentFile::parse("[controller]\nkind = \"pid\"\nkp = -1.0\n")?;
+//! assert_eq!(Experiment::new(bad).unwrap_err().path(), "controller.kp");
+//! # Ok::<(), piezolab_core::ConfigError>(())
+//! ```
+//!
 //! The controller core and the simulated stage of piezolab: discrete-time
 //! tracking control of piezo-actuated nano-positioning stages, after the
 //! doctoral thesis in `shared/seed/` (equation numbers such as (3.74) are its
@@ -16,7 +55,8 @@
 //! - [`reference`], [`metrics`], [`runner`]: the closed loop and its figures;
 //!   [`safety`]: the output clamp, slew limit, trips and park ramp.
 //! - [`ident`]: least-squares ARX identification; [`tune`]: PSO; [`analysis`]:
-//!   closed-loop analysis of the linear laws.
+//!   closed-loop analysis of the linear laws; [`csv`]: the one CSV reader of
+//!   every front end (identification data, reference files).
 //! - [`protocol`]: the bridge's messages (lab ⇄ bridge, bridge ⇄ device),
 //!   their byte layouts and their codec.
 #![no_std]

@@ -55,6 +55,29 @@ impl Sample<'_> {
 
 /// A discrete-time control law.
 ///
+/// ```
+/// use piezolab_core::control::{Controller, Sample, pid::Pid};
+/// use piezolab_core::model::ArxModel;
+///
+/// // The PID (3.109) at the registry's default gains, driven by hand on the
+/// // thesis's nominal plant (2.2), y_{k+1} = −a1 y_k − a2 y_{k−1} + b1 u_k + b2 u_{k−1}.
+/// let plant = ArxModel::thesis();
+/// let mut pid = Pid::new(0.1, 0.75, 1.0);
+/// let (mut y, mut y1, mut u1) = (0.0, 0.0, 0.0);
+/// let y_d = [5.0, 5.0]; // y_{d,k} and y_{d,k+1}: a 5 µm set-point
+/// for k in 0..400 {
+///     // u_prev is what the actuator really applied at k − 1 (no clamp here).
+///     let u = pid.step(&Sample { k, y, u_prev: u1, y_d: &y_d });
+///     let next = -plant.a[0] * y - plant.a[1] * y1 + plant.b[0] * u + plant.b[1] * u1;
+///     (y1, y, u1) = (y, next, u);
+/// }
+/// // The integral action removes the error: y = 5 µm at u = 5/gain of (2.2).
+/// assert!((y - 5.0).abs() < 1e-6, "y = {y}");
+/// assert!((u1 - 5.0 / plant.static_gain()).abs() < 1e-5);
+/// // What the lab plots beside u: the PID's terms (`p_term, i_term, d_term`).
+/// assert_eq!(pid.signals().len(), 3);
+/// ```
+///
 /// Contract: [`Controller::step`] is called once per sample, in order, never
 /// allocates and never blocks; it may return any f64 (the runner's
 /// [`crate::safety::Guard`] clamps it to the actuator range, limits its slew
