@@ -177,6 +177,9 @@ impl Experiment {
 }
 
 #[cfg(feature = "text")]
+pub use text::toml_syntax_error;
+
+#[cfg(feature = "text")]
 mod text {
     use super::*;
     use alloc::format;
@@ -212,13 +215,20 @@ mod text {
         }
     }
 
+    /// A TOML syntax error of `text` as core words it (path `toml`, toml's
+    /// reason, the line): for hosts that parse TOML themselves (the lab
+    /// reads it untyped), so the words are the same everywhere.
+    pub fn toml_syntax_error(e: &toml::de::Error, text: &str) -> ConfigError {
+        ConfigError::Syntax {
+            path: "toml".into(),
+            reason: toml_reason(e, text),
+        }
+    }
+
     impl ExperimentFile {
         /// Parses TOML text. Errors name the key path and the reason.
         pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-            let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Syntax {
-                path: "toml".into(),
-                reason: toml_reason(&e, text),
-            })?;
+            let de = toml::Deserializer::parse(text).map_err(|e| toml_syntax_error(&e, text))?;
             serde_path_to_error::deserialize(de).map_err(|e| {
                 let path = path_of(&e);
                 let reason = tidy(e.inner().message());

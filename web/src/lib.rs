@@ -19,7 +19,7 @@
 use js_sys::{Float64Array, Object, Reflect};
 use piezolab_core::control::{self, LawInfo};
 use piezolab_core::error::ConfigError;
-use piezolab_core::experiment::{Experiment, ExperimentFile};
+use piezolab_core::experiment::{self, Experiment, ExperimentFile};
 use piezolab_core::params::{ParamSpec, Params, Value};
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
 use piezolab_core::runner::{self, Loop, RunOutput, Trace};
@@ -57,24 +57,10 @@ pub fn parse(text: &str) -> Result<ExperimentFile, ConfigError> {
     if text.trim_start().starts_with('{') {
         return ExperimentFile::from_json(text);
     }
-    // A syntax error is worded as core's `from_toml` words it: toml's own
-    // reason, then the line.
-    let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-        let msg = e.message().lines().find(|l| !l.trim().is_empty());
-        let msg = msg.unwrap_or(e.message()).trim();
-        let reason = match e.span() {
-            Some(s) => {
-                let upto = &text.as_bytes()[..s.start.min(text.len())];
-                let line = upto.iter().filter(|&&b| b == b'\n').count() + 1;
-                format!("{msg} (line {line})")
-            }
-            None => msg.to_string(),
-        };
-        ConfigError::Syntax {
-            path: "toml".into(),
-            reason,
-        }
-    })?;
+    // A syntax error in core's words, as `from_toml` gives it.
+    let table: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| experiment::toml_syntax_error(&e, text))?;
     let json = serde_json::to_string(&table).map_err(|e| ConfigError::Syntax {
         path: "toml".into(),
         reason: e.to_string(),

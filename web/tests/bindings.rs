@@ -204,6 +204,11 @@ fn identify_recovers_the_nominal_model() {
         "{a:?}"
     );
     assert_eq!(col(&r, "y").len(), col(&r, "y_model").len());
+    // Core's IdentReport: the keys of `hw-bridge identify --json`.
+    assert_eq!(get(&r, "source").as_string().unwrap(), "sim:nominal");
+    assert_eq!(get(&r, "sample_time_s").as_f64(), Some(0.0005));
+    assert_eq!(get(&r, "stable").as_bool(), Some(true));
+    assert!(get(&r, "static_gain_um_per_v").as_f64().unwrap() > 0.4);
 }
 
 /// The analysis of the thesis's PID on (2.2) reports a stable closed loop.
