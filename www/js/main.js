@@ -389,6 +389,8 @@ const METRICS = [
   ["itae", "ITAE", "µm·s²", "ITAE (4.25)"],
   ["overshoot_pct", "Overshoot", "%", "overshoot past the final value (step references)"],
   ["settling_time_s", "Settling", "s", "2 % settling time from the step (step references)"],
+  ["rise_time_s", "Rise", "s", "10–90 % rise time (step references)"],
+  ["peak_time_s", "Peak at", "s", "time from the step to the peak (step references)"],
   ["u_min_v", "u min", "V", "smallest applied u"],
   ["u_max_v", "u max", "V", "largest applied u"],
 ];
