@@ -16,6 +16,7 @@ use alloc::string::String;
 use alloc::vec::Vec;
 
 use nalgebra::{DMatrix, DVector};
+use serde::Serialize;
 
 use crate::error::ConfigError;
 use crate::model::{ArxModel, MAX_ORDER};
@@ -344,6 +345,83 @@ pub fn fit_arx(u: &[f64], y: &[f64], n: usize, m: usize) -> Result<ArxFit, Confi
     })
 }
 
+/// A pole of an identified model, a root of zⁿ A(z⁻¹) (2.23).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Pole {
+    /// Real part.
+    pub re: f64,
+    /// Imaginary part.
+    pub im: f64,
+    /// Modulus |z|.
+    pub abs: f64,
+}
+
+/// The roots of zⁿ + a1 zⁿ⁻¹ + … + an, i.e. the poles of 1/A(z⁻¹) (2.23),
+/// by the core's root finder (conjugate pairs with `+j` first, by
+/// decreasing modulus).
+pub fn poles(a: &[f64]) -> Vec<Pole> {
+    let mut monic = Vec::with_capacity(a.len() + 1);
+    monic.push(1.0);
+    monic.extend_from_slice(a);
+    crate::analysis::roots(&monic)
+        .into_iter()
+        .map(|z| Pole {
+            re: z.re,
+            im: z.im,
+            abs: z.abs(),
+        })
+        .collect()
+}
+
+/// The report of one identification, what `hw-bridge identify --json`
+/// prints and what the lab shows (its keys are the bridge's: the lab adds
+/// only the data columns `u`, `y`, `y_model` beside them).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct IdentReport {
+    /// Where the data came from: `sim:<preset>` or `csv:<file>`.
+    pub source: String,
+    /// [n, m].
+    pub order: [usize; 2],
+    /// Ts of the data, s.
+    pub sample_time_s: f64,
+    /// Equations of the least-squares problem.
+    pub samples: usize,
+    /// The model in the experiment format's sign convention (2.1).
+    pub model: ArxModel,
+    /// Fit of the simulated output (NRMSE), %: [`ArxFit::fit_pct`].
+    pub fit_pct: f64,
+    /// Fit of the one-step-ahead prediction, %.
+    pub one_step_fit_pct: f64,
+    /// RMS of the one-step residual, µm.
+    pub residual_rms_um: f64,
+    /// B(1)/A(1), µm/V.
+    pub static_gain_um_per_v: f64,
+    /// Roots of zⁿ A(z⁻¹) (2.23), see [`poles`].
+    pub poles: Vec<Pole>,
+    /// Every pole strictly inside the unit circle.
+    pub stable: bool,
+}
+
+impl IdentReport {
+    /// The report of `fit` to `data`, from `source`.
+    pub fn new(source: impl Into<String>, fit: &ArxFit, data: &MeasuredData) -> Self {
+        let poles = poles(&fit.model.a);
+        Self {
+            source: source.into(),
+            order: [fit.model.n(), fit.model.m()],
+            sample_time_s: data.ts,
+            samples: fit.samples,
+            static_gain_um_per_v: fit.model.static_gain(),
+            stable: poles.iter().all(|p| p.abs < 1.0),
+            poles,
+            model: fit.model.clone(),
+            fit_pct: fit.fit_pct,
+            one_step_fit_pct: fit.one_step_fit_pct,
+            residual_rms_um: fit.residual_rms_um,
+        }
+    }
+}
+
 /// Input/output data of an open-loop experiment.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct MeasuredData {
@@ -359,7 +437,7 @@ impl MeasuredData {
     /// The data as CSV with the header `t_s,u_v,y_um` (what [`parse_csv`] reads).
     pub fn to_csv(&self) -> String {
         use core::fmt::Write;
-        let mut s = String::from("t_s,u_v,y_um\n");
+        let mut s = CSV_COLUMNS.join(",") + "\n";
         for k in 0..self.u.len().min(self.y.len()) {
             let _ = writeln!(s, "{},{},{}", k as f64 * self.ts, self.u[k], self.y[k]);
         }
@@ -367,82 +445,50 @@ impl MeasuredData {
     }
 }
 
-fn csv_err(line: usize, col: Option<(usize, &str)>, reason: String) -> ConfigError {
-    let path = match col {
-        Some((c, name)) => format!("csv line {line}, column {c} ({name})"),
-        None => format!("csv line {line}"),
-    };
-    ConfigError::Syntax { path, reason }
-}
+/// The columns of identification data, in the order [`MeasuredData::to_csv`]
+/// writes them (and a file without header must give them).
+pub const CSV_COLUMNS: [&str; 3] = ["t_s", "u_v", "y_um"];
 
-/// Reads measured data: a header naming the columns `t_s`, `u_v` and `y_um`
-/// (any order; other columns are ignored), then one row a sample. Blank
-/// lines and lines starting with `#` are skipped. Errors name the line (1 =
-/// the first line of the text) and the column. The sampling must be uniform:
-/// every time step within 1 % of the median step; `ts` is the mean step
-/// (t_last − t_first)/(N − 1).
+/// Reads measured data by core's one CSV reader ([`crate::csv`]: a
+/// byte-order mark, CRLF, `,` `;` or tab separators, `#` comments and blank
+/// lines skipped): a header naming the columns `t_s`, `u_v` and `y_um` (any
+/// order; other columns are ignored), or no header and exactly those three
+/// columns in that order; then one row a sample. Errors name the line (1 =
+/// the first line of the text) and the column, with the path prefix `csv`.
+/// The sampling must be uniform: every time step within 1 % of the median
+/// step; `ts` is the mean step (t_last − t_first)/(N − 1).
 pub fn parse_csv(text: &str) -> Result<MeasuredData, ConfigError> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.trim()))
-        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-    let Some((hl, header)) = lines.next() else {
-        return Err(csv_err(
-            1,
-            None,
-            "empty: expected the header t_s,u_v,y_um".into(),
-        ));
-    };
-    let names: Vec<&str> = header.split(',').map(str::trim).collect();
-    let find = |want: &str| names.iter().position(|n| *n == want);
-    let (Some(ct), Some(cu), Some(cy)) = (find("t_s"), find("u_v"), find("y_um")) else {
-        return Err(csv_err(
-            hl,
-            None,
-            format!("header must name the columns t_s, u_v and y_um, got \"{header}\""),
-        ));
-    };
-    let ncol = names.len();
-    let mut t = Vec::new();
-    let mut u = Vec::new();
-    let mut y = Vec::new();
-    let mut line_of = Vec::new();
-    for (ln, l) in lines {
-        let cells: Vec<&str> = l.split(',').map(str::trim).collect();
-        if cells.len() != ncol {
+    let table = crate::csv::parse(text).map_err(|e| e.into_syntax("csv"))?;
+    let hl = table.first_line();
+    let [ct, cu, cy] = match &table.names {
+        Some(names) => {
+            let (Some(ct), Some(cu), Some(cy)) =
+                (table.find("t_s"), table.find("u_v"), table.find("y_um"))
+            else {
+                return Err(csv_err(
+                    hl,
+                    None,
+                    format!(
+                        "header must name the columns t_s, u_v and y_um, got \"{}\"",
+                        names.join(",")
+                    ),
+                ));
+            };
+            [ct, cu, cy]
+        }
+        None if table.width == 3 => [0, 1, 2],
+        None => {
             return Err(csv_err(
-                ln,
+                hl,
                 None,
                 format!(
-                    "expected {ncol} columns as in the header, got {}",
-                    cells.len()
+                    "{} columns and no header: expected t_s,u_v,y_um",
+                    table.width
                 ),
             ));
         }
-        let get = |c: usize| -> Result<f64, ConfigError> {
-            let x: f64 = cells[c].parse().map_err(|_| {
-                csv_err(
-                    ln,
-                    Some((c + 1, names[c])),
-                    format!("not a number: \"{}\"", cells[c]),
-                )
-            })?;
-            if x.is_finite() {
-                Ok(x)
-            } else {
-                Err(csv_err(
-                    ln,
-                    Some((c + 1, names[c])),
-                    format!("not a finite number: \"{}\"", cells[c]),
-                ))
-            }
-        };
-        t.push(get(ct)?);
-        u.push(get(cu)?);
-        y.push(get(cy)?);
-        line_of.push(ln);
-    }
+    };
+    let (t, u, y) = (table.column(ct), table.column(cu), table.column(cy));
     if t.len() < 2 {
         return Err(csv_err(
             hl,
@@ -450,6 +496,7 @@ pub fn parse_csv(text: &str) -> Result<MeasuredData, ConfigError> {
             format!("{} data rows: at least 2 are needed", t.len()),
         ));
     }
+    let t_col = Some((ct + 1, "t_s"));
     // The typical step is the median one, so that a single jump is blamed on
     // its own line.
     let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
@@ -457,8 +504,8 @@ pub fn parse_csv(text: &str) -> Result<MeasuredData, ConfigError> {
     let typical = steps[steps.len() / 2];
     if !(typical.is_finite() && typical > 0.0) {
         return Err(csv_err(
-            line_of[1],
-            Some((ct + 1, "t_s")),
+            table.line(1),
+            t_col,
             format!("time must increase: typical step {typical} s"),
         ));
     }
@@ -466,8 +513,8 @@ pub fn parse_csv(text: &str) -> Result<MeasuredData, ConfigError> {
         let dt = t[k] - t[k - 1];
         if (dt - typical).abs() > 0.01 * typical {
             return Err(csv_err(
-                line_of[k],
-                Some((ct + 1, "t_s")),
+                table.line(k),
+                t_col,
                 format!(
                     "sampling is not uniform: step {dt} s here, {typical} s elsewhere (1 % allowed)"
                 ),
@@ -476,6 +523,16 @@ pub fn parse_csv(text: &str) -> Result<MeasuredData, ConfigError> {
     }
     let ts = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
     Ok(MeasuredData { ts, u, y })
+}
+
+fn csv_err(line: usize, col: Option<(usize, &str)>, reason: String) -> ConfigError {
+    crate::csv::CsvError {
+        line: Some(line),
+        column: col.map(|c| c.0),
+        name: col.map(|c| c.1.into()),
+        reason,
+    }
+    .into_syntax("csv")
 }
 
 /// Identifies the simulated stage of `stage` open loop: the excitation `exc`
@@ -640,6 +697,96 @@ mod tests {
         assert_eq!(e.path(), "csv line 1");
         let e = parse_csv("t_s,u_v,y_um\n0,1\n").unwrap_err();
         assert_eq!(e.path(), "csv line 2");
+    }
+
+    /// The shared reader's rules hold for identification data: a BOM,
+    /// CRLF and `;`, a file without header, `1e` on line 1, and a line of
+    /// text in the middle.
+    #[test]
+    fn csv_shared_rules() {
+        let d = parse_csv("\u{feff}t_s;u_v;y_um\r\n0;1;0\r\n0.5;2;3\r\n").unwrap();
+        assert_eq!(
+            (d.ts, d.u.as_slice(), d.y.as_slice()),
+            (0.5, &[1.0, 2.0][..], &[0.0, 3.0][..])
+        );
+        let d = parse_csv("0\t1\t0\n0.5\t2\t3\n").unwrap();
+        assert_eq!(d.y, [0.0, 3.0]);
+        let e = parse_csv("1e,1,0\n0.5,2,3\n").unwrap_err();
+        assert_eq!(e.path(), "csv line 1, column 1", "{e}");
+        let e = parse_csv("t_s,u_v,y_um\n0,1,0\nt_s,u_v,y_um\n1,1,0\n").unwrap_err();
+        assert_eq!(e.path(), "csv line 3, column 1 (t_s)", "{e}");
+        let e = parse_csv("0,1\n0.5,2\n").unwrap_err();
+        assert_eq!(e.path(), "csv line 1", "{e}");
+    }
+
+    /// The poles of (2.2): −0.0997 ± 0.5755j, |z| = 0.584 (THESIS-NOTES.md).
+    #[test]
+    fn poles_of_thesis_model() {
+        let p = poles(&[0.1993, 0.3411]);
+        assert_eq!(p.len(), 2);
+        assert!((p[0].re + 0.09965).abs() < 1e-9, "{p:?}");
+        assert!((p[0].im - 0.57546).abs() < 1e-4, "{p:?}");
+        assert!((p[0].abs - 0.584).abs() < 1e-3, "{p:?}");
+        assert_eq!(p[1].im, -p[0].im);
+    }
+
+    /// Real roots: (z − 0.5)(z + 0.2) = z² − 0.3 z − 0.1, largest first.
+    #[test]
+    fn real_pair() {
+        let p = poles(&[-0.3, -0.1]);
+        assert!(
+            (p[0].re - 0.5).abs() < 1e-12 && (p[1].re + 0.2).abs() < 1e-12,
+            "{p:?}"
+        );
+        assert!(p.iter().all(|p| p.im == 0.0));
+    }
+
+    /// Third order, any n: (z − 0.5)(z² + 0.25) = z³ − 0.5z² + 0.25z − 0.125.
+    #[test]
+    fn third_order_poles() {
+        let p = poles(&[-0.5, 0.25, -0.125]);
+        assert_eq!(p.len(), 3);
+        for w in [(0.0, 0.5), (0.0, -0.5), (0.5, 0.0)] {
+            let near = |q: &Pole| (q.re - w.0).abs() < 1e-9 && (q.im - w.1).abs() < 1e-9;
+            assert!(p.iter().any(near), "{w:?} not in {p:?}");
+        }
+    }
+
+    /// The report of a fit of (2.2): its order, gain, stable poles, and the
+    /// keys `identify --json` has always printed.
+    #[test]
+    fn report_of_the_thesis_model() {
+        let model = ArxModel::thesis();
+        let u = random_steps(&Excitation::default(), 5e-4);
+        let y = arx_data(&model, &u, 0.0, 0);
+        let fit = fit_arx(&u, &y, 2, 2).unwrap();
+        let data = MeasuredData { ts: 5e-4, u, y };
+        let r = IdentReport::new("sim:nominal", &fit, &data);
+        assert_eq!(r.order, [2, 2]);
+        assert!((r.static_gain_um_per_v - model.static_gain()).abs() < 1e-9);
+        assert!(r.stable && r.poles.len() == 2);
+        #[cfg(feature = "text")]
+        {
+            let v = serde_json::to_value(&r).unwrap();
+            let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+            keys.sort_unstable();
+            assert_eq!(
+                keys,
+                [
+                    "fit_pct",
+                    "model",
+                    "one_step_fit_pct",
+                    "order",
+                    "poles",
+                    "residual_rms_um",
+                    "sample_time_s",
+                    "samples",
+                    "source",
+                    "stable",
+                    "static_gain_um_per_v"
+                ]
+            );
+        }
     }
 
     /// to_csv and parse_csv round-trip.

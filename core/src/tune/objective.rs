@@ -21,17 +21,30 @@ pub enum Objective {
 }
 
 impl Objective {
-    /// The objective named `itae`, `rmste` or `maxte`.
+    /// Every objective, in the order hosts list them.
+    pub const ALL: [Self; 3] = [Self::Itae, Self::Rmste, Self::Maxte];
+
+    /// The objective named `itae`, `rmste` or `maxte` (key `tune.objective`).
     pub fn parse(s: &str) -> Result<Self, ConfigError> {
-        match s {
-            "itae" => Ok(Self::Itae),
-            "rmste" => Ok(Self::Rmste),
-            "maxte" => Ok(Self::Maxte),
-            _ => Err(ConfigError::invalid(
-                "tune.objective",
-                format!("unknown objective \"{s}\" (expected one of: itae, rmste, maxte)"),
-            )),
-        }
+        Self::parse_at(s, "tune.objective")
+    }
+
+    /// The objective named `s`, or a refusal under `path` (a host's own
+    /// option name) listing every name: one wording for every host.
+    pub fn parse_at(s: &str, path: &str) -> Result<Self, ConfigError> {
+        Self::ALL
+            .into_iter()
+            .find(|o| o.name() == s)
+            .ok_or_else(|| {
+                let names: alloc::vec::Vec<&str> = Self::ALL.iter().map(|o| o.name()).collect();
+                ConfigError::invalid(
+                    path,
+                    format!(
+                        "unknown objective \"{s}\" (expected one of: {})",
+                        names.join(", ")
+                    ),
+                )
+            })
     }
 
     /// Its name.

@@ -1,6 +1,7 @@
 //! What to tune and how: the checked [`TuneSpec`], and the [`TuneRequest`]
 //! a host sends.
 
+use alloc::format;
 use alloc::string::String;
 use alloc::vec::Vec;
 
@@ -53,6 +54,26 @@ pub struct RangeRequest {
     pub lo: f64,
     /// Upper end.
     pub hi: f64,
+}
+
+impl RangeRequest {
+    /// Parses `NAME=LO:HI` (what `hw-bridge tune --param` takes); refused
+    /// under `path` in the one wording every host shows.
+    pub fn parse(s: &str, path: &str) -> Result<Self, ConfigError> {
+        let bad = || {
+            ConfigError::invalid(
+                path,
+                format!("\"{s}\": expected NAME=LO:HI such as kp=0:0.5"),
+            )
+        };
+        let (name, range) = s.split_once('=').ok_or_else(bad)?;
+        let (lo, hi) = range.split_once(':').ok_or_else(bad)?;
+        Ok(Self {
+            name: name.trim().into(),
+            lo: lo.trim().parse().map_err(|_| bad())?,
+            hi: hi.trim().parse().map_err(|_| bad())?,
+        })
+    }
 }
 
 /// A tuning request as the lab or the bridge sends it (JSON): every field
@@ -134,5 +155,30 @@ mod tests {
         assert_eq!(s.ranges.len(), 1);
         assert_eq!(s.ranges[0].display(), "[0, 0.3]");
         assert!(serde_json::from_str::<TuneRequest>(r#"{"populaton": 7}"#).is_err());
+    }
+
+    /// `NAME=LO:HI` parses into a range request; anything else is refused
+    /// with the example, under the caller's key. An unknown objective names
+    /// every known one, under the caller's key too.
+    #[test]
+    fn range_and_objective_text() {
+        use crate::tune::Objective;
+        use alloc::string::ToString;
+        let r = RangeRequest::parse(" kp = 0 : 0.5", "--param").unwrap();
+        assert_eq!((r.name.as_str(), r.lo, r.hi), ("kp", 0.0, 0.5));
+        for bad in ["kp", "kp=1", "kp=a:1", "=:"] {
+            let e = RangeRequest::parse(bad, "--param").unwrap_err();
+            assert_eq!(e.path(), "--param");
+            assert!(e.to_string().contains("NAME=LO:HI"), "{e}");
+        }
+        assert_eq!(Objective::parse("rmste").unwrap(), Objective::Rmste);
+        let e = Objective::parse_at("iae", "--objective").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "--objective: unknown objective \"iae\" (expected one of: itae, rmste, maxte)"
+        );
+        for o in Objective::ALL {
+            assert_eq!(Objective::parse(o.name()).unwrap(), o);
+        }
     }
 }
