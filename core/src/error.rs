@@ -94,7 +94,13 @@ impl fmt::Display for ConfigError {
                 range,
                 equation,
             } => {
-                write!(f, "{path} = {value}: out of range, allowed {range}")?;
+                // A huge or tiny value in scientific notation, not 155 digits.
+                let a = value.abs();
+                if a != 0.0 && !(1e-6..1e16).contains(&a) {
+                    write!(f, "{path} = {value:e}: out of range, allowed {range}")?;
+                } else {
+                    write!(f, "{path} = {value}: out of range, allowed {range}")?;
+                }
                 if !equation.is_empty() {
                     write!(f, " {equation}")?;
                 }
@@ -123,5 +129,56 @@ pub struct Warning {
 impl fmt::Display for Warning {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(&self.message)
+    }
+}
+
+/// `s` with its control characters escaped (`\n`, `\t`, `\u{1b}`, …) and
+/// everything else kept: input echoed in a message can then neither break
+/// the message's one line nor rewrite a terminal with an ESC sequence.
+pub fn escape_controls(s: &str) -> String {
+    if !s.chars().any(char::is_control) {
+        return String::from(s);
+    }
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// `s` escaped as by [`escape_controls`] and cut after [`MAX_ECHO_CHARS`]
+/// characters ("…" marks the cut): what a refusal echoes of its input.
+pub fn echo(s: &str) -> String {
+    let s = escape_controls(s);
+    match s.char_indices().nth(MAX_ECHO_CHARS) {
+        Some((i, _)) => {
+            let mut t = String::from(&s[..i]);
+            t.push('…');
+            t
+        }
+        None => s,
+    }
+}
+
+/// The most characters of its input a refusal echoes (a key, a value, a
+/// line); the rest is cut.
+pub const MAX_ECHO_CHARS: usize = 200;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Control characters are escaped, the rest kept; long input is cut.
+    #[test]
+    fn echo_is_one_short_line() {
+        assert_eq!(escape_controls("µm\u{1b}[2J\nx"), "µm\\u{1b}[2J\\nx");
+        let e = echo(&"é".repeat(1000));
+        assert_eq!(e.chars().count(), MAX_ECHO_CHARS + 1);
+        assert!(e.ends_with('…'));
+        assert_eq!(echo("short"), "short");
     }
 }

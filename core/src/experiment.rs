@@ -24,6 +24,100 @@ pub const MAX_SAMPLES: usize = 72_000_000;
 /// instead and take any run up to [`MAX_SAMPLES`].
 pub const MAX_TRACE_SAMPLES: usize = 10_000_000;
 
+/// The largest |y_d| a reference may ask for, µm (one metre, orders of
+/// magnitude past any piezo stage's travel). The bound keeps every metric
+/// finite: e² summed over [`MAX_SAMPLES`] stays below 1e21 and the ITAE
+/// (4.25) below D²·max|e| ≈ 1e15 µm·s², where a reference of 1e154 µm
+/// overflowed them. A reference past the stage's travel but within this
+/// bound runs, with a warning.
+pub const MAX_REFERENCE_UM: f64 = 1e6;
+
+/// The largest |y_d| of `r` over a run of `duration_s`, µm, with the key
+/// that sets it (a bound, reached or not: amplitudes add up).
+fn reference_peak(r: &ReferenceConfig, duration_s: f64) -> (f64, String) {
+    let key = |k: &str| alloc::format!("reference.{k}");
+    match r {
+        ReferenceConfig::Step { from_um, to_um, .. } => {
+            if from_um.abs() > to_um.abs() {
+                (from_um.abs(), key("from_um"))
+            } else {
+                (to_um.abs(), key("to_um"))
+            }
+        }
+        ReferenceConfig::Sine {
+            amplitude_um,
+            offset_um,
+            ..
+        } => (
+            amplitude_um.abs() + offset_um.abs(),
+            key(if amplitude_um.abs() >= offset_um.abs() {
+                "amplitude_um"
+            } else {
+                "offset_um"
+            }),
+        ),
+        ReferenceConfig::Multisine {
+            offset_um,
+            component,
+        } => {
+            let sum: f64 = component.iter().map(|c| c.amplitude_um.abs()).sum();
+            (
+                offset_um.abs() + sum,
+                key(if sum >= offset_um.abs() {
+                    "component"
+                } else {
+                    "offset_um"
+                }),
+            )
+        }
+        ReferenceConfig::Chirp {
+            amplitude_um,
+            amplitude_rate_um_per_s,
+            offset_um,
+            ..
+        } => {
+            let grown = (amplitude_um + amplitude_rate_um_per_s * duration_s).abs();
+            let amp = amplitude_um.abs().max(grown);
+            let k = if offset_um.abs() > amp {
+                "offset_um"
+            } else if grown > amplitude_um.abs() {
+                "amplitude_rate_um_per_s"
+            } else {
+                "amplitude_um"
+            };
+            (amp + offset_um.abs(), key(k))
+        }
+        ReferenceConfig::Sawtooth {
+            low_um, high_um, ..
+        }
+        | ReferenceConfig::Triangle {
+            low_um, high_um, ..
+        } => {
+            if low_um.abs() > high_um.abs() {
+                (low_um.abs(), key("low_um"))
+            } else {
+                (high_um.abs(), key("high_um"))
+            }
+        }
+        ReferenceConfig::Samples { values_um, .. } => {
+            let v = values_um.as_deref().unwrap_or(&[]);
+            match v
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+            {
+                Some((i, x)) => (x.abs(), alloc::format!("reference.values_um[{i}]")),
+                None => (0.0, key("values_um")),
+            }
+        }
+    }
+}
+
+/// The codes of the warnings [`Experiment::new`] gives about the reference
+/// (a run reports them in its summary, as the law's own).
+pub const REFERENCE_WARNINGS: [&str; 2] =
+    ["reference-outside-travel", "reference-shorter-than-run"];
+
 /// The `[run]` table.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -143,8 +237,43 @@ impl Experiment {
         file.stage.validate()?;
         file.reference.validate()?;
         let mut warnings = Vec::new();
+        let (peak, key) = reference_peak(&file.reference, r.duration_s);
+        if !(peak <= MAX_REFERENCE_UM) {
+            return Err(ConfigError::OutOfRange {
+                path: key,
+                value: peak,
+                range: alloc::format!(
+                    "|y_d| <= {MAX_REFERENCE_UM:e} µm (the reference's peak; a piezo stage travels tens of µm)"
+                ),
+                equation: "",
+            });
+        }
         let stage = crate::stage::build(&file.stage, ts)?;
         let info = stage.info();
+        if peak > info.y_min_um.abs().max(info.y_max_um.abs()) {
+            warnings.push(Warning {
+                code: "reference-outside-travel",
+                message: alloc::format!(
+                    "{key}: the reference reaches |y_d| = {peak} µm, outside the stage's travel [{}, {}] µm: the stage cannot follow it (the run stops if y leaves the travel)",
+                    info.y_min_um, info.y_max_um
+                ),
+            });
+        }
+        if let ReferenceConfig::Samples {
+            values_um: Some(v), ..
+        } = &file.reference
+            && v.len() < samples
+        {
+            warnings.push(Warning {
+                code: "reference-shorter-than-run",
+                message: alloc::format!(
+                    "reference.values_um: {} values for a run of {samples} samples: y_d holds the last value, {} µm, from sample {} on",
+                    v.len(),
+                    v[v.len() - 1],
+                    v.len()
+                ),
+            });
+        }
         let mut design = Design {
             ts,
             u_min: info.u_min_v,
@@ -179,6 +308,7 @@ impl Experiment {
 #[cfg(feature = "text")]
 mod text {
     use super::*;
+    use crate::error::{echo, escape_controls};
     use alloc::format;
 
     fn path_of<E: core::fmt::Display>(e: &serde_path_to_error::Error<E>) -> String {
@@ -186,27 +316,52 @@ mod text {
         if p == "." || p.is_empty() {
             "file".into()
         } else {
-            p
+            // A key is input: escaped and cut like any echoed input.
+            echo(&p)
         }
     }
 
-    /// Rewrites serde's wording into the project's one-line form.
+    /// Rewrites serde's wording into the project's one-line form. The
+    /// message echoes input (a key, a string value): its control characters
+    /// are escaped, never cut at a newline that belongs to a key.
     fn tidy(msg: &str) -> String {
-        // toml prefixes location info on several lines; keep the first line.
-        let first = msg.lines().find(|l| !l.trim().is_empty()).unwrap_or(msg);
-        first.trim().to_string()
+        escape_controls(msg.trim())
+    }
+
+    /// The 1-based line and column of byte `at` of `text`.
+    fn line_column(text: &str, at: usize) -> (usize, usize) {
+        let upto = &text.as_bytes()[..at.min(text.len())];
+        let line = upto.iter().filter(|&&b| b == b'\n').count() + 1;
+        let start = upto.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        let column = core::str::from_utf8(&upto[start..])
+            .map_or(upto.len() - start, |s| s.chars().count())
+            + 1;
+        (line, column)
+    }
+
+    /// A JSON syntax error at its line and column, as TOML's name their line.
+    fn json_syntax(e: &serde_json::Error) -> ConfigError {
+        let msg = e.to_string();
+        // serde_json appends " at line L column C"; the path says it instead.
+        let msg = match msg.rsplit_once(" at line ") {
+            Some((m, _)) => m.to_string(),
+            None => msg,
+        };
+        ConfigError::Syntax {
+            path: format!("json line {}, column {}", e.line(), e.column()),
+            reason: format!("JSON syntax: {}", echo(&msg)),
+        }
     }
 
     /// toml's own message (its `Display` puts the location first and the
     /// reason on a later line), with the line number appended: for syntax
     /// errors, which have no key path.
     fn toml_reason(e: &toml::de::Error, text: &str) -> String {
-        let msg = tidy(e.message());
+        let msg = echo(&tidy(e.message()));
         match e.span() {
             Some(s) => {
-                let upto = &text.as_bytes()[..s.start.min(text.len())];
-                let line = upto.iter().filter(|&&b| b == b'\n').count() + 1;
-                format!("{msg} (line {line})")
+                let (line, column) = line_column(text, s.start);
+                format!("{msg} (line {line}, column {column})")
             }
             None => msg,
         }
@@ -228,19 +383,23 @@ mod text {
         }
 
         /// Parses JSON text. Errors name the key path and the reason.
+        /// Syntax errors, and data after the one top-level object, name
+        /// their line and column.
         pub fn from_json(text: &str) -> Result<Self, ConfigError> {
             let mut de = serde_json::Deserializer::from_str(text);
-            serde_path_to_error::deserialize(&mut de).map_err(|e| {
+            let file = serde_path_to_error::deserialize(&mut de).map_err(|e| {
                 let path = path_of(&e);
                 let inner = e.into_inner();
-                let reason = if inner.is_syntax() || inner.is_eof() {
-                    format!("JSON syntax: {inner}")
-                } else {
-                    tidy(&inner.to_string())
-                };
+                if inner.is_syntax() || inner.is_eof() {
+                    return json_syntax(&inner);
+                }
+                let reason = tidy(&inner.to_string());
                 let tree = || serde_json::from_str::<Params>(text).ok();
                 classify(path, reason, tree)
-            })
+            })?;
+            // Trailing data (`{}}`, a second object) is an error, not ignored.
+            de.end().map_err(|e| json_syntax(&e))?;
+            Ok(file)
         }
 
         /// Parses TOML or JSON, by the first non-blank character.
@@ -336,6 +495,8 @@ mod text {
         }
         if let Some(rest) = reason.strip_prefix("unknown field `") {
             let name = rest.split('`').next().unwrap_or("");
+            let name = echo(name);
+            let name = name.as_str();
             let expected = rest
                 .split_once("expected one of ")
                 .map(|(_, e)| e.replace('`', ""))
@@ -358,7 +519,10 @@ mod text {
             };
             return ConfigError::UnknownKey { path, expected };
         }
-        ConfigError::Syntax { path, reason }
+        ConfigError::Syntax {
+            path,
+            reason: echo(&reason),
+        }
     }
 }
 
