@@ -192,6 +192,11 @@ pub fn simulate(model: &ArxModel, u: &[f64], y_init: &[f64]) -> Vec<f64> {
     y
 }
 
+/// The lowest fit reported, %: a model whose simulated output diverges (an
+/// unstable fit) or a constant record that the model misses has a fit of
+/// −∞ in the NRMSE formula; it is reported as this floor, a finite number.
+pub const FIT_FLOOR_PCT: f64 = -1e12;
+
 /// `100·(1 − ‖y − ŷ‖/‖y − ȳ‖)` over the given pairs, %.
 fn fit_figure(y: &[f64], y_hat: &[f64]) -> f64 {
     let n = y.len().min(y_hat.len());
@@ -206,9 +211,16 @@ fn fit_figure(y: &[f64], y_hat: &[f64]) -> f64 {
         var += (y[k] - mean) * (y[k] - mean);
     }
     if var == 0.0 {
-        return if err == 0.0 { 100.0 } else { f64::NEG_INFINITY };
+        return if err == 0.0 { 100.0 } else { FIT_FLOOR_PCT };
     }
-    100.0 * (1.0 - libm::sqrt(err / var))
+    // An unstable model's simulated output overflows (err = inf or NaN):
+    // the fit is then the floor, not a NaN that JSON would print as null.
+    let fit = 100.0 * (1.0 - libm::sqrt(err / var));
+    if fit.is_nan() {
+        FIT_FLOOR_PCT
+    } else {
+        fit.max(FIT_FLOOR_PCT)
+    }
 }
 
 /// Least-squares fit of (2.1) with orders n (outputs) and m (inputs), 1 ≤ m ≤ n

@@ -7,8 +7,12 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The figures of one run.
+/// The figures of one run. In JSON, `rmste_ss_um` and `maxte_ss_um` are
+/// `null` when no steady-state sample was recorded (a run that stopped
+/// before `steady_state_from_s`): a 0.0 there would claim a perfect steady
+/// state that was never seen. Every other figure is a finite number.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(into = "MetricsJson", from = "MetricsJson")]
 pub struct Metrics {
     /// RMS of e over the whole run, µm.
     pub rmste_um: f64,
@@ -29,6 +33,66 @@ pub struct Metrics {
     pub u_min_v: f64,
     /// Largest applied u, V.
     pub u_max_v: f64,
+    /// Samples of the steady-state window (from k_ss on) that were
+    /// recorded: 0 when the run stopped before it, and then the `_ss`
+    /// figures are no figures (0.0 here, `null` in JSON).
+    pub steady_state_samples: usize,
+}
+
+/// [`Metrics`] as JSON spells it: the `_ss` figures null without a
+/// steady-state sample.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+struct MetricsJson {
+    rmste_um: f64,
+    maxte_um: f64,
+    rmste_ss_um: Option<f64>,
+    maxte_ss_um: Option<f64>,
+    itae: f64,
+    overshoot_pct: Option<f64>,
+    settling_time_s: Option<f64>,
+    u_min_v: f64,
+    u_max_v: f64,
+    #[serde(default)]
+    steady_state_samples: Option<usize>,
+}
+
+impl From<Metrics> for MetricsJson {
+    fn from(m: Metrics) -> Self {
+        let ss = |x: f64| (m.steady_state_samples > 0).then_some(x);
+        Self {
+            rmste_um: m.rmste_um,
+            maxte_um: m.maxte_um,
+            rmste_ss_um: ss(m.rmste_ss_um),
+            maxte_ss_um: ss(m.maxte_ss_um),
+            itae: m.itae,
+            overshoot_pct: m.overshoot_pct,
+            settling_time_s: m.settling_time_s,
+            u_min_v: m.u_min_v,
+            u_max_v: m.u_max_v,
+            steady_state_samples: Some(m.steady_state_samples),
+        }
+    }
+}
+
+impl From<MetricsJson> for Metrics {
+    fn from(j: MetricsJson) -> Self {
+        // Older JSON has no count: a figure given means a window recorded.
+        let n = j
+            .steady_state_samples
+            .unwrap_or(usize::from(j.rmste_ss_um.is_some()));
+        Self {
+            rmste_um: j.rmste_um,
+            maxte_um: j.maxte_um,
+            rmste_ss_um: j.rmste_ss_um.unwrap_or(0.0),
+            maxte_ss_um: j.maxte_ss_um.unwrap_or(0.0),
+            itae: j.itae,
+            overshoot_pct: j.overshoot_pct,
+            settling_time_s: j.settling_time_s,
+            u_min_v: j.u_min_v,
+            u_max_v: j.u_max_v,
+            steady_state_samples: n,
+        }
+    }
 }
 
 /// RMSTE (2.95) of `e[k_ss..]`: `sqrt(Σ_{k=k_ss}^{N} e_k² / (N − k_ss))`.
@@ -103,6 +167,7 @@ pub fn compute(
         settling_time_s,
         u_min_v: u.iter().copied().fold(f64::INFINITY, f64::min),
         u_max_v: u.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        steady_state_samples: e.len().saturating_sub(k_ss),
     }
 }
 
@@ -240,11 +305,13 @@ impl StreamMetrics {
             settling_time_s,
             u_min_v: self.u_min,
             u_max_v: self.u_max,
+            steady_state_samples: self.n_ss,
         }
     }
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -299,5 +366,36 @@ mod tests {
             assert_eq!(a.itae.to_bits(), b.itae.to_bits());
             assert_eq!(a.rmste_ss_um.to_bits(), b.rmste_ss_um.to_bits());
         }
+    }
+
+    /// A run that stopped before k_ss has no steady-state figures: JSON
+    /// says null, not a perfect 0.0; once a window sample is in, numbers.
+    #[test]
+    #[cfg(feature = "text")]
+    fn no_steady_state_sample_is_null() {
+        let mut s = StreamMetrics::new(1e-3, 10, None);
+        for _ in 0..5 {
+            s.push_sample(3.0, 0.0, 1.0);
+        }
+        let m = s.metrics();
+        assert_eq!(m.steady_state_samples, 0);
+        let j = serde_json::to_value(m).unwrap();
+        assert!(
+            j["rmste_ss_um"].is_null() && j["maxte_ss_um"].is_null(),
+            "{j}"
+        );
+        assert_eq!(j["rmste_um"], 3.0);
+        assert_eq!(serde_json::from_value::<Metrics>(j).unwrap(), m);
+        for _ in 0..6 {
+            s.push_sample(2.0, 0.0, 1.0);
+        }
+        let j = serde_json::to_value(s.metrics()).unwrap();
+        assert_eq!(
+            (
+                j["rmste_ss_um"].as_f64(),
+                j["steady_state_samples"].as_u64()
+            ),
+            (Some(2.0), Some(1))
+        );
     }
 }

@@ -327,6 +327,7 @@ impl ErrorDynamics {
             };
             impulse.push(e);
         }
+        cut_at_overflow(&mut impulse);
         Self {
             equation: equation.to_string(),
             polynomial,
@@ -591,6 +592,16 @@ fn nmss_rst(model: &ArxModel, p: &mpc::Rst) -> (Poly, Poly, Poly) {
     (r, s, t)
 }
 
+/// Cuts an impulse response before its first value that is not finite: an
+/// unstable loop's response grows as ρᵏ (ρ the spectral radius) and
+/// overflows f64 within the window (ρ = 40 does in 200 samples); the
+/// response is reported up to there, `stable` = false saying why.
+fn cut_at_overflow(impulse: &mut Vec<f64>) {
+    if let Some(k) = impulse.iter().position(|x| !x.is_finite()) {
+        impulse.truncate(k);
+    }
+}
+
 /// The error dynamics 1 − W_c of a closed loop, as an impulse response.
 fn error_of_loop(cl: &ClosedLoop, samples: usize) -> ErrorDynamics {
     let bt = cl.b.mul(&cl.t);
@@ -606,6 +617,7 @@ fn error_of_loop(cl: &ClosedLoop, samples: usize) -> ErrorDynamics {
         // last few values would see a held 0, which is what an impulse is.
         impulse.truncate(samples);
     }
+    cut_at_overflow(&mut impulse);
     let p = cl.characteristic.trimmed();
     let lead = p.c[0];
     ErrorDynamics {

@@ -354,6 +354,13 @@ impl ClosedLoop {
             Ok(b) => b,
             Err(e) => return Err((e, stage)),
         };
+        // The experiment's own warnings (its reference), which no law's design gives.
+        warnings.extend(
+            exp.warnings
+                .iter()
+                .filter(|w| crate::experiment::REFERENCE_WARNINGS.contains(&w.code))
+                .cloned(),
+        );
         let preview = Preview::new(
             exp.file.reference.clone(),
             exp.ts,

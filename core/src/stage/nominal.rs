@@ -87,6 +87,12 @@ impl NominalStage {
     }
 }
 
+/// The nominal stage's travel, ±µm (a kilometre: no linear model of a
+/// piezo stage gets there unless it diverges). A reading past it trips the
+/// run, so e stays below ~1e9 µm and every metric finite (e² summed over
+/// the longest run < 1e26; the ITAE (4.25) < 1e18 µm·s²).
+pub const NOMINAL_TRAVEL_UM: f64 = 1e9;
+
 impl Stage for NominalStage {
     fn info(&self) -> StageInfo {
         StageInfo {
@@ -95,10 +101,11 @@ impl Stage for NominalStage {
             u_max_v: self.range.1,
             u_safe_v: self.range.0.max(0.0).min(self.range.1),
             // The linear model of the theorems has no slew limit and no
-            // travel: a diverging law shows as a non-finite reading.
+            // travel of its own; a diverging loop trips once |y| passes
+            // NOMINAL_TRAVEL_UM, before y overflows and the metrics with it.
             slew_v_per_s: f64::INFINITY,
-            y_min_um: f64::NEG_INFINITY,
-            y_max_um: f64::INFINITY,
+            y_min_um: -NOMINAL_TRAVEL_UM,
+            y_max_um: NOMINAL_TRAVEL_UM,
             timing: super::StageTiming::Simulated,
         }
     }
