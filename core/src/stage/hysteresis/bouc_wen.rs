@@ -93,6 +93,13 @@ impl Default for BoucWenParams {
 /// The most RK4 sub-steps one update takes (only reached for inputs far out of range).
 const MAX_STEPS: usize = 100_000;
 
+/// The most RK4 sub-steps one update may take for an input jump across the
+/// whole range [0, v_max], the work bound of a sample: parameters whose step
+/// `h_max = min(v_max/1000, 0.25/L)` would need more are refused (about
+/// 60 µs a sample at ~30 ns a step; the defaults need 1000 for a full-range
+/// jump and one for the simulated stage's usual small increments).
+pub const MAX_UPDATE_STEPS: usize = 2000;
+
 /// The Bouc-Wen model (1.8) with its state z.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BoucWen {
@@ -188,6 +195,22 @@ impl BoucWen {
         let lip = n * (beta + gamma.abs()) * libm::pow(z_max, n - 1.0) / d;
         let settle = n * a / (d * z_max);
         let half = 0.5 * v_max;
+        let h_max = f64::min(v_max / 1000.0, 0.25 / lip);
+        // Past this stretch of monotone input z is on ±z_max to e^−60.
+        let x_cap = z_max * d * bg / (2.0 * beta * a) + 60.0 / settle;
+        // The work bound: the sub-steps of the largest update, a jump of the
+        // whole range (the stretch integrated is capped at x_cap).
+        let worst = libm::ceil(f64::min(v_max, x_cap) / h_max);
+        if !(worst <= MAX_UPDATE_STEPS as f64) {
+            // L grows with β + |γ| (and with n through z_max^(n−1)): name the larger.
+            let key = if gamma.abs() >= beta { "gamma" } else { "beta" };
+            return Err(ConfigError::invalid(
+                format!("{path}.{key}"),
+                format!(
+                    "makes one sample cost up to {worst:.0} RK4 steps (Lipschitz constant L = n(β+|γ|)z_max^(n−1)/D = {lip:.4e}, step 0.25/L), more than the {MAX_UPDATE_STEPS} allowed: lower β + |γ| or n, or raise D (1.8)"
+                ),
+            ));
+        }
         let mut m = Self {
             centre: half,
             lin: 0.0,
@@ -197,9 +220,8 @@ impl BoucWen {
             gamma,
             n,
             inv_d: 1.0 / d,
-            h_max: f64::min(v_max / 1000.0, 0.25 / lip),
-            // Past this stretch of monotone input z is on ±z_max to e^−60.
-            x_cap: z_max * d * bg / (2.0 * beta * a) + 60.0 / settle,
+            h_max,
+            x_cap,
             z_max,
             x: 0.0,
             z: 0.0,
