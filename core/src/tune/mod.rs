@@ -228,6 +228,22 @@ fn check_range(spec: &ParamSpec, r: &ParamRange) -> Result<(), ConfigError> {
     Ok(())
 }
 
+/// PPF-DSMC's default search box for the parameters its validation ties
+/// together, chosen so that every point is a valid law, whatever the zone:
+/// δ̄0, δ̲0 ≥ 1 (the modified zone (3.58)–(3.59)), max μ∞ = 2 < min μ0 = 2.5
+/// ((3.48)), max γ = 0.004 < min μ∞ = 0.125 (the zone's final half width
+/// (3.60); the conventional (3.50) one, (δ̄ + δ̲)μ∞/2, is no smaller). Each
+/// range holds Table 3.1's value; the other parameters (λ, κ) keep their own
+/// open ranges, with no cross-constraint.
+pub const PPF_DSMC_RANGES: [(&str, f64, f64); 6] = [
+    ("mu0", 2.5, 40.0),
+    ("mu_inf", 0.125, 2.0),
+    ("delta_upper0", 1.0, 8.0),
+    ("delta_lower0", 1.0, 4.0),
+    ("k_sw", 0.001, 0.08),
+    ("gamma", 0.0001, 0.004),
+];
+
 /// The safe zone (4.33)–(4.37) of Sec. 4.4.4 for the fractional PI^αD^β:
 /// 0 < K_P ≤ 0.5, 0 < K_I ≤ 1, 0 < K_D ≤ 1, 0.9 < α ≤ 1, 0 < β ≤ 1.
 pub const FOPID_SAFE_ZONE: [(&str, f64, f64); 5] = [
@@ -249,7 +265,9 @@ pub const FOPID_SAFE_ZONE: [(&str, f64, f64); 5] = [
 ///   Integer and non-numeric parameters (horizon, memory, model, poles) are
 ///   left as the file has them;
 /// - `pseudo-mpc` also searches its poles through the design parameters
-///   [`PSEUDO_MPC_DESIGN`] over [`PSEUDO_MPC_DESIGN_RANGES`].
+///   [`PSEUDO_MPC_DESIGN`] over [`PSEUDO_MPC_DESIGN_RANGES`];
+/// - `ppf-dsmc`: its parameters tied by cross-constraints over the box
+///   [`PPF_DSMC_RANGES`], inside which every particle is a valid law.
 pub fn default_ranges(info: &LawInfo) -> Result<Vec<ParamRange>, ConfigError> {
     let zone: &[(&str, f64, f64)] = match info.kind {
         "fopid" => &FOPID_SAFE_ZONE,
@@ -277,6 +295,14 @@ pub fn default_ranges(info: &LawInfo) -> Result<Vec<ParamRange>, ConfigError> {
         let ParamKind::Real { default, min, max } = spec.kind else {
             continue;
         };
+        if info.kind == "ppf-dsmc"
+            && let Some((_, lo, hi)) = PPF_DSMC_RANGES.iter().find(|r| r.0 == spec.name)
+        {
+            let r = ParamRange::closed(spec.name, *lo, *hi)?;
+            check_range(spec, &r)?;
+            out.push(r);
+            continue;
+        }
         let min = match min {
             Bound::None => Bound::Closed(default - (4.0 * default.abs()).max(1.0)),
             b => b,
