@@ -7,6 +7,11 @@
 
 use piezolab_core::ConfigError;
 
+/// The longest error line printed, characters: a key or value echoed from
+/// the input is cut by core at 200 characters
+/// ([`piezolab_core::error::MAX_ECHO_CHARS`]); this bounds the whole line.
+pub const MAX_LINE_CHARS: usize = 1000;
+
 /// Why a subcommand failed.
 #[derive(Debug, thiserror::Error)]
 pub enum BridgeError {
@@ -43,13 +48,20 @@ impl BridgeError {
         }
     }
 
-    /// The message as one line (newlines of nested messages folded into "; ").
+    /// The message as one line (newlines of nested messages folded into
+    /// "; "), safe for a terminal: any other control character escaped, and
+    /// cut after [`MAX_LINE_CHARS`] characters.
     pub fn one_line(&self) -> String {
         let s = self.to_string();
-        s.lines()
+        let folded = s
+            .lines()
             .map(str::trim)
             .filter(|l| !l.is_empty())
             .collect::<Vec<_>>()
-            .join("; ")
+            .join("; ");
+        crate::input::cut(
+            &piezolab_core::error::escape_controls(&folded),
+            MAX_LINE_CHARS,
+        )
     }
 }

@@ -102,14 +102,13 @@ pub fn main(args: IdentifyArgs) -> Result<(), BridgeError> {
     let (n, m) = parse_order(&args.order)?;
     let (source, fit, data) = match &args.csv {
         Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| BridgeError::Io {
-                path: path.display().to_string(),
-                source,
-            })?;
-            let data = ident::parse_csv(&text)
-                .map_err(|e| ConfigError::invalid(path.display().to_string(), e.to_string()))?;
-            let fit = ident::fit_arx(&data.u, &data.y, n, m)?;
-            (format!("csv:{}", path.display()), fit, data)
+            let text = crate::input::read_text(path, "--csv", crate::input::MAX_CSV_BYTES)?;
+            let (fit, data) = fit_csv(&text, &path.display().to_string(), n, m)?;
+            (
+                format!("csv:{}", crate::input::echo(&path.display().to_string())),
+                fit,
+                data,
+            )
         }
         None => {
             let name = args.sim.as_deref().unwrap_or("ps1h80");
@@ -161,8 +160,28 @@ pub fn main(args: IdentifyArgs) -> Result<(), BridgeError> {
         })
 }
 
+/// The fit of measured data given as CSV text (`t_s,u_v,y_um`, core's
+/// [`ident::parse_csv`]); `name` is the file, shown in a refusal, which
+/// names the option `--csv`.
+pub fn fit_csv(
+    text: &str,
+    name: &str,
+    n: usize,
+    m: usize,
+) -> Result<(ArxFit, MeasuredData), BridgeError> {
+    let data = ident::parse_csv(text)
+        .map_err(|e| ConfigError::invalid("--csv", format!("{}: {e}", crate::input::echo(name))))?;
+    let fit = ident::fit_arx(&data.u, &data.y, n, m)?;
+    Ok((fit, data))
+}
+
 /// The report of a fit.
-fn report(source: String, order: [usize; 2], fit: &ArxFit, data: &MeasuredData) -> IdentifyReport {
+pub fn report(
+    source: String,
+    order: [usize; 2],
+    fit: &ArxFit,
+    data: &MeasuredData,
+) -> IdentifyReport {
     let poles = poles(&fit.model.a);
     IdentifyReport {
         source,

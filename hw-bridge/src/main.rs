@@ -11,21 +11,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-mod analyze;
-mod autotune;
-mod backend;
-mod emulate;
-mod error;
-mod identify;
-mod realtime;
-mod record;
-mod run;
-mod serve;
-mod server;
-mod session;
-mod tune;
-
-pub use error::BridgeError;
+use piezolab_hw_bridge::{analyze, autotune, emulate, identify, realtime, run, serve, tune};
 
 /// Runs piezolab experiments against a real or simulated piezo stage.
 #[derive(Parser, Debug)]

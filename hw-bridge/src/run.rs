@@ -198,27 +198,41 @@ fn report(
 /// Reads, parses and completes an experiment file: a `samples` reference
 /// given as `file = "x.csv"` is read (relative to the experiment file's
 /// folder) into `values_um`, so that [`Experiment::new`] can validate it.
+/// Only regular files are read, the experiment file up to
+/// [`MAX_EXPERIMENT_BYTES`](crate::input::MAX_EXPERIMENT_BYTES), the CSV up
+/// to [`MAX_CSV_BYTES`](crate::input::MAX_CSV_BYTES).
 pub fn load(path: &Path) -> Result<ExperimentFile, BridgeError> {
-    let text = std::fs::read_to_string(path).map_err(|source| BridgeError::Io {
-        path: path.display().to_string(),
-        source,
-    })?;
-    let mut file = ExperimentFile::parse(&text)?;
+    let key = crate::input::echo(&path.display().to_string());
+    let text = crate::input::read_text(path, &key, crate::input::MAX_EXPERIMENT_BYTES)?;
+    load_text(&text, path.parent().unwrap_or(Path::new("")))
+}
+
+/// [`load`] of the text of an experiment file whose folder is `base` (where
+/// a `reference.file` is looked up).
+pub fn load_text(text: &str, base: &Path) -> Result<ExperimentFile, BridgeError> {
+    let mut file = ExperimentFile::parse(text)?;
     if let ReferenceConfig::Samples {
-        values_um: values_um @ None,
+        values_um,
         file: Some(csv),
     } = &mut file.reference
     {
-        let base = path.parent().unwrap_or(Path::new(""));
+        if values_um.is_some() {
+            // Either would be silently ignored: say which to drop.
+            return Err(ConfigError::invalid(
+                "reference.file",
+                "given together with reference.values_um: give one of them",
+            )
+            .into());
+        }
         let csv_path = base.join(&*csv);
-        let text = std::fs::read_to_string(&csv_path).map_err(|e| {
-            ConfigError::invalid("reference.file", format!("{}: {e}", csv_path.display()))
-        })?;
+        let text =
+            crate::input::read_text(&csv_path, "reference.file", crate::input::MAX_CSV_BYTES)?;
         let ts = file.run.sample_time_s;
+        let shown = crate::input::echo(&csv_path.display().to_string());
         *values_um = Some(parse_reference_csv(&text, ts).map_err(|(line, why)| {
             let at = match line {
-                Some(n) => format!("{} line {n}", csv_path.display()),
-                None => csv_path.display().to_string(),
+                Some(n) => format!("{shown} line {n}"),
+                None => shown.clone(),
             };
             ConfigError::invalid("reference.file", format!("{at}: {why}"))
         })?);
