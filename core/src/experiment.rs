@@ -113,6 +113,46 @@ fn reference_peak(r: &ReferenceConfig, duration_s: f64) -> (f64, String) {
     }
 }
 
+/// The highest frequency a reference may ask for, Hz: the Nyquist frequency
+/// of the fastest sample time (1 µs), and far past it the phase 2πft of
+/// the sine overflows (a frequency of 1e308 Hz gave y_d = NaN).
+pub const MAX_REFERENCE_HZ: f64 = 5e5;
+
+/// The highest frequency of `r` over a run of `duration_s`, Hz, with its key.
+fn reference_top_hz(r: &ReferenceConfig, duration_s: f64) -> Option<(f64, String)> {
+    let key = |k: &str| alloc::format!("reference.{k}");
+    match r {
+        ReferenceConfig::Sine { frequency_hz, .. }
+        | ReferenceConfig::Sawtooth { frequency_hz, .. }
+        | ReferenceConfig::Triangle { frequency_hz, .. } => {
+            Some((frequency_hz.abs(), key("frequency_hz")))
+        }
+        ReferenceConfig::Chirp {
+            frequency_hz,
+            frequency_rate_hz_per_s,
+            ..
+        } => {
+            let end = (frequency_hz + frequency_rate_hz_per_s * duration_s).abs();
+            if end > frequency_hz.abs() {
+                Some((end, key("frequency_rate_hz_per_s")))
+            } else {
+                Some((frequency_hz.abs(), key("frequency_hz")))
+            }
+        }
+        ReferenceConfig::Multisine { component, .. } => component
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                (
+                    c.frequency_hz.abs(),
+                    alloc::format!("reference.component[{i}].frequency_hz"),
+                )
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0)),
+        _ => None,
+    }
+}
+
 /// The codes of the warnings [`Experiment::new`] gives about the reference
 /// (a run reports them in its summary, as the law's own).
 pub const REFERENCE_WARNINGS: [&str; 2] =
@@ -248,6 +288,18 @@ impl Experiment {
                 equation: "",
             });
         }
+        if let Some((hz, key)) = reference_top_hz(&file.reference, r.duration_s)
+            && !(hz <= MAX_REFERENCE_HZ)
+        {
+            return Err(ConfigError::OutOfRange {
+                path: key,
+                value: hz,
+                range: alloc::format!(
+                    "|f| <= {MAX_REFERENCE_HZ:e} Hz (the Nyquist frequency at Ts = 1 µs)"
+                ),
+                equation: "",
+            });
+        }
         let stage = crate::stage::build(&file.stage, ts)?;
         let info = stage.info();
         if peak > info.y_min_um.abs().max(info.y_max_um.abs()) {
@@ -360,8 +412,8 @@ mod text {
         let msg = echo(&tidy(e.message()));
         match e.span() {
             Some(s) => {
-                let (line, column) = line_column(text, s.start);
-                format!("{msg} (line {line}, column {column})")
+                let (line, _) = line_column(text, s.start);
+                format!("{msg} (line {line})")
             }
             None => msg,
         }
@@ -495,7 +547,17 @@ mod text {
         }
         if let Some(rest) = reason.strip_prefix("unknown field `") {
             let name = rest.split('`').next().unwrap_or("");
-            let name = echo(name);
+            // A key TOML writes bare stays bare; any other is quoted, so an
+            // empty key or one with spaces still shows as a key.
+            let bare = !name.is_empty()
+                && name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            let name = if bare {
+                echo(name)
+            } else {
+                format!("\"{}\"", echo(name))
+            };
             let name = name.as_str();
             let expected = rest
                 .split_once("expected one of ")

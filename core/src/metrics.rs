@@ -140,6 +140,12 @@ pub fn step_response(y: &[f64], ts: f64, from: f64, to: f64, k_step: usize) -> (
     (overshoot, settling)
 }
 
+/// The smallest or largest u of `n` samples: with none taken, the stage is
+/// still at rest, u = 0 (the experiment format's start), not ±∞.
+fn u_range(x: f64, n: usize) -> f64 {
+    if n == 0 { 0.0 } else { x }
+}
+
 /// Every metric of a trace.
 pub fn compute(
     e: &[f64],
@@ -165,8 +171,8 @@ pub fn compute(
         itae: itae(e, ts),
         overshoot_pct,
         settling_time_s,
-        u_min_v: u.iter().copied().fold(f64::INFINITY, f64::min),
-        u_max_v: u.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        u_min_v: u_range(u.iter().copied().fold(f64::INFINITY, f64::min), u.len()),
+        u_max_v: u_range(u.iter().copied().fold(f64::NEG_INFINITY, f64::max), u.len()),
         steady_state_samples: e.len().saturating_sub(k_ss),
     }
 }
@@ -303,8 +309,8 @@ impl StreamMetrics {
             itae: self.ts * self.itae_sum,
             overshoot_pct,
             settling_time_s,
-            u_min_v: self.u_min,
-            u_max_v: self.u_max,
+            u_min_v: u_range(self.u_min, self.n),
+            u_max_v: u_range(self.u_max, self.n),
             steady_state_samples: self.n_ss,
         }
     }

@@ -256,6 +256,12 @@ pub fn format_range(min: Bound, max: Bound) -> String {
     format!("{lo}, {hi}")
 }
 
+/// The largest |x| a real law parameter may take, whatever its own range:
+/// an unbounded end (a K_sw of 1e308) would overflow the law's figures (a
+/// DSMC error bound of `inf`); products of a gain and an error of the
+/// largest reference stay far from overflow.
+pub const MAX_REAL_MAGNITUDE: f64 = 1e12;
+
 /// Whether `x` lies in the range.
 pub fn in_range(x: f64, min: Bound, max: Bound) -> bool {
     let lo = match min {
@@ -337,6 +343,17 @@ impl<'a> ParamReader<'a> {
                 path: self.path(spec.name),
                 value: x,
                 range: format_range(min, max),
+                equation: spec.equation,
+            });
+        }
+        if x.abs() > MAX_REAL_MAGNITUDE {
+            return Err(ConfigError::OutOfRange {
+                path: self.path(spec.name),
+                value: x,
+                range: format!(
+                    "{} and |x| <= {MAX_REAL_MAGNITUDE:e} (every real parameter, so that every figure stays finite)",
+                    format_range(min, max)
+                ),
                 equation: spec.equation,
             });
         }

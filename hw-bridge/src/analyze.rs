@@ -222,7 +222,21 @@ fn human(r: &AnalyzeReport) -> String {
 
 /// Runs `hw-bridge analyze`.
 pub fn main(args: AnalyzeArgs) -> Result<(), BridgeError> {
-    let mut file = crate::run::load(&args.file)?;
+    let file = crate::run::load(&args.file)?;
+    let r = analyze_report(&args, file)?;
+    if let (Some(out), Some(d)) = (&args.out, &r.design) {
+        write_file(out, &d.toml)?;
+    }
+    let text = if args.json { json_line(&r)? } else { human(&r) };
+    print(&text)
+}
+
+/// `hw-bridge analyze` of a loaded `file`, without printing or writing
+/// (`args.file`, `json` and `out` are not read).
+pub fn analyze_report(
+    args: &AnalyzeArgs,
+    mut file: ExperimentFile,
+) -> Result<AnalyzeReport, BridgeError> {
     let mut design = None;
     if let (Some(ts), Some(z)) = (args.settling_s, args.damping) {
         let (designed, _) = design_file(&file, ts, z)?;
@@ -266,10 +280,5 @@ pub fn main(args: AnalyzeArgs) -> Result<(), BridgeError> {
         },
         other => other,
     })?;
-    if let (Some(out), Some(d)) = (&args.out, &design) {
-        write_file(out, &d.toml)?;
-    }
-    let r = AnalyzeReport { report, design };
-    let text = if args.json { json_line(&r)? } else { human(&r) };
-    print(&text)
+    Ok(AnalyzeReport { report, design })
 }

@@ -112,6 +112,45 @@ fn parse_order(s: &str) -> Result<(usize, usize), ConfigError> {
 
 /// Runs `hw-bridge autotune`.
 pub fn main(args: AutotuneArgs) -> Result<(), BridgeError> {
+    let base = match &args.file {
+        Some(p) => Some(crate::run::load(p)?),
+        None => None,
+    };
+    let objective = Objective::parse(&args.objective).unwrap_or(Objective::Itae);
+    let r = autotune_report(&args, base, &mut |p| progress_line(p, objective))?;
+    if let Some(out) = &args.out {
+        write_file(out, &r.toml)?;
+    }
+    let text = if args.json {
+        json_line(&r)?
+    } else {
+        format!(
+            "identified {} (fit {:.1} %), tuned {} by PSO: {} = {:.4e} (hand-tuned PID {:.4e}){}\n{}",
+            r.stage,
+            r.identified.fit_pct,
+            r.law,
+            r.objective.name(),
+            r.tuned.cost,
+            r.baseline_pid.cost,
+            if r.beats_baseline {
+                ", better"
+            } else {
+                ", NOT better"
+            },
+            r.toml
+        )
+    };
+    print(&text)
+}
+
+/// `hw-bridge autotune` without printing or writing: `base` is the loaded
+/// `--file`, if any (`args.file`, `json` and `out` are not read); the
+/// swarm's progress goes to `progress`.
+pub fn autotune_report(
+    args: &AutotuneArgs,
+    base: Option<ExperimentFile>,
+    progress: &mut dyn FnMut(&piezolab_core::tune::Progress) -> piezolab_core::tune::Flow,
+) -> Result<AutotuneReport, BridgeError> {
     let info = control::law(&args.law).ok_or_else(|| {
         ConfigError::invalid(
             "--law",
@@ -132,8 +171,8 @@ pub fn main(args: AutotuneArgs) -> Result<(), BridgeError> {
         )
     })?;
     let (n, m) = parse_order(&args.order)?;
-    let mut base = match &args.file {
-        Some(p) => crate::run::load(p)?,
+    let mut base = match base {
+        Some(f) => f,
         None => ExperimentFile {
             stage: StageConfig {
                 seed: args.seed,
@@ -203,8 +242,7 @@ pub fn main(args: AutotuneArgs) -> Result<(), BridgeError> {
         pso: pso.clone(),
         objective,
     };
-    let a = autotune::autotune(&base, &spec, &mut |p| progress_line(p, objective))
-        .map_err(tune_error)?;
+    let a = autotune::autotune(&base, &spec, progress).map_err(tune_error)?;
     let r = AutotuneReport {
         stage: format!(
             "sim:{}",
@@ -225,27 +263,5 @@ pub fn main(args: AutotuneArgs) -> Result<(), BridgeError> {
         toml: a.tuned.file.to_toml(),
         file: a.tuned.file,
     };
-    if let Some(out) = &args.out {
-        write_file(out, &r.toml)?;
-    }
-    let text = if args.json {
-        json_line(&r)?
-    } else {
-        format!(
-            "identified {} (fit {:.1} %), tuned {} by PSO: {} = {:.4e} (hand-tuned PID {:.4e}){}\n{}",
-            r.stage,
-            r.identified.fit_pct,
-            r.law,
-            objective.name(),
-            r.tuned.cost,
-            r.baseline_pid.cost,
-            if r.beats_baseline {
-                ", better"
-            } else {
-                ", NOT better"
-            },
-            r.toml
-        )
-    };
-    print(&text)
+    Ok(r)
 }

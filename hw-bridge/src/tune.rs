@@ -285,8 +285,87 @@ fn human(r: &TuneReport) -> String {
 /// Runs `hw-bridge tune`.
 pub fn main(args: TuneArgs) -> Result<(), BridgeError> {
     let file = crate::run::load(&args.file)?;
+    let r = match &args.backend {
+        BackendSpec::Sim => tune_sim(&args, &file, &mut |p| {
+            progress_line(p, args_objective(&args))
+        })?,
+        BackendSpec::Serial(path) => tune_serial(&args, &file, path)?,
+    };
+    if let Some(out) = &args.out {
+        write_file(out, &r.toml)?;
+    }
+    let text = if args.json { json_line(&r)? } else { human(&r) };
+    print(&text)
+}
+
+/// The objective `--objective` names (itae if it names none: the error is
+/// [`setup`]'s).
+fn args_objective(args: &TuneArgs) -> Objective {
+    Objective::parse(&args.objective).unwrap_or(Objective::Itae)
+}
+
+/// `hw-bridge tune` on the simulated stage, without printing: the loaded
+/// `file` tuned as `args` say (their `file`, `out`, `json` and `backend`
+/// are not read), the swarm's progress given to `progress`.
+pub fn tune_sim(
+    args: &TuneArgs,
+    file: &ExperimentFile,
+    progress: &mut dyn FnMut(&Progress) -> Flow,
+) -> Result<TuneReport, BridgeError> {
+    let (spec, pso) = setup(args, file)?;
+    let tuned = tune::tune(file, &spec, progress).map_err(tune_error)?;
+    let out = runner::run(&Experiment::new(tuned.file.clone())?)?;
+    report(tuned, &pso, out.summary)
+}
+
+/// `hw-bridge tune --backend serial:PATH`.
+fn tune_serial(
+    args: &TuneArgs,
+    file: &ExperimentFile,
+    path: &Path,
+) -> Result<TuneReport, BridgeError> {
+    let (spec, pso) = setup(args, file)?;
+    let objective = spec.objective;
+    let link: SharedLink = std::sync::Arc::new(std::sync::Mutex::new(
+        SerialLink::open(path)
+            .map_err(|e| BridgeError::Other(format!("serial:{}: {e}", path.display())))?,
+    ));
+    let opts = SerialOptions::default();
+    let shared = std::sync::Arc::clone(&link);
+    let mut eval = StageEvaluator::new(
+        file,
+        &spec.ranges,
+        objective,
+        Box::new(move |exp| {
+            SerialStage::session(std::sync::Arc::clone(&shared), exp, &opts)
+                .map(|s| Box::new(s) as Box<dyn Stage>)
+        }),
+    );
+    let tuned = tune::tune_with(file, &spec, &mut eval, &mut |p| progress_line(p, objective))
+        .map_err(tune_error)?;
+    let out = eval
+        .run(&Experiment::new(tuned.file.clone())?)
+        .map_err(|e| BridgeError::Other(format!("the tuned run failed: {e}")))?;
+    if let Ok(l) = link.lock() {
+        let c = l.counters();
+        eprintln!(
+            "hw-bridge: tune: serial:{}: {} runs, {} failed; {} frames from the device, {} bad, {} lost",
+            path.display(),
+            eval.runs,
+            eval.failed,
+            c.frames_rx,
+            c.frames_bad,
+            c.lost
+        );
+    }
+    report(tuned, &pso, out.summary)
+}
+
+/// The tuning `args` ask for on `file`: the file validated, the ranges, the
+/// swarm, the objective.
+fn setup(args: &TuneArgs, file: &ExperimentFile) -> Result<(TuneSpec, PsoConfig), BridgeError> {
     Experiment::new(file.clone())?;
-    let info = law_of(&file)?;
+    let info = law_of(file)?;
     let ranges = if args.params.is_empty() {
         tune::default_ranges(info)?
     } else {
@@ -319,57 +398,7 @@ pub fn main(args: TuneArgs) -> Result<(), BridgeError> {
         objective,
         start_from_file: args.from_file,
     };
-    let (tuned, out) = match &args.backend {
-        BackendSpec::Sim => {
-            let tuned = tune::tune(&file, &spec, &mut |p| progress_line(p, objective))
-                .map_err(tune_error)?;
-            let out = runner::run(&Experiment::new(tuned.file.clone())?)?;
-            (tuned, out)
-        }
-        BackendSpec::Serial(path) => {
-            let link: SharedLink = std::sync::Arc::new(std::sync::Mutex::new(
-                SerialLink::open(path)
-                    .map_err(|e| BridgeError::Other(format!("serial:{}: {e}", path.display())))?,
-            ));
-            let opts = SerialOptions::default();
-            let shared = std::sync::Arc::clone(&link);
-            let mut eval = StageEvaluator::new(
-                &file,
-                &spec.ranges,
-                objective,
-                Box::new(move |exp| {
-                    SerialStage::session(std::sync::Arc::clone(&shared), exp, &opts)
-                        .map(|s| Box::new(s) as Box<dyn Stage>)
-                }),
-            );
-            let tuned = tune::tune_with(&file, &spec, &mut eval, &mut |p| {
-                progress_line(p, objective)
-            })
-            .map_err(tune_error)?;
-            let out = eval
-                .run(&Experiment::new(tuned.file.clone())?)
-                .map_err(|e| BridgeError::Other(format!("the tuned run failed: {e}")))?;
-            if let Ok(l) = link.lock() {
-                let c = l.counters();
-                eprintln!(
-                    "hw-bridge: tune: serial:{}: {} runs, {} failed; {} frames from the device, {} bad, {} lost",
-                    path.display(),
-                    eval.runs,
-                    eval.failed,
-                    c.frames_rx,
-                    c.frames_bad,
-                    c.lost
-                );
-            }
-            (tuned, out)
-        }
-    };
-    let r = report(tuned, &pso, out.summary)?;
-    if let Some(out) = &args.out {
-        write_file(out, &r.toml)?;
-    }
-    let text = if args.json { json_line(&r)? } else { human(&r) };
-    print(&text)
+    Ok((spec, pso))
 }
 
 /// A PSO setting's error, named by its command-line option.

@@ -151,7 +151,8 @@ fn messages_snapshot() {
 }
 
 /// `run --json` prints one JSON object with exactly the spec's keys plus the
-/// documented extensions (`stage`, `digest`); `samples` = round(D/Ts).
+/// documented extensions (`stage`, `digest`, `metrics.steady_state_samples`);
+/// `samples` = round(D/Ts).
 #[test]
 fn run_json_keys_and_samples() {
     // D/Ts = 0.0123/0.0005 = 24.6 → 25 samples.
@@ -194,6 +195,7 @@ fn run_json_keys_and_samples() {
             "rmste_ss_um",
             "rmste_um",
             "settling_time_s",
+            "steady_state_samples",
             "u_max_v",
             "u_min_v"
         ]

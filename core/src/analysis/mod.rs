@@ -169,7 +169,10 @@ pub struct ClosedLoop {
     pub spectral_radius: f64,
     /// True when every pole lies strictly inside the unit circle.
     pub stable: bool,
-    /// W_c(1), the static gain from y_d to y (1 for every law with integral action (2.53)).
+    /// W_c(1), the static gain from y_d to y (1 for every law with integral
+    /// action (2.53)); in JSON `null` when it is not finite (a closed-loop
+    /// pole at z = 1: the loop has no static gain).
+    #[serde(serialize_with = "finite_or_null")]
     pub dc_gain: f64,
     /// The tracking bandwidth: the lowest frequency where |W_c| falls to
     /// 1/√2 (−3 dB) of |W_c(1)|, Hz; None when it does not fall below up to Nyquist.
@@ -592,6 +595,16 @@ fn nmss_rst(model: &ArxModel, p: &mpc::Rst) -> (Poly, Poly, Poly) {
     (r, s, t)
 }
 
+/// A figure that is not finite, written as `null` (serde_json would write
+/// null anyway; this says so where the field is declared).
+fn finite_or_null<S: serde::Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if x.is_finite() {
+        s.serialize_f64(*x)
+    } else {
+        s.serialize_none()
+    }
+}
+
 /// Cuts an impulse response before its first value that is not finite: an
 /// unstable loop's response grows as ρᵏ (ρ the spectral radius) and
 /// overflows f64 within the window (ρ = 40 does in 200 samples); the
@@ -697,13 +710,14 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
             )?;
             let mut p = m.polynomials();
             let eq = if o.adapted {
-                // r̂ at the end of a run: the trace's last r_i (2.74).
+                // r̂ at the end of a run: the trace's last r_i (2.74); the
+                // last finite one (a run that trips ends on NaN signal rows).
                 let out = crate::runner::run(exp)?;
                 let tr = &out.trace;
                 for (i, ri) in p.r.iter_mut().enumerate() {
                     let name = format!("r_{}", i + 1);
                     if let Some(col) = tr.signal_names.iter().position(|n| *n == name)
-                        && let Some(last) = tr.signals[col].last()
+                        && let Some(last) = tr.signals[col].iter().rev().find(|x| x.is_finite())
                     {
                         *ri = *last;
                     }
