@@ -553,12 +553,13 @@ mod text {
                 && name
                     .chars()
                     .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
-            let name = if bare {
-                echo(name)
+            let raw = echo(name);
+            let shown = if bare {
+                raw.clone()
             } else {
-                format!("\"{}\"", echo(name))
+                format!("\"{raw}\"")
             };
-            let name = name.as_str();
+            let name = shown.as_str();
             let expected = rest
                 .split_once("expected one of ")
                 .map(|(_, e)| e.replace('`', ""))
@@ -572,10 +573,11 @@ mod text {
                 Some((list, _)) => list.to_string(),
                 None => expected,
             };
-            let path = if path == "file" {
+            // serde's path may already end in the key (as written, unquoted).
+            let path = if path == "file" || path == raw {
                 name.to_string()
-            } else if path == name || path.ends_with(&format!(".{name}")) {
-                path
+            } else if let Some(table) = path.strip_suffix(&format!(".{raw}")) {
+                format!("{table}.{name}")
             } else {
                 format!("{path}.{name}")
             };

@@ -51,12 +51,14 @@ fn main() -> ExitCode {
             run_steps(&steps)
         }
         ["lab", rest @ ..] => lab(rest),
+        ["fuzz", rest @ ..] => fuzz(rest),
         _ => {
             eprintln!(
                 "usage: cargo xtask test [--quick]   every test (--quick: no wasm build, no browser)\n\
                  \x20      cargo xtask lab [--port N]   build the wasm and serve the lab\n\
                  \x20      cargo xtask web              only the wasm build and the browser tests\n\
                  \x20      cargo xtask firmware         only the core under QEMU (Cortex-M7), the board firmware's build\n\
+                 \x20      cargo xtask fuzz [ARGS]      the fuzz target, 10^6 cases (ARGS: piezolab-fuzz's, e.g. --seed 2)\n\
                  \x20      cargo xtask setup            install the targets and tools the tests need"
             );
             return ExitCode::from(2);
@@ -171,6 +173,17 @@ fn summary(done: &[(&str, f64)], total: f64) {
     eprintln!("  {total:>8.1} s  total");
 }
 
+/// `cargo xtask fuzz [ARGS]`: the in-process fuzz target (fuzz/), 10⁶ cases
+/// unless ARGS say otherwise; it reports cases per second per subcommand.
+fn fuzz(rest: &[&str]) -> Result<(), String> {
+    let mut cmd = cargo(&["run", "--profile", "fuzz", "-p", "piezolab-fuzz", "--"]);
+    if rest.is_empty() {
+        cmd.args(["--cases", "1000000"]);
+    }
+    cmd.args(rest);
+    run(cmd)
+}
+
 /// `cargo xtask test [--quick]`.
 fn test(quick: bool) -> Result<(), String> {
     let mut steps = setup_steps(quick);
@@ -224,6 +237,19 @@ fn test(quick: bool) -> Result<(), String> {
         cargo_step(
             "benchmarks (smoke)",
             &["bench", "-p", "piezolab-core", "--", "--test"],
+        ),
+        cargo_step(
+            "fuzz slice: run, identify, tune, analyze, autotune in-process (60 s)",
+            &[
+                "run",
+                "--profile",
+                "fuzz",
+                "-p",
+                "piezolab-fuzz",
+                "--",
+                "--seconds",
+                "60",
+            ],
         ),
     ]);
     if !quick {
