@@ -43,6 +43,14 @@ pub const MODEL_SPEC: ParamSpec = ParamSpec {
     doc: "nominal model the law is designed on: a = [a1..an], b = [b1..bm]; default (2.2)",
 };
 
+/// The largest |coefficient| of a model a controller takes: a piezo
+/// stage's ARX coefficients are of order 1 ((2.2): 0.1993, 0.3411, …).
+pub const MAX_COEFFICIENT: f64 = 1e6;
+
+/// The smallest |b1| a controller takes: every law divides by b1 ((3.10)),
+/// so a smaller one turns into gains beyond any finite figure.
+pub const MIN_B1: f64 = 1e-9;
+
 impl ArxModel {
     /// The identified model (2.2) of the PS1H80 stage at Ts = 0.5 ms:
     /// `y_{k+1} = −0.1993 y_k − 0.3411 y_{k−1} + 0.4283 u_k + 0.2873 u_{k−1}`.
@@ -70,7 +78,8 @@ impl ArxModel {
         b1 / a1
     }
 
-    /// Checks the model for use by a controller: 1 ≤ m ≤ n ≤ [`MAX_ORDER`]
+    /// Checks the model for use by a controller (coefficients within
+    /// [`MAX_COEFFICIENT`], |b1| at least [`MIN_B1`]): 1 ≤ m ≤ n ≤ [`MAX_ORDER`]
     /// (2.1), finite coefficients, b1 ≠ 0 (every law divides by it, e.g. (3.10)).
     pub fn validate(&self, path: &str) -> Result<(), ConfigError> {
         if self.a.is_empty() || self.a.len() > MAX_ORDER {
@@ -99,12 +108,22 @@ impl ArxModel {
                     "not a finite number",
                 ));
             }
+            // A bound on the work's figures: the laws' and the analysis's
+            // polynomials multiply the coefficients (a1 = 1e308 overflowed).
+            if let Some(i) = v.iter().position(|x| x.abs() > MAX_COEFFICIENT) {
+                return Err(ConfigError::OutOfRange {
+                    path: format!("{path}.{name}[{i}]"),
+                    value: v[i],
+                    range: format!("|x| <= {MAX_COEFFICIENT:e}"),
+                    equation: "(2.1)",
+                });
+            }
         }
-        if self.b[0] == 0.0 {
+        if !(self.b[0].abs() >= MIN_B1) {
             return Err(ConfigError::OutOfRange {
                 path: format!("{path}.b[0]"),
-                value: 0.0,
-                range: alloc::string::String::from("b1 != 0"),
+                value: self.b[0],
+                range: format!("|b1| >= {MIN_B1:e} (every law divides by b1)"),
                 equation: "(3.5)",
             });
         }

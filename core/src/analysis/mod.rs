@@ -595,6 +595,11 @@ fn nmss_rst(model: &ArxModel, p: &mpc::Rst) -> (Poly, Poly, Poly) {
     (r, s, t)
 }
 
+/// The longest fractional memory N (`controller.memory` of `fopid` and
+/// `dfismc`) an analysis takes: the closed loop's characteristic polynomial
+/// then has degree ≈ N + n, whose roots take about a second at N = 1000.
+pub const MAX_ANALYSIS_MEMORY: usize = 1000;
+
 /// A figure that is not finite, written as `null` (serde_json would write
 /// null anyway; this says so where the field is declared).
 fn finite_or_null<S: serde::Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
@@ -660,6 +665,19 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
     let mut dsmc_bounds = None;
     let mut ppf = None;
     let num = |name: &str| real(table, info, name);
+    // The work bound of an analysis: a fractional law's polynomials have
+    // degree ≈ its memory N, and their roots cost O(N²)–O(N³) (N = 10000
+    // took 36 s); refused past MAX_ANALYSIS_MEMORY, naming the key.
+    if matches!(info.kind, "fopid" | "dfismc") && num("memory") > MAX_ANALYSIS_MEMORY as f64 {
+        return Err(ConfigError::OutOfRange {
+            path: "controller.memory".into(),
+            value: num("memory"),
+            range: format!(
+                "1..={MAX_ANALYSIS_MEMORY} for the analysis (its polynomials have degree ≈ N; a run takes up to 10000)"
+            ),
+            equation: "(4.16)",
+        });
+    }
     let inversion = |n: Poly, d: Poly, eq: &str| {
         let (r, s, t) = inversion_rst(&model, &n, &d);
         ClosedLoop::from_rst(eq.to_string(), &model, r, s, t, ts, o)
