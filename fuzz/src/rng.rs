@@ -61,9 +61,12 @@ mod tests {
         let (mut a, mut b) = (Rng::new(7), Rng::new(7));
         for _ in 0..1000 {
             assert_eq!(a.next_u64(), b.next_u64());
-            assert!(a.below(13) < 13);
+            let k = a.below(13);
+            assert!(k < 13);
+            assert_eq!(k, b.below(13));
             let u = a.unit();
             assert!((0.0..1.0).contains(&u));
+            assert_eq!(u.to_bits(), b.unit().to_bits());
         }
         assert_ne!(Rng::new(1).next_u64(), Rng::new(2).next_u64());
     }
