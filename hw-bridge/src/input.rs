@@ -27,7 +27,14 @@ pub const MAX_CSV_BYTES: u64 = 256 << 20;
 /// name for an experiment file) in the refusal.
 pub fn read_text(path: &Path, key: &str, cap: u64) -> Result<String, ConfigError> {
     let shown = echo(&path.display().to_string());
-    let refuse = |why: String| ConfigError::invalid(key, format!("{shown}: {why}"));
+    // The file itself as the key (an experiment file) is not named twice.
+    let refuse = |why: String| {
+        if key == shown {
+            ConfigError::invalid(key, why)
+        } else {
+            ConfigError::invalid(key, format!("{shown}: {why}"))
+        }
+    };
     let file = open_regular(path).map_err(refuse)?;
     let mut bytes = Vec::new();
     file.take(cap + 1)
