@@ -278,7 +278,7 @@ impl Experiment {
         file.reference.validate()?;
         let mut warnings = Vec::new();
         let (peak, key) = reference_peak(&file.reference, r.duration_s);
-        if !(peak <= MAX_REFERENCE_UM) {
+        if peak.is_nan() || peak > MAX_REFERENCE_UM {
             return Err(ConfigError::OutOfRange {
                 path: key,
                 value: peak,
@@ -289,7 +289,7 @@ impl Experiment {
             });
         }
         if let Some((hz, key)) = reference_top_hz(&file.reference, r.duration_s)
-            && !(hz <= MAX_REFERENCE_HZ)
+            && (hz.is_nan() || hz > MAX_REFERENCE_HZ)
         {
             return Err(ConfigError::OutOfRange {
                 path: key,

@@ -119,7 +119,7 @@ impl ArxModel {
                 });
             }
         }
-        if !(self.b[0].abs() >= MIN_B1) {
+        if self.b[0].abs() < MIN_B1 {
             return Err(ConfigError::OutOfRange {
                 path: format!("{path}.b[0]"),
                 value: self.b[0],

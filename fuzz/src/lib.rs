@@ -76,6 +76,9 @@ pub struct TargetStats {
     pub refused_by: std::collections::BTreeMap<String, u64>,
 }
 
+/// The figures of every target, in the order of [`Config::targets`].
+pub type Stats = Vec<(Target, TargetStats)>;
+
 /// A case that broke the contract.
 #[derive(Clone, Debug)]
 pub struct Failure {
@@ -196,10 +199,7 @@ fn one(target: Target, text: &str, r: &mut Rng, files: &targets::Files) -> Resul
 
 /// Runs the cases of `cfg`, calling `progress` now and then with the
 /// figures so far; stops at the first case that breaks the contract.
-pub fn fuzz(
-    cfg: &Config,
-    progress: &mut dyn FnMut(u64, f64, &[(Target, TargetStats)]),
-) -> Result<Vec<(Target, TargetStats)>, Failure> {
+pub fn fuzz(cfg: &Config, progress: &mut dyn FnMut(u64, f64, &Stats)) -> Result<Stats, Failure> {
     quiet_panics();
     let files = targets::Files::new().map_err(|e| Failure {
         target: Target::Run,
@@ -207,7 +207,7 @@ pub fn fuzz(
         input: String::new(),
         what: format!("cannot lay out the reference files: {e}"),
     })?;
-    let mut stats: Vec<(Target, TargetStats)> = cfg
+    let mut stats: Stats = cfg
         .targets
         .iter()
         .map(|(t, _)| (*t, TargetStats::default()))

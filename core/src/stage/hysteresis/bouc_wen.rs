@@ -201,7 +201,7 @@ impl BoucWen {
         // The work bound: the sub-steps of the largest update, a jump of the
         // whole range (the stretch integrated is capped at x_cap).
         let worst = libm::ceil(f64::min(v_max, x_cap) / h_max);
-        if !(worst <= MAX_UPDATE_STEPS as f64) {
+        if worst.is_nan() || worst > MAX_UPDATE_STEPS as f64 {
             // L grows with β + |γ| (and with n through z_max^(n−1)): name the larger.
             let key = if gamma.abs() >= beta { "gamma" } else { "beta" };
             return Err(ConfigError::invalid(
