@@ -64,7 +64,12 @@ pub fn check_error(e: &BridgeError) -> Result<Outcome, String> {
         return Err(format!("a refusal that names nothing: {line}"));
     };
     let at = at.trim();
-    if at.is_empty() || ["?", "file", ".", "toml", "json"].contains(&at) && !why.contains("line ") {
+    // `file`: a top-level key of that name is a key (unknown); as the place
+    // of a syntax error it named nothing.
+    let placeless = ["?", "file", ".", "toml", "json"].contains(&at)
+        && !why.contains("line ")
+        && !why.starts_with("unknown key");
+    if at.is_empty() || placeless {
         return Err(format!("a refusal that names no key or line: {line}"));
     }
     // The key without its index or line, for the statistics.
@@ -132,6 +137,11 @@ mod tests {
         assert!(check_error(&bad).is_err());
         let bad = BridgeError::Config(ConfigError::invalid("file", "bad"));
         assert!(check_error(&bad).is_err());
+        let key = BridgeError::Config(ConfigError::UnknownKey {
+            path: "file".into(),
+            expected: "run, stage".into(),
+        });
+        assert!(check_error(&key).is_ok());
         let line = BridgeError::Config(ConfigError::Syntax {
             path: "toml".into(),
             reason: "oops (line 3)".into(),
