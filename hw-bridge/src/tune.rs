@@ -42,7 +42,7 @@ use piezolab_core::safety::TripReason;
 use piezolab_core::stage::{Stage, StageError};
 use piezolab_core::tune::{
     self, EvalError, Evaluator, FAIL_COST, Flow, Objective, ParamRange, Progress, PsoConfig,
-    RangeRequest, TuneRequest, Tuned,
+    RangeRequest, TuneRequest, TuneSpec, Tuned,
 };
 use piezolab_core::{ConfigError, Experiment, ExperimentFile};
 use serde::Serialize;
@@ -91,22 +91,6 @@ pub struct TuneArgs {
     /// `serial:PATH` (a DAQ microcontroller, or `emulate-stage`).
     #[arg(long, value_name = "sim | serial:PATH", default_value = "sim", value_parser = parse_backend)]
     pub backend: BackendSpec,
-}
-
-/// Core's refusal of a [`TuneRequest`] with its keys as `tune`'s flags:
-/// `pso.population` as `--population` ([`rename_pso`]), an unknown
-/// parameter `tune.NAME` as `--param NAME`.
-pub fn flag_keys(e: ConfigError) -> ConfigError {
-    match e {
-        ConfigError::UnknownKey { path, expected } => ConfigError::UnknownKey {
-            path: match path.strip_prefix("tune.") {
-                Some(name) => format!("--param {name}"),
-                None => path,
-            },
-            expected,
-        },
-        other => rename_pso(other),
-    }
 }
 
 /// A searched range as printed.
@@ -256,6 +240,85 @@ fn human(r: &TuneReport) -> String {
 /// Runs `hw-bridge tune`.
 pub fn main(args: TuneArgs) -> Result<(), BridgeError> {
     let file = crate::run::load(&args.file)?;
+    let r = match &args.backend {
+        BackendSpec::Sim => tune_sim(&args, &file, &mut |p| {
+            progress_line(p, args_objective(&args))
+        })?,
+        BackendSpec::Serial(path) => tune_serial(&args, &file, path)?,
+    };
+    if let Some(out) = &args.out {
+        write_file(out, &r.toml)?;
+    }
+    let text = if args.json { json_line(&r)? } else { human(&r) };
+    print(&text)
+}
+
+/// The objective `--objective` names (itae if it names none: the error is
+/// [`setup`]'s).
+fn args_objective(args: &TuneArgs) -> Objective {
+    Objective::parse(&args.objective).unwrap_or(Objective::Itae)
+}
+
+/// `hw-bridge tune` on the simulated stage, without printing: the loaded
+/// `file` tuned as `args` say (their `file`, `out`, `json` and `backend`
+/// are not read), the swarm's progress given to `progress`.
+pub fn tune_sim(
+    args: &TuneArgs,
+    file: &ExperimentFile,
+    progress: &mut dyn FnMut(&Progress) -> Flow,
+) -> Result<TuneReport, BridgeError> {
+    let (spec, pso) = setup(args, file)?;
+    let tuned = tune::tune(file, &spec, progress).map_err(tune_error)?;
+    let out = runner::run(&Experiment::new(tuned.file.clone())?)?;
+    report(tuned, &pso, out.summary)
+}
+
+/// `hw-bridge tune --backend serial:PATH`.
+fn tune_serial(
+    args: &TuneArgs,
+    file: &ExperimentFile,
+    path: &Path,
+) -> Result<TuneReport, BridgeError> {
+    let (spec, pso) = setup(args, file)?;
+    let objective = spec.objective;
+    let link: SharedLink = std::sync::Arc::new(std::sync::Mutex::new(
+        SerialLink::open(path)
+            .map_err(|e| BridgeError::Other(format!("serial:{}: {e}", path.display())))?,
+    ));
+    let opts = SerialOptions::default();
+    let shared = std::sync::Arc::clone(&link);
+    let mut eval = StageEvaluator::new(
+        file,
+        &spec.ranges,
+        objective,
+        Box::new(move |exp| {
+            SerialStage::session(std::sync::Arc::clone(&shared), exp, &opts)
+                .map(|s| Box::new(s) as Box<dyn Stage>)
+        }),
+    );
+    let tuned = tune::tune_with(file, &spec, &mut eval, &mut |p| progress_line(p, objective))
+        .map_err(tune_error)?;
+    let out = eval
+        .run(&Experiment::new(tuned.file.clone())?)
+        .map_err(|e| BridgeError::Other(format!("the tuned run failed: {e}")))?;
+    if let Ok(l) = link.lock() {
+        let c = l.counters();
+        eprintln!(
+            "hw-bridge: tune: serial:{}: {} runs, {} failed; {} frames from the device, {} bad, {} lost",
+            path.display(),
+            eval.runs,
+            eval.failed,
+            c.frames_rx,
+            c.frames_bad,
+            c.lost
+        );
+    }
+    report(tuned, &pso, out.summary)
+}
+
+/// The tuning `args` ask for on `file`: the file validated, the ranges, the
+/// swarm, the objective.
+fn setup(args: &TuneArgs, file: &ExperimentFile) -> Result<(TuneSpec, PsoConfig), BridgeError> {
     Experiment::new(file.clone())?;
     // Core's request, as the lab and the hub send it: core's checks and
     // words, only the keys named as this command's flags.
@@ -273,60 +336,24 @@ pub fn main(args: TuneArgs) -> Result<(), BridgeError> {
             .collect::<Result<_, _>>()?,
         start_from_file: args.from_file,
     };
-    let spec = request.spec(&file).map_err(flag_keys)?;
+    let spec = request.spec(file).map_err(flag_keys)?;
     let pso = spec.pso.clone();
-    let objective = spec.objective;
-    let (tuned, out) = match &args.backend {
-        BackendSpec::Sim => {
-            let tuned = tune::tune(&file, &spec, &mut |p| progress_line(p, objective))
-                .map_err(tune_error)?;
-            let out = runner::run(&Experiment::new(tuned.file.clone())?)?;
-            (tuned, out)
-        }
-        BackendSpec::Serial(path) => {
-            let link: SharedLink = std::sync::Arc::new(std::sync::Mutex::new(
-                SerialLink::open(path)
-                    .map_err(|e| BridgeError::Other(format!("serial:{}: {e}", path.display())))?,
-            ));
-            let opts = SerialOptions::default();
-            let shared = std::sync::Arc::clone(&link);
-            let mut eval = StageEvaluator::new(
-                &file,
-                &spec.ranges,
-                objective,
-                Box::new(move |exp| {
-                    SerialStage::session(std::sync::Arc::clone(&shared), exp, &opts)
-                        .map(|s| Box::new(s) as Box<dyn Stage>)
-                }),
-            );
-            let tuned = tune::tune_with(&file, &spec, &mut eval, &mut |p| {
-                progress_line(p, objective)
-            })
-            .map_err(tune_error)?;
-            let out = eval
-                .run(&Experiment::new(tuned.file.clone())?)
-                .map_err(|e| BridgeError::Other(format!("the tuned run failed: {e}")))?;
-            if let Ok(l) = link.lock() {
-                let c = l.counters();
-                eprintln!(
-                    "hw-bridge: tune: serial:{}: {} runs, {} failed; {} frames from the device, {} bad, {} lost",
-                    path.display(),
-                    eval.runs,
-                    eval.failed,
-                    c.frames_rx,
-                    c.frames_bad,
-                    c.lost
-                );
-            }
-            (tuned, out)
-        }
-    };
-    let r = report(tuned, &pso, out.summary)?;
-    if let Some(out) = &args.out {
-        write_file(out, &r.toml)?;
+    Ok((spec, pso))
+}
+
+/// A core refusal of the request, named by this command's flags: an
+/// unknown `tune.NAME` is `--param NAME`, a PSO setting its option.
+pub fn flag_keys(e: ConfigError) -> ConfigError {
+    match e {
+        ConfigError::UnknownKey { path, expected } => ConfigError::UnknownKey {
+            path: match path.strip_prefix("tune.") {
+                Some(name) => format!("--param {name}"),
+                None => path,
+            },
+            expected,
+        },
+        other => rename_pso(other),
     }
-    let text = if args.json { json_line(&r)? } else { human(&r) };
-    print(&text)
 }
 
 /// A PSO setting's error, named by its command-line option.
@@ -562,7 +589,7 @@ mod tests {
         assert_eq!(e.evaluate(&[0.005]).unwrap().to_bits(), calm.to_bits());
         assert_eq!((e.runs, e.failed), (3, 1));
         // Through the swarm: a small one, every cost finite, the trips at FAIL_COST.
-        let spec = tune::TuneSpec {
+        let spec = TuneSpec {
             ranges: ki_range(),
             pso: PsoConfig {
                 population: 3,

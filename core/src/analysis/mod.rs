@@ -180,6 +180,11 @@ fn nominal_model(exp: &Experiment, uses_model: bool) -> Result<(ArxModel, String
     Ok((ArxModel::thesis(), "(2.2)".to_string()))
 }
 
+/// The longest fractional memory N (`controller.memory` of `fopid` and
+/// `dfismc`) an analysis takes: the closed loop's characteristic polynomial
+/// then has degree ≈ N + n, whose roots take about a second at N = 1000.
+pub const MAX_ANALYSIS_MEMORY: usize = 1000;
+
 /// Analyses a validated experiment's controller on the nominal model: the
 /// law's linear form from its registry entry ([`LawInfo::linear`]), then
 /// its closed loop, error dynamics and theorem numbers.
@@ -191,6 +196,25 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
     let info = control::law(&kind).ok_or_else(|| {
         ConfigError::invalid("controller.kind", format!("unknown controller \"{kind}\""))
     })?;
+    // The work bound of an analysis: a fractional law's polynomials have
+    // degree ≈ its memory N, and their roots cost O(N²)–O(N³) (N = 10000
+    // took 36 s); refused past MAX_ANALYSIS_MEMORY, naming the key.
+    if matches!(info.kind, "fopid" | "dfismc") {
+        let memory = match exp.file.controller.get("memory") {
+            Some(v) => v.as_f64().unwrap_or(0.0),
+            None => 0.0,
+        };
+        if memory > MAX_ANALYSIS_MEMORY as f64 {
+            return Err(ConfigError::OutOfRange {
+                path: "controller.memory".into(),
+                value: memory,
+                range: format!(
+                    "1..={MAX_ANALYSIS_MEMORY} for the analysis (its polynomials have degree ≈ N; a run takes up to 10000)"
+                ),
+                equation: "(4.16)",
+            });
+        }
+    }
     let uses_model = info.params.iter().any(|p| p.name == "model");
     let (model, model_source) = nominal_model(exp, uses_model)?;
     let ts = exp.ts;

@@ -58,7 +58,10 @@ pub struct ClosedLoop {
     pub spectral_radius: f64,
     /// True when every pole lies strictly inside the unit circle.
     pub stable: bool,
-    /// W_c(1), the static gain from y_d to y (1 for every law with integral action (2.53)).
+    /// W_c(1), the static gain from y_d to y (1 for every law with integral
+    /// action (2.53)); in JSON `null` when it is not finite (a closed-loop
+    /// pole at z = 1: the loop has no static gain).
+    #[serde(serialize_with = "finite_or_null")]
     pub dc_gain: f64,
     /// The tracking bandwidth: the lowest frequency where |W_c| falls to
     /// 1/√2 (−3 dB) of |W_c(1)|, Hz; None when it does not fall below up to Nyquist.
@@ -216,6 +219,7 @@ impl ErrorDynamics {
             };
             impulse.push(e);
         }
+        cut_at_overflow(&mut impulse);
         Self {
             equation: equation.to_string(),
             polynomial,
@@ -303,6 +307,26 @@ pub fn filter(num: &Poly, den: &Poly, x: &[f64]) -> Vec<f64> {
     y
 }
 
+/// A figure that is not finite, written as `null` (serde_json would write
+/// null anyway; this says so where the field is declared).
+fn finite_or_null<S: serde::Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if x.is_finite() {
+        s.serialize_f64(*x)
+    } else {
+        s.serialize_none()
+    }
+}
+
+/// Cuts an impulse response before its first value that is not finite: an
+/// unstable loop's response grows as ρᵏ (ρ the spectral radius) and
+/// overflows f64 within the window (ρ = 40 does in 200 samples); the
+/// response is reported up to there, `stable` = false saying why.
+fn cut_at_overflow(impulse: &mut Vec<f64>) {
+    if let Some(k) = impulse.iter().position(|x| !x.is_finite()) {
+        impulse.truncate(k);
+    }
+}
+
 /// The error dynamics 1 − W_c of a closed loop, as an impulse response.
 pub(super) fn error_of_loop(cl: &ClosedLoop, samples: usize) -> ErrorDynamics {
     let bt = cl.b.mul(&cl.t);
@@ -318,6 +342,7 @@ pub(super) fn error_of_loop(cl: &ClosedLoop, samples: usize) -> ErrorDynamics {
         // last few values would see a held 0, which is what an impulse is.
         impulse.truncate(samples);
     }
+    cut_at_overflow(&mut impulse);
     let p = cl.characteristic.trimmed();
     let lead = p.c[0];
     ErrorDynamics {

@@ -241,13 +241,14 @@ fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, Con
             ),
         );
     }
-    // r̂ at the end of a run: the trace's last r_i (2.74).
+    // r̂ at the end of a run: the trace's last r_i (2.74); the last finite
+    // one (a run that trips ends on NaN signal rows).
     let out = crate::runner::run(cx.exp)?;
     for (i, ri) in p.r.iter_mut().enumerate() {
         if let Some(last) = out
             .trace
             .signal(&format!("r_{}", i + 1))
-            .and_then(<[f64]>::last)
+            .and_then(|s| s.iter().rev().find(|x| x.is_finite()))
         {
             *ri = *last;
         }

@@ -45,8 +45,8 @@ pub use pso::{
 pub use request::{RangeRequest, TuneRequest, TuneSpec};
 pub use sim::SimEvaluator;
 pub use space::{
-    FOPID_SAFE_ZONE, PSEUDO_MPC_DESIGN, PSEUDO_MPC_DESIGN_RANGES, check_ranges, default_ranges,
-    param_spec, range_for, tunable,
+    FOPID_SAFE_ZONE, PPF_DSMC_RANGES, PSEUDO_MPC_DESIGN, PSEUDO_MPC_DESIGN_RANGES, check_ranges,
+    default_ranges, param_spec, range_for, tunable,
 };
 
 use apply::values_table;
