@@ -434,6 +434,649 @@ impl<'a> ParamReader<'a> {
     }
 }
 
+impl ParamSpec {
+    /// A parameter that is not a number, boolean or choice (a list, a
+    /// sub-table): [`ParamKind::Other`].
+    pub const fn other(
+        name: &'static str,
+        symbol: &'static str,
+        unit: &'static str,
+        equation: &'static str,
+        doc: &'static str,
+    ) -> Self {
+        Self {
+            name,
+            symbol,
+            kind: ParamKind::Other,
+            unit,
+            equation,
+            doc,
+        }
+    }
+
+    /// One of a fixed set of strings: [`ParamKind::Choice`].
+    pub const fn choice(
+        name: &'static str,
+        default: &'static str,
+        options: &'static [&'static str],
+        equation: &'static str,
+        doc: &'static str,
+    ) -> Self {
+        Self {
+            name,
+            symbol: "",
+            kind: ParamKind::Choice { default, options },
+            unit: "",
+            equation,
+            doc,
+        }
+    }
+}
+
+// ---------------------------------------------------------------- fixed tables
+
+/// What an absent key of a fixed table means.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Absent {
+    /// The spec's default applies.
+    Default,
+    /// A value derived elsewhere applies (the preset's, or one computed from
+    /// other keys); the doc says which. The spec's default is then the value
+    /// of the default preset (`ps1h80`), for the lab's placeholder.
+    Derived,
+    /// The key must be given.
+    Required,
+}
+
+/// The declaration of one key of a fixed table of the experiment file
+/// (`[stage]`, `[[stage.disturbance]]`, `[reference]`,
+/// `[[reference.component]]`): the same [`ParamSpec`] a controller parameter
+/// has (unit, range, doc, equation), plus what an absent key means. The lab
+/// builds its stage and reference panels from these, as it builds the
+/// controller panel from the laws' specs: one parameter system.
+///
+/// The ranges state what `StageConfig::validate` and
+/// `ReferenceConfig::validate` accept (a test checks each bound against
+/// them); a bound `None` on both sides of a real means "any finite number".
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct FieldSpec {
+    /// The key's spec.
+    #[serde(flatten)]
+    pub spec: ParamSpec,
+    /// What an absent key means.
+    pub absent: Absent,
+}
+
+const fn given(spec: ParamSpec) -> FieldSpec {
+    FieldSpec {
+        spec,
+        absent: Absent::Default,
+    }
+}
+const fn derived(spec: ParamSpec) -> FieldSpec {
+    FieldSpec {
+        spec,
+        absent: Absent::Derived,
+    }
+}
+const fn required(spec: ParamSpec) -> FieldSpec {
+    FieldSpec {
+        spec,
+        absent: Absent::Required,
+    }
+}
+
+const ANY: Bound = Bound::None;
+const ZERO: Bound = Bound::Closed(0.0);
+
+/// The keys of `[stage]` (`stage::StageConfig`), in the order the lab shows them.
+pub static STAGE_FIELDS: &[FieldSpec] = &[
+    given(ParamSpec::choice(
+        "preset",
+        "ps1h80",
+        &["ps1h80", "nominal"],
+        "Sec. 2.3.1, (2.1)",
+        "ps1h80: the thesis's PS1H80 set-up (Sec. 2.3.1); nominal: the ARX model (2.1) itself",
+    )),
+    derived(ParamSpec::choice(
+        "hysteresis",
+        "prandtl-ishlinskii",
+        &[
+            "none",
+            "prandtl-ishlinskii",
+            "bouc-wen",
+            "preisach",
+            "maxwell-slip",
+        ],
+        "(1.1)–(1.8)",
+        "hysteresis model; absent: the preset's (ps1h80: prandtl-ishlinskii, nominal: none). \
+         Prandtl-Ishlinskii (1.2)–(1.5), Bouc-Wen (1.8), Preisach (1.1), Maxwell slip (1.6)–(1.7)",
+    )),
+    derived(ParamSpec {
+        name: "creep",
+        symbol: "",
+        kind: ParamKind::Bool { default: true },
+        unit: "",
+        equation: "Sec. 1.2.2",
+        doc: "slow drift under constant input; absent: the preset's (ps1h80: on, nominal: off)",
+    }),
+    derived(ParamSpec::real(
+        "noise_um",
+        "",
+        crate::stage::sim::PS1H80_NOISE_UM,
+        ZERO,
+        ANY,
+        "µm RMS",
+        "",
+        "sensor noise; absent: the preset's (ps1h80: 0.002, nominal: 0)",
+    )),
+    derived(ParamSpec::real(
+        "u_min_v",
+        "u_min",
+        crate::stage::sim::PS1H80_U_RANGE.0,
+        ANY,
+        ANY,
+        "V",
+        "",
+        "lower end of the actuator range (the output clamp); absent: the preset's (ps1h80: 0)",
+    )),
+    derived(ParamSpec::real(
+        "u_max_v",
+        "u_max",
+        crate::stage::sim::PS1H80_U_RANGE.1,
+        ANY,
+        ANY,
+        "V",
+        "",
+        "upper end of the actuator range, above u_min_v; absent: the preset's (ps1h80: 65)",
+    )),
+    given(ParamSpec {
+        name: "seed",
+        symbol: "",
+        kind: ParamKind::Int {
+            default: 0,
+            min: 0,
+            max: i64::MAX,
+        },
+        unit: "",
+        equation: "",
+        doc: "every random draw of the run comes from it",
+    }),
+    given(ParamSpec::other(
+        "disturbance",
+        "p",
+        "",
+        "Sec. 2.6.3, 3.5.6",
+        "external forces ([[stage.disturbance]], see DISTURBANCE_FIELDS)",
+    )),
+    derived(ParamSpec::other(
+        "model",
+        "",
+        "",
+        "(2.1), (2.2)",
+        "the plant {a, b} of the nominal preset; absent: (2.2)",
+    )),
+    derived(ParamSpec::other(
+        "prandtl_ishlinskii",
+        "",
+        "",
+        "(1.2)–(1.5)",
+        "Prandtl-Ishlinskii parameters; absent: generated for the stage's range",
+    )),
+    derived(ParamSpec::other(
+        "bouc_wen",
+        "",
+        "",
+        "(1.8)",
+        "Bouc-Wen parameters; absent: the defaults",
+    )),
+    derived(ParamSpec::other(
+        "preisach",
+        "",
+        "",
+        "(1.1)",
+        "Preisach parameters; absent: the defaults",
+    )),
+    derived(ParamSpec::other(
+        "maxwell_slip",
+        "",
+        "",
+        "(1.6)–(1.7)",
+        "Maxwell-slip parameters; absent: generated",
+    )),
+    derived(ParamSpec::other(
+        "creep_model",
+        "",
+        "",
+        "Sec. 1.2.2",
+        "creep model parameters; absent: the defaults",
+    )),
+];
+
+/// The keys of one `[[stage.disturbance]]` (`stage::DisturbanceConfig`).
+pub static DISTURBANCE_FIELDS: &[FieldSpec] = &[
+    required(ParamSpec::choice(
+        "kind",
+        "impulse",
+        &["impulse", "step", "sine"],
+        "",
+        "impulse: a pulse of duration_s; step: from at_s on; sine: amplitude·sin(2πf(t − at_s))",
+    )),
+    given(ParamSpec::real(
+        "at_s",
+        "",
+        0.0,
+        ANY,
+        ANY,
+        "s",
+        "",
+        "start time",
+    )),
+    required(ParamSpec::real(
+        "amplitude_um",
+        "",
+        0.0,
+        ANY,
+        ANY,
+        "µm",
+        "",
+        "amplitude, as output-equivalent displacement (the static deflection it would cause)",
+    )),
+    given(ParamSpec::real(
+        "duration_s",
+        "",
+        0.01,
+        ZERO,
+        ANY,
+        "s",
+        "",
+        "width of an impulse",
+    )),
+    given(ParamSpec::real(
+        "frequency_hz",
+        "f",
+        1.0,
+        ANY,
+        ANY,
+        "Hz",
+        "",
+        "frequency of a sine",
+    )),
+];
+
+const REF_AMPLITUDE: FieldSpec = required(ParamSpec::real(
+    "amplitude_um",
+    "A",
+    4.0,
+    ANY,
+    ANY,
+    "µm",
+    "",
+    "amplitude",
+));
+const REF_PHASE: FieldSpec = given(ParamSpec::real(
+    "phase_rad",
+    "φ",
+    0.0,
+    ANY,
+    ANY,
+    "rad",
+    "",
+    "phase",
+));
+const REF_OFFSET: FieldSpec = given(ParamSpec::real(
+    "offset_um",
+    "",
+    0.0,
+    ANY,
+    ANY,
+    "µm",
+    "",
+    "offset",
+));
+const REF_LOW: FieldSpec = required(ParamSpec::real(
+    "low_um", "", 2.0, ANY, ANY, "µm", "", "low end",
+));
+const REF_HIGH: FieldSpec = required(ParamSpec::real(
+    "high_um", "", 10.0, ANY, ANY, "µm", "", "high end",
+));
+const REF_REPEAT: FieldSpec = required(ParamSpec::real(
+    "frequency_hz",
+    "f",
+    5.0,
+    Bound::Open(0.0),
+    ANY,
+    "Hz",
+    "",
+    "repetition frequency",
+));
+
+/// The keys of `[reference]` of each kind (`reference::ReferenceConfig`),
+/// without `kind` itself.
+pub static REFERENCE_FIELDS: &[(&str, &[FieldSpec])] = &[
+    (
+        "step",
+        &[
+            given(ParamSpec::real(
+                "from_um",
+                "",
+                0.0,
+                ANY,
+                ANY,
+                "µm",
+                "",
+                "value before the step",
+            )),
+            required(ParamSpec::real(
+                "to_um",
+                "",
+                5.0,
+                ANY,
+                ANY,
+                "µm",
+                "",
+                "value after the step",
+            )),
+            given(ParamSpec::real(
+                "at_s",
+                "",
+                0.0,
+                ZERO,
+                ANY,
+                "s",
+                "",
+                "step time",
+            )),
+        ],
+    ),
+    (
+        "sine",
+        &[
+            REF_AMPLITUDE,
+            required(ParamSpec::real(
+                "frequency_hz",
+                "f",
+                10.0,
+                ZERO,
+                ANY,
+                "Hz",
+                "",
+                "frequency; the thesis's standard sine is 4 sin(2π·10t − π/2) + 6",
+            )),
+            REF_PHASE,
+            REF_OFFSET,
+        ],
+    ),
+    (
+        "multisine",
+        &[
+            REF_OFFSET,
+            required(ParamSpec::other(
+                "component",
+                "",
+                "",
+                "",
+                "the sine components ([[reference.component]], see COMPONENT_FIELDS), at least one",
+            )),
+        ],
+    ),
+    (
+        "chirp",
+        &[
+            REF_AMPLITUDE,
+            given(ParamSpec::real(
+                "amplitude_rate_um_per_s",
+                "A′",
+                0.0,
+                ANY,
+                ANY,
+                "µm/s",
+                "Fig. 2.11",
+                "growth of the amplitude: (A + A′t) sin(2π(f + f′t)t + φ) + offset",
+            )),
+            required(ParamSpec::real(
+                "frequency_hz",
+                "f",
+                1.0,
+                ANY,
+                ANY,
+                "Hz",
+                "Fig. 2.11",
+                "frequency at t = 0",
+            )),
+            given(ParamSpec::real(
+                "frequency_rate_hz_per_s",
+                "f′",
+                0.0,
+                ANY,
+                ANY,
+                "Hz/s",
+                "Fig. 2.11",
+                "sweep rate of the frequency, as the thesis writes the chirp (Fig. 2.11, 3.19, 3.27)",
+            )),
+            REF_PHASE,
+            REF_OFFSET,
+        ],
+    ),
+    ("sawtooth", &[REF_LOW, REF_HIGH, REF_REPEAT]),
+    ("triangle", &[REF_LOW, REF_HIGH, REF_REPEAT]),
+    (
+        "samples",
+        &[
+            derived(ParamSpec::other(
+                "values_um",
+                "y_d",
+                "µm",
+                "",
+                "the samples, one a sample period (the last one is held); absent: read from file",
+            )),
+            derived(ParamSpec::other(
+                "file",
+                "",
+                "",
+                "",
+                "a CSV file (one column, or t_s,y_d_um), read by the host into values_um",
+            )),
+        ],
+    ),
+];
+
+/// The keys of one `[[reference.component]]` of a multisine
+/// (`reference::SineComponent`).
+pub static COMPONENT_FIELDS: &[FieldSpec] = &[
+    required(ParamSpec::real(
+        "amplitude_um",
+        "A",
+        1.0,
+        ANY,
+        ANY,
+        "µm",
+        "",
+        "amplitude",
+    )),
+    required(ParamSpec::real(
+        "frequency_hz",
+        "f",
+        1.0,
+        ANY,
+        ANY,
+        "Hz",
+        "",
+        "frequency",
+    )),
+    REF_PHASE,
+];
+
+/// The keys of `[reference]` of a kind, or `None` for an unknown kind.
+pub fn reference_fields(kind: &str) -> Option<&'static [FieldSpec]> {
+    REFERENCE_FIELDS
+        .iter()
+        .find(|(k, _)| *k == kind)
+        .map(|(_, f)| *f)
+}
+
+// ---------------------------------------------------------------- signals
+
+/// Where the lab draws a controller signal.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(tag = "type", rename_all = "kebab-case")]
+pub enum Plot {
+    /// In a small panel of its own, shared with the signals of the same group
+    /// (the predictions r̂_1 … r̂_20 of the pseudo MPC share one).
+    Panel {
+        /// The panel's name.
+        group: &'static str,
+    },
+    /// On the tracking-error panel, as the upper bound of the prescribed
+    /// performance zone (3.50)–(3.61) e must stay in.
+    ErrorUpper,
+    /// On the tracking-error panel, as the lower bound of that zone.
+    ErrorLower,
+}
+
+/// What a controller signal (a column of the trace after `e`) is and how
+/// to draw it: the signal's counterpart of [`ParamSpec`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SignalSpec {
+    /// The column name, e.g. `zone_upper`.
+    pub name: &'static str,
+    /// The thesis's symbol, e.g. `S_k`, or "".
+    pub symbol: &'static str,
+    /// Unit, or "" for dimensionless.
+    pub unit: &'static str,
+    /// The equation that defines it, or "".
+    pub equation: &'static str,
+    /// One line saying what it is.
+    pub doc: &'static str,
+    /// Where the lab draws it.
+    pub plot: Plot,
+}
+
+const fn sig(
+    name: &'static str,
+    symbol: &'static str,
+    unit: &'static str,
+    equation: &'static str,
+    doc: &'static str,
+) -> SignalSpec {
+    SignalSpec {
+        name,
+        symbol,
+        unit,
+        equation,
+        doc,
+        plot: Plot::Panel { group: name },
+    }
+}
+
+/// Every signal name the laws of [`crate::control::LAWS`] use, once (a name
+/// means the same thing in every law that has it). The pseudo MPC's
+/// `r_1` … `r_20` are the family `r_N` ([`signal_spec`]).
+static SIGNALS: &[SignalSpec] = &[
+    sig("s", "S_k", "µm", "", "the sliding variable of the law"),
+    sig(
+        "p_hat",
+        "p̂_k",
+        "µm",
+        "(2.16)",
+        "the disturbance estimate, output-equivalent",
+    ),
+    sig(
+        "epsilon",
+        "ε_k",
+        "µm",
+        "(3.26)",
+        "the integral term of the sliding variable",
+    ),
+    sig("u_sw", "", "V", "(3.7)", "the switching term's share of u"),
+    sig(
+        "lambda_var",
+        "λ_k",
+        "",
+        "",
+        "the variable coefficient of the sliding surface",
+    ),
+    sig(
+        "foi",
+        "ξ_k",
+        "",
+        "(4.39)",
+        "the fractional-order integral term",
+    ),
+    sig(
+        "ki_fuzzy",
+        "K_I",
+        "",
+        "(4.53)–(4.56)",
+        "K_I as the fuzzy block schedules it",
+    ),
+    sig(
+        "alpha_fuzzy",
+        "α",
+        "",
+        "(4.53)–(4.56)",
+        "α as the fuzzy block schedules it",
+    ),
+    sig("p_term", "", "V", "", "the proportional term's share of u"),
+    sig("i_term", "", "V", "", "the integral term's share of u"),
+    sig("d_term", "", "V", "", "the derivative term's share of u"),
+    sig("tau", "τ_k", "", "(3.64)", "the transformed error"),
+    sig("mu", "μ_k", "µm", "(3.56)", "the performance function"),
+    sig(
+        "in_zone",
+        "",
+        "",
+        "(3.50)–(3.61)",
+        "1 while e is inside the prescribed zone, else 0",
+    ),
+    SignalSpec {
+        plot: Plot::ErrorUpper,
+        ..sig(
+            "zone_upper",
+            "",
+            "µm",
+            "(3.50)–(3.61)",
+            "the upper bound of the prescribed performance zone",
+        )
+    },
+    SignalSpec {
+        plot: Plot::ErrorLower,
+        ..sig(
+            "zone_lower",
+            "",
+            "µm",
+            "(3.50)–(3.61)",
+            "the lower bound of the prescribed performance zone",
+        )
+    },
+    sig("delta", "δ_k", "µm", "", "the integral of the error (Σ e)"),
+    sig("u_ff", "", "V", "", "the feedforward part of u"),
+];
+
+/// The family `r_N`: the pseudo MPC's predicted references.
+const R_FAMILY: SignalSpec = SignalSpec {
+    plot: Plot::Panel { group: "r" },
+    ..sig(
+        "r",
+        "r̂",
+        "µm",
+        "(2.74)",
+        "a prediction of the pseudo MPC (those past N_p stay 0)",
+    )
+};
+
+/// The spec of the signal `name`, with `name` as its name; `None` for a name
+/// no law uses (a test checks that every law's signals have one).
+pub fn signal_spec(name: &'static str) -> Option<SignalSpec> {
+    if let Some(s) = SIGNALS.iter().find(|s| s.name == name) {
+        return Some(*s);
+    }
+    let n = name.strip_prefix("r_")?;
+    (!n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+        .then_some(SignalSpec { name, ..R_FAMILY })
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
@@ -508,5 +1151,321 @@ mod tests {
             r.real(&LAMBDA),
             Err(ConfigError::WrongType { .. })
         ));
+    }
+}
+
+/// The fixed tables' specs against the config types and their `validate`:
+/// a spec that drifts from the code it describes fails here.
+#[cfg(all(test, feature = "text"))]
+#[allow(clippy::unwrap_used)]
+mod field_tests {
+    use super::*;
+    use crate::reference::ReferenceConfig;
+    use crate::stage::StageConfig;
+    use serde_json::{Map, Value as J, json};
+
+    fn names(f: &[FieldSpec]) -> Vec<&'static str> {
+        let mut v: Vec<_> = f.iter().map(|f| f.spec.name).collect();
+        v.sort_unstable();
+        v
+    }
+
+    fn keys(v: &J) -> Vec<String> {
+        let mut k: Vec<_> = v.as_object().unwrap().keys().cloned().collect();
+        k.sort_unstable();
+        k
+    }
+
+    /// A value of the spec's kind: the default, or for `Other` a sample the
+    /// table accepts.
+    fn sample(s: &ParamSpec, other: &J) -> J {
+        match s.kind {
+            ParamKind::Real { default, .. } => json!(default),
+            ParamKind::Int { default, .. } => json!(default),
+            ParamKind::Bool { default } => json!(default),
+            ParamKind::Choice { default, .. } => json!(default),
+            ParamKind::Other => other[s.name].clone(),
+        }
+    }
+
+    fn full_stage() -> StageConfig {
+        StageConfig {
+            u_min_v: Some(0.0),
+            u_max_v: Some(60.0),
+            hysteresis: Some(crate::stage::HysteresisKind::BoucWen),
+            creep: Some(true),
+            noise_um: Some(0.001),
+            disturbance: serde_json::from_value(json!([{"kind": "step", "amplitude_um": 1.0}]))
+                .unwrap(),
+            model: Some(Default::default()),
+            prandtl_ishlinskii: Some(Default::default()),
+            bouc_wen: Some(Default::default()),
+            preisach: Some(Default::default()),
+            maxwell_slip: Some(Default::default()),
+            creep_model: Some(Default::default()),
+            ..StageConfig::default()
+        }
+    }
+
+    /// Every key `[stage]` can hold has a spec, and every spec's key and
+    /// value are accepted by the table.
+    #[test]
+    fn stage_specs_name_every_key() {
+        let full = serde_json::to_value(full_stage()).unwrap();
+        assert_eq!(keys(&full), names(STAGE_FIELDS));
+        let mut o = Map::new();
+        for f in STAGE_FIELDS {
+            o.insert(f.spec.name.into(), sample(&f.spec, &full));
+        }
+        let s: StageConfig = serde_json::from_value(J::Object(o)).unwrap();
+        s.validate().unwrap();
+    }
+
+    /// The choices of `preset` and `hysteresis` are the enums' names, every one.
+    #[test]
+    fn stage_choices_are_the_enums() {
+        for f in STAGE_FIELDS {
+            if let ParamKind::Choice { default, options } = f.spec.kind {
+                assert!(options.contains(&default), "{}", f.spec.name);
+                for o in options {
+                    let s: Result<StageConfig, _> =
+                        serde_json::from_value(json!({ f.spec.name: o }));
+                    assert!(s.is_ok(), "stage.{} = {o}", f.spec.name);
+                }
+            }
+        }
+        let n = |f: &str| match STAGE_FIELDS
+            .iter()
+            .find(|s| s.spec.name == f)
+            .unwrap()
+            .spec
+            .kind
+        {
+            ParamKind::Choice { options, .. } => options.len(),
+            _ => 0,
+        };
+        assert_eq!(n("preset"), 2);
+        assert_eq!(n("hysteresis"), 5);
+        // One more option than the enum has is refused.
+        assert!(serde_json::from_value::<StageConfig>(json!({"hysteresis": "dahl"})).is_err());
+    }
+
+    /// The disturbance's specs: its keys, its required ones, its defaults.
+    #[test]
+    fn disturbance_specs_match_the_type() {
+        let mut o = Map::new();
+        for f in DISTURBANCE_FIELDS {
+            o.insert(f.spec.name.into(), sample(&f.spec, &J::Null));
+        }
+        let d: crate::stage::DisturbanceConfig = serde_json::from_value(J::Object(o)).unwrap();
+        assert_eq!(
+            keys(&serde_json::to_value(&d).unwrap()),
+            names(DISTURBANCE_FIELDS)
+        );
+        check_absent(
+            DISTURBANCE_FIELDS,
+            json!({"kind": "impulse", "amplitude_um": 0.0}),
+            |v| {
+                serde_json::from_value::<crate::stage::DisturbanceConfig>(v)
+                    .map(|d| serde_json::to_value(d).unwrap())
+                    .map_err(|e| e.to_string())
+            },
+        );
+    }
+
+    /// For each key: absent, a required key is refused, any other takes its
+    /// spec's default (`Default`) or is left out (`Derived`).
+    fn check_absent(fields: &[FieldSpec], full: J, parse: impl Fn(J) -> Result<J, String>) {
+        let mut all = full.as_object().unwrap().clone();
+        for f in fields {
+            if !all.contains_key(f.spec.name) {
+                all.insert(f.spec.name.into(), sample(&f.spec, &full));
+            }
+        }
+        for f in fields {
+            let mut o = all.clone();
+            o.remove(f.spec.name);
+            let r = parse(J::Object(o));
+            match f.absent {
+                Absent::Required => assert!(r.is_err(), "{} absent must be refused", f.spec.name),
+                Absent::Default => {
+                    let v = r.unwrap();
+                    let want = sample(&f.spec, &J::Null);
+                    assert_eq!(v[f.spec.name], want, "default of {}", f.spec.name);
+                }
+                Absent::Derived => {
+                    r.unwrap();
+                }
+            }
+        }
+    }
+
+    fn other_samples(kind: &str) -> J {
+        match kind {
+            "multisine" => json!({"component": [{"amplitude_um": 1.0, "frequency_hz": 2.0}]}),
+            "samples" => json!({"values_um": [1.0, 2.0], "file": "y.csv"}),
+            _ => json!({}),
+        }
+    }
+
+    /// Every reference kind has specs naming exactly its keys, each required
+    /// key refused when absent and each default the one the type applies.
+    #[test]
+    fn reference_specs_match_every_kind() {
+        let kinds: Vec<_> = REFERENCE_FIELDS.iter().map(|(k, _)| *k).collect();
+        assert_eq!(
+            kinds,
+            [
+                "step",
+                "sine",
+                "multisine",
+                "chirp",
+                "sawtooth",
+                "triangle",
+                "samples"
+            ]
+        );
+        for (kind, fields) in REFERENCE_FIELDS {
+            let other = other_samples(kind);
+            let mut o = Map::new();
+            o.insert("kind".into(), json!(kind));
+            for f in *fields {
+                o.insert(f.spec.name.into(), sample(&f.spec, &other));
+            }
+            let r: ReferenceConfig = serde_json::from_value(J::Object(o.clone())).unwrap();
+            assert_eq!(r.kind(), *kind);
+            let mut back = keys(&serde_json::to_value(&r).unwrap());
+            back.retain(|k| k != "kind");
+            assert_eq!(back, names(fields), "{kind}");
+            check_absent(fields, J::Object(o), |v| {
+                serde_json::from_value::<ReferenceConfig>(v)
+                    .map(|r| serde_json::to_value(r).unwrap())
+                    .map_err(|e| e.to_string())
+            });
+        }
+        assert!(reference_fields("chirp").is_some());
+        assert!(reference_fields("chirps").is_none());
+    }
+
+    /// A multisine component's specs match `SineComponent`.
+    #[test]
+    fn component_specs_match_the_type() {
+        let full = json!({"amplitude_um": 1.0, "frequency_hz": 2.0, "phase_rad": 0.5});
+        let c: crate::reference::SineComponent = serde_json::from_value(full.clone()).unwrap();
+        assert_eq!(
+            keys(&serde_json::to_value(c).unwrap()),
+            names(COMPONENT_FIELDS)
+        );
+        check_absent(COMPONENT_FIELDS, full, |v| {
+            serde_json::from_value::<crate::reference::SineComponent>(v)
+                .map(|r| serde_json::to_value(r).unwrap())
+                .map_err(|e| e.to_string())
+        });
+    }
+
+    /// Each stated bound is the one `validate` applies: the bound itself
+    /// (closed) is accepted, a value past it is refused at the key's path.
+    fn check_bounds(
+        fields: &[FieldSpec],
+        prefix: &str,
+        validate: impl Fn(&str, f64) -> Result<(), ConfigError>,
+    ) {
+        for f in fields {
+            let ParamKind::Real { min, max, .. } = f.spec.kind else {
+                continue;
+            };
+            let path = format!("{prefix}{}", f.spec.name);
+            for (b, past) in [(min, -1.0), (max, 1.0)] {
+                let (x, open) = match b {
+                    Bound::None => {
+                        // Unbounded: a large value either way is accepted.
+                        assert!(validate(f.spec.name, 1.0e6 * past).is_ok(), "{path}");
+                        continue;
+                    }
+                    Bound::Closed(x) => (x, false),
+                    Bound::Open(x) => (x, true),
+                };
+                assert_eq!(validate(f.spec.name, x).is_err(), open, "{path} = {x}");
+                let e = validate(f.spec.name, x + past).unwrap_err();
+                assert_eq!(e.path(), path);
+            }
+        }
+    }
+
+    /// The stage's and disturbance's bounds are `StageConfig::validate`'s.
+    #[test]
+    fn stage_bounds_are_validates() {
+        check_bounds(STAGE_FIELDS, "stage.", |k, x| {
+            // u_min_v/u_max_v alone: their only rule with the other absent is finiteness.
+            let s: StageConfig = serde_json::from_value(json!({ k: x })).unwrap();
+            s.validate()
+        });
+        check_bounds(DISTURBANCE_FIELDS, "stage.disturbance[0].", |k, x| {
+            let mut d = json!({"kind": "impulse", "amplitude_um": 1.0});
+            d[k] = json!(x);
+            let s: StageConfig = serde_json::from_value(json!({ "disturbance": [d] })).unwrap();
+            s.validate()
+        });
+    }
+
+    /// Every reference kind's bounds are `ReferenceConfig::validate`'s.
+    #[test]
+    fn reference_bounds_are_validates() {
+        for (kind, fields) in REFERENCE_FIELDS {
+            let other = other_samples(kind);
+            check_bounds(fields, "reference.", |k, x| {
+                let mut o = Map::new();
+                o.insert("kind".into(), json!(kind));
+                for f in *fields {
+                    o.insert(f.spec.name.into(), sample(&f.spec, &other));
+                }
+                o.remove("file");
+                o.insert(k.into(), json!(x));
+                let r: ReferenceConfig = serde_json::from_value(J::Object(o)).unwrap();
+                r.validate()
+            });
+        }
+    }
+
+    /// The chirp's rates carry their own units (the lab once showed "s").
+    #[test]
+    fn chirp_rates_have_rate_units() {
+        let f = reference_fields("chirp").unwrap();
+        let unit = |n: &str| f.iter().find(|f| f.spec.name == n).unwrap().spec.unit;
+        assert_eq!(unit("amplitude_rate_um_per_s"), "µm/s");
+        assert_eq!(unit("frequency_rate_hz_per_s"), "Hz/s");
+        assert_eq!(unit("frequency_hz"), "Hz");
+    }
+
+    /// Every signal of every law has a spec; the zone bounds are drawn on the
+    /// error panel, nothing else is.
+    #[test]
+    fn every_law_signal_has_a_spec() {
+        for l in crate::control::LAWS {
+            for n in l.signals {
+                let s = signal_spec(n).unwrap_or_else(|| panic!("{}: signal {n}", l.kind));
+                assert_eq!(s.name, *n);
+                let on_e = matches!(s.plot, Plot::ErrorUpper | Plot::ErrorLower);
+                assert_eq!(on_e, n.starts_with("zone_"), "{n}");
+            }
+        }
+        assert_eq!(
+            signal_spec("r_12").unwrap().plot,
+            Plot::Panel { group: "r" }
+        );
+        assert_eq!(signal_spec("r_").map(|s| s.name), None);
+        assert_eq!(signal_spec("nonsense"), None);
+    }
+
+    /// A spec crosses to the lab as one flat object: the ParamSpec's keys and `absent`.
+    #[test]
+    fn field_spec_serialises_flat() {
+        let v = serde_json::to_value(STAGE_FIELDS[3]).unwrap();
+        assert_eq!(v["name"], "noise_um");
+        assert_eq!(v["unit"], "µm RMS");
+        assert_eq!(v["absent"], "derived");
+        assert_eq!(v["kind"]["type"], "real");
+        let z = serde_json::to_value(signal_spec("zone_upper").unwrap()).unwrap();
+        assert_eq!(z["plot"]["type"], "error-upper");
     }
 }
