@@ -116,6 +116,10 @@ impl std::error::Error for ConfigError {}
 pub struct Warning {
     /// A stable short name, e.g. `ksw-window-empty`.
     pub code: &'static str,
+    /// The dotted path of the key (or table) the condition is about, e.g.
+    /// `controller.k_sw`: the lab shows the warning at that field, as it shows
+    /// a [`ConfigError`] at [`ConfigError::path`].
+    pub path: &'static str,
     /// The full message, with the numbers and the equation.
     pub message: String,
 }
@@ -123,5 +127,57 @@ pub struct Warning {
 impl fmt::Display for Warning {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(&self.message)
+    }
+}
+
+#[cfg(all(test, feature = "text"))]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use crate::experiment::{Experiment, ExperimentFile};
+
+    /// The path of every warning a law raises names its controller table or
+    /// one of its parameters, so the lab can put the warning at that field.
+    #[test]
+    fn warning_paths_name_a_key_of_the_law() {
+        // ppf-dsmc's defaults give the empty K_sw window (Table 3.1);
+        // a tiny K_I makes DFISMC's error dynamics (4.49) fail the test;
+        // an MPC with a large weight on u on a short horizon is unstable.
+        let files = [
+            "[controller]\nkind = \"ppf-dsmc\"\n",
+            "[controller]\nkind = \"ppf-dsmc\"\nk_sw = 5.0\n",
+        ];
+        let mut seen = 0;
+        for text in files {
+            let x = Experiment::new(ExperimentFile::from_toml(text).unwrap()).unwrap();
+            let law = crate::control::law(&x.controller_kind()).unwrap();
+            for w in &x.warnings {
+                seen += 1;
+                let key = w.path.strip_prefix("controller").unwrap();
+                let key = key.strip_prefix('.').unwrap_or(key);
+                assert!(
+                    key.is_empty() || law.params.iter().any(|p| p.name == key),
+                    "{}: {} names no key of {}",
+                    w.code,
+                    w.path,
+                    law.kind
+                );
+            }
+        }
+        assert!(seen > 0, "the files above raise warnings");
+    }
+
+    /// The K_sw window warnings are about k_sw itself.
+    #[test]
+    fn ksw_warnings_are_about_k_sw() {
+        let x = Experiment::new(
+            ExperimentFile::from_toml("[controller]\nkind = \"ppf-dsmc\"\n").unwrap(),
+        )
+        .unwrap();
+        let w = x
+            .warnings
+            .iter()
+            .find(|w| w.code.starts_with("ksw-"))
+            .unwrap();
+        assert_eq!(w.path, "controller.k_sw");
     }
 }

@@ -316,6 +316,11 @@ impl Dfismc {
             if l1.partial_cmp(&1.0) != Some(core::cmp::Ordering::Less) {
                 out.push(Warning {
                     code: "dfismc-error-dynamics",
+                    path: if self.p.fuzzy.is_some() {
+                        "controller.fuzzy"
+                    } else {
+                        "controller.ki"
+                    },
                     message: format!(
                         "DFISMC error dynamics (4.49) with K_I = {ki}, α = {alpha}, N = {}: Σ|c_i| = {l1:.4} >= 1, stability not shown (sufficient test); the analysis gives its poles",
                         self.p.memory

@@ -115,6 +115,7 @@ fn build(r: &mut ParamReader<'_>, d: &mut Design<'_>) -> Result<Box<dyn Controll
     if !is_stable(&c.polynomials().characteristic(&model)) {
         d.warnings.push(Warning {
             code: "mpc-unstable-design",
+            path: "controller",
             message: format!(
                 "controller: the MPC with horizon {horizon}, weight_x {wx}, weight_u {wu} is unstable \
                  on its own model: the characteristic polynomial (2.52) has a root on or outside \

@@ -285,6 +285,7 @@ impl PpfParams {
         if !(lo < e0 && e0 < hi) {
             out.push(Warning {
                 code: "ppf-initial-zone",
+                path: "controller.zone",
                 message: format!(
                     "ppf-dsmc: the initial error e0 = {} um (y_d at k = 0, the stage at rest) \
                      is not inside the initial zone ({}, {}) um required by {what}; \
@@ -319,6 +320,7 @@ impl PpfParams {
             };
             out.push(Warning {
                 code: "ksw-window-empty",
+                path: "controller.k_sw",
                 message: format!(
                     "ppf-dsmc: the switching-gain window (3.71)-(3.73) is empty: \
                      K_max = {} (3.73) <= K_min = epsilon + gamma >= gamma = {} (3.72); {why}. \
@@ -331,6 +333,7 @@ impl PpfParams {
         } else if self.k_sw <= g || self.k_sw >= k_max {
             out.push(Warning {
                 code: "ksw-outside-window",
+                path: "controller.k_sw",
                 message: format!(
                     "ppf-dsmc: k_sw = {} is outside the switching-gain window (3.71)-(3.73) \
                      (epsilon + gamma, K_max) = ({} + epsilon, {}); \

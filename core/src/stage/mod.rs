@@ -250,6 +250,7 @@ pub fn model_mismatch_warning(
     }
     Some(crate::error::Warning {
         code: "stage-model-mismatch",
+        path: "controller.model",
         message: alloc::format!(
             "{kind}: the stage's small-signal gain {k_stage:.4} um/V is {ratio:.2} times the \
              static gain {k_model:.4} um/V of the law's model (2.1); beyond +/-{:.0} % the one-step \
