@@ -30,6 +30,8 @@ use serde::Serialize;
 use wasm_bindgen::prelude::*;
 
 pub mod bridge;
+pub mod panic_hook;
+pub mod specs;
 pub mod usb;
 
 /// A refusal as a JS `Error` carrying core's message and, as `path`, the key.
@@ -261,11 +263,13 @@ struct Validated {
 #[derive(Serialize)]
 struct WarningView {
     code: &'static str,
+    /// The key path the warning is about (core's `Warning::path`).
+    path: &'static str,
     message: String,
 }
 
 /// Validates an experiment: `{samples, ts, k_ss, controller, warnings:
-/// [{code, message}]}`, or throws core's refusal (with `path`).
+/// [{code, path, message}]}`, or throws core's refusal (with `path`).
 #[wasm_bindgen]
 pub fn validate(text: &str) -> Result<JsValue, JsValue> {
     let x = experiment(text).map_err(|e| refuse(&e))?;
@@ -279,6 +283,7 @@ pub fn validate(text: &str) -> Result<JsValue, JsValue> {
             .iter()
             .map(|w| WarningView {
                 code: w.code,
+                path: w.path,
                 message: w.message.clone(),
             })
             .collect(),

@@ -1,0 +1,110 @@
+//! The specs of the experiment file's fixed tables and of the laws' signals,
+//! forwarded from core (`params::STAGE_FIELDS`, `params::signal_spec`, …):
+//! the lab builds its stage and reference panels and draws each signal from
+//! these, as it builds the controller panel from `laws()`; it guesses nothing
+//! from a key's or a signal's name.
+
+use piezolab_core::control;
+use piezolab_core::params::{self, FieldSpec, SignalSpec};
+use serde::Serialize;
+use wasm_bindgen::prelude::*;
+
+use crate::to_js;
+
+/// The fixed tables' specs (see [`field_specs`]).
+#[derive(Serialize)]
+pub struct FieldSpecs {
+    /// `[stage]`.
+    pub stage: &'static [FieldSpec],
+    /// One `[[stage.disturbance]]`.
+    pub disturbance: &'static [FieldSpec],
+    /// `[reference]`, per kind: `[[kind, [spec…]], …]` in core's order.
+    pub reference: &'static [(&'static str, &'static [FieldSpec])],
+    /// One `[[reference.component]]` of a multisine.
+    pub component: &'static [FieldSpec],
+}
+
+/// The specs of the fixed tables, as core declares them.
+pub fn field_specs_native() -> FieldSpecs {
+    FieldSpecs {
+        stage: params::STAGE_FIELDS,
+        disturbance: params::DISTURBANCE_FIELDS,
+        reference: params::REFERENCE_FIELDS,
+        component: params::COMPONENT_FIELDS,
+    }
+}
+
+/// Every law's signals with their specs, in the law's column order:
+/// `[(kind, [spec…])]`. A signal core has no spec for (a new law's, not yet
+/// declared; core's tests refuse that) gets a panel of its own, no unit.
+pub fn signal_specs_native() -> Vec<(&'static str, Vec<SignalSpec>)> {
+    control::LAWS
+        .iter()
+        .map(|l| {
+            let specs = l
+                .signals
+                .iter()
+                .map(|&n| {
+                    params::signal_spec(n).unwrap_or(SignalSpec {
+                        name: n,
+                        symbol: "",
+                        unit: "",
+                        equation: "",
+                        doc: "",
+                        plot: params::Plot::Panel { group: n },
+                    })
+                })
+                .collect();
+            (l.kind, specs)
+        })
+        .collect()
+}
+
+/// The stage and reference fields' specs: `{stage: [spec], disturbance:
+/// [spec], reference: [[kind, [spec]]], component: [spec]}`, each spec a
+/// controller parameter's (`name, symbol, kind, unit, equation, doc`) plus
+/// `absent` (`default`, `derived` or `required`).
+#[wasm_bindgen(js_name = fieldSpecs)]
+pub fn field_specs() -> Result<JsValue, JsValue> {
+    to_js(&field_specs_native())
+}
+
+/// Every law's signals: `{kind: [{name, symbol, unit, equation, doc, plot:
+/// {type: "panel", group} | {type: "error-upper"} | {type: "error-lower"}}]}`.
+#[wasm_bindgen(js_name = signalSpecs)]
+pub fn signal_specs() -> Result<JsValue, JsValue> {
+    let m: std::collections::BTreeMap<_, _> = signal_specs_native().into_iter().collect();
+    to_js(&m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every law is listed with as many signal specs as it has signals, none
+    /// of them the fallback.
+    #[test]
+    fn every_law_has_its_signal_specs() {
+        let s = signal_specs_native();
+        assert_eq!(s.len(), control::LAWS.len());
+        for ((kind, specs), l) in s.iter().zip(control::LAWS) {
+            assert_eq!(*kind, l.kind);
+            assert_eq!(specs.len(), l.signals.len(), "{kind}");
+            assert!(specs.iter().all(|x| !x.doc.is_empty()), "{kind}");
+        }
+    }
+
+    /// The chirp's rate fields reach the lab with their rate units.
+    #[test]
+    fn chirp_units_cross() {
+        let f = field_specs_native();
+        let (_, chirp) = f
+            .reference
+            .iter()
+            .find(|(k, _)| *k == "chirp")
+            .expect("chirp");
+        let units: Vec<_> = chirp.iter().map(|s| (s.spec.name, s.spec.unit)).collect();
+        assert!(units.contains(&("amplitude_rate_um_per_s", "µm/s")));
+        assert!(units.contains(&("frequency_rate_hz_per_s", "Hz/s")));
+    }
+}
