@@ -20,14 +20,22 @@ export class Refusal extends Error {
   }
 }
 
-/** The worker, as promises: `call(op, args, onProgress)` → value. */
+/**
+ * The worker, as promises: `call(op, args, onProgress)` → value. `onPanic`
+ * gets the line of a panic in the worker's core (the call that panicked is
+ * refused with the same line).
+ */
 export class Engine {
-  constructor() {
+  constructor({ onPanic = null } = {}) {
     this.worker = new Worker(new URL("./worker.js", import.meta.url), { type: "module" });
     this.pending = new Map();
     this.next = 1;
     this.worker.onmessage = (ev) => {
       const m = ev.data;
+      if (m.panic !== undefined) {
+        onPanic?.(m.panic);
+        return;
+      }
       const p = this.pending.get(m.id);
       if (!p) return;
       if (m.progress !== undefined) {

@@ -2,6 +2,9 @@
 // time series (the u–y loop, bars, the unit circle).
 
 import uPlot from "../vendor/uPlot.esm.js";
+import { fmt } from "./format.js";
+
+export { fmt };
 
 /** Okabe–Ito: distinguishable with every common colour-vision deficiency. */
 export const COLORS = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#999933"];
@@ -11,14 +14,6 @@ const big = () => document.body.classList.contains("projector");
 const axisFont = () => (big() ? "17px system-ui, sans-serif" : "12px system-ui, sans-serif");
 const lw = () => (big() ? 2.5 : 1.5);
 
-/** Formats a number for a readout: 4 significant digits, no exponent noise. */
-export function fmt(x, digits = 4) {
-  if (x === null || x === undefined) return "–";
-  if (!Number.isFinite(x)) return String(x);
-  const a = Math.abs(x);
-  if (a !== 0 && (a < 1e-3 || a >= 1e6)) return x.toExponential(digits - 1);
-  return Number(x.toPrecision(digits)).toString();
-}
 
 function axis(label) {
   return {

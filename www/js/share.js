@@ -28,17 +28,53 @@ async function pipe(bytes, stream) {
   return new Uint8Array(await out.arrayBuffer());
 }
 
+/**
+ * The most a share link may expand to, bytes: 8 MiB. The longest sensible
+ * experiment, a `samples` reference of 400,000 values (200 s at 2 kHz), is
+ * about 8 MB of JSON; deflate expands up to about 1000:1, so without a cap a
+ * 2 MB link could ask the page for 2 GB.
+ */
+export const SHARE_MAX_BYTES = 8 << 20;
+
+/** Inflates `bytes` (deflate-raw), refusing output past `max` bytes while it streams. */
+async function inflateCapped(bytes, max) {
+  const reader = new Blob([bytes]).stream().pipeThrough(new DecompressionStream("deflate-raw")).getReader();
+  const parts = [];
+  let n = 0;
+  for (;;) {
+    const { done, value } = await reader.read();
+    if (done) break;
+    n += value.length;
+    if (n > max) {
+      await reader.cancel();
+      throw new Error(`it expands past ${max} bytes, more than any experiment: refused`);
+    }
+    parts.push(value);
+  }
+  const out = new Uint8Array(n);
+  let at = 0;
+  for (const p of parts) {
+    out.set(p, at);
+    at += p.length;
+  }
+  return out;
+}
+
 /** `#x=…`: the experiment JSON, deflated, base64url. */
 export async function encodeShare(json) {
   const z = await pipe(new TextEncoder().encode(json), new CompressionStream("deflate-raw"));
   return `x=${b64url(z)}`;
 }
 
-/** The experiment JSON of a `#x=…` hash, or null if there is none. */
-export async function decodeShare(hash) {
+/**
+ * The experiment JSON of a `#x=…` hash, or null if there is none. Throws
+ * when the link is not deflated data or expands past `max` bytes
+ * ([`SHARE_MAX_BYTES`]): it is refused, not expanded.
+ */
+export async function decodeShare(hash, max = SHARE_MAX_BYTES) {
   const m = /(?:^#|&)x=([A-Za-z0-9_-]+)/.exec(hash);
   if (!m) return null;
-  const raw = await pipe(unb64url(m[1]), new DecompressionStream("deflate-raw"));
+  const raw = await inflateCapped(unb64url(m[1]), max);
   return new TextDecoder().decode(raw);
 }
 

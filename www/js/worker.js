@@ -14,7 +14,14 @@ import init, * as core from "../pkg/piezolab_web.js";
 
 // Load the core, then warm it up (the first runs of a fresh module are
 // slower while the engine compiles its hot paths).
+// A panic in this copy of the core: its line goes to the page (and is the
+// message of the request that panicked, instead of "unreachable").
+let panicLine = null;
 const ready = init().then(() => {
+  core.onPanic((line) => {
+    panicLine = line;
+    postMessage({ panic: line });
+  });
   const text = core.defaultExperiment();
   for (let i = 0; i < 5; i++) core.run(text).free();
 });
@@ -158,6 +165,12 @@ const ops = {
   async analyze({ text, epsilon_um }) {
     return { value: core.analyze(text, epsilon_um ?? 0) };
   },
+
+  // What the browser test uses to check that a panic reaches the page.
+  async panicForTest({ message }) {
+    core.panicForTest(message);
+    return { value: null };
+  },
 };
 
 onmessage = async (ev) => {
@@ -173,7 +186,9 @@ onmessage = async (ev) => {
     const { value, transfer } = await f(msg, msg.id);
     postMessage({ id: msg.id, ok: true, value }, transfer ?? []);
   } catch (e) {
-    postMessage({ id: msg.id, ok: false, error: { message: String(e?.message ?? e), path: e?.path ?? null } });
+    const message = panicLine ?? String(e?.message ?? e);
+    panicLine = null;
+    postMessage({ id: msg.id, ok: false, error: { message, path: e?.path ?? null } });
   } finally {
     cancelled.delete(msg.id);
   }

@@ -1,0 +1,291 @@
+// The panels: stage, reference, controller and run fields built from core's
+// specs, every edit validated by core, its refusals and warnings at the
+// field they name.
+
+import { el, field, showMessage, setPath } from "./form.js";
+import { parseReferenceCsv } from "./share.js";
+import { fieldOptions, messageTarget, referenceSpecs } from "./specs.js";
+import { $, app, clone, law, status } from "./state.js";
+import { runNow } from "./runs.js";
+
+function reg(f) {
+  app.fields.set(f.dataset.path, f);
+  return f;
+}
+
+/** Sets `path` of the experiment to the field's value, revalidates (and re-renders). */
+function onSet(path, rerender = false) {
+  return (v) => {
+    setPath(app.exp, path, v);
+    // A controller parameter changed while this page drives a run on the
+    // stage goes to that run too, live (validated there by the law's
+    // ParamSpec; the stage panel says how it was taken).
+    const key = path.startsWith("controller.") ? path.slice("controller.".length) : null;
+    if (key && !key.includes(".") && typeof v === "number" && app.stage?.drivingLive()) app.stage.setParam(key, v);
+    changed({ rerender });
+  };
+}
+
+/** The field of a spec (a law's ParamSpec or a table's FieldSpec) at `path`. */
+function specField(spec, path, value, rerender = false) {
+  const { parse, ...o } = fieldOptions(spec, value);
+  const set = onSet(path, rerender);
+  return reg(field({ ...o, path, onChange: (v) => set(parse(v)) }));
+}
+
+/** Number fields for a model's parameter table whose keys come from core's defaults. */
+function tableFields(base, defaults, current) {
+  return Object.entries(defaults ?? {}).map(([k, d]) => {
+    const path = `${base}.${k}`;
+    const isNum = typeof d === "number";
+    return reg(
+      field({
+        path,
+        label: k,
+        type: isNum ? "number" : typeof d === "boolean" ? "bool" : "json",
+        value: current?.[k],
+        placeholder: isNum ? String(d) : JSON.stringify(d),
+        optional: true,
+        hint: isNum ? `default ${d}` : undefined,
+        onChange: onSet(path),
+      }),
+    );
+  });
+}
+
+/** The sub-table of a hysteresis kind: `bouc-wen` → `bouc_wen`, the key core's StageConfig names it by. */
+const tableOf = (kind) => (kind ?? "").replace(/-/g, "_");
+
+function renderStage() {
+  const s = app.exp.stage;
+  const box = $("#stage-fields");
+  box.replaceChildren();
+  const choices = app.choices;
+  for (const spec of app.fieldSpecs.stage) {
+    const path = `stage.${spec.name}`;
+    if (spec.kind.type === "other") {
+      if (spec.name === "model" && (s.preset ?? "ps1h80") === "nominal") box.append(specField(spec, path, s.model, true));
+      continue;
+    }
+    const structural = spec.kind.type === "choice" || spec.kind.type === "bool";
+    box.append(specField(spec, path, s[spec.name], structural));
+    if (spec.name === "hysteresis") {
+      const hk = tableOf(s.hysteresis);
+      if (hk && hk !== "none" && choices[hk]) box.append(el("div", { class: "sub" }, tableFields(`stage.${hk}`, choices[hk], s[hk])));
+    }
+    if (spec.name === "creep" && s.creep === true) box.append(el("div", { class: "sub" }, tableFields("stage.creep_model", choices.creep_model, s.creep_model)));
+  }
+  box.append(forcesBox(s));
+}
+
+/** External forces (Sec. 2.6.3, 3.5.6): one fieldset each, with add and remove. */
+function forcesBox(s) {
+  const forces = el("div", { class: "forces" }, el("h3", { text: "External forces" }));
+  (s.disturbance ?? []).forEach((d, i) => {
+    const p = `stage.disturbance.${i}`;
+    const row = el("fieldset", { class: "force" }, el("legend", { text: `${d.kind} #${i + 1}` }));
+    for (const spec of app.fieldSpecs.disturbance) {
+      // A force's width and frequency only mean something for its kind.
+      if (spec.name === "duration_s" && d.kind !== "impulse") continue;
+      if (spec.name === "frequency_hz" && d.kind !== "sine") continue;
+      row.append(specField(spec, `${p}.${spec.name}`, d[spec.name], spec.name === "kind"));
+    }
+    const remove = () => {
+      s.disturbance.splice(i, 1);
+      if (!s.disturbance.length) delete s.disturbance;
+      changed({ rerender: true });
+    };
+    row.append(el("button", { type: "button", class: "small", onclick: remove, text: "Remove" }));
+    forces.append(row);
+  });
+  const kinds = app.choices.disturbances.map((d) => d.kind);
+  const kindSel = el("select", { "aria-label": "kind of force to add" }, kinds.map((k) => el("option", { value: k, text: k })));
+  const add = () => {
+    s.disturbance = s.disturbance ?? [];
+    s.disturbance.push(clone(app.choices.disturbances.find((d) => d.kind === kindSel.value)));
+    changed({ rerender: true });
+  };
+  forces.append(el("div", { class: "row" }, kindSel, el("button", { type: "button", class: "small", text: "Add force", onclick: add })));
+  return forces;
+}
+
+function renderReference() {
+  const r = app.exp.reference;
+  const box = $("#reference-fields");
+  const kinds = app.fieldSpecs.reference.map(([k]) => k);
+  const pick = (k) => {
+    app.exp.reference = clone(app.choices.references.find((x) => x.kind === k));
+    changed({ rerender: true });
+  };
+  box.replaceChildren(reg(field({ path: "reference.kind", label: "kind", type: "select", value: r.kind, options: kinds, onChange: pick })));
+  const specs = referenceSpecs(app.fieldSpecs, r.kind) ?? [];
+  for (const spec of specs) {
+    const path = `reference.${spec.name}`;
+    const v = r[spec.name];
+    if (spec.name === "values_um" && Array.isArray(v)) {
+      const many = v.length > 200;
+      box.append(reg(field({ path, label: `values (${v.length} samples)`, unit: spec.unit, type: "json", value: many ? undefined : v, placeholder: many ? `${v.length} values from a file` : "", onChange: onSet(path, true) })));
+    } else if (spec.name === "component" && Array.isArray(v)) {
+      box.append(componentsBox(path, v));
+    } else if (spec.kind.type !== "other" || v !== undefined) {
+      box.append(specField(spec, path, v, spec.kind.type === "other"));
+    }
+  }
+  // A key core has no spec for (it refuses it): shown as text, to be fixed or removed.
+  for (const [k, v] of Object.entries(r)) {
+    if (k !== "kind" && !specs.some((s) => s.name === k)) box.append(reg(field({ path: `reference.${k}`, label: k, type: "json", value: v, onChange: onSet(`reference.${k}`, true) })));
+  }
+  box.append(referenceUpload());
+}
+
+/** A multisine's [[reference.component]]: one small fieldset each, with add and remove. */
+function componentsBox(path, list) {
+  const box = el("div", { class: "forces" }, el("h3", { text: "component" }));
+  list.forEach((item, i) => {
+    const fs = el("fieldset", { class: "force" }, el("legend", { text: `component ${i + 1}` }));
+    for (const spec of app.fieldSpecs.component) fs.append(specField(spec, `${path}.${i}.${spec.name}`, item[spec.name]));
+    const remove = () => {
+      list.splice(i, 1);
+      changed({ rerender: true });
+    };
+    fs.append(el("button", { type: "button", class: "small", text: "Remove", disabled: list.length < 2, onclick: remove }));
+    box.append(fs);
+  });
+  const add = () => {
+    list.push(clone(list[list.length - 1]));
+    changed({ rerender: true });
+  };
+  box.append(el("button", { type: "button", class: "small", text: "Add a component", onclick: add }));
+  return box;
+}
+
+function referenceUpload() {
+  const file = el("input", { type: "file", accept: ".csv,text/csv,text/plain", id: "ref-csv", class: "visually-hidden" });
+  file.addEventListener("change", async () => {
+    const f = file.files?.[0];
+    if (!f) return;
+    try {
+      const values = parseReferenceCsv(await f.text());
+      app.exp.reference = { kind: "samples", values_um: values };
+      status(`Reference: ${values.length} samples from ${f.name}`);
+      changed({ rerender: true });
+    } catch (e) {
+      status(`${f.name}: ${e.message}`, "error");
+    }
+  });
+  const key = (e) => {
+    if (e.key === "Enter" || e.key === " ") {
+      e.preventDefault();
+      file.click();
+    }
+  };
+  return el(
+    "div",
+    { class: "row" },
+    file,
+    el("label", { for: "ref-csv", class: "button small", tabindex: 0, onkeydown: key, text: "Upload a reference CSV…" }),
+    el("span", { class: "hint", text: "one column, or t_s,y_d_um" }),
+  );
+}
+
+function renderController() {
+  const c = app.exp.controller;
+  const l = law(c.kind);
+  const box = $("#controller-fields");
+  const pick = (kind) => {
+    app.exp.controller = defaultsOf(kind);
+    changed({ rerender: true });
+  };
+  const options = app.laws.map((x) => ({ value: x.kind, label: `${x.title} ${x.equations}${x.refusal ? " — not available yet" : ""}` }));
+  box.replaceChildren(reg(field({ path: "controller.kind", label: "Law", type: "select", value: c.kind, options, onChange: pick })));
+  if (!l) return;
+  box.append(el("p", { class: "eq" }, el("strong", { text: l.title }), ` — thesis ${l.equations}`));
+  for (const spec of l.params) box.append(specField(spec, `controller.${spec.name}`, c[spec.name]));
+  if (l.signals.length) box.append(el("p", { class: "hint", text: `Plots its own signals: ${l.signals.join(", ")}` }));
+}
+
+/**
+ * A law's table as a new choice writes it: `{kind}` alone. The fields show
+ * every default; a key is written only when the user sets it, so the file
+ * says what was chosen and core applies its defaults (some parameters, such
+ * as PID's feedforward_model, may only be given together with another).
+ */
+export function defaultsOf(kind) {
+  return { kind };
+}
+
+function renderRun() {
+  const r = app.exp.run;
+  $("#run-fields").replaceChildren(
+    reg(field({ path: "run.duration_s", label: "Duration", unit: "s", value: r.duration_s, onChange: onSet("run.duration_s") })),
+    reg(field({ path: "run.sample_time_s", label: "Ts", unit: "s", value: r.sample_time_s, hint: "the thesis's 0.5 ms (2 kHz)", onChange: onSet("run.sample_time_s") })),
+    reg(field({ path: "run.steady_state_from_s", label: "Steady state from", unit: "s", value: r.steady_state_from_s, hint: "k_ss of RMSTE (2.95)", onChange: onSet("run.steady_state_from_s") })),
+  );
+}
+
+function renderAll() {
+  app.fields.clear();
+  renderStage();
+  renderReference();
+  renderController();
+  renderRun();
+}
+
+/** The experiment changed: re-render (if asked), validate, run on every change, show the file. */
+export function changed({ rerender = false } = {}) {
+  if (rerender) renderAll();
+  validateNow();
+  // "Run on every change": a 2 s run costs about a millisecond, so the plots
+  // follow the panels (not during an animation, nor for a long experiment).
+  if (app.valid && !app.anim && !app.stage?.busy() && $("#auto").checked && document.body.dataset.booted && app.valid.samples <= 200000) {
+    clearTimeout(app.autoTimer);
+    app.autoTimer = setTimeout(runNow, 30);
+  }
+  const fileView = $("#file-text");
+  try {
+    fileView.value = app.core.toToml(JSON.stringify(app.exp));
+  } catch (e) {
+    fileView.value = `# ${e.message}`;
+  }
+}
+
+/** A message about `path`: at its field (or the nearest one above it), else in its panel. */
+function showAt(path, text, kind) {
+  const t = messageTarget(path, (p) => app.fields.has(p));
+  if (t.field) showMessage(app.fields.get(t.field), { kind, text });
+  else panelMsg(t.panel, text, kind);
+}
+
+function validateNow() {
+  for (const f of app.fields.values()) showMessage(f, null);
+  for (const s of document.querySelectorAll(".panel-msg")) {
+    s.textContent = "";
+    s.dataset.kind = "";
+  }
+  try {
+    const v = app.core.validate(JSON.stringify(app.exp));
+    app.valid = v;
+    // A guarantee warning goes to the key core says it is about.
+    for (const w of v.warnings) showAt(w.path, `⚠ ${w.message}`, "warning");
+    $("#refusal").hidden = true;
+    setRunEnabled(true);
+    status(`Ready: ${v.samples} samples at Ts = ${v.ts * 1e3} ms${v.warnings.length ? ` · ${v.warnings.length} guarantee warning(s)` : ""}`);
+  } catch (e) {
+    app.valid = null;
+    showAt(e.path, e.message, "error");
+    $("#refusal").hidden = false;
+    $("#refusal").textContent = `Refused: ${e.message}`;
+    setRunEnabled(false);
+    status("The experiment is refused: see the message at the field", "error");
+  }
+}
+
+function panelMsg(section, text, kind) {
+  const s = $(`#${section}-msg`) ?? $("#run-msg");
+  s.textContent = text;
+  s.dataset.kind = kind;
+}
+
+function setRunEnabled(on) {
+  for (const b of document.querySelectorAll("[data-needs-valid]")) b.disabled = !on;
+}

@@ -1,0 +1,107 @@
+// What the lab takes from core's specs: a field's arguments (unit, label,
+// range, default), where a refusal or warning goes, how a run's signals are
+// drawn. Core declares each fact once (params.rs: ParamSpec, FieldSpec,
+// SignalSpec); nothing here guesses from a key's or a signal's name.
+// Pure functions, no DOM: tested with `node --test` (tests/unit/).
+
+import { normPath, rangeText } from "./form.js";
+
+/** A spec's hint: its doc, its range, its equation. */
+export function specHint(spec) {
+  const range = rangeText(spec.kind);
+  return `${spec.doc}${range ? ` · ${range}` : ""}${spec.equation ? ` · ${spec.equation}` : ""}`;
+}
+
+const PRESETS = { value: "", label: "preset's default" };
+
+/**
+ * The `field()` arguments of a controller parameter or a fixed table's key
+ * (without `path` and `onChange`), with `parse`: the field's value → the
+ * experiment's. `absent: "derived"` (the preset's value applies when the key
+ * is absent) gives an optional field that offers "preset's default".
+ */
+export function fieldOptions(spec, value) {
+  const k = spec.kind;
+  const derived = spec.absent === "derived";
+  const o = {
+    label: spec.name,
+    symbol: spec.symbol && spec.symbol !== spec.name ? spec.symbol : undefined,
+    unit: spec.unit || undefined,
+    hint: specHint(spec),
+    parse: (v) => v,
+  };
+  switch (k.type) {
+    case "real":
+      return derived ? { ...o, value, optional: true, placeholder: "preset's", step: "any" } : { ...o, value: value ?? k.default, step: "any" };
+    case "int":
+      return { ...o, type: "int", value: value ?? k.default, min: k.min, max: k.max };
+    case "bool":
+      if (!derived) return { ...o, type: "bool", value: value ?? k.default };
+      return {
+        ...o,
+        type: "select",
+        value: value === undefined ? "" : String(value),
+        options: [PRESETS, { value: "true", label: "on" }, { value: "false", label: "off" }],
+        parse: (v) => (v === "" || v === undefined ? undefined : v === "true"),
+      };
+    case "choice":
+      return derived ? { ...o, type: "select", value: value ?? "", optional: true, options: [PRESETS, ...k.options] } : { ...o, type: "select", value: value ?? k.default, options: k.options };
+    default:
+      return { ...o, type: "json", value, optional: true, placeholder: "default" };
+  }
+}
+
+/** The specs of a reference kind (`fieldSpecs().reference`), or null. */
+export function referenceSpecs(fieldSpecs, kind) {
+  return fieldSpecs.reference.find(([k]) => k === kind)?.[1] ?? null;
+}
+
+/**
+ * Where a message about `path` goes: `{field}` the nearest field on the
+ * panels at or above the path (`has(path)` says whether there is one), or
+ * `{panel}` the section the path starts with.
+ */
+export function messageTarget(path, has) {
+  let p = normPath(path);
+  const section = p.split(".")[0];
+  while (p) {
+    if (has(p)) return { field: p };
+    p = p.includes(".") ? p.slice(0, p.lastIndexOf(".")) : "";
+  }
+  return { panel: section || "run" };
+}
+
+/** Every law's signal specs (`signalSpecs()`) as one map by name: a name means the same in every law. */
+export function signalsByName(perLaw) {
+  const m = new Map();
+  for (const specs of Object.values(perLaw ?? {})) for (const s of specs) m.set(s.name, s);
+  return m;
+}
+
+/**
+ * How a run's signals are drawn: `zone` ({upper, lower, equation}) when both
+ * bounds of the prescribed performance zone are there (they go on the error
+ * panel), and the other signals in `groups` ({group, members, unit}), one
+ * small panel each, in the order the signals come. `byName`: signalsByName.
+ */
+export function signalLayout(names, byName) {
+  const spec = (n) => byName.get(n) ?? { name: n, unit: "", equation: "", plot: { type: "panel", group: n } };
+  const upper = names.find((n) => spec(n).plot.type === "error-upper");
+  const lower = names.find((n) => spec(n).plot.type === "error-lower");
+  const zone = upper && lower ? { upper, lower, equation: spec(upper).equation } : null;
+  const groups = new Map();
+  for (const n of names) {
+    if (zone && (n === upper || n === lower)) continue;
+    const p = spec(n).plot;
+    const g = p.type === "panel" ? p.group : n;
+    if (!groups.has(g)) groups.set(g, []);
+    groups.get(g).push(n);
+  }
+  return {
+    zone,
+    groups: [...groups].map(([group, members]) => {
+      const units = new Set(members.map((m) => spec(m).unit));
+      return { group, members, unit: units.size === 1 ? [...units][0] : "" };
+    }),
+  };
+}

@@ -1,0 +1,52 @@
+// The lab's state: one object every section reads and writes, so what is
+// shared is named in one place (main.js fills it at boot), and the status line.
+
+export const $ = (s) => document.querySelector(s);
+export const clone = (o) => JSON.parse(JSON.stringify(o));
+
+export const app = {
+  /** The page's copy of the wasm (quick calls: registry, validation, TOML/JSON). */
+  core: null,
+  /** The worker (runs, tuning, identification, analysis). */
+  engine: null,
+  /** Core's registry: every law with its parameter specs. */
+  laws: [],
+  /** Core's stage and reference choices (presets, example references, forces, model defaults). */
+  choices: null,
+  /** Core's specs of the stage and reference fields (`fieldSpecs()`). */
+  fieldSpecs: null,
+  /** Core's signal specs, one map by name (specs.js `signalsByName`). */
+  signals: new Map(),
+  /** The experiment on the panels. */
+  exp: null,
+  /** Core's validate() answer for `exp`, or null while it is refused. */
+  valid: null,
+  /** The run on screen. */
+  current: null,
+  /** The animated run, if any. */
+  anim: null,
+  /** Runs kept for comparison, and how many were ever kept (their colours). */
+  kept: [],
+  keptSeq: 0,
+  /** The "Connect to a stage" panel (stage.js). */
+  stage: null,
+  /** The time plots of the Plots tab and of the Compare tab. */
+  plots: null,
+  compareOverlay: null,
+  /** Normalised path → field element, for messages at a field. */
+  fields: new Map(),
+  /** The pending run of "run on every change". */
+  autoTimer: null,
+  /** What the worker's core offers. */
+  features: { tune: false, identify: false, analyze: false },
+};
+
+/** The law of the registry named `kind`. */
+export const law = (kind) => app.laws.find((l) => l.kind === kind);
+
+/** The status line. */
+export function status(text, kind = "info") {
+  const s = $("#status");
+  s.textContent = text;
+  s.dataset.kind = kind;
+}
