@@ -188,6 +188,7 @@ fn test(quick: bool) -> Result<(), String> {
             ],
         ),
         cargo_step("native tests", &["test", "--workspace"]),
+        step("the lab's unit tests (node --test)", node_unit_tests),
         cargo_step(
             "core and the device library on thumbv7em (no_std)",
             &[
@@ -231,6 +232,24 @@ fn test(quick: bool) -> Result<(), String> {
         steps.extend(firmware_steps());
     }
     run_steps(&steps)
+}
+
+/// The lab's JavaScript unit tests: `node --test` over `tests/unit/*.test.mjs`
+/// (the pure functions of `www/js`, no browser, no wasm).
+fn node_unit_tests() -> Result<(), String> {
+    let dir = root().join("tests").join("unit");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map_err(|e| format!("{}: {e}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.to_string_lossy().ends_with(".test.mjs"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(format!("no *.test.mjs in {}", dir.display()));
+    }
+    let mut c = Command::new("node");
+    c.arg("--test").args(&files).current_dir(root());
+    run(c)
 }
 
 /// The wasm build (release, as the lab serves it) and the browser tests.
