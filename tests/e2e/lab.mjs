@@ -8,7 +8,10 @@
 // the page equal `hw-bridge run --json` of the same file, bit for bit; a
 // changed parameter changes the plot; a refused value shows core's message
 // at its field; the share link carries the experiment; an animated run with
-// a hit works and keeps its frame rate with 100k points; the lesson loads.
+// a hit works and keeps its frame rate with 100k points; the lesson loads;
+// a warning sits at the key core names, a field's unit is core's spec; a
+// share link expanding past the cap is refused; a panic in the core (page or
+// worker) reaches the console and the status line.
 // Prints the speed figures; saves screenshots in tests/e2e/out/.
 
 import { spawn, execFileSync } from "node:child_process";
@@ -153,6 +156,10 @@ try {
   await page.selectOption(fieldInput("controller.kind"), "ppf-dsmc");
   const warn = await page.$$eval(".field.has-warning .msg, #controller-msg", (es) => es.map((e) => e.textContent).join(" "));
   step(`PPF-DSMC guarantee warnings: ${warn || "(none)"}`);
+  // Core says which key a warning is about (Warning::path): the K_sw window's is k_sw.
+  assert.ok(await page.isVisible('[data-path="controller.k_sw"].has-warning'), "the K_sw window warning is at the k_sw field");
+  assert.match(await page.textContent('[data-path="controller.k_sw"] .msg'), /switching-gain window/);
+  step("the K_sw window warning is at the k_sw field, where core's path puts it");
 
   // The share link carries the experiment.
   await page.fill(fieldInput("controller.lambda"), "0.2");
@@ -328,6 +335,15 @@ try {
   step(`analysis: ${(await page.textContent("#analysis-out p")).slice(0, 160)}`);
   await page.screenshot({ path: join(out, "analysis.png") });
 
+  // The reference fields' units are core's specs, not guessed from the keys.
+  await page.selectOption(fieldInput("reference.kind"), "chirp");
+  const unitOf = (path) => page.textContent(`[data-path="${path}"] .unit`);
+  assert.equal(await unitOf("reference.amplitude_rate_um_per_s"), "µm/s");
+  assert.equal(await unitOf("reference.frequency_rate_hz_per_s"), "Hz/s");
+  assert.equal(await unitOf("reference.frequency_hz"), "Hz");
+  assert.equal(await unitOf("stage.noise_um"), "µm RMS");
+  step("the chirp's rate fields show µm/s and Hz/s (core's field specs)");
+
   // Readable screenshots: laptop, then projector mode.
   await page.click("#tabbtn-plots");
   await page.waitForTimeout(200);
@@ -338,6 +354,47 @@ try {
   await page.uncheck("#projector");
 
   assert.deepEqual(problems, [], "no console errors or warnings, no failed requests");
+
+  // A share link that expands past the cap is refused with a message, not expanded.
+  {
+    const { deflateRawSync } = await import("node:zlib");
+    const bomb = deflateRawSync(Buffer.alloc(16 << 20, 32)).toString("base64").replace(/\+/g, "-").replace(/\//g, "_").replace(/=+$/, "");
+    const p = await browser.newPage();
+    await p.goto(`${url}#x=${bomb}`);
+    await p.waitForSelector("body[data-booted='1']", { timeout: 20000 });
+    const said = await p.textContent("#status");
+    assert.match(said, /share link could not be read: it expands past \d+ bytes.*refused/);
+    assert.equal(await p.evaluate(() => window.piezolab.experiment.controller.kind), "pid", "the default experiment instead");
+    await p.close();
+    step(`a share link expanding to 16 MiB: "${said}"`);
+  }
+
+  // A panic in the core (the page's copy, then the worker's) reaches the console and the status line.
+  {
+    const p = await browser.newPage();
+    const errors = [];
+    p.on("console", (m) => { if (m.type() === "error") errors.push(m.text()); });
+    await p.goto(url);
+    await p.waitForSelector("body[data-booted='1']", { timeout: 20000 });
+    const thrown = await p.evaluate(async () => {
+      const { core } = await import("./js/engine.js");
+      try {
+        core.panicForTest("page test panic");
+        return null;
+      } catch (e) {
+        return String(e);
+      }
+    });
+    assert.ok(thrown, "the panic throws in the page");
+    assert.match(await p.textContent("#status"), /^the core panicked: page test panic \(at .+:\d+\)$/);
+    assert.ok(errors.some((e) => e.includes("the core panicked: page test panic")), `console: ${errors.join(" | ")}`);
+    const refused = await p.evaluate(() => window.piezolab.engine.call("panicForTest", { message: "worker test panic" }).then(() => null, (e) => e.message));
+    assert.match(refused, /^the core panicked: worker test panic/);
+    await p.waitForFunction(() => /worker test panic/.test(document.querySelector("#status").textContent));
+    assert.ok(errors.some((e) => e.includes("the core panicked: worker test panic")), `console: ${errors.join(" | ")}`);
+    await p.close();
+    step(`a panic reaches the console and the status line: "${refused}"`);
+  }
   writeFileSync(join(out, "figures.json"), JSON.stringify(figures, null, 2));
   step(`figures: ${JSON.stringify(figures)}`);
   step("PASS");
