@@ -594,14 +594,16 @@ pub static STAGE_FIELDS: &[FieldSpec] = &[
     given(ParamSpec {
         name: "seed",
         symbol: "",
+        // A file takes any u64; the range stated is 0..=2^53 − 1, the integers
+        // a JS number (the lab's field) holds exactly.
         kind: ParamKind::Int {
             default: 0,
             min: 0,
-            max: i64::MAX,
+            max: (1 << 53) - 1,
         },
         unit: "",
         equation: "",
-        doc: "every random draw of the run comes from it",
+        doc: "every random draw of the run comes from it (a file takes any 64-bit unsigned integer)",
     }),
     given(ParamSpec::other(
         "disturbance",
@@ -1455,6 +1457,30 @@ mod field_tests {
         );
         assert_eq!(signal_spec("r_").map(|s| s.name), None);
         assert_eq!(signal_spec("nonsense"), None);
+    }
+
+    /// Every integer a spec states is one a JS number holds exactly: the lab
+    /// reads the specs through serde-wasm-bindgen, which refuses wider ones
+    /// (a seed range up to i64::MAX once kept the lab from loading).
+    #[test]
+    fn spec_integers_fit_a_js_number() {
+        const JS_MAX: i64 = (1 << 53) - 1;
+        let tables = STAGE_FIELDS
+            .iter()
+            .chain(DISTURBANCE_FIELDS)
+            .chain(COMPONENT_FIELDS)
+            .chain(REFERENCE_FIELDS.iter().flat_map(|(_, f)| f.iter()))
+            .map(|f| f.spec);
+        let laws = crate::control::LAWS
+            .iter()
+            .flat_map(|l| l.params.iter().copied());
+        for s in tables.chain(laws) {
+            if let ParamKind::Int { default, min, max } = s.kind {
+                for x in [default, min, max] {
+                    assert!(x.abs() <= JS_MAX, "{} = {x}", s.name);
+                }
+            }
+        }
     }
 
     /// A spec crosses to the lab as one flat object: the ParamSpec's keys and `absent`.
