@@ -40,7 +40,14 @@ function keptItem(r, i) {
     el("span", { class: "swatch", style: `background:${r.color}` }),
     el("label", {}, c, ` ${r.label}`),
     r.stage ? el("span", { class: "badge", title: `run #${r.stage.run} on the stage ${r.stage.backend}`, text: "stage run" }) : null,
-    el("button", { type: "button", class: "small", text: "Load", title: r.exp ? "load its experiment into the panels" : "another client queued this run: its experiment is not in this page", disabled: !r.exp, onclick: load }),
+    el("button", {
+      type: "button",
+      class: "small",
+      text: "Load",
+      title: r.exp ? "load its experiment into the panels" : "another client queued this run: its experiment is not in this page",
+      disabled: !r.exp,
+      onclick: load,
+    }),
     el("button", { type: "button", class: "small", text: "Remove", onclick: remove }),
   );
 }

@@ -124,7 +124,9 @@ function renderReference() {
     const v = r[spec.name];
     if (spec.name === "values_um" && Array.isArray(v)) {
       const many = v.length > 200;
-      box.append(reg(field({ path, label: `values (${v.length} samples)`, unit: spec.unit, type: "json", value: many ? undefined : v, placeholder: many ? `${v.length} values from a file` : "", onChange: onSet(path, true) })));
+      const placeholder = many ? `${v.length} values from a file` : "";
+      const value = many ? undefined : v;
+      box.append(reg(field({ path, label: `values (${v.length} samples)`, unit: spec.unit, type: "json", value, placeholder, onChange: onSet(path, true) })));
     } else if (spec.name === "component" && Array.isArray(v)) {
       box.append(componentsBox(path, v));
     } else if (spec.kind.type !== "other" || v !== undefined) {

@@ -111,7 +111,9 @@ export function showRun(r, e) {
   let where = "";
   if (r.stage) {
     const t = r.stage.timing;
-    where = ` · run #${r.stage.run} on the stage ${r.stage.backend}${t ? `, period jitter p99.9 ${fmt(t.p999_us, 3)} µs, ${t.overruns} overruns` : ""}${r.stage.trip ? ` · tripped at sample ${r.stage.trip.k}` : ""}`;
+    const jitter = t ? `, period jitter p99.9 ${fmt(t.p999_us, 3)} µs, ${t.overruns} overruns` : "";
+    const trip = r.stage.trip ? ` · tripped at sample ${r.stage.trip.k}` : "";
+    where = ` · run #${r.stage.run} on the stage ${r.stage.backend}${jitter}${trip}`;
   } else if (r.ms !== undefined) {
     where = ` · the core ran ${r.summary.samples} samples in ${fmt(r.ms, 3)} ms`;
   }

@@ -55,7 +55,8 @@ export async function identify() {
   box.replaceChildren(el("p", { text: "Identifying…" }));
   const exp = app.exp;
   try {
-    const r = await app.engine.call("identify", { text: JSON.stringify(exp), ...orders(), low_v: 0, high_v: Number($("#id-amp").value), duration_s: Number($("#id-dur").value), seed: exp.stage.seed ?? 1 });
+    const excitation = { low_v: 0, high_v: Number($("#id-amp").value), duration_s: Number($("#id-dur").value), seed: exp.stage.seed ?? 1 };
+    const r = await app.engine.call("identify", { text: JSON.stringify(exp), ...orders(), ...excitation });
     showIdent(r, `the ${exp.stage.preset ?? "ps1h80"} stage of the panels`);
   } catch (err) {
     box.replaceChildren(el("p", { class: "error", text: err.message }));
@@ -74,7 +75,15 @@ function showIdent(r, source) {
   box.replaceChildren(
     el("p", {}, el("strong", { text: `Identified from ${source}: ` }), `y_{k+1} = ${poly(r.model.a.map((x) => -x), "y")} ${poly(r.model.b, "u")}`),
     el("p", { class: "mono", text: `a = [${list(r.model.a)}]   b = [${list(r.model.b)}]   (thesis (2.2): a = [0.1993, 0.3411], b = [0.4283, 0.2873])` }),
-    el("p", { text: `Fit of the simulated output ${fmt(r.fit_pct, 4)} % · one-step fit ${fmt(r.one_step_fit_pct, 4)} % · residual ${fmt(r.residual_rms_um * 1000, 3)} nm RMS · static gain ${fmt(r.static_gain, 4)} µm/V · ${r.samples} equations` }),
+    el("p", {
+      text: [
+        `Fit of the simulated output ${fmt(r.fit_pct, 4)} %`,
+        `one-step fit ${fmt(r.one_step_fit_pct, 4)} %`,
+        `residual ${fmt(r.residual_rms_um * 1000, 3)} nm RMS`,
+        `static gain ${fmt(r.static_gain, 4)} µm/V`,
+        `${r.samples} equations`,
+      ].join(" · "),
+    }),
     el("div", { class: "buttons" }, el("button", { type: "button", text: "Use this model in the controller", onclick: use })),
     el("div", { id: "ident-plot" }),
   );
@@ -122,11 +131,17 @@ export async function analyze() {
     const cur = app.current;
     const measured =
       (a.dsmc || a.ppf_dsmc) && cur?.exp?.controller.kind === a.controller
-        ? el("p", {}, el("strong", { text: "Measured on the last run: " }), `MAXTE from steady_state_from_s on = ${fmt(cur.summary.metrics.maxte_ss_um)} µm (on ${cur.summary.stage}; the bounds above are for the nominal model with |p̃| ≤ ε)`)
+        ? el(
+            "p",
+            {},
+            el("strong", { text: "Measured on the last run: " }),
+            `MAXTE from steady_state_from_s on = ${fmt(cur.summary.metrics.maxte_ss_um)} µm (on ${cur.summary.stage}; the bounds above are for the nominal model with |p̃| ≤ ε)`,
+          )
         : "";
     const equation = cl?.equation ?? ed?.equation;
+    const list = (c) => c.map((x) => fmt(x, 5)).join(", ");
     box.replaceChildren(
-      el("p", {}, el("strong", { text: `${a.controller} on the model ${a.model_source}: ` }), `a = [${a.model.a.map((x) => fmt(x, 5)).join(", ")}], b = [${a.model.b.map((x) => fmt(x, 5)).join(", ")}] · ${verdict}${bw}`),
+      el("p", {}, el("strong", { text: `${a.controller} on the model ${a.model_source}: ` }), `a = [${list(a.model.a)}], b = [${list(a.model.b)}] · ${verdict}${bw}`),
       equation ? el("p", { class: "hint", text: equation }) : "",
       el("div", { class: "analysis-grid" }, el("div", { id: "poles-plot" }), el("div", {}, el("div", { id: "bode-mag" }), el("div", { id: "bode-phase" }))),
       el("div", { id: "impulse-plot" }),
