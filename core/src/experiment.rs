@@ -305,6 +305,7 @@ impl Experiment {
         if peak > info.y_min_um.abs().max(info.y_max_um.abs()) {
             warnings.push(Warning {
                 code: "reference-outside-travel",
+                path: "reference",
                 message: alloc::format!(
                     "{key}: the reference reaches |y_d| = {peak} µm, outside the stage's travel [{}, {}] µm: the stage cannot follow it (the run stops if y leaves the travel)",
                     info.y_min_um, info.y_max_um
@@ -318,6 +319,7 @@ impl Experiment {
         {
             warnings.push(Warning {
                 code: "reference-shorter-than-run",
+                path: "reference.values_um",
                 message: alloc::format!(
                     "reference.values_um: {} values for a run of {samples} samples: y_d holds the last value, {} µm, from sample {} on",
                     v.len(),
