@@ -812,4 +812,19 @@ mod tests {
         let e = parse_csv(&d.to_csv()).unwrap();
         assert_eq!(e, d);
     }
+
+    /// The fit figure is a finite number whatever the model did: an
+    /// unstable fit's simulated output overflows (inf, then NaN) and a
+    /// constant record that the model misses both give the stated floor,
+    /// not the NaN that `identify --csv` printed as `"fit_pct": null`
+    /// (issue 13); a perfect model gives 100 %.
+    #[test]
+    fn fit_figure_is_finite() {
+        let y = [1.0, 2.0, 3.0, 4.0];
+        let diverged = [1.0, f64::INFINITY, f64::NAN, f64::NAN];
+        assert_eq!(fit_figure(&y, &diverged), FIT_FLOOR_PCT);
+        assert_eq!(fit_figure(&y, &[1.0, 1e300, -1e300, 1e300]), FIT_FLOOR_PCT);
+        assert_eq!(fit_figure(&[2.0; 4], &[2.0, 2.0, 2.0, 3.0]), FIT_FLOOR_PCT);
+        assert_eq!(fit_figure(&y, &y), 100.0);
+    }
 }
