@@ -26,6 +26,7 @@ use super::creep::Creep;
 use super::hysteresis::Hysteresis;
 use super::{HysteresisKind, Stage, StageConfig, StageError, StageInfo};
 use crate::error::ConfigError;
+use crate::protocol::device::Scale;
 use crate::rng::Rng;
 
 /// Sub-steps of the integration per sample period (see the module doc).
@@ -461,17 +462,35 @@ fn quantise(x: f64, q: f64, inv_q: f64) -> f64 {
     libm::round(x * inv_q) * q
 }
 
-/// A DAQ channel: ±[`DAQ_RANGE_V`] in 2^[`DAQ_BITS`] codes (two's complement:
-/// −32768..32767). The code is round(v·(codes per V)), a multiplication.
+/// The DAQ's output channel at the piezo: ±[`DAQ_RANGE_V`] in
+/// 2^[`DAQ_BITS`] codes times the amplifier's gain, as a converter scale of
+/// the device protocol (offset binary: code 0 is −150 V, code 32768 is 0 V,
+/// one code 4.6 mV). The simulated stage rounds u to it with
+/// [`Scale::to_code`], the very rounding a host applies when it sends codes
+/// to an emulated or real device with these caps (`piezolab_device::sim_caps`),
+/// so that a run over codes gives the in-process run's bits (one fact in one
+/// place, issue 11: the former two's-complement rounding of its own agreed
+/// with the protocol's only where no rounding tie fell).
+pub const DAC_SCALE: Scale = Scale {
+    bits: DAQ_BITS as u8,
+    per_code: AMP_GAIN * DAQ_RANGE_V / (1u32 << (DAQ_BITS - 1)) as f64,
+    offset: -AMP_GAIN * DAQ_RANGE_V,
+};
+
+/// The DAQ's input channel in µm: ±[`DAQ_RANGE_V`] in 2^[`DAQ_BITS`] codes
+/// after the conditioner's [`CONDITIONER_UM_PER_V`] (code 0 is −100 µm, one
+/// code ≈ 3.05 nm), the scale the emulated device announces.
+pub const ADC_SCALE: Scale = Scale {
+    bits: DAQ_BITS as u8,
+    per_code: CONDITIONER_UM_PER_V * DAQ_RANGE_V / (1u32 << (DAQ_BITS - 1)) as f64,
+    offset: -CONDITIONER_UM_PER_V * DAQ_RANGE_V,
+};
+
+/// `x` on the grid of `scale`: the value of its nearest code (clamped to
+/// the converter's range).
 #[inline]
-fn daq(v: f64) -> f64 {
-    const HALF: f64 = (1u32 << (DAQ_BITS - 1)) as f64;
-    let lsb = DAQ_RANGE_V / HALF;
-    let code = libm::round(v * (HALF / DAQ_RANGE_V)).clamp(
-        -f64::from(1u32 << (DAQ_BITS - 1)),
-        f64::from((1u32 << (DAQ_BITS - 1)) - 1),
-    );
-    code * lsb
+fn convert(scale: &Scale, x: f64) -> f64 {
+    scale.from_code(scale.to_code(x))
 }
 
 impl SimStage {
@@ -686,7 +705,7 @@ impl Stage for SimStage {
         }
         let y = if self.quantise {
             let y = quantise(y, SENSOR_RESOLUTION_UM, 1.0 / SENSOR_RESOLUTION_UM);
-            daq(y * (1.0 / CONDITIONER_UM_PER_V)) * CONDITIONER_UM_PER_V
+            convert(&ADC_SCALE, y)
         } else {
             y
         };
@@ -702,7 +721,7 @@ impl Stage for SimStage {
             return Err(StageError::NotFinite);
         }
         let dac = if self.quantise {
-            daq(u_v * (1.0 / AMP_GAIN)) * AMP_GAIN
+            convert(&DAC_SCALE, u_v)
         } else {
             u_v
         };

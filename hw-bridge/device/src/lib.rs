@@ -71,14 +71,14 @@ pub const TX_CAPACITY: usize = 1024;
 /// time the device's clock serves. What `hw-bridge emulate-stage` and the
 /// simulated board announce.
 pub fn sim_caps(encoding: piezolab_core::protocol::device::Encoding, min_ts_ns: u32) -> Caps {
-    use piezolab_core::stage::sim::{AMP_GAIN, CONDITIONER_UM_PER_V, DAQ_RANGE_V};
+    use piezolab_core::stage::sim::{ADC_SCALE, DAC_SCALE};
     Caps {
-        dac_bits: 16,
-        dac_v_per_code: AMP_GAIN * DAQ_RANGE_V / 32768.0,
-        dac_offset_v: -AMP_GAIN * DAQ_RANGE_V,
-        adc_bits: 16,
-        adc_um_per_code: CONDITIONER_UM_PER_V * DAQ_RANGE_V / 32768.0,
-        adc_offset_um: -CONDITIONER_UM_PER_V * DAQ_RANGE_V,
+        dac_bits: DAC_SCALE.bits,
+        dac_v_per_code: DAC_SCALE.per_code,
+        dac_offset_v: DAC_SCALE.offset,
+        adc_bits: ADC_SCALE.bits,
+        adc_um_per_code: ADC_SCALE.per_code,
+        adc_offset_um: ADC_SCALE.offset,
         min_ts_ns,
         encoding,
     }
