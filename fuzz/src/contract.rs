@@ -26,6 +26,8 @@ pub enum Outcome {
 
 /// Keys whose value may be `null` in an output, with why:
 /// - `overshoot_pct`, `settling_time_s`: step references only (the spec);
+///   `rise_time_s`, `peak_time_s` (extensions): the same, and no rise time
+///   when y never reaches 90 % of the step;
 /// - `closed_loop`, `error_dynamics`, `dsmc`, `ppf_dsmc`: analyses that a
 ///   law does not have (core `analysis::Report`); `bandwidth_hz`: a |W_c|
 ///   that does not fall 3 dB below Nyquist; `dc_gain`: W_c(1) of a loop
@@ -33,11 +35,13 @@ pub enum Outcome {
 ///   options): a quasi-sliding-mode band that does not exist;
 /// - `rmste_ss_um`, `maxte_ss_um`: checked apart, only with no
 ///   steady-state sample.
-const NULLABLE: [&str; 8] = [
+const NULLABLE: [&str; 10] = [
     "bandwidth_hz",
     "dc_gain",
     "overshoot_pct",
     "settling_time_s",
+    "rise_time_s",
+    "peak_time_s",
     "closed_loop",
     "error_dynamics",
     "dsmc",

@@ -78,6 +78,8 @@ fn early_stop_has_no_steady_state_zero() {
         [
             "metrics.maxte_ss_um",
             "metrics.overshoot_pct",
+            "metrics.peak_time_s",
+            "metrics.rise_time_s",
             "metrics.rmste_ss_um",
             "metrics.settling_time_s"
         ]
