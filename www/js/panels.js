@@ -3,10 +3,21 @@
 // field they name.
 
 import { el, field, showMessage, setPath } from "./form.js";
-import { parseReferenceCsv } from "./share.js";
+import { core } from "./engine.js";
 import { fieldOptions, messageTarget, referenceSpecs } from "./specs.js";
 import { $, app, clone, law, status } from "./state.js";
 import { runNow } from "./runs.js";
+
+// In this module, not share.js: share.js stays free of the wasm so that
+// its unit tests run before the wasm build.
+/**
+ * Reads a reference CSV by core's reader (the rules of `hw-bridge run`):
+ * one column, or `t_s,y_d_um` stepping by the run's sample time `ts` (s).
+ * Throws core's refusal (`path` "reference.file"), naming `name` and the line.
+ */
+function parseReferenceCsv(text, ts, name = "") {
+  return Array.from(core.referenceCsv(text, ts, name));
+}
 
 function reg(f) {
   app.fields.set(f.dataset.path, f);

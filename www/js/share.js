@@ -1,8 +1,6 @@
 // Files and links: download a text, a share link carrying the whole
 // experiment in the URL (base64url of deflated JSON in the hash).
 
-import { core } from "./engine.js";
-
 /** Offers `text` as a download named `name`. */
 export function download(name, text, type = "text/plain") {
   const url = URL.createObjectURL(new Blob([text], { type }));
@@ -78,13 +76,4 @@ export async function decodeShare(hash, max = SHARE_MAX_BYTES) {
   if (!m) return null;
   const raw = await inflateCapped(unb64url(m[1]), max);
   return new TextDecoder().decode(raw);
-}
-
-/**
- * Reads a reference CSV by core's reader (the rules of `hw-bridge run`):
- * one column, or `t_s,y_d_um` stepping by the run's sample time `ts` (s).
- * Throws core's refusal (`path` "reference.file"), naming `name` and the line.
- */
-export function parseReferenceCsv(text, ts, name = "") {
-  return Array.from(core.referenceCsv(text, ts, name));
 }
