@@ -67,6 +67,7 @@ const METRICS = [
   ["peak_time_s", "Peak at", "s", "time from the step to the peak (step references)"],
   ["u_min_v", "u min", "V", "smallest applied u"],
   ["u_max_v", "u max", "V", "largest applied u"],
+  ["steady_state_samples", "ss samples", "", "samples recorded from steady_state_from_s on (0: the _ss figures are none)"],
 ];
 
 /** One row a run, one column a metric (RMSTE, MAXTE, ITAE, overshoot, settling, ns a step). */
