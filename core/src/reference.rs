@@ -495,11 +495,6 @@ impl Sampler {
             r => r.value(k, self.ts),
         }
     }
-
-    /// The reference it samples.
-    pub fn reference(&self) -> &ReferenceConfig {
-        &self.reference
-    }
 }
 
 #[cfg(test)]

@@ -5,7 +5,10 @@
 //! And measured-data CSVs for `identify --csv`.
 
 use piezolab_core::control::LAWS;
-use piezolab_core::params::{Bound, ParamKind, ParamSpec};
+use piezolab_core::params::{
+    Bound, COMPONENT_FIELDS, FieldSpec, ParamKind, ParamSpec, REFERENCE_FIELDS, reference_fields,
+};
+use piezolab_core::stage::HysteresisKind;
 
 use crate::rng::Rng;
 
@@ -282,14 +285,10 @@ fn stage_table(r: &mut Rng) -> V {
         t.push(("preset".into(), V::S(preset.into())));
     }
     let coherent = r.chance(0.97);
-    let hyst = *r.pick(&[
-        "none",
-        "prandtl-ishlinskii",
-        "bouc-wen",
-        "preisach",
-        "maxwell-slip",
-        if coherent { "none" } else { "" },
-    ]);
+    // Core's hysteresis kinds, and one bad name now and then.
+    let mut kinds: Vec<&str> = HysteresisKind::ALL.iter().map(|h| h.name()).collect();
+    kinds.push(if coherent { "none" } else { "" });
+    let hyst = *r.pick(&kinds);
     if r.chance(0.4) && (preset != "nominal" || !coherent) {
         t.push(("hysteresis".into(), V::S(hyst.into())));
     }
@@ -367,26 +366,25 @@ pub const REFERENCE_FILES: [&str; 7] = [
     "missing.csv",
 ];
 
+/// The real keys of `fields` with their defaults, the typical value each
+/// is drawn around.
+fn reals(fields: &[FieldSpec]) -> impl Iterator<Item = (&'static str, f64)> + '_ {
+    fields.iter().filter_map(|f| match f.spec.kind {
+        ParamKind::Real { default, .. } => Some((f.spec.name, default)),
+        _ => None,
+    })
+}
+
 fn reference_table(r: &mut Rng) -> V {
-    let kind = *r.pick(&[
-        "step",
-        "sine",
-        "multisine",
-        "chirp",
-        "sawtooth",
-        "triangle",
-        "samples",
-        "samples",
-        "step",
-        "sine",
-        "multisine",
-        "chirp",
-        "sawtooth",
-        "triangle",
-        "samples",
-        "samples",
-        "nope",
-    ]);
+    // Core's reference kinds and their keys (params::REFERENCE_FIELDS): each
+    // kind twice, `samples` twice more, and one unknown kind.
+    let mut kinds: Vec<&str> = REFERENCE_FIELDS
+        .iter()
+        .chain(REFERENCE_FIELDS)
+        .map(|(k, _)| *k)
+        .collect();
+    kinds.extend(["samples", "samples", "nope"]);
+    let kind = *r.pick(&kinds);
     let mut t = vec![("kind".to_string(), V::S(kind.into()))];
     let mut put = |r: &mut Rng, k: &str, typical: f64| {
         if r.chance(0.95) {
@@ -394,39 +392,18 @@ fn reference_table(r: &mut Rng) -> V {
         }
     };
     match kind {
-        "step" => {
-            put(r, "from_um", 1.0);
-            put(r, "to_um", 5.0);
-            put(r, "at_s", 0.01);
-        }
-        "sine" => {
-            put(r, "amplitude_um", 4.0);
-            put(r, "frequency_hz", 10.0);
-            put(r, "phase_rad", 1.0);
-            put(r, "offset_um", 6.0);
-        }
-        "chirp" => {
-            put(r, "amplitude_um", 4.0);
-            put(r, "amplitude_rate_um_per_s", 1.0);
-            put(r, "frequency_hz", 10.0);
-            put(r, "frequency_rate_hz_per_s", 10.0);
-            put(r, "offset_um", 6.0);
-        }
-        "sawtooth" | "triangle" => {
-            put(r, "low_um", 1.0);
-            put(r, "high_um", 8.0);
-            put(r, "frequency_hz", 10.0);
-        }
         "multisine" => {
-            put(r, "offset_um", 6.0);
+            for (k, d) in reals(reference_fields(kind).unwrap_or(&[])) {
+                put(r, k, d);
+            }
             let n = if r.chance(0.05) { 0 } else { 1 + r.below(3) };
             let c = (0..n)
                 .map(|_| {
-                    V::T(vec![
-                        ("amplitude_um".into(), real(r, 2.0)),
-                        ("frequency_hz".into(), real(r, 10.0)),
-                        ("phase_rad".into(), real(r, 1.0)),
-                    ])
+                    V::T(
+                        reals(COMPONENT_FIELDS)
+                            .map(|(k, d)| (k.to_string(), real(r, d)))
+                            .collect(),
+                    )
                 })
                 .collect();
             t.push(("component".into(), V::L(c)));
@@ -459,7 +436,14 @@ fn reference_table(r: &mut Rng) -> V {
                 t.push(("file".into(), V::S(name.to_string())));
             }
         }
-        _ => put(r, "to_um", 1.0),
+        _ => match reference_fields(kind) {
+            Some(fields) => {
+                for (k, d) in reals(fields) {
+                    put(r, k, d);
+                }
+            }
+            None => put(r, "to_um", 1.0),
+        },
     }
     if r.chance(0.02) {
         t.push(("bogus".into(), V::F(1.0)));
