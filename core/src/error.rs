@@ -207,7 +207,7 @@ mod warning_tests {
         for text in files {
             let x = Experiment::new(ExperimentFile::from_toml(text).unwrap()).unwrap();
             let law = crate::control::law(&x.controller_kind()).unwrap();
-            for w in &x.warnings {
+            for w in x.warnings() {
                 seen += 1;
                 let key = w.path.strip_prefix("controller").unwrap();
                 let key = key.strip_prefix('.').unwrap_or(key);
@@ -231,7 +231,7 @@ mod warning_tests {
         )
         .unwrap();
         let w = x
-            .warnings
+            .warnings()
             .iter()
             .find(|w| w.code.starts_with("ksw-"))
             .unwrap();

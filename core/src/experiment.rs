@@ -5,13 +5,14 @@
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
 
+use alloc::boxed::Box;
 use serde::{Deserialize, Serialize};
 
-use crate::control::{self, BuildContext};
+use crate::control::{self, BuildContext, Built};
 use crate::error::{ConfigError, Warning};
 use crate::params::{Params, Value};
 use crate::reference::ReferenceConfig;
-use crate::stage::StageConfig;
+use crate::stage::{SimPlan, Stage, StageConfig, StageInfo};
 
 /// The most samples one run may have: one hour at 20 kHz. A run streams in
 /// constant memory (`runner::ClosedLoop`), so only its time is bounded;
@@ -215,24 +216,31 @@ impl Default for ExperimentFile {
     }
 }
 
-/// A validated experiment: every value checked, the controller built once.
+/// A validated experiment: every value checked once, into parts that hold
+/// only valid values: the run settings as `ts`, `samples` and `k_ss`, the
+/// simulated stage built at rest ([`SimPlan`]) and the law built for its
+/// actuator range ([`Built`]). A run starts from copies of those two, never
+/// from a second validation of the file. The file itself is read-only
+/// ([`Experiment::file`]); the controller changes only through
+/// [`Experiment::set_controller`], which validates the new table.
 #[derive(Clone, Debug)]
 pub struct Experiment {
-    /// The file it came from.
-    pub file: ExperimentFile,
-    /// Ts, s.
-    pub ts: f64,
-    /// Number of samples N = round(D/Ts).
-    pub samples: usize,
-    /// k_ss, the first steady-state sample.
-    pub k_ss: usize,
-    /// Guarantee conditions that fail (the run goes on).
-    pub warnings: Vec<Warning>,
+    file: ExperimentFile,
+    ts: f64,
+    samples: usize,
+    k_ss: usize,
+    /// Every warning: the reference's, the law's design, the model mismatch.
+    warnings: Vec<Warning>,
+    stage: SimPlan,
+    law: Built,
+    /// The warnings of the law's build alone (what a loop on another
+    /// stage with the same range would collect again).
+    law_warnings: Vec<Warning>,
 }
 
 impl Experiment {
-    /// Validates `file`: run settings, stage, reference and controller (built
-    /// once to check its parameters and collect its warnings).
+    /// Validates `file`: run settings, stage, reference and controller
+    /// (built once, for the simulated stage's actuator range, and kept).
     pub fn new(file: ExperimentFile) -> Result<Self, ConfigError> {
         let r = &file.run;
         let ts = r.sample_time_s;
@@ -274,7 +282,8 @@ impl Experiment {
             });
         }
         let k_ss = (libm::round(r.steady_state_from_s / ts) as usize).min(samples - 1);
-        file.stage.validate()?;
+        // The stage's one validation: its preset's constructor.
+        let stage = SimPlan::new(&file.stage, ts)?;
         file.reference.validate()?;
         let mut warnings = Vec::new();
         let (peak, key) = reference_peak(&file.reference, r.duration_s);
@@ -300,7 +309,6 @@ impl Experiment {
                 equation: "",
             });
         }
-        let stage = crate::stage::build(&file.stage, ts)?;
         let info = stage.info();
         if peak > info.y_min_um.abs().max(info.y_max_um.abs()) {
             warnings.push(Warning {
@@ -328,14 +336,9 @@ impl Experiment {
                 ),
             });
         }
-        let mut cx = BuildContext {
-            ts,
-            u_min: info.u_min_v,
-            u_max: info.u_max_v,
-            y_d0: file.reference.value(0, ts),
-            warnings: &mut warnings,
-        };
-        control::build(&file.controller, &mut cx)?;
+        let y_d0 = file.reference.value(0, ts);
+        let (law, law_warnings) = build_law(&file.controller, y_d0, &info, ts)?;
+        warnings.extend(law_warnings.iter().cloned());
         // A stage whose small-signal gain departs from the law's model by
         // more than the law tolerates (crate::stage::MODEL_GAIN_TOLERANCE).
         if let Some(w) = crate::stage::model_mismatch_warning(&file.stage, &file.controller) {
@@ -347,16 +350,121 @@ impl Experiment {
             samples,
             k_ss,
             warnings,
+            stage,
+            law,
+            law_warnings,
         })
+    }
+
+    /// The file it came from, every key as validated.
+    pub fn file(&self) -> &ExperimentFile {
+        &self.file
+    }
+
+    /// The file, given back.
+    pub fn into_file(self) -> ExperimentFile {
+        self.file
+    }
+
+    /// Ts, s.
+    pub fn ts(&self) -> f64 {
+        self.ts
+    }
+
+    /// Number of samples N = round(D/Ts).
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// k_ss, the first steady-state sample of (2.95).
+    pub fn k_ss(&self) -> usize {
+        self.k_ss
+    }
+
+    /// Guarantee conditions that fail (the run goes on): the reference's,
+    /// then the law's design, then the stage-model mismatch.
+    pub fn warnings(&self) -> &[Warning] {
+        &self.warnings
+    }
+
+    /// The simulated stage's fixed facts.
+    pub fn stage_info(&self) -> StageInfo {
+        self.stage.info()
+    }
+
+    /// A fresh simulated stage of the file's `[stage]`, at rest (a copy of
+    /// the one built when the file was validated).
+    pub fn sim_stage(&self) -> Box<dyn Stage> {
+        self.stage.stage()
+    }
+
+    /// The law built for the simulated stage's actuator range, and the
+    /// warnings its build gave.
+    pub(crate) fn law(&self) -> (&Built, &[Warning]) {
+        (&self.law, &self.law_warnings)
+    }
+
+    /// Replaces the `[controller]` table by `table`, validated (the law is
+    /// built for the simulated stage's range). Refused: the experiment is
+    /// left as it was.
+    pub fn set_controller(&mut self, table: Params) -> Result<(), ConfigError> {
+        let y_d0 = self.file.reference.value(0, self.ts);
+        let (law, law_warnings) = build_law(&table, y_d0, &self.stage.info(), self.ts)?;
+        let mut warnings: Vec<Warning> = self
+            .warnings
+            .iter()
+            .filter(|w| REFERENCE_WARNINGS.contains(&w.code))
+            .cloned()
+            .collect();
+        warnings.extend(law_warnings.iter().cloned());
+        if let Some(w) = crate::stage::model_mismatch_warning(&self.file.stage, &table) {
+            warnings.push(w);
+        }
+        self.file.controller = table;
+        self.law = law;
+        self.law_warnings = law_warnings;
+        self.warnings = warnings;
+        Ok(())
+    }
+
+    /// Replaces the reference by its own first `len` samples, the very
+    /// values `reference.value(k, ts)` gives: the same experiment, with a
+    /// table the tuner computes once for every particle. The law was built
+    /// with the same y_{d,0}, and the warnings stand (the peak is the same;
+    /// `len` ≥ the run's samples).
+    pub(crate) fn tabulate_reference(&mut self, len: usize) {
+        let values = self.file.reference.samples(len.max(self.samples), self.ts);
+        self.file.reference = ReferenceConfig::Samples {
+            values_um: Some(values),
+            file: None,
+        };
     }
 
     /// The controller's kind name.
     pub fn controller_kind(&self) -> String {
-        match self.file.controller.get("kind") {
-            Some(Value::Str(s)) => s.clone(),
-            _ => String::new(),
-        }
+        self.law.info.kind.to_string()
     }
+}
+
+/// Builds the law of a `[controller]` table for a stage of `info`'s
+/// actuator range, the reference starting at `y_d0`: the law, and the
+/// warnings of its design.
+fn build_law(
+    table: &Params,
+    y_d0: f64,
+    info: &StageInfo,
+    ts: f64,
+) -> Result<(Built, Vec<Warning>), ConfigError> {
+    let mut warnings = Vec::new();
+    let mut cx = BuildContext {
+        ts,
+        u_min: info.u_min_v,
+        u_max: info.u_max_v,
+        y_d0,
+        warnings: &mut warnings,
+    };
+    let law = control::build(table, &mut cx)?;
+    Ok((law, warnings))
 }
 
 #[cfg(feature = "text")]
@@ -654,6 +762,95 @@ mod tests {
         let t = "[reference]\nkind = \"multisine\"\n[[reference.component]]\namplitude_um = true\nfrequency_hz = 1.0\n";
         let e = ExperimentFile::from_toml(t).unwrap_err();
         assert_eq!(e.path(), "reference.component[0].amplitude_um", "{e}");
+    }
+
+    /// Validated once: a file's `[stage]` is checked once by
+    /// `Experiment::new`, and never again by a run, by a second run, or by
+    /// a tuner's particles (each starts from a copy of the stage and law
+    /// the experiment built).
+    #[cfg(feature = "std")]
+    #[test]
+    fn stage_validated_once() {
+        use crate::stage::config::VALIDATIONS;
+        let count = || VALIDATIONS.with(|n| n.get());
+        let start = count();
+        let f = ExperimentFile::from_toml("[run]\nduration_s = 0.1\nsteady_state_from_s = 0.05\n")
+            .unwrap();
+        let e = Experiment::new(f.clone()).unwrap();
+        assert_eq!(count() - start, 1);
+        let a = crate::runner::run(&e).unwrap();
+        let b = crate::runner::run(&e).unwrap();
+        assert_eq!(a.summary.digest, b.summary.digest);
+        assert_eq!(count() - start, 1, "a run validated the stage again");
+        let ranges = [crate::tune::ParamRange {
+            name: "kp".into(),
+            min: crate::params::Bound::Closed(0.05),
+            max: crate::params::Bound::Closed(0.2),
+        }];
+        let mut ev =
+            crate::tune::SimEvaluator::new(e.clone(), &ranges, crate::tune::Objective::Rmste)
+                .unwrap();
+        for kp in [0.05, 0.1, 0.2] {
+            crate::tune::Evaluator::evaluate(&mut ev, &[kp]).unwrap();
+        }
+        assert_eq!(count() - start, 1, "a particle validated the stage again");
+    }
+
+    /// `set_controller` is `Experiment::new` of the file with that table:
+    /// the same warnings and the same run; a refused table leaves the
+    /// experiment as it was.
+    #[test]
+    fn set_controller_is_a_new_experiment() {
+        let f = ExperimentFile::from_toml("[run]\nduration_s = 0.1\nsteady_state_from_s = 0.05\n")
+            .unwrap();
+        let mut e = Experiment::new(f.clone()).unwrap();
+        let mut table = f.controller.clone();
+        table.insert("kind".into(), Value::Str("ppf-dsmc".into()));
+        let mut g = f.clone();
+        g.controller = table.clone();
+        let fresh = Experiment::new(g).unwrap();
+        e.set_controller(table).unwrap();
+        assert_eq!(e.file(), fresh.file());
+        assert_eq!(e.warnings(), fresh.warnings());
+        assert_eq!(e.controller_kind(), "ppf-dsmc");
+        let (a, b) = (
+            crate::runner::run(&e).unwrap(),
+            crate::runner::run(&fresh).unwrap(),
+        );
+        assert_eq!(a.summary.digest, b.summary.digest);
+        let mut bad = e.file().controller.clone();
+        bad.insert("lambda".into(), Value::Float(-1.0));
+        let err = e.set_controller(bad).unwrap_err();
+        assert_eq!(err.path(), "controller.lambda", "{err}");
+        assert_eq!(e.file(), fresh.file());
+        assert_eq!(
+            crate::runner::run(&e).unwrap().summary.digest,
+            b.summary.digest
+        );
+    }
+
+    /// The actuator range's order is one rule with one key and one
+    /// wording, whether both ends are given or one falls back to the
+    /// preset's, on either preset.
+    #[test]
+    fn u_range_order_is_one_rule() {
+        for (toml, want) in [
+            (
+                "[stage]\nu_min_v = 10.0\nu_max_v = 5.0\n",
+                "stage.u_max_v: must be above stage.u_min_v = 10, got 5",
+            ),
+            (
+                "[stage]\nu_min_v = 70.0\n",
+                "stage.u_max_v: must be above stage.u_min_v = 70, got 65",
+            ),
+            (
+                "[stage]\npreset = \"nominal\"\nu_max_v = -20.0\n",
+                "stage.u_max_v: must be above stage.u_min_v = -10, the preset's, got -20",
+            ),
+        ] {
+            let e = Experiment::new(ExperimentFile::from_toml(toml).unwrap()).unwrap_err();
+            assert_eq!(e.to_string(), want, "{toml}");
+        }
     }
 
     /// TOML and JSON spell the same schema.

@@ -22,7 +22,7 @@
 //! )?;
 //! // Validated once; a refusal names the key, the value and the equation.
 //! let exp = Experiment::new(file)?;
-//! assert_eq!(exp.samples, 200); // round(0.1 s / 0.5 ms)
+//! assert_eq!(exp.samples(), 200); // round(0.1 s / 0.5 ms)
 //!
 //! // Run on the simulated stage: core reads no clock, Ts is the file's.
 //! let out = runner::run(&exp)?;

@@ -1415,8 +1415,16 @@ mod field_tests {
     #[test]
     fn stage_bounds_are_validates() {
         check_bounds(STAGE_FIELDS, "stage.", |k, x| {
-            // u_min_v/u_max_v alone: their only rule with the other absent is finiteness.
-            let s: StageConfig = serde_json::from_value(json!({ k: x })).unwrap();
+            // u_min_v/u_max_v: their only rule besides finiteness is their
+            // order, so the other end is set far away.
+            let other = match k {
+                "u_min_v" => json!({ "u_max_v": 1e9 }),
+                "u_max_v" => json!({ "u_min_v": -1e9 }),
+                _ => json!({}),
+            };
+            let mut o = other;
+            o[k] = json!(x);
+            let s: StageConfig = serde_json::from_value(o).unwrap();
             s.validate()
         });
         check_bounds(DISTURBANCE_FIELDS, "stage.disturbance[0].", |k, x| {

@@ -394,7 +394,7 @@ pub fn main(args: EmulateArgs) -> Result<(), BridgeError> {
     let (stage, file_ts) = match &args.stage {
         Some(path) => {
             let exp = Experiment::new(crate::run::load(path)?)?;
-            (exp.file.stage, Some(exp.ts))
+            (exp.file().stage.clone(), Some(exp.ts()))
         }
         None => (
             StageConfig {

@@ -82,7 +82,7 @@ pub fn main(args: RunArgs) -> Result<(), BridgeError> {
     // Open the CSV before the run: an unwritable path fails at once, not
     // after the run's time is spent.
     let csv = match &args.csv {
-        Some(path) => Some(CsvSink::create(path, exp.ts)?),
+        Some(path) => Some(CsvSink::create(path, exp.ts())?),
         None => None,
     };
     // No trace in memory: the CSV streams, the metrics and the digest too,
@@ -122,7 +122,7 @@ fn run_live(args: &RunArgs, exp: Experiment) -> Result<(), BridgeError> {
         signal_hook::flag::register(sig, Arc::clone(&signalled))
             .map_err(|e| BridgeError::Other(format!("signal handlers: {e}")))?;
     }
-    let samples = exp.samples;
+    let samples = exp.samples();
     let plan = Plan {
         exp: exp.clone(),
         backend: args.backend.clone(),
@@ -185,7 +185,7 @@ fn report(
         Some(e) => Err(BridgeError::Other(format!(
             "the run stopped at sample {} of {}: {e}{}",
             summary.samples,
-            exp.samples,
+            exp.samples(),
             if args.csv.is_some() || args.record_dir.is_some() {
                 " (the CSV holds every sample recorded)"
             } else {
@@ -324,13 +324,15 @@ fn human(path: &Path, exp: &Experiment, s: &Summary) -> String {
         s.controller,
         s.stage,
         s.samples,
-        exp.ts * 1e3,
-        s.samples as f64 * exp.ts
+        exp.ts() * 1e3,
+        s.samples as f64 * exp.ts()
     );
     let _ = writeln!(
         o,
         "  RMSTE  {:.4} µm   steady state (from {} s) {:.4} µm",
-        m.rmste_um, exp.file.run.steady_state_from_s, m.rmste_ss_um
+        m.rmste_um,
+        exp.file().run.steady_state_from_s,
+        m.rmste_ss_um
     );
     let _ = writeln!(
         o,
@@ -389,7 +391,7 @@ mod tests {
         let f = ExperimentFile::from_toml("[run]\nduration_s = 0.05\nsteady_state_from_s = 0.01\n")
             .unwrap();
         let exp = Experiment::new(f).unwrap();
-        let inner = stage::build(&exp.file.stage, exp.ts).unwrap();
+        let inner = stage::build(&exp.file().stage, exp.ts()).unwrap();
         let stage = Box::new(Failing {
             inner,
             k: 0,
@@ -399,7 +401,7 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("trace.csv");
         let l = Loop::with_stage(&exp, stage).unwrap();
-        let (out, csv) = run_to_end(l, Some(CsvSink::create(&path, exp.ts).unwrap()));
+        let (out, csv) = run_to_end(l, Some(CsvSink::create(&path, exp.ts()).unwrap()));
         csv.unwrap().finish().unwrap();
         assert_eq!(out.summary.samples, 37);
         assert!(

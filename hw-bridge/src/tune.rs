@@ -478,7 +478,7 @@ impl Evaluator for StageEvaluator {
                 };
                 Err(self.fail(&format!(
                     "the run tripped at sample {k} of {}: {why}",
-                    exp.samples
+                    exp.samples()
                 )))
             }
         }

@@ -148,9 +148,9 @@ fn pid_wc_matches_simulated_sine() {
         );
         let tr = run(&exp);
         let cl = report(&exp).closed_loop.unwrap();
-        let w = cl.wc(freq, exp.ts);
-        let (ay, py) = sine_fit(&tr.y, exp.ts, freq, 400);
-        let (ar, pr) = sine_fit(&tr.y_d, exp.ts, freq, 400);
+        let w = cl.wc(freq, exp.ts());
+        let (ay, py) = sine_fit(&tr.y, exp.ts(), freq, 400);
+        let (ar, pr) = sine_fit(&tr.y_d, exp.ts(), freq, 400);
         let gain = ay / ar;
         assert!(
             (gain / w.abs() - 1.0).abs() < 0.01,
@@ -177,8 +177,8 @@ fn mpc_agrees_with_simulation() {
     assert!(max_diff(&pred, &tr.y) < 1e-8, "{}", max_diff(&pred, &tr.y));
     let exp = nominal(ctl, sine(50.0), 0.4);
     let tr = run(&exp);
-    let gain = sine_fit(&tr.y, exp.ts, 50.0, 400).0 / sine_fit(&tr.y_d, exp.ts, 50.0, 400).0;
-    let w = report(&exp).closed_loop.unwrap().wc(50.0, exp.ts).abs();
+    let gain = sine_fit(&tr.y, exp.ts(), 50.0, 400).0 / sine_fit(&tr.y_d, exp.ts(), 50.0, 400).0;
+    let w = report(&exp).closed_loop.unwrap().wc(50.0, exp.ts()).abs();
     assert!(
         (gain / w - 1.0).abs() < 0.01,
         "simulated {gain}, predicted {w}"
@@ -344,7 +344,7 @@ fn disturbance_response_matches_simulation() {
             },
             0.4,
         )
-        .file;
+        .into_file();
         file.stage.disturbance.push(DisturbanceConfig {
             kind: DisturbanceKind::Sine,
             at_s: 0.0,
@@ -355,9 +355,9 @@ fn disturbance_response_matches_simulation() {
         let exp = Experiment::new(file).unwrap();
         let tr = run(&exp);
         let cl = report(&exp).closed_loop.unwrap();
-        let z = Complex::cis(2.0 * std::f64::consts::PI * freq * exp.ts);
+        let z = Complex::cis(2.0 * std::f64::consts::PI * freq * exp.ts());
         let w = (cl.r.eval_z(z) / cl.characteristic.eval_z(z)).abs();
-        let gain = sine_fit(&tr.y, exp.ts, freq, 400).0 / 0.5;
+        let gain = sine_fit(&tr.y, exp.ts(), freq, 400).0 / 0.5;
         assert!(
             (gain / w - 1.0).abs() < 0.01,
             "{}: simulated {gain}, predicted {w}",
@@ -500,8 +500,8 @@ fn pseudo_mpc_adapted_wc_tracks_better() {
     };
     let ra = analysis::analyze(&exp, &opts).unwrap().closed_loop.unwrap();
     let one = Complex::new(1.0, 0.0);
-    let e0 = (one - r0.wc(50.0, exp.ts)).abs();
-    let ea = (one - ra.wc(50.0, exp.ts)).abs();
+    let e0 = (one - r0.wc(50.0, exp.ts())).abs();
+    let ea = (one - ra.wc(50.0, exp.ts())).abs();
     assert!(ea < 0.5 * e0, "|1 - W_c(50 Hz)|: r̂_0 {e0}, adapted {ea}");
     assert_eq!(r0.poles, ra.poles);
 }

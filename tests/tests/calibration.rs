@@ -550,7 +550,7 @@ fn known_deviation_ppf_dsmc_step_fig_3_22_maxte_2_5x_no_offset() {
     );
     let exp = Experiment::new(ExperimentFile::from_toml(&text).expect("parses")).expect("valid");
     let out = piezolab_core::runner::run(&exp).expect("runs");
-    let tail = &out.trace.e[exp.k_ss..];
+    let tail = &out.trace.e[exp.k_ss()..];
     let mean = tail.iter().sum::<f64>() / tail.len() as f64;
     assert!(mean.abs() < 0.002, "offset {mean}");
 }
@@ -601,7 +601,7 @@ fn sine_rmste(stage: &str, ctrl: &str) -> (f64, Vec<String>) {
         sine(10.0)
     );
     let exp = Experiment::new(ExperimentFile::from_toml(&text).expect("parses")).expect("valid");
-    let codes = exp.warnings.iter().map(|w| w.code.to_string()).collect();
+    let codes = exp.warnings().iter().map(|w| w.code.to_string()).collect();
     let out = piezolab_core::runner::run(&exp).expect("runs");
     assert!(out.stopped.is_none());
     (out.summary.metrics.rmste_ss_um, codes)

@@ -80,7 +80,7 @@ fn epsilon_seen(exp: &Experiment, o: &RunOutput) -> f64 {
     signal(o, "p_hat")
         .iter()
         .enumerate()
-        .map(|(k, ph)| (exp.file.stage.force(k as f64 * TS) - ph).abs())
+        .map(|(k, ph)| (exp.file().stage.force(k as f64 * TS) - ph).abs())
         .fold(0.0, f64::max)
 }
 
@@ -225,7 +225,7 @@ fn dsmc_theorem_3_1_band_and_error_bound() {
             );
         }
         let ultimate = band / (1.0 - lambda);
-        let e_ss = metrics::maxte(e, exp.k_ss);
+        let e_ss = metrics::maxte(e, exp.k_ss());
         assert!(e_ss <= ultimate, "{e_ss} > {ultimate}");
         eprintln!(
             "λ={lambda} K_sw={k_sw}: ε = {eps:.5}, max|S| = {s_max:.5} ≤ {band:.5}, max|e_ss| = {e_ss:.5} ≤ {ultimate:.5}"
@@ -365,7 +365,7 @@ fn ppf_theorem_3_3_error_stays_in_zone_on_nominal() {
         sine_file(NOMINAL_SINE_FORCE, 10.0, &ctrl, 0.3, 0.1),
     ] {
         let (exp, o) = run(&file);
-        assert!(exp.warnings.is_empty(), "{:?}", exp.warnings);
+        assert!(exp.warnings().is_empty(), "{:?}", exp.warnings());
         let eps = epsilon_seen(&exp, &o);
         assert!(eps + gamma < k_sw, "ε = {eps}: outside the window");
         let e = &o.trace.e;
@@ -394,7 +394,7 @@ fn ppf_theorem_3_3_error_stays_in_zone_on_nominal() {
         }
         eprintln!(
             "Theorem 3.3: ε = {eps:.5}, max|e_ss| = {:.4}, e in zone for all {} samples",
-            metrics::maxte(e, exp.k_ss),
+            metrics::maxte(e, exp.k_ss()),
             e.len()
         );
     }
@@ -410,9 +410,9 @@ fn ppf_table_3_1_window_empty_yet_error_stays_in_zone() {
     for stage in [NOMINAL, NOMINAL_SINE_FORCE] {
         let (exp, o) = run(&step_file(stage, 5.0, &ppf("modified", 2.0, 1.0), 0.4));
         assert!(
-            exp.warnings.iter().any(|w| w.code == "ksw-window-empty"),
+            exp.warnings().iter().any(|w| w.code == "ksw-window-empty"),
             "{:?}",
-            exp.warnings
+            exp.warnings()
         );
         assert!(
             o.summary

@@ -135,10 +135,10 @@ fn lesson1_loop_with_hysteresis_none_without() {
         "hysteresis = \"prandtl-ishlinskii\"",
         "hysteresis = \"none\"",
     ));
-    let (w_on, w_off) = (loop_width(&on, exp.k_ss), loop_width(&off, exp.k_ss));
+    let (w_on, w_off) = (loop_width(&on, exp.k_ss()), loop_width(&off, exp.k_ss()));
     let (d_on, d_off) = (
-        not_a_sine(&on.trace.e, exp.k_ss, 1.0),
-        not_a_sine(&off.trace.e, exp.k_ss, 1.0),
+        not_a_sine(&on.trace.e, exp.k_ss(), 1.0),
+        not_a_sine(&off.trace.e, exp.k_ss(), 1.0),
     );
     eprintln!(
         "loop width on {w_on:.3} um, none {w_off:.3} um; error not a sine: on {d_on:.3}, none {d_off:.3}"
@@ -164,7 +164,7 @@ fn lesson1_whole_stage_loop_depends_on_rate() {
     );
     let (e1, o1) = run(&base);
     let (e2, o2) = run(&slow);
-    let (w1, w2) = (loop_width(&o1, e1.k_ss), loop_width(&o2, e2.k_ss));
+    let (w1, w2) = (loop_width(&o1, e1.k_ss()), loop_width(&o2, e2.k_ss()));
     eprintln!("loop width 1 Hz {w1:.3} um, 0.2 Hz {w2:.3} um");
     assert!((w1 - w2).abs() > 0.05 * w1, "{w1} {w2}");
 }
@@ -272,7 +272,7 @@ fn lesson3_zone_kept_and_offset_of_the_conventional_zone() {
         signal(&o, "zone_upper"),
         signal(&o, "zone_lower"),
     );
-    let out = (exp.k_ss..e.len())
+    let out = (exp.k_ss()..e.len())
         .filter(|&k| e[k] > up[k] || e[k] < lo[k])
         .count();
     eprintln!("samples out of the zone in steady state: {out}");
@@ -289,7 +289,7 @@ fn lesson3_zone_kept_and_offset_of_the_conventional_zone() {
     };
     let (ec, c) = zone("conventional");
     let (em, m) = zone("modified");
-    let (oc, om) = (mean(&c, ec.k_ss), mean(&m, em.k_ss));
+    let (oc, om) = (mean(&c, ec.k_ss()), mean(&m, em.k_ss()));
     eprintln!("mean steady error: conventional {oc:.4} um, modified {om:.4} um");
     assert!(oc.abs() > 3.0 * om.abs() && oc.abs() > 0.1, "{oc} {om}");
 }

@@ -140,7 +140,7 @@ fn no_allocation_per_step() {
                     steps += 1;
                 }
             });
-            assert_eq!(steps, exp.samples - 2);
+            assert_eq!(steps, exp.samples() - 2);
             assert_eq!(
                 n, 0,
                 "{} on {preset:?}: {n} allocations in {steps} steps",
@@ -166,7 +166,7 @@ fn no_allocation_closed_loop_and_sinks() {
             let exp =
                 experiment(info.kind, preset).unwrap_or_else(|e| panic!("{}: {e}", info.kind));
             let mut cl = ClosedLoop::new_sim(&exp).expect("validated");
-            let mut m = StreamMetrics::new(exp.ts, exp.k_ss, None);
+            let mut m = StreamMetrics::new(exp.ts(), exp.k_ss(), None);
             let mut d = Digest::new();
             assert!(cl.step().is_some());
             let mut rows = 0;
@@ -177,7 +177,7 @@ fn no_allocation_closed_loop_and_sinks() {
                         d.push(&r);
                         rows += 1;
                     }
-                    if rows == exp.samples / 2 {
+                    if rows == exp.samples() / 2 {
                         cl.trip(TripReason::EStop);
                     }
                 }

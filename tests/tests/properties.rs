@@ -233,14 +233,14 @@ fn check_law(info: &'static LawInfo, preset: Preset) -> Tally {
                 return Ok(());
             }
         };
-        let info_stage = piezolab_core::stage::build(&exp.file.stage, exp.ts)
+        let info_stage = piezolab_core::stage::build(&exp.file().stage, exp.ts())
             .expect("stage")
             .info();
         let one = runner::run(&exp).expect("built once already");
         let two = runner::run(&exp).expect("built once already");
         let t = &one.trace;
         match &one.trip {
-            None => prop_assert_eq!(t.len(), exp.samples),
+            None => prop_assert_eq!(t.len(), exp.samples()),
             Some((k, TripReason::Travel { .. })) => {
                 prop_assert_eq!(t.run_len, *k);
                 tally_cell.borrow_mut().tripped += 1;

@@ -107,7 +107,7 @@ fn tuned_file_reproduces_best_cost() {
     let m = piezolab_core::runner::run(&again).unwrap().summary.metrics;
     assert_eq!(m.itae, t.best_cost);
     for name in ["kp", "ki", "kd"] {
-        assert_eq!(again.file.controller.get(name), t.best.get(name));
+        assert_eq!(again.file().controller.get(name), t.best.get(name));
     }
 }
 

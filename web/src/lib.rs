@@ -237,12 +237,12 @@ struct WarningView {
 pub fn validate(text: &str) -> Result<JsValue, JsValue> {
     let x = experiment(text).map_err(|e| refuse(&e))?;
     to_js(&Validated {
-        samples: x.samples,
-        ts: x.ts,
-        k_ss: x.k_ss,
+        samples: x.samples(),
+        ts: x.ts(),
+        k_ss: x.k_ss(),
         controller: x.controller_kind(),
         warnings: x
-            .warnings
+            .warnings()
             .iter()
             .map(|w| WarningView {
                 code: w.code,
@@ -441,9 +441,9 @@ impl Tuner {
             params,
             ..TuneRequest::default()
         };
-        let spec = request.spec(&x.file).map_err(|e| refuse(&e))?;
+        let spec = request.spec(x.file()).map_err(|e| refuse(&e))?;
         let objective = spec.objective;
-        let file = x.file.clone();
+        let file = x.file().clone();
         let eval = SimEvaluator::new(x, &spec.ranges, objective).map_err(|e| refuse(&e))?;
         let swarm = Swarm::new(spec.ranges, spec.pso, None).map_err(|e| refuse(&e))?;
         Ok(Self {

@@ -161,7 +161,7 @@ pub struct Report {
 /// model-based law's `controller.model`; otherwise the `nominal` stage's
 /// `stage.model`; otherwise (2.2).
 fn nominal_model(exp: &Experiment, uses_model: bool) -> Result<(ArxModel, String), ConfigError> {
-    let table = &exp.file.controller;
+    let table = &exp.file().controller;
     if uses_model {
         let mut r = ParamReader::new(table, "controller", &[]);
         let m = ArxModel::read(&mut r)?;
@@ -172,8 +172,8 @@ fn nominal_model(exp: &Experiment, uses_model: bool) -> Result<(ArxModel, String
         };
         return Ok((m, src.to_string()));
     }
-    if let Some(m) = &exp.file.stage.model
-        && exp.file.stage.preset == Preset::Nominal
+    if let Some(m) = &exp.file().stage.model
+        && exp.file().stage.preset == Preset::Nominal
     {
         return Ok((m.clone(), "stage.model".to_string()));
     }
@@ -200,7 +200,7 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
     // degree ≈ its memory N, and their roots cost O(N²)–O(N³) (N = 10000
     // took 36 s); refused past MAX_ANALYSIS_MEMORY, naming the key.
     if matches!(info.kind, "fopid" | "dfismc") {
-        let memory = match exp.file.controller.get("memory") {
+        let memory = match exp.file().controller.get("memory") {
             Some(v) => v.as_f64().unwrap_or(0.0),
             None => 0.0,
         };
@@ -217,8 +217,8 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
     }
     let uses_model = info.params.iter().any(|p| p.name == "model");
     let (model, model_source) = nominal_model(exp, uses_model)?;
-    let ts = exp.ts;
-    let mut reader = ParamReader::new(&exp.file.controller, "controller", &["kind"]);
+    let ts = exp.ts();
+    let mut reader = ParamReader::new(&exp.file().controller, "controller", &["kind"]);
     let cx = LinearContext {
         exp,
         options: o,

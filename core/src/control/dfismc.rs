@@ -147,7 +147,7 @@ fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, Con
     let ki = r.real(&KI)?;
     let alpha = r.real(&ALPHA)?;
     let memory = r.int(&MEMORY)? as usize;
-    let c = error_dynamics(ki, alpha, memory, cx.exp.ts);
+    let c = error_dynamics(ki, alpha, memory, cx.exp.ts());
     let n = crate::analysis::Poly::new(&c).scale(-1.0);
     let d = crate::analysis::Poly::constant(1.0);
     let mut l = Linear::new("(4.48)", Form::Inversion { n, d }).with_recursion("(4.49)", c);

@@ -62,7 +62,7 @@ fn build(
 fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
     let ki = r.real(&KI)?;
     let chi = r.real(&CHI)?;
-    let ts = cx.exp.ts;
+    let ts = cx.exp.ts();
     let kt = ki * ts;
     let d = Poly::delta().scale(1.0 + kt);
     let n = Poly::delta()

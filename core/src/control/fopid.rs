@@ -160,7 +160,7 @@ fn build(
 fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
     let (p, per_sample) = read_params(r)?;
     let memory = p.memory.max(1);
-    let ts = if per_sample { 1.0 } else { cx.exp.ts };
+    let ts = if per_sample { 1.0 } else { cx.exp.ts() };
     // u^fD = K_D Ts^{−β} Σ_{j=0}^{N} (−1)^j C(β, j) e_{k−j} (4.22), (4.4).
     let gl = fractional::gl_coefficients(p.beta, memory);
     let d = Poly::new(&gl).scale(p.kd * libm::pow(ts, -p.beta));

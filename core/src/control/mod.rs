@@ -85,7 +85,12 @@ impl Sample<'_> {
 /// [`crate::safety::Guard`] clamps it to the actuator range, limits its slew
 /// and holds the last value if it is not finite, and tells the law the value
 /// really applied through the next [`Sample::u_prev`]).
-pub trait Controller: Send {
+///
+/// A law is `Clone` (a `#[derive(Clone)]` on its struct is enough; the
+/// blanket [`CloneController`] does the rest): an [`crate::Experiment`]
+/// builds its law once, when it is validated, and every run starts from a
+/// copy of that one, never from a second build of the table.
+pub trait Controller: Send + CloneController {
     /// The control input u_k for sample k, V.
     fn step(&mut self, s: &Sample<'_>) -> f64;
 
@@ -113,6 +118,25 @@ pub trait Controller: Send {
     fn set_param(&mut self, name: &str, value: f64) -> bool {
         let _ = (name, value);
         false
+    }
+}
+
+/// Copies a law behind `dyn Controller`: implemented for every `Controller`
+/// that is `Clone`, so a law never writes it by hand.
+pub trait CloneController {
+    /// A boxed copy, state included.
+    fn clone_box(&self) -> Box<dyn Controller>;
+}
+
+impl<T: Controller + Clone + 'static> CloneController for T {
+    fn clone_box(&self) -> Box<dyn Controller> {
+        Box::new(self.clone())
+    }
+}
+
+impl Clone for Box<dyn Controller> {
+    fn clone(&self) -> Self {
+        (**self).clone_box()
     }
 }
 
@@ -191,11 +215,20 @@ pub fn kinds() -> String {
 }
 
 /// A built controller with its registry entry.
+#[derive(Clone)]
 pub struct Built {
     /// The law.
     pub controller: Box<dyn Controller>,
     /// Its registry entry.
     pub info: &'static LawInfo,
+}
+
+impl core::fmt::Debug for Built {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Built")
+            .field("kind", &self.info.kind)
+            .finish()
+    }
 }
 
 /// Builds the controller described by a `[controller]` table (`kind` plus
@@ -332,6 +365,7 @@ mod tests {
         assert!(cases.len() > LAWS.len());
     }
 
+    #[derive(Clone)]
     struct TwoSignals;
 
     impl Controller for TwoSignals {

@@ -375,7 +375,7 @@ fn build(
 /// closed loop; the numbers of Theorem 3.3 instead, with e_0 = y_{d,0}.
 fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
     let p = read_params(r)?;
-    let e0 = cx.exp.file.reference.value(0, cx.exp.ts);
+    let e0 = cx.exp.file().reference.value(0, cx.exp.ts());
     let mut l = Linear::new(INFO.equations, Form::Nonlinear).with_note(
         "ppf-dsmc: nonlinear (τ_k (3.64) and the switching term); no linear closed loop",
     );
@@ -640,7 +640,7 @@ mod tests {
             y_d0: 5.0,
             warnings: &mut w,
         };
-        let e = super::super::build(&t, &mut d).err().expect("refused");
+        let e = super::super::build(&t, &mut d).expect_err("refused");
         assert_eq!(
             e.to_string(),
             "controller.kappa = 1: out of range, allowed (0, 1) (3.48)"

@@ -14,7 +14,7 @@ use crate::experiment::Experiment;
 use crate::params::{ParamKind, Params, Value};
 use crate::reference::{ReferenceConfig, Sampler};
 use crate::safety::{Guard, Limits, Ramp, TripReason};
-use crate::stage::{self, Stage, StageError, StageInfo};
+use crate::stage::{Stage, StageError, StageInfo};
 
 /// The reference with preview, produced one value a sample.
 ///
@@ -216,18 +216,26 @@ pub fn prepare_param(
     }
     let build = |warnings: &mut Vec<Warning>, table: &Params| {
         let mut d = BuildContext {
-            ts: exp.ts,
+            ts: exp.ts(),
             u_min: stage.u_min_v,
             u_max: stage.u_max_v,
-            y_d0: exp.file.reference.value(0, exp.ts),
+            y_d0: exp.file().reference.value(0, exp.ts()),
             warnings,
         };
         control::build(table, &mut d)
     };
-    let mut old_warnings = Vec::new();
-    let old = build(&mut old_warnings, &exp.file.controller)?;
-    let mut table = exp.file.controller.clone();
-    let live_value = match old.info.params.iter().find(|p| p.name == name) {
+    // The law now running: the experiment's own on a stage of its range,
+    // else the one designed for this stage's range.
+    let (law, _) = exp.law();
+    let old_preview = if same_range(exp, stage) {
+        law.controller.preview()
+    } else {
+        build(&mut Vec::new(), &exp.file().controller)?
+            .controller
+            .preview()
+    };
+    let mut table = exp.file().controller.clone();
+    let live_value = match law.info.params.iter().find(|p| p.name == name) {
         Some(p) if matches!(p.kind, ParamKind::Real { .. } | ParamKind::Int { .. }) => {
             value.as_f64()
         }
@@ -237,12 +245,11 @@ pub fn prepare_param(
     let mut warnings = Vec::new();
     let new = build(&mut warnings, &table)?;
     let preview = new.controller.preview();
-    if preview != old.controller.preview() {
+    if preview != old_preview {
         return Err(ConfigError::invalid(
             alloc::format!("controller.{name}"),
             alloc::format!(
-                "changes the law's preview from {} to {preview} samples, which cannot change during a run",
-                old.controller.preview()
+                "changes the law's preview from {old_preview} to {preview} samples, which cannot change during a run",
             ),
         ));
     }
@@ -256,6 +263,13 @@ pub fn prepare_param(
         warnings,
         spent: false,
     })
+}
+
+/// True if `stage` has the actuator range of the experiment's simulated
+/// stage, the range its law was built for.
+fn same_range(exp: &Experiment, stage: &StageInfo) -> bool {
+    let sim = exp.stage_info();
+    (stage.u_min_v, stage.u_max_v) == (sim.u_min_v, sim.u_max_v)
 }
 
 /// The closed loop of one experiment on one stage, in constant memory.
@@ -320,8 +334,7 @@ impl core::fmt::Debug for ClosedLoop {
 impl ClosedLoop {
     /// The loop of a validated experiment on its own simulated stage.
     pub fn new_sim(exp: &Experiment) -> Result<Self, ConfigError> {
-        let stage = stage::build(&exp.file.stage, exp.ts)?;
-        Self::new(exp, stage)
+        Self::new(exp, exp.sim_stage())
     }
 
     /// The loop of a validated experiment on the given stage: the law is
@@ -337,32 +350,40 @@ impl ClosedLoop {
         stage: Box<dyn Stage>,
     ) -> Result<Self, (ConfigError, Box<dyn Stage>)> {
         let info = stage.info();
-        let limits = match Limits::new(&info, exp.ts) {
+        let limits = match Limits::new(&info, exp.ts()) {
             Ok(l) => l,
             Err(e) => return Err((e, stage)),
         };
-        let mut warnings = Vec::new();
-        let mut cx = BuildContext {
-            ts: exp.ts,
-            u_min: info.u_min_v,
-            u_max: info.u_max_v,
-            y_d0: exp.file.reference.value(0, exp.ts),
-            warnings: &mut warnings,
-        };
-        let built = match control::build(&exp.file.controller, &mut cx) {
-            Ok(b) => b,
-            Err(e) => return Err((e, stage)),
+        // The law the experiment built, for the simulated stage's range; a
+        // stage of another range (a real one) gets the law designed for its
+        // own range, from the same validated table.
+        let (built, mut warnings) = if same_range(exp, &info) {
+            let (law, warnings) = exp.law();
+            (law.clone(), warnings.to_vec())
+        } else {
+            let mut warnings = Vec::new();
+            let mut cx = BuildContext {
+                ts: exp.ts(),
+                u_min: info.u_min_v,
+                u_max: info.u_max_v,
+                y_d0: exp.file().reference.value(0, exp.ts()),
+                warnings: &mut warnings,
+            };
+            match control::build(&exp.file().controller, &mut cx) {
+                Ok(b) => (b, warnings),
+                Err(e) => return Err((e, stage)),
+            }
         };
         // The experiment's own warnings (its reference), which no law's design gives.
         warnings.extend(
-            exp.warnings
+            exp.warnings()
                 .iter()
                 .filter(|w| crate::experiment::REFERENCE_WARNINGS.contains(&w.code))
                 .cloned(),
         );
         let preview = Preview::new(
-            exp.file.reference.clone(),
-            exp.ts,
+            exp.file().reference.clone(),
+            exp.ts(),
             built.controller.preview(),
         );
         // The stage starts at rest, u = 0 (the experiment format's start).
@@ -381,9 +402,9 @@ impl ClosedLoop {
             stopped_at: None,
             park_error: None,
             k: 0,
-            n: exp.samples,
+            n: exp.samples(),
             run_rows: 0,
-            ts: exp.ts,
+            ts: exp.ts(),
             nan_signals: vec![f64::NAN; built.info.signals.len()],
             warnings,
         })
@@ -713,7 +734,7 @@ mod tests {
 
     impl Scripted {
         fn new(exp: &Experiment) -> Self {
-            let inner = stage::build(&exp.file.stage, exp.ts).unwrap();
+            let inner = exp.sim_stage();
             Self {
                 info: inner.info(),
                 inner,

@@ -167,9 +167,9 @@ impl Loop {
     /// digest only, in constant memory (a board's run). Cannot fail.
     pub fn untraced_from(cl: ClosedLoop, exp: &Experiment) -> Self {
         Self {
-            metrics: StreamMetrics::new(exp.ts, exp.k_ss, exp.file.reference.as_step()),
+            metrics: StreamMetrics::new(exp.ts(), exp.k_ss(), exp.file().reference.as_step()),
             digest: Digest::new(),
-            trace: Trace::with_capacity(exp.ts, 0, cl.signal_names()),
+            trace: Trace::with_capacity(exp.ts(), 0, cl.signal_names()),
             traced: false,
             cl,
         }
@@ -182,28 +182,28 @@ impl Loop {
         exp: &Experiment,
         trace: bool,
     ) -> Result<Self, ConfigError> {
-        if trace && exp.samples > crate::experiment::MAX_TRACE_SAMPLES {
+        if trace && exp.samples() > crate::experiment::MAX_TRACE_SAMPLES {
             return Err(ConfigError::invalid(
                 "run.duration_s",
                 alloc::format!(
                     "gives {} samples; a run whose whole trace is kept in memory holds at \
                      most {} (hw-bridge run --json, --csv and --record-dir stream any \
                      length up to {})",
-                    exp.samples,
+                    exp.samples(),
                     crate::experiment::MAX_TRACE_SAMPLES,
                     crate::experiment::MAX_SAMPLES
                 ),
             ));
         }
         let rows = if trace {
-            let ramp = cl.guard().limits().max_ramp_samples().min(exp.samples);
-            exp.samples.saturating_add(ramp)
+            let ramp = cl.guard().limits().max_ramp_samples().min(exp.samples());
+            exp.samples().saturating_add(ramp)
         } else {
             0
         };
-        let trace_buf = Trace::with_capacity(exp.ts, rows, cl.signal_names());
+        let trace_buf = Trace::with_capacity(exp.ts(), rows, cl.signal_names());
         Ok(Self {
-            metrics: StreamMetrics::new(exp.ts, exp.k_ss, exp.file.reference.as_step()),
+            metrics: StreamMetrics::new(exp.ts(), exp.k_ss(), exp.file().reference.as_step()),
             digest: Digest::new(),
             trace: trace_buf,
             traced: trace,
@@ -431,8 +431,14 @@ mod tests {
         for e in several() {
             let out = run(&e).unwrap();
             let t = &out.trace;
-            let batch =
-                metrics::compute(&t.e, &t.y, &t.u, e.ts, e.k_ss, e.file.reference.as_step());
+            let batch = metrics::compute(
+                &t.e,
+                &t.y,
+                &t.u,
+                e.ts(),
+                e.k_ss(),
+                e.file().reference.as_step(),
+            );
             let s = out.summary.metrics;
             assert_eq!(
                 alloc::format!("{s:?}"),
@@ -473,12 +479,12 @@ mod tests {
     fn row_csv_is_trace_csv() {
         let e = &several()[2];
         let mut cl = ClosedLoop::new_sim(e).unwrap();
-        let mut t = Trace::with_capacity(e.ts, e.samples, cl.signal_names());
+        let mut t = Trace::with_capacity(e.ts(), e.samples(), cl.signal_names());
         let mut lines = String::from(csv_header(cl.signal_names()).as_str());
         lines.push('\n');
         while let Some(r) = cl.step() {
             t.push(&r);
-            r.write_csv(&mut lines, e.ts).unwrap();
+            r.write_csv(&mut lines, e.ts()).unwrap();
             lines.push('\n');
         }
         let mut whole = String::new();

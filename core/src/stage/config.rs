@@ -201,9 +201,30 @@ pub struct StageConfig {
     pub creep_model: Option<super::creep::CreepParams>,
 }
 
+#[cfg(all(test, feature = "std"))]
+std::thread_local! {
+    /// How many times [`StageConfig::validate`] ran on this thread (the
+    /// "validated once" tests count them).
+    pub(crate) static VALIDATIONS: core::cell::Cell<usize> = const { core::cell::Cell::new(0) };
+}
+
 impl StageConfig {
+    /// The actuator range `(u_min_v, u_max_v)`, V: the keys given, the
+    /// preset's range for the others ([`super::sim::PS1H80_U_RANGE`],
+    /// [`super::nominal::NOMINAL_U_RANGE`]). Ordered once validated: the one
+    /// place that rule is checked and worded.
+    pub fn u_range(&self) -> (f64, f64) {
+        let (lo, hi) = match self.preset {
+            Preset::Ps1h80 => super::sim::PS1H80_U_RANGE,
+            Preset::Nominal => super::nominal::NOMINAL_U_RANGE,
+        };
+        (self.u_min_v.unwrap_or(lo), self.u_max_v.unwrap_or(hi))
+    }
+
     /// Checks every value.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        #[cfg(all(test, feature = "std"))]
+        VALIDATIONS.with(|n| n.set(n.get() + 1));
         for (name, v) in [("u_min_v", self.u_min_v), ("u_max_v", self.u_max_v)] {
             if let Some(x) = v
                 && !x.is_finite()
@@ -214,12 +235,16 @@ impl StageConfig {
                 ));
             }
         }
-        if let (Some(lo), Some(hi)) = (self.u_min_v, self.u_max_v)
-            && lo >= hi
-        {
+        let (lo, hi) = self.u_range();
+        if lo >= hi {
+            let given = if self.u_min_v.is_some() {
+                ""
+            } else {
+                ", the preset's"
+            };
             return Err(ConfigError::invalid(
                 "stage.u_max_v",
-                alloc::format!("must be above stage.u_min_v = {lo}, got {hi}"),
+                alloc::format!("must be above stage.u_min_v = {lo}{given}, got {hi}"),
             ));
         }
         if let Some(n) = self.noise_um

@@ -170,13 +170,60 @@ pub fn drive_open_loop(
     Ok(y)
 }
 
-/// Builds the stage a validated `[stage]` table describes, sampled every `ts`.
+/// Builds the simulated stage a `[stage]` table describes, sampled every
+/// `ts`: validated once, by the preset's constructor.
 pub fn build(cfg: &StageConfig, ts: f64) -> Result<Box<dyn Stage>, ConfigError> {
-    cfg.validate()?;
-    Ok(match cfg.preset {
-        Preset::Ps1h80 => Box::new(sim::SimStage::new(cfg, ts)?),
-        Preset::Nominal => Box::new(nominal::NominalStage::new(cfg, ts)?),
-    })
+    Ok(SimPlan::new(cfg, ts)?.into_stage())
+}
+
+/// A simulated stage built once, at rest, from a `[stage]` table (the one
+/// validation of that table): each run starts from a copy
+/// ([`SimPlan::stage`]), so no run validates or folds the stage again.
+#[derive(Clone, Debug)]
+pub struct SimPlan {
+    proto: SimProto,
+    info: StageInfo,
+}
+
+// One per experiment, never in an array: boxing the larger variant would
+// only add an allocation per run.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug)]
+enum SimProto {
+    Ps1h80(sim::SimStage),
+    Nominal(nominal::NominalStage),
+}
+
+impl SimPlan {
+    /// The stage of `cfg` sampled every `ts`, or the first value it refuses.
+    pub fn new(cfg: &StageConfig, ts: f64) -> Result<Self, ConfigError> {
+        let proto = match cfg.preset {
+            Preset::Ps1h80 => SimProto::Ps1h80(sim::SimStage::new(cfg, ts)?),
+            Preset::Nominal => SimProto::Nominal(nominal::NominalStage::new(cfg, ts)?),
+        };
+        let info = match &proto {
+            SimProto::Ps1h80(s) => s.info(),
+            SimProto::Nominal(s) => s.info(),
+        };
+        Ok(Self { proto, info })
+    }
+
+    /// The stage's fixed facts.
+    pub fn info(&self) -> StageInfo {
+        self.info
+    }
+
+    /// A fresh stage at rest: a copy of the one built.
+    pub fn stage(&self) -> Box<dyn Stage> {
+        self.clone().into_stage()
+    }
+
+    fn into_stage(self) -> Box<dyn Stage> {
+        match self.proto {
+            SimProto::Ps1h80(s) => Box::new(s),
+            SimProto::Nominal(s) => Box::new(s),
+        }
+    }
 }
 
 /// The small-signal static gain of the stage `cfg` describes, µm/V: what the

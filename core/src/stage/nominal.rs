@@ -37,6 +37,7 @@ impl NominalStage {
     /// The nominal plant of `cfg` (its `model`, default (2.2)) at rest.
     pub fn new(cfg: &StageConfig, ts: f64) -> Result<Self, ConfigError> {
         use super::HysteresisKind;
+        cfg.validate()?;
         if let Some(h) = cfg.hysteresis
             && h != HysteresisKind::None
         {
@@ -51,8 +52,8 @@ impl NominalStage {
                 "the nominal preset is the linear model (2.1); use preset = \"ps1h80\" for creep",
             ));
         }
+        // Validated with `cfg` when given; (2.2) is valid.
         let model = cfg.model.clone().unwrap_or_else(ArxModel::thesis);
-        model.validate("stage.model")?;
         let mut a = [0.0; MAX_ORDER];
         let mut b = [0.0; MAX_ORDER];
         a[..model.n()].copy_from_slice(&model.a);
@@ -70,10 +71,7 @@ impl NominalStage {
             hit: (0, 0.0),
             noise: cfg.noise_um.unwrap_or(0.0),
             rng: Rng::stream(cfg.seed, 1),
-            range: (
-                cfg.u_min_v.unwrap_or(NOMINAL_U_RANGE.0),
-                cfg.u_max_v.unwrap_or(NOMINAL_U_RANGE.1),
-            ),
+            range: cfg.u_range(),
         })
     }
 

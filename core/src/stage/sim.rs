@@ -566,8 +566,7 @@ impl SimStage {
                 "only the nominal preset is an ARX model (2.1); the ps1h80 stage is a physical chain (use preset = \"nominal\")",
             ));
         }
-        let lo = cfg.u_min_v.unwrap_or(PS1H80_U_RANGE.0);
-        let hi = cfg.u_max_v.unwrap_or(PS1H80_U_RANGE.1);
+        let (lo, hi) = cfg.u_range();
         if hi <= AMP_RANGE_V.0 {
             return Err(ConfigError::OutOfRange {
                 path: "stage.u_max_v".into(),
@@ -575,12 +574,6 @@ impl SimStage {
                 range: "(0, inf): the ps1h80 amplifier gives 0 to 150 V".into(),
                 equation: "",
             });
-        }
-        if lo >= hi {
-            return Err(ConfigError::invalid(
-                "stage.u_min_v",
-                alloc::format!("must be below stage.u_max_v = {hi}, got {lo}"),
-            ));
         }
         let v_max = HYSTERESIS_V_MAX;
         let kind = cfg.hysteresis.unwrap_or(HysteresisKind::PrandtlIshlinskii);

@@ -63,10 +63,10 @@ impl SimEvaluator {
         ranges: &[ParamRange],
         objective: Objective,
     ) -> Result<Self, ConfigError> {
-        let info = law_of(&exp.file)?;
+        let info = law_of(exp.file())?;
         check_ranges(info, ranges)?;
         Ok(Self {
-            reference: exp.file.reference.clone(),
+            reference: exp.file().reference.clone(),
             table: None,
             exp,
             info,
@@ -93,11 +93,7 @@ impl SimEvaluator {
         if !worth || len > SHARED_REFERENCE_MAX {
             return;
         }
-        let values = self.reference.samples(len, self.exp.ts);
-        self.exp.file.reference = ReferenceConfig::Samples {
-            values_um: Some(values),
-            file: None,
-        };
+        self.exp.tabulate_reference(len);
         self.table = Some(len);
     }
 
@@ -105,24 +101,22 @@ impl SimEvaluator {
     /// sure to reach it (`bound` = +∞: the whole run, the exact cost).
     fn run(&mut self, params: &[f64], bound: f64) -> Result<f64, EvalError> {
         self.last = None;
-        write_values(
-            &mut self.exp.file.controller,
-            self.info,
-            &self.ranges,
-            params,
-            self.exp.ts,
-        )
-        .map_err(|e| EvalError::Refused(e.to_string()))?;
-        // Only the controller table changed since the experiment was
-        // validated: `ClosedLoop::new_sim` builds (and so validates) the
-        // controller again, and the stage from the unchanged, validated
-        // `[stage]`. The cost needs the metrics only: no trace, no digest.
+        let mut table = self.exp.file().controller.clone();
+        write_values(&mut table, self.info, &self.ranges, params, self.exp.ts())
+            .map_err(|e| EvalError::Refused(e.to_string()))?;
+        // The one validation of the new values: the law is built here, for
+        // the simulated stage's range; the loop starts from copies of it and
+        // of the stage built when the experiment was validated.
+        self.exp
+            .set_controller(table)
+            .map_err(|e| EvalError::Refused(e.to_string()))?;
+        // The cost needs the metrics only: no trace, no digest.
         let mut cl =
             ClosedLoop::new_sim(&self.exp).map_err(|e| EvalError::Refused(e.to_string()))?;
-        let need = self.exp.samples + cl.preview() + 1;
+        let need = self.exp.samples() + cl.preview() + 1;
         if self.table.is_none_or(|len| len < need) {
             let had = self.table;
-            self.share_reference(need.max(self.exp.samples + 64));
+            self.share_reference(need.max(self.exp.samples() + 64));
             if self.table != had {
                 cl = ClosedLoop::new_sim(&self.exp)
                     .map_err(|e| EvalError::Refused(e.to_string()))?;
@@ -130,15 +124,15 @@ impl SimEvaluator {
         }
         let exp = &self.exp;
         // The metrics see the experiment's own reference (a step's figures).
-        let mut m = StreamMetrics::new(exp.ts, exp.k_ss, self.reference.as_step());
+        let mut m = StreamMetrics::new(exp.ts(), exp.k_ss(), self.reference.as_step());
         let check = bound < f64::INFINITY;
         // Σe² over the steady-state samples so far, as `m` sums it, and how
         // many steady-state samples the whole run has (RMSTE's bound).
         let mut sum_e2_ss = 0.0;
-        let n_ss = exp.samples.saturating_sub(exp.k_ss);
+        let n_ss = exp.samples().saturating_sub(exp.k_ss());
         loop {
             if let Some(row) = cl.step() {
-                if check && row.k >= exp.k_ss && row.phase == crate::runner::Phase::Run {
+                if check && row.k >= exp.k_ss() && row.phase == crate::runner::Phase::Run {
                     sum_e2_ss += row.e * row.e;
                 }
                 m.push(&row);

@@ -212,7 +212,8 @@ enum DoneKind {
         run: u32,
         name: String,
         value: f64,
-        result: Result<ParamChange, ConfigError>,
+        /// The change, and the experiment with its new table (validated).
+        result: Result<(ParamChange, Box<Experiment>), ConfigError>,
     },
     Summarised {
         run: u32,
@@ -242,7 +243,12 @@ impl Job {
                 value,
             } => {
                 // An integer parameter arrives as a whole f64: core's reader takes it.
-                let result = prepare_param(&exp, &info, &name, Value::Float(value));
+                let mut exp = exp;
+                let result =
+                    prepare_param(&exp, &info, &name, Value::Float(value)).and_then(|change| {
+                        exp.set_controller(change.table().clone())?;
+                        Ok((change, exp))
+                    });
                 DoneKind::Prepared {
                     seq,
                     run,
@@ -279,19 +285,12 @@ fn build_live(
     stage: Box<dyn Stage>,
     sim: bool,
 ) -> Result<Box<Live>, (ConfigError, Box<dyn Stage>)> {
-    let stage = if sim {
-        match stage::build(&q.exp.file.stage, q.exp.ts) {
-            Ok(s) => s,
-            Err(e) => return Err((e, stage)),
-        }
-    } else {
-        stage
-    };
+    let stage = if sim { q.exp.sim_stage() } else { stage };
     let cl = ClosedLoop::try_new(&q.exp, stage)?;
     let cols = 4 + cl.signal_names().len();
     // Untraced: the board keeps no trace; the metrics and the digest stream.
     let lp = Loop::untraced_from(cl, &q.exp);
-    let period_us = (libm::round(q.exp.ts * 1e6) as u64).max(1);
+    let period_us = (libm::round(q.exp.ts() * 1e6) as u64).max(1);
     Ok(Box::new(Live {
         info: q.info.clone(),
         exp: q.exp.clone(),
@@ -416,7 +415,7 @@ impl Board {
     pub fn tick_period_ns(&self) -> u32 {
         match &self.holder {
             Holder::Run(l) => {
-                let ns = libm::round(l.exp.ts * 1e9);
+                let ns = libm::round(l.exp.ts() * 1e9);
                 if ns >= 1.0 && ns <= f64::from(u32::MAX) {
                     ns as u32
                 } else {
@@ -644,8 +643,8 @@ impl Board {
                         run,
                         owner: self.client,
                         controller_kind: exp.controller_kind(),
-                        samples: exp.samples as u64,
-                        ts_s: exp.ts,
+                        samples: exp.samples() as u64,
+                        ts_s: exp.ts(),
                     };
                     self.waiting.push_back(Queued { info, exp: *exp });
                     self.send_queue();
@@ -687,7 +686,8 @@ impl Board {
                 value,
                 result,
             } => {
-                let Ok(mut change) = result.map_err(|e| self.send(&lab::refusal(seq, &e))) else {
+                let Ok((mut change, exp)) = result.map_err(|e| self.send(&lab::refusal(seq, &e)))
+                else {
                     return;
                 };
                 let Holder::Run(l) = &mut self.holder else {
@@ -698,7 +698,6 @@ impl Board {
                     self.send(&error(seq, ErrorCode::NotFound, "", "the run has ended"));
                     return;
                 }
-                let table = change.table().clone();
                 match l.lp.closed_loop_mut().apply(&mut change) {
                     Applied::Refused => {
                         self.send(&error(
@@ -709,7 +708,7 @@ impl Board {
                         ));
                     }
                     applied => {
-                        l.exp.file.controller = table;
+                        l.exp = *exp;
                         let m = ServerMsg::ParamSet {
                             run,
                             name,
@@ -746,13 +745,13 @@ impl Board {
     /// `min_ts_s`; a simulated one runs any).
     fn fits(&self, exp: Box<Experiment>) -> Result<Box<Experiment>, ConfigError> {
         if let stage::StageTiming::HostPaced { min_ts_s } = self.info.timing
-            && exp.ts < min_ts_s * (1.0 - 1e-12)
+            && exp.ts() < min_ts_s * (1.0 - 1e-12)
         {
             return Err(ConfigError::invalid(
                 "run.sample_time_s",
                 format!(
                     "{} s is shorter than this board serves: at least {} s ({} kHz at most)",
-                    exp.ts,
+                    exp.ts(),
                     min_ts_s,
                     1e-3 / min_ts_s
                 ),

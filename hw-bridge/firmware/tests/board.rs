@@ -215,13 +215,13 @@ fn the_golden_run_on_the_board_gives_the_golden_digest() {
     );
     h.load_and_start(GOLDEN);
     let exp = Experiment::new(ExperimentFile::parse(GOLDEN).unwrap()).unwrap();
-    let j = h.run_to_summary(exp.samples + 2000);
+    let j = h.run_to_summary(exp.samples() + 2000);
     assert_eq!(j["digest"], golden_digest(), "{j}");
-    assert_eq!(j["samples"], exp.samples);
+    assert_eq!(j["samples"], exp.samples());
     assert!(j["timing"]["rate_hz"].as_f64().unwrap() == 2000.0, "{j}");
     let rows = h.rows();
     // The run's rows, then the ramp to safe after its end.
-    assert!(rows.len() >= exp.samples, "{} rows", rows.len());
+    assert!(rows.len() >= exp.samples(), "{} rows", rows.len());
     for (i, (k, _)) in rows.iter().enumerate() {
         assert_eq!(*k, i as u64);
     }

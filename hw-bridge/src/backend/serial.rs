@@ -417,8 +417,8 @@ impl SerialStage {
         exp: &Experiment,
         opts: &SerialOptions,
     ) -> Result<Self, BridgeError> {
-        let mut info = stage_limits(&exp.file.stage);
-        let ts = exp.ts;
+        let mut info = stage_limits(&exp.file().stage);
+        let ts = exp.ts();
         let path = lock(&link)
             .map(|l| l.path.clone())
             .map_err(|e| BridgeError::Other(e.to_string()))?;
@@ -737,7 +737,7 @@ mod tests {
             let serial = run_serial(&emu.path, &exp);
             let sim = runner::run(&exp).unwrap();
             assert_eq!(serial.stopped, None, "{name}");
-            assert_eq!(serial.summary.samples, exp.samples);
+            assert_eq!(serial.summary.samples, exp.samples());
             assert_eq!(serial.summary.digest, sim.summary.digest, "{name}");
             assert_eq!(serial.summary.stage, "serial");
             // The host closing the device ends the emulator.
@@ -848,12 +848,15 @@ mod tests {
         l.stage_mut().park().unwrap();
         let out = l.finish();
         assert_eq!(out.stopped, None, "{:?}", out.summary.warnings);
-        assert_eq!(out.summary.samples, exp.samples);
+        assert_eq!(out.summary.samples, exp.samples());
         assert!(out.summary.metrics.itae.is_finite());
         let c = link.lock().unwrap().counters();
         println!(
             "streaming at 2 kHz: {} samples, {} skipped, {} held, {} bad",
-            exp.samples, c.skipped, c.held, c.frames_bad
+            exp.samples(),
+            c.skipped,
+            c.held,
+            c.frames_bad
         );
         assert_eq!(c.frames_bad, 0);
     }

@@ -332,7 +332,7 @@ impl Hub {
             }
             ClientMsg::Load { text } => match Self::admit(&st, seq, &text) {
                 Ok(exp) => {
-                    let samples = exp.samples as u64;
+                    let samples = exp.samples() as u64;
                     let kind = exp.controller_kind();
                     self.enqueue(st, id, exp, None, kind, samples);
                     ServerMsg::Ack { seq }
@@ -434,13 +434,13 @@ impl Hub {
                         );
                     }
                 };
-                let spec = match req.spec(&exp.file) {
+                let spec = match req.spec(exp.file()) {
                     Ok(s) => s,
                     Err(e) => return lab::refusal(seq, &e),
                 };
                 // Every particle, and the tuned file's closing run.
                 let runs = spec.pso.population * (spec.pso.iterations + 1) + 1;
-                let total = exp.samples.saturating_mul(runs);
+                let total = exp.samples().saturating_mul(runs);
                 if total > MAX_SAMPLES {
                     return error(
                         seq,
@@ -449,7 +449,7 @@ impl Hub {
                         &format!(
                             "{runs} runs of {} samples: a tuning on the stage holds at most \
                              {MAX_SAMPLES} samples in all, as one run does (one hour at 20 kHz)",
-                            exp.samples
+                            exp.samples()
                         ),
                     );
                 }
@@ -520,7 +520,7 @@ impl Hub {
             owner,
             controller_kind,
             samples,
-            ts_s: exp.ts,
+            ts_s: exp.ts(),
         };
         st.queue.push_back(Queued { info, exp, tune });
         let q = Self::queue_msg(&st);
@@ -567,8 +567,8 @@ impl Hub {
         info: RunInfo,
         exp: Experiment,
     ) -> Option<live::Outcome> {
-        let samples = exp.samples as u64;
-        let ts_s = exp.ts;
+        let samples = exp.samples() as u64;
+        let ts_s = exp.ts();
         let plan = Plan {
             exp,
             backend: self.cfg.backend.clone(),
@@ -756,7 +756,7 @@ impl Hub {
                 hub: Arc::clone(&hub),
                 handle: handle.clone(),
                 info: info.clone(),
-                file: exp.file.clone(),
+                file: exp.file().clone(),
                 ranges: spec.ranges.clone(),
                 objective: spec.objective,
                 best: None,
@@ -777,7 +777,7 @@ impl Hub {
                     Flow::Continue
                 }
             };
-            let tuned = tune::tune_with(&exp.file, &spec, &mut eval, &mut progress)
+            let tuned = tune::tune_with(exp.file(), &spec, &mut eval, &mut progress)
                 .map_err(crate::tune::tune_error)?;
             // The tuned file, once more on the stage, for its figures; after
             // a Stop, no further run: the figures of the best particle's run

@@ -143,7 +143,9 @@ impl Controls {
         }
         // An integer parameter arrives as a whole f64: core's reader takes it.
         let change = prepare_param(&q.exp, &self.info, name, Value::Float(value))?;
-        q.exp.file.controller = change.table().clone();
+        // The experiment keeps the table (the base of the next change),
+        // validated for its simulated stage; refused, nothing was sent.
+        q.exp.set_controller(change.table().clone())?;
         if q.tx.push(change).is_err() {
             return Err(ConfigError::invalid(
                 format!("controller.{name}"),
@@ -348,7 +350,7 @@ impl LiveRun {
             .collect();
         columns.extend(signals.iter().map(|s| s.to_string()));
         let exp_json: serde_json::Value =
-            serde_json::from_str(&exp.file.to_json()).unwrap_or(serde_json::Value::Null);
+            serde_json::from_str(&exp.file().to_json()).unwrap_or(serde_json::Value::Null);
         let (recorder, record) = match &plan.record_dir {
             Some(dir) => {
                 let label = format!("{}-{}", plan.record_tag, exp.controller_kind());
@@ -359,7 +361,7 @@ impl LiveRun {
                     "paced": plan.paced,
                 });
                 let (r, s) =
-                    Recorder::start(dir, &label, &record::csv_columns(signals), exp.ts, meta)
+                    Recorder::start(dir, &label, &record::csv_columns(signals), exp.ts(), meta)
                         .map_err(|e| BridgeError::Other(e.to_string()))?;
                 (Some(r), Some(s))
             }
@@ -368,7 +370,7 @@ impl LiveRun {
         // One second of telemetry rows; a consumer that falls further behind
         // loses telemetry (counted), never recorded samples.
         let width = columns.len();
-        let rows = ((1.0 / exp.ts).ceil() as usize).clamp(4096, 1 << 18);
+        let rows = ((1.0 / exp.ts()).ceil() as usize).clamp(4096, 1 << 18);
         let (telemetry_tx, telemetry) = rtrb::RingBuffer::<f64>::new(rows * width);
         let (events_tx, events) = rtrb::RingBuffer::new(64);
         let (params_tx, params_rx) = rtrb::RingBuffer::new(4);
@@ -404,7 +406,7 @@ impl LiveRun {
             watchdog_late_ns: 0,
             trip_seen: false,
         };
-        let period = Duration::from_secs_f64(exp.ts);
+        let period = Duration::from_secs_f64(exp.ts());
         let cfg = if plan.paced {
             RtConfig::paced(period)
         } else {
@@ -421,7 +423,7 @@ impl LiveRun {
             telemetry,
             events,
             recorder,
-            ts: exp.ts,
+            ts: exp.ts(),
             watchdog_ms: plan.watchdog.map_or(0, |w| w.as_millis()),
         })
     }

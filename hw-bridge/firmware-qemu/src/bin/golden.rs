@@ -38,7 +38,7 @@ fn main() -> ! {
     fw::print_image_size();
     hprintln!("heap_peak_bytes: {}", fw::heap_peak());
     hprintln!("stack_peak_bytes: {}", fw::stack_peak());
-    let ok = s.trips.is_empty() && s.samples == exp.samples;
+    let ok = s.trips.is_empty() && s.samples == exp.samples();
     if !ok {
         hprintln!("firmware: the run stopped early: {:?}", s.warnings);
     }

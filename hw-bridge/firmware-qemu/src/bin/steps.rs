@@ -37,7 +37,7 @@ use piezolab_core::error::ConfigError;
 use piezolab_core::experiment::Experiment;
 use piezolab_core::params::Value;
 use piezolab_core::runner::{ClosedLoop, Digest, Sink};
-use piezolab_core::stage::{self, Stage, StageError, StageInfo};
+use piezolab_core::stage::{Stage, StageError, StageInfo};
 use piezolab_firmware_qemu as fw;
 
 /// Ticks spent inside the simulated stage so far (wrapping).
@@ -118,7 +118,7 @@ fn measure(kind: &str, memory: Option<i64>) -> Result<Measured, ConfigError> {
         file.controller.insert("memory".to_string(), Value::Int(n));
     }
     let exp = Experiment::new(file)?;
-    let inner = stage::build(&exp.file.stage, exp.ts)?;
+    let inner = exp.sim_stage();
     let timed = Timed {
         inner,
         read_end: 0,
@@ -150,7 +150,7 @@ fn measure(kind: &str, memory: Option<i64>) -> Result<Measured, ConfigError> {
         digest,
         heap: fw::heap_peak() - before,
         stack: fw::stack_peak(),
-        ok: cl.trip_info().is_none() && cl.run_rows() == exp.samples,
+        ok: cl.trip_info().is_none() && cl.run_rows() == exp.samples(),
     })
 }
 
