@@ -52,9 +52,10 @@ use crate::backend::serial::ts_ns;
 /// Options of `hw-bridge emulate-stage`.
 #[derive(clap::Args, Debug)]
 pub struct EmulateArgs {
-    /// The simulated stage's preset, at its defaults.
-    #[arg(long, value_name = "ps1h80 | nominal", value_parser = parse_preset, conflicts_with = "stage")]
-    pub preset: Option<Preset>,
+    /// The simulated stage's preset, at its defaults (read by core's
+    /// `Preset::parse`, which words the refusal).
+    #[arg(long, value_name = "ps1h80 | nominal", conflicts_with = "stage")]
+    pub preset: Option<String>,
     /// Emulate the stage of this experiment file's `[stage]` table (TOML or
     /// JSON): exactly the stage its sim run uses.
     #[arg(long, value_name = "FILE")]
@@ -72,14 +73,6 @@ pub struct EmulateArgs {
     /// Test knob: write a garbage burst before every Nth batch of replies.
     #[arg(long, hide = true, value_name = "N")]
     pub inject_garbage: Option<u32>,
-}
-
-fn parse_preset(s: &str) -> Result<Preset, String> {
-    match s {
-        "ps1h80" => Ok(Preset::Ps1h80),
-        "nominal" => Ok(Preset::Nominal),
-        _ => Err("expected ps1h80 or nominal".into()),
-    }
 }
 
 /// What the emulator plays.
@@ -398,7 +391,10 @@ pub fn main(args: EmulateArgs) -> Result<(), BridgeError> {
         }
         None => (
             StageConfig {
-                preset: args.preset.unwrap_or_default(),
+                preset: match &args.preset {
+                    Some(name) => Preset::parse(name, "--preset")?,
+                    None => Preset::default(),
+                },
                 ..StageConfig::default()
             },
             None,
@@ -432,10 +428,7 @@ pub fn main(args: EmulateArgs) -> Result<(), BridgeError> {
             source,
         })?;
     drop(out);
-    let preset = match opts.stage.preset {
-        Preset::Ps1h80 => "ps1h80",
-        Preset::Nominal => "nominal",
-    };
+    let preset = opts.stage.preset.name();
     eprintln!(
         "hw-bridge: emulate-stage: sim:{preset} on {path}, {} values, {}",
         match opts.encoding {

@@ -417,7 +417,10 @@ fn a_real_device_answers() {
 #[test]
 fn emulate_stage_refuses_bad_input() {
     let line = common::refused(&["emulate-stage", "--preset", "ps2"]);
-    assert!(line.contains("expected ps1h80 or nominal"), "{line}");
+    assert!(
+        line.contains("--preset: unknown preset \"ps2\" (expected one of: ps1h80, nominal)"),
+        "{line}"
+    );
     let line = common::refused(&["emulate-stage", "--stage", "/nonexistent/x.toml"]);
     assert!(line.contains("/nonexistent/x.toml"), "{line}");
     let bad = common::file("bad.toml", "[stage]\nnoise_um = -1.0\n");

@@ -14,7 +14,7 @@ import { changed } from "./panels.js";
 import { animate, draw, finishAnim, hit, labelOf, runNow, showRun, stopAnim, togglePause } from "./runs.js";
 import { everyLaw, keep, renderCompare, teacherScenario } from "./compare.js";
 import { cancelTune, stageTuneProgress, stageTuneResult, tune, tuneOnStage } from "./tuning.js";
-import { analyze, applyFileText, exportCsv, identify, identifyCsv, openFile, saveAs, setupLessons, share, sweep, unavailable } from "./tools.js";
+import { analyze, applyFileText, exportCsv, identify, identifyCsv, openFile, saveAs, setupLessons, share, sweep } from "./tools.js";
 import { setupTabs, showTab } from "./tabs.js";
 import { timeOf } from "./measures.js";
 
@@ -154,10 +154,6 @@ async function boot() {
   $("#version").textContent = `core ${core.version()}`;
   document.body.dataset.ready = "1";
   window.piezolab.readyMs = performance.now();
-  app.features = await app.engine.call("features");
-  if (!app.features.tune) unavailable($("#tune-out"), "PSO tuning (Sec. 4.4.3)");
-  if (!app.features.identify) unavailable($("#ident-out"), "Identification (Sec. 2.3.2)");
-  if (!app.features.analyze) unavailable($("#analysis-out"), "Closed-loop analysis (poles, Bode of W_c)");
   await runNow();
   await teacherScenario();
   setupLessons();

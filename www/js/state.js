@@ -37,8 +37,6 @@ export const app = {
   fields: new Map(),
   /** The pending run of "run on every change". */
   autoTimer: null,
-  /** What the worker's core offers. */
-  features: { tune: false, identify: false, analyze: false },
 };
 
 /** The law of the registry named `kind`. */

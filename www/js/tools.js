@@ -11,11 +11,6 @@ import { runNow } from "./runs.js";
 import { showTab } from "./tabs.js";
 import { $, app, clone, status } from "./state.js";
 
-/** Says in `box` that a feature's API is not in this build. */
-export function unavailable(box, what) {
-  box.replaceChildren(el("p", { class: "unavailable", text: `${what} is not available in this build yet: the lab shows it as soon as the core's API is in the wasm build.` }));
-}
-
 // ---------------------------------------------------------------- sweep
 
 /** Sweeps the panels' stage, or one copy of it per hysteresis model, and draws y against u. */
@@ -51,7 +46,6 @@ const orders = () => ({ n: Number($("#id-n").value), m: Number($("#id-m").value)
 /** Identifies the panels' stage (Sec. 2.3.2). */
 export async function identify() {
   const box = $("#ident-out");
-  if (!app.features.identify) return unavailable(box, "Identification (Sec. 2.3.2)");
   box.replaceChildren(el("p", { text: "Identifying…" }));
   const exp = app.exp;
   try {
@@ -95,7 +89,6 @@ function showIdent(r, source) {
 /** Identifies a model from a measured CSV (`t_s,u_v,y_um`). */
 export async function identifyCsv(file) {
   const box = $("#ident-out");
-  if (!app.features.identify) return unavailable(box, "Identification (Sec. 2.3.2)");
   try {
     showIdent(await app.engine.call("identifyCsv", { csv: await file.text(), ...orders() }), file.name);
   } catch (err) {
@@ -119,7 +112,6 @@ function facts(title, o) {
 /** The analysis tab: poles, Bode of W_c, error dynamics, Theorems 3.1 and 3.3. */
 export async function analyze() {
   const box = $("#analysis-out");
-  if (!app.features.analyze) return unavailable(box, "Closed-loop analysis (poles, Bode of W_c)");
   if (!app.valid) return box.replaceChildren(el("p", { class: "error", text: "The experiment is refused: fix it first." }));
   try {
     const a = await app.engine.call("analyze", { text: JSON.stringify(app.exp), epsilon_um: Number($("#an-eps").value) || 0 });

@@ -6,7 +6,6 @@ import { fmt, linePlot } from "./plots.js";
 import { changed } from "./panels.js";
 import { runNow } from "./runs.js";
 import { showTab } from "./tabs.js";
-import { unavailable } from "./tools.js";
 import { $, app } from "./state.js";
 
 /** This section's own state: the tuning running in the worker, and the one this page queued on the stage ({hist, objective, run}). */
@@ -68,7 +67,6 @@ export function stageTuneResult(m) {
 /** Runs the swarm in the worker, with progress and a convergence plot. */
 export async function tune() {
   const box = $("#tune-out");
-  if (!app.features.tune) return unavailable(box, "PSO tuning (Sec. 4.4.3)");
   if (!app.valid) return box.replaceChildren(el("p", { class: "error", text: "The experiment is refused: fix it first." }));
   const opts = options();
   const hist = [];

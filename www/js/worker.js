@@ -52,17 +52,6 @@ function buffers(cols) {
 const yieldNow = () => new Promise((r) => setTimeout(r, 0));
 
 const ops = {
-  async features() {
-    return {
-      value: {
-        version: core.version(),
-        tune: typeof core.Tuner === "function",
-        identify: typeof core.identify === "function",
-        analyze: typeof core.analyze === "function",
-      },
-    };
-  },
-
   // An instant run: summary, every column, wall time of the core's run.
   async run({ text }) {
     const t0 = performance.now();
