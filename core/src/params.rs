@@ -972,6 +972,26 @@ pub struct SignalSpec {
     pub plot: Plot,
 }
 
+impl SignalSpec {
+    /// A signal drawn in a small panel of its own (its group is its name).
+    pub const fn panel(
+        name: &'static str,
+        symbol: &'static str,
+        unit: &'static str,
+        equation: &'static str,
+        doc: &'static str,
+    ) -> Self {
+        Self {
+            name,
+            symbol,
+            unit,
+            equation,
+            doc,
+            plot: Plot::Panel { group: name },
+        }
+    }
+}
+
 const fn sig(
     name: &'static str,
     symbol: &'static str,
@@ -979,21 +999,15 @@ const fn sig(
     equation: &'static str,
     doc: &'static str,
 ) -> SignalSpec {
-    SignalSpec {
-        name,
-        symbol,
-        unit,
-        equation,
-        doc,
-        plot: Plot::Panel { group: name },
-    }
+    SignalSpec::panel(name, symbol, unit, equation, doc)
 }
 
-/// Every signal name the laws of [`crate::control::LAWS`] use, once (a name
-/// means the same thing in every law that has it). The pseudo MPC's
-/// `r_1` … `r_20` are the family `r_N` ([`signal_spec`]).
+/// The signal names that mean the same thing in every law that has them,
+/// once. A name whose meaning is a law's own (the sliding variable `s`,
+/// defined by each sliding-mode law differently) is not here: the law
+/// declares it in its registry entry ([`crate::control::LawInfo::signal_specs`]).
+/// The pseudo MPC's `r_1` … `r_20` are the family `r_N` ([`signal_spec`]).
 static SIGNALS: &[SignalSpec] = &[
-    sig("s", "S_k", "µm", "", "the sliding variable of the law"),
     sig(
         "p_hat",
         "p̂_k",
@@ -1005,23 +1019,23 @@ static SIGNALS: &[SignalSpec] = &[
         "epsilon",
         "ε_k",
         "µm",
-        "(3.26)",
-        "the integral term of the sliding variable",
+        "(3.24)",
+        "the integral of the error in the sliding variable: ε_k = ε_{k−1} + K_I Ts e_k",
     ),
     sig("u_sw", "", "V", "(3.7)", "the switching term's share of u"),
     sig(
         "lambda_var",
-        "λ_k",
-        "",
-        "",
-        "the variable coefficient of the sliding surface",
+        "Λ_k",
+        "µm",
+        "(4.38)",
+        "the fractional variable Λ_k = e_k + Ξ_k, whose increment is the sliding variable",
     ),
     sig(
         "foi",
-        "ξ_k",
-        "",
+        "Ξ_k",
+        "µm",
         "(4.39)",
-        "the fractional-order integral term",
+        "the fractional-order integral of the error, scaled by K_I",
     ),
     sig(
         "ki_fuzzy",
@@ -1085,8 +1099,20 @@ const R_FAMILY: SignalSpec = SignalSpec {
     )
 };
 
-/// The spec of the signal `name`, with `name` as its name; `None` for a name
-/// no law uses (a test checks that every law's signals have one).
+/// The spec of the signal `name` of the law `law`: the law's own
+/// ([`crate::control::LawInfo::signal_specs`]) if it declares one, else the
+/// shared one ([`signal_spec`]); `None` for a name neither knows (a test
+/// checks that every law's signals have one).
+pub fn law_signal_spec(law: &crate::control::LawInfo, name: &'static str) -> Option<SignalSpec> {
+    law.signal_specs
+        .iter()
+        .find(|s| s.name == name)
+        .copied()
+        .or_else(|| signal_spec(name))
+}
+
+/// The shared spec of the signal `name` (one that means the same in every
+/// law), with `name` as its name; `None` for a name no law shares.
 pub fn signal_spec(name: &'static str) -> Option<SignalSpec> {
     if let Some(s) = SIGNALS.iter().find(|s| s.name == name) {
         return Some(*s);
@@ -1462,10 +1488,16 @@ mod field_tests {
     fn every_law_signal_has_a_spec() {
         for l in crate::control::LAWS {
             for n in l.signals {
-                let s = signal_spec(n).unwrap_or_else(|| panic!("{}: signal {n}", l.kind));
+                let s = law_signal_spec(l, n).unwrap_or_else(|| panic!("{}: signal {n}", l.kind));
                 assert_eq!(s.name, *n);
                 let on_e = matches!(s.plot, Plot::ErrorUpper | Plot::ErrorLower);
                 assert_eq!(on_e, n.starts_with("zone_"), "{n}");
+                assert!(!s.doc.is_empty(), "{}: {n}", l.kind);
+            }
+            // A law's own spec is of a signal it has, and not a shared name.
+            for s in l.signal_specs {
+                assert!(l.signals.contains(&s.name), "{}: {}", l.kind, s.name);
+                assert_eq!(signal_spec(s.name), None, "{}: {}", l.kind, s.name);
             }
         }
         assert_eq!(
@@ -1474,6 +1506,33 @@ mod field_tests {
         );
         assert_eq!(signal_spec("r_").map(|s| s.name), None);
         assert_eq!(signal_spec("nonsense"), None);
+    }
+
+    /// Each sliding-mode law's `s` is its own sliding variable, with the
+    /// thesis's equation: (3.1), (3.23), (3.63), (4.45); no shared `s`.
+    #[test]
+    fn each_sliding_variable_has_its_equation() {
+        assert_eq!(signal_spec("s"), None);
+        let s_of = |kind: &str| {
+            let l = crate::control::law(kind).unwrap();
+            law_signal_spec(l, "s").unwrap()
+        };
+        let want = [
+            ("dsmc", "(3.1)", "µm"),
+            ("dismc", "(3.23)", "µm"),
+            ("ppf-dsmc", "(3.63)", ""),
+            ("dfismc", "(4.45)", "µm"),
+        ];
+        for (kind, eq, unit) in want {
+            let s = s_of(kind);
+            assert_eq!((s.equation, s.unit, s.symbol), (eq, unit, "S_k"), "{kind}");
+        }
+        let with_s: Vec<_> = crate::control::LAWS
+            .iter()
+            .filter(|l| l.signals.contains(&"s"))
+            .map(|l| l.kind)
+            .collect();
+        assert_eq!(with_s, want.map(|w| w.0));
     }
 
     /// Every integer a spec states is one a JS number holds exactly: the lab

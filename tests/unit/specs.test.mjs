@@ -3,7 +3,7 @@
 
 import { test } from "node:test";
 import assert from "node:assert/strict";
-import { fieldOptions, messageTarget, referenceSpecs, signalLayout, signalsByName, specHint } from "../../www/js/specs.js";
+import { fieldOptions, messageTarget, referenceSpecs, signalLayout, signalsOf, specHint } from "../../www/js/specs.js";
 
 const real = (name, unit, extra = {}) => ({
   name,
@@ -88,9 +88,19 @@ test("a message goes to its field, the nearest one above it, or its panel", () =
 
 const sig = (name, plot, unit = "µm", equation = "") => ({ name, symbol: "", unit, equation, doc: "d", plot });
 const panel = (group) => ({ type: "panel", group });
-const byName = signalsByName({
-  "ppf-dsmc": [sig("s", panel("s")), sig("mu", panel("mu")), sig("zone_upper", { type: "error-upper" }, "µm", "(3.50)–(3.61)"), sig("zone_lower", { type: "error-lower" })],
+const perLaw = {
+  "ppf-dsmc": [sig("s", panel("s"), "", "(3.63)"), sig("mu", panel("mu")), sig("zone_upper", { type: "error-upper" }, "µm", "(3.50)–(3.61)"), sig("zone_lower", { type: "error-lower" })],
   "pseudo-mpc": [sig("r_1", panel("r")), sig("r_2", panel("r")), sig("p_hat", panel("p_hat")), sig("u_ff", panel("u_ff"), "V")],
+  dsmc: [sig("s", panel("s"), "µm", "(3.1)"), sig("p_hat", panel("p_hat"))],
+};
+const byName = new Map([...signalsOf(perLaw, "ppf-dsmc"), ...signalsOf(perLaw, "pseudo-mpc")]);
+
+test("a law's signals are its own: each law's s keeps its equation and unit", () => {
+  assert.equal(signalsOf(perLaw, "dsmc").get("s").equation, "(3.1)");
+  assert.equal(signalsOf(perLaw, "ppf-dsmc").get("s").equation, "(3.63)");
+  assert.deepEqual(signalLayout(["s"], signalsOf(perLaw, "ppf-dsmc")).groups, [{ group: "s", members: ["s"], unit: "" }]);
+  assert.deepEqual(signalLayout(["s"], signalsOf(perLaw, "dsmc")).groups, [{ group: "s", members: ["s"], unit: "µm" }]);
+  assert.equal(signalsOf(perLaw, "no-such-law").size, 0);
 });
 
 test("the zone bounds go on the error panel, with core's equation", () => {

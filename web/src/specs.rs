@@ -1,5 +1,5 @@
 //! The specs of the experiment file's fixed tables and of the laws' signals,
-//! forwarded from core (`params::STAGE_FIELDS`, `params::signal_spec`, …):
+//! forwarded from core (`params::STAGE_FIELDS`, `params::law_signal_spec`, …):
 //! the lab builds its stage and reference panels and draws each signal from
 //! these, as it builds the controller panel from `laws()`; it guesses nothing
 //! from a key's or a signal's name.
@@ -45,7 +45,7 @@ pub fn signal_specs_native() -> Vec<(&'static str, Vec<SignalSpec>)> {
                 .signals
                 .iter()
                 .map(|&n| {
-                    params::signal_spec(n).unwrap_or(SignalSpec {
+                    params::law_signal_spec(l, n).unwrap_or(SignalSpec {
                         name: n,
                         symbol: "",
                         unit: "",
@@ -92,6 +92,20 @@ mod tests {
             assert_eq!(specs.len(), l.signals.len(), "{kind}");
             assert!(specs.iter().all(|x| !x.doc.is_empty()), "{kind}");
         }
+    }
+
+    /// Each law's `s` crosses with that law's own equation.
+    #[test]
+    fn each_law_sends_its_own_sliding_variable() {
+        let s = signal_specs_native();
+        let eq = |kind: &str| {
+            let (_, specs) = s.iter().find(|(k, _)| *k == kind).expect("law");
+            specs.iter().find(|x| x.name == "s").expect("s").equation
+        };
+        assert_eq!(eq("dsmc"), "(3.1)");
+        assert_eq!(eq("dismc"), "(3.23)");
+        assert_eq!(eq("ppf-dsmc"), "(3.63)");
+        assert_eq!(eq("dfismc"), "(4.45)");
     }
 
     /// The chirp's rate fields reach the lab with their rate units.

@@ -7,7 +7,6 @@
 import { loadCore, Engine } from "./engine.js";
 import { TimePlots } from "./plots.js";
 import { decodeShare } from "./share.js";
-import { signalsByName } from "./specs.js";
 import { setupStage } from "./stage.js";
 import { $, app, clone, status } from "./state.js";
 import { changed } from "./panels.js";
@@ -34,7 +33,7 @@ app.engine = new Engine({ onPanic: panicked });
 app.laws = core.laws();
 app.choices = core.choices();
 app.fieldSpecs = core.fieldSpecs();
-app.signals = signalsByName(core.signalSpecs());
+app.signals = core.signalSpecs();
 app.exp = JSON.parse(core.defaultExperiment());
 app.plots = new TimePlots($("#plots"));
 app.compareOverlay = new TimePlots($("#compare-plots"), { syncKey: "compare" });
@@ -132,7 +131,7 @@ async function boot() {
     isValid: () => app.valid !== null,
     stopLocal: stopAnim,
     plots: app.plots,
-    draw: (cols, n, t) => draw(cols, n, t),
+    draw: (cols, n, t, kind) => draw(cols, n, t, false, kind),
     showRun,
     keep,
     labelOf,

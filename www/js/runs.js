@@ -4,18 +4,18 @@
 import { DECIMATE_BUCKETS, Decimator, COLORS, fmt, xyPlot } from "./plots.js";
 import { el } from "./form.js";
 import { fpsOf, labelOf as label, timeOf } from "./measures.js";
-import { signalLayout } from "./specs.js";
+import { signalLayout, signalsOf } from "./specs.js";
 import { $, app, clone, law, status } from "./state.js";
 
 /** A run's label: its law and first parameters. */
 export const labelOf = (e) => label(e, law(e.controller.kind));
 
-/** The plot panels of a run: y/y_d, e (with the PPF zone), u, the law's signals. */
-function panelsOf(cols, n, hideZero = false) {
+/** The plot panels of a run of the law `kind`: y/y_d, e (with the PPF zone), u, the law's signals. */
+function panelsOf(cols, n, hideZero, kind) {
   // A finished run leaves out signals that stayed exactly 0 (unused slots,
   // such as the r̂ of a low-order pseudo MPC); an animation keeps its panels.
   const names = Object.keys(cols.signals).filter((k) => !hideZero || cols.signals[k].subarray(0, n).some((v) => v !== 0));
-  const { zone, groups } = signalLayout(names, app.signals);
+  const { zone, groups } = signalLayout(names, signalsOf(app.signals, kind));
   const dashed = { color: "#777", dash: [4, 3] };
   const panels = [
     { id: "y", title: "Position: y and the reference y_d (µm)", unit: "µm", series: [{ label: "y_d", color: "#444", dash: [6, 4] }, { label: "y", color: COLORS[0] }] },
@@ -38,9 +38,9 @@ function panelsOf(cols, n, hideZero = false) {
   return { panels, data };
 }
 
-/** Draws the first `n` rows of a run's columns on the time plots. */
-export function draw(cols, n, t, hideZero = false) {
-  const { panels, data } = panelsOf(cols, n, hideZero);
+/** Draws the first `n` rows of a run's columns on the time plots; `kind`: the run's law (default the panels'). */
+export function draw(cols, n, t, hideZero = false, kind = app.exp.controller.kind) {
+  const { panels, data } = panelsOf(cols, n, hideZero, kind);
   data.t = t.subarray(0, n);
   app.plots.set(panels, data);
 }
@@ -108,7 +108,7 @@ export function showRun(r, e) {
   app.current = current;
   app.plots.xRange = null;
   app.plots.zoomed = false;
-  if (r.cols) draw(r.cols, n, current.t, true);
+  if (r.cols) draw(r.cols, n, current.t, true, r.summary.controller);
   if (r.cols && !$("#tab-loop").hidden) drawLoop(r.cols, n);
   const box = $("#metrics");
   let where = "";
@@ -208,8 +208,9 @@ export async function animate() {
       // Long runs draw a min/max envelope kept up to date sample by sample
       // (a few thousand points a series), so a frame costs the same with
       // 100k points on screen as with 1k.
-      if (a.dec) draw(a.dec.cols, a.dec.length(), a.dec.t);
-      else draw(a.cols, a.k, a.t);
+      const kind = a.e.controller.kind;
+      if (a.dec) draw(a.dec.cols, a.dec.length(), a.dec.t, false, kind);
+      else draw(a.cols, a.k, a.t, false, kind);
       a.frames.push({ at: now, k: a.k, drawMs: performance.now() - t0 });
       $("#progress-k").textContent = `${fmt(a.k * ts, 3)} s / ${fmt(a.n * ts, 3)} s`;
       if (a.ended) return finishAnim(a);

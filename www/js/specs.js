@@ -71,18 +71,20 @@ export function messageTarget(path, has) {
   return { panel: section || "run" };
 }
 
-/** Every law's signal specs (`signalSpecs()`) as one map by name: a name means the same in every law. */
-export function signalsByName(perLaw) {
-  const m = new Map();
-  for (const specs of Object.values(perLaw ?? {})) for (const s of specs) m.set(s.name, s);
-  return m;
+/**
+ * The signal specs of the law `kind` (from `signalSpecs()`, every law's) as
+ * a map by name: a law's own `s` (its sliding variable) has its own
+ * equation and unit, so the lookup is per law.
+ */
+export function signalsOf(perLaw, kind) {
+  return new Map((perLaw?.[kind] ?? []).map((s) => [s.name, s]));
 }
 
 /**
  * How a run's signals are drawn: `zone` ({upper, lower, equation}) when both
  * bounds of the prescribed performance zone are there (they go on the error
  * panel), and the other signals in `groups` ({group, members, unit}), one
- * small panel each, in the order the signals come. `byName`: signalsByName.
+ * small panel each, in the order the signals come. `byName`: signalsOf.
  */
 export function signalLayout(names, byName) {
   const spec = (n) => byName.get(n) ?? { name: n, unit: "", equation: "", plot: { type: "panel", group: n } };

@@ -27,7 +27,7 @@ const NO_WEBUSB = "This browser has no WebUSB (Firefox and Safari do not offer i
 
 /**
  * Wires the panel. `ctx` is the lab's side: {core, status, experiment(),
- * isValid(), stopLocal(), plots, draw(cols, n, t), showRun(r, e), keep(r),
+ * isValid(), stopLocal(), plots, draw(cols, n, t, kind), showRun(r, e), keep(r),
  * labelOf(e), timeOf(n, ts), showTab(name), cancelAutoRun(), tuneProgress(m),
  * tuneResult(m)}. Returns {connected(), tune(text, request), drivingLive(),
  * setParam(name, value), busy(), detach()}:
@@ -284,8 +284,9 @@ export function setupStage(ctx) {
     // Where each telemetry column goes.
     const dst = m.columns.map((c) => (c in BASE ? cols[BASE[c]] : cols.signals[c]));
     const mine = ours.has(m.run) || client?.runs().some((r) => r.run === m.run && r.owner === client.welcome?.client);
+    const kind = client?.runs().find((r) => r.run === m.run)?.controller_kind;
     live = {
-      run: m.run, n, ts, columns: m.columns, whole, cols, dst, signals,
+      run: m.run, kind, n, ts, columns: m.columns, whole, cols, dst, signals,
       dec: n > 2 * DECIMATE_BUCKETS ? new Decimator(n, DECIMATE_BUCKETS, ts, signals) : null,
       t: n > 2 * DECIMATE_BUCKETS ? null : ctx.timeOf(n, ts),
       k: 0, received: 0, dirty: false, ended: false, shown: true, trip: null, mine,
@@ -336,8 +337,8 @@ export function setupStage(ctx) {
     if (!l || l.ended) return;
     if (l.dirty && l.shown) {
       l.dirty = false;
-      if (l.dec) ctx.draw(l.dec.cols, l.dec.length(), l.dec.t);
-      else ctx.draw(l.cols, l.k, l.t);
+      if (l.dec) ctx.draw(l.dec.cols, l.dec.length(), l.dec.t, l.kind);
+      else ctx.draw(l.cols, l.k, l.t, l.kind);
     }
     $("#bridge-live").textContent = `run #${l.run}: ${fmt(l.k * l.ts, 4)} s of ${fmt(l.n * l.ts, 4)} s (${l.received} of ${l.n} samples received)${l.trip ? ` · tripped at sample ${l.trip.k}` : ""}`;
     requestAnimationFrame(frame);

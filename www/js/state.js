@@ -15,8 +15,8 @@ export const app = {
   choices: null,
   /** Core's specs of the stage and reference fields (`fieldSpecs()`). */
   fieldSpecs: null,
-  /** Core's signal specs, one map by name (specs.js `signalsByName`). */
-  signals: new Map(),
+  /** Core's signal specs of every law, `{kind: [spec]}` (specs.js `signalsOf` picks one law's). */
+  signals: {},
   /** The experiment on the panels. */
   exp: null,
   /** Core's validate() answer for `exp`, or null while it is refused. */

@@ -41,7 +41,7 @@ use super::{BuildContext, Controller, LawInfo, Sample};
 use crate::analysis::{Form, Linear, LinearContext};
 use crate::error::{ConfigError, Warning};
 use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
-use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, Value};
+use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, SignalSpec, Value};
 
 const KI: ParamSpec = ParamSpec::real(
     "ki",
@@ -84,6 +84,15 @@ const FUZZY: ParamSpec = ParamSpec {
     doc: "schedule K_I and α on |e_k| by the fuzzy block; true, false, or a [controller.fuzzy] table of membership centres/widths and rule columns (implies true)",
 };
 
+/// This law's own meaning of the signal `s`: its sliding variable (4.45).
+const SLIDING: SignalSpec = SignalSpec::panel(
+    "s",
+    "S_k",
+    "µm",
+    "(4.45)",
+    "the sliding variable of DFISMC, the increment of the fractional variable: S_k = Λ_k − Λ_{k−1}",
+);
+
 /// Registry entry.
 pub static INFO: LawInfo = LawInfo {
     kind: "dfismc",
@@ -91,6 +100,7 @@ pub static INFO: LawInfo = LawInfo {
     equations: "(4.38)–(4.56)",
     params: &[KI, ALPHA, MEMORY, FUZZY, MODEL_SPEC],
     signals: &["s", "lambda_var", "foi", "ki_fuzzy", "alpha_fuzzy", "p_hat"],
+    signal_specs: &[SLIDING],
     build,
     linear,
 };

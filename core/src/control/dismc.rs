@@ -9,7 +9,7 @@ use super::{BuildContext, Controller, LawInfo, Sample};
 use crate::analysis::{Form, Linear, LinearContext, Poly};
 use crate::error::ConfigError;
 use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
-use crate::params::{Bound, ParamReader, ParamSpec};
+use crate::params::{Bound, ParamReader, ParamSpec, SignalSpec};
 
 const KI: ParamSpec = ParamSpec::real(
     "ki",
@@ -32,6 +32,15 @@ const CHI: ParamSpec = ParamSpec::real(
     "reaching law S_{k+1} = χ S_k; the second pole of (3.46)",
 );
 
+/// This law's own meaning of the signal `s`: its sliding variable (3.23).
+const SLIDING: SignalSpec = SignalSpec::panel(
+    "s",
+    "S_k",
+    "µm",
+    "(3.23)",
+    "the integral sliding variable of DISMC, S_k = e_k + ε_k",
+);
+
 /// Registry entry.
 pub static INFO: LawInfo = LawInfo {
     kind: "dismc",
@@ -39,6 +48,7 @@ pub static INFO: LawInfo = LawInfo {
     equations: "(3.23)–(3.28)",
     params: &[KI, CHI, MODEL_SPEC],
     signals: &["s", "epsilon", "p_hat"],
+    signal_specs: &[SLIDING],
     build,
     linear,
 };

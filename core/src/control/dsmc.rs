@@ -7,7 +7,7 @@ use super::{BuildContext, Controller, LawInfo, Sample, sign};
 use crate::analysis::{Form, Linear, LinearContext, Poly, dsmc_bounds};
 use crate::error::ConfigError;
 use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
-use crate::params::{Bound, ParamReader, ParamSpec};
+use crate::params::{Bound, ParamReader, ParamSpec, SignalSpec};
 
 const LAMBDA: ParamSpec = ParamSpec::real(
     "lambda",
@@ -30,6 +30,15 @@ const K_SW: ParamSpec = ParamSpec::real(
     "switching gain K_sw = γ + ε: covers a disturbance-estimate error |p̃| ≤ ε",
 );
 
+/// This law's own meaning of the signal `s`: its sliding variable (3.1).
+const SLIDING: SignalSpec = SignalSpec::panel(
+    "s",
+    "S_k",
+    "µm",
+    "(3.1)",
+    "the sliding variable of DSMC, S_k = e_k − λ e_{k−1}",
+);
+
 /// Registry entry.
 pub static INFO: LawInfo = LawInfo {
     kind: "dsmc",
@@ -37,6 +46,7 @@ pub static INFO: LawInfo = LawInfo {
     equations: "(3.1)–(3.10)",
     params: &[LAMBDA, K_SW, MODEL_SPEC],
     signals: &["s", "p_hat", "u_sw"],
+    signal_specs: &[SLIDING],
     build,
     linear,
 };

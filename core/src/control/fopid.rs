@@ -138,6 +138,7 @@ pub static INFO: LawInfo = LawInfo {
     equations: "(4.19)–(4.23)",
     params: &[KP, KI, KD, ALPHA, BETA, MEMORY, FOI, TIME_BASE],
     signals: &["p_term", "i_term", "d_term"],
+    signal_specs: &[],
     build,
     linear,
 };

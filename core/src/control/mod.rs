@@ -13,7 +13,7 @@ use alloc::vec::Vec;
 
 use crate::analysis::{Linear, LinearContext};
 use crate::error::{ConfigError, Warning};
-use crate::params::{ParamReader, ParamSpec, Params, Value};
+use crate::params::{ParamReader, ParamSpec, Params, SignalSpec, Value};
 
 pub mod dfismc;
 pub mod dismc;
@@ -145,6 +145,10 @@ pub struct LawInfo {
     pub params: &'static [ParamSpec],
     /// The names (snake_case) of the signals [`Controller::signals`] returns.
     pub signals: &'static [&'static str],
+    /// The specs of the signals whose meaning is this law's own (its
+    /// sliding variable `s`); every other name's spec is the shared one of
+    /// [`crate::params::signal_spec`]. See [`crate::params::law_signal_spec`].
+    pub signal_specs: &'static [SignalSpec],
     /// Builds the law from a reader over its table; the registry calls
     /// [`ParamReader::finish`] afterwards to refuse unknown keys.
     pub build: BuildFn,
@@ -350,6 +354,7 @@ mod tests {
         equations: "",
         params: &[],
         signals: &["a", "b", "c"],
+        signal_specs: &[],
         build: |_, _| Ok(Box::new(TwoSignals)),
         linear: crate::analysis::nonlinear,
     };

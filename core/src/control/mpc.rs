@@ -98,6 +98,7 @@ pub static INFO: LawInfo = LawInfo {
         MODEL_SPEC,
     ],
     signals: &["delta", "p_hat"],
+    signal_specs: &[],
     build,
     linear,
 };

@@ -94,6 +94,7 @@ pub static INFO: LawInfo = LawInfo {
     equations: "(3.109), Fig. 1.10",
     params: &[KP, KI, KD, FEEDFORWARD, FEEDFORWARD_MODEL],
     signals: &["p_term", "i_term", "d_term"],
+    signal_specs: &[],
     build,
     linear,
 };

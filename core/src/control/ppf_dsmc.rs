@@ -34,7 +34,7 @@ use super::{BuildContext, Controller, LawInfo, Sample, sign};
 use crate::analysis::{Form, Linear, LinearContext, ppf_bounds};
 use crate::error::{ConfigError, Warning};
 use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
-use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
+use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, SignalSpec};
 
 const MU0: ParamSpec = ParamSpec::real(
     "mu0",
@@ -129,6 +129,15 @@ const ZONE: ParamSpec = ParamSpec {
     doc: "modified: δ̄_k, δ̲_k → 1, no steady-state offset (3.62); conventional: constant δ̄, δ̲, offset μ∞(δ̄ − δ̲)/2 (3.55)",
 };
 
+/// This law's own meaning of the signal `s`: its sliding variable (3.63).
+const SLIDING: SignalSpec = SignalSpec::panel(
+    "s",
+    "S_k",
+    "",
+    "(3.63)",
+    "the sliding variable of PPF-DSMC on the transformed error, S_k = τ_k − λ τ_{k−1} + λ − 1",
+);
+
 /// Registry entry.
 pub static INFO: LawInfo = LawInfo {
     kind: "ppf-dsmc",
@@ -155,6 +164,7 @@ pub static INFO: LawInfo = LawInfo {
         "zone_upper",
         "zone_lower",
     ],
+    signal_specs: &[SLIDING],
     build,
     linear,
 };

@@ -101,6 +101,7 @@ pub static INFO: LawInfo = LawInfo {
     equations: "(2.62)–(2.94)",
     params: &[HORIZON, POLES, RLS_LAMBDA, DISTURBANCE_ESTIMATE, MODEL_SPEC],
     signals: &SIGNALS,
+    signal_specs: &[],
     build,
     linear,
 };
