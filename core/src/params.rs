@@ -507,14 +507,14 @@ pub enum Absent {
 }
 
 /// The declaration of one key of a fixed table of the experiment file
-/// (`[stage]`, `[[stage.disturbance]]`, `[reference]`,
-/// `[[reference.component]]`): the same [`ParamSpec`] a controller parameter
+/// (`[run]`, `[stage]`, `[[stage.disturbance]]`, the stage's model
+/// sub-tables, `[reference]`, `[[reference.component]]`): the same [`ParamSpec`] a controller parameter
 /// has (unit, range, doc, equation), plus what an absent key means. The lab
 /// builds its stage and reference panels from these, as it builds the
 /// controller panel from the laws' specs: one parameter system.
 ///
-/// The ranges state what `StageConfig::validate` and
-/// `ReferenceConfig::validate` accept (a test checks each bound against
+/// The ranges state what `Experiment::new`, `StageConfig::validate`, the
+/// stage's build and `ReferenceConfig::validate` accept (a test checks each bound against
 /// them); a bound `None` on both sides of a real means "any finite number".
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct FieldSpec {
@@ -546,6 +546,42 @@ const fn required(spec: ParamSpec) -> FieldSpec {
 
 const ANY: Bound = Bound::None;
 const ZERO: Bound = Bound::Closed(0.0);
+
+/// The keys of `[run]` (`experiment::RunConfig`), in the order the lab shows
+/// them. Their ranges are what `Experiment::new` accepts of each key alone;
+/// the rules between keys are in the docs (a test checks both).
+pub static RUN_FIELDS: &[FieldSpec] = &[
+    given(ParamSpec::real(
+        "duration_s",
+        "D",
+        2.0,
+        Bound::Open(0.0),
+        ANY,
+        "s",
+        "",
+        "duration of the run: round(D/Ts) samples, at most 72,000,000 (experiment::MAX_SAMPLES)",
+    )),
+    given(ParamSpec::real(
+        "sample_time_s",
+        "T_s",
+        0.0005,
+        Bound::Closed(1e-6),
+        Bound::Closed(1.0),
+        "s",
+        "",
+        "sample time; the thesis's 0.5 ms (2 kHz)",
+    )),
+    given(ParamSpec::real(
+        "steady_state_from_s",
+        "k_ss·T_s",
+        0.5,
+        ZERO,
+        ANY,
+        "s",
+        "(2.95)",
+        "where the steady-state metrics (RMSTE (2.95), MAXTE) start; below duration_s",
+    )),
+];
 
 /// The keys of `[stage]` (`stage::StageConfig`), in the order the lab shows them.
 pub static STAGE_FIELDS: &[FieldSpec] = &[
@@ -1472,6 +1508,63 @@ mod field_tests {
         }
     }
 
+    /// `[run]`'s specs name every key of `RunConfig`, and each absent key
+    /// takes the spec's default.
+    #[test]
+    fn run_specs_match_the_type() {
+        use crate::experiment::RunConfig;
+        let full = serde_json::to_value(RunConfig::default()).unwrap();
+        assert_eq!(keys(&full), names(RUN_FIELDS));
+        check_absent(RUN_FIELDS, full, |v| {
+            serde_json::from_value::<RunConfig>(v)
+                .map(|r| serde_json::to_value(r).unwrap())
+                .map_err(|e| e.to_string())
+        });
+    }
+
+    /// `[run]`'s bounds are `Experiment::new`'s, and so are the rules
+    /// between its keys that the docs state (at most MAX_SAMPLES samples,
+    /// the steady state below the duration).
+    #[test]
+    fn run_bounds_are_experiment_news() {
+        use crate::experiment::{Experiment, ExperimentFile, MAX_SAMPLES};
+        let new = |run: J| {
+            let mut f = ExperimentFile::default();
+            f.run = serde_json::from_value(run).unwrap();
+            Experiment::new(f).map(|_| ())
+        };
+        check_bounds(RUN_FIELDS, "run.", |k, x| {
+            // Each key alone: the others where no rule between keys binds
+            // (Ts = 1 s leaves room for long durations and steady states).
+            let mut run =
+                json!({"sample_time_s": 1.0, "duration_s": 4.0e6, "steady_state_from_s": 0.5});
+            if k == "sample_time_s" {
+                run = json!({ k: x });
+            }
+            run[k] = json!(x);
+            new(run)
+        });
+        let path = |r: Result<(), ConfigError>| r.unwrap_err().path().to_string();
+        let max = MAX_SAMPLES as f64;
+        assert!(new(json!({"sample_time_s": 1.0, "duration_s": max})).is_ok());
+        let e = new(json!({"sample_time_s": 1.0, "duration_s": max + 1.0}));
+        assert_eq!(path(e), "run.duration_s");
+        let e = new(json!({"duration_s": 1.0, "steady_state_from_s": 1.0}));
+        assert_eq!(path(e), "run.steady_state_from_s");
+        assert!(new(json!({"duration_s": 1.0, "steady_state_from_s": 0.999})).is_ok());
+        let doc = |n: &str| {
+            RUN_FIELDS
+                .iter()
+                .find(|f| f.spec.name == n)
+                .unwrap()
+                .spec
+                .doc
+        };
+        assert!(doc("duration_s").contains("72,000,000"));
+        assert_eq!(MAX_SAMPLES, 72_000_000);
+        assert!(doc("steady_state_from_s").contains("below duration_s"));
+    }
+
     /// The chirp's rates carry their own units (the lab once showed "s").
     #[test]
     fn chirp_rates_have_rate_units() {
@@ -1543,6 +1636,7 @@ mod field_tests {
         const JS_MAX: i64 = (1 << 53) - 1;
         let tables = STAGE_FIELDS
             .iter()
+            .chain(RUN_FIELDS)
             .chain(DISTURBANCE_FIELDS)
             .chain(COMPONENT_FIELDS)
             .chain(REFERENCE_FIELDS.iter().flat_map(|(_, f)| f.iter()))

@@ -14,6 +14,8 @@ use crate::to_js;
 /// The fixed tables' specs (see [`field_specs`]).
 #[derive(Serialize)]
 pub struct FieldSpecs {
+    /// `[run]`.
+    pub run: &'static [FieldSpec],
     /// `[stage]`.
     pub stage: &'static [FieldSpec],
     /// One `[[stage.disturbance]]`.
@@ -27,6 +29,7 @@ pub struct FieldSpecs {
 /// The specs of the fixed tables, as core declares them.
 pub fn field_specs_native() -> FieldSpecs {
     FieldSpecs {
+        run: params::RUN_FIELDS,
         stage: params::STAGE_FIELDS,
         disturbance: params::DISTURBANCE_FIELDS,
         reference: params::REFERENCE_FIELDS,
@@ -60,7 +63,7 @@ pub fn signal_specs_native() -> Vec<(&'static str, Vec<SignalSpec>)> {
         .collect()
 }
 
-/// The stage and reference fields' specs: `{stage: [spec], disturbance:
+/// The fixed tables' specs: `{run: [spec], stage: [spec], disturbance:
 /// [spec], reference: [[kind, [spec]]], component: [spec]}`, each spec a
 /// controller parameter's (`name, symbol, kind, unit, equation, doc`) plus
 /// `absent` (`default`, `derived` or `required`).

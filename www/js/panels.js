@@ -1,6 +1,6 @@
 // The panels: stage, reference, controller and run fields built from core's
-// specs, every edit validated by core, its refusals and warnings at the
-// field they name.
+// specs (`fieldSpecs()`, the laws' `params`), every edit validated by core,
+// its refusals and warnings at the field they name.
 
 import { el, field, showMessage, setPath } from "./form.js";
 import { core } from "./engine.js";
@@ -228,12 +228,8 @@ export function defaultsOf(kind) {
 }
 
 function renderRun() {
-  const r = app.exp.run;
-  $("#run-fields").replaceChildren(
-    reg(field({ path: "run.duration_s", label: "Duration", unit: "s", value: r.duration_s, onChange: onSet("run.duration_s") })),
-    reg(field({ path: "run.sample_time_s", label: "Ts", unit: "s", value: r.sample_time_s, hint: "the thesis's 0.5 ms (2 kHz)", onChange: onSet("run.sample_time_s") })),
-    reg(field({ path: "run.steady_state_from_s", label: "Steady state from", unit: "s", value: r.steady_state_from_s, hint: "k_ss of RMSTE (2.95)", onChange: onSet("run.steady_state_from_s") })),
-  );
+  const r = app.exp.run ?? {};
+  $("#run-fields").replaceChildren(...app.fieldSpecs.run.map((spec) => specField(spec, `run.${spec.name}`, r[spec.name])));
 }
 
 function renderAll() {

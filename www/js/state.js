@@ -13,7 +13,7 @@ export const app = {
   laws: [],
   /** Core's stage and reference choices (presets, example references, forces, model defaults). */
   choices: null,
-  /** Core's specs of the stage and reference fields (`fieldSpecs()`). */
+  /** Core's specs of the fixed tables' fields: run, stage and its model sub-tables, reference (`fieldSpecs()`). */
   fieldSpecs: null,
   /** Core's signal specs of every law, `{kind: [spec]}` (specs.js `signalsOf` picks one law's). */
   signals: {},
