@@ -17,6 +17,9 @@ use serde::ser::{SerializeMap, SerializeSeq, Serializer};
 use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
+use crate::stage::creep::MAX_ELEMENTS as CREEP_MAX_ELEMENTS;
+use crate::stage::hysteresis::{maxwell_slip, prandtl_ishlinskii as pi, preisach};
+use crate::stage::sim::HYSTERESIS_V_MAX as V_MAX;
 
 /// A parameter value as written in an experiment file.
 #[derive(Clone, Debug, PartialEq)]
@@ -499,8 +502,9 @@ pub enum Absent {
     /// The spec's default applies.
     Default,
     /// A value derived elsewhere applies (the preset's, or one computed from
-    /// other keys); the doc says which. The spec's default is then the value
-    /// of the default preset (`ps1h80`), for the lab's placeholder.
+    /// other keys or the stage's range); the doc says which. The spec's
+    /// default is then the value on the default preset (`ps1h80`); a default
+    /// outside the key's own range says that no value gives the derived one.
     Derived,
     /// The key must be given.
     Required,
@@ -708,6 +712,337 @@ pub static STAGE_FIELDS: &[FieldSpec] = &[
         "creep model parameters; absent: the defaults",
     )),
 ];
+
+// The stage's model sub-tables. Their ranges are what the stage's build
+// accepts of each key alone; the rules between keys and with the range the
+// models are normalised to (v_max = 65 V, `stage::sim::HYSTERESIS_V_MAX`)
+// are in the docs. A derived key's default is its value on that range.
+
+const LOOP_WIDTH: ParamSpec = ParamSpec::real(
+    "loop_width",
+    "",
+    0.12,
+    ZERO,
+    Bound::Open(1.0),
+    "",
+    "",
+    "the widest gap between the major loop's branches, as a fraction of the range (typical 0.05–0.2; 0: a linear stage)",
+);
+
+/// The keys of `[stage.prandtl_ishlinskii]` (`PiParams`), (1.2)–(1.5).
+pub static PRANDTL_ISHLINSKII_FIELDS: &[FieldSpec] = &[
+    given(ParamSpec {
+        name: "operators",
+        symbol: "N",
+        kind: ParamKind::Int {
+            default: 10,
+            min: 1,
+            max: pi::MAX_OPERATORS as i64,
+        },
+        unit: "",
+        equation: "(1.5)",
+        doc: "number of play operators when generated (typical 5–20); ignored with thresholds_v",
+    }),
+    derived(ParamSpec::real(
+        "r_max_v",
+        "r_N",
+        pi::R_MAX_FRACTION * V_MAX,
+        Bound::Open(0.0),
+        ANY,
+        "V",
+        "(1.3)",
+        "largest generated threshold, r_j = j·r_N/N, r_1 below half the range; absent: 0.4 of the range",
+    )),
+    derived(ParamSpec::real(
+        "density_scale_v",
+        "",
+        pi::DENSITY_SCALE_FRACTION * V_MAX,
+        Bound::Open(0.0),
+        ANY,
+        "V",
+        "(1.4)",
+        "decay scale of the generated density d(r) ∝ exp(−r/scale) (large: uniform); absent: 0.15 of the range",
+    )),
+    given(ParamSpec {
+        doc: "the widest gap between the major loop's branches, as a fraction of the range (typical 0.05–0.2; 0: a linear stage); generated operators only",
+        ..LOOP_WIDTH
+    }),
+    derived(ParamSpec::other(
+        "thresholds_v",
+        "r_j",
+        "V",
+        "(1.3)",
+        "explicit thresholds, > 0 and strictly increasing, at most 256, with weights; absent: generated",
+    )),
+    derived(ParamSpec::other(
+        "weights",
+        "d_j",
+        "",
+        "(1.4)",
+        "explicit densities ≥ 0, one per threshold; absent: generated",
+    )),
+    derived(ParamSpec::real(
+        "linear_gain",
+        "K",
+        PI_LINEAR_GAIN,
+        Bound::Open(0.0),
+        ANY,
+        "V/V",
+        "(1.4)",
+        "the linear term of (1.5); absent: chosen so that the major loop spans the range",
+    )),
+    derived(ParamSpec::real(
+        "centre_v",
+        "v_c",
+        0.5 * V_MAX,
+        ANY,
+        ANY,
+        "V",
+        "",
+        "the operators' input is v − v_c (the virgin state); absent: half the range; 0: the literal (1.5)",
+    )),
+];
+
+/// K of the default Prandtl-Ishlinskii model on the default range (a test
+/// checks it against the model's own choice).
+const PI_LINEAR_GAIN: f64 = 0.6383829174010156;
+
+/// k of the default Bouc-Wen model on the default range (checked as
+/// [`PI_LINEAR_GAIN`]).
+const BW_GAIN: f64 = 1.8683785791705234;
+
+/// The keys of `[stage.bouc_wen]` (`BoucWenParams`), (1.8).
+pub static BOUC_WEN_FIELDS: &[FieldSpec] = &[
+    given(ParamSpec::real(
+        "alpha",
+        "α",
+        0.6,
+        Bound::Open(0.0),
+        Bound::Open(1.0),
+        "",
+        "(1.8)",
+        "share of the linear part (typical 0.5–0.8); α/(1 − α) ≥ A·max(1, 2β/(β+γ)) keeps H rising with v",
+    )),
+    given(ParamSpec::real(
+        "a",
+        "A",
+        1.0,
+        Bound::Open(0.0),
+        ANY,
+        "",
+        "(1.8)",
+        "A of (1.8) (typical 0.5–2)",
+    )),
+    given(ParamSpec::real(
+        "beta",
+        "β",
+        0.095,
+        Bound::Open(0.0),
+        ANY,
+        "V⁻ⁿ",
+        "(1.8)",
+        "β of (1.8), with γ the loop width (typical 0.02–0.5); β ≤ 0 lets z escape its bound",
+    )),
+    given(ParamSpec::real(
+        "gamma",
+        "γ",
+        0.095,
+        ANY,
+        ANY,
+        "V⁻ⁿ",
+        "(1.8)",
+        "γ of (1.8), above −β (a bounded z); β = γ: a symmetric loop",
+    )),
+    given(ParamSpec::real(
+        "n",
+        "n",
+        1.0,
+        Bound::Closed(1.0),
+        Bound::Closed(10.0),
+        "",
+        "(1.8)",
+        "smoothness of the transition (typical 1–3)",
+    )),
+    given(ParamSpec::real(
+        "d",
+        "D",
+        1.0,
+        Bound::Open(0.0),
+        ANY,
+        "",
+        "(1.8)",
+        "D of (1.8), the scale of z (typical 0.5–2)",
+    )),
+    derived(ParamSpec::real(
+        "k",
+        "k",
+        BW_GAIN,
+        Bound::Open(0.0),
+        ANY,
+        "V/V",
+        "(1.8)",
+        "the gain of (1.8); absent: chosen so that the steady major loop spans the range",
+    )),
+];
+
+/// The keys of `[stage.preisach]` (`PreisachParams`), (1.1).
+pub static PREISACH_FIELDS: &[FieldSpec] = &[
+    given(ParamSpec {
+        name: "grid",
+        symbol: "",
+        kind: ParamKind::Int {
+            default: 20,
+            min: 2,
+            max: preisach::MAX_GRID as i64,
+        },
+        unit: "",
+        equation: "(1.1)",
+        doc: "cells per side of the Preisach triangle, grid·(grid+1)/2 relays (typical 10–40)",
+    }),
+    derived(ParamSpec::real(
+        "width_v",
+        "w",
+        preisach::WIDTH_FRACTION * V_MAX,
+        Bound::Open(0.0),
+        ANY,
+        "V",
+        "(1.1)",
+        "width of the weight bump across the diagonal; absent: 0.35 of the range",
+    )),
+    derived(ParamSpec::real(
+        "centre_spread_v",
+        "c",
+        // No value gives the absent key's uniform weight: the default stated
+        // is outside the range, as Absent::Derived says.
+        0.0,
+        Bound::Open(0.0),
+        ANY,
+        "V",
+        "(1.1)",
+        "spread of the weight along the diagonal around half the range; absent: uniform",
+    )),
+    given(ParamSpec {
+        doc: "the widest gap between the major loop's branches, as a fraction of the range (typical 0.05–0.2); at most the relays' own width (the refusal says how much)",
+        ..LOOP_WIDTH
+    }),
+    given(ParamSpec {
+        name: "smooth",
+        symbol: "",
+        kind: ParamKind::Bool { default: true },
+        unit: "",
+        equation: "(1.1)",
+        doc: "relays with ramps of half a cell (a continuous output); off: the ideal relays of (1.1), a staircase",
+    }),
+];
+
+/// The keys of `[stage.maxwell_slip]` (`MaxwellSlipParams`), (1.6)–(1.7).
+pub static MAXWELL_SLIP_FIELDS: &[FieldSpec] = &[
+    given(ParamSpec {
+        name: "elements",
+        symbol: "n",
+        kind: ParamKind::Int {
+            default: 8,
+            min: 1,
+            max: maxwell_slip::MAX_ELEMENTS as i64,
+        },
+        unit: "",
+        equation: "(1.7)",
+        doc: "number of elasto-slide elements when generated (typical 4–20); ignored with stiffness",
+    }),
+    derived(ParamSpec::real(
+        "slip_max_v",
+        "δ_n",
+        maxwell_slip::SLIP_MAX_FRACTION * V_MAX,
+        Bound::Open(0.0),
+        ANY,
+        "V",
+        "(1.6)",
+        "largest slip stretch μ_n N_n / k_n; absent: 0.4 of the range",
+    )),
+    given(ParamSpec {
+        doc: "the widest gap between the major loop's branches, as a fraction of the range (typical 0.05–0.2); generated elements only",
+        ..LOOP_WIDTH
+    }),
+    derived(ParamSpec::other(
+        "stiffness",
+        "k_i",
+        "V/V",
+        "(1.7)",
+        "explicit spring stiffnesses, each in (0, 1), Σ k_i < 1, at most 256, with break_force_v; absent: generated",
+    )),
+    derived(ParamSpec::other(
+        "break_force_v",
+        "μ_i N_i",
+        "V",
+        "(1.6)",
+        "explicit break forces ≥ 0, one per element; absent: generated",
+    )),
+];
+
+/// The parameter table of each hysteresis model, in `HysteresisKind::ALL`'s
+/// order (the linear stage has none); its `[stage]` key is
+/// `HysteresisKind::table`.
+pub static HYSTERESIS_FIELDS: &[(crate::stage::HysteresisKind, &[FieldSpec])] = &[
+    (
+        crate::stage::HysteresisKind::PrandtlIshlinskii,
+        PRANDTL_ISHLINSKII_FIELDS,
+    ),
+    (crate::stage::HysteresisKind::BoucWen, BOUC_WEN_FIELDS),
+    (crate::stage::HysteresisKind::Preisach, PREISACH_FIELDS),
+    (
+        crate::stage::HysteresisKind::MaxwellSlip,
+        MAXWELL_SLIP_FIELDS,
+    ),
+];
+
+/// The keys of `[stage.creep_model]` (`stage::creep::CreepParams`), Sec. 1.2.2.
+pub static CREEP_FIELDS: &[FieldSpec] = &[
+    given(ParamSpec::real(
+        "rate_per_decade",
+        "γ",
+        0.015,
+        ZERO,
+        Bound::Closed(0.1),
+        "",
+        "",
+        "drift per decade of time, as a fraction of the step (typical 0.01–0.02)",
+    )),
+    given(ParamSpec::real(
+        "tau_min_s",
+        "τ_min",
+        0.5,
+        Bound::Closed(0.002),
+        Bound::Closed(1000.0),
+        "s",
+        "",
+        "the fastest element's time constant: creep shows about this long after a step",
+    )),
+    given(ParamSpec::real(
+        "tau_max_s",
+        "τ_max",
+        1000.0,
+        ANY,
+        Bound::Closed(1e7),
+        "s",
+        "",
+        "the slowest element's time constant, above tau_min_s: creep stops after a few of these",
+    )),
+    given(ParamSpec {
+        name: "elements_per_decade",
+        symbol: "ρ",
+        kind: ParamKind::Int {
+            default: 2,
+            min: 1,
+            max: 8,
+        },
+        unit: "",
+        equation: "",
+        doc: CREEP_COUNT_DOC,
+    }),
+];
+
+const CREEP_COUNT_DOC: &str = "elements per decade of time constant; at most 32 elements in all";
+const _: () = assert!(CREEP_MAX_ELEMENTS == 32);
 
 /// The keys of one `[[stage.disturbance]]` (`stage::DisturbanceConfig`).
 pub static DISTURBANCE_FIELDS: &[FieldSpec] = &[
@@ -1529,8 +1864,10 @@ mod field_tests {
     fn run_bounds_are_experiment_news() {
         use crate::experiment::{Experiment, ExperimentFile, MAX_SAMPLES};
         let new = |run: J| {
-            let mut f = ExperimentFile::default();
-            f.run = serde_json::from_value(run).unwrap();
+            let f = ExperimentFile {
+                run: serde_json::from_value(run).unwrap(),
+                ..ExperimentFile::default()
+            };
             Experiment::new(f).map(|_| ())
         };
         check_bounds(RUN_FIELDS, "run.", |k, x| {
@@ -1563,6 +1900,231 @@ mod field_tests {
         assert!(doc("duration_s").contains("72,000,000"));
         assert_eq!(MAX_SAMPLES, 72_000_000);
         assert!(doc("steady_state_from_s").contains("below duration_s"));
+    }
+
+    use crate::stage::HysteresisKind;
+    use crate::stage::creep::CreepParams;
+    use crate::stage::hysteresis::{
+        BoucWenParams, Hysteresis, MaxwellSlipParams, PiParams, PreisachParams,
+    };
+
+    /// Every model table with every key given (a struct literal without
+    /// `..`: a new key fails to compile here until it has a spec).
+    fn full_models() -> Vec<(&'static str, J)> {
+        fn v<T: Serialize>(x: T) -> J {
+            serde_json::to_value(x).unwrap()
+        }
+        alloc::vec![
+            (
+                "prandtl_ishlinskii",
+                v(PiParams {
+                    operators: 10,
+                    r_max_v: Some(26.0),
+                    density_scale_v: Some(9.75),
+                    loop_width: 0.12,
+                    thresholds_v: alloc::vec![5.0, 10.0],
+                    weights: alloc::vec![0.1, 0.1],
+                    linear_gain: Some(0.7),
+                    centre_v: Some(32.5),
+                }),
+            ),
+            (
+                "bouc_wen",
+                v(BoucWenParams {
+                    alpha: 0.6,
+                    a: 1.0,
+                    beta: 0.095,
+                    gamma: 0.095,
+                    n: 1.0,
+                    d: 1.0,
+                    k: Some(1.0),
+                }),
+            ),
+            (
+                "preisach",
+                v(PreisachParams {
+                    grid: 20,
+                    width_v: Some(22.75),
+                    centre_spread_v: Some(30.0),
+                    loop_width: 0.12,
+                    smooth: true,
+                }),
+            ),
+            (
+                "maxwell_slip",
+                v(MaxwellSlipParams {
+                    elements: 8,
+                    slip_max_v: Some(26.0),
+                    loop_width: 0.12,
+                    stiffness: alloc::vec![0.1, 0.2],
+                    break_force_v: alloc::vec![1.0, 2.0],
+                }),
+            ),
+            (
+                "creep_model",
+                v(CreepParams {
+                    rate_per_decade: 0.015,
+                    tau_min_s: 0.5,
+                    tau_max_s: 1000.0,
+                    elements_per_decade: 2,
+                }),
+            ),
+        ]
+    }
+
+    /// Every model table's specs, by its `[stage]` key.
+    fn model_fields() -> Vec<(&'static str, &'static [FieldSpec])> {
+        let mut v: Vec<_> = HYSTERESIS_FIELDS
+            .iter()
+            .map(|(k, f)| (k.table().unwrap(), *f))
+            .collect();
+        v.push(("creep_model", CREEP_FIELDS));
+        v
+    }
+
+    /// The table's own parse: its serde defaults, as `[stage]` reads it.
+    fn parse_model(table: &str, v: J) -> Result<J, String> {
+        let s: StageConfig =
+            serde_json::from_value(json!({ table: v })).map_err(|e| e.to_string())?;
+        let back = serde_json::to_value(s).unwrap();
+        Ok(back[table].clone())
+    }
+
+    /// A `[stage]` that uses the table `table` (its model chosen, creep on).
+    fn stage_using(table: &str, v: J) -> J {
+        let mut s = json!({ table: v, "creep": true });
+        if let Some(h) = HysteresisKind::ALL
+            .iter()
+            .find(|h| h.table() == Some(table))
+        {
+            s["hysteresis"] = json!(h.name());
+        }
+        s
+    }
+
+    fn experiment_with(stage: J) -> Result<(), ConfigError> {
+        let f = crate::experiment::ExperimentFile {
+            stage: serde_json::from_value(stage).unwrap(),
+            ..crate::experiment::ExperimentFile::default()
+        };
+        crate::experiment::Experiment::new(f).map(|_| ())
+    }
+
+    /// Every hysteresis model but the linear one has a table of specs, in
+    /// `HysteresisKind::ALL`'s order; each table's specs name exactly the
+    /// keys of its type, and each absent key takes the spec's default.
+    #[test]
+    fn model_specs_match_the_types() {
+        let kinds: Vec<_> = HYSTERESIS_FIELDS.iter().map(|(k, _)| *k).collect();
+        let want: Vec<_> = HysteresisKind::ALL
+            .into_iter()
+            .filter(|k| k.table().is_some())
+            .collect();
+        assert_eq!(kinds, want);
+        let fields = model_fields();
+        for (table, full) in full_models() {
+            let (_, f) = fields.iter().find(|(t, _)| *t == table).unwrap();
+            assert_eq!(keys(&full), names(f), "{table}");
+            check_absent(f, full, |v| parse_model(table, v));
+        }
+    }
+
+    /// A derived real's default is the value the model takes when the key is
+    /// absent, on the default range: the model built with it is the same,
+    /// bit for bit (a default outside the key's range says that no value
+    /// gives the absent key's model).
+    #[test]
+    fn model_derived_defaults_are_the_models() {
+        for (kind, fields) in HYSTERESIS_FIELDS {
+            let table = kind.table().unwrap();
+            let model = |v: J| {
+                let s: StageConfig = serde_json::from_value(json!({ table: v })).unwrap();
+                alloc::format!("{:?}", Hysteresis::new(*kind, &s, V_MAX).unwrap())
+            };
+            let absent = model(json!({}));
+            for f in *fields {
+                let ParamKind::Real { default, min, max } = f.spec.kind else {
+                    continue;
+                };
+                if f.absent != Absent::Derived || !in_range(default, min, max) {
+                    continue;
+                }
+                let given = model(json!({ f.spec.name: default }));
+                assert_eq!(given, absent, "{table}.{}", f.spec.name);
+            }
+        }
+    }
+
+    /// Each model table's stated bounds are what `Experiment::new` accepts
+    /// of the key alone (the rest at the defaults): a closed bound is
+    /// accepted, an open one refused, a value past either refused at the
+    /// key's path; an unbounded side takes a value a quarter past the
+    /// default (rules between keys bind before a far value).
+    #[test]
+    fn model_bounds_are_experiment_news() {
+        for (table, fields) in model_fields() {
+            let at = |k: &str, x: J| {
+                let mut t = json!({ k: x });
+                // τ_min's bounds with τ_max above them (the rule between the two).
+                if k == "tau_min_s" {
+                    t["tau_max_s"] = json!(1e7);
+                }
+                experiment_with(stage_using(table, t))
+            };
+            for f in fields {
+                let name = f.spec.name;
+                let path = alloc::format!("stage.{table}.{name}");
+                match f.spec.kind {
+                    ParamKind::Real { default, min, max } => {
+                        for (b, past) in [(min, -1.0), (max, 1.0)] {
+                            let (x, open) = match b {
+                                Bound::None => {
+                                    let step = if default == 0.0 {
+                                        1.0
+                                    } else {
+                                        0.25 * libm::fabs(default)
+                                    };
+                                    let far = default + past * step;
+                                    assert!(at(name, json!(far)).is_ok(), "{path} = {far}");
+                                    continue;
+                                }
+                                Bound::Closed(x) => (x, false),
+                                Bound::Open(x) => (x, true),
+                            };
+                            assert_eq!(at(name, json!(x)).is_err(), open, "{path} = {x}");
+                            let e = at(name, json!(x + past)).unwrap_err();
+                            assert_eq!(e.path(), path);
+                        }
+                    }
+                    ParamKind::Int { min, max, .. } => {
+                        assert!(at(name, json!(min)).is_ok(), "{path} = {min}");
+                        assert!(at(name, json!(max)).is_ok(), "{path} = {max}");
+                        // Below 0, an unsigned key is refused by its parse.
+                        if min > 0 {
+                            assert_eq!(at(name, json!(min - 1)).unwrap_err().path(), path);
+                        }
+                        assert_eq!(at(name, json!(max + 1)).unwrap_err().path(), path);
+                    }
+                    _ => {}
+                }
+            }
+        }
+        // The rules between keys that the docs state.
+        let at = |table: &str, v: J| {
+            experiment_with(stage_using(table, v)).map_err(|e| e.path().to_string())
+        };
+        assert_eq!(
+            at("creep_model", json!({"tau_min_s": 10.0, "tau_max_s": 10.0})),
+            Err("stage.creep_model.tau_max_s".into())
+        );
+        assert_eq!(
+            at("bouc_wen", json!({"gamma": -0.095})),
+            Err("stage.bouc_wen.gamma".into())
+        );
+        assert_eq!(
+            at("prandtl_ishlinskii", json!({"r_max_v": 400.0})),
+            Err("stage.prandtl_ishlinskii.r_max_v".into())
+        );
     }
 
     /// The chirp's rates carry their own units (the lab once showed "s").
@@ -1637,6 +2199,8 @@ mod field_tests {
         let tables = STAGE_FIELDS
             .iter()
             .chain(RUN_FIELDS)
+            .chain(CREEP_FIELDS)
+            .chain(HYSTERESIS_FIELDS.iter().flat_map(|(_, f)| f.iter()))
             .chain(DISTURBANCE_FIELDS)
             .chain(COMPONENT_FIELDS)
             .chain(REFERENCE_FIELDS.iter().flat_map(|(_, f)| f.iter()))

@@ -36,6 +36,8 @@ test("a derived key is optional: empty means the preset's value", () => {
   assert.equal(o.optional, true);
   assert.equal(o.value, undefined);
   assert.equal(o.placeholder, "preset's");
+  // A model table's derived key (from the stage's range) says so instead.
+  assert.equal(fieldOptions(real("r_max_v", "V", { absent: "derived" }), undefined, "derived").placeholder, "derived");
 });
 
 test("a derived boolean is a three-way choice parsed back to true, false or absent", () => {

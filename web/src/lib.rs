@@ -111,19 +111,14 @@ pub fn laws() -> Result<JsValue, JsValue> {
 
 /// Everything else the stage and reference panels offer, from core's types:
 /// presets, hysteresis models, one example of each reference kind (the
-/// thesis's values), one external force of each kind, and the default
-/// parameter tables of the hysteresis and creep models.
+/// thesis's values) and one external force of each kind. The hysteresis
+/// and creep models' tables are in [`specs::field_specs`].
 #[derive(Serialize)]
 struct Choices {
     presets: Vec<Preset>,
     hysteresis: Vec<HysteresisKind>,
     references: Vec<ReferenceConfig>,
     disturbances: Vec<DisturbanceConfig>,
-    prandtl_ishlinskii: piezolab_core::stage::hysteresis::PiParams,
-    bouc_wen: piezolab_core::stage::hysteresis::BoucWenParams,
-    preisach: piezolab_core::stage::hysteresis::PreisachParams,
-    maxwell_slip: piezolab_core::stage::hysteresis::MaxwellSlipParams,
-    creep_model: piezolab_core::stage::creep::CreepParams,
 }
 
 fn force(kind: DisturbanceKind) -> DisturbanceConfig {
@@ -186,11 +181,6 @@ pub fn choices() -> Result<JsValue, JsValue> {
             force(DisturbanceKind::Step),
             force(DisturbanceKind::Sine),
         ],
-        prandtl_ishlinskii: Default::default(),
-        bouc_wen: Default::default(),
-        preisach: Default::default(),
-        maxwell_slip: Default::default(),
-        creep_model: Default::default(),
     })
 }
 

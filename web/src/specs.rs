@@ -24,6 +24,22 @@ pub struct FieldSpecs {
     pub reference: &'static [(&'static str, &'static [FieldSpec])],
     /// One `[[reference.component]]` of a multisine.
     pub component: &'static [FieldSpec],
+    /// Each hysteresis model's parameter table, in core's order.
+    pub hysteresis: Vec<ModelTable>,
+    /// `[stage.creep_model]`.
+    pub creep: ModelTable,
+}
+
+/// One of the stage's model sub-tables: the model it belongs to (a
+/// `stage.hysteresis` name, or `""` for creep), its `[stage]` key, its keys.
+#[derive(Serialize)]
+pub struct ModelTable {
+    /// The `stage.hysteresis` name of the model, `""` for creep.
+    pub kind: &'static str,
+    /// The `[stage]` key of the table, e.g. `bouc_wen`.
+    pub table: &'static str,
+    /// The table's keys.
+    pub fields: &'static [FieldSpec],
 }
 
 /// The specs of the fixed tables, as core declares them.
@@ -34,6 +50,21 @@ pub fn field_specs_native() -> FieldSpecs {
         disturbance: params::DISTURBANCE_FIELDS,
         reference: params::REFERENCE_FIELDS,
         component: params::COMPONENT_FIELDS,
+        hysteresis: params::HYSTERESIS_FIELDS
+            .iter()
+            .filter_map(|(k, fields)| {
+                Some(ModelTable {
+                    kind: k.name(),
+                    table: k.table()?,
+                    fields,
+                })
+            })
+            .collect(),
+        creep: ModelTable {
+            kind: "",
+            table: "creep_model",
+            fields: params::CREEP_FIELDS,
+        },
     }
 }
 
@@ -64,7 +95,8 @@ pub fn signal_specs_native() -> Vec<(&'static str, Vec<SignalSpec>)> {
 }
 
 /// The fixed tables' specs: `{run: [spec], stage: [spec], disturbance:
-/// [spec], reference: [[kind, [spec]]], component: [spec]}`, each spec a
+/// [spec], reference: [[kind, [spec]]], component: [spec], hysteresis:
+/// [{kind, table, fields: [spec]}], creep: {kind, table, fields}}`, each spec a
 /// controller parameter's (`name, symbol, kind, unit, equation, doc`) plus
 /// `absent` (`default`, `derived` or `required`).
 #[wasm_bindgen(js_name = fieldSpecs)]
@@ -109,6 +141,24 @@ mod tests {
         assert_eq!(eq("dismc"), "(3.23)");
         assert_eq!(eq("ppf-dsmc"), "(3.63)");
         assert_eq!(eq("dfismc"), "(4.45)");
+    }
+
+    /// Every hysteresis model but the linear one crosses with its table.
+    #[test]
+    fn model_tables_cross() {
+        let f = field_specs_native();
+        let kinds: Vec<_> = f.hysteresis.iter().map(|t| (t.kind, t.table)).collect();
+        assert_eq!(
+            kinds,
+            [
+                ("prandtl-ishlinskii", "prandtl_ishlinskii"),
+                ("bouc-wen", "bouc_wen"),
+                ("preisach", "preisach"),
+                ("maxwell-slip", "maxwell_slip")
+            ]
+        );
+        assert!(f.hysteresis.iter().all(|t| !t.fields.is_empty()));
+        assert_eq!(f.creep.fields.len(), 4);
     }
 
     /// The chirp's rate fields reach the lab with their rate units.

@@ -38,40 +38,21 @@ function onSet(path, rerender = false) {
 }
 
 /** The field of a spec (a law's ParamSpec or a table's FieldSpec) at `path`. */
-function specField(spec, path, value, rerender = false) {
-  const { parse, ...o } = fieldOptions(spec, value);
+function specField(spec, path, value, rerender = false, derivedText = undefined) {
+  const { parse, ...o } = fieldOptions(spec, value, derivedText);
   const set = onSet(path, rerender);
   return reg(field({ ...o, path, onChange: (v) => set(parse(v)) }));
 }
 
-/** Number fields for a model's parameter table whose keys come from core's defaults. */
-function tableFields(base, defaults, current) {
-  return Object.entries(defaults ?? {}).map(([k, d]) => {
-    const path = `${base}.${k}`;
-    const isNum = typeof d === "number";
-    return reg(
-      field({
-        path,
-        label: k,
-        type: isNum ? "number" : typeof d === "boolean" ? "bool" : "json",
-        value: current?.[k],
-        placeholder: isNum ? String(d) : JSON.stringify(d),
-        optional: true,
-        hint: isNum ? `default ${d}` : undefined,
-        onChange: onSet(path),
-      }),
-    );
-  });
+/** The fields of one of the stage's model sub-tables (`fieldSpecs().hysteresis[i]`, `.creep`), from core's specs. */
+function modelFields({ table, fields }, current) {
+  return el("div", { class: "sub" }, fields.map((spec) => specField(spec, `stage.${table}.${spec.name}`, current?.[spec.name], false, "derived")));
 }
-
-/** The sub-table of a hysteresis kind: `bouc-wen` → `bouc_wen`, the key core's StageConfig names it by. */
-const tableOf = (kind) => (kind ?? "").replace(/-/g, "_");
 
 function renderStage() {
   const s = app.exp.stage;
   const box = $("#stage-fields");
   box.replaceChildren();
-  const choices = app.choices;
   for (const spec of app.fieldSpecs.stage) {
     const path = `stage.${spec.name}`;
     if (spec.kind.type === "other") {
@@ -80,11 +61,10 @@ function renderStage() {
     }
     const structural = spec.kind.type === "choice" || spec.kind.type === "bool";
     box.append(specField(spec, path, s[spec.name], structural));
-    if (spec.name === "hysteresis") {
-      const hk = tableOf(s.hysteresis);
-      if (hk && hk !== "none" && choices[hk]) box.append(el("div", { class: "sub" }, tableFields(`stage.${hk}`, choices[hk], s[hk])));
-    }
-    if (spec.name === "creep" && s.creep === true) box.append(el("div", { class: "sub" }, tableFields("stage.creep_model", choices.creep_model, s.creep_model)));
+    // The chosen model's parameters (core names the table of each model).
+    const model = spec.name === "hysteresis" && app.fieldSpecs.hysteresis.find((m) => m.kind === s.hysteresis);
+    if (model) box.append(modelFields(model, s[model.table]));
+    if (spec.name === "creep" && s.creep === true) box.append(modelFields(app.fieldSpecs.creep, s[app.fieldSpecs.creep.table]));
   }
   box.append(forcesBox(s));
 }

@@ -17,10 +17,12 @@ const PRESETS = { value: "", label: "preset's default" };
 /**
  * The `field()` arguments of a controller parameter or a fixed table's key
  * (without `path` and `onChange`), with `parse`: the field's value → the
- * experiment's. `absent: "derived"` (the preset's value applies when the key
- * is absent) gives an optional field that offers "preset's default".
+ * experiment's. `absent: "derived"` (a value derived elsewhere applies when
+ * the key is absent: the preset's, on the stage's fields) gives an optional
+ * field whose empty state says `derivedText` (a choice offers "preset's
+ * default"); the spec's doc says what it derives from.
  */
-export function fieldOptions(spec, value) {
+export function fieldOptions(spec, value, derivedText = "preset's") {
   const k = spec.kind;
   const derived = spec.absent === "derived";
   const o = {
@@ -32,7 +34,7 @@ export function fieldOptions(spec, value) {
   };
   switch (k.type) {
     case "real":
-      return derived ? { ...o, value, optional: true, placeholder: "preset's", step: "any" } : { ...o, value: value ?? k.default, step: "any" };
+      return derived ? { ...o, value, optional: true, placeholder: derivedText, step: "any" } : { ...o, value: value ?? k.default, step: "any" };
     case "int":
       return { ...o, type: "int", value: value ?? k.default, min: k.min, max: k.max };
     case "bool":

@@ -11,7 +11,7 @@ export const app = {
   engine: null,
   /** Core's registry: every law with its parameter specs. */
   laws: [],
-  /** Core's stage and reference choices (presets, example references, forces, model defaults). */
+  /** Core's stage and reference choices (presets, hysteresis models, example references, forces). */
   choices: null,
   /** Core's specs of the fixed tables' fields: run, stage and its model sub-tables, reference (`fieldSpecs()`). */
   fieldSpecs: null,

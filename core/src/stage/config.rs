@@ -81,6 +81,18 @@ impl HysteresisKind {
         Self::MaxwellSlip,
     ];
 
+    /// The `[stage]` key of its parameter table (`stage.bouc_wen`, …), or
+    /// `None` for the linear stage, which has none.
+    pub fn table(self) -> Option<&'static str> {
+        match self {
+            Self::None => None,
+            Self::PrandtlIshlinskii => Some("prandtl_ishlinskii"),
+            Self::BoucWen => Some("bouc_wen"),
+            Self::Preisach => Some("preisach"),
+            Self::MaxwellSlip => Some("maxwell_slip"),
+        }
+    }
+
     /// Its name as the `stage.hysteresis` key spells it.
     pub fn name(self) -> &'static str {
         match self {
@@ -288,6 +300,23 @@ mod names_tests {
         for h in HysteresisKind::ALL {
             assert_eq!(serde_json::to_value(h).unwrap(), h.name());
         }
+        // Each model's table is the StageConfig key of its parameters.
+        let tables: Vec<_> = HysteresisKind::ALL
+            .iter()
+            .filter_map(|h| h.table())
+            .collect();
+        let full = serde_json::to_value(StageConfig {
+            prandtl_ishlinskii: Some(Default::default()),
+            bouc_wen: Some(Default::default()),
+            preisach: Some(Default::default()),
+            maxwell_slip: Some(Default::default()),
+            ..StageConfig::default()
+        })
+        .unwrap();
+        for t in &tables {
+            assert!(full.get(t).is_some(), "{t}");
+        }
+        assert_eq!(tables.len(), 4);
         let e = Preset::parse("nope", "--sim").unwrap_err();
         assert_eq!(
             e.to_string(),

@@ -90,6 +90,9 @@ impl Default for MaxwellSlipParams {
 /// Largest number of elements accepted.
 pub const MAX_ELEMENTS: usize = 256;
 
+/// An absent `slip_max_v` is this fraction of v_max.
+pub const SLIP_MAX_FRACTION: f64 = 0.4;
+
 /// The Maxwell slip model (1.6)–(1.7) with its block positions.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MaxwellSlip {
@@ -129,7 +132,7 @@ impl MaxwellSlip {
                     "(1.7)",
                 ));
             }
-            let dmax = p.slip_max_v.unwrap_or(0.4 * v_max);
+            let dmax = p.slip_max_v.unwrap_or(SLIP_MAX_FRACTION * v_max);
             if !(dmax.is_finite() && dmax > 0.0) {
                 return Err(out_of_range(
                     format!("{path}.slip_max_v"),

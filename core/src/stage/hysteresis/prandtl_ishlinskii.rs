@@ -112,6 +112,12 @@ impl Default for PiParams {
 /// Largest number of play operators accepted.
 pub const MAX_OPERATORS: usize = 256;
 
+/// An absent `r_max_v` is this fraction of v_max.
+pub const R_MAX_FRACTION: f64 = 0.4;
+
+/// An absent `density_scale_v` is this fraction of v_max.
+pub const DENSITY_SCALE_FRACTION: f64 = 0.15;
+
 /// max by comparison: the same bits on every target (`f64::max` may return
 /// either zero for max(−0, +0), differently on x86-64 and wasm).
 #[inline(always)]
@@ -324,12 +330,12 @@ impl PiSet {
             }
             let r_max = finite_pos(
                 format!("{path}.r_max_v"),
-                p.r_max_v.unwrap_or(0.4 * v_max),
+                p.r_max_v.unwrap_or(R_MAX_FRACTION * v_max),
                 "(1.3)",
             )?;
             let scale = finite_pos(
                 format!("{path}.density_scale_v"),
-                p.density_scale_v.unwrap_or(0.15 * v_max),
+                p.density_scale_v.unwrap_or(DENSITY_SCALE_FRACTION * v_max),
                 "(1.4)",
             )?;
             let g = p.loop_width;

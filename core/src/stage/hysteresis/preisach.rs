@@ -106,6 +106,9 @@ impl Default for PreisachParams {
 /// Largest grid accepted (5050 hysterons).
 pub const MAX_GRID: usize = 100;
 
+/// An absent `width_v` is this fraction of v_max.
+pub const WIDTH_FRACTION: f64 = 0.35;
+
 /// Every this many turning points the relay sum is formed afresh.
 const RESUM_TURNS: u32 = 64;
 
@@ -170,7 +173,7 @@ impl Preisach {
                 ))
             }
         };
-        let w = pos("width_v", p.width_v.unwrap_or(0.35 * v_max))?;
+        let w = pos("width_v", p.width_v.unwrap_or(WIDTH_FRACTION * v_max))?;
         let spread = match p.centre_spread_v {
             Some(c) => Some(pos("centre_spread_v", c)?),
             None => None,
