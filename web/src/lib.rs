@@ -119,6 +119,8 @@ struct Choices {
     hysteresis: Vec<HysteresisKind>,
     references: Vec<ReferenceConfig>,
     disturbances: Vec<DisturbanceConfig>,
+    /// The thesis's identified model (2.2), what an identification is compared with.
+    model: piezolab_core::model::ArxModel,
 }
 
 fn force(kind: DisturbanceKind) -> DisturbanceConfig {
@@ -181,6 +183,7 @@ pub fn choices() -> Result<JsValue, JsValue> {
             force(DisturbanceKind::Step),
             force(DisturbanceKind::Sine),
         ],
+        model: piezolab_core::model::ArxModel::thesis(),
     })
 }
 

@@ -4,7 +4,7 @@
 
 import { el, field, showMessage, setPath } from "./form.js";
 import { core } from "./engine.js";
-import { fieldOptions, messageTarget, referenceSpecs } from "./specs.js";
+import { fieldDefault, fieldOptions, messageTarget, referenceSpecs } from "./specs.js";
 import { $, app, clone, law, status } from "./state.js";
 import { runNow } from "./runs.js";
 
@@ -56,7 +56,7 @@ function renderStage() {
   for (const spec of app.fieldSpecs.stage) {
     const path = `stage.${spec.name}`;
     if (spec.kind.type === "other") {
-      if (spec.name === "model" && (s.preset ?? "ps1h80") === "nominal") box.append(specField(spec, path, s.model, true));
+      if (spec.name === "model" && (s.preset ?? fieldDefault(app.fieldSpecs.stage, "preset")) === "nominal") box.append(specField(spec, path, s.model, true));
       continue;
     }
     const structural = spec.kind.type === "choice" || spec.kind.type === "bool";

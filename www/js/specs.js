@@ -53,6 +53,11 @@ export function fieldOptions(spec, value, derivedText = "preset's") {
   }
 }
 
+/** The default of the key `name` among a table's specs (e.g. the stage's preset), or undefined. */
+export function fieldDefault(fields, name) {
+  return fields.find((s) => s.name === name)?.kind.default;
+}
+
 /** The specs of a reference kind (`fieldSpecs().reference`), or null. */
 export function referenceSpecs(fieldSpecs, kind) {
   return fieldSpecs.reference.find(([k]) => k === kind)?.[1] ?? null;

@@ -6,10 +6,14 @@ import { COLORS, fmt, linePlot, xyPlot } from "./plots.js";
 import { lessonList, loadLesson, markdown } from "./lessons.js";
 import { download, encodeShare } from "./share.js";
 import { sweepInput, timeOf } from "./measures.js";
+import { fieldDefault } from "./specs.js";
 import { changed } from "./panels.js";
 import { runNow } from "./runs.js";
 import { showTab } from "./tabs.js";
 import { $, app, clone, status } from "./state.js";
+
+/** The preset of an experiment's stage: its own, or core's default. */
+const presetOf = (e) => e.stage.preset ?? fieldDefault(app.fieldSpecs.stage, "preset");
 
 // ---------------------------------------------------------------- sweep
 
@@ -27,7 +31,7 @@ export async function sweep(everyModel) {
   try {
     const ys = await app.engine.call("sweep", { texts, u });
     xyPlot($("#sweep-plot"), {
-      title: `Open-loop u–y of the ${app.exp.stage.preset ?? "ps1h80"} stage at ${$("#sw-f").value} Hz`,
+      title: `Open-loop u–y of the ${presetOf(app.exp)} stage at ${$("#sw-f").value} Hz`,
       xLabel: "u (V)",
       yLabel: "y (µm)",
       height: 420,
@@ -51,7 +55,7 @@ export async function identify() {
   try {
     const excitation = { low_v: 0, high_v: Number($("#id-amp").value), duration_s: Number($("#id-dur").value), seed: exp.stage.seed ?? 1 };
     const r = await app.engine.call("identify", { text: JSON.stringify(exp), ...orders(), ...excitation });
-    showIdent(r, `the ${exp.stage.preset ?? "ps1h80"} stage of the panels`);
+    showIdent(r, `the ${presetOf(exp)} stage of the panels`);
   } catch (err) {
     box.replaceChildren(el("p", { class: "error", text: err.message }));
   }
@@ -68,7 +72,7 @@ function showIdent(r, source) {
   };
   box.replaceChildren(
     el("p", {}, el("strong", { text: `Identified from ${source}: ` }), `y_{k+1} = ${poly(r.model.a.map((x) => -x), "y")} ${poly(r.model.b, "u")}`),
-    el("p", { class: "mono", text: `a = [${list(r.model.a)}]   b = [${list(r.model.b)}]   (thesis (2.2): a = [0.1993, 0.3411], b = [0.4283, 0.2873])` }),
+    el("p", { class: "mono", text: `a = [${list(r.model.a)}]   b = [${list(r.model.b)}]   (thesis (2.2): a = [${list(app.choices.model.a)}], b = [${list(app.choices.model.b)}])` }),
     el("p", {
       text: [
         `Fit of the simulated output ${fmt(r.fit_pct, 4)} %`,
