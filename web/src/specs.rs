@@ -1,5 +1,5 @@
 //! The specs of the experiment file's fixed tables and of the laws' signals,
-//! forwarded from core (`params::STAGE_FIELDS`, `params::signal_spec`, …):
+//! forwarded from core (`params::STAGE_FIELDS`, `params::law_signal_spec`, …):
 //! the lab builds its stage and reference panels and draws each signal from
 //! these, as it builds the controller panel from `laws()`; it guesses nothing
 //! from a key's or a signal's name.
@@ -14,6 +14,8 @@ use crate::to_js;
 /// The fixed tables' specs (see [`field_specs`]).
 #[derive(Serialize)]
 pub struct FieldSpecs {
+    /// `[run]`.
+    pub run: &'static [FieldSpec],
     /// `[stage]`.
     pub stage: &'static [FieldSpec],
     /// One `[[stage.disturbance]]`.
@@ -22,15 +24,47 @@ pub struct FieldSpecs {
     pub reference: &'static [(&'static str, &'static [FieldSpec])],
     /// One `[[reference.component]]` of a multisine.
     pub component: &'static [FieldSpec],
+    /// Each hysteresis model's parameter table, in core's order.
+    pub hysteresis: Vec<ModelTable>,
+    /// `[stage.creep_model]`.
+    pub creep: ModelTable,
+}
+
+/// One of the stage's model sub-tables: the model it belongs to (a
+/// `stage.hysteresis` name, or `""` for creep), its `[stage]` key, its keys.
+#[derive(Serialize)]
+pub struct ModelTable {
+    /// The `stage.hysteresis` name of the model, `""` for creep.
+    pub kind: &'static str,
+    /// The `[stage]` key of the table, e.g. `bouc_wen`.
+    pub table: &'static str,
+    /// The table's keys.
+    pub fields: &'static [FieldSpec],
 }
 
 /// The specs of the fixed tables, as core declares them.
 pub fn field_specs_native() -> FieldSpecs {
     FieldSpecs {
+        run: params::RUN_FIELDS,
         stage: params::STAGE_FIELDS,
         disturbance: params::DISTURBANCE_FIELDS,
         reference: params::REFERENCE_FIELDS,
         component: params::COMPONENT_FIELDS,
+        hysteresis: params::HYSTERESIS_FIELDS
+            .iter()
+            .filter_map(|(k, fields)| {
+                Some(ModelTable {
+                    kind: k.name(),
+                    table: k.table()?,
+                    fields,
+                })
+            })
+            .collect(),
+        creep: ModelTable {
+            kind: "",
+            table: "creep_model",
+            fields: params::CREEP_FIELDS,
+        },
     }
 }
 
@@ -45,7 +79,7 @@ pub fn signal_specs_native() -> Vec<(&'static str, Vec<SignalSpec>)> {
                 .signals
                 .iter()
                 .map(|&n| {
-                    params::signal_spec(n).unwrap_or(SignalSpec {
+                    params::law_signal_spec(l, n).unwrap_or(SignalSpec {
                         name: n,
                         symbol: "",
                         unit: "",
@@ -60,8 +94,9 @@ pub fn signal_specs_native() -> Vec<(&'static str, Vec<SignalSpec>)> {
         .collect()
 }
 
-/// The stage and reference fields' specs: `{stage: [spec], disturbance:
-/// [spec], reference: [[kind, [spec]]], component: [spec]}`, each spec a
+/// The fixed tables' specs: `{run: [spec], stage: [spec], disturbance:
+/// [spec], reference: [[kind, [spec]]], component: [spec], hysteresis:
+/// [{kind, table, fields: [spec]}], creep: {kind, table, fields}}`, each spec a
 /// controller parameter's (`name, symbol, kind, unit, equation, doc`) plus
 /// `absent` (`default`, `derived` or `required`).
 #[wasm_bindgen(js_name = fieldSpecs)]
@@ -92,6 +127,38 @@ mod tests {
             assert_eq!(specs.len(), l.signals.len(), "{kind}");
             assert!(specs.iter().all(|x| !x.doc.is_empty()), "{kind}");
         }
+    }
+
+    /// Each law's `s` crosses with that law's own equation.
+    #[test]
+    fn each_law_sends_its_own_sliding_variable() {
+        let s = signal_specs_native();
+        let eq = |kind: &str| {
+            let (_, specs) = s.iter().find(|(k, _)| *k == kind).expect("law");
+            specs.iter().find(|x| x.name == "s").expect("s").equation
+        };
+        assert_eq!(eq("dsmc"), "(3.1)");
+        assert_eq!(eq("dismc"), "(3.23)");
+        assert_eq!(eq("ppf-dsmc"), "(3.63)");
+        assert_eq!(eq("dfismc"), "(4.45)");
+    }
+
+    /// Every hysteresis model but the linear one crosses with its table.
+    #[test]
+    fn model_tables_cross() {
+        let f = field_specs_native();
+        let kinds: Vec<_> = f.hysteresis.iter().map(|t| (t.kind, t.table)).collect();
+        assert_eq!(
+            kinds,
+            [
+                ("prandtl-ishlinskii", "prandtl_ishlinskii"),
+                ("bouc-wen", "bouc_wen"),
+                ("preisach", "preisach"),
+                ("maxwell-slip", "maxwell_slip")
+            ]
+        );
+        assert!(f.hysteresis.iter().all(|t| !t.fields.is_empty()));
+        assert_eq!(f.creep.fields.len(), 4);
     }
 
     /// The chirp's rate fields reach the lab with their rate units.

@@ -7,14 +7,13 @@
 import { loadCore, Engine } from "./engine.js";
 import { TimePlots } from "./plots.js";
 import { decodeShare } from "./share.js";
-import { signalsByName } from "./specs.js";
 import { setupStage } from "./stage.js";
 import { $, app, clone, status } from "./state.js";
 import { changed } from "./panels.js";
 import { animate, draw, finishAnim, hit, labelOf, runNow, showRun, stopAnim, togglePause } from "./runs.js";
 import { everyLaw, keep, renderCompare, teacherScenario } from "./compare.js";
 import { cancelTune, stageTuneProgress, stageTuneResult, tune, tuneOnStage } from "./tuning.js";
-import { analyze, applyFileText, exportCsv, identify, identifyCsv, openFile, saveAs, setupLessons, share, sweep, unavailable } from "./tools.js";
+import { analyze, applyFileText, exportCsv, identify, identifyCsv, openFile, saveAs, setupLessons, share, sweep } from "./tools.js";
 import { setupTabs, showTab } from "./tabs.js";
 import { timeOf } from "./measures.js";
 
@@ -34,7 +33,7 @@ app.engine = new Engine({ onPanic: panicked });
 app.laws = core.laws();
 app.choices = core.choices();
 app.fieldSpecs = core.fieldSpecs();
-app.signals = signalsByName(core.signalSpecs());
+app.signals = core.signalSpecs();
 app.exp = JSON.parse(core.defaultExperiment());
 app.plots = new TimePlots($("#plots"));
 app.compareOverlay = new TimePlots($("#compare-plots"), { syncKey: "compare" });
@@ -132,7 +131,7 @@ async function boot() {
     isValid: () => app.valid !== null,
     stopLocal: stopAnim,
     plots: app.plots,
-    draw: (cols, n, t) => draw(cols, n, t),
+    draw: (cols, n, t, kind) => draw(cols, n, t, false, kind),
     showRun,
     keep,
     labelOf,
@@ -154,10 +153,6 @@ async function boot() {
   $("#version").textContent = `core ${core.version()}`;
   document.body.dataset.ready = "1";
   window.piezolab.readyMs = performance.now();
-  app.features = await app.engine.call("features");
-  if (!app.features.tune) unavailable($("#tune-out"), "PSO tuning (Sec. 4.4.3)");
-  if (!app.features.identify) unavailable($("#ident-out"), "Identification (Sec. 2.3.2)");
-  if (!app.features.analyze) unavailable($("#analysis-out"), "Closed-loop analysis (poles, Bode of W_c)");
   await runNow();
   await teacherScenario();
   setupLessons();

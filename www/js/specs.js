@@ -17,10 +17,12 @@ const PRESETS = { value: "", label: "preset's default" };
 /**
  * The `field()` arguments of a controller parameter or a fixed table's key
  * (without `path` and `onChange`), with `parse`: the field's value → the
- * experiment's. `absent: "derived"` (the preset's value applies when the key
- * is absent) gives an optional field that offers "preset's default".
+ * experiment's. `absent: "derived"` (a value derived elsewhere applies when
+ * the key is absent: the preset's, on the stage's fields) gives an optional
+ * field whose empty state says `derivedText` (a choice offers "preset's
+ * default"); the spec's doc says what it derives from.
  */
-export function fieldOptions(spec, value) {
+export function fieldOptions(spec, value, derivedText = "preset's") {
   const k = spec.kind;
   const derived = spec.absent === "derived";
   const o = {
@@ -32,7 +34,7 @@ export function fieldOptions(spec, value) {
   };
   switch (k.type) {
     case "real":
-      return derived ? { ...o, value, optional: true, placeholder: "preset's", step: "any" } : { ...o, value: value ?? k.default, step: "any" };
+      return derived ? { ...o, value, optional: true, placeholder: derivedText, step: "any" } : { ...o, value: value ?? k.default, step: "any" };
     case "int":
       return { ...o, type: "int", value: value ?? k.default, min: k.min, max: k.max };
     case "bool":
@@ -49,6 +51,11 @@ export function fieldOptions(spec, value) {
     default:
       return { ...o, type: "json", value, optional: true, placeholder: "default" };
   }
+}
+
+/** The default of the key `name` among a table's specs (e.g. the stage's preset), or undefined. */
+export function fieldDefault(fields, name) {
+  return fields.find((s) => s.name === name)?.kind.default;
 }
 
 /** The specs of a reference kind (`fieldSpecs().reference`), or null. */
@@ -71,18 +78,20 @@ export function messageTarget(path, has) {
   return { panel: section || "run" };
 }
 
-/** Every law's signal specs (`signalSpecs()`) as one map by name: a name means the same in every law. */
-export function signalsByName(perLaw) {
-  const m = new Map();
-  for (const specs of Object.values(perLaw ?? {})) for (const s of specs) m.set(s.name, s);
-  return m;
+/**
+ * The signal specs of the law `kind` (from `signalSpecs()`, every law's) as
+ * a map by name: a law's own `s` (its sliding variable) has its own
+ * equation and unit, so the lookup is per law.
+ */
+export function signalsOf(perLaw, kind) {
+  return new Map((perLaw?.[kind] ?? []).map((s) => [s.name, s]));
 }
 
 /**
  * How a run's signals are drawn: `zone` ({upper, lower, equation}) when both
  * bounds of the prescribed performance zone are there (they go on the error
  * panel), and the other signals in `groups` ({group, members, unit}), one
- * small panel each, in the order the signals come. `byName`: signalsByName.
+ * small panel each, in the order the signals come. `byName`: signalsOf.
  */
 export function signalLayout(names, byName) {
   const spec = (n) => byName.get(n) ?? { name: n, unit: "", equation: "", plot: { type: "panel", group: n } };

@@ -11,12 +11,12 @@ export const app = {
   engine: null,
   /** Core's registry: every law with its parameter specs. */
   laws: [],
-  /** Core's stage and reference choices (presets, example references, forces, model defaults). */
+  /** Core's stage and reference choices (presets, hysteresis models, example references, forces). */
   choices: null,
-  /** Core's specs of the stage and reference fields (`fieldSpecs()`). */
+  /** Core's specs of the fixed tables' fields: run, stage and its model sub-tables, reference (`fieldSpecs()`). */
   fieldSpecs: null,
-  /** Core's signal specs, one map by name (specs.js `signalsByName`). */
-  signals: new Map(),
+  /** Core's signal specs of every law, `{kind: [spec]}` (specs.js `signalsOf` picks one law's). */
+  signals: {},
   /** The experiment on the panels. */
   exp: null,
   /** Core's validate() answer for `exp`, or null while it is refused. */
@@ -37,8 +37,6 @@ export const app = {
   fields: new Map(),
   /** The pending run of "run on every change". */
   autoTimer: null,
-  /** What the worker's core offers. */
-  features: { tune: false, identify: false, analyze: false },
 };
 
 /** The law of the registry named `kind`. */

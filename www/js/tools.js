@@ -6,15 +6,14 @@ import { COLORS, fmt, linePlot, xyPlot } from "./plots.js";
 import { lessonList, loadLesson, markdown } from "./lessons.js";
 import { download, encodeShare } from "./share.js";
 import { sweepInput, timeOf } from "./measures.js";
+import { fieldDefault } from "./specs.js";
 import { changed } from "./panels.js";
 import { runNow } from "./runs.js";
 import { showTab } from "./tabs.js";
 import { $, app, clone, status } from "./state.js";
 
-/** Says in `box` that a feature's API is not in this build. */
-export function unavailable(box, what) {
-  box.replaceChildren(el("p", { class: "unavailable", text: `${what} is not available in this build yet: the lab shows it as soon as the core's API is in the wasm build.` }));
-}
+/** The preset of an experiment's stage: its own, or core's default. */
+const presetOf = (e) => e.stage.preset ?? fieldDefault(app.fieldSpecs.stage, "preset");
 
 // ---------------------------------------------------------------- sweep
 
@@ -32,7 +31,7 @@ export async function sweep(everyModel) {
   try {
     const ys = await app.engine.call("sweep", { texts, u });
     xyPlot($("#sweep-plot"), {
-      title: `Open-loop u–y of the ${app.exp.stage.preset ?? "ps1h80"} stage at ${$("#sw-f").value} Hz`,
+      title: `Open-loop u–y of the ${presetOf(app.exp)} stage at ${$("#sw-f").value} Hz`,
       xLabel: "u (V)",
       yLabel: "y (µm)",
       height: 420,
@@ -51,13 +50,12 @@ const orders = () => ({ n: Number($("#id-n").value), m: Number($("#id-m").value)
 /** Identifies the panels' stage (Sec. 2.3.2). */
 export async function identify() {
   const box = $("#ident-out");
-  if (!app.features.identify) return unavailable(box, "Identification (Sec. 2.3.2)");
   box.replaceChildren(el("p", { text: "Identifying…" }));
   const exp = app.exp;
   try {
     const excitation = { low_v: 0, high_v: Number($("#id-amp").value), duration_s: Number($("#id-dur").value), seed: exp.stage.seed ?? 1 };
     const r = await app.engine.call("identify", { text: JSON.stringify(exp), ...orders(), ...excitation });
-    showIdent(r, `the ${exp.stage.preset ?? "ps1h80"} stage of the panels`);
+    showIdent(r, `the ${presetOf(exp)} stage of the panels`);
   } catch (err) {
     box.replaceChildren(el("p", { class: "error", text: err.message }));
   }
@@ -74,7 +72,7 @@ function showIdent(r, source) {
   };
   box.replaceChildren(
     el("p", {}, el("strong", { text: `Identified from ${source}: ` }), `y_{k+1} = ${poly(r.model.a.map((x) => -x), "y")} ${poly(r.model.b, "u")}`),
-    el("p", { class: "mono", text: `a = [${list(r.model.a)}]   b = [${list(r.model.b)}]   (thesis (2.2): a = [0.1993, 0.3411], b = [0.4283, 0.2873])` }),
+    el("p", { class: "mono", text: `a = [${list(r.model.a)}]   b = [${list(r.model.b)}]   (thesis (2.2): a = [${list(app.choices.model.a)}], b = [${list(app.choices.model.b)}])` }),
     el("p", {
       text: [
         `Fit of the simulated output ${fmt(r.fit_pct, 4)} %`,
@@ -95,7 +93,6 @@ function showIdent(r, source) {
 /** Identifies a model from a measured CSV (`t_s,u_v,y_um`). */
 export async function identifyCsv(file) {
   const box = $("#ident-out");
-  if (!app.features.identify) return unavailable(box, "Identification (Sec. 2.3.2)");
   try {
     showIdent(await app.engine.call("identifyCsv", { csv: await file.text(), ...orders() }), file.name);
   } catch (err) {
@@ -119,7 +116,6 @@ function facts(title, o) {
 /** The analysis tab: poles, Bode of W_c, error dynamics, Theorems 3.1 and 3.3. */
 export async function analyze() {
   const box = $("#analysis-out");
-  if (!app.features.analyze) return unavailable(box, "Closed-loop analysis (poles, Bode of W_c)");
   if (!app.valid) return box.replaceChildren(el("p", { class: "error", text: "The experiment is refused: fix it first." }));
   try {
     const a = await app.engine.call("analyze", { text: JSON.stringify(app.exp), epsilon_um: Number($("#an-eps").value) || 0 });
