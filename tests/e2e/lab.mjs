@@ -289,7 +289,9 @@ try {
   await page.waitForFunction(() => /^Done/.test(document.querySelector("#pso-status").textContent), null, { timeout: 60000 });
   assert.ok(await page.isVisible("#pso-plot .uplot"));
   step(`PSO: ${await page.textContent("#pso-status")}`);
-  await page.fill("#pso-iter", "500");
+  // Long enough that the cancel lands inside the run on a loaded machine
+  // (500 iterations, 13 s, once ended before a slow click).
+  await page.fill("#pso-iter", "5000");
   await page.click("#pso-run");
   await page.waitForFunction(() => /^Iteration [1-9]/.test(document.querySelector("#pso-status").textContent));
   await page.click("#pso-cancel");
