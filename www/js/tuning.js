@@ -77,15 +77,26 @@ export async function tune() {
   $("#pso-run").disabled = true;
   const plot = () => costPlot(hist, opts.objective, "global best cost (Fig. 4.7)");
   const t0 = performance.now();
+  // Iterations can arrive far faster than frames: the page draws the last
+  // one once a frame, so the main thread (and the Cancel button) stays free.
+  let latest = null;
+  let frame = 0;
+  const draw = () => {
+    frame = 0;
+    const p = latest;
+    if (!p || !tuning.job) return;
+    bar.value = p.iteration / Math.max(1, p.iterations);
+    $("#pso-status").textContent = `Iteration ${p.iteration} of ${p.iterations} · ${p.evaluations} closed-loop runs · best ${opts.objective} ${fmt(p.best_cost)}`;
+    plot();
+  };
   const job = app.engine.call("tune", { text: JSON.stringify(app.exp), options: opts }, (p) => {
     if (p.iteration === null) {
       $("#pso-ranges").textContent = `Searching ${rangesText(p.ranges)}`;
       return;
     }
     hist.push(p.best_cost);
-    bar.value = p.iteration / Math.max(1, p.iterations);
-    $("#pso-status").textContent = `Iteration ${p.iteration} of ${p.iterations} · ${p.evaluations} closed-loop runs · best ${opts.objective} ${fmt(p.best_cost)}`;
-    plot();
+    latest = p;
+    if (!frame) frame = requestAnimationFrame(draw);
   });
   tuning.job = job;
   try {
@@ -106,6 +117,7 @@ export async function tune() {
   } catch (err) {
     $("#pso-status").textContent = err.message;
   } finally {
+    if (frame) cancelAnimationFrame(frame);
     $("#pso-cancel").disabled = true;
     $("#pso-run").disabled = false;
     tuning.job = null;
