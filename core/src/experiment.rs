@@ -368,12 +368,16 @@ mod text {
     use crate::error::{echo, escape_controls};
     use alloc::format;
 
-    fn path_of<E: core::fmt::Display>(e: &serde_path_to_error::Error<E>) -> String {
-        let p = e.path().to_string();
-        if p == "." || p.is_empty() {
+    mod tree;
+    use tree::Node;
+
+    /// The key path of a refusal of the typed read: "file" for the whole
+    /// file; a key is input, escaped and cut like any echoed input.
+    fn path_of(e: &tree::Error) -> String {
+        let p = e.path.as_deref().map(tree::path_string).unwrap_or_default();
+        if p.is_empty() {
             "file".into()
         } else {
-            // A key is input: escaped and cut like any echoed input.
             echo(&p)
         }
     }
@@ -425,8 +429,8 @@ mod text {
     }
 
     /// A TOML syntax error of `text` as core words it (path `toml`, toml's
-    /// reason, the line): for hosts that parse TOML themselves (the lab
-    /// reads it untyped), so the words are the same everywhere.
+    /// reason, the line): for hosts that parse TOML themselves, so the
+    /// words are the same everywhere.
     pub fn toml_syntax_error(e: &toml::de::Error, text: &str) -> ConfigError {
         ConfigError::Syntax {
             path: "toml".into(),
@@ -438,32 +442,42 @@ mod text {
         /// Parses TOML text. Errors name the key path and the reason.
         pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
             let de = toml::Deserializer::parse(text).map_err(|e| toml_syntax_error(&e, text))?;
-            serde_path_to_error::deserialize(de).map_err(|e| {
-                let path = path_of(&e);
-                let reason = tidy(e.inner().message());
-                let tree = || toml::from_str::<Params>(text).ok();
-                classify(path, reason, tree)
-            })
+            let node: Node =
+                serde::Deserialize::deserialize(de).map_err(|e| toml_syntax_error(&e, text))?;
+            Self::from_tree(&node, |_| None)
         }
 
         /// Parses JSON text. Errors name the key path and the reason.
         /// Syntax errors, and data after the one top-level object, name
-        /// their line and column.
+        /// their line and column; so do type errors (at the value's end,
+        /// as serde_json words them: `... at line L column C`).
         pub fn from_json(text: &str) -> Result<Self, ConfigError> {
             let mut de = serde_json::Deserializer::from_str(text);
-            let file = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-                let path = path_of(&e);
-                let inner = e.into_inner();
-                if inner.is_syntax() || inner.is_eof() {
-                    return json_syntax(&inner);
-                }
-                let reason = tidy(&inner.to_string());
-                let tree = || serde_json::from_str::<Params>(text).ok();
-                classify(path, reason, tree)
-            })?;
+            let node: Node =
+                serde::Deserialize::deserialize(&mut de).map_err(|e| json_syntax(&e))?;
             // Trailing data (`{}}`, a second object) is an error, not ignored.
             de.end().map_err(|e| json_syntax(&e))?;
-            Ok(file)
+            Self::from_tree(&node, |path| {
+                let (_, end) = tree::json_span(text, path)?;
+                let (line, column) = line_column(text, end.max(1) - 1);
+                Some(format!(" at line {line} column {column}"))
+            })
+        }
+
+        /// The typed read of a parsed file, the one reader of the schema
+        /// for both formats (see `tree`). `locate` gives the suffix that
+        /// places a key path in the text, where the format can.
+        fn from_tree(
+            node: &Node,
+            locate: impl Fn(&[tree::Seg]) -> Option<String>,
+        ) -> Result<Self, ConfigError> {
+            tree::read(node).map_err(|e| {
+                let path = path_of(&e);
+                let at = e.path.as_deref().and_then(&locate).unwrap_or_default();
+                let reason = tidy(&format!("{}{at}", e.msg));
+                let tree = || tree::read::<Params>(node).ok();
+                classify(path, reason, tree)
+            })
         }
 
         /// Parses TOML or JSON, by the first non-blank character.

@@ -19,7 +19,7 @@
 use js_sys::{Float64Array, Object, Reflect};
 use piezolab_core::control::{self, LawInfo};
 use piezolab_core::error::ConfigError;
-use piezolab_core::experiment::{self, Experiment, ExperimentFile};
+use piezolab_core::experiment::{Experiment, ExperimentFile};
 use piezolab_core::params::{ParamSpec, Params};
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
 use piezolab_core::runner::{self, Loop, RunOutput, Trace};
@@ -49,25 +49,10 @@ fn to_js<T: Serialize + ?Sized>(v: &T) -> Result<JsValue, JsValue> {
 }
 
 /// Parses an experiment file, TOML or JSON (by the first non-blank
-/// character, as core's `ExperimentFile::parse`).
-///
-/// TOML is read into an untyped table, printed as JSON and handed to core's
-/// JSON reader: the wasm then carries one typed reader of the schema instead
-/// of two (196 KB smaller, a fifth of the module), and errors name the
-/// same key paths.
+/// character): core's `ExperimentFile::parse`, whose one typed reader
+/// serves both formats (and the board's firmware, also in this module).
 pub fn parse(text: &str) -> Result<ExperimentFile, ConfigError> {
-    if text.trim_start().starts_with('{') {
-        return ExperimentFile::from_json(text);
-    }
-    // A syntax error in core's words, as `from_toml` gives it.
-    let table: toml::Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| experiment::toml_syntax_error(&e, text))?;
-    let json = serde_json::to_string(&table).map_err(|e| ConfigError::Syntax {
-        path: "toml".into(),
-        reason: e.to_string(),
-    })?;
-    ExperimentFile::from_json(&json)
+    ExperimentFile::parse(text)
 }
 
 /// Parses an experiment file (TOML or JSON text) and validates it.

@@ -1,0 +1,619 @@
+//! The one typed reader of the experiment schema.
+//!
+//! Either format is first read into an untyped [`Node`] tree (TOML by the
+//! toml crate, JSON by serde_json: syntax errors are theirs, with their
+//! line), then the schema's `Deserialize` runs once over the tree through
+//! [`NodeDe`], which knows where it is and puts the key path on the first
+//! error raised below it (as serde_path_to_error does over a format's own
+//! deserializer). One instance of the schema's deserialising code for both
+//! formats instead of one a format, each wrapped in path tracking: the lab's
+//! wasm carries it once (issue 11).
+//!
+//! The tree keeps what each format's deserializer handed out: keys in
+//! document order (duplicates too, so serde's "duplicate field" still
+//! fires), integers as signed or unsigned as they were visited, JSON's
+//! null. So a visitor sees the same calls it would see from the format.
+
+use alloc::borrow::ToOwned;
+use alloc::string::{String, ToString};
+use alloc::vec::Vec;
+use core::fmt;
+
+use serde::de::{self, DeserializeSeed, Deserializer, IntoDeserializer, Visitor};
+use serde::forward_to_deserialize_any;
+
+/// A value as a format's deserializer visited it.
+#[derive(Debug)]
+pub(super) enum Node {
+    /// JSON's null.
+    Null,
+    Bool(bool),
+    I64(i64),
+    U64(u64),
+    F64(f64),
+    Str(String),
+    Seq(Vec<Node>),
+    /// A table, in document order.
+    Map(Vec<(String, Node)>),
+}
+
+impl<'de> de::Deserialize<'de> for Node {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Node;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a value")
+            }
+            fn visit_bool<E>(self, v: bool) -> Result<Node, E> {
+                Ok(Node::Bool(v))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<Node, E> {
+                Ok(Node::I64(v))
+            }
+            fn visit_u64<E>(self, v: u64) -> Result<Node, E> {
+                Ok(Node::U64(v))
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<Node, E> {
+                Ok(Node::F64(v))
+            }
+            fn visit_str<E>(self, v: &str) -> Result<Node, E> {
+                Ok(Node::Str(v.to_owned()))
+            }
+            fn visit_string<E>(self, v: String) -> Result<Node, E> {
+                Ok(Node::Str(v))
+            }
+            fn visit_unit<E>(self) -> Result<Node, E> {
+                Ok(Node::Null)
+            }
+            fn visit_none<E>(self) -> Result<Node, E> {
+                Ok(Node::Null)
+            }
+            fn visit_some<D: Deserializer<'de>>(self, d: D) -> Result<Node, D::Error> {
+                de::Deserialize::deserialize(d)
+            }
+            fn visit_seq<A: de::SeqAccess<'de>>(self, mut seq: A) -> Result<Node, A::Error> {
+                let mut out = Vec::new();
+                while let Some(v) = seq.next_element()? {
+                    out.push(v);
+                }
+                Ok(Node::Seq(out))
+            }
+            fn visit_map<A: de::MapAccess<'de>>(self, mut map: A) -> Result<Node, A::Error> {
+                let mut out = Vec::new();
+                while let Some(kv) = map.next_entry::<String, Node>()? {
+                    out.push(kv);
+                }
+                Ok(Node::Map(out))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// One step of a key path.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) enum Seg {
+    Key(String),
+    Index(usize),
+}
+
+/// The key path as the error messages spell it: `reference.component[0].x`,
+/// "" for the whole file.
+pub(super) fn path_string(segs: &[Seg]) -> String {
+    let mut s = String::new();
+    for seg in segs {
+        match seg {
+            Seg::Key(k) => {
+                if !s.is_empty() {
+                    s.push('.');
+                }
+                s.push_str(k);
+            }
+            Seg::Index(i) => {
+                s.push('[');
+                s.push_str(&i.to_string());
+                s.push(']');
+            }
+        }
+    }
+    s
+}
+
+/// Where [`NodeDe`] stands: a chain of keys and indices up to the root.
+#[derive(Clone, Copy)]
+enum Chain<'a> {
+    Root,
+    Key(&'a Chain<'a>, &'a str),
+    Index(&'a Chain<'a>, usize),
+}
+
+impl Chain<'_> {
+    fn segs(&self) -> Vec<Seg> {
+        let mut out = Vec::new();
+        let mut c = self;
+        loop {
+            match c {
+                Chain::Root => break,
+                Chain::Key(p, k) => {
+                    out.push(Seg::Key((*k).to_owned()));
+                    c = p;
+                }
+                Chain::Index(p, i) => {
+                    out.push(Seg::Index(*i));
+                    c = p;
+                }
+            }
+        }
+        out.reverse();
+        out
+    }
+}
+
+/// A refusal of the typed read: serde's message and where it arose.
+#[derive(Debug)]
+pub(super) struct Error {
+    pub msg: String,
+    /// The innermost place the error passed through (set once).
+    pub path: Option<Vec<Seg>>,
+}
+
+impl Error {
+    fn at(mut self, chain: &Chain<'_>) -> Self {
+        if self.path.is_none() {
+            self.path = Some(chain.segs());
+        }
+        self
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.msg)
+    }
+}
+
+impl core::error::Error for Error {}
+
+/// JSON's null is the only unit a tree holds: named as serde_json names it.
+struct Shown<'a>(de::Unexpected<'a>);
+
+impl fmt::Display for Shown<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
+            de::Unexpected::Unit => f.write_str("null"),
+            u => fmt::Display::fmt(&u, f),
+        }
+    }
+}
+
+impl de::Error for Error {
+    fn custom<T: fmt::Display>(msg: T) -> Self {
+        Self {
+            msg: msg.to_string(),
+            path: None,
+        }
+    }
+
+    fn invalid_type(unexp: de::Unexpected<'_>, exp: &dyn de::Expected) -> Self {
+        Self::custom(format_args!(
+            "invalid type: {}, expected {}",
+            Shown(unexp),
+            exp
+        ))
+    }
+
+    fn invalid_value(unexp: de::Unexpected<'_>, exp: &dyn de::Expected) -> Self {
+        Self::custom(format_args!(
+            "invalid value: {}, expected {}",
+            Shown(unexp),
+            exp
+        ))
+    }
+}
+
+/// Reads `T` from `node`; an error carries its key path.
+pub(super) fn read<'de, T: de::Deserialize<'de>>(node: &'de Node) -> Result<T, Error> {
+    let root = Chain::Root;
+    T::deserialize(NodeDe { node, chain: &root }).map_err(|e| e.at(&root))
+}
+
+/// The deserializer over one node of the tree, at its place in the file.
+struct NodeDe<'de, 'c> {
+    node: &'de Node,
+    chain: &'c Chain<'c>,
+}
+
+impl<'de> Deserializer<'de> for NodeDe<'de, '_> {
+    type Error = Error;
+
+    fn deserialize_any<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
+        let chain = self.chain;
+        match self.node {
+            Node::Null => v.visit_unit(),
+            Node::Bool(b) => v.visit_bool(*b),
+            Node::I64(i) => v.visit_i64(*i),
+            Node::U64(u) => v.visit_u64(*u),
+            Node::F64(x) => v.visit_f64(*x),
+            Node::Str(s) => v.visit_borrowed_str(s),
+            Node::Seq(items) => v.visit_seq(SeqDe {
+                items: items.iter(),
+                index: 0,
+                chain,
+            }),
+            Node::Map(entries) => v.visit_map(MapDe {
+                entries: entries.iter(),
+                value: None,
+                chain,
+            }),
+        }
+        .map_err(|e| e.at(chain))
+    }
+
+    fn deserialize_option<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
+        let chain = self.chain;
+        match self.node {
+            Node::Null => v.visit_none(),
+            _ => v.visit_some(self),
+        }
+        .map_err(|e| e.at(chain))
+    }
+
+    fn deserialize_newtype_struct<V: Visitor<'de>>(
+        self,
+        _name: &'static str,
+        v: V,
+    ) -> Result<V::Value, Error> {
+        let chain = self.chain;
+        v.visit_newtype_struct(self).map_err(|e| e.at(chain))
+    }
+
+    fn deserialize_enum<V: Visitor<'de>>(
+        self,
+        _name: &'static str,
+        _variants: &'static [&'static str],
+        v: V,
+    ) -> Result<V::Value, Error> {
+        let chain = self.chain;
+        match self.node {
+            Node::Str(s) => v.visit_enum(s.as_str().into_deserializer()),
+            Node::Map(entries) if entries.len() == 1 => v.visit_enum(EnumDe {
+                key: &entries[0].0,
+                value: &entries[0].1,
+                chain,
+            }),
+            _ => return self.deserialize_any(v),
+        }
+        .map_err(|e| e.at(chain))
+    }
+
+    fn deserialize_ignored_any<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
+        v.visit_unit()
+    }
+
+    // The typed requests visit only the kinds their visitors take and
+    // refuse the others as those visitors' defaults would (the same
+    // words): each of the schema's many fields then instantiates one
+    // visitor call, not eight.
+    fn deserialize_bool<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
+        match self.node {
+            Node::Bool(b) => v.visit_bool(*b),
+            n => Err(refused(n, &v)),
+        }
+        .map_err(|e| e.at(self.chain))
+    }
+
+    fn deserialize_f64<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
+        match self.node {
+            Node::F64(x) => v.visit_f64(*x),
+            Node::I64(i) => v.visit_i64(*i),
+            Node::U64(u) => v.visit_u64(*u),
+            n => Err(refused(n, &v)),
+        }
+        .map_err(|e| e.at(self.chain))
+    }
+
+    fn deserialize_u64<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
+        self.deserialize_f64(v)
+    }
+
+    fn deserialize_str<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
+        match self.node {
+            Node::Str(s) => v.visit_borrowed_str(s),
+            n => Err(refused(n, &v)),
+        }
+        .map_err(|e| e.at(self.chain))
+    }
+
+    fn deserialize_string<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
+        self.deserialize_str(v)
+    }
+
+    fn deserialize_seq<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
+        let chain = self.chain;
+        match self.node {
+            Node::Seq(items) => v.visit_seq(SeqDe {
+                items: items.iter(),
+                index: 0,
+                chain,
+            }),
+            n => Err(refused(n, &v)),
+        }
+        .map_err(|e| e.at(chain))
+    }
+
+    fn deserialize_map<V: Visitor<'de>>(self, v: V) -> Result<V::Value, Error> {
+        let chain = self.chain;
+        match self.node {
+            Node::Map(entries) => v.visit_map(MapDe {
+                entries: entries.iter(),
+                value: None,
+                chain,
+            }),
+            n => Err(refused(n, &v)),
+        }
+        .map_err(|e| e.at(chain))
+    }
+
+    fn deserialize_struct<V: Visitor<'de>>(
+        self,
+        _name: &'static str,
+        _fields: &'static [&'static str],
+        v: V,
+    ) -> Result<V::Value, Error> {
+        match self.node {
+            // serde's structs also read from a sequence of their fields.
+            Node::Seq(_) => self.deserialize_seq(v),
+            _ => self.deserialize_map(v),
+        }
+    }
+
+    forward_to_deserialize_any! {
+        i8 i16 i32 i64 i128 u8 u16 u32 u128 f32 char
+        bytes byte_buf unit unit_struct tuple tuple_struct identifier
+    }
+}
+
+/// The refusal a visitor's default gives a node it does not take.
+#[cold]
+fn refused(node: &Node, exp: &dyn de::Expected) -> Error {
+    use de::Unexpected as U;
+    let u = match node {
+        Node::Null => U::Unit,
+        Node::Bool(b) => U::Bool(*b),
+        Node::I64(i) => U::Signed(*i),
+        Node::U64(u) => U::Unsigned(*u),
+        Node::F64(x) => U::Float(*x),
+        Node::Str(s) => U::Str(s),
+        Node::Seq(_) => U::Seq,
+        Node::Map(_) => U::Map,
+    };
+    de::Error::invalid_type(u, exp)
+}
+
+struct SeqDe<'de, 'c> {
+    items: core::slice::Iter<'de, Node>,
+    index: usize,
+    chain: &'c Chain<'c>,
+}
+
+impl<'de> de::SeqAccess<'de> for SeqDe<'de, '_> {
+    type Error = Error;
+
+    fn next_element_seed<T: DeserializeSeed<'de>>(
+        &mut self,
+        seed: T,
+    ) -> Result<Option<T::Value>, Error> {
+        let Some(node) = self.items.next() else {
+            return Ok(None);
+        };
+        let chain = Chain::Index(self.chain, self.index);
+        self.index += 1;
+        seed.deserialize(NodeDe {
+            node,
+            chain: &chain,
+        })
+        .map(Some)
+        .map_err(|e| e.at(&chain))
+    }
+
+    fn size_hint(&self) -> Option<usize> {
+        Some(self.items.len())
+    }
+}
+
+struct MapDe<'de, 'c> {
+    entries: core::slice::Iter<'de, (String, Node)>,
+    value: Option<&'de (String, Node)>,
+    chain: &'c Chain<'c>,
+}
+
+impl<'de> de::MapAccess<'de> for MapDe<'de, '_> {
+    type Error = Error;
+
+    fn next_key_seed<K: DeserializeSeed<'de>>(
+        &mut self,
+        seed: K,
+    ) -> Result<Option<K::Value>, Error> {
+        let Some(entry) = self.entries.next() else {
+            return Ok(None);
+        };
+        self.value = Some(entry);
+        // An error about the key itself (unknown field) names the key.
+        let chain = Chain::Key(self.chain, &entry.0);
+        seed.deserialize(de::value::BorrowedStrDeserializer::<Error>::new(&entry.0))
+            .map(Some)
+            .map_err(|e| e.at(&chain))
+    }
+
+    fn next_value_seed<V: DeserializeSeed<'de>>(&mut self, seed: V) -> Result<V::Value, Error> {
+        let Some((key, node)) = self.value.take() else {
+            return Err(de::Error::custom("a value without its key"));
+        };
+        let chain = Chain::Key(self.chain, key);
+        seed.deserialize(NodeDe {
+            node,
+            chain: &chain,
+        })
+        .map_err(|e| e.at(&chain))
+    }
+
+    fn size_hint(&self) -> Option<usize> {
+        Some(self.entries.len())
+    }
+}
+
+/// An externally tagged variant, `{variant: content}`.
+struct EnumDe<'de, 'c> {
+    key: &'de str,
+    value: &'de Node,
+    chain: &'c Chain<'c>,
+}
+
+impl<'de, 'c> de::EnumAccess<'de> for EnumDe<'de, 'c> {
+    type Error = Error;
+    type Variant = NodeDe<'de, 'c>;
+
+    fn variant_seed<V: DeserializeSeed<'de>>(
+        self,
+        seed: V,
+    ) -> Result<(V::Value, Self::Variant), Error> {
+        let v = seed.deserialize(de::value::BorrowedStrDeserializer::<Error>::new(self.key))?;
+        Ok((
+            v,
+            NodeDe {
+                node: self.value,
+                chain: self.chain,
+            },
+        ))
+    }
+}
+
+impl<'de> de::VariantAccess<'de> for NodeDe<'de, '_> {
+    type Error = Error;
+
+    fn unit_variant(self) -> Result<(), Error> {
+        de::Deserialize::deserialize(self)
+    }
+
+    fn newtype_variant_seed<T: DeserializeSeed<'de>>(self, seed: T) -> Result<T::Value, Error> {
+        seed.deserialize(self)
+    }
+
+    fn tuple_variant<V: Visitor<'de>>(self, _len: usize, v: V) -> Result<V::Value, Error> {
+        self.deserialize_any(v)
+    }
+
+    fn struct_variant<V: Visitor<'de>>(
+        self,
+        _fields: &'static [&'static str],
+        v: V,
+    ) -> Result<V::Value, Error> {
+        self.deserialize_any(v)
+    }
+}
+
+/// The byte range of the value at `path` in JSON `text` (already parsed
+/// once, so well formed): where a refusal of the typed read points.
+pub(super) fn json_span(text: &str, path: &[Seg]) -> Option<(usize, usize)> {
+    let b = text.as_bytes();
+    let mut at = ws(b, 0);
+    for seg in path {
+        match seg {
+            Seg::Key(want) => {
+                if b.get(at) != Some(&b'{') {
+                    return None;
+                }
+                at = ws(b, at + 1);
+                loop {
+                    if b.get(at) != Some(&b'"') {
+                        return None;
+                    }
+                    let end = skip(b, at)?;
+                    let key: String = serde_json::from_str(&text[at..end]).ok()?;
+                    at = ws(b, end);
+                    if b.get(at) != Some(&b':') {
+                        return None;
+                    }
+                    at = ws(b, at + 1);
+                    if &key == want {
+                        break;
+                    }
+                    at = ws(b, skip(b, at)?);
+                    if b.get(at) != Some(&b',') {
+                        return None;
+                    }
+                    at = ws(b, at + 1);
+                }
+            }
+            Seg::Index(i) => {
+                if b.get(at) != Some(&b'[') {
+                    return None;
+                }
+                at = ws(b, at + 1);
+                for _ in 0..*i {
+                    at = ws(b, skip(b, at)?);
+                    if b.get(at) != Some(&b',') {
+                        return None;
+                    }
+                    at = ws(b, at + 1);
+                }
+            }
+        }
+    }
+    Some((at, skip(b, at)?))
+}
+
+fn ws(b: &[u8], mut at: usize) -> usize {
+    while matches!(b.get(at), Some(b' ' | b'\t' | b'\n' | b'\r')) {
+        at += 1;
+    }
+    at
+}
+
+/// The end of the value starting at `at`.
+fn skip(b: &[u8], at: usize) -> Option<usize> {
+    match *b.get(at)? {
+        b'"' => {
+            let mut i = at + 1;
+            loop {
+                match *b.get(i)? {
+                    b'\\' => i += 2,
+                    b'"' => return Some(i + 1),
+                    _ => i += 1,
+                }
+            }
+        }
+        b'{' | b'[' => {
+            let mut depth = 0usize;
+            let mut i = at;
+            loop {
+                match *b.get(i)? {
+                    b'"' => {
+                        i = skip(b, i)?;
+                        continue;
+                    }
+                    b'{' | b'[' => depth += 1,
+                    b'}' | b']' => {
+                        depth -= 1;
+                        if depth == 0 {
+                            return Some(i + 1);
+                        }
+                    }
+                    _ => {}
+                }
+                i += 1;
+            }
+        }
+        _ => {
+            let mut i = at;
+            while !matches!(
+                b.get(i),
+                None | Some(b',' | b'}' | b']' | b' ' | b'\t' | b'\n' | b'\r')
+            ) {
+                i += 1;
+            }
+            Some(i)
+        }
+    }
+}
