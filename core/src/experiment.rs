@@ -489,14 +489,21 @@ mod text {
             }
         }
 
-        /// The file as TOML.
+        /// The file as TOML. Written through the tree (see `tree`): the
+        /// same text as the toml crate writes for the file itself.
         pub fn to_toml(&self) -> String {
-            toml::to_string(self).unwrap_or_else(|e| format!("# could not write TOML: {e}\n"))
+            tree::to_node(self)
+                .map_err(|e| e.msg)
+                .and_then(|n| toml::to_string(&n).map_err(|e| e.to_string()))
+                .unwrap_or_else(|e| format!("# could not write TOML: {e}\n"))
         }
 
-        /// The file as JSON.
+        /// The file as JSON, through the tree as [`Self::to_toml`].
         pub fn to_json(&self) -> String {
-            serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+            tree::to_node(self)
+                .map_err(|e| e.msg)
+                .and_then(|n| serde_json::to_string_pretty(&n).map_err(|e| e.to_string()))
+                .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
         }
     }
 

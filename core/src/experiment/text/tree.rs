@@ -21,6 +21,7 @@ use core::fmt;
 
 use serde::de::{self, DeserializeSeed, Deserializer, IntoDeserializer, Visitor};
 use serde::forward_to_deserialize_any;
+use serde::ser;
 
 /// A value as a format's deserializer visited it.
 #[derive(Debug)]
@@ -615,5 +616,274 @@ fn skip(b: &[u8], at: usize) -> Option<usize> {
             }
             Some(i)
         }
+    }
+}
+
+/// The tree writes itself as a format's serializer would write the value
+/// it came from: the writers (TOML, JSON) then carry one instance of
+/// their serializer, for [`Node`], instead of one for each of the
+/// schema's types.
+impl ser::Serialize for Node {
+    fn serialize<S: ser::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use ser::{SerializeMap, SerializeSeq};
+        match self {
+            Node::Null => s.serialize_none(),
+            Node::Bool(b) => s.serialize_bool(*b),
+            Node::I64(i) => s.serialize_i64(*i),
+            Node::U64(u) => s.serialize_u64(*u),
+            Node::F64(x) => s.serialize_f64(*x),
+            Node::Str(v) => s.serialize_str(v),
+            Node::Seq(items) => {
+                let mut seq = s.serialize_seq(Some(items.len()))?;
+                for item in items {
+                    seq.serialize_element(item)?;
+                }
+                seq.end()
+            }
+            Node::Map(entries) => {
+                let mut map = s.serialize_map(Some(entries.len()))?;
+                for (k, v) in entries {
+                    map.serialize_entry(k, v)?;
+                }
+                map.end()
+            }
+        }
+    }
+}
+
+impl ser::Error for Error {
+    fn custom<T: fmt::Display>(msg: T) -> Self {
+        <Self as de::Error>::custom(msg)
+    }
+}
+
+/// Any serialisable value as a tree, fields in their order.
+pub(super) fn to_node<T: ser::Serialize + ?Sized>(v: &T) -> Result<Node, Error> {
+    v.serialize(NodeSer)
+}
+
+struct NodeSer;
+
+/// A sequence or a table being written.
+pub(super) struct Parts {
+    items: Vec<Node>,
+    entries: Vec<(String, Node)>,
+    key: Option<String>,
+}
+
+impl Parts {
+    fn new() -> Self {
+        Self {
+            items: Vec::new(),
+            entries: Vec::new(),
+            key: None,
+        }
+    }
+}
+
+fn unsupported(what: &str) -> Error {
+    <Error as de::Error>::custom(format_args!("{what} cannot be written"))
+}
+
+impl ser::Serializer for NodeSer {
+    type Ok = Node;
+    type Error = Error;
+    type SerializeSeq = Parts;
+    type SerializeTuple = Parts;
+    type SerializeTupleStruct = Parts;
+    type SerializeTupleVariant = ser::Impossible<Node, Error>;
+    type SerializeMap = Parts;
+    type SerializeStruct = Parts;
+    type SerializeStructVariant = ser::Impossible<Node, Error>;
+
+    fn serialize_bool(self, v: bool) -> Result<Node, Error> {
+        Ok(Node::Bool(v))
+    }
+    fn serialize_i8(self, v: i8) -> Result<Node, Error> {
+        Ok(Node::I64(v.into()))
+    }
+    fn serialize_i16(self, v: i16) -> Result<Node, Error> {
+        Ok(Node::I64(v.into()))
+    }
+    fn serialize_i32(self, v: i32) -> Result<Node, Error> {
+        Ok(Node::I64(v.into()))
+    }
+    fn serialize_i64(self, v: i64) -> Result<Node, Error> {
+        Ok(Node::I64(v))
+    }
+    fn serialize_u8(self, v: u8) -> Result<Node, Error> {
+        Ok(Node::U64(v.into()))
+    }
+    fn serialize_u16(self, v: u16) -> Result<Node, Error> {
+        Ok(Node::U64(v.into()))
+    }
+    fn serialize_u32(self, v: u32) -> Result<Node, Error> {
+        Ok(Node::U64(v.into()))
+    }
+    fn serialize_u64(self, v: u64) -> Result<Node, Error> {
+        Ok(Node::U64(v))
+    }
+    fn serialize_f32(self, _v: f32) -> Result<Node, Error> {
+        // The schema has no f32 (serde_json would print it at f32 precision).
+        Err(unsupported("an f32"))
+    }
+    fn serialize_f64(self, v: f64) -> Result<Node, Error> {
+        Ok(Node::F64(v))
+    }
+    fn serialize_char(self, v: char) -> Result<Node, Error> {
+        Ok(Node::Str(v.to_string()))
+    }
+    fn serialize_str(self, v: &str) -> Result<Node, Error> {
+        Ok(Node::Str(v.to_owned()))
+    }
+    fn serialize_bytes(self, v: &[u8]) -> Result<Node, Error> {
+        Ok(Node::Seq(v.iter().map(|&b| Node::U64(b.into())).collect()))
+    }
+    fn serialize_none(self) -> Result<Node, Error> {
+        Ok(Node::Null)
+    }
+    fn serialize_some<T: ser::Serialize + ?Sized>(self, v: &T) -> Result<Node, Error> {
+        v.serialize(self)
+    }
+    fn serialize_unit(self) -> Result<Node, Error> {
+        Ok(Node::Null)
+    }
+    fn serialize_unit_struct(self, _name: &'static str) -> Result<Node, Error> {
+        Ok(Node::Null)
+    }
+    fn serialize_unit_variant(
+        self,
+        _name: &'static str,
+        _index: u32,
+        variant: &'static str,
+    ) -> Result<Node, Error> {
+        Ok(Node::Str(variant.to_owned()))
+    }
+    fn serialize_newtype_struct<T: ser::Serialize + ?Sized>(
+        self,
+        _name: &'static str,
+        v: &T,
+    ) -> Result<Node, Error> {
+        v.serialize(self)
+    }
+    fn serialize_newtype_variant<T: ser::Serialize + ?Sized>(
+        self,
+        _name: &'static str,
+        _index: u32,
+        variant: &'static str,
+        v: &T,
+    ) -> Result<Node, Error> {
+        Ok(Node::Map(alloc::vec![(
+            variant.to_owned(),
+            v.serialize(self)?
+        )]))
+    }
+    fn serialize_seq(self, _len: Option<usize>) -> Result<Parts, Error> {
+        Ok(Parts::new())
+    }
+    fn serialize_tuple(self, _len: usize) -> Result<Parts, Error> {
+        Ok(Parts::new())
+    }
+    fn serialize_tuple_struct(self, _name: &'static str, _len: usize) -> Result<Parts, Error> {
+        Ok(Parts::new())
+    }
+    fn serialize_tuple_variant(
+        self,
+        _name: &'static str,
+        _index: u32,
+        _variant: &'static str,
+        _len: usize,
+    ) -> Result<Self::SerializeTupleVariant, Error> {
+        Err(unsupported("a tuple variant"))
+    }
+    fn serialize_map(self, _len: Option<usize>) -> Result<Parts, Error> {
+        Ok(Parts::new())
+    }
+    fn serialize_struct(self, _name: &'static str, _len: usize) -> Result<Parts, Error> {
+        Ok(Parts::new())
+    }
+    fn serialize_struct_variant(
+        self,
+        _name: &'static str,
+        _index: u32,
+        _variant: &'static str,
+        _len: usize,
+    ) -> Result<Self::SerializeStructVariant, Error> {
+        Err(unsupported("a struct variant"))
+    }
+}
+
+impl ser::SerializeSeq for Parts {
+    type Ok = Node;
+    type Error = Error;
+    fn serialize_element<T: ser::Serialize + ?Sized>(&mut self, v: &T) -> Result<(), Error> {
+        self.items.push(v.serialize(NodeSer)?);
+        Ok(())
+    }
+    fn end(self) -> Result<Node, Error> {
+        Ok(Node::Seq(self.items))
+    }
+}
+
+impl ser::SerializeTuple for Parts {
+    type Ok = Node;
+    type Error = Error;
+    fn serialize_element<T: ser::Serialize + ?Sized>(&mut self, v: &T) -> Result<(), Error> {
+        ser::SerializeSeq::serialize_element(self, v)
+    }
+    fn end(self) -> Result<Node, Error> {
+        ser::SerializeSeq::end(self)
+    }
+}
+
+impl ser::SerializeTupleStruct for Parts {
+    type Ok = Node;
+    type Error = Error;
+    fn serialize_field<T: ser::Serialize + ?Sized>(&mut self, v: &T) -> Result<(), Error> {
+        ser::SerializeSeq::serialize_element(self, v)
+    }
+    fn end(self) -> Result<Node, Error> {
+        ser::SerializeSeq::end(self)
+    }
+}
+
+impl ser::SerializeMap for Parts {
+    type Ok = Node;
+    type Error = Error;
+    fn serialize_key<T: ser::Serialize + ?Sized>(&mut self, k: &T) -> Result<(), Error> {
+        match k.serialize(NodeSer)? {
+            Node::Str(s) => {
+                self.key = Some(s);
+                Ok(())
+            }
+            _ => Err(unsupported("a key that is not a string")),
+        }
+    }
+    fn serialize_value<T: ser::Serialize + ?Sized>(&mut self, v: &T) -> Result<(), Error> {
+        let key = self
+            .key
+            .take()
+            .ok_or_else(|| unsupported("a value without its key"))?;
+        self.entries.push((key, v.serialize(NodeSer)?));
+        Ok(())
+    }
+    fn end(self) -> Result<Node, Error> {
+        Ok(Node::Map(self.entries))
+    }
+}
+
+impl ser::SerializeStruct for Parts {
+    type Ok = Node;
+    type Error = Error;
+    fn serialize_field<T: ser::Serialize + ?Sized>(
+        &mut self,
+        key: &'static str,
+        v: &T,
+    ) -> Result<(), Error> {
+        self.entries.push((key.to_owned(), v.serialize(NodeSer)?));
+        Ok(())
+    }
+    fn end(self) -> Result<Node, Error> {
+        Ok(Node::Map(self.entries))
     }
 }
