@@ -1,5 +1,5 @@
-//! The lab reads TOML through an untyped table and core's JSON reader
-//! (`piezolab_web::parse`), and the page sends JSON printed by JavaScript:
+//! The lab reads TOML and JSON by core's one reader (`piezolab_web::parse`,
+//! core's `ExperimentFile::parse`), and the page sends JSON printed by JavaScript:
 //! both must give exactly the file core's own TOML reader gives, every float
 //! to the bit, or the lab and `hw-bridge run` would disagree. Runs natively
 //! and in headless Chromium.

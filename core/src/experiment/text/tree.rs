@@ -887,3 +887,88 @@ impl ser::SerializeStruct for Parts {
         Ok(Node::Map(self.entries))
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use crate::experiment::ExperimentFile;
+    use alloc::string::ToString;
+
+    /// A wrong type in JSON names its key path, and the line and column of
+    /// the value's end, as serde_json's own typed reader did.
+    #[test]
+    fn json_type_error_names_key_and_place() {
+        let e = ExperimentFile::from_json("{\"run\": {\"duration_s\": \"long\"}}").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "run.duration_s: invalid type: string \"long\", expected f64 at line 1 column 29"
+        );
+        let j = "{\n  \"stage\": {\"disturbance\": [{\"kind\": \"step\", \"at_s\": true}]}}";
+        let e = ExperimentFile::from_json(j).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "stage.disturbance[0].at_s: invalid type: boolean `true`, expected f64 at line 2 column 57"
+        );
+        let e = ExperimentFile::from_json("{\"run\": {\"duration_s\": null}}").unwrap_err();
+        assert!(
+            e.to_string().contains("invalid type: null, expected f64"),
+            "{e}"
+        );
+    }
+
+    /// The tree keeps duplicate keys, so serde still refuses them.
+    #[test]
+    fn duplicate_json_key_refused() {
+        let e = ExperimentFile::from_json("{\"run\": {\"duration_s\": 1.5, \"duration_s\": 2}}")
+            .unwrap_err();
+        assert_eq!(e.path(), "run", "{e}");
+        assert!(
+            e.to_string().contains("duplicate field `duration_s`"),
+            "{e}"
+        );
+    }
+
+    /// TOML and JSON refuse alike at the same key path.
+    #[test]
+    fn both_formats_name_the_same_path() {
+        let t = "[[stage.disturbance]]\nkind = \"impulse\"\nat_s = \"a\"\n";
+        let j = r#"{"stage": {"disturbance": [{"kind": "impulse", "at_s": "a"}]}}"#;
+        for e in [
+            ExperimentFile::from_toml(t).unwrap_err(),
+            ExperimentFile::from_json(j).unwrap_err(),
+        ] {
+            assert_eq!(e.path(), "stage.disturbance[0].at_s", "{e}");
+        }
+        let e = ExperimentFile::from_toml("[stage]\npreset = 3\n").unwrap_err();
+        assert_eq!(e.path(), "stage.preset", "{e}");
+    }
+
+    /// Writing through the tree gives the text the formats' own writers
+    /// give for the file itself.
+    #[test]
+    fn tree_writers_match_the_typed_writers() {
+        let files = [
+            ExperimentFile::default(),
+            ExperimentFile::from_toml(
+                "[stage]\npreset = \"nominal\"\nseed = 7\nnoise_um = 0.01\nhysteresis = \"bouc-wen\"\n\
+                 [stage.bouc_wen]\nalpha = 0.5\n\
+                 [[stage.disturbance]]\nkind = \"impulse\"\nat_s = 1.0\namplitude_um = 0.5\n\
+                 [[stage.disturbance]]\nkind = \"sine\"\nat_s = 0.2\namplitude_um = 0.1\nfrequency_hz = 3\n\
+                 [reference]\nkind = \"samples\"\nvalues_um = [0, 1.5, 2, 1e-7]\n\
+                 [controller]\nkind = \"pid\"\nkp = 0.1\nname = \"x\\ny\"\nlist = [1, 2.5]\n\
+                 [controller.model]\na = [1.0, -0.5]\nb = [0.2]\n",
+            )
+            .unwrap(),
+            ExperimentFile::from_json(
+                r#"{"reference": {"kind": "multisine", "offset_um": 1, "component": [{"amplitude_um": 1, "frequency_hz": 2}, {"amplitude_um": 0.1, "frequency_hz": 20, "phase_rad": 3.141592653589793}]}, "stage": {"seed": 18446744073709551615}}"#,
+            )
+            .unwrap(),
+        ];
+        for f in &files {
+            assert_eq!(f.to_toml(), toml::to_string(f).unwrap());
+            assert_eq!(f.to_json(), serde_json::to_string_pretty(f).unwrap());
+            assert_eq!(&ExperimentFile::from_toml(&f.to_toml()).unwrap(), f);
+            assert_eq!(&ExperimentFile::from_json(&f.to_json()).unwrap(), f);
+        }
+    }
+}
