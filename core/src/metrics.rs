@@ -144,11 +144,27 @@ pub fn rmste(e: &[f64], k_ss: usize) -> f64 {
     libm::sqrt(tail.iter().fold(0.0, |s, x| s + x * x) / tail.len() as f64)
 }
 
+/// The larger of a running extreme `m` and `x`, keeping `m` when `x` is
+/// NaN (as `f64::max` does) or equal: a comparison the compiler keeps
+/// inline. `f64::max` is a call to `fmax` in wasm, four of them a sample
+/// in the streamed metrics (issue 11). The batch and the stream share it,
+/// so they agree bit for bit (signed zeros included).
+#[inline(always)]
+fn larger(m: f64, x: f64) -> f64 {
+    if x > m { x } else { m }
+}
+
+/// The smaller of a running extreme `m` and `x` (see [`larger`]).
+#[inline(always)]
+fn smaller(m: f64, x: f64) -> f64 {
+    if x < m { x } else { m }
+}
+
 /// MAXTE: max |e| of `e[k_ss..]`.
 pub fn maxte(e: &[f64], k_ss: usize) -> f64 {
     e[k_ss.min(e.len())..]
         .iter()
-        .fold(0.0, |m, x| m.max(x.abs()))
+        .fold(0.0, |m, x| larger(m, x.abs()))
 }
 
 /// ITAE (4.25): `Ts Σ_{k=0}^{M} kTs |e_k|`.
@@ -168,7 +184,7 @@ pub fn step_response(y: &[f64], ts: f64, from: f64, to: f64, k_step: usize) -> (
         return (0.0, Some(0.0));
     }
     let dir = size.signum();
-    let peak = after.iter().fold(f64::MIN, |m, &v| m.max(dir * (v - to)));
+    let peak = after.iter().fold(f64::MIN, |m, &v| larger(m, dir * (v - to)));
     let overshoot = (peak / size.abs() * 100.0).max(0.0);
     let band = 0.02 * size.abs();
     // The last sample outside the band; settled right after it.
@@ -290,8 +306,8 @@ pub fn compute(
         settling_time_s,
         rise_time_s,
         peak_time_s,
-        u_min_v: u_range(u.iter().copied().fold(f64::INFINITY, f64::min), u.len()),
-        u_max_v: u_range(u.iter().copied().fold(f64::NEG_INFINITY, f64::max), u.len()),
+        u_min_v: u_range(u.iter().copied().fold(f64::INFINITY, smaller), u.len()),
+        u_max_v: u_range(u.iter().copied().fold(f64::NEG_INFINITY, larger), u.len()),
         steady_state_samples: e.len().saturating_sub(k_ss),
     }
 }
@@ -328,6 +344,9 @@ pub struct StreamMetrics {
     sum_e2_ss: f64,
     max_e_ss: f64,
     itae_sum: f64,
+    /// `n as f64`, counted in f64 (exact below 2⁵³ samples; saves the
+    /// integer conversion a sample).
+    k_f64: f64,
     u_min: f64,
     u_max: f64,
     step: Option<StepStream>,
@@ -361,6 +380,7 @@ impl StreamMetrics {
             sum_e2_ss: 0.0,
             max_e_ss: 0.0,
             itae_sum: 0.0,
+            k_f64: 0.0,
             u_min: f64::INFINITY,
             u_max: f64::NEG_INFINITY,
             step,
@@ -375,19 +395,20 @@ impl StreamMetrics {
         let e2 = e * e;
         let ea = e.abs();
         self.sum_e2 += e2;
-        self.max_e = self.max_e.max(ea);
+        self.max_e = larger(self.max_e, ea);
         if k >= self.k_ss {
             self.n_ss += 1;
             self.sum_e2_ss += e2;
-            self.max_e_ss = self.max_e_ss.max(ea);
+            self.max_e_ss = larger(self.max_e_ss, ea);
         }
-        self.itae_sum += k as f64 * self.ts * ea;
-        self.u_min = f64::min(self.u_min, u);
-        self.u_max = f64::max(self.u_max, u);
+        self.itae_sum += self.k_f64 * self.ts * ea;
+        self.k_f64 += 1.0;
+        self.u_min = smaller(self.u_min, u);
+        self.u_max = larger(self.u_max, u);
         if let Some(s) = &mut self.step
             && k >= s.k_step
         {
-            s.peak = s.peak.max(s.dir * (y - s.to));
+            s.peak = larger(s.peak, s.dir * (y - s.to));
             if (y - s.to).abs() > s.band {
                 s.last_out = Some(s.after);
             }

@@ -65,6 +65,25 @@ pub struct Scale {
     pub offset: f64,
 }
 
+/// `libm::round`: to the nearest integer, half away from zero, bit for
+/// bit, always inlined (the simulated stage rounds three times a sample).
+/// In wasm it is libm's own definition, `trunc(x + copysign(0.5 − ε/4, x))`,
+/// with the `f64.trunc` instruction for libm's software trunc (both exact,
+/// so the same bits; a test checks the definition natively, the browser's
+/// digest test the wasm build): there the call and the software trunc cost
+/// a tenth of a simulated run (issue 11).
+#[inline(always)]
+pub fn round(x: f64) -> f64 {
+    #[cfg(target_arch = "wasm32")]
+    {
+        core::arch::wasm32::f64_trunc(x + (0.5 - 0.25 * f64::EPSILON).copysign(x))
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        libm::round(x)
+    }
+}
+
 impl Scale {
     /// The largest code, `2^bits − 1` (bits clamped to 1..=31).
     pub const fn max_code(&self) -> i32 {
@@ -85,6 +104,7 @@ impl Scale {
     }
 
     /// The value of `code`: `offset + code · per_code` (no clamping).
+    #[inline]
     pub fn from_code(&self, code: i32) -> f64 {
         self.offset + f64::from(code) * self.per_code
     }
@@ -93,8 +113,9 @@ impl Scale {
     /// from zero (`libm::round`), then clamped to `[0, max_code()]`.
     /// ±∞ clamp to the ends; NaN gives code 0 (callers never pass NaN:
     /// core's guard trips on a non-finite output before it is written).
+    #[inline]
     pub fn to_code(&self, x: f64) -> i32 {
-        let q = libm::round((x - self.offset) / self.per_code);
+        let q = round((x - self.offset) / self.per_code);
         // `as` saturates (NaN → 0), then the clamp keeps the code range.
         (q as i64).clamp(0, i64::from(self.max_code())) as i32
     }
@@ -932,6 +953,43 @@ impl SeqTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The definition [`round`] takes in wasm is `libm::round`'s, bit for
+    /// bit: ties both ways, ±0, the last fractional binade, huge, ±∞, NaN.
+    #[test]
+    fn round_definition_is_libm() {
+        let wasm_form = |x: f64| libm::trunc(x + (0.5 - 0.25 * f64::EPSILON).copysign(x));
+        let mut xs = alloc::vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -2.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            4503599627370495.5,
+            4503599627370497.0,
+            1e300,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let mut rng = crate::rng::Rng::new(3);
+        for _ in 0..100_000 {
+            let k = libm::round(rng.range(-70_000.0, 70_000.0));
+            xs.push(k + 0.5);
+            xs.push(k - 0.5);
+            xs.push(rng.range(-1e6, 1e6));
+            xs.push(f64::from_bits(rng.next_u64()));
+        }
+        for x in xs.into_iter().filter(|x| !x.is_nan()) {
+            assert_eq!(wasm_form(x).to_bits(), libm::round(x).to_bits(), "{x:e}");
+            assert_eq!(round(x).to_bits(), libm::round(x).to_bits(), "{x:e}");
+        }
+        assert!(wasm_form(f64::NAN).is_nan() && round(f64::NAN).is_nan());
+    }
     use crate::protocol::arb;
     use alloc::format;
     use alloc::vec;

@@ -26,7 +26,7 @@ use super::creep::Creep;
 use super::hysteresis::Hysteresis;
 use super::{HysteresisKind, Stage, StageConfig, StageError, StageInfo};
 use crate::error::ConfigError;
-use crate::protocol::device::Scale;
+use crate::protocol::device::{Scale, round};
 use crate::rng::Rng;
 
 /// Sub-steps of the integration per sample period (see the module doc).
@@ -457,9 +457,9 @@ pub fn small_signal_fraction() -> f64 {
 
 /// Rounds `x` to a multiple of `q`, given `1/q` (a multiplication, not a
 /// division, on the sample path: issue 11).
-#[inline]
+#[inline(always)]
 fn quantise(x: f64, q: f64, inv_q: f64) -> f64 {
-    libm::round(x * inv_q) * q
+    round(x * inv_q) * q
 }
 
 /// The DAQ's output channel at the piezo: ±[`DAQ_RANGE_V`] in
@@ -488,7 +488,7 @@ pub const ADC_SCALE: Scale = Scale {
 
 /// `x` on the grid of `scale`: the value of its nearest code (clamped to
 /// the converter's range).
-#[inline]
+#[inline(always)]
 fn convert(scale: &Scale, x: f64) -> f64 {
     scale.from_code(scale.to_code(x))
 }

@@ -109,13 +109,25 @@ impl Hysteresis {
     /// issue 11).
     #[inline]
     pub fn update_path(&mut self, target: f64, dv: f64, decay: &[f64], out: &mut [f64]) {
-        let points = decay.iter().map(|&e| target + dv * e).zip(out);
+        #[inline(always)]
+        fn each(
+            decay: &[f64],
+            target: f64,
+            dv: f64,
+            out: &mut [f64],
+            mut f: impl FnMut(f64) -> f64,
+        ) {
+            for (&e, o) in decay.iter().zip(out) {
+                *o = f(target + dv * e);
+            }
+        }
         match self {
-            Self::None => points.for_each(|(v, o)| *o = v),
-            Self::PrandtlIshlinskii(m) => points.for_each(|(v, o)| *o = m.update(v)),
-            Self::BoucWen(m) => points.for_each(|(v, o)| *o = m.update(v)),
-            Self::Preisach(m) => points.for_each(|(v, o)| *o = m.update(v)),
-            Self::MaxwellSlip(m) => points.for_each(|(v, o)| *o = m.update(v)),
+            Self::None => each(decay, target, dv, out, |v| v),
+            // Its own loop: the same updates with the bank's state in locals.
+            Self::PrandtlIshlinskii(m) => m.update_path(target, dv, decay, out),
+            Self::BoucWen(m) => each(decay, target, dv, out, |v| m.update(v)),
+            Self::Preisach(m) => each(decay, target, dv, out, |v| m.update(v)),
+            Self::MaxwellSlip(m) => each(decay, target, dv, out, |v| m.update(v)),
         }
     }
 

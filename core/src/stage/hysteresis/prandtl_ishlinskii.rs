@@ -263,6 +263,117 @@ impl PlayBank {
         self.k * u + (sliding + self.stuck)
     }
 
+    /// [`PlayBank::update`] at each point `target + dv·eᵢ` of a sample's
+    /// sub-step path (`decay` = the eᵢ), plus `centre`, into `out`; a
+    /// non-finite point leaves the state and repeats `last` (as
+    /// [`PrandtlIshlinskii::update`] does). The same comparisons and the
+    /// same arithmetic in the same order as one `update` a point, so the
+    /// same bits; but the bank's state stays in locals across the points,
+    /// and the turning point (at most one on a sample's monotone path) is
+    /// taken out of the loop (issue 11: in the lab's wasm the call a point
+    /// was a quarter of a run).
+    #[inline(always)]
+    fn update_path(
+        &mut self,
+        centre: f64,
+        last: &mut f64,
+        target: f64,
+        dv: f64,
+        decay: &[f64],
+        out: &mut [f64],
+    ) {
+        let len = decay.len().min(out.len());
+        let mut i = 0;
+        while i < len {
+            let (decay, out) = (&decay[i..len], &mut out[i..len]);
+            let (taken, turn) = match self.dir {
+                1.. => self.run_monotone::<1>(centre, last, target, dv, decay, out),
+                ..=-1 => self.run_monotone::<-1>(centre, last, target, dv, decay, out),
+                0 => self.run_monotone::<0>(centre, last, target, dv, decay, out),
+            };
+            i += taken;
+            if turn == 0 {
+                break;
+            }
+            self.turn(turn);
+        }
+    }
+
+    /// The points of `decay` in order while none needs a turning point, the
+    /// bank moving in direction `DIR` (0: not yet moved): how many it took,
+    /// and the direction of the turn the next one needs (0 when it took
+    /// them all). Between turning points only two things change: the
+    /// operator p that starts to slide next, and the stuck sum, so the
+    /// loop keeps p's prefix sums and its (r_p, w_p) at hand, (∞, 0) past
+    /// the last operator, where `u − ∞ ≥ 0` and `u + ∞ ≤ 0` never hold;
+    /// `D_p u ∓ DR_p` is taken as `D_p u + (∓DR_p)`, the same bits.
+    #[inline(always)]
+    fn run_monotone<const DIR: i8>(
+        &mut self,
+        centre: f64,
+        last: &mut f64,
+        target: f64,
+        dv: f64,
+        decay: &[f64],
+        out: &mut [f64],
+    ) -> (usize, i8) {
+        let n = self.r.len();
+        let (r, w, d) = (&self.r[..n], &self.w[..n], &self.d[..n]);
+        let (dsum, drsum) = (&self.dsum[..=n], &self.drsum[..=n]);
+        let at = |p: usize| {
+            let sdr = if DIR > 0 { -drsum[p] } else { drsum[p] };
+            let (rp, wp) = if p < n {
+                (r[p], w[p])
+            } else {
+                (f64::INFINITY, 0.0)
+            };
+            (dsum[p], sdr, rp, wp)
+        };
+        let k = self.k;
+        let (mut p, mut up, mut stuck, mut y) = (self.p, self.u, self.stuck, *last);
+        let (mut ds, mut sdr, mut rp, mut wp) = at(p);
+        let mut taken = 0;
+        let mut turn = 0;
+        for (&e, o) in decay.iter().zip(out.iter_mut()) {
+            let v = target + dv * e;
+            if v.is_finite() {
+                let u = v - centre;
+                if u > up {
+                    if DIR <= 0 {
+                        turn = 1;
+                        break;
+                    }
+                    // (1.3) going up: operator p slides once u − r_p ≥ w_p.
+                    while u - rp >= wp {
+                        stuck -= d[p] * wp;
+                        p += 1;
+                        (ds, sdr, rp, wp) = at(p);
+                    }
+                } else if u < up {
+                    if DIR >= 0 {
+                        turn = -1;
+                        break;
+                    }
+                    // (1.3) going down: operator p slides once u + r_p ≤ w_p.
+                    while u + rp <= wp {
+                        stuck -= d[p] * wp;
+                        p += 1;
+                        (ds, sdr, rp, wp) = at(p);
+                    }
+                }
+                up = u;
+                y = centre + (k * u + ((ds * u + sdr) + stuck));
+            }
+            *o = y;
+            taken += 1;
+        }
+        self.p = p;
+        self.u = up;
+        self.stuck = stuck;
+        *last = y;
+        (taken, turn)
+    }
+
     /// Back to the virgin state: every w_j = 0 at u = 0.
     fn reset(&mut self) {
         self.w.iter_mut().for_each(|w| *w = 0.0);
@@ -464,6 +575,15 @@ impl PrandtlIshlinskii {
         })
     }
 
+    /// [`Self::update`] at each point `target + dv·eᵢ` of `decay`, in order,
+    /// into `out` (the simulated stage's sub-step path, see
+    /// [`super::Hysteresis::update_path`]): the same bits, one call a sample.
+    #[inline]
+    pub fn update_path(&mut self, target: f64, dv: f64, decay: &[f64], out: &mut [f64]) {
+        self.bank
+            .update_path(self.centre, &mut self.last, target, dv, decay, out);
+    }
+
     /// Advances to input `v` (V) by (1.2) and returns H\[v\] (V), (1.5).
     /// A non-finite `v` leaves the state as it is and returns the last output.
     #[inline]
@@ -599,6 +719,38 @@ mod tests {
 
     fn model() -> PrandtlIshlinskii {
         PrandtlIshlinskii::new(&PiParams::default(), VMAX).unwrap()
+    }
+
+    /// `update_path` gives the bits of one `update` a point, state included,
+    /// on paths that turn at their first point, on flat paths, on paths with
+    /// non-finite points and on many small and large random moves.
+    #[test]
+    fn update_path_is_update_per_point() {
+        let decay: Vec<f64> = (1..=8).map(|i| libm::exp(-(i as f64) * 0.4)).collect();
+        let mut a = model();
+        let mut b = model();
+        let mut rng = crate::rng::Rng::new(7);
+        let mut v = 0.0;
+        let mut out = [0.0; 8];
+        for k in 0..20_000 {
+            let target = match k % 7 {
+                0 => v,                    // flat: no point moves
+                1 => v + 1e-13,            // a move within rounding
+                2 => rng.range(0.0, VMAX), // a large move
+                3 => f64::NAN,             // non-finite points
+                _ => (v + rng.range(-3.0, 3.0)).clamp(-5.0, 70.0),
+            };
+            let dv = if target.is_finite() { v - target } else { 0.0 };
+            a.update_path(target, dv, &decay, &mut out);
+            for (i, &e) in decay.iter().enumerate() {
+                let want = b.update(target + dv * e);
+                assert_eq!(out[i].to_bits(), want.to_bits(), "sample {k}, point {i}");
+            }
+            assert_eq!(a, b, "sample {k}");
+            if target.is_finite() {
+                v = target + dv * decay[7];
+            }
+        }
     }
 
     /// The default major loop 0 → v_max → 0 spans [0, v_max] and is closed at both ends.
