@@ -184,7 +184,9 @@ pub fn step_response(y: &[f64], ts: f64, from: f64, to: f64, k_step: usize) -> (
         return (0.0, Some(0.0));
     }
     let dir = size.signum();
-    let peak = after.iter().fold(f64::MIN, |m, &v| larger(m, dir * (v - to)));
+    let peak = after
+        .iter()
+        .fold(f64::MIN, |m, &v| larger(m, dir * (v - to)));
     let overshoot = (peak / size.abs() * 100.0).max(0.0);
     let band = 0.02 * size.abs();
     // The last sample outside the band; settled right after it.

@@ -65,23 +65,33 @@ pub struct Scale {
     pub offset: f64,
 }
 
+/// libm's `round` adds this, with the sign of x, then truncates.
+const HALF_BELOW: f64 = 0.5 - 0.25 * f64::EPSILON;
+
 /// `libm::round`: to the nearest integer, half away from zero, bit for
 /// bit, always inlined (the simulated stage rounds three times a sample).
-/// In wasm it is libm's own definition, `trunc(x + copysign(0.5 − ε/4, x))`,
-/// with the `f64.trunc` instruction for libm's software trunc (both exact,
-/// so the same bits; a test checks the definition natively, the browser's
-/// digest test the wasm build): there the call and the software trunc cost
-/// a tenth of a simulated run (issue 11).
+/// It is libm's own definition, `trunc(x + copysign(0.5 − ε/4, x))`, with a
+/// cheaper exact trunc: the integer conversion below 2⁵² (above it every
+/// f64 is an integer), the sign put back (−0.3 truncates to −0). libm's
+/// software trunc is exact too, so the bits are libm's (a test checks it
+/// natively; the browser's and the Cortex-M's digest tests the other
+/// targets). In the lab's wasm the calls and the software trunc cost a
+/// tenth of a run (issue 11).
 #[inline(always)]
 pub fn round(x: f64) -> f64 {
-    #[cfg(target_arch = "wasm32")]
-    {
-        core::arch::wasm32::f64_trunc(x + (0.5 - 0.25 * f64::EPSILON).copysign(x))
+    let y = x + HALF_BELOW.copysign(x);
+    if y.abs() < 4_503_599_627_370_496.0 {
+        (y as i64 as f64).copysign(y)
+    } else {
+        y
     }
-    #[cfg(not(target_arch = "wasm32"))]
-    {
-        libm::round(x)
-    }
+}
+
+/// `round(x) as i64`, without the float truncation: `as` truncates the
+/// same way (saturating, NaN to 0).
+#[inline(always)]
+fn round_to_i64(x: f64) -> i64 {
+    (x + HALF_BELOW.copysign(x)) as i64
 }
 
 impl Scale {
@@ -115,9 +125,9 @@ impl Scale {
     /// core's guard trips on a non-finite output before it is written).
     #[inline]
     pub fn to_code(&self, x: f64) -> i32 {
-        let q = round((x - self.offset) / self.per_code);
+        let q = round_to_i64((x - self.offset) / self.per_code);
         // `as` saturates (NaN → 0), then the clamp keeps the code range.
-        (q as i64).clamp(0, i64::from(self.max_code())) as i32
+        q.clamp(0, i64::from(self.max_code())) as i32
     }
 
     /// `x` as a [`Value`] of `encoding`.
@@ -954,14 +964,22 @@ impl SeqTracker {
 mod tests {
     use super::*;
 
-    /// The definition [`round`] takes in wasm is `libm::round`'s, bit for
-    /// bit: ties both ways, ±0, the last fractional binade, huge, ±∞, NaN.
+    /// [`round`], libm's definition of it and [`round_to_i64`] are
+    /// `libm::round`'s, bit for bit: ties both ways, ±0 and −0.3, both sides
+    /// of 2⁵², beyond i64, ±∞, NaN, random bits.
     #[test]
     fn round_definition_is_libm() {
-        let wasm_form = |x: f64| libm::trunc(x + (0.5 - 0.25 * f64::EPSILON).copysign(x));
+        let definition = |x: f64| libm::trunc(x + (0.5 - 0.25 * f64::EPSILON).copysign(x));
         let mut xs = alloc::vec![
             0.0,
             -0.0,
+            -0.3,
+            0.3,
+            -4503599627370495.5,
+            4503599627370496.0,
+            -4503599627370497.0,
+            9.3e18,
+            -9.3e18,
             0.5,
             -0.5,
             1.5,
@@ -985,10 +1003,12 @@ mod tests {
             xs.push(f64::from_bits(rng.next_u64()));
         }
         for x in xs.into_iter().filter(|x| !x.is_nan()) {
-            assert_eq!(wasm_form(x).to_bits(), libm::round(x).to_bits(), "{x:e}");
+            assert_eq!(definition(x).to_bits(), libm::round(x).to_bits(), "{x:e}");
             assert_eq!(round(x).to_bits(), libm::round(x).to_bits(), "{x:e}");
+            assert_eq!(round_to_i64(x), libm::round(x) as i64, "{x:e}");
         }
-        assert!(wasm_form(f64::NAN).is_nan() && round(f64::NAN).is_nan());
+        assert!(definition(f64::NAN).is_nan() && round(f64::NAN).is_nan());
+        assert_eq!(round_to_i64(f64::NAN), 0);
     }
     use crate::protocol::arb;
     use alloc::format;

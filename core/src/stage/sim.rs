@@ -396,9 +396,6 @@ impl Sample {
 pub struct SimStage {
     /// The sample's mechanics, folded over the sub-steps (see [`Sample`]).
     sample: Sample,
-    /// The hysteresis outputs h₀ … hₙ at the sub-step ends of the current
-    /// sample (scratch, sized once: `write` allocates nothing).
-    hs: alloc::vec::Vec<f64>,
     hyst: Hysteresis,
     creep: Option<Creep>,
     /// Mechanical state (position µm, velocity/ωₙ µm).
@@ -624,7 +621,6 @@ impl SimStage {
         let sample = Sample::fold(&disc, gain);
         let mut s = Self {
             sample,
-            hs: alloc::vec![0.0; substeps + 1],
             hyst,
             creep,
             x: [0.0; 2],
@@ -737,19 +733,23 @@ impl Stage for SimStage {
         // sub-step ends, through the hysteresis in order (see [`Sample`]);
         // then the folded mechanics, whose n + 1 terms do not wait on each
         // other.
+        // Each hᵢ goes into the sum as it comes, in order (h₀ first).
         let dv = self.v - target;
-        self.hs[0] = self.h;
-        self.hyst
-            .update_path(target, dv, &self.sample.decay, &mut self.hs[1..]);
         let m = &self.sample;
         let [x0, x1] = self.x;
         let mut n0 = m.phi[0][0] * x0 + m.phi[0][1] * x1 + (m.gc[0] * c + m.gf[0] * f);
         let mut n1 = m.phi[1][0] * x0 + m.phi[1][1] * x1 + (m.gc[1] * c + m.gf[1] * f);
-        for (w, &h) in m.w.iter().zip(&self.hs) {
-            n0 += w[0] * h;
-            n1 += w[1] * h;
-        }
-        let h_end = self.hs[self.hs.len() - 1];
+        let mut h_end = self.h;
+        let mut w = m.w.iter();
+        let mut fold = |h: f64| {
+            if let Some(w) = w.next() {
+                n0 += w[0] * h;
+                n1 += w[1] * h;
+            }
+            h_end = h;
+        };
+        fold(self.h);
+        self.hyst.update_path(target, dv, &m.decay, &mut fold);
         if let Some(cr) = &mut self.creep {
             cr.update(h_end);
         }

@@ -102,23 +102,23 @@ impl Hysteresis {
     }
 
     /// Moves the input along `target + dv·eᵢ` for each `eᵢ` of `decay`, in
-    /// order, writing each output to `out` (as many as `decay` has): the
-    /// same calls of [`Hysteresis::update`], with the model chosen once per
-    /// path instead of once per point (the simulated stage's sub-steps,
-    /// where the amplifier output follows its exponential towards `target`;
-    /// issue 11).
+    /// order, handing each output to `out` in that order: the same calls
+    /// of [`Hysteresis::update`], with the model chosen once per path
+    /// instead of once per point (the simulated stage's sub-steps, where
+    /// the amplifier output follows its exponential towards `target`, and
+    /// `out` folds each output into the mechanics as it comes; issue 11).
     #[inline]
-    pub fn update_path(&mut self, target: f64, dv: f64, decay: &[f64], out: &mut [f64]) {
+    pub fn update_path(&mut self, target: f64, dv: f64, decay: &[f64], out: impl FnMut(f64)) {
         #[inline(always)]
         fn each(
             decay: &[f64],
             target: f64,
             dv: f64,
-            out: &mut [f64],
+            mut out: impl FnMut(f64),
             mut f: impl FnMut(f64) -> f64,
         ) {
-            for (&e, o) in decay.iter().zip(out) {
-                *o = f(target + dv * e);
+            for &e in decay {
+                out(f(target + dv * e));
             }
         }
         match self {

@@ -264,7 +264,7 @@ impl PlayBank {
     }
 
     /// [`PlayBank::update`] at each point `target + dv·eᵢ` of a sample's
-    /// sub-step path (`decay` = the eᵢ), plus `centre`, into `out`; a
+    /// sub-step path (`decay` = the eᵢ), plus `centre`, to `out`; a
     /// non-finite point leaves the state and repeats `last` (as
     /// [`PrandtlIshlinskii::update`] does). The same comparisons and the
     /// same arithmetic in the same order as one `update` a point, so the
@@ -280,16 +280,15 @@ impl PlayBank {
         target: f64,
         dv: f64,
         decay: &[f64],
-        out: &mut [f64],
+        mut out: impl FnMut(f64),
     ) {
-        let len = decay.len().min(out.len());
         let mut i = 0;
-        while i < len {
-            let (decay, out) = (&decay[i..len], &mut out[i..len]);
+        while i < decay.len() {
+            let decay = &decay[i..];
             let (taken, turn) = match self.dir {
-                1.. => self.run_monotone::<1>(centre, last, target, dv, decay, out),
-                ..=-1 => self.run_monotone::<-1>(centre, last, target, dv, decay, out),
-                0 => self.run_monotone::<0>(centre, last, target, dv, decay, out),
+                1.. => self.run_monotone::<1>(centre, last, target, dv, decay, &mut out),
+                ..=-1 => self.run_monotone::<-1>(centre, last, target, dv, decay, &mut out),
+                0 => self.run_monotone::<0>(centre, last, target, dv, decay, &mut out),
             };
             i += taken;
             if turn == 0 {
@@ -315,7 +314,7 @@ impl PlayBank {
         target: f64,
         dv: f64,
         decay: &[f64],
-        out: &mut [f64],
+        out: &mut impl FnMut(f64),
     ) -> (usize, i8) {
         let n = self.r.len();
         let (r, w, d) = (&self.r[..n], &self.w[..n], &self.d[..n]);
@@ -334,7 +333,7 @@ impl PlayBank {
         let (mut ds, mut sdr, mut rp, mut wp) = at(p);
         let mut taken = 0;
         let mut turn = 0;
-        for (&e, o) in decay.iter().zip(out.iter_mut()) {
+        for &e in decay {
             let v = target + dv * e;
             if v.is_finite() {
                 let u = v - centre;
@@ -364,7 +363,7 @@ impl PlayBank {
                 up = u;
                 y = centre + (k * u + ((ds * u + sdr) + stuck));
             }
-            *o = y;
+            out(y);
             taken += 1;
         }
         self.p = p;
@@ -576,10 +575,10 @@ impl PrandtlIshlinskii {
     }
 
     /// [`Self::update`] at each point `target + dv·eᵢ` of `decay`, in order,
-    /// into `out` (the simulated stage's sub-step path, see
+    /// each output handed to `out` (the simulated stage's sub-step path, see
     /// [`super::Hysteresis::update_path`]): the same bits, one call a sample.
     #[inline]
-    pub fn update_path(&mut self, target: f64, dv: f64, decay: &[f64], out: &mut [f64]) {
+    pub fn update_path(&mut self, target: f64, dv: f64, decay: &[f64], out: impl FnMut(f64)) {
         self.bank
             .update_path(self.centre, &mut self.last, target, dv, decay, out);
     }
@@ -741,7 +740,12 @@ mod tests {
                 _ => (v + rng.range(-3.0, 3.0)).clamp(-5.0, 70.0),
             };
             let dv = if target.is_finite() { v - target } else { 0.0 };
-            a.update_path(target, dv, &decay, &mut out);
+            let mut i = 0;
+            a.update_path(target, dv, &decay, |y| {
+                out[i] = y;
+                i += 1;
+            });
+            assert_eq!(i, 8);
             for (i, &e) in decay.iter().enumerate() {
                 let want = b.update(target + dv * e);
                 assert_eq!(out[i].to_bits(), want.to_bits(), "sample {k}, point {i}");
