@@ -391,7 +391,7 @@ impl StreamMetrics {
 
     /// Takes sample k = [`StreamMetrics::count`]: its error e_k, output y_k
     /// and applied input u_k.
-    #[inline]
+    #[inline(always)]
     pub fn push_sample(&mut self, e: f64, y: f64, u: f64) {
         let k = self.n;
         let e2 = e * e;

@@ -533,6 +533,10 @@ impl ClosedLoop {
     /// One sample; `None` when no row came: the loop is finished, or the
     /// stage failed this sample ([`ClosedLoop::state`] and
     /// [`ClosedLoop::trip_info`] say which). Never allocates.
+    ///
+    /// Inlined into its callers' loops (the row then stays in registers),
+    /// with everything but a running sample out of line (issue 11).
+    #[inline(always)]
     pub fn step(&mut self) -> Option<Row<'_>> {
         match self.state {
             State::Parked => None,
@@ -552,6 +556,8 @@ impl ClosedLoop {
         }
     }
 
+    #[cold]
+    #[inline(never)]
     fn begin(&mut self, p: Pending) {
         match p {
             Pending::Stop => {
@@ -564,6 +570,8 @@ impl ClosedLoop {
 
     /// Records the trip (the first one) at the current sample, then ramps,
     /// or parks at once when the link is gone.
+    #[cold]
+    #[inline(never)]
     fn trip_at(&mut self, r: TripReason) {
         let lost = r.link_lost();
         if self.trip.is_none() {
@@ -589,12 +597,15 @@ impl ClosedLoop {
     }
 
     /// A sample lost to a stage error: time moves on.
+    #[cold]
+    #[inline(never)]
     fn lose(&mut self, e: StageError) {
         self.trip_at(TripReason::Stage(e));
         self.k += 1;
         self.preview.advance();
     }
 
+    #[inline(always)]
     fn run_step(&mut self) -> Option<Row<'_>> {
         let k = self.k;
         let y = match self.stage.read() {
@@ -644,6 +655,8 @@ impl ClosedLoop {
         })
     }
 
+    #[cold]
+    #[inline(never)]
     fn ramp_step(&mut self) -> Option<Row<'_>> {
         match self.stage.read() {
             Ok(y) => self.ramp_with(y),
@@ -662,6 +675,8 @@ impl ClosedLoop {
     }
 
     /// A ramp row with the reading `y` of this sample.
+    #[cold]
+    #[inline(never)]
     fn ramp_with(&mut self, y: f64) -> Option<Row<'_>> {
         let k = self.k;
         let u = self.ramp.next_u();

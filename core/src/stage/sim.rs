@@ -23,7 +23,7 @@
 //! See [`SimStage`] for the preset's constants and the choices behind them.
 
 use super::creep::Creep;
-use super::hysteresis::Hysteresis;
+use super::hysteresis::{Hysteresis, PathSink};
 use super::{HysteresisKind, Stage, StageConfig, StageError, StageInfo};
 use crate::error::ConfigError;
 use crate::protocol::device::{Scale, round};
@@ -490,6 +490,24 @@ fn convert(scale: &Scale, x: f64) -> f64 {
     scale.from_code(scale.to_code(x))
 }
 
+/// `xₙ`'s sum of [`Sample`] as the hᵢ come: `n += Wᵢ hᵢ`, in order.
+struct Fold<'a> {
+    n: [f64; 2],
+    w: core::slice::Iter<'a, [f64; 2]>,
+    last: f64,
+}
+
+impl PathSink for Fold<'_> {
+    #[inline(always)]
+    fn put(&mut self, h: f64) {
+        if let Some(w) = self.w.next() {
+            self.n[0] += w[0] * h;
+            self.n[1] += w[1] * h;
+        }
+        self.last = h;
+    }
+}
+
 impl SimStage {
     /// Builds the stage of `cfg` at rest, sampled every `ts`, with
     /// [`SUBSTEPS`] sub-steps and the calibrated mechanics.
@@ -737,19 +755,21 @@ impl Stage for SimStage {
         let dv = self.v - target;
         let m = &self.sample;
         let [x0, x1] = self.x;
-        let mut n0 = m.phi[0][0] * x0 + m.phi[0][1] * x1 + (m.gc[0] * c + m.gf[0] * f);
-        let mut n1 = m.phi[1][0] * x0 + m.phi[1][1] * x1 + (m.gc[1] * c + m.gf[1] * f);
-        let mut h_end = self.h;
-        let mut w = m.w.iter();
-        let mut fold = |h: f64| {
-            if let Some(w) = w.next() {
-                n0 += w[0] * h;
-                n1 += w[1] * h;
-            }
-            h_end = h;
+        let mut fold = Fold {
+            n: [
+                m.phi[0][0] * x0 + m.phi[0][1] * x1 + (m.gc[0] * c + m.gf[0] * f),
+                m.phi[1][0] * x0 + m.phi[1][1] * x1 + (m.gc[1] * c + m.gf[1] * f),
+            ],
+            w: m.w.iter(),
+            last: self.h,
         };
-        fold(self.h);
+        fold.put(self.h);
         self.hyst.update_path(target, dv, &m.decay, &mut fold);
+        let Fold {
+            n: [n0, n1],
+            last: h_end,
+            ..
+        } = fold;
         if let Some(cr) = &mut self.creep {
             cr.update(h_end);
         }

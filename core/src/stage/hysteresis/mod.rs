@@ -40,6 +40,15 @@ pub use maxwell_slip::{MaxwellSlip, MaxwellSlipParams};
 pub use prandtl_ishlinskii::{InversePi, PiParams, PrandtlIshlinskii};
 pub use preisach::{Preisach, PreisachParams};
 
+/// What takes the outputs of a sub-step path, in order
+/// ([`Hysteresis::update_path`]). A trait with an always-inlined method
+/// rather than a closure: in the lab's wasm (opt-level "s") a closure
+/// passed on was a call an output (issue 11).
+pub trait PathSink {
+    /// The next output, V.
+    fn put(&mut self, h: f64);
+}
+
 /// A hysteresis model with its state, chosen by [`HysteresisKind`].
 #[derive(Clone, Debug)]
 pub enum Hysteresis {
@@ -102,23 +111,23 @@ impl Hysteresis {
     }
 
     /// Moves the input along `target + dv·eᵢ` for each `eᵢ` of `decay`, in
-    /// order, handing each output to `out` in that order: the same calls
+    /// order, handing each output to `out` in that order ([`PathSink::put`]): the same calls
     /// of [`Hysteresis::update`], with the model chosen once per path
     /// instead of once per point (the simulated stage's sub-steps, where
     /// the amplifier output follows its exponential towards `target`, and
     /// `out` folds each output into the mechanics as it comes; issue 11).
     #[inline]
-    pub fn update_path(&mut self, target: f64, dv: f64, decay: &[f64], out: impl FnMut(f64)) {
+    pub fn update_path(&mut self, target: f64, dv: f64, decay: &[f64], out: &mut impl PathSink) {
         #[inline(always)]
         fn each(
             decay: &[f64],
             target: f64,
             dv: f64,
-            mut out: impl FnMut(f64),
+            out: &mut impl PathSink,
             mut f: impl FnMut(f64) -> f64,
         ) {
             for &e in decay {
-                out(f(target + dv * e));
+                out.put(f(target + dv * e));
             }
         }
         match self {

@@ -280,15 +280,15 @@ impl PlayBank {
         target: f64,
         dv: f64,
         decay: &[f64],
-        mut out: impl FnMut(f64),
+        out: &mut impl super::PathSink,
     ) {
         let mut i = 0;
         while i < decay.len() {
             let decay = &decay[i..];
             let (taken, turn) = match self.dir {
-                1.. => self.run_monotone::<1>(centre, last, target, dv, decay, &mut out),
-                ..=-1 => self.run_monotone::<-1>(centre, last, target, dv, decay, &mut out),
-                0 => self.run_monotone::<0>(centre, last, target, dv, decay, &mut out),
+                1.. => self.run_monotone::<1>(centre, last, target, dv, decay, out),
+                ..=-1 => self.run_monotone::<-1>(centre, last, target, dv, decay, out),
+                0 => self.run_monotone::<0>(centre, last, target, dv, decay, out),
             };
             i += taken;
             if turn == 0 {
@@ -314,7 +314,7 @@ impl PlayBank {
         target: f64,
         dv: f64,
         decay: &[f64],
-        out: &mut impl FnMut(f64),
+        out: &mut impl super::PathSink,
     ) -> (usize, i8) {
         let n = self.r.len();
         let (r, w, d) = (&self.r[..n], &self.w[..n], &self.d[..n]);
@@ -363,7 +363,7 @@ impl PlayBank {
                 up = u;
                 y = centre + (k * u + ((ds * u + sdr) + stuck));
             }
-            out(y);
+            out.put(y);
             taken += 1;
         }
         self.p = p;
@@ -578,7 +578,13 @@ impl PrandtlIshlinskii {
     /// each output handed to `out` (the simulated stage's sub-step path, see
     /// [`super::Hysteresis::update_path`]): the same bits, one call a sample.
     #[inline]
-    pub fn update_path(&mut self, target: f64, dv: f64, decay: &[f64], out: impl FnMut(f64)) {
+    pub fn update_path(
+        &mut self,
+        target: f64,
+        dv: f64,
+        decay: &[f64],
+        out: &mut impl super::PathSink,
+    ) {
         self.bank
             .update_path(self.centre, &mut self.last, target, dv, decay, out);
     }
@@ -740,12 +746,16 @@ mod tests {
                 _ => (v + rng.range(-3.0, 3.0)).clamp(-5.0, 70.0),
             };
             let dv = if target.is_finite() { v - target } else { 0.0 };
-            let mut i = 0;
-            a.update_path(target, dv, &decay, |y| {
-                out[i] = y;
-                i += 1;
-            });
-            assert_eq!(i, 8);
+            struct Out<'a>(&'a mut [f64; 8], usize);
+            impl super::super::PathSink for Out<'_> {
+                fn put(&mut self, h: f64) {
+                    self.0[self.1] = h;
+                    self.1 += 1;
+                }
+            }
+            let mut o = Out(&mut out, 0);
+            a.update_path(target, dv, &decay, &mut o);
+            assert_eq!(o.1, 8);
             for (i, &e) in decay.iter().enumerate() {
                 let want = b.update(target + dv * e);
                 assert_eq!(out[i].to_bits(), want.to_bits(), "sample {k}, point {i}");
