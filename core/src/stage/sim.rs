@@ -23,10 +23,10 @@
 //! See [`SimStage`] for the preset's constants and the choices behind them.
 
 use super::creep::Creep;
-use super::hysteresis::Hysteresis;
+use super::hysteresis::{Hysteresis, PathSink};
 use super::{HysteresisKind, Stage, StageConfig, StageError, StageInfo};
 use crate::error::ConfigError;
-use crate::protocol::device::Scale;
+use crate::protocol::device::{Scale, round};
 use crate::rng::Rng;
 
 /// Sub-steps of the integration per sample period (see the module doc).
@@ -396,9 +396,6 @@ impl Sample {
 pub struct SimStage {
     /// The sample's mechanics, folded over the sub-steps (see [`Sample`]).
     sample: Sample,
-    /// The hysteresis outputs h₀ … hₙ at the sub-step ends of the current
-    /// sample (scratch, sized once: `write` allocates nothing).
-    hs: alloc::vec::Vec<f64>,
     hyst: Hysteresis,
     creep: Option<Creep>,
     /// Mechanical state (position µm, velocity/ωₙ µm).
@@ -457,9 +454,9 @@ pub fn small_signal_fraction() -> f64 {
 
 /// Rounds `x` to a multiple of `q`, given `1/q` (a multiplication, not a
 /// division, on the sample path: issue 11).
-#[inline]
+#[inline(always)]
 fn quantise(x: f64, q: f64, inv_q: f64) -> f64 {
-    libm::round(x * inv_q) * q
+    round(x * inv_q) * q
 }
 
 /// The DAQ's output channel at the piezo: ±[`DAQ_RANGE_V`] in
@@ -488,9 +485,27 @@ pub const ADC_SCALE: Scale = Scale {
 
 /// `x` on the grid of `scale`: the value of its nearest code (clamped to
 /// the converter's range).
-#[inline]
+#[inline(always)]
 fn convert(scale: &Scale, x: f64) -> f64 {
     scale.from_code(scale.to_code(x))
+}
+
+/// `xₙ`'s sum of [`Sample`] as the hᵢ come: `n += Wᵢ hᵢ`, in order.
+struct Fold<'a> {
+    n: [f64; 2],
+    w: core::slice::Iter<'a, [f64; 2]>,
+    last: f64,
+}
+
+impl PathSink for Fold<'_> {
+    #[inline(always)]
+    fn put(&mut self, h: f64) {
+        if let Some(w) = self.w.next() {
+            self.n[0] += w[0] * h;
+            self.n[1] += w[1] * h;
+        }
+        self.last = h;
+    }
 }
 
 impl SimStage {
@@ -617,7 +632,6 @@ impl SimStage {
         let sample = Sample::fold(&disc, gain);
         let mut s = Self {
             sample,
-            hs: alloc::vec![0.0; substeps + 1],
             hyst,
             creep,
             x: [0.0; 2],
@@ -730,19 +744,25 @@ impl Stage for SimStage {
         // sub-step ends, through the hysteresis in order (see [`Sample`]);
         // then the folded mechanics, whose n + 1 terms do not wait on each
         // other.
+        // Each hᵢ goes into the sum as it comes, in order (h₀ first).
         let dv = self.v - target;
-        self.hs[0] = self.h;
-        self.hyst
-            .update_path(target, dv, &self.sample.decay, &mut self.hs[1..]);
         let m = &self.sample;
         let [x0, x1] = self.x;
-        let mut n0 = m.phi[0][0] * x0 + m.phi[0][1] * x1 + (m.gc[0] * c + m.gf[0] * f);
-        let mut n1 = m.phi[1][0] * x0 + m.phi[1][1] * x1 + (m.gc[1] * c + m.gf[1] * f);
-        for (w, &h) in m.w.iter().zip(&self.hs) {
-            n0 += w[0] * h;
-            n1 += w[1] * h;
-        }
-        let h_end = self.hs[self.hs.len() - 1];
+        let mut fold = Fold {
+            n: [
+                m.phi[0][0] * x0 + m.phi[0][1] * x1 + (m.gc[0] * c + m.gf[0] * f),
+                m.phi[1][0] * x0 + m.phi[1][1] * x1 + (m.gc[1] * c + m.gf[1] * f),
+            ],
+            w: m.w.iter(),
+            last: self.h,
+        };
+        fold.put(self.h);
+        self.hyst.update_path(target, dv, &m.decay, &mut fold);
+        let Fold {
+            n: [n0, n1],
+            last: h_end,
+            ..
+        } = fold;
         if let Some(cr) = &mut self.creep {
             cr.update(h_end);
         }
