@@ -71,6 +71,109 @@ pub struct Metrics {
     pub steady_state_samples: usize,
 }
 
+/// What a figure of [`Metrics`] is, for a front end's table: its JSON key,
+/// a short label, its unit, the thesis's equation and a one-line doc.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct MetricSpec {
+    /// The key in `run --json`'s `metrics`.
+    pub key: &'static str,
+    /// A column heading.
+    pub label: &'static str,
+    /// Its unit (`""`: a count).
+    pub unit: &'static str,
+    /// The thesis's equation, if any.
+    pub equation: &'static str,
+    /// What it measures.
+    pub doc: &'static str,
+}
+
+const fn metric(
+    key: &'static str,
+    label: &'static str,
+    unit: &'static str,
+    equation: &'static str,
+    doc: &'static str,
+) -> MetricSpec {
+    MetricSpec {
+        key,
+        label,
+        unit,
+        equation,
+        doc,
+    }
+}
+
+/// Every figure of [`Metrics`], in the order a table shows them (the
+/// steady-state figures first: the thesis's tables compare those).
+pub static METRIC_SPECS: &[MetricSpec] = &[
+    metric(
+        "rmste_ss_um",
+        "RMSTE ss",
+        "µm",
+        "(2.95)",
+        "RMS tracking error from steady_state_from_s on",
+    ),
+    metric(
+        "maxte_ss_um",
+        "MAXTE ss",
+        "µm",
+        "",
+        "max |e| from steady_state_from_s on",
+    ),
+    metric(
+        "rmste_um",
+        "RMSTE",
+        "µm",
+        "",
+        "RMS tracking error over the whole run",
+    ),
+    metric("maxte_um", "MAXTE", "µm", "", "max |e| over the whole run"),
+    metric(
+        "itae",
+        "ITAE",
+        "µm·s²",
+        "(4.25)",
+        "time-weighted absolute error, Ts Σ kTs |e_k|",
+    ),
+    metric(
+        "overshoot_pct",
+        "Overshoot",
+        "%",
+        "",
+        "overshoot past the final value, % of the step (step references)",
+    ),
+    metric(
+        "settling_time_s",
+        "Settling",
+        "s",
+        "",
+        "2 % settling time from the step (step references)",
+    ),
+    metric(
+        "rise_time_s",
+        "Rise",
+        "s",
+        "",
+        "10–90 % rise time (step references)",
+    ),
+    metric(
+        "peak_time_s",
+        "Peak at",
+        "s",
+        "",
+        "time from the step to the peak (step references)",
+    ),
+    metric("u_min_v", "u min", "V", "", "smallest applied u"),
+    metric("u_max_v", "u max", "V", "", "largest applied u"),
+    metric(
+        "steady_state_samples",
+        "ss samples",
+        "",
+        "",
+        "samples recorded from steady_state_from_s on (0: the _ss figures are none)",
+    ),
+];
+
 /// [`Metrics`] as JSON spells it: the `_ss` figures null without a
 /// steady-state sample.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
@@ -618,6 +721,25 @@ mod tests {
         let slow = [0.0, 0.2, 0.5, 0.8, 0.85];
         assert_eq!(step_times(&slow, 1.0, 0.0, 1.0, 0).0, None);
         assert_eq!(step_times(&slow, 1.0, 2.0, 2.0, 0), (Some(0.0), Some(0.0)));
+    }
+
+    /// The specs name every key `run --json` writes in `metrics`, once
+    /// each, and nothing else.
+    #[test]
+    #[cfg(feature = "text")]
+    fn specs_name_every_metric() {
+        let j = serde_json::to_value(Metrics::default()).unwrap();
+        let mut keys: alloc::vec::Vec<&str> =
+            j.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+        let mut specs: alloc::vec::Vec<&str> = METRIC_SPECS.iter().map(|m| m.key).collect();
+        keys.sort_unstable();
+        specs.sort_unstable();
+        assert_eq!(specs, keys);
+        assert!(
+            METRIC_SPECS
+                .iter()
+                .all(|m| !m.label.is_empty() && !m.doc.is_empty())
+        );
     }
 
     /// A run that stopped before k_ss has no steady-state figures: JSON

@@ -1,5 +1,6 @@
-//! The specs of the experiment file's fixed tables and of the laws' signals,
-//! forwarded from core (`params::STAGE_FIELDS`, `params::law_signal_spec`, …):
+//! The specs of the experiment file's fixed tables, of the laws' signals and
+//! of the run's figures, forwarded from core (`params::STAGE_FIELDS`,
+//! `params::law_signal_spec`, `metrics::METRIC_SPECS`, …):
 //! the lab builds its stage and reference panels and draws each signal from
 //! these, as it builds the controller panel from `laws()`; it guesses nothing
 //! from a key's or a signal's name.
@@ -110,6 +111,13 @@ pub fn field_specs() -> Result<JsValue, JsValue> {
 pub fn signal_specs() -> Result<JsValue, JsValue> {
     let m: std::collections::BTreeMap<_, _> = signal_specs_native().into_iter().collect();
     to_js(&m)
+}
+
+/// The run's figures: `[{key, label, unit, equation, doc}]`, in the order
+/// the lab's metrics table shows them (core's `metrics::METRIC_SPECS`).
+#[wasm_bindgen(js_name = metricSpecs)]
+pub fn metric_specs() -> Result<JsValue, JsValue> {
+    to_js(&piezolab_core::metrics::METRIC_SPECS)
 }
 
 #[cfg(test)]

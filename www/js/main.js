@@ -34,6 +34,7 @@ app.laws = core.laws();
 app.choices = core.choices();
 app.fieldSpecs = core.fieldSpecs();
 app.signals = core.signalSpecs();
+app.metricSpecs = core.metricSpecs();
 app.exp = JSON.parse(core.defaultExperiment());
 app.plots = new TimePlots($("#plots"));
 app.compareOverlay = new TimePlots($("#compare-plots"), { syncKey: "compare" });

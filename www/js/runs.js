@@ -55,20 +55,6 @@ export function drawLoop(cols, n) {
   });
 }
 
-const METRICS = [
-  ["rmste_ss_um", "RMSTE ss", "µm", "RMSTE (2.95) from steady_state_from_s on"],
-  ["maxte_ss_um", "MAXTE ss", "µm", "max |e| from steady_state_from_s on"],
-  ["rmste_um", "RMSTE", "µm", "RMSTE over the whole run"],
-  ["maxte_um", "MAXTE", "µm", "max |e| over the whole run"],
-  ["itae", "ITAE", "µm·s²", "ITAE (4.25)"],
-  ["overshoot_pct", "Overshoot", "%", "overshoot past the final value (step references)"],
-  ["settling_time_s", "Settling", "s", "2 % settling time from the step (step references)"],
-  ["rise_time_s", "Rise", "s", "10–90 % rise time (step references)"],
-  ["peak_time_s", "Peak at", "s", "time from the step to the peak (step references)"],
-  ["u_min_v", "u min", "V", "smallest applied u"],
-  ["u_max_v", "u max", "V", "largest applied u"],
-  ["steady_state_samples", "ss samples", "", "samples recorded from steady_state_from_s on (0: the _ss figures are none)"],
-];
 
 /** One row a run, one column a metric (RMSTE, MAXTE, ITAE, overshoot, settling, ns a step). */
 export function metricsTable(runs) {
@@ -76,7 +62,7 @@ export function metricsTable(runs) {
     "tr",
     {},
     el("th", { scope: "col", text: "Run" }),
-    METRICS.map(([, name, unit, title]) => el("th", { scope: "col", title }, name, el("span", { class: "u", text: unit }))),
+    app.metricSpecs.map((m) => el("th", { scope: "col", title: m.equation ? `${m.doc} ${m.equation}` : m.doc }, m.label, el("span", { class: "u", text: m.unit }))),
     el("th", { scope: "col", title: "wall time of the core's run in the worker, per sample" }, "time", el("span", { class: "u", text: "ns/step" })),
     el("th", { scope: "col" }, "samples", el("span", { class: "u", text: "\u00a0" })),
   );
@@ -85,7 +71,7 @@ export function metricsTable(runs) {
       "tr",
       {},
       el("th", { scope: "row" }, r.color ? el("span", { class: "swatch", style: `background:${r.color}` }) : null, ` ${r.label}`),
-      METRICS.map(([k]) => {
+      app.metricSpecs.map(({ key: k }) => {
         const v = r.summary.metrics[k];
         return el("td", { "data-key": k, "data-value": v === null ? "null" : String(v), text: fmt(v) });
       }),

@@ -15,6 +15,8 @@ export const app = {
   choices: null,
   /** Core's specs of the fixed tables' fields: run, stage and its model sub-tables, reference (`fieldSpecs()`). */
   fieldSpecs: null,
+  /** Core's specs of the run's figures, in the metrics table's order (`metricSpecs()`). */
+  metricSpecs: [],
   /** Core's signal specs of every law, `{kind: [spec]}` (specs.js `signalsOf` picks one law's). */
   signals: {},
   /** The experiment on the panels. */
