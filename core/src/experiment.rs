@@ -159,6 +159,34 @@ fn reference_top_hz(r: &ReferenceConfig, duration_s: f64) -> Option<(f64, String
 pub const REFERENCE_WARNINGS: [&str; 2] =
     ["reference-outside-travel", "reference-shorter-than-run"];
 
+/// The range of the sample time Ts, s (closed): 1 µs (1 MHz) to 1 s.
+pub const SAMPLE_TIME_RANGE_S: (f64, f64) = (1e-6, 1.0);
+
+/// Refuses a sample time outside [`SAMPLE_TIME_RANGE_S`], at
+/// `run.sample_time_s`: the one check of Ts, for a run and for an
+/// identification alike.
+pub fn check_sample_time(ts: f64) -> Result<(), ConfigError> {
+    let (lo, hi) = SAMPLE_TIME_RANGE_S;
+    if ts.is_finite() && (lo..=hi).contains(&ts) {
+        return Ok(());
+    }
+    Err(ConfigError::OutOfRange {
+        path: "run.sample_time_s".into(),
+        value: ts,
+        range: alloc::format!("[{lo:e}, {hi}]"),
+        equation: "",
+    })
+}
+
+/// The `[run]` table's defaults, the thesis's: Ts = 0.5 ms, a 2 s run, the
+/// steady state from 0.5 s (its field specs, `params::RUN_FIELDS`, state
+/// these same values).
+pub const DEFAULT_RUN: RunConfig = RunConfig {
+    sample_time_s: 0.0005,
+    duration_s: 2.0,
+    steady_state_from_s: 0.5,
+};
+
 /// The `[run]` table.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -173,11 +201,7 @@ pub struct RunConfig {
 
 impl Default for RunConfig {
     fn default() -> Self {
-        Self {
-            sample_time_s: 0.0005,
-            duration_s: 2.0,
-            steady_state_from_s: 0.5,
-        }
+        DEFAULT_RUN
     }
 }
 
@@ -244,14 +268,7 @@ impl Experiment {
     pub fn new(file: ExperimentFile) -> Result<Self, ConfigError> {
         let r = &file.run;
         let ts = r.sample_time_s;
-        if !(ts.is_finite() && (1e-6..=1.0).contains(&ts)) {
-            return Err(ConfigError::OutOfRange {
-                path: "run.sample_time_s".into(),
-                value: ts,
-                range: "[1e-6, 1]".into(),
-                equation: "",
-            });
-        }
+        check_sample_time(ts)?;
         if !(r.duration_s.is_finite() && r.duration_s > 0.0) {
             return Err(ConfigError::OutOfRange {
                 path: "run.duration_s".into(),

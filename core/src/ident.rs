@@ -558,9 +558,7 @@ pub fn identify_sim(
     n: usize,
     m: usize,
 ) -> Result<(ArxFit, MeasuredData), ConfigError> {
-    if !(ts.is_finite() && (1e-6..=1.0).contains(&ts)) {
-        return Err(out_of_range("run.sample_time_s", ts, "[1e-6, 1]".into()));
-    }
+    crate::experiment::check_sample_time(ts)?;
     exc.validate(ts)?;
     let mut st = stage::build(stage, ts)?;
     let mut u = random_steps(exc, ts);

@@ -558,7 +558,7 @@ pub static RUN_FIELDS: &[FieldSpec] = &[
     given(ParamSpec::real(
         "duration_s",
         "D",
-        2.0,
+        crate::experiment::DEFAULT_RUN.duration_s,
         Bound::Open(0.0),
         ANY,
         "s",
@@ -568,9 +568,9 @@ pub static RUN_FIELDS: &[FieldSpec] = &[
     given(ParamSpec::real(
         "sample_time_s",
         "T_s",
-        0.0005,
-        Bound::Closed(1e-6),
-        Bound::Closed(1.0),
+        crate::experiment::DEFAULT_RUN.sample_time_s,
+        Bound::Closed(crate::experiment::SAMPLE_TIME_RANGE_S.0),
+        Bound::Closed(crate::experiment::SAMPLE_TIME_RANGE_S.1),
         "s",
         "",
         "sample time; the thesis's 0.5 ms (2 kHz)",
@@ -578,7 +578,7 @@ pub static RUN_FIELDS: &[FieldSpec] = &[
     given(ParamSpec::real(
         "steady_state_from_s",
         "k_ss·T_s",
-        0.5,
+        crate::experiment::DEFAULT_RUN.steady_state_from_s,
         ZERO,
         ANY,
         "s",

@@ -92,8 +92,9 @@ pub struct EmuOptions {
     pub stay: bool,
 }
 
-/// The Ts the stage is built with before the first `Configure`, s.
-const DEFAULT_TS: f64 = 0.0005;
+/// The Ts the stage is built with before the first `Configure`, s: the
+/// experiment format's default.
+const DEFAULT_TS: f64 = piezolab_core::experiment::DEFAULT_RUN.sample_time_s;
 
 /// The emulated DAQ's converters (`piezolab_device::sim_caps`): lock-step
 /// serves any Ts the experiment format allows (≥ 1 µs); paced on a PC's

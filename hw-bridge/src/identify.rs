@@ -36,7 +36,7 @@ pub struct IdentifyArgs {
     #[arg(
         long,
         value_name = "SECONDS",
-        default_value_t = 0.0005,
+        default_value_t = piezolab_core::experiment::DEFAULT_RUN.sample_time_s,
         conflicts_with = "csv"
     )]
     pub ts: f64,

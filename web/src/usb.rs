@@ -19,6 +19,7 @@ use std::cell::RefCell;
 use std::rc::Rc;
 
 use js_sys::{Array, Promise, Uint8Array};
+use piezolab_core::experiment::DEFAULT_RUN;
 use piezolab_core::protocol::device::Encoding;
 use piezolab_core::protocol::stream::{self, StreamDecoder};
 use piezolab_core::stage::{self, StageConfig};
@@ -253,8 +254,8 @@ impl BoardSim {
     /// A simulated board at rest.
     #[wasm_bindgen(constructor)]
     pub fn new() -> Result<BoardSim, JsValue> {
-        let stage =
-            stage::build(&StageConfig::default(), 0.0005).map_err(|e| err(e.to_string()))?;
+        let stage = stage::build(&StageConfig::default(), DEFAULT_RUN.sample_time_s)
+            .map_err(|e| err(e.to_string()))?;
         let facts = BoardFacts {
             name: "board-sim:ps1h80",
             caps: piezolab_device::sim_caps(Encoding::F64, 10_000),
