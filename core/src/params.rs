@@ -735,7 +735,7 @@ pub static PRANDTL_ISHLINSKII_FIELDS: &[FieldSpec] = &[
         name: "operators",
         symbol: "N",
         kind: ParamKind::Int {
-            default: 10,
+            default: crate::stage::hysteresis::prandtl_ishlinskii::DEFAULT_OPERATORS as i64,
             min: 1,
             max: pi::MAX_OPERATORS as i64,
         },
@@ -816,7 +816,7 @@ pub static BOUC_WEN_FIELDS: &[FieldSpec] = &[
     given(ParamSpec::real(
         "alpha",
         "α",
-        0.6,
+        crate::stage::hysteresis::BoucWenParams::DEFAULT.alpha,
         Bound::Open(0.0),
         Bound::Open(1.0),
         "",
@@ -826,7 +826,7 @@ pub static BOUC_WEN_FIELDS: &[FieldSpec] = &[
     given(ParamSpec::real(
         "a",
         "A",
-        1.0,
+        crate::stage::hysteresis::BoucWenParams::DEFAULT.a,
         Bound::Open(0.0),
         ANY,
         "",
@@ -836,7 +836,7 @@ pub static BOUC_WEN_FIELDS: &[FieldSpec] = &[
     given(ParamSpec::real(
         "beta",
         "β",
-        0.095,
+        crate::stage::hysteresis::BoucWenParams::DEFAULT.beta,
         Bound::Open(0.0),
         ANY,
         "V⁻ⁿ",
@@ -846,7 +846,7 @@ pub static BOUC_WEN_FIELDS: &[FieldSpec] = &[
     given(ParamSpec::real(
         "gamma",
         "γ",
-        0.095,
+        crate::stage::hysteresis::BoucWenParams::DEFAULT.gamma,
         ANY,
         ANY,
         "V⁻ⁿ",
@@ -856,7 +856,7 @@ pub static BOUC_WEN_FIELDS: &[FieldSpec] = &[
     given(ParamSpec::real(
         "n",
         "n",
-        1.0,
+        crate::stage::hysteresis::BoucWenParams::DEFAULT.n,
         Bound::Closed(1.0),
         Bound::Closed(10.0),
         "",
@@ -866,7 +866,7 @@ pub static BOUC_WEN_FIELDS: &[FieldSpec] = &[
     given(ParamSpec::real(
         "d",
         "D",
-        1.0,
+        crate::stage::hysteresis::BoucWenParams::DEFAULT.d,
         Bound::Open(0.0),
         ANY,
         "",
@@ -891,7 +891,7 @@ pub static PREISACH_FIELDS: &[FieldSpec] = &[
         name: "grid",
         symbol: "",
         kind: ParamKind::Int {
-            default: 20,
+            default: crate::stage::hysteresis::PreisachParams::DEFAULT.grid as i64,
             min: 2,
             max: preisach::MAX_GRID as i64,
         },
@@ -928,7 +928,9 @@ pub static PREISACH_FIELDS: &[FieldSpec] = &[
     given(ParamSpec {
         name: "smooth",
         symbol: "",
-        kind: ParamKind::Bool { default: true },
+        kind: ParamKind::Bool {
+            default: crate::stage::hysteresis::PreisachParams::DEFAULT.smooth,
+        },
         unit: "",
         equation: "(1.1)",
         doc: "relays with ramps of half a cell (a continuous output); off: the ideal relays of (1.1), a staircase",
@@ -941,7 +943,7 @@ pub static MAXWELL_SLIP_FIELDS: &[FieldSpec] = &[
         name: "elements",
         symbol: "n",
         kind: ParamKind::Int {
-            default: 8,
+            default: crate::stage::hysteresis::maxwell_slip::DEFAULT_ELEMENTS as i64,
             min: 1,
             max: maxwell_slip::MAX_ELEMENTS as i64,
         },
@@ -1000,7 +1002,7 @@ pub static CREEP_FIELDS: &[FieldSpec] = &[
     given(ParamSpec::real(
         "rate_per_decade",
         "γ",
-        0.015,
+        crate::stage::creep::CreepParams::DEFAULT.rate_per_decade,
         ZERO,
         Bound::Closed(0.1),
         "",
@@ -1010,7 +1012,7 @@ pub static CREEP_FIELDS: &[FieldSpec] = &[
     given(ParamSpec::real(
         "tau_min_s",
         "τ_min",
-        0.5,
+        crate::stage::creep::CreepParams::DEFAULT.tau_min_s,
         Bound::Closed(0.002),
         Bound::Closed(1000.0),
         "s",
@@ -1020,7 +1022,7 @@ pub static CREEP_FIELDS: &[FieldSpec] = &[
     given(ParamSpec::real(
         "tau_max_s",
         "τ_max",
-        1000.0,
+        crate::stage::creep::CreepParams::DEFAULT.tau_max_s,
         ANY,
         Bound::Closed(1e7),
         "s",
@@ -1031,7 +1033,7 @@ pub static CREEP_FIELDS: &[FieldSpec] = &[
         name: "elements_per_decade",
         symbol: "ρ",
         kind: ParamKind::Int {
-            default: 2,
+            default: crate::stage::creep::CreepParams::DEFAULT.elements_per_decade as i64,
             min: 1,
             max: 8,
         },

@@ -57,14 +57,20 @@ pub struct CreepParams {
     pub elements_per_decade: u32,
 }
 
+impl CreepParams {
+    /// The defaults (what an absent key or table means): the one place
+    /// they are written; the field specs (`params`) state these values.
+    pub const DEFAULT: Self = Self {
+        rate_per_decade: 0.015,
+        tau_min_s: 0.5,
+        tau_max_s: 1000.0,
+        elements_per_decade: 2,
+    };
+}
+
 impl Default for CreepParams {
     fn default() -> Self {
-        Self {
-            rate_per_decade: 0.015,
-            tau_min_s: 0.5,
-            tau_max_s: 1000.0,
-            elements_per_decade: 2,
-        }
+        Self::DEFAULT
     }
 }
 

@@ -76,17 +76,23 @@ pub struct BoucWenParams {
     pub k: Option<f64>,
 }
 
+impl BoucWenParams {
+    /// The defaults (what an absent key or table means): the one place
+    /// they are written; the field specs (`params`) state these values.
+    pub const DEFAULT: Self = Self {
+        alpha: 0.6,
+        a: 1.0,
+        beta: 0.095,
+        gamma: 0.095,
+        n: 1.0,
+        d: 1.0,
+        k: None,
+    };
+}
+
 impl Default for BoucWenParams {
     fn default() -> Self {
-        Self {
-            alpha: 0.6,
-            a: 1.0,
-            beta: 0.095,
-            gamma: 0.095,
-            n: 1.0,
-            d: 1.0,
-            k: None,
-        }
+        Self::DEFAULT
     }
 }
 

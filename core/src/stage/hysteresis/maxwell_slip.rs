@@ -75,15 +75,24 @@ pub struct MaxwellSlipParams {
     pub break_force_v: Vec<f64>,
 }
 
+/// The number of elements of the default model.
+pub const DEFAULT_ELEMENTS: usize = 8;
+
+impl MaxwellSlipParams {
+    /// The defaults (what an absent key or table means): the one place
+    /// they are written; the field specs (`params`) state these values.
+    pub const DEFAULT: Self = Self {
+        elements: DEFAULT_ELEMENTS,
+        slip_max_v: None,
+        loop_width: 0.12,
+        stiffness: Vec::new(),
+        break_force_v: Vec::new(),
+    };
+}
+
 impl Default for MaxwellSlipParams {
     fn default() -> Self {
-        Self {
-            elements: 8,
-            slip_max_v: None,
-            loop_width: 0.12,
-            stiffness: Vec::new(),
-            break_force_v: Vec::new(),
-        }
+        Self::DEFAULT
     }
 }
 

@@ -94,18 +94,27 @@ pub struct PiParams {
     pub centre_v: Option<f64>,
 }
 
+/// The number of play operators N of the default model.
+pub const DEFAULT_OPERATORS: usize = 10;
+
+impl PiParams {
+    /// The defaults (what an absent key or table means): the one place
+    /// they are written; the field specs (`params`) state these values.
+    pub const DEFAULT: Self = Self {
+        operators: DEFAULT_OPERATORS,
+        r_max_v: None,
+        density_scale_v: None,
+        loop_width: 0.12,
+        thresholds_v: Vec::new(),
+        weights: Vec::new(),
+        linear_gain: None,
+        centre_v: None,
+    };
+}
+
 impl Default for PiParams {
     fn default() -> Self {
-        Self {
-            operators: 10,
-            r_max_v: None,
-            density_scale_v: None,
-            loop_width: 0.12,
-            thresholds_v: Vec::new(),
-            weights: Vec::new(),
-            linear_gain: None,
-            centre_v: None,
-        }
+        Self::DEFAULT
     }
 }
 

@@ -91,15 +91,21 @@ pub struct PreisachParams {
     pub smooth: bool,
 }
 
+impl PreisachParams {
+    /// The defaults (what an absent key or table means): the one place
+    /// they are written; the field specs (`params`) state these values.
+    pub const DEFAULT: Self = Self {
+        grid: 20,
+        width_v: None,
+        centre_spread_v: None,
+        loop_width: 0.12,
+        smooth: true,
+    };
+}
+
 impl Default for PreisachParams {
     fn default() -> Self {
-        Self {
-            grid: 20,
-            width_v: None,
-            centre_spread_v: None,
-            loop_width: 0.12,
-            smooth: true,
-        }
+        Self::DEFAULT
     }
 }
 
