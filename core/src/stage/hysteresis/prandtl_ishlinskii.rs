@@ -186,6 +186,10 @@ struct PlayBank {
     turns: u32,
 }
 
+/// The path length [`PlayBank::update_path`] takes without a branch a
+/// point when it can ([`PlayBank::path_fast`]): the stage's sub-steps.
+const FAST_POINTS: usize = crate::stage::sim::SUBSTEPS;
+
 /// Every this many turning points the stuck sum of a [`PlayBank`] is summed afresh.
 const RESUM_TURNS: u32 = 64;
 
@@ -297,6 +301,11 @@ impl PlayBank {
         decay: &[f64],
         out: &mut impl super::PathSink,
     ) {
+        if let Ok(e) = <&[f64; FAST_POINTS]>::try_from(decay)
+            && self.path_fast(centre, last, target, dv, e, out)
+        {
+            return;
+        }
         let mut i = 0;
         while i < decay.len() {
             let decay = &decay[i..];
@@ -311,6 +320,100 @@ impl PlayBank {
             }
             self.turn(turn);
         }
+    }
+
+    /// [`PlayBank::update_path`] in the common case, without a branch a
+    /// point: every point finite, the path monotone (non-strictly) in one
+    /// direction from the bank's last input, turning (if at all) at its
+    /// first point, and no operator starting to slide on it. Then p, the
+    /// prefix sums and the stuck sum stay as they are over the path (a
+    /// slide test that fails at the path's extreme point fails at every
+    /// point before it: `u − r_p` and `u + r_p` are monotone in u), and
+    /// each output is the same pure function of its point that
+    /// [`PlayBank::run_monotone`] evaluates, in the same order of
+    /// operations: the same bits, computed side by side (issue 11).
+    /// Returns false, having given no output, when the path is not of
+    /// that kind; the state is then as before, or just past the turn at
+    /// the first point, which is where the point-by-point loop takes it
+    /// from.
+    #[inline(always)]
+    fn path_fast<const N: usize>(
+        &mut self,
+        centre: f64,
+        last: &mut f64,
+        target: f64,
+        dv: f64,
+        decay: &[f64; N],
+        out: &mut impl super::PathSink,
+    ) -> bool {
+        let mut u = [0.0; N];
+        let mut finite = true;
+        for (u, &e) in u.iter_mut().zip(decay) {
+            let v = target + dv * e;
+            finite &= v.is_finite();
+            *u = v - centre;
+        }
+        if !finite || N == 0 {
+            return false;
+        }
+        let (mut rising, mut falling) = (true, true);
+        for j in 1..N {
+            rising &= u[j] >= u[j - 1];
+            falling &= u[j] <= u[j - 1];
+        }
+        let up = self.u;
+        let dir: i8 = if u[0] > up {
+            1
+        } else if u[0] < up {
+            -1
+        } else {
+            self.dir
+        };
+        let monotone = match dir {
+            1 => rising,
+            -1 => falling,
+            _ => false,
+        };
+        if !monotone {
+            return false;
+        }
+        if dir != self.dir {
+            // The turn the point-by-point loop takes at the first point.
+            self.turn(dir);
+        }
+        let n = self.r.len();
+        let p = self.p;
+        let (rp, wp) = if p < n {
+            (self.r[p], self.w[p])
+        } else {
+            (f64::INFINITY, 0.0)
+        };
+        let end = u[N - 1];
+        let slides = if dir > 0 {
+            end - rp >= wp
+        } else {
+            end + rp <= wp
+        };
+        if slides {
+            return false;
+        }
+        let ds = self.dsum[p];
+        let sdr = if dir > 0 {
+            -self.drsum[p]
+        } else {
+            self.drsum[p]
+        };
+        let (k, stuck) = (self.k, self.stuck);
+        let mut y = [0.0; N];
+        for (y, &u) in y.iter_mut().zip(&u) {
+            *y = centre + (k * u + ((ds * u + sdr) + stuck));
+        }
+        for &y in &y {
+            out.put(y);
+        }
+        self.u = end;
+        *last = y[N - 1];
+        true
     }
 
     /// The points of `decay` in order while none needs a turning point, the
@@ -743,10 +846,24 @@ mod tests {
 
     /// `update_path` gives the bits of one `update` a point, state included,
     /// on paths that turn at their first point, on flat paths, on paths with
-    /// non-finite points and on many small and large random moves.
+    /// non-finite points and on many small and large random moves; with the
+    /// stage's monotone decay (mostly the branch-free path) and with decays
+    /// that are not monotone or not of its length (the point-by-point loop).
     #[test]
     fn update_path_is_update_per_point() {
-        let decay: Vec<f64> = (1..=8).map(|i| libm::exp(-(i as f64) * 0.4)).collect();
+        let monotone: Vec<f64> = (1..=8).map(|i| libm::exp(-(i as f64) * 0.4)).collect();
+        let mut shuffled = monotone.clone();
+        shuffled.swap(2, 5);
+        update_path_matches(&monotone, 3.0);
+        update_path_matches(&monotone, 0.05);
+        update_path_matches(&shuffled, 3.0);
+        update_path_matches(&monotone[..5], 3.0);
+    }
+
+    /// [`update_path_is_update_per_point`] on one decay, with random moves
+    /// of up to `step` V among its flat, tiny, large and non-finite ones.
+    fn update_path_matches(decay: &[f64], step: f64) {
+        let np = decay.len();
         let mut a = model();
         let mut b = model();
         let mut rng = crate::rng::Rng::new(7);
@@ -758,7 +875,7 @@ mod tests {
                 1 => v + 1e-13,            // a move within rounding
                 2 => rng.range(0.0, VMAX), // a large move
                 3 => f64::NAN,             // non-finite points
-                _ => (v + rng.range(-3.0, 3.0)).clamp(-5.0, 70.0),
+                _ => (v + rng.range(-step, step)).clamp(-5.0, 70.0),
             };
             let dv = if target.is_finite() { v - target } else { 0.0 };
             struct Out<'a>(&'a mut [f64; 8], usize);
@@ -769,15 +886,15 @@ mod tests {
                 }
             }
             let mut o = Out(&mut out, 0);
-            a.update_path(target, dv, &decay, &mut o);
-            assert_eq!(o.1, 8);
+            a.update_path(target, dv, decay, &mut o);
+            assert_eq!(o.1, np);
             for (i, &e) in decay.iter().enumerate() {
                 let want = b.update(target + dv * e);
                 assert_eq!(out[i].to_bits(), want.to_bits(), "sample {k}, point {i}");
             }
             assert_eq!(a, b, "sample {k}");
             if target.is_finite() {
-                v = target + dv * decay[7];
+                v = target + dv * decay[np - 1];
             }
         }
     }
