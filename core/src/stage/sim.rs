@@ -490,6 +490,78 @@ fn convert(scale: &Scale, x: f64) -> f64 {
     scale.from_code(scale.to_code(x))
 }
 
+/// 1.5·2⁵²: `(x + M) − M` is x rounded to the nearest integer, ties to
+/// even, for |x| < 2⁵¹ (the sum lies where one ulp is 1), in two additions
+/// instead of a float-to-integer round trip.
+const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
+
+/// x rounded to the nearest integer, ties to even; exact for |x| < 2⁵¹
+/// (callers check that range and the ties they must not take).
+#[inline(always)]
+fn nearest(x: f64) -> f64 {
+    (x + ROUND_MAGIC) - ROUND_MAGIC
+}
+
+/// How far from the nearest integer a code's quotient may lie for
+/// [`code_fast`] to take it: 0.5 less 10⁻⁶. The quotient by a
+/// multiplication with 1/per_code and the one by the division differ by
+/// under 1.5·2⁻⁵²·|q| ≤ 2·10⁻¹¹ for |q| ≤ 2¹⁷ (the converters' codes), so
+/// both have the same nearest integer when one lies more than 10⁻⁶ away
+/// from a half-integer, and both the protocol's rounding half away from
+/// zero and [`nearest`] give it.
+const CODE_MARGIN: f64 = 0.5 - 1e-6;
+
+/// The code [`Scale::to_code`] gives for `x`, as a float, when the quotient
+/// `(x − offset)·inv` (`inv` ≈ 1/per_code) is clear of a rounding tie and
+/// inside the code range; `None` otherwise (the caller then divides). No
+/// division and no float-integer conversion on the sample path (issue 11):
+/// the same codes, the check off the dependency chain.
+#[inline(always)]
+fn code_fast(scale: &Scale, inv: f64, x: f64) -> Option<f64> {
+    let q = (x - scale.offset) * inv;
+    let c = nearest(q);
+    if (q - c).abs() < CODE_MARGIN && c >= 0.0 && c <= f64::from(scale.max_code()) {
+        Some(c)
+    } else {
+        None
+    }
+}
+
+/// [`convert`] through [`code_fast`] where it applies: the same bits
+/// (`from_code` of the same code is `offset + code·per_code`).
+#[inline(always)]
+fn convert_fast(scale: &Scale, inv: f64, x: f64) -> f64 {
+    match code_fast(scale, inv, x) {
+        Some(c) => scale.offset + c * scale.per_code,
+        None => convert(scale, x),
+    }
+}
+
+/// 1/per_code of [`DAC_SCALE`] (any value within an ulp or two does:
+/// [`code_fast`] checks its margin).
+const DAC_INV: f64 = 1.0 / DAC_SCALE.per_code;
+/// 1/per_code of [`ADC_SCALE`].
+const ADC_INV: f64 = 1.0 / ADC_SCALE.per_code;
+
+/// The sensor and the DAQ input: `y` rounded to the sensor's resolution,
+/// then to the ADC's grid, as `convert(ADC, quantise(y, ..))` gives it.
+/// The resolution's rounding by [`nearest`] where the product is clear of
+/// a tie (ties to even and half away from zero differ only there, and a
+/// zero's sign does not survive the ADC's offset), the code by
+/// [`code_fast`]; the exact path otherwise.
+#[inline(always)]
+fn sense(y: f64) -> f64 {
+    const INV_RES: f64 = 1.0 / SENSOR_RESOLUTION_UM;
+    let s = y * INV_RES;
+    let m = nearest(s);
+    if (s - m).abs() < 0.5
+        && let Some(c) = code_fast(&ADC_SCALE, ADC_INV, m * SENSOR_RESOLUTION_UM)
+    {
+        return ADC_SCALE.offset + c * ADC_SCALE.per_code;
+    }
+    convert(&ADC_SCALE, quantise(y, SENSOR_RESOLUTION_UM, INV_RES))
+}
+
 /// `xₙ`'s sum of [`Sample`] as the hᵢ come: `n += Wᵢ hᵢ`, in order.
 struct Fold<'a> {
     n: [f64; 2],
@@ -710,12 +782,7 @@ impl Stage for SimStage {
             self.colour.2 = n;
             y += self.noise * n;
         }
-        let y = if self.quantise {
-            let y = quantise(y, SENSOR_RESOLUTION_UM, 1.0 / SENSOR_RESOLUTION_UM);
-            convert(&ADC_SCALE, y)
-        } else {
-            y
-        };
+        let y = if self.quantise { sense(y) } else { y };
         if y.is_finite() {
             Ok(y)
         } else {
@@ -728,7 +795,7 @@ impl Stage for SimStage {
             return Err(StageError::NotFinite);
         }
         let dac = if self.quantise {
-            convert(&DAC_SCALE, u_v)
+            convert_fast(&DAC_SCALE, DAC_INV, u_v)
         } else {
             u_v
         };
@@ -823,6 +890,66 @@ mod tests {
             assert!(w[1] > w[0]);
             let part = (moved(w[1]) - moved(w[0])) / moved(ts);
             assert!((part - 1.0 / n as f64).abs() < 1e-12, "{part}");
+        }
+    }
+
+    /// The converters without a division give the codes of the division,
+    /// bit for bit: on random values over and beyond the ranges, on the
+    /// exact ties of the sensor's rounding and of both converters' codes,
+    /// next to them, at ±0, ±∞, NaN and huge values.
+    #[test]
+    fn fast_conversions_are_exact() {
+        let exact_sense = |y: f64| {
+            convert(
+                &ADC_SCALE,
+                quantise(y, SENSOR_RESOLUTION_UM, 1.0 / SENSOR_RESOLUTION_UM),
+            )
+        };
+        let mut xs = alloc::vec![
+            0.0,
+            -0.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            1e300,
+            -1e300,
+            4.0e15,
+            -4.0e15,
+            9.1e15,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+        ];
+        let mut rng = crate::rng::Rng::new(11);
+        for _ in 0..200_000 {
+            xs.push(rng.range(-250.0, 250.0));
+            xs.push(rng.range(-1e-3, 1e-3));
+        }
+        // Ties and their neighbours: the sensor's half-steps, the codes' half-steps.
+        for c in (-70_000..70_000).step_by(7) {
+            let half = f64::from(c) + 0.5;
+            for x in [
+                half * SENSOR_RESOLUTION_UM,
+                half / (1.0 / SENSOR_RESOLUTION_UM),
+                ADC_SCALE.offset + half * ADC_SCALE.per_code,
+                DAC_SCALE.offset + half * DAC_SCALE.per_code,
+            ] {
+                xs.push(x);
+                xs.push(f64::from_bits(x.to_bits() + 1));
+                xs.push(f64::from_bits(x.to_bits().wrapping_sub(1)));
+            }
+        }
+        for &x in &xs {
+            assert_eq!(sense(x).to_bits(), exact_sense(x).to_bits(), "sense({x:e})");
+            assert_eq!(
+                convert_fast(&DAC_SCALE, DAC_INV, x).to_bits(),
+                convert(&DAC_SCALE, x).to_bits(),
+                "dac({x:e})"
+            );
+            assert_eq!(
+                convert_fast(&ADC_SCALE, ADC_INV, x).to_bits(),
+                convert(&ADC_SCALE, x).to_bits(),
+                "adc({x:e})"
+            );
         }
     }
 
