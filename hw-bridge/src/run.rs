@@ -105,7 +105,7 @@ fn run_to_end(mut lp: Loop, mut csv: Option<CsvSink>) -> (RunOutput, Option<CsvS
     match &mut csv {
         Some(c) => {
             c.header(lp.closed_loop().signal_names());
-            while lp.step_with(c) {}
+            lp.run_to_end_with(c);
         }
         None => lp.run_to_end(),
     }

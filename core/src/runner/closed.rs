@@ -8,13 +8,14 @@ use alloc::string::String;
 use alloc::vec;
 use alloc::vec::Vec;
 
+use super::sink::Sink;
 use crate::control::{self, BuildContext, Controller, LawInfo, Sample};
 use crate::error::{ConfigError, Warning};
 use crate::experiment::Experiment;
 use crate::params::{ParamKind, Params, Value};
 use crate::reference::{ReferenceConfig, Sampler};
 use crate::safety::{Guard, Limits, Ramp, TripReason};
-use crate::stage::{Stage, StageError, StageInfo};
+use crate::stage::{Concrete, Stage, StageError, StageInfo};
 
 /// The reference with preview, produced one value a sample.
 ///
@@ -76,6 +77,110 @@ impl Preview {
     /// Samples of preview beyond y_{d,k}.
     pub fn preview(&self) -> usize {
         self.w - 1
+    }
+}
+
+/// Why a running sample did not run ([`running_sample`]).
+#[derive(Debug)]
+enum Miss {
+    /// The stage failed on read or write: the sample is lost.
+    Lost(StageError),
+    /// The reading trips the guard (y recorded in the first ramp row).
+    Trip(TripReason, f64),
+}
+
+/// One running sample k: read y_k, check it, the law's raw u_k, the
+/// guard's applied u_k, write it, commit it, and the reference on to k + 1;
+/// `(y_{d,k}, y_k, u_k)`. Generic over the stage, so that
+/// [`ClosedLoop::run_running`] calls core's simulated stages by their type.
+#[inline(always)]
+fn running_sample<S: Stage + ?Sized>(
+    stage: &mut S,
+    ctrl: &mut dyn Controller,
+    guard: &mut Guard,
+    preview: &mut Preview,
+    k: usize,
+) -> Result<(f64, f64, f64), Miss> {
+    let y = stage.read().map_err(Miss::Lost)?;
+    if let Err(r) = guard.check(y) {
+        return Err(Miss::Trip(r, y));
+    }
+    let y_d = preview.window();
+    let y_d0 = y_d[0];
+    let s = Sample {
+        k,
+        y,
+        u_prev: guard.last(),
+        y_d,
+    };
+    let raw = ctrl.step(&s);
+    let u = guard.limit(raw);
+    stage.write(u).map_err(Miss::Lost)?;
+    guard.commit(u);
+    preview.advance();
+    Ok((y_d0, y, u))
+}
+
+/// The row of running sample k: its values and the law's signals.
+#[inline(always)]
+fn run_row<'a>(
+    ctrl: &'a dyn Controller,
+    law: &LawInfo,
+    n_signals: usize,
+    k: usize,
+    y_d0: f64,
+    y: f64,
+    u: f64,
+) -> Row<'a> {
+    let sig = ctrl.signals();
+    // `control::build` refused a law whose count differs from its
+    // entry's names; a law that changed its count mid-run is a bug.
+    debug_assert_eq!(sig.len(), n_signals, "{}", law.kind);
+    Row {
+        k,
+        phase: Phase::Run,
+        y_d: y_d0,
+        y,
+        u,
+        e: y_d0 - y,
+        signals: &sig[..sig.len().min(n_signals)],
+    }
+}
+
+/// The parts of a [`ClosedLoop`] a run of running samples moves, apart
+/// from its stage ([`ClosedLoop::run_running`]).
+struct Running<'a> {
+    ctrl: &'a mut dyn Controller,
+    guard: &'a mut Guard,
+    preview: &'a mut Preview,
+    k: &'a mut usize,
+    n: usize,
+    run_rows: &'a mut usize,
+    state: &'a mut State,
+    law: &'static LawInfo,
+    n_signals: usize,
+}
+
+impl Running<'_> {
+    /// Running samples on `stage` to the end, each row to `f`; the miss
+    /// that stopped them, if one did (nothing of that sample ran).
+    #[inline(always)]
+    fn run<S: Stage + ?Sized>(&mut self, stage: &mut S, f: &mut impl Sink) -> Option<Miss> {
+        while *self.k < self.n {
+            let k = *self.k;
+            match running_sample(stage, self.ctrl, self.guard, self.preview, k) {
+                Ok((y_d0, y, u)) => {
+                    *self.k += 1;
+                    *self.run_rows += 1;
+                    if *self.k >= self.n {
+                        *self.state = State::Done;
+                    }
+                    f.push(&run_row(self.ctrl, self.law, self.n_signals, k, y_d0, y, u));
+                }
+                Err(m) => return Some(m),
+            }
+        }
+        None
     }
 }
 
@@ -629,51 +734,93 @@ impl ClosedLoop {
     #[inline(always)]
     fn run_step(&mut self) -> Option<Row<'_>> {
         let k = self.k;
-        let y = match self.stage.read() {
-            Ok(y) => y,
-            Err(e) => {
-                self.lose(e);
-                return None;
-            }
-        };
-        if let Err(r) = self.guard.check(y) {
-            self.trip_at(r);
-            return self.ramp_with(y);
-        }
-        let y_d = self.preview.window();
-        let y_d0 = y_d[0];
-        let s = Sample {
+        match running_sample(
+            &mut *self.stage,
+            &mut *self.ctrl,
+            &mut self.guard,
+            &mut self.preview,
             k,
-            y,
-            u_prev: self.guard.last(),
-            y_d,
-        };
-        let raw = self.ctrl.step(&s);
-        let u = self.guard.limit(raw);
-        if let Err(e) = self.stage.write(u) {
-            self.lose(e);
-            return None;
+        ) {
+            Ok((y_d0, y, u)) => Some(self.ran(k, y_d0, y, u)),
+            Err(m) => self.missed(m),
         }
-        self.guard.commit(u);
+    }
+
+    /// The bookkeeping after a running sample k that wrote `u`, and its row.
+    #[inline(always)]
+    fn ran(&mut self, k: usize, y_d0: f64, y: f64, u: f64) -> Row<'_> {
         self.k += 1;
         self.run_rows += 1;
-        self.preview.advance();
         if self.k >= self.n {
             self.state = State::Done;
         }
-        let sig = self.ctrl.signals();
-        // `control::build` refused a law whose count differs from its
-        // entry's names; a law that changed its count mid-run is a bug.
-        debug_assert_eq!(sig.len(), self.nan_signals.len(), "{}", self.law.kind);
-        Some(Row {
+        run_row(&*self.ctrl, self.law, self.nan_signals.len(), k, y_d0, y, u)
+    }
+
+    /// What a running sample that did not run becomes: a lost sample, or a
+    /// trip and the first ramp row.
+    #[cold]
+    #[inline(never)]
+    fn missed(&mut self, m: Miss) -> Option<Row<'_>> {
+        match m {
+            Miss::Lost(e) => {
+                self.lose(e);
+                None
+            }
+            Miss::Trip(r, y) => {
+                self.trip_at(r);
+                self.ramp_with(y)
+            }
+        }
+    }
+
+    /// Runs samples while the loop runs undisturbed, each row to the sink `f`: the
+    /// same samples [`ClosedLoop::step`] gives one at a time, with core's
+    /// simulated stages called by their type rather than through the
+    /// vtable ([`Stage::concrete`]; issue 11). Stops at the first step that
+    /// is not a plain running sample: a trip (its first ramp row goes to
+    /// `f` too) or a lost sample, as `step` takes them; a pending stop and
+    /// the end, which it leaves to the caller's next [`ClosedLoop::step`].
+    /// Any other stage runs no sample here. Never allocates (unless `f` does).
+    #[inline(always)]
+    pub fn run_running(&mut self, f: &mut impl Sink) {
+        if self.state != State::Running || self.pending.is_some() {
+            return;
+        }
+        let Self {
+            stage,
+            ctrl,
+            guard,
+            preview,
             k,
-            phase: Phase::Run,
-            y_d: y_d0,
-            y,
-            u,
-            e: y_d0 - y,
-            signals: &sig[..sig.len().min(self.nan_signals.len())],
-        })
+            n,
+            run_rows,
+            state,
+            law,
+            nan_signals,
+            ..
+        } = self;
+        let mut parts = Running {
+            ctrl: &mut **ctrl,
+            guard,
+            preview,
+            k,
+            n: *n,
+            run_rows,
+            state,
+            law,
+            n_signals: nan_signals.len(),
+        };
+        let miss = match stage.concrete() {
+            Some(Concrete::Sim(s)) => parts.run(s, f),
+            Some(Concrete::Nominal(s)) => parts.run(s, f),
+            None => None,
+        };
+        if let Some(m) = miss
+            && let Some(row) = self.missed(m)
+        {
+            f.push(&row);
+        }
     }
 
     #[cold]

@@ -135,6 +135,35 @@ pub struct Loop {
     traced: bool,
 }
 
+/// A [`Loop`]'s sinks as one, for [`ClosedLoop::run_running`]; the same
+/// pushes, in the same order, as [`Loop::step_with`].
+struct LoopSinks<'a, X: Sink + ?Sized> {
+    metrics: &'a mut StreamMetrics,
+    digest: &'a mut Digest,
+    trace: Option<&'a mut Trace>,
+    extra: &'a mut X,
+}
+
+/// No extra sink ([`Loop::run_to_end`]).
+struct NoSink;
+
+impl Sink for NoSink {
+    #[inline(always)]
+    fn push(&mut self, _: &Row<'_>) {}
+}
+
+impl<X: Sink + ?Sized> Sink for LoopSinks<'_, X> {
+    #[inline(always)]
+    fn push(&mut self, row: &Row<'_>) {
+        self.metrics.push(row);
+        self.digest.push(row);
+        if let Some(t) = self.trace.as_mut() {
+            t.push(row);
+        }
+        self.extra.push(row);
+    }
+}
+
 impl core::fmt::Debug for Loop {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("Loop")
@@ -285,9 +314,37 @@ impl Loop {
         !self.done()
     }
 
-    /// Runs every remaining sample.
+    /// Runs every remaining sample: the running ones through
+    /// [`ClosedLoop::run_running`] (core's simulated stages by their
+    /// type), the rest one [`Loop::step`] at a time; the same rows either way.
     pub fn run_to_end(&mut self) {
+        self.run_sinks(&mut NoSink);
         while self.step() {}
+    }
+
+    /// [`Loop::run_to_end`], with each row also handed to `extra`.
+    pub fn run_to_end_with(&mut self, extra: &mut dyn Sink) {
+        self.run_sinks(&mut *extra);
+        while self.step_with(extra) {}
+    }
+
+    /// The running samples into the metrics, the digest, the trace (if
+    /// kept) and `extra`.
+    #[inline(always)]
+    fn run_sinks<X: Sink + ?Sized>(&mut self, extra: &mut X) {
+        let Self {
+            cl,
+            metrics,
+            digest,
+            trace,
+            traced,
+        } = self;
+        cl.run_running(&mut LoopSinks {
+            metrics,
+            digest,
+            trace: if *traced { Some(trace) } else { None },
+            extra,
+        });
     }
 
     /// The summary and the trace (of what ran, if stopped early).
@@ -422,6 +479,48 @@ mod tests {
             exp("fopid", Preset::Ps1h80, multi.clone(), 0.3),
             exp("mpc", Preset::Nominal, multi, 0.2),
         ]
+    }
+
+    /// `run_to_end` (the running samples with the stage called by its type)
+    /// gives the rows, summary and digest of one `step` at a time, on both
+    /// simulated stages, and on a run that trips on the travel (a 50 µm
+    /// force on ps1h80) and ramps; `run_to_end_with` hands `extra` every row.
+    #[test]
+    fn run_to_end_is_step_by_step() {
+        let mut exps = several();
+        let mut f = exps[0].file().clone();
+        f.stage.disturbance.push(crate::stage::DisturbanceConfig {
+            kind: crate::stage::DisturbanceKind::Step,
+            at_s: 0.1,
+            amplitude_um: 50.0,
+            duration_s: 0.01,
+            frequency_hz: 1.0,
+        });
+        exps.push(Experiment::new(f).unwrap());
+        for (i, e) in exps.iter().enumerate() {
+            let mut a = Loop::new(e).unwrap();
+            a.run_to_end();
+            let mut b = Loop::new(e).unwrap();
+            while b.step() {}
+            let mut c = Loop::new(e).unwrap();
+            let mut t =
+                Trace::with_capacity(e.ts(), e.samples() + 1000, c.closed_loop().signal_names());
+            c.run_to_end_with(&mut t);
+            let (a, b, c) = (a.finish(), b.finish(), c.finish());
+            assert_eq!(a.summary, b.summary, "{i}");
+            assert_eq!(a.summary, c.summary, "{i}");
+            let csv = |t: &Trace| {
+                let mut s = String::new();
+                t.write_csv(&mut s).unwrap();
+                s
+            };
+            assert_eq!(csv(&a.trace), csv(&b.trace), "{i}");
+            assert_eq!(csv(&a.trace), csv(&t), "{i}");
+            if i == exps.len() - 1 {
+                assert_eq!(a.summary.trips.len(), 1, "{:?}", a.summary);
+                assert!(a.trace.len() > a.trace.run_len);
+            }
+        }
     }
 
     /// The streaming metrics equal the batch functions over the trace's

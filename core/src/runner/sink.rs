@@ -23,7 +23,7 @@ impl<S: Sink + ?Sized> Sink for &mut S {
 /// The metrics of the run: only [`Phase::Run`] rows count (the ramp after a
 /// trip or a stop is recorded, but it is not the experiment).
 impl Sink for StreamMetrics {
-    #[inline]
+    #[inline(always)]
     fn push(&mut self, row: &Row<'_>) {
         if row.phase == Phase::Run {
             self.push_sample(row.e, row.y, row.u);
@@ -81,7 +81,7 @@ impl Digest {
     }
 
     /// Adds one run row given by its values.
-    #[inline]
+    #[inline(always)]
     pub fn push_values(&mut self, y_d: f64, y: f64, u: f64, e: f64, signals: &[f64]) {
         self.word(y_d);
         self.word(y);
@@ -115,7 +115,7 @@ impl Digest {
 }
 
 impl Sink for Digest {
-    #[inline]
+    #[inline(always)]
     fn push(&mut self, row: &Row<'_>) {
         if row.phase == Phase::Run {
             self.push_values(row.y_d, row.y, row.u, row.e, row.signals);

@@ -132,6 +132,23 @@ pub trait Stage: Send {
         let _ = (amplitude_um, duration_s);
         false
     }
+
+    /// The simulated stage this is, if it is one of core's: the runner
+    /// then runs its samples with the stage's calls inlined rather than
+    /// through the vtable (issue 11). Only core's simulated stages answer;
+    /// the default, and every other stage, is `None`.
+    fn concrete(&mut self) -> Option<Concrete<'_>> {
+        None
+    }
+}
+
+/// One of core's simulated stages, by its type ([`Stage::concrete`]).
+#[derive(Debug)]
+pub enum Concrete<'a> {
+    /// The `ps1h80` chain.
+    Sim(&'a mut sim::SimStage),
+    /// The `nominal` ARX model.
+    Nominal(&'a mut nominal::NominalStage),
 }
 
 impl<S: Stage + ?Sized> Stage for Box<S> {
@@ -149,6 +166,9 @@ impl<S: Stage + ?Sized> Stage for Box<S> {
     }
     fn hit(&mut self, amplitude_um: f64, duration_s: f64) -> bool {
         (**self).hit(amplitude_um, duration_s)
+    }
+    fn concrete(&mut self) -> Option<Concrete<'_>> {
+        (**self).concrete()
     }
 }
 

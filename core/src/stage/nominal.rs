@@ -108,6 +108,7 @@ impl Stage for NominalStage {
         }
     }
 
+    #[inline(always)]
     fn read(&mut self) -> Result<f64, StageError> {
         let mut y = self.y[0];
         if self.noise > 0.0 {
@@ -116,6 +117,7 @@ impl Stage for NominalStage {
         Ok(y)
     }
 
+    #[inline(always)]
     fn write(&mut self, u_v: f64) -> Result<(), StageError> {
         self.u.copy_within(0..MAX_ORDER - 1, 1);
         self.u[0] = u_v;
@@ -130,6 +132,10 @@ impl Stage for NominalStage {
         self.y[0] = y_next;
         self.k += 1;
         Ok(())
+    }
+
+    fn concrete(&mut self) -> Option<super::Concrete<'_>> {
+        Some(super::Concrete::Nominal(self))
     }
 
     fn hit(&mut self, amplitude_um: f64, duration_s: f64) -> bool {

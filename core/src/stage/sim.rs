@@ -773,6 +773,7 @@ impl Stage for SimStage {
         }
     }
 
+    #[inline]
     fn read(&mut self) -> Result<f64, StageError> {
         let mut y = self.x[0];
         if self.noise > 0.0 {
@@ -790,6 +791,7 @@ impl Stage for SimStage {
         }
     }
 
+    #[inline]
     fn write(&mut self, u_v: f64) -> Result<(), StageError> {
         if !u_v.is_finite() {
             return Err(StageError::NotFinite);
@@ -838,6 +840,10 @@ impl Stage for SimStage {
         self.h = h_end;
         self.k += 1;
         Ok(())
+    }
+
+    fn concrete(&mut self) -> Option<super::Concrete<'_>> {
+        Some(super::Concrete::Sim(self))
     }
 
     fn hit(&mut self, amplitude_um: f64, duration_s: f64) -> bool {
