@@ -419,6 +419,15 @@ struct SineTable {
 }
 
 impl SineTable {
+    /// The anchor of block m (once every [`SINE_BLOCK`] samples; out of
+    /// line, so that [`SineTable::value`] inlines into the sample loop).
+    #[cold]
+    #[inline(never)]
+    fn reanchor(&mut self, m: usize) {
+        self.anchor = block_anchor(self.cycles, self.phase, m);
+        self.block = m;
+    }
+
     fn new(amplitude: f64, frequency_hz: f64, phase: f64, ts: f64) -> Self {
         let cycles = frequency_hz * ts;
         Self {
@@ -432,12 +441,11 @@ impl SineTable {
     }
 
     /// `amplitude · sine_at(cycles, phase, k)`, bit for bit.
-    #[inline]
+    #[inline(always)]
     fn value(&mut self, k: usize) -> f64 {
         let m = k / SINE_BLOCK;
         if m != self.block {
-            self.anchor = block_anchor(self.cycles, self.phase, m);
-            self.block = m;
+            self.reanchor(m);
         }
         let (sm, cm) = self.anchor;
         let (sj, cj) = self.advance[k % SINE_BLOCK];
@@ -481,7 +489,7 @@ impl Sampler {
 
     /// y_d at sample k: [`ReferenceConfig::value`]`(k, ts)`, fastest when k
     /// goes up one at a time.
-    #[inline]
+    #[inline(always)]
     pub fn value(&mut self, k: usize) -> f64 {
         match &self.reference {
             ReferenceConfig::Sine { offset_um, .. } => self.sines[0].value(k) + offset_um,
@@ -492,8 +500,14 @@ impl Sampler {
                 }
                 offset_um + sum
             }
-            r => r.value(k, self.ts),
+            r => Self::other(r, k, self.ts),
         }
+    }
+
+    /// The references without a table, out of line (see [`SineTable::reanchor`]).
+    #[inline(never)]
+    fn other(r: &ReferenceConfig, k: usize, ts: f64) -> f64 {
+        r.value(k, ts)
     }
 }
 

@@ -56,13 +56,13 @@ impl Preview {
     }
 
     /// `y_{d,k} … y_{d,k+preview}` of the current sample k.
-    #[inline]
+    #[inline(always)]
     pub fn window(&self) -> &[f64] {
         &self.buf[self.head..self.head + self.w]
     }
 
     /// On to sample k + 1 (computes `y_{d,k+1+preview}`). Never allocates.
-    #[inline]
+    #[inline(always)]
     pub fn advance(&mut self) {
         let v = self.reference.value(self.next_k);
         self.buf[self.head] = v;
