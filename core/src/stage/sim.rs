@@ -23,7 +23,7 @@
 //! See [`SimStage`] for the preset's constants and the choices behind them.
 
 use super::creep::Creep;
-use super::hysteresis::{Hysteresis, PathSink};
+use super::hysteresis::{Decay, Hysteresis, PathSink};
 use super::{HysteresisKind, Stage, StageConfig, StageError, StageInfo};
 use crate::error::ConfigError;
 use crate::protocol::device::{Scale, round};
@@ -262,7 +262,7 @@ struct Sample {
     w: alloc::vec::Vec<[f64; 2]>,
     /// e^{−tᵢ/τₐ} at each sub-step end tᵢ (i = 1..n): the amplifier output
     /// there is `target + (v₀ − target)·e^{−tᵢ/τₐ}`.
-    decay: alloc::vec::Vec<f64>,
+    decay: Decay,
 }
 
 impl Sample {
@@ -311,7 +311,7 @@ impl Sample {
             phi: p[0],
             gc: [g[0] * k, g[1] * k],
             gf: g,
-            decay: disc.iter().map(|d| d.1).collect(),
+            decay: Decay::new(disc.iter().map(|d| d.1).collect()),
             w,
         }
     }
@@ -836,7 +836,8 @@ impl Stage for SimStage {
             cr.update(h_end);
         }
         self.x = [n0, n1];
-        self.v = target + dv * m.decay[m.decay.len() - 1];
+        let decay = m.decay.as_slice();
+        self.v = target + dv * decay[decay.len() - 1];
         self.h = h_end;
         self.k += 1;
         Ok(())

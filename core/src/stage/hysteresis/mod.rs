@@ -49,6 +49,39 @@ pub trait PathSink {
     fn put(&mut self, h: f64);
 }
 
+/// The factors e^{−tᵢ/τₐ} of a sample's sub-step ends
+/// ([`Hysteresis::update_path`]), checked once when built: whether every
+/// factor lies in [0, 1] and none is larger than the one before. On such
+/// a path `target + dv·eᵢ` moves one way only (rounding is monotone) and
+/// stays within |target| + |dv|, which the play bank's branch-free path
+/// relies on instead of checking every point of every sample.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Decay {
+    e: alloc::vec::Vec<f64>,
+    monotone: bool,
+}
+
+impl Decay {
+    /// The factors `e`, in order.
+    pub fn new(e: alloc::vec::Vec<f64>) -> Self {
+        let monotone =
+            e.iter().all(|x| (0.0..=1.0).contains(x)) && e.windows(2).all(|w| w[1] <= w[0]);
+        Self { e, monotone }
+    }
+
+    /// The factors.
+    #[inline(always)]
+    pub fn as_slice(&self) -> &[f64] {
+        &self.e
+    }
+
+    /// Every factor in [0, 1], non-increasing.
+    #[inline(always)]
+    pub fn is_monotone(&self) -> bool {
+        self.monotone
+    }
+}
+
 /// A hysteresis model with its state, chosen by [`HysteresisKind`].
 #[derive(Clone, Debug)]
 pub enum Hysteresis {
@@ -117,7 +150,7 @@ impl Hysteresis {
     /// the amplifier output follows its exponential towards `target`, and
     /// `out` folds each output into the mechanics as it comes; issue 11).
     #[inline]
-    pub fn update_path(&mut self, target: f64, dv: f64, decay: &[f64], out: &mut impl PathSink) {
+    pub fn update_path(&mut self, target: f64, dv: f64, decay: &Decay, out: &mut impl PathSink) {
         #[inline(always)]
         fn each(
             decay: &[f64],
@@ -130,10 +163,11 @@ impl Hysteresis {
                 out.put(f(target + dv * e));
             }
         }
+        let (monotone, decay) = (decay.is_monotone(), decay.as_slice());
         match self {
             Self::None => each(decay, target, dv, out, |v| v),
             // Its own loop: the same updates with the bank's state in locals.
-            Self::PrandtlIshlinskii(m) => m.update_path(target, dv, decay, out),
+            Self::PrandtlIshlinskii(m) => m.update_path_on(target, dv, decay, monotone, out),
             Self::BoucWen(m) => each(decay, target, dv, out, |v| m.update(v)),
             Self::Preisach(m) => each(decay, target, dv, out, |v| m.update(v)),
             Self::MaxwellSlip(m) => each(decay, target, dv, out, |v| m.update(v)),

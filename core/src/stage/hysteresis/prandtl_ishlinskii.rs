@@ -298,10 +298,11 @@ impl PlayBank {
         last: &mut f64,
         target: f64,
         dv: f64,
-        decay: &[f64],
+        (decay, monotone): (&[f64], bool),
         out: &mut impl super::PathSink,
     ) {
-        if let Ok(e) = <&[f64; FAST_POINTS]>::try_from(decay)
+        if monotone
+            && let Ok(e) = <&[f64; FAST_POINTS]>::try_from(decay)
             && self.path_fast(centre, last, target, dv, e, out)
         {
             return;
@@ -323,9 +324,13 @@ impl PlayBank {
     }
 
     /// [`PlayBank::update_path`] in the common case, without a branch a
-    /// point: every point finite, the path monotone (non-strictly) in one
-    /// direction from the bank's last input, turning (if at all) at its
-    /// first point, and no operator starting to slide on it. Then p, the
+    /// point, on a monotone `decay` ([`super::Decay::is_monotone`]: every
+    /// factor in [0, 1], non-increasing). Then every point is finite when
+    /// |target| + |dv| is (|target + dv·eᵢ| ≤ |target| + |dv| and rounding
+    /// is monotone), and the points move one way, against the sign of dv
+    /// (dv·eᵢ moves monotonically in i, and so do the sum and the
+    /// difference rounded after it). The path is taken when it turns (if at
+    /// all) at its first point and no operator starts to slide on it. Then p, the
     /// prefix sums and the stuck sum stay as they are over the path (a
     /// slide test that fails at the path's extreme point fails at every
     /// point before it: `u − r_p` and `u + r_p` are monotone in u), and
@@ -346,21 +351,14 @@ impl PlayBank {
         decay: &[f64; N],
         out: &mut impl super::PathSink,
     ) -> bool {
-        let mut u = [0.0; N];
-        let mut finite = true;
-        for (u, &e) in u.iter_mut().zip(decay) {
-            let v = target + dv * e;
-            finite &= v.is_finite();
-            *u = v - centre;
-        }
-        if !finite || N == 0 {
+        if !(target.abs() + dv.abs()).is_finite() || N == 0 {
             return false;
         }
-        let (mut rising, mut falling) = (true, true);
-        for j in 1..N {
-            rising &= u[j] >= u[j - 1];
-            falling &= u[j] <= u[j - 1];
+        let mut u = [0.0; N];
+        for (u, &e) in u.iter_mut().zip(decay) {
+            *u = (target + dv * e) - centre;
         }
+        let (rising, falling) = (dv <= 0.0, dv >= 0.0);
         let up = self.u;
         let dir: i8 = if u[0] > up {
             1
@@ -700,11 +698,31 @@ impl PrandtlIshlinskii {
         &mut self,
         target: f64,
         dv: f64,
-        decay: &[f64],
+        decay: &super::Decay,
         out: &mut impl super::PathSink,
     ) {
-        self.bank
-            .update_path(self.centre, &mut self.last, target, dv, decay, out);
+        self.update_path_on(target, dv, decay.as_slice(), decay.is_monotone(), out);
+    }
+
+    /// [`Self::update_path`] on the factors of a [`super::Decay`] and its
+    /// [`super::Decay::is_monotone`].
+    #[inline(always)]
+    pub(super) fn update_path_on(
+        &mut self,
+        target: f64,
+        dv: f64,
+        decay: &[f64],
+        monotone: bool,
+        out: &mut impl super::PathSink,
+    ) {
+        self.bank.update_path(
+            self.centre,
+            &mut self.last,
+            target,
+            dv,
+            (decay, monotone),
+            out,
+        );
     }
 
     /// Advances to input `v` (V) by (1.2) and returns H\[v\] (V), (1.5).
@@ -854,6 +872,11 @@ mod tests {
         let monotone: Vec<f64> = (1..=8).map(|i| libm::exp(-(i as f64) * 0.4)).collect();
         let mut shuffled = monotone.clone();
         shuffled.swap(2, 5);
+        use super::super::Decay;
+        assert!(Decay::new(monotone.clone()).is_monotone());
+        assert!(!Decay::new(shuffled.clone()).is_monotone());
+        assert!(!Decay::new(alloc::vec![1.0, 1.5]).is_monotone());
+        assert!(!Decay::new(alloc::vec![1.0, f64::NAN]).is_monotone());
         update_path_matches(&monotone, 3.0);
         update_path_matches(&monotone, 0.05);
         update_path_matches(&shuffled, 3.0);
@@ -886,7 +909,12 @@ mod tests {
                 }
             }
             let mut o = Out(&mut out, 0);
-            a.update_path(target, dv, decay, &mut o);
+            a.update_path(
+                target,
+                dv,
+                &super::super::Decay::new(decay.to_vec()),
+                &mut o,
+            );
             assert_eq!(o.1, np);
             for (i, &e) in decay.iter().enumerate() {
                 let want = b.update(target + dv * e);
