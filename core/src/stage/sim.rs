@@ -773,7 +773,7 @@ impl Stage for SimStage {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn read(&mut self) -> Result<f64, StageError> {
         let mut y = self.x[0];
         if self.noise > 0.0 {
