@@ -14,7 +14,8 @@ more work a sample than this loop, never less.
 
 Both are timed as a user waits for them: the whole `hw-bridge run FILE
 --json` process (best and median of RUNS), and the whole Python loop
-(best of PY_RUNS). The script also checks that both computed the same
+(best of PY_RUNS), the runs of the two interleaved so that both see the
+same load. The script also checks that both computed the same
 run: RMSTE and MAXTE agree to 1e-9 relative (Python's math.sin is the C
 library's and core's is libm's: they may differ in the last bit).
 
@@ -128,22 +129,25 @@ def main():
     with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as f:
         f.write(experiment(args.duration))
         path = f.name
+    # Interleaved, so that both see the same load on a shared machine: a
+    # hw-bridge run, a Python run, and so on, the remaining runs of the
+    # longer list at the end.
+    times, py_times = [], []
+    out = py = None
     try:
-        times = []
-        for _ in range(args.runs):
-            t0 = time.perf_counter()
-            out = subprocess.run([args.bin, "run", path, "--json"], check=True, capture_output=True, text=True).stdout
-            times.append(time.perf_counter() - t0)
+        for r in range(max(args.runs, args.py_runs)):
+            if r < args.runs:
+                t0 = time.perf_counter()
+                out = subprocess.run([args.bin, "run", path, "--json"], check=True, capture_output=True, text=True).stdout
+                times.append(time.perf_counter() - t0)
+            if r < args.py_runs:
+                t0 = time.perf_counter()
+                py = python_run(n, k_ss)
+                py_times.append(time.perf_counter() - t0)
         rust = json.loads(out)
     finally:
         os.unlink(path)
     assert rust["samples"] == n, rust
-
-    py_times = []
-    for _ in range(args.py_runs):
-        t0 = time.perf_counter()
-        py = python_run(n, k_ss)
-        py_times.append(time.perf_counter() - t0)
 
     for key, v in py.items():
         r = rust["metrics"][key]
