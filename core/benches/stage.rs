@@ -6,11 +6,18 @@
 //! references use). Criterion's throughput is in samples per second; the
 //! real-time factor is that divided by 2000 samples per simulated second
 //! (target: ≥ 2000×, i.e. ≥ 4 M samples/s). The factor is also printed.
+//!
+//! The group `closed_loop` runs what `hw-bridge run --json` runs a sample,
+//! untraced (`runner::run_untraced`: read, guard, law, write, metrics,
+//! digest): the thesis's PID on the 10 Hz standard sine, 2 s, on `ps1h80`
+//! and on `nominal` (issue 11's end-to-end figures without the process).
 
 use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use piezolab_core::experiment::{Experiment, ExperimentFile};
+use piezolab_core::runner;
 use piezolab_core::stage::sim::SimStage;
 use piezolab_core::stage::{HysteresisKind, Stage, StageConfig};
 
@@ -68,6 +75,29 @@ fn bench(c: &mut Criterion) {
         b.iter_batched_ref(stage, |st| run(st, black_box(&u)), BatchSize::SmallInput)
     });
     g.finish();
+
+    let mut g = c.benchmark_group("closed_loop");
+    g.throughput(Throughput::Elements(SAMPLES as u64));
+    for preset in ["ps1h80", "nominal"] {
+        let exp = experiment(preset);
+        g.bench_function(format!("pid_sine_10hz_{preset}_2s"), |b| {
+            b.iter(|| runner::run_untraced(black_box(&exp)).map(|o| o.summary.samples))
+        });
+    }
+    g.finish();
+}
+
+/// The thesis's PID (3.109) on the 10 Hz standard sine, 2 s, on `preset`.
+fn experiment(preset: &str) -> Experiment {
+    let text = format!(
+        "[run]\nsample_time_s = {TS}\nduration_s = 2.0\nsteady_state_from_s = 1.0\n\
+         [stage]\npreset = \"{preset}\"\n\
+         [reference]\nkind = \"sine\"\namplitude_um = 4.0\nfrequency_hz = 10.0\n\
+         phase_rad = -1.5707963267948966\noffset_um = 6.0\n\
+         [controller]\nkind = \"pid\"\nkp = 0.1\nki = 0.75\nkd = 1.0\n"
+    );
+    let file = ExperimentFile::from_toml(&text).expect("the bench's experiment parses");
+    Experiment::new(file).expect("the bench's experiment is valid")
 }
 
 criterion_group!(benches, bench);
