@@ -75,6 +75,33 @@ impl NominalStage {
         })
     }
 
+    /// `p − Σᵢ aᵢ yᵢ + Σⱼ bⱼ uⱼ` of (2.1), the terms in that order, for
+    /// n = N and m = M.
+    #[inline(always)]
+    fn arx<const N: usize, const M: usize>(&self, p: f64) -> f64 {
+        let mut y_next = p;
+        for i in 0..N {
+            y_next -= self.a[i] * self.y[i];
+        }
+        for j in 0..M {
+            y_next += self.b[j] * self.u[j];
+        }
+        y_next
+    }
+
+    /// [`NominalStage::arx`] for any order.
+    #[inline]
+    fn arx_general(&self, p: f64) -> f64 {
+        let mut y_next = p;
+        for i in 0..self.n {
+            y_next -= self.a[i] * self.y[i];
+        }
+        for j in 0..self.m {
+            y_next += self.b[j] * self.u[j];
+        }
+        y_next
+    }
+
     fn p(&self, k: usize) -> f64 {
         let t = k as f64 * self.ts;
         let mut p: f64 = self.cfg_forces.iter().map(|d| d.value(t)).sum();
@@ -121,13 +148,14 @@ impl Stage for NominalStage {
     fn write(&mut self, u_v: f64) -> Result<(), StageError> {
         self.u.copy_within(0..MAX_ORDER - 1, 1);
         self.u[0] = u_v;
-        let mut y_next = self.p(self.k);
-        for i in 0..self.n {
-            y_next -= self.a[i] * self.y[i];
-        }
-        for j in 0..self.m {
-            y_next += self.b[j] * self.u[j];
-        }
+        let p = self.p(self.k);
+        // The thesis's order (2, 2) with its loops unrolled; the same sums
+        // in the same order as the general loops.
+        let y_next = if (self.n, self.m) == (2, 2) {
+            self.arx::<2, 2>(p)
+        } else {
+            self.arx_general(p)
+        };
         self.y.copy_within(0..MAX_ORDER - 1, 1);
         self.y[0] = y_next;
         self.k += 1;
