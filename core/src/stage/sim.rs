@@ -578,6 +578,29 @@ impl PathSink for Fold<'_> {
         }
         self.last = h;
     }
+
+    /// The same sums in the same order as `put` of each, the weights'
+    /// bounds checked once.
+    #[inline(always)]
+    fn put_all<const N: usize>(&mut self, h: &[f64; N]) {
+        let w = self.w.as_slice();
+        let Some((head, rest)) = w.split_first_chunk::<N>() else {
+            for &h in h {
+                self.put(h);
+            }
+            return;
+        };
+        let [mut n0, mut n1] = self.n;
+        for (w, &h) in head.iter().zip(h) {
+            n0 += w[0] * h;
+            n1 += w[1] * h;
+        }
+        self.n = [n0, n1];
+        self.w = rest.iter();
+        if let Some(&h) = h.last() {
+            self.last = h;
+        }
+    }
 }
 
 impl SimStage {

@@ -47,6 +47,15 @@ pub use preisach::{Preisach, PreisachParams};
 pub trait PathSink {
     /// The next output, V.
     fn put(&mut self, h: f64);
+
+    /// The next `N` outputs, in order: what `put` of each gives (a sink
+    /// may take them in one go: the stage's fold, issue 11).
+    #[inline(always)]
+    fn put_all<const N: usize>(&mut self, h: &[f64; N]) {
+        for &h in h {
+            self.put(h);
+        }
+    }
 }
 
 /// The factors e^{−tᵢ/τₐ} of a sample's sub-step ends

@@ -406,9 +406,7 @@ impl PlayBank {
         for (y, &u) in y.iter_mut().zip(&u) {
             *y = centre + (k * u + ((ds * u + sdr) + stuck));
         }
-        for &y in &y {
-            out.put(y);
-        }
+        out.put_all(&y);
         self.u = end;
         *last = y[N - 1];
         true
