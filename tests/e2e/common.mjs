@@ -21,7 +21,7 @@ export function paths() {
   const target = process.env.CARGO_TARGET_DIR ?? join(root, "target");
   const bridge = join(target, "debug", "hw-bridge");
   assert.ok(existsSync(bridge), `${bridge} missing: cargo build -p piezolab-hw-bridge`);
-  assert.ok(existsSync(join(www, "pkg", "piezolab_web_bg.wasm")), "www/pkg missing: cargo xtask lab (or the wasm build step)");
+  assert.ok(existsSync(join(www, "pkg", "piezolab_run_bg.wasm")) && existsSync(join(www, "pkg", "piezolab_web_bg.wasm")), "www/pkg missing: cargo xtask lab (or the wasm build step)");
   return { here, root, www, out, bridge };
 }
 

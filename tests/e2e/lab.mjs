@@ -11,8 +11,10 @@
 // a hit works and keeps its frame rate with 100k points; the lesson loads;
 // a warning sits at the key core names, a field's unit is core's spec; a
 // share link expanding past the cap is refused; a panic in the core (page or
-// worker) reaches the console and the status line.
-// Prints the speed figures; saves screenshots in tests/e2e/out/.
+// worker) reaches the console and the status line; the page and its worker
+// fetch only the first module (pkg/piezolab_run_bg.wasm) until the first
+// runs are on screen, and the full one on a tool's first use.
+// Prints the speed and size figures; saves screenshots in tests/e2e/out/.
 
 import { spawn, execFileSync } from "node:child_process";
 import { mkdirSync, writeFileSync, existsSync, readFileSync } from "node:fs";
@@ -28,7 +30,7 @@ mkdirSync(out, { recursive: true });
 const target = process.env.CARGO_TARGET_DIR ?? join(root, "target");
 const bridge = join(target, "debug", "hw-bridge");
 assert.ok(existsSync(bridge), `${bridge} missing: cargo build -p piezolab-hw-bridge`);
-assert.ok(existsSync(join(root, "www", "pkg", "piezolab_web_bg.wasm")), "www/pkg missing: cargo xtask lab (or the wasm build step)");
+assert.ok(existsSync(join(root, "www", "pkg", "piezolab_run_bg.wasm")) && existsSync(join(root, "www", "pkg", "piezolab_web_bg.wasm")), "www/pkg missing: cargo xtask lab (or the wasm build step)");
 
 const step = (name) => console.log(`e2e: ${name}`);
 
@@ -95,12 +97,31 @@ const fieldInput = (path) => `[data-path="${path}"] :is(input, select, textarea)
 
 try {
   const page = await newPage();
+  // The wasm the page and its worker fetch (a dedicated worker's requests
+  // are the page's in playwright).
+  const wasmFetched = [];
+  page.on("request", (r) => { if (r.url().endsWith(".wasm")) wasmFetched.push(new URL(r.url()).pathname); });
   const t0 = Date.now();
   await page.goto(url);
   await page.waitForSelector("body[data-ready='1']", { timeout: 10000 });
   figures.interactive_ms = Date.now() - t0;
   await page.waitForSelector("body[data-booted='1']", { timeout: 20000 });
   step(`interactive after ${figures.interactive_ms} ms`);
+
+  // Until its first runs are on screen (the default experiment, the
+  // teacher's scenario), the page needs the first module only.
+  const atBoot = [...new Set(wasmFetched)];
+  assert.deepEqual(atBoot, ["/pkg/piezolab_run_bg.wasm"], `wasm fetched before the first runs: ${atBoot.join(", ")}`);
+  {
+    const { gzipSync } = await import("node:zlib");
+    const size = (name) => {
+      const b = readFileSync(join(root, "www", "pkg", name));
+      return { raw_bytes: b.length, gzip9_bytes: gzipSync(b, { level: 9 }).length };
+    };
+    figures.wasm_first_module = size("piezolab_run_bg.wasm");
+    figures.wasm_full_module = size("piezolab_web_bg.wasm");
+  }
+  step(`before its first run the page fetched only the first module (${(figures.wasm_first_module.gzip9_bytes / 1024).toFixed(0)} KB gzipped; the full module, ${(figures.wasm_full_module.gzip9_bytes / 1024).toFixed(0)} KB gzipped, on a tool's first use)`);
 
   // Every law of the registry is in the controller panel.
   const kinds = await page.$$eval(`${fieldInput("controller.kind")} option`, (os) => os.map((o) => o.value));
@@ -225,7 +246,9 @@ try {
   await page.click("#lesson button.primary");
   await page.waitForFunction(() => window.piezolab.experiment.controller.kind === "ppf-dsmc");
   await page.waitForFunction(() => window.piezolab.current?.exp.controller.kind === "ppf-dsmc");
-  step("the PPF-DSMC lesson loads and runs its experiment");
+  // The lesson's experiment is TOML: read by the full module, loaded for it.
+  assert.ok(wasmFetched.includes("/pkg/piezolab_web_bg.wasm"), "a lesson loads the full module");
+  step("the PPF-DSMC lesson loads and runs its experiment (TOML: the full module loaded for it)");
 
   // Open a TOML file: the page runs what `hw-bridge run` runs from the same file.
   const golden = join(root, "tests", "golden", "experiment.toml");
@@ -284,6 +307,7 @@ try {
   // PSO: progress, convergence plot, and a cancel seen between iterations.
   await page.click("#tabbtn-tune");
   await page.click("#pso-run");
+
   await page.waitForFunction(() => /^Done/.test(document.querySelector("#pso-status").textContent), null, { timeout: 60000 });
   assert.ok(await page.isVisible("#pso-plot .uplot"));
   step(`PSO: ${await page.textContent("#pso-status")}`);

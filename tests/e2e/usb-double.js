@@ -54,7 +54,8 @@
     configurations: [configuration],
     async open() {
       if (gone) throw lost();
-      // The page's own module: one wasm instance, already initialised.
+      // The page's full module (engine.js tools(), which the USB link is
+      // in): one wasm instance, already initialised.
       const m = await import("/pkg/piezolab_web.js");
       await m.default();
       sim = new m.BoardSim();

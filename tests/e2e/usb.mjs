@@ -79,9 +79,9 @@ try {
   await p.goto(url);
   await booted(p);
   const hash = await p.evaluate(async (toml) => {
-    const { core } = await import("./js/engine.js");
+    const { tools } = await import("./js/engine.js");
     const { encodeShare } = await import("./js/share.js");
-    return encodeShare(core.toJson(toml));
+    return encodeShare((await tools()).toJson(toml));
   }, golden);
   await p.goto(`${url}#${hash}`);
   await p.reload();

@@ -7,6 +7,14 @@
 //! is the key path at fault (e.g. `controller.kp`), so the lab can show it at
 //! the field.
 //!
+//! Two modules from this one crate (docs/wasm-size.md): built with the
+//! default feature `tools`, every binding below; built without it, the
+//! lab's first module, which the page and its worker load at start: the
+//! specs, JSON in and out, validation, runs and animated runs. The tools
+//! (TOML, [`Tuner`], identification, analysis, [`bridge`], [`usb`]) are
+//! only in the full module, which the lab loads on their first use. A
+//! binding is in one module or both, never written twice.
+//!
 //! [`bridge`] carries the lab protocol (the lab ⇄ `hw-bridge serve`):
 //! requests from small JS objects into frames, frames into plain JS objects,
 //! every byte layout core's. [`usb`] is the same protocol's WebUSB road to
@@ -20,18 +28,24 @@ use js_sys::{Float64Array, Object, Reflect};
 use piezolab_core::control::{self, LawInfo};
 use piezolab_core::error::ConfigError;
 use piezolab_core::experiment::{Experiment, ExperimentFile};
-use piezolab_core::params::{ParamSpec, Params};
+use piezolab_core::params::ParamSpec;
+#[cfg(feature = "tools")]
+use piezolab_core::params::Params;
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
 use piezolab_core::runner::{self, Loop, RunOutput, Trace};
 use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, HysteresisKind, Preset};
+#[cfg(feature = "tools")]
 use piezolab_core::tune::{self, Objective, PsoResult, SimEvaluator, Swarm, TuneRequest};
+#[cfg(feature = "tools")]
 use piezolab_core::{analysis, ident};
 use serde::Serialize;
 use wasm_bindgen::prelude::*;
 
+#[cfg(feature = "tools")]
 pub mod bridge;
 pub mod panic_hook;
 pub mod specs;
+#[cfg(feature = "tools")]
 pub mod usb;
 
 /// A refusal as a JS `Error` carrying core's message and, as `path`, the key.
@@ -51,8 +65,48 @@ fn to_js<T: Serialize + ?Sized>(v: &T) -> Result<JsValue, JsValue> {
 /// Parses an experiment file, TOML or JSON (by the first non-blank
 /// character): core's `ExperimentFile::parse`, whose one typed reader
 /// serves both formats (and the board's firmware, also in this module).
+#[cfg(feature = "tools")]
 pub fn parse(text: &str) -> Result<ExperimentFile, ConfigError> {
     ExperimentFile::parse(text)
+}
+
+/// Parses an experiment file in the first module: JSON by core's
+/// `ExperimentFile::from_json` (the same reader as the full module's
+/// [`parse`] for JSON, so the same file and the same refusals). TOML, whose
+/// parser is the largest single piece of the full module, is refused
+/// here: the lab sends the worker and its own validation JSON only, and
+/// reads TOML (files, the file box, lessons) through the full module.
+#[cfg(not(feature = "tools"))]
+pub fn parse(text: &str) -> Result<ExperimentFile, ConfigError> {
+    if text.trim_start().starts_with('{') {
+        ExperimentFile::from_json(text)
+    } else {
+        Err(ConfigError::Syntax {
+            path: "file".into(),
+            reason: "this is the lab's first module, which reads JSON only: TOML is read by the full module".into(),
+        })
+    }
+}
+
+/// True if this browser has WebUSB (`navigator.usb`): Chrome and Edge have
+/// it, Firefox and Safari do not (the page then points to hw-bridge). In
+/// the first module, as the stage panel asks it at start; the WebUSB road
+/// itself is [`usb`], in the full module.
+#[wasm_bindgen(js_name = usbAvailable)]
+pub fn usb_available() -> bool {
+    web_sys::window()
+        .map(|w| {
+            js_sys::Reflect::has(&w.navigator(), &"usb".into()).unwrap_or(false)
+                && !w.navigator().usb().is_undefined()
+        })
+        .unwrap_or(false)
+}
+
+/// True in the full module (every binding), false in the lab's first
+/// module: what the page and the worker check before a tool call.
+#[wasm_bindgen(js_name = hasTools)]
+pub fn has_tools() -> bool {
+    cfg!(feature = "tools")
 }
 
 /// Parses an experiment file (TOML or JSON text) and validates it.
@@ -186,6 +240,7 @@ pub fn to_json(text: &str) -> Result<String, JsValue> {
 }
 
 /// Parses an experiment file (TOML or JSON) and prints it as TOML.
+#[cfg(feature = "tools")]
 #[wasm_bindgen(js_name = toToml)]
 pub fn to_toml(text: &str) -> Result<String, JsValue> {
     Ok(parse(text).map_err(|e| refuse(&e))?.to_toml())
@@ -376,6 +431,7 @@ impl Session {
 /// PSO tuning (Sec. 4.4.3) of an experiment's controller on its simulated
 /// stage, one iteration a call, so the worker can report progress and see a
 /// cancel between iterations.
+#[cfg(feature = "tools")]
 #[wasm_bindgen]
 pub struct Tuner {
     file: ExperimentFile,
@@ -384,6 +440,7 @@ pub struct Tuner {
     objective: Objective,
 }
 
+#[cfg(feature = "tools")]
 #[wasm_bindgen]
 impl Tuner {
     /// A swarm of `population` particles for `iterations` iterations
@@ -484,6 +541,7 @@ impl Tuner {
 /// An identified model with its data, as the lab plots it (Fig. 2.4):
 /// core's [`ident::IdentReport`], the keys `hw-bridge identify --json`
 /// prints, plus the columns `u`, `y` and `y_model` (typed arrays).
+#[cfg(feature = "tools")]
 fn ident_view(
     source: String,
     fit: &ident::ArxFit,
@@ -502,6 +560,7 @@ fn ident_view(
 /// of `low_v`..`high_v` for `duration_s`, then least squares of orders
 /// (n, m). `{source: "sim:<preset>", order, sample_time_s, model: {a, b},
 /// fit_pct, …, poles, stable, u, y, y_model}` (see [`ident::IdentReport`]).
+#[cfg(feature = "tools")]
 #[wasm_bindgen]
 pub fn identify(
     text: &str,
@@ -527,6 +586,7 @@ pub fn identify(
 
 /// Identifies a model of orders (n, m) from measured data: a CSV with the
 /// columns `t_s,u_v,y_um`. Same answer as [`identify`].
+#[cfg(feature = "tools")]
 #[wasm_bindgen(js_name = identifyCsv)]
 pub fn identify_csv(csv: &str, n: usize, m: usize) -> Result<JsValue, JsValue> {
     let data = ident::parse_csv(csv).map_err(|e| refuse(&e))?;
@@ -540,6 +600,7 @@ pub fn identify_csv(csv: &str, n: usize, m: usize) -> Result<JsValue, JsValue> {
 /// the run's sample time `ts_s`; a byte-order mark, CRLF, `;` or tab
 /// separators, a header or none. The values, or core's refusal (`path`
 /// `reference.file`) naming `name` (the file's name, "" for none) and the line.
+#[cfg(feature = "tools")]
 #[wasm_bindgen(js_name = referenceCsv)]
 pub fn reference_csv(text: &str, ts_s: f64, name: &str) -> Result<Float64Array, JsValue> {
     let v = piezolab_core::csv::read_reference(text, ts_s)
@@ -551,6 +612,7 @@ pub fn reference_csv(text: &str, ts_s: f64, name: &str) -> Result<Float64Array, 
 /// (core's `analysis::analyze`): poles, stability, W_c, W_pin, W_pout over a
 /// frequency grid, error dynamics, and Theorems 3.1 and 3.3's numbers.
 /// `epsilon_um`: the bound ε (3.6) on the disturbance-estimate error.
+#[cfg(feature = "tools")]
 #[wasm_bindgen]
 pub fn analyze(text: &str, epsilon_um: f64) -> Result<JsValue, JsValue> {
     let x = experiment(text).map_err(|e| refuse(&e))?;
@@ -565,6 +627,7 @@ pub fn analyze(text: &str, epsilon_um: f64) -> Result<JsValue, JsValue> {
 /// a sample, clamped to the stage's actuator range as the runner clamps) and
 /// returns what its sensor reads, y_k before u_k is written as in the loop:
 /// the u–y loops of Fig. 1.2 without a controller in the way.
+#[cfg(feature = "tools")]
 #[wasm_bindgen(js_name = driveOpenLoop)]
 pub fn drive_open_loop(text: &str, u: &[f64]) -> Result<Float64Array, JsValue> {
     let file = parse(text).map_err(|e| refuse(&e))?;
@@ -606,6 +669,7 @@ pub mod testing {
 /// named them (`y_d_um, y_um, u_v, e_um`, then the law's signals),
 /// `values` row-major from sample 0. What a page keeps of a run whose
 /// stage went away mid-run (a board unplugged).
+#[cfg(feature = "tools")]
 #[wasm_bindgen(js_name = telemetryCsv)]
 pub fn telemetry_csv(ts_s: f64, columns: Vec<String>, values: &[f64]) -> Result<String, JsValue> {
     const BASE: [&str; 4] = ["y_d_um", "y_um", "u_v", "e_um"];

@@ -13,7 +13,8 @@
 //!   transport, protocol and firmware logic meet in CI with no board.
 //!
 //! Chrome and Edge have WebUSB; Firefox and Safari do not
-//! ([`usb_available`] tells the page, which points to hw-bridge instead).
+//! ([`crate::usb_available`], in both modules, tells the page, which
+//! points to hw-bridge instead).
 
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -39,17 +40,6 @@ fn err(msg: impl AsRef<str>) -> JsValue {
     js_sys::Error::new(msg.as_ref()).into()
 }
 
-/// True if this browser has WebUSB (`navigator.usb`).
-#[wasm_bindgen(js_name = usbAvailable)]
-pub fn usb_available() -> bool {
-    web_sys::window()
-        .map(|w| {
-            js_sys::Reflect::has(&w.navigator(), &"usb".into()).unwrap_or(false)
-                && !w.navigator().usb().is_undefined()
-        })
-        .unwrap_or(false)
-}
-
 struct Inner {
     device: UsbDevice,
     interface: u8,
@@ -72,7 +62,7 @@ pub struct UsbLink {
 /// the interface taken by another program).
 #[wasm_bindgen(js_name = requestBoard)]
 pub fn request_board() -> Result<Promise, JsValue> {
-    if !usb_available() {
+    if !crate::usb_available() {
         return Err(err("this browser has no WebUSB"));
     }
     let usb = web_sys::window()

@@ -1,14 +1,40 @@
-// The page's side of the core: quick calls (registry, validation, TOML/JSON)
-// in the page's own copy of the wasm, everything long in the worker.
+// The page's side of the core: quick calls (registry, validation, JSON) in
+// the page's own copy of the wasm, everything long in the worker.
+//
+// Two modules of one crate (web/, docs/wasm-size.md): `core` is the first
+// module (pkg/piezolab_run.js: the specs, JSON in and out, validation, runs),
+// which the page and the worker load at start; `tools()` is the full module
+// (pkg/piezolab_web.js: every binding, with TOML, the stage link, the board,
+// the reference CSV reader), loaded on its first use.
 
-import init, * as core from "../pkg/piezolab_web.js";
+import init, * as core from "../pkg/piezolab_run.js";
 
 export { core };
 
-/** Loads the page's copy of the wasm. */
-export async function loadCore() {
+let onPanic = null;
+let full = null;
+
+/** Loads the page's copy of the first module; `panicked` gets a panic's line, in either module. */
+export async function loadCore(panicked = null) {
   await init();
+  onPanic = panicked;
+  if (panicked) core.onPanic(panicked);
   return core;
+}
+
+/** The page's copy of the full module, loaded (once) on the first call. */
+export function tools() {
+  full ??= import("../pkg/piezolab_web.js").then(async (m) => {
+    await m.default();
+    if (onPanic) m.onPanic(onPanic);
+    return m;
+  });
+  return full;
+}
+
+/** True once the full module was asked for (it loads, or has loaded). */
+export function toolsAsked() {
+  return full !== null;
 }
 
 /** A refusal from core, with the key path at fault. */

@@ -4,12 +4,12 @@
 // metrics), compare.js, tuning.js (PSO), tools.js (sweep, identification,
 // analysis, lessons, files), tabs.js; stage.js is the "Connect to a stage" panel.
 
-import { loadCore, Engine } from "./engine.js";
+import { loadCore, Engine, tools } from "./engine.js";
 import { TimePlots } from "./plots.js";
 import { decodeShare } from "./share.js";
 import { setupStage } from "./stage.js";
 import { $, app, clone, status } from "./state.js";
-import { changed } from "./panels.js";
+import { changed, showFile } from "./panels.js";
 import { animate, draw, finishAnim, hit, labelOf, runNow, showRun, stopAnim, togglePause } from "./runs.js";
 import { everyLaw, keep, renderCompare, teacherScenario } from "./compare.js";
 import { cancelTune, stageTuneProgress, stageTuneResult, tune, tuneOnStage } from "./tuning.js";
@@ -17,16 +17,15 @@ import { analyze, applyFileText, exportCsv, identify, identifyCsv, openFile, sav
 import { setupTabs, showTab } from "./tabs.js";
 import { timeOf } from "./measures.js";
 
-const t0Core = performance.now();
-const core = await loadCore();
-const coreMs = performance.now() - t0Core;
-
 /** A panic in the core (the page's copy or the worker's): on the console and the status line. */
 function panicked(line) {
   console.error(line);
   status(line, "error");
 }
-core.onPanic(panicked);
+
+const t0Core = performance.now();
+const core = await loadCore(panicked);
+const coreMs = performance.now() - t0Core;
 
 app.core = core;
 app.engine = new Engine({ onPanic: panicked });
@@ -93,6 +92,8 @@ function wire() {
   on("#save-json", "click", () => saveAs("json"));
   on("#share", "click", share);
   on("#apply-file", "click", applyFileText);
+  // The file box is filled when it opens (TOML is the full module's).
+  $("#file-text").closest("details").addEventListener("toggle", (ev) => ev.target.open && showFile());
   on("#projector", "change", (ev) => {
     document.body.classList.toggle("projector", ev.target.checked);
     localStorage.setItem("piezolab.projector", ev.target.checked ? "1" : "");
@@ -127,6 +128,7 @@ async function boot() {
   wire();
   app.stage = setupStage({
     core,
+    tools,
     status,
     experiment: () => clone(app.exp),
     isValid: () => app.valid !== null,

@@ -3,7 +3,7 @@
 // its refusals and warnings at the field they name.
 
 import { el, field, showMessage, setPath } from "./form.js";
-import { core } from "./engine.js";
+import { tools, toolsAsked } from "./engine.js";
 import { fieldDefault, fieldOptions, messageTarget, referenceSpecs } from "./specs.js";
 import { $, app, clone, law, status } from "./state.js";
 import { runNow } from "./runs.js";
@@ -11,12 +11,13 @@ import { runNow } from "./runs.js";
 // In this module, not share.js: share.js stays free of the wasm so that
 // its unit tests run before the wasm build.
 /**
- * Reads a reference CSV by core's reader (the rules of `hw-bridge run`):
- * one column, or `t_s,y_d_um` stepping by the run's sample time `ts` (s).
- * Throws core's refusal (`path` "reference.file"), naming `name` and the line.
+ * Reads a reference CSV by core's reader (the rules of `hw-bridge run`; in
+ * the full module): one column, or `t_s,y_d_um` stepping by the run's
+ * sample time `ts` (s). Throws core's refusal (`path` "reference.file"),
+ * naming `name` and the line.
  */
-function parseReferenceCsv(text, ts, name = "") {
-  return Array.from(core.referenceCsv(text, ts, name));
+async function parseReferenceCsv(text, ts, name = "") {
+  return Array.from((await tools()).referenceCsv(text, ts, name));
 }
 
 function reg(f) {
@@ -158,7 +159,7 @@ function referenceUpload() {
     const f = file.files?.[0];
     if (!f) return;
     try {
-      const values = parseReferenceCsv(await f.text(), app.exp.run.sample_time_s, f.name);
+      const values = await parseReferenceCsv(await f.text(), app.exp.run.sample_time_s, f.name);
       app.exp.reference = { kind: "samples", values_um: values };
       status(`Reference: ${values.length} samples from ${f.name}`);
       changed({ rerender: true });
@@ -230,12 +231,33 @@ export function changed({ rerender = false } = {}) {
     clearTimeout(app.autoTimer);
     app.autoTimer = setTimeout(runNow, 30);
   }
+  showFile();
+}
+
+/**
+ * The experiment as TOML in the file box. TOML is written by the full
+ * module: while the box is closed and nothing loaded that module, the box
+ * is filled when it opens (see setupFileBox), so the page's start needs
+ * only the first module.
+ */
+export function showFile() {
   const fileView = $("#file-text");
-  try {
-    fileView.value = app.core.toToml(JSON.stringify(app.exp));
-  } catch (e) {
-    fileView.value = `# ${e.message}`;
-  }
+  if (!fileView.closest("details")?.open && !toolsAsked()) return;
+  const text = JSON.stringify(app.exp);
+  tools().then(
+    (t) => {
+      // A later change wrote its own text already (or will).
+      if (text !== JSON.stringify(app.exp)) return;
+      try {
+        fileView.value = t.toToml(text);
+      } catch (e) {
+        fileView.value = `# ${e.message}`;
+      }
+    },
+    (e) => {
+      fileView.value = `# the lab's full module did not load: ${e.message}`;
+    },
+  );
 }
 
 /** A message about `path`: at its field (or the nearest one above it), else in its panel. */

@@ -26,7 +26,8 @@ const TOKEN_KEY = "piezolab.bridge.token";
 const NO_WEBUSB = "This browser has no WebUSB (Firefox and Safari do not offer it), so it cannot reach a board over USB: open the lab in Chrome or Edge, or run hw-bridge serve --backend serial:PATH on this computer with the board in DAQ mode and connect with its token above.";
 
 /**
- * Wires the panel. `ctx` is the lab's side: {core, status, experiment(),
+ * Wires the panel. `ctx` is the lab's side: {core (the first module),
+ * tools() (the full module, whose stage link the clients use), status, experiment(),
  * isValid(), stopLocal(), plots, draw(cols, n, t, kind), showRun(r, e), keep(r),
  * labelOf(e), timeOf(n, ts), showTab(name), cancelAutoRun(), tuneProgress(m),
  * tuneResult(m)}. Returns {connected(), tune(text, request), drivingLive(),
@@ -113,7 +114,14 @@ export function setupStage(ctx) {
     setState("connecting");
     firstQueue = true;
     say(`Connecting to ${bridgeUrl("").split("?")[0]}…`);
-    const c = new WebSocketStage(ctx.core, { token, name: "lab" });
+    let c;
+    try {
+      c = new WebSocketStage(await ctx.tools(), { token, name: "lab" });
+    } catch (e) {
+      setState("offline");
+      say(`The lab's full module (the stage link) did not load: ${e.message}`, "error");
+      return;
+    }
     wire(c);
     try {
       await c.connect();
@@ -141,7 +149,17 @@ export function setupStage(ctx) {
     setState("connecting");
     firstQueue = true;
     say("Choose the board in the browser's list…");
-    const c = new WebUsbStage(ctx.core, { name: "lab" });
+    let c;
+    try {
+      // The USB road is in the full module: usually loaded already (the
+      // pointer over or the focus on the button asks for it), else the
+      // click's user activation outlasts its load.
+      c = new WebUsbStage(await ctx.tools(), { name: "lab" });
+    } catch (e) {
+      setState("offline");
+      say(`The lab's full module (the USB link) did not load: ${e.message}`, "error");
+      return;
+    }
     wire(c);
     try {
       // connect() asks for the device before its first await: still inside the click.
@@ -408,7 +426,7 @@ export function setupStage(ctx) {
   };
 
   /** The samples of the last live run that reached the page, as core's trace CSV. */
-  function saveReceived() {
+  async function saveReceived() {
     const l = live;
     if (!l?.whole || !l.received) return;
     const n = l.k;
@@ -418,15 +436,20 @@ export function setupStage(ctx) {
       const col = l.dst[j];
       for (let r = 0; r < n; r++) values[r * c + j] = col[r];
     }
-    const csv = ctx.core.telemetryCsv(l.ts, l.columns, values);
+    const csv = (await ctx.tools()).telemetryCsv(l.ts, l.columns, values);
+    window.piezolab.stage.saved = csv;
     const a = el("a", { href: URL.createObjectURL(new Blob([csv], { type: "text/csv" })), download: `stage-run-${l.run}-received.csv` });
     a.click();
     setTimeout(() => URL.revokeObjectURL(a.href), 1000);
-    window.piezolab.stage.saved = csv;
   }
 
   $("#bridge-connect").addEventListener("click", connect);
   $("#usb-connect").addEventListener("click", connectUsb);
+  // The stage link is in the full module: a pointer over a Connect button,
+  // or the focus on one, starts loading it before the click.
+  for (const b of ["#bridge-connect", "#usb-connect"]) {
+    for (const ev of ["pointerenter", "focus"]) $(b).addEventListener(ev, () => ctx.tools().catch(() => {}), { once: true });
+  }
   $("#bridge-save").addEventListener("click", saveReceived);
   if (!webUsbAvailable(ctx.core)) {
     $("#usb-connect").disabled = true;

@@ -21,7 +21,13 @@ export function showTab(name) {
   if (name === "compare") renderCompare();
   if (name === "analysis") analyze();
   if (name === "plots") app.plots.resize();
+  // These tabs' work is in the full module: the worker loads it now, so a
+  // click in the tab does not wait for it.
+  if (TOOL_TABS.includes(name)) app.engine.call("tools").catch(() => {});
 }
+
+/** The tabs whose requests the worker answers with the full module. */
+const TOOL_TABS = ["loop", "tune", "identify", "analysis"];
 
 export function setupTabs() {
   const bar = $("#tabs");

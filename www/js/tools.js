@@ -11,6 +11,7 @@ import { changed } from "./panels.js";
 import { runNow } from "./runs.js";
 import { showTab } from "./tabs.js";
 import { $, app, clone, status } from "./state.js";
+import { tools } from "./engine.js";
 
 /** The preset of an experiment's stage: its own, or core's default. */
 const presetOf = (e) => e.stage.preset ?? fieldDefault(app.fieldSpecs.stage, "preset");
@@ -202,7 +203,7 @@ async function openLesson(l) {
     const { experiment, body } = await loadLesson(l.file);
     box.innerHTML = markdown(body);
     if (experiment) {
-      const json = app.core.toJson(experiment);
+      const json = (await tools()).toJson(experiment);
       const load = () => {
         app.exp = JSON.parse(json);
         changed({ rerender: true });
@@ -219,10 +220,10 @@ async function openLesson(l) {
 
 // ---------------------------------------------------------------- files, share
 
-/** Opens an experiment file (TOML or JSON). */
+/** Opens an experiment file (TOML or JSON: read by the full module). */
 export async function openFile(f) {
   try {
-    app.exp = JSON.parse(app.core.toJson(await f.text()));
+    app.exp = JSON.parse((await tools()).toJson(await f.text()));
     changed({ rerender: true });
     status(`Opened ${f.name}`);
   } catch (e) {
@@ -231,9 +232,9 @@ export async function openFile(f) {
 }
 
 /** Applies the edited experiment file of the File box. */
-export function applyFileText() {
+export async function applyFileText() {
   try {
-    app.exp = JSON.parse(app.core.toJson($("#file-text").value));
+    app.exp = JSON.parse((await tools()).toJson($("#file-text").value));
     changed({ rerender: true });
     status("Applied the edited experiment file");
   } catch (e) {
@@ -265,9 +266,9 @@ export async function exportCsv() {
   download(`${cur.exp.controller.kind}-trace.csv`, csv, "text/csv");
 }
 
-/** Saves the experiment as TOML or JSON. */
-export function saveAs(format) {
+/** Saves the experiment as TOML (written by the full module) or JSON. */
+export async function saveAs(format) {
   const text = JSON.stringify(app.exp);
-  if (format === "toml") download("experiment.toml", app.core.toToml(text), "application/toml");
+  if (format === "toml") download("experiment.toml", (await tools()).toToml(text), "application/toml");
   else download("experiment.json", app.core.toJson(text), "application/json");
 }

@@ -10,21 +10,41 @@
 // Chunked requests (tuning, identification, long runs) yield to the event loop
 // between chunks, so a cancel message is seen within one chunk.
 
-import init, * as core from "../pkg/piezolab_web.js";
+//
+// Two modules of one crate (web/, docs/wasm-size.md): `core`, the first
+// module, runs (instant and animated, CSV, bench); the tools (tuning,
+// identification, sweeps, analysis) are in the full module, which
+// `tools()` loads on the first such request (or the `tools` request the
+// page sends when their tab opens).
+
+import init, * as core from "../pkg/piezolab_run.js";
+
+// A panic in this worker's core: its line goes to the page (and is the
+// message of the request that panicked, instead of "unreachable").
+let panicLine = null;
+function panicked(line) {
+  panicLine = line;
+  postMessage({ panic: line });
+}
 
 // Load the core, then warm it up (the first runs of a fresh module are
 // slower while the engine compiles its hot paths).
-// A panic in this copy of the core: its line goes to the page (and is the
-// message of the request that panicked, instead of "unreachable").
-let panicLine = null;
 const ready = init().then(() => {
-  core.onPanic((line) => {
-    panicLine = line;
-    postMessage({ panic: line });
-  });
+  core.onPanic(panicked);
   const text = core.defaultExperiment();
   for (let i = 0; i < 5; i++) core.run(text).free();
 });
+
+let full = null;
+/** The full module, loaded (once) on the first call. */
+function tools() {
+  full ??= import("../pkg/piezolab_web.js").then(async (m) => {
+    await m.default();
+    m.onPanic(panicked);
+    return m;
+  });
+  return full;
+}
 const runs = new Map(); // runId → RunResult (kept for CSV export)
 let nextRun = 1;
 let session = null; // the animated run, if any
@@ -117,10 +137,16 @@ const ops = {
     return { value: { runId, summary, cols }, transfer: buffers(cols) };
   },
 
+  // Loads the full module (a tool's tab opened): answers once it is ready.
+  async tools() {
+    await tools();
+    return { value: null };
+  },
+
   // PSO tuning, one iteration a task, so a cancel is seen between iterations.
   async tune({ text, options }, id) {
     const o = options ?? {};
-    const t = new core.Tuner(text, o.population ?? 5, o.iterations ?? 15, o.objective ?? "itae", o.seed ?? 1, o.ranges ?? null);
+    const t = new (await tools()).Tuner(text, o.population ?? 5, o.iterations ?? 15, o.objective ?? "itae", o.seed ?? 1, o.ranges ?? null);
     try {
       postMessage({ id, progress: { iteration: null, ranges: t.ranges() } });
       while (!t.done()) {
@@ -136,23 +162,24 @@ const ops = {
   },
 
   async identify({ text, n, m, low_v, high_v, duration_s, seed }) {
-    const r = core.identify(text, n, m, low_v, high_v, duration_s, seed);
+    const r = (await tools()).identify(text, n, m, low_v, high_v, duration_s, seed);
     return { value: r, transfer: [r.u.buffer, r.y.buffer, r.y_model.buffer] };
   },
 
   async identifyCsv({ csv, n, m }) {
-    const r = core.identifyCsv(csv, n, m);
+    const r = (await tools()).identifyCsv(csv, n, m);
     return { value: r, transfer: [r.u.buffer, r.y.buffer, r.y_model.buffer] };
   },
 
   // Open-loop sweeps of one stage per text (Fig. 1.2): {y: Float64Array} each.
   async sweep({ texts, u }) {
-    const ys = texts.map((t) => core.driveOpenLoop(t, u));
+    const m = await tools();
+    const ys = texts.map((t) => m.driveOpenLoop(t, u));
     return { value: ys, transfer: ys.map((y) => y.buffer) };
   },
 
   async analyze({ text, epsilon_um }) {
-    return { value: core.analyze(text, epsilon_um ?? 0) };
+    return { value: (await tools()).analyze(text, epsilon_um ?? 0) };
   },
 
   // What the browser test uses to check that a panic reaches the page.
