@@ -1,10 +1,13 @@
 //! The native side of the lab's speed figure: wall time of the default
 //! experiment (2 s at 2 kHz on the simulated PS1H80 stage, PID on the
-//! standard sine) through the same path as the browser's `run`. A
+//! standard sine, as the JSON text the lab's worker runs) through the same
+//! path as the browser's `run`. A
 //! measurement, not a budget check (budgets live in core's criterion
 //! benches): run it in release and compare with the e2e test's browser figure,
 //!
 //! `cargo test -p piezolab-web --release --test speed -- --ignored --nocapture`
+//! (`NATIVE=1 node tests/e2e/wasm-ab.mjs …` runs it between the browser's
+//! rounds and prints the wasm/native ratio).
 #![cfg(not(target_arch = "wasm32"))]
 
 use std::time::Instant;
@@ -14,7 +17,7 @@ use std::time::Instant;
 #[test]
 #[ignore = "a measurement: run in release with --ignored --nocapture"]
 fn native_run_time() {
-    let text = "";
+    let text = &piezolab_web::default_experiment();
     for _ in 0..30 {
         piezolab_web::testing::digest(text).unwrap();
     }
