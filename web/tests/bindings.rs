@@ -1,7 +1,8 @@
 //! The JS-facing bindings in headless Chromium: the registry, refusals with
 //! their key path, runs with typed-array columns, and the stepping protocol
-//! the lab's worker uses for animated runs.
-#![cfg(target_arch = "wasm32")]
+//! the lab's worker uses for animated runs. Of the full module (feature
+//! `tools`): its tools are among the bindings.
+#![cfg(all(target_arch = "wasm32", feature = "tools"))]
 
 use js_sys::{Array, Float64Array, Object, Reflect};
 use piezolab_web as web;

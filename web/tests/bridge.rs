@@ -2,7 +2,9 @@
 //! object the lab reads (natively through serde, the same type the wasm
 //! export serialises, and in headless Chromium through the export), and
 //! requests written as the lab writes them become core's frames (in
-//! Chromium: they are JS objects).
+//! Chromium: they are JS objects). The stage link is the full module's
+//! (feature `tools`).
+#![cfg(feature = "tools")]
 
 use piezolab_core::protocol::lab::{
     self, ErrorCode, Role, RunInfo, ServerMsg, StageFacts, encode_telemetry,

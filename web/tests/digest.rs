@@ -8,7 +8,14 @@ use wasm_bindgen_test::{wasm_bindgen_test, wasm_bindgen_test_configure};
 #[cfg(target_arch = "wasm32")]
 wasm_bindgen_test_configure!(run_in_browser);
 
+use piezolab_core::ExperimentFile;
 use piezolab_web::testing;
+
+/// An experiment as the JSON text the lab's worker runs (both modules read
+/// JSON; the first reads nothing else).
+fn json(toml: &str) -> String {
+    ExperimentFile::from_toml(toml).unwrap().to_json()
+}
 
 /// The nominal plant (2.1) under the thesis's PID with sensor noise and an
 /// impulse: a fixed experiment exercising the reference, the controller, the
@@ -42,8 +49,8 @@ kd = 1.0
 #[cfg_attr(not(target_arch = "wasm32"), test)]
 #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test)]
 fn two_runs_identical() {
-    let a = testing::digest(NOMINAL_PID).unwrap();
-    let b = testing::digest(NOMINAL_PID).unwrap();
+    let a = testing::digest(&json(NOMINAL_PID)).unwrap();
+    let b = testing::digest(&json(NOMINAL_PID)).unwrap();
     assert_eq!(a, b);
 }
 
@@ -52,10 +59,11 @@ fn two_runs_identical() {
 #[cfg_attr(not(target_arch = "wasm32"), test)]
 #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test)]
 fn stepping_in_chunks_is_running_to_the_end() {
-    let whole = testing::digest("").unwrap();
+    let text = piezolab_web::default_experiment();
+    let whole = testing::digest(&text).unwrap();
     for chunk in [1, 7, 333, 5000] {
         assert_eq!(
-            testing::digest_stepped("", chunk).unwrap(),
+            testing::digest_stepped(&text, chunk).unwrap(),
             whole,
             "chunk {chunk}"
         );

@@ -2,7 +2,8 @@
 //! core's `ExperimentFile::parse`), and the page sends JSON printed by JavaScript:
 //! both must give exactly the file core's own TOML reader gives, every float
 //! to the bit, or the lab and `hw-bridge run` would disagree. Runs natively
-//! and in headless Chromium.
+//! and in headless Chromium, for both modules: the first module reads JSON
+//! only (the TOML tests are the full module's, feature `tools`).
 
 #[cfg(target_arch = "wasm32")]
 use wasm_bindgen_test::{wasm_bindgen_test, wasm_bindgen_test_configure};
@@ -39,21 +40,31 @@ ki = 0.7499999999999999
 kd = 0.014676123456789012
 "#;
 
-/// TOML read by the lab equals TOML read by core, bit for bit, and so does
-/// the JSON the lab prints of it.
+/// TOML read by the lab equals TOML read by core, bit for bit.
+#[cfg(feature = "tools")]
 #[cfg_attr(not(target_arch = "wasm32"), test)]
 #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test)]
-fn toml_through_json_is_core_toml() {
+fn toml_is_core_toml() {
     let core = ExperimentFile::from_toml(AWKWARD).unwrap();
     let lab = piezolab_web::parse(AWKWARD).unwrap();
     assert_eq!(lab, core);
     assert_eq!(format!("{lab:?}"), format!("{core:?}"));
+}
+
+/// The JSON core prints of a TOML file reads back through the lab to the
+/// same file, bit for bit.
+#[cfg_attr(not(target_arch = "wasm32"), test)]
+#[cfg_attr(target_arch = "wasm32", wasm_bindgen_test)]
+fn toml_through_json_is_core_toml() {
+    let core = ExperimentFile::from_toml(AWKWARD).unwrap();
     let again = piezolab_web::parse(&core.to_json()).unwrap();
+    assert_eq!(again, core);
     assert_eq!(format!("{again:?}"), format!("{core:?}"));
 }
 
 /// 10,000 pseudo-random doubles printed shortest (as JavaScript and serde
-/// print them) read back to the same bits through the JSON reader.
+/// print them) read back to the same bits through the JSON reader (and,
+/// in the full module, the TOML reader).
 #[cfg_attr(not(target_arch = "wasm32"), test)]
 #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test)]
 fn json_floats_round_trip() {
@@ -63,14 +74,22 @@ fn json_floats_round_trip() {
         x ^= x >> 7;
         x ^= x << 17;
         let f = f64::from_bits((x >> 2) | 0x3000_0000_0000_0000);
-        let text = format!("[controller]\nkind = \"pid\"\nkp = {f:?}\n");
-        let file = piezolab_web::parse(&text).unwrap();
-        let kp = file.controller["kp"].as_f64().unwrap();
-        assert_eq!(kp.to_bits(), f.to_bits(), "{f:?}");
+        let mut texts = vec![format!(
+            "{{\"controller\": {{\"kind\": \"pid\", \"kp\": {f:?}}}}}"
+        )];
+        if cfg!(feature = "tools") {
+            texts.push(format!("[controller]\nkind = \"pid\"\nkp = {f:?}\n"));
+        }
+        for text in texts {
+            let file = piezolab_web::parse(&text).unwrap();
+            let kp = file.controller["kp"].as_f64().unwrap();
+            assert_eq!(kp.to_bits(), f.to_bits(), "{text}");
+        }
     }
 }
 
 /// A TOML syntax error is one line naming `toml`; a wrong type names its key.
+#[cfg(feature = "tools")]
 #[cfg_attr(not(target_arch = "wasm32"), test)]
 #[cfg_attr(target_arch = "wasm32", wasm_bindgen_test)]
 fn errors_name_the_key() {
@@ -87,4 +106,24 @@ fn errors_name_the_key() {
     assert_eq!(e.path(), "run.duration_s", "{e}");
     let e = piezolab_web::parse("[stage]\nnoise = 1\n").unwrap_err();
     assert_eq!(e.path(), "stage.noise", "{e}");
+}
+
+/// The first module: JSON refusals are core's, naming the key; TOML is
+/// refused in one line that says where it is read.
+#[cfg(not(feature = "tools"))]
+#[cfg_attr(not(target_arch = "wasm32"), test)]
+#[cfg_attr(target_arch = "wasm32", wasm_bindgen_test)]
+fn first_module_reads_json_only() {
+    let bad = r#"{"run": {"duration_s": "long"}}"#;
+    let e = piezolab_web::parse(bad).unwrap_err();
+    assert_eq!(
+        e,
+        ExperimentFile::from_json(bad).unwrap_err(),
+        "worded as core words it"
+    );
+    assert_eq!(e.path(), "run.duration_s", "{e}");
+    let e = piezolab_web::parse("[run]\nduration_s = 1.0\n").unwrap_err();
+    assert_eq!(e.path(), "file");
+    assert!(e.to_string().contains("full module"), "{e}");
+    assert!(!e.to_string().contains('\n'), "{e}");
 }

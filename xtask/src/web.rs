@@ -122,7 +122,8 @@ pub fn build(release: bool) -> Result<(), String> {
 }
 
 /// The browser tests: wasm-bindgen-test in headless Chromium (bindings,
-/// stepping protocol, determinism digest), then the end-to-end test of the
+/// stepping protocol, determinism digest; the reader and digests of the
+/// first module's build too), then the end-to-end test of the
 /// lab against `hw-bridge run`, then the lab on a stage through `hw-bridge
 /// serve` (`tests/e2e/bridge.mjs`). Expects [`build`] to have run.
 pub fn test() -> Result<(), String> {
@@ -135,6 +136,22 @@ pub fn test() -> Result<(), String> {
         "piezolab-web",
         "--target",
         "wasm32-unknown-unknown",
+    ]))?;
+    // The first module's own build (no default features): its reader and
+    // runs give the same files and digests (the tests that need no tool).
+    run(cargo(&[
+        "test",
+        "-p",
+        "piezolab-web",
+        "--target",
+        "wasm32-unknown-unknown",
+        "--no-default-features",
+        "--test",
+        "digest",
+        "--test",
+        "golden",
+        "--test",
+        "parse",
     ]))?;
     run(cargo(&["build", "-p", "piezolab-hw-bridge"]))?;
     let e2e = root.join("tests").join("e2e");
