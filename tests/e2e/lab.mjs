@@ -400,6 +400,15 @@ try {
     p.on("console", (m) => { if (m.type() === "error") errors.push(m.text()); });
     await p.goto(url);
     await p.waitForSelector("body[data-booted='1']", { timeout: 20000 });
+    // The full module's load on the page's first tool call (a fresh
+    // context: nothing cached), reported, not asserted.
+    figures.full_module_load_ms = await p.evaluate(async () => {
+      const { tools } = await import("./js/engine.js");
+      const t0 = performance.now();
+      await tools();
+      return performance.now() - t0;
+    });
+    step(`the full module loads on a first tool call in ${figures.full_module_load_ms.toFixed(0)} ms`);
     const thrown = await p.evaluate(async () => {
       const { core } = await import("./js/engine.js");
       try {
