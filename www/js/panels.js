@@ -237,8 +237,8 @@ export function changed({ rerender = false } = {}) {
 /**
  * The experiment as TOML in the file box. TOML is written by the full
  * module: while the box is closed and nothing loaded that module, the box
- * is filled when it opens (see setupFileBox), so the page's start needs
- * only the first module.
+ * is filled when it opens (main.js listens to its toggle), so the page's
+ * start needs only the first module.
  */
 export function showFile() {
   const fileView = $("#file-text");

@@ -152,8 +152,8 @@ export function setupStage(ctx) {
     let c;
     try {
       // The USB road is in the full module: usually loaded already (the
-      // pointer over or the focus on the button asks for it), else the
-      // click's user activation outlasts its load.
+      // pointer over or the focus on the button asks for it); else the
+      // click's user activation, a few seconds, outlasts a usual load.
       c = new WebUsbStage(await ctx.tools(), { name: "lab" });
     } catch (e) {
       setState("offline");
