@@ -30,6 +30,7 @@ use crate::params::{Params, Value};
 mod apply;
 pub mod autotune;
 pub mod design;
+mod memo;
 mod objective;
 pub mod pso;
 mod request;
@@ -37,6 +38,7 @@ mod sim;
 mod space;
 
 pub use apply::apply;
+pub use memo::CostMemo;
 pub use objective::Objective;
 pub use pso::{
     EvalError, Evaluator, FAIL_COST, Flow, ParamRange, Progress, PsoConfig, PsoResult, Swarm,

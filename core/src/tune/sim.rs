@@ -15,6 +15,7 @@ use crate::safety::TripReason;
 use crate::stage::StageError;
 
 use super::apply::write_values;
+use super::memo::CostMemo;
 use super::{EvalError, Evaluator, Objective, ParamRange, check_ranges, law_of};
 
 /// The provided [`Evaluator`]: writes a particle's values into the
@@ -31,6 +32,12 @@ use super::{EvalError, Evaluator, Objective, ParamRange, check_ranges, law_of};
 /// taken in the same order as the run's metrics, so the bound is never
 /// above the cost the whole run would give (a sum of non-negative terms, a
 /// maximum, a division and a square root are monotone in IEEE arithmetic).
+///
+/// A run is a function of the particle's bits alone (the stage starts from
+/// the same copy, its noise from the same seed), so a position evaluated
+/// before is answered from a [`CostMemo`] instead of run again: the exact
+/// cost and metrics of a whole run, the value a stopped run reached (when
+/// it is at or above the new bound), the refusal.
 #[derive(Clone, Debug)]
 pub struct SimEvaluator {
     /// The experiment, its reference replaced by shared samples once
@@ -46,6 +53,7 @@ pub struct SimEvaluator {
     /// The metrics of the last run (None before the first, after a refusal,
     /// or after a run stopped early by [`Evaluator::evaluate_below`]).
     pub last: Option<Metrics>,
+    memo: CostMemo<Metrics>,
 }
 
 /// Samples between two checks of a run's cost against its bound.
@@ -73,6 +81,7 @@ impl SimEvaluator {
             ranges: ranges.to_vec(),
             objective,
             last: None,
+            memo: CostMemo::new(),
         })
     }
 
@@ -97,9 +106,31 @@ impl SimEvaluator {
         self.table = Some(len);
     }
 
+    /// Answers given from the memo so far (runs not made).
+    pub fn memo_hits(&self) -> usize {
+        self.memo.hits()
+    }
+
     /// The cost of `params`, or a value ≥ `bound` as soon as the cost is
-    /// sure to reach it (`bound` = +∞: the whole run, the exact cost).
+    /// sure to reach it (`bound` = +∞: the whole run, the exact cost): from
+    /// the memo when known, else from a run, which the memo then keeps.
     fn run(&mut self, params: &[f64], bound: f64) -> Result<f64, EvalError> {
+        if let Some((answer, metrics)) = self.memo.lookup(params, bound) {
+            self.last = metrics;
+            return answer;
+        }
+        let answer = self.simulate(params, bound);
+        match (&answer, self.last) {
+            (Ok(c), Some(m)) => self.memo.exact(params, *c, m),
+            (Ok(c), None) => self.memo.at_least(params, *c),
+            (Err(EvalError::Refused(m)), _) => self.memo.refused(params, m),
+            (Err(EvalError::Fatal(_)), _) => {}
+        }
+        answer
+    }
+
+    /// One run of `params` (see [`SimEvaluator::run`]).
+    fn simulate(&mut self, params: &[f64], bound: f64) -> Result<f64, EvalError> {
         self.last = None;
         let mut table = self.exp.file().controller.clone();
         write_values(&mut table, self.info, &self.ranges, params, self.exp.ts())
@@ -231,6 +262,44 @@ mod tests {
         }
     }
 
+    /// A position visited again is answered from the memo with the bits a
+    /// new run gives: the swarm's result equals that of an evaluator that
+    /// runs every particle afresh, and the memo did answer some.
+    #[test]
+    fn memo_changes_no_result() {
+        struct Fresh(SimEvaluator);
+        impl Evaluator for Fresh {
+            fn evaluate(&mut self, p: &[f64]) -> Result<f64, EvalError> {
+                self.0.clone().evaluate(p)
+            }
+            fn evaluate_below(&mut self, p: &[f64], bound: f64) -> Result<f64, EvalError> {
+                self.0.clone().evaluate_below(p, bound)
+            }
+        }
+        let f = pid_file();
+        let spec = TuneSpec {
+            pso: PsoConfig {
+                population: 8,
+                iterations: 8,
+                ..PsoConfig::default()
+            },
+            ..TuneSpec::defaults(&f).unwrap()
+        };
+        let eval = || {
+            SimEvaluator::new(
+                Experiment::new(f.clone()).unwrap(),
+                &spec.ranges,
+                spec.objective,
+            )
+            .unwrap()
+        };
+        let mut memo = eval();
+        let a = tune_with(&f, &spec, &mut memo, &mut |_| Flow::Continue).unwrap();
+        let b = tune_with(&f, &spec, &mut Fresh(eval()), &mut |_| Flow::Continue).unwrap();
+        assert_eq!(a.pso, b.pso);
+        assert!(memo.memo_hits() > 0, "no position visited twice");
+    }
+
     /// The reference sampled once for every particle gives each run the
     /// bits of a plain run, for a law that previews the reference (MPC) too.
     #[test]
@@ -255,21 +324,44 @@ mod tests {
     }
 
     /// A run whose cost reaches the bound may stop early with a value at or
-    /// above it; below the bound the cost is exact.
+    /// above it; below the bound the cost is exact. The memo answers a
+    /// position run to the end with its exact cost whatever the bound, and
+    /// one stopped early only for a bound it reached.
     #[test]
     fn evaluate_below_bound() {
         let f = pid_file();
         let ranges = default_ranges(control::law("pid").unwrap()).unwrap();
         let mut e =
             SimEvaluator::new(Experiment::new(f).unwrap(), &ranges, Objective::Itae).unwrap();
+        let mut cold = e.clone();
         let p = [0.2, 0.5, 0.0];
         let exact = e.evaluate(&p).unwrap();
+        let metrics = e.last;
+        assert!(metrics.is_some());
         assert_eq!(
             e.evaluate_below(&p, exact * 2.0).unwrap().to_bits(),
             exact.to_bits()
         );
-        let cut = e.evaluate_below(&p, exact / 4.0).unwrap();
-        assert!(cut >= exact / 4.0 && cut <= exact, "{cut} vs {exact}");
-        assert!(e.last.is_none());
+        assert_eq!(
+            e.evaluate_below(&p, exact / 4.0).unwrap().to_bits(),
+            exact.to_bits()
+        );
+        assert_eq!(e.last, metrics);
+        assert_eq!(e.memo_hits(), 2);
+        // A run never made before stops early.
+        let cut = cold.evaluate_below(&p, exact / 4.0).unwrap();
+        assert!(cut >= exact / 4.0 && cut < exact, "{cut} vs {exact}");
+        assert!(cold.last.is_none());
+        // Its lower bound answers a lower bound, not a higher one.
+        assert_eq!(
+            cold.evaluate_below(&p, exact / 8.0).unwrap().to_bits(),
+            cut.to_bits()
+        );
+        assert_eq!(cold.memo_hits(), 1);
+        assert_eq!(
+            cold.evaluate_below(&p, exact * 2.0).unwrap().to_bits(),
+            exact.to_bits()
+        );
+        assert_eq!(cold.last, metrics);
     }
 }
