@@ -41,8 +41,8 @@ pub use apply::apply;
 pub use memo::CostMemo;
 pub use objective::Objective;
 pub use pso::{
-    EvalError, Evaluator, FAIL_COST, Flow, ParamRange, Progress, PsoConfig, PsoResult, Swarm,
-    TuneError,
+    BatchEvaluator, EvalError, Evaluator, FAIL_COST, Flow, Job, OneAtATime, ParamRange, Progress,
+    PsoConfig, PsoResult, Speculation, Swarm, TuneError,
 };
 pub use request::{RangeRequest, TuneRequest, TuneSpec};
 pub use sim::SimEvaluator;

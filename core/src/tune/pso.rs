@@ -230,6 +230,82 @@ pub trait Evaluator {
     }
 }
 
+/// One closed-loop run asked of a [`BatchEvaluator`]: the answer wanted is
+/// [`Evaluator::evaluate_below`]`(params, bound)`.
+#[derive(Clone, Copy, Debug)]
+pub struct Job<'a> {
+    /// The particle (0..population); a host may use it to keep a particle
+    /// on one worker.
+    pub particle: usize,
+    /// Its position, in the order of the swarm's ranges.
+    pub params: &'a [f64],
+    /// Only a cost below this matters (+∞: the exact cost is needed).
+    pub bound: f64,
+}
+
+/// An evaluator that makes several runs at once (threads, several
+/// simulated stages), for [`Swarm::step_batched`] and [`run_batched`].
+///
+/// The swarm is asynchronous (a G_best improved by particle i is seen by
+/// particle i + 1 in the same iteration), yet its random draws do not depend
+/// on any cost, and particle i + 1's position depends on the others only
+/// through G_best. So the swarm speculates: it computes the next particles'
+/// positions as if G_best stayed, has them evaluated together, and takes the
+/// answers in particle order; when one improves G_best, each later particle's
+/// position is computed again, and its answer is kept only if that position
+/// has the same bits, else it is evaluated again. The result is then the
+/// sequential swarm's ([`run`]) bit for bit, *provided the answer to a job is
+/// a function of `params` and `bound` alone* (a simulated stage; never a real
+/// one, whose runs differ: give it [`OneAtATime`]).
+pub trait BatchEvaluator {
+    /// How many runs it makes at once (≥ 1): the swarm speculates that many
+    /// runs ahead.
+    fn width(&self) -> usize;
+
+    /// The answer to `evaluate_below(params, bound)` if it is known without
+    /// a run (an evaluator's memo), else None; the default knows nothing.
+    /// A known answer costs no run, so the swarm speculates past it.
+    fn known(&mut self, params: &[f64], bound: f64) -> Option<Result<f64, EvalError>> {
+        let _ = (params, bound);
+        None
+    }
+
+    /// Evaluates every job, `out` receiving one answer per job, in the jobs'
+    /// order (it arrives empty).
+    fn evaluate_batch(&mut self, jobs: &[Job<'_>], out: &mut Vec<Result<f64, EvalError>>);
+}
+
+/// A plain [`Evaluator`] as a [`BatchEvaluator`] of width 1, the jobs run one
+/// after the other: the batched swarm then runs exactly the sequential
+/// procedure (nothing speculated), whatever the evaluator.
+pub struct OneAtATime<'a>(pub &'a mut dyn Evaluator);
+
+impl BatchEvaluator for OneAtATime<'_> {
+    fn width(&self) -> usize {
+        1
+    }
+
+    fn evaluate_batch(&mut self, jobs: &[Job<'_>], out: &mut Vec<Result<f64, EvalError>>) {
+        for j in jobs {
+            out.push(self.0.evaluate_below(j.params, j.bound));
+        }
+    }
+}
+
+/// What the batched swarm's speculation cost ([`Swarm::speculation`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Speculation {
+    /// Calls of [`BatchEvaluator::evaluate_batch`].
+    pub batches: usize,
+    /// Runs asked of the batch evaluator.
+    pub runs: usize,
+    /// Of those, runs whose answer was thrown away: G_best changed before
+    /// the particle's turn and moved its position.
+    pub wasted: usize,
+    /// Answers the evaluator knew without a run ([`BatchEvaluator::known`]).
+    pub known: usize,
+}
+
 /// Why the swarm stopped without a result.
 #[derive(Clone, Debug, PartialEq)]
 pub enum TuneError {
@@ -321,6 +397,18 @@ pub struct Swarm {
     iteration: usize,
     initialised: bool,
     evaluations: usize,
+    /// J(k) of the current iteration (4.32).
+    j: f64,
+    /// R1, R2 of (4.30) of the current iteration: particle by particle,
+    /// dimension by dimension, R1 then R2 (the order of the draws).
+    draws: Vec<f64>,
+    /// Each particle's next velocity and position (steps 2b–2e), computed
+    /// before they are taken.
+    next_v: Vec<Vec<f64>>,
+    next_x: Vec<Vec<f64>>,
+    /// G_best's changes so far (the batched step's check of a speculation).
+    gbest_changes: usize,
+    speculation: Speculation,
 }
 
 impl Swarm {
@@ -372,6 +460,8 @@ impl Swarm {
             x.push(xi);
             v.push(vi);
         }
+        let (next_v, next_x) = (v.clone(), x.clone());
+        let draws = Vec::with_capacity(2 * cfg.population * d);
         Ok(Self {
             pbest: x.clone(),
             pbest_cost: alloc::vec![FAIL_COST; cfg.population],
@@ -387,6 +477,12 @@ impl Swarm {
             iteration: 0,
             initialised: false,
             evaluations: 0,
+            j: 0.0,
+            draws,
+            next_v,
+            next_x,
+            gbest_changes: 0,
+            speculation: Speculation::default(),
         })
     }
 
@@ -405,11 +501,11 @@ impl Swarm {
         self.initialised && self.iteration >= self.cfg.iterations
     }
 
-    /// One closed-loop run of particle i; only a cost below `bound` matters
-    /// (see [`Evaluator::evaluate_below`]).
-    fn cost(&mut self, eval: &mut dyn Evaluator, i: usize, bound: f64) -> Result<f64, TuneError> {
-        self.evaluations += 1;
-        match eval.evaluate_below(&self.x[i], bound) {
+    /// The cost the swarm takes from an evaluator's answer: a finite cost
+    /// (at most [`FAIL_COST`]), [`FAIL_COST`] for a refusal or a non-finite
+    /// figure; a fatal error ends the swarm.
+    fn score(answer: Result<f64, EvalError>) -> Result<f64, TuneError> {
+        match answer {
             Ok(c) if c.is_finite() => Ok(c.min(FAIL_COST)),
             Ok(_) | Err(EvalError::Refused(_)) => Ok(FAIL_COST),
             Err(EvalError::Fatal(m)) => Err(TuneError::Evaluator(m)),
@@ -432,20 +528,83 @@ impl Swarm {
         self.progress()
     }
 
+    /// Step 1b–1c for particle i, whose initial position cost `c`:
+    /// P_best,i = X_i with that cost, and G_best if it is the best so far.
+    fn take_initial(&mut self, i: usize, c: f64) {
+        self.evaluations += 1;
+        self.pbest_cost[i] = c;
+        if c < self.gbest_cost {
+            self.gbest_cost = c;
+            self.gbest.clone_from(&self.x[i]);
+            self.gbest_changes += 1;
+        }
+    }
+
     /// Step 1: evaluates every particle at its initial position (1c),
     /// P_best = X (1b) and G_best = the best of them.
     fn initialise(&mut self, eval: &mut dyn Evaluator) -> Result<Progress, TuneError> {
         for i in 0..self.x.len() {
             // P_best,i takes this cost whatever it is: the exact one is needed.
-            let c = self.cost(eval, i, f64::INFINITY)?;
-            self.pbest_cost[i] = c;
-            if c < self.gbest_cost {
-                self.gbest_cost = c;
-                self.gbest.clone_from(&self.x[i]);
-            }
+            let c = Self::score(eval.evaluate_below(&self.x[i], f64::INFINITY))?;
+            self.take_initial(i, c);
         }
         self.initialised = true;
         Ok(self.record())
+    }
+
+    /// The draws of one iteration of Step 2, in the order printed: J(k) =
+    /// 0.5 + rand (4.32), one per iteration k; then for each particle in
+    /// turn, for each dimension, R1 and R2 of (4.30) (diagonal: a fresh
+    /// draw per dimension). No draw depends on a cost.
+    fn draw_iteration(&mut self) {
+        self.j = 0.5 + self.rng.uniform();
+        self.draws.clear();
+        for _ in 0..2 * self.x.len() * self.ranges.len() {
+            self.draws.push(self.rng.uniform());
+        }
+    }
+
+    /// Steps 2b–2e of particle i against the G_best of now: its next
+    /// velocity and position, into `next_v[i]`, `next_x[i]`.
+    fn propose(&mut self, i: usize) {
+        let (c1, c2, j) = (self.cfg.c1, self.cfg.c2, self.j);
+        let dims = self.ranges.len();
+        for d in 0..dims {
+            let (lo, hi) = self.ranges[d].search();
+            let vmax = self.cfg.v_max_fraction * (hi - lo);
+            let r1 = self.draws[2 * (i * dims + d)];
+            let r2 = self.draws[2 * (i * dims + d) + 1];
+            let xi = self.x[i][d];
+            // 2b: velocity (4.30); 2c: restricted to [−v_max, v_max].
+            let vel = j * self.v[i][d]
+                + c1 * (self.pbest[i][d] - xi) * r1
+                + c2 * (self.gbest[d] - xi) * r2;
+            let vel = vel.clamp(-vmax, vmax);
+            self.next_v[i][d] = vel;
+            // 2d: position (4.31); 2e: kept inside the safe zone.
+            self.next_x[i][d] = (xi + vel).clamp(lo, hi);
+        }
+    }
+
+    /// Takes particle i's proposed velocity and position, then its cost
+    /// `c` (2f): 2g and 2h.
+    fn take(&mut self, i: usize, c: f64) {
+        core::mem::swap(&mut self.v[i], &mut self.next_v[i]);
+        core::mem::swap(&mut self.x[i], &mut self.next_x[i]);
+        self.evaluations += 1;
+        // 2g and 2h as printed update the bests when the new ITAE is
+        // ≥ the old one, and 2h says "personal best" for the global best
+        // (THESIS-NOTES): the text minimises the ITAE, so a best is
+        // replaced only by a strictly lower cost, and 2h updates G_best.
+        if c < self.pbest_cost[i] {
+            self.pbest_cost[i] = c;
+            self.pbest[i].clone_from(&self.x[i]);
+        }
+        if c < self.gbest_cost {
+            self.gbest_cost = c;
+            self.gbest.clone_from(&self.x[i]);
+            self.gbest_changes += 1;
+        }
     }
 
     /// The next stage of the procedure: the initial evaluation (Step 1) on
@@ -460,49 +619,157 @@ impl Swarm {
             return Ok(self.progress());
         }
         // 2a: G_best(k) = G_best(k−1) (it is kept in place).
-        // J(k) = 0.5 + rand (4.32): one draw per iteration k, as printed.
-        let j = 0.5 + self.rng.uniform();
-        let (c1, c2) = (self.cfg.c1, self.cfg.c2);
+        self.draw_iteration();
         // Each particle in turn runs steps 2b–2h, one closed-loop run each,
         // as on the real stage; a G_best improved by one particle is seen
         // by the particles after it in the same iteration.
         for i in 0..self.x.len() {
-            for d in 0..self.ranges.len() {
-                let (lo, hi) = self.ranges[d].search();
-                let vmax = self.cfg.v_max_fraction * (hi - lo);
-                // R1, R2 of (4.30): diagonal, a fresh draw per dimension.
-                let r1 = self.rng.uniform();
-                let r2 = self.rng.uniform();
-                let xi = self.x[i][d];
-                // 2b: velocity (4.30); 2c: restricted to [−v_max, v_max].
-                let vel = j * self.v[i][d]
-                    + c1 * (self.pbest[i][d] - xi) * r1
-                    + c2 * (self.gbest[d] - xi) * r2;
-                let vel = vel.clamp(-vmax, vmax);
-                self.v[i][d] = vel;
-                // 2d: position (4.31); 2e: kept inside the safe zone.
-                self.x[i][d] = (xi + vel).clamp(lo, hi);
-            }
+            self.propose(i);
             // 2f: one closed-loop run. A cost ≥ P_best,i's (≥ G_best's)
-            // changes nothing below, so the run may stop once it is known
-            // to reach it (the evaluator's choice).
-            let bound = self.pbest_cost[i];
-            let c = self.cost(eval, i, bound)?;
-            // 2g and 2h as printed update the bests when the new ITAE is
-            // ≥ the old one, and 2h says "personal best" for the global best
-            // (THESIS-NOTES): the text minimises the ITAE, so a best is
-            // replaced only by a strictly lower cost, and 2h updates G_best.
-            if c < self.pbest_cost[i] {
-                self.pbest_cost[i] = c;
-                self.pbest[i].clone_from(&self.x[i]);
+            // changes nothing, so the run may stop once it is known to
+            // reach it (the evaluator's choice).
+            let c = Self::score(eval.evaluate_below(&self.next_x[i], self.pbest_cost[i]))?;
+            self.take(i, c);
+        }
+        self.iteration += 1;
+        Ok(self.record())
+    }
+
+    /// [`Swarm::step`] with runs made several at once: the same procedure,
+    /// the same result bit for bit when the evaluator's answer is a function
+    /// of the job alone (see [`BatchEvaluator`]). An answer is taken in
+    /// particle order, so a fatal error ends the swarm at the particle the
+    /// sequential swarm ends at, and a refusal costs [`FAIL_COST`] there.
+    pub fn step_batched(&mut self, eval: &mut dyn BatchEvaluator) -> Result<Progress, TuneError> {
+        if !self.initialised {
+            return self.initialise_batched(eval);
+        }
+        if self.done() {
+            return Ok(self.progress());
+        }
+        self.draw_iteration();
+        let n = self.x.len();
+        let width = eval.width().max(1);
+        let mut answers: Vec<Option<Result<f64, EvalError>>> = (0..n).map(|_| None).collect();
+        let mut ran = alloc::vec![false; n];
+        let mut out = Vec::with_capacity(width);
+        let mut kept = Vec::with_capacity(self.ranges.len());
+        // Particles before `next` are taken.
+        let mut next = 0;
+        while next < n {
+            // Speculate: the next particles' positions with the G_best of
+            // now, until `width` of them need a run.
+            let changes = self.gbest_changes;
+            let (mut end, mut runs) = (next, 0);
+            while end < n && runs < width {
+                self.propose(end);
+                answers[end] = eval.known(&self.next_x[end], self.pbest_cost[end]);
+                ran[end] = answers[end].is_none();
+                if ran[end] {
+                    runs += 1;
+                } else {
+                    self.speculation.known += 1;
+                }
+                end += 1;
             }
-            if c < self.gbest_cost {
-                self.gbest_cost = c;
-                self.gbest.clone_from(&self.x[i]);
+            let jobs: Vec<Job<'_>> = (next..end)
+                .filter(|&p| ran[p])
+                .map(|p| Job {
+                    particle: p,
+                    params: &self.next_x[p],
+                    bound: self.pbest_cost[p],
+                })
+                .collect();
+            out.clear();
+            eval.evaluate_batch(&jobs, &mut out);
+            self.speculation.batches += 1;
+            self.speculation.runs += jobs.len();
+            let asked = jobs.len();
+            drop(jobs);
+            if out.len() != asked {
+                return Err(TuneError::Evaluator(format!(
+                    "the batch evaluator gave {} answers for {asked} runs",
+                    out.len()
+                )));
+            }
+            let mut answered = out.drain(..);
+            for p in next..end {
+                if ran[p] {
+                    answers[p] = answered.next();
+                }
+            }
+            // Take the answers in particle order.
+            while next < end {
+                let p = next;
+                if self.gbest_changes != changes {
+                    // G_best moved since p's position was computed: compute
+                    // it again; the answer stands only for the same bits.
+                    kept.clone_from(&self.next_x[p]);
+                    self.propose(p);
+                    let same = kept
+                        .iter()
+                        .zip(&self.next_x[p])
+                        .all(|(a, b)| a.to_bits() == b.to_bits());
+                    if !same {
+                        self.speculation.wasted += (p..end).filter(|&q| ran[q]).count();
+                        break;
+                    }
+                }
+                let answer = answers[p].take().unwrap_or(Ok(FAIL_COST));
+                let c = Self::score(answer)?;
+                self.take(p, c);
+                next += 1;
             }
         }
         self.iteration += 1;
         Ok(self.record())
+    }
+
+    /// Step 1 with runs made several at once: every initial position is
+    /// known before any run, so all are asked in one batch.
+    fn initialise_batched(&mut self, eval: &mut dyn BatchEvaluator) -> Result<Progress, TuneError> {
+        let n = self.x.len();
+        let mut answers: Vec<Option<Result<f64, EvalError>>> = (0..n)
+            .map(|i| eval.known(&self.x[i], f64::INFINITY))
+            .collect();
+        let jobs: Vec<Job<'_>> = (0..n)
+            .filter(|&i| answers[i].is_none())
+            .map(|i| Job {
+                particle: i,
+                params: &self.x[i],
+                bound: f64::INFINITY,
+            })
+            .collect();
+        self.speculation.known += n - jobs.len();
+        let mut out = Vec::with_capacity(jobs.len());
+        if !jobs.is_empty() {
+            eval.evaluate_batch(&jobs, &mut out);
+            self.speculation.batches += 1;
+            self.speculation.runs += jobs.len();
+        }
+        let asked = jobs.len();
+        drop(jobs);
+        if out.len() != asked {
+            return Err(TuneError::Evaluator(format!(
+                "the batch evaluator gave {} answers for {asked} runs",
+                out.len()
+            )));
+        }
+        let mut answered = out.into_iter();
+        for a in answers.iter_mut().filter(|a| a.is_none()) {
+            *a = answered.next();
+        }
+        for (i, a) in answers.into_iter().enumerate() {
+            let c = Self::score(a.unwrap_or(Ok(FAIL_COST)))?;
+            self.take_initial(i, c);
+        }
+        self.initialised = true;
+        Ok(self.record())
+    }
+
+    /// What speculation cost so far (batched steps only).
+    pub fn speculation(&self) -> Speculation {
+        self.speculation
     }
 
     /// The result so far (Step 3: G_best).
@@ -530,8 +797,32 @@ pub fn run(
     progress: &mut dyn FnMut(&Progress) -> Flow,
 ) -> Result<PsoResult, TuneError> {
     let mut swarm = Swarm::new(ranges, cfg, start)?;
+    drive(&mut swarm, &mut |s| s.step(eval), progress)
+}
+
+/// [`run`] with runs made several at once ([`Swarm::step_batched`]): the
+/// same result, bit for bit, for an evaluator whose answer is a function of
+/// the job alone. Also returns what speculation cost.
+pub fn run_batched(
+    ranges: Vec<ParamRange>,
+    cfg: PsoConfig,
+    start: Option<&[f64]>,
+    eval: &mut dyn BatchEvaluator,
+    progress: &mut dyn FnMut(&Progress) -> Flow,
+) -> Result<(PsoResult, Speculation), TuneError> {
+    let mut swarm = Swarm::new(ranges, cfg, start)?;
+    let r = drive(&mut swarm, &mut |s| s.step_batched(eval), progress)?;
+    Ok((r, swarm.speculation()))
+}
+
+/// Steps the swarm to the end or until `progress` stops it.
+fn drive(
+    swarm: &mut Swarm,
+    step: &mut dyn FnMut(&mut Swarm) -> Result<Progress, TuneError>,
+    progress: &mut dyn FnMut(&Progress) -> Flow,
+) -> Result<PsoResult, TuneError> {
     loop {
-        let p = swarm.step(eval)?;
+        let p = step(swarm)?;
         if progress(&p) == Flow::Stop {
             return Ok(swarm.result(!swarm.done()));
         }
@@ -763,6 +1054,213 @@ mod tests {
         )
         .unwrap();
         assert_eq!(r.best_cost, 0.0);
+    }
+
+    /// A pure evaluator: a bowl with its minimum at (0.3, 1.2, 5.5), a
+    /// refused slab (0.5 < a < 0.6), a fatal pocket around `fatal_at` (if
+    /// any), and an early stop: a cost at or above the bound is answered as
+    /// a value between the bound and the cost, as a stopped run would.
+    #[derive(Clone)]
+    struct Pure {
+        fatal_at: Option<f64>,
+    }
+
+    impl Evaluator for Pure {
+        fn evaluate(&mut self, p: &[f64]) -> Result<f64, EvalError> {
+            self.evaluate_below(p, f64::INFINITY)
+        }
+        fn evaluate_below(&mut self, p: &[f64], bound: f64) -> Result<f64, EvalError> {
+            if let Some(f) = self.fatal_at
+                && (p[0] - f).abs() < 0.05
+            {
+                return Err(EvalError::Fatal(format!("lost at {}", p[0])));
+            }
+            if p[0] > 0.5 && p[0] < 0.6 {
+                return Err(EvalError::Refused("slab".into()));
+            }
+            let at = [0.3, 1.2, 5.5];
+            let c: f64 = p.iter().zip(at).map(|(a, b)| (a - b) * (a - b)).sum();
+            Ok(if c >= bound {
+                bound + 0.5 * (c - bound)
+            } else {
+                c
+            })
+        }
+    }
+
+    /// [`Pure`] as a batch of `width` runs at once, optionally knowing every
+    /// position it answered before (a memo); it records every job.
+    struct PureBatch {
+        eval: Pure,
+        width: usize,
+        memo: Option<crate::tune::CostMemo>,
+        jobs: usize,
+    }
+
+    impl BatchEvaluator for PureBatch {
+        fn width(&self) -> usize {
+            self.width
+        }
+        fn known(&mut self, params: &[f64], bound: f64) -> Option<Result<f64, EvalError>> {
+            self.memo.as_mut()?.lookup(params, bound).map(|(a, _)| a)
+        }
+        fn evaluate_batch(&mut self, jobs: &[Job<'_>], out: &mut Vec<Result<f64, EvalError>>) {
+            // Answered last to first: the order of the answers' making must not matter.
+            let mut answers: Vec<_> = jobs
+                .iter()
+                .rev()
+                .map(|j| self.eval.clone().evaluate_below(j.params, j.bound))
+                .collect();
+            answers.reverse();
+            for (j, a) in jobs.iter().zip(&answers) {
+                if let Some(m) = self.memo.as_mut() {
+                    m.answer(j.params, j.bound, a, ());
+                }
+            }
+            self.jobs += jobs.len();
+            out.extend(answers);
+        }
+    }
+
+    /// The batched swarm gives the sequential swarm's result bit for bit
+    /// (history, positions, evaluations; the same error where it fails), for
+    /// many seeds, populations and widths, with and without a memo; G_best
+    /// improvements do throw speculation away, and a memo does save runs.
+    #[test]
+    fn batched_is_sequential() {
+        let mut wasted = 0;
+        let mut known = 0;
+        let mut failed = 0;
+        for seed in 0..12 {
+            for population in [1, 3, 7, 15] {
+                for width in [1, 2, 3, 5, 16] {
+                    for memo in [false, true] {
+                        for fatal_at in [None, Some(-0.9)] {
+                            let cfg = PsoConfig {
+                                population,
+                                iterations: 8,
+                                seed,
+                                ..PsoConfig::default()
+                            };
+                            let mut seq_eval = Pure { fatal_at };
+                            let mut seen = Vec::new();
+                            let seq = run(box3(), cfg.clone(), None, &mut seq_eval, &mut |p| {
+                                seen.push(p.clone());
+                                Flow::Continue
+                            });
+                            let mut b = PureBatch {
+                                eval: Pure { fatal_at },
+                                width,
+                                memo: memo.then(crate::tune::CostMemo::new),
+                                jobs: 0,
+                            };
+                            let mut seen_b = Vec::new();
+                            let bat = run_batched(box3(), cfg, None, &mut b, &mut |p| {
+                                seen_b.push(p.clone());
+                                Flow::Continue
+                            });
+                            let ctx = (seed, population, width, memo, fatal_at);
+                            assert_eq!(seen, seen_b, "{ctx:?}");
+                            match (seq, bat) {
+                                (Ok(s), Ok((r, spec))) => {
+                                    assert_eq!(s, r, "{ctx:?}");
+                                    for (a, b) in s.history.iter().zip(&r.history) {
+                                        assert_eq!(a.to_bits(), b.to_bits());
+                                    }
+                                    assert_eq!(spec.runs, b.jobs);
+                                    if !memo {
+                                        // Each evaluation taken is a run not thrown away.
+                                        assert_eq!(
+                                            spec.runs - spec.wasted,
+                                            r.evaluations,
+                                            "{ctx:?}"
+                                        );
+                                    }
+                                    assert!(
+                                        spec.runs - spec.wasted + spec.known >= r.evaluations,
+                                        "{ctx:?} {spec:?}"
+                                    );
+                                    if width == 1 && !memo {
+                                        assert_eq!(spec.wasted, 0);
+                                        assert_eq!(spec.runs, r.evaluations);
+                                    }
+                                    wasted += spec.wasted;
+                                    known += spec.known;
+                                }
+                                (Err(e), Err(f)) => {
+                                    assert_eq!(e, f, "{ctx:?}");
+                                    failed += 1;
+                                }
+                                (s, b) => panic!("{ctx:?}: {s:?} vs {b:?}"),
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(wasted > 0, "no speculation was ever undone");
+        assert!(known > 0, "the memo never answered");
+        assert!(failed > 0, "the fatal pocket was never reached");
+    }
+
+    /// A stop from the callback ends the batched swarm where it ends the
+    /// sequential one, with the same result.
+    #[test]
+    fn batched_callback_stops() {
+        let stop_at = |p: &Progress| {
+            if p.iteration == 3 {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
+        };
+        let cfg = PsoConfig {
+            population: 9,
+            ..PsoConfig::default()
+        };
+        let s = run(
+            box3(),
+            cfg.clone(),
+            None,
+            &mut Pure { fatal_at: None },
+            &mut |p| stop_at(p),
+        )
+        .unwrap();
+        let mut b = PureBatch {
+            eval: Pure { fatal_at: None },
+            width: 2,
+            memo: None,
+            jobs: 0,
+        };
+        let (r, _) = run_batched(box3(), cfg, None, &mut b, &mut |p| stop_at(p)).unwrap();
+        assert!(r.stopped);
+        assert_eq!(r.history.len(), 4);
+        assert_eq!(s, r);
+    }
+
+    /// Through [`OneAtATime`] any evaluator, even one whose answers depend
+    /// on its history, runs the sequential procedure: the same calls in the
+    /// same order.
+    #[test]
+    fn one_at_a_time_is_sequential() {
+        struct Drifting(Vec<Vec<f64>>);
+        impl Evaluator for Drifting {
+            fn evaluate(&mut self, p: &[f64]) -> Result<f64, EvalError> {
+                self.0.push(p.to_vec());
+                Ok(p[0] * p[0] + 1e-3 * self.0.len() as f64)
+            }
+        }
+        let cfg = PsoConfig::default();
+        let mut a = Drifting(Vec::new());
+        let s = run(box3(), cfg.clone(), None, &mut a, &mut |_| Flow::Continue).unwrap();
+        let mut b = Drifting(Vec::new());
+        let (r, spec) = run_batched(box3(), cfg, None, &mut OneAtATime(&mut b), &mut |_| {
+            Flow::Continue
+        })
+        .unwrap();
+        assert_eq!(s, r);
+        assert_eq!(a.0, b.0);
+        assert_eq!(spec.wasted, 0);
     }
 
     /// Bad settings are refused with the setting's name.
