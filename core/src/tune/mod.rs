@@ -8,12 +8,16 @@
 //!   its simulated stage per particle.
 //! - [`tune`] / [`tune_with`]: an experiment file in, a tuned experiment file
 //!   out, with the cost history (what `hw-bridge tune` and the lab call).
+//! - [`tune_threads`] / [`with_threads`] (`std`): the same tuning with the
+//!   runs on several threads, the result bit for bit the sequential one
+//!   ([`BatchEvaluator`], [`Swarm::step_batched`]).
 //! - [`design`]: pole choice for the pseudo MPC.
 //! - [`autotune`]: plug and run, identification then tuning (Sec. 5.2 (e)).
 //!
 //! Inside, one file per concern: `objective` (the cost), `space` (which
 //! parameters a swarm searches, over which ranges), `request` (what a host
-//! asks for), `sim` (the simulated evaluator) and `apply` (a particle's
+//! asks for), `sim` (the simulated evaluator), `memo` (costs already
+//! known), `threads` (the runs on threads) and `apply` (a particle's
 //! values written into a file); their items are re-exported here.
 
 use alloc::format;
@@ -36,6 +40,8 @@ pub mod pso;
 mod request;
 mod sim;
 mod space;
+#[cfg(feature = "std")]
+mod threads;
 
 pub use apply::apply;
 pub use memo::CostMemo;
@@ -50,6 +56,8 @@ pub use space::{
     FOPID_SAFE_ZONE, PPF_DSMC_RANGES, PSEUDO_MPC_DESIGN, PSEUDO_MPC_DESIGN_RANGES, check_ranges,
     default_ranges, param_spec, range_for, tunable,
 };
+#[cfg(feature = "std")]
+pub use threads::{available_threads, tune_threads, with_threads};
 
 use apply::values_table;
 
@@ -112,6 +120,22 @@ pub fn tune_with(
     eval: &mut dyn Evaluator,
     progress: &mut dyn FnMut(&Progress) -> Flow,
 ) -> Result<Tuned, TuneError> {
+    tune_by(file, spec, &mut |ranges, cfg, start| {
+        pso::run(ranges, cfg, start, eval, progress)
+    })
+}
+
+/// The swarm `run` (sequential or batched) given its ranges, settings and
+/// start, as [`tune_with`] asks for them.
+type SwarmRun<'a> =
+    dyn FnMut(Vec<ParamRange>, PsoConfig, Option<&[f64]>) -> Result<PsoResult, TuneError> + 'a;
+
+/// [`tune_with`] around any way of running the swarm.
+fn tune_by(
+    file: &ExperimentFile,
+    spec: &TuneSpec,
+    run: &mut SwarmRun<'_>,
+) -> Result<Tuned, TuneError> {
     let info = law_of(file)?;
     check_ranges(info, &spec.ranges)?;
     let start: Option<Vec<f64>> = spec.start_from_file.then(|| {
@@ -131,13 +155,7 @@ pub fn tune_with(
             })
             .collect()
     });
-    let result = pso::run(
-        spec.ranges.clone(),
-        spec.pso.clone(),
-        start.as_deref(),
-        eval,
-        progress,
-    )?;
+    let result = run(spec.ranges.clone(), spec.pso.clone(), start.as_deref())?;
     let tuned = apply(file, &spec.ranges, &result.best)?;
     if result.best_cost >= FAIL_COST {
         // Nothing ran: say why, through the validation of the best position.
