@@ -31,6 +31,12 @@
 //! the tuned run's metrics, and the tuned experiment file as a JSON object
 //! (`file`) and as TOML text (`toml`); `--out FILE` writes the TOML.
 //! Progress goes to stderr, one line an iteration.
+//!
+//! On the simulated stage the runs go on `--threads` threads (default: the
+//! machine's parallelism): core's `tune_threads`, whose speculative schedule
+//! gives the one-thread result bit for bit; a line on stderr says how many
+//! runs speculation threw away. A real stage is one stage: one particle at
+//! a time.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -91,6 +97,11 @@ pub struct TuneArgs {
     /// `serial:PATH` (a DAQ microcontroller, or `emulate-stage`).
     #[arg(long, value_name = "sim | serial:PATH", default_value = "sim", value_parser = parse_backend)]
     pub backend: BackendSpec,
+    /// Threads for the simulated stage's runs (default: the machine's
+    /// parallelism, at most the population). The result is the same for
+    /// any number, bit for bit. A real stage runs one particle at a time.
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
 }
 
 /// A searched range as printed.
@@ -268,9 +279,36 @@ pub fn tune_sim(
     progress: &mut dyn FnMut(&Progress) -> Flow,
 ) -> Result<TuneReport, BridgeError> {
     let (spec, pso) = setup(args, file)?;
-    let tuned = tune::tune(file, &spec, progress).map_err(tune_error)?;
+    let threads = sim_threads(args.threads, pso.population)?;
+    let (tuned, spec_cost) =
+        tune::tune_threads(file, &spec, threads, progress).map_err(tune_error)?;
+    if threads > 1 {
+        eprintln!(
+            "hw-bridge: tune: {threads} threads: {} runs for {} evaluations ({} thrown away by speculation, {} positions known from earlier runs)",
+            spec_cost.runs, tuned.pso.evaluations, spec_cost.wasted, spec_cost.known
+        );
+    }
     let out = runner::run(&Experiment::new(tuned.file.clone())?)?;
     report(tuned, &pso, out.summary)
+}
+
+/// The threads of a simulated tuning: `--threads`, else the machine's
+/// parallelism; never more than the particles.
+fn sim_threads(asked: Option<usize>, population: usize) -> Result<usize, BridgeError> {
+    let n = match asked {
+        Some(0) => {
+            return Err(ConfigError::OutOfRange {
+                path: "--threads".into(),
+                value: 0.0,
+                range: "1 or more".into(),
+                equation: "",
+            }
+            .into());
+        }
+        Some(n) => n,
+        None => tune::available_threads(),
+    };
+    Ok(n.min(population).max(1))
 }
 
 /// `hw-bridge tune --backend serial:PATH`.
@@ -280,6 +318,13 @@ fn tune_serial(
     path: &Path,
 ) -> Result<TuneReport, BridgeError> {
     let (spec, pso) = setup(args, file)?;
+    if args.threads.is_some_and(|n| n > 1) {
+        return Err(ConfigError::invalid(
+            "--threads",
+            "a real stage runs one particle at a time: --threads is for the simulated stage",
+        )
+        .into());
+    }
     let objective = spec.objective;
     let link: SharedLink = std::sync::Arc::new(std::sync::Mutex::new(
         SerialLink::open(path)

@@ -189,6 +189,33 @@ fn tune_refusals() {
     assert!(l.contains("--objective"), "{l}");
     let l = refused(&["tune", p, "--population", "0"]);
     assert!(l.contains("--population"), "{l}");
+    let l = refused(&["tune", p, "--threads", "0"]);
+    assert!(l.contains("--threads"), "{l}");
+}
+
+/// `tune --threads`: the runs on one thread or on three give the same
+/// report, bit for bit (the speculative schedule of core's tune_threads).
+#[test]
+fn tune_threads_same_result() {
+    let f = file("pid.toml", PID_NOMINAL);
+    let p = f.to_str().unwrap();
+    let args = |t: &'static str| {
+        [
+            "tune",
+            p,
+            "--json",
+            "--population",
+            "6",
+            "--iterations",
+            "4",
+            "--threads",
+            t,
+        ]
+    };
+    let one = json(&args("1"));
+    let three = json(&args("3"));
+    assert_eq!(one, three);
+    assert_eq!(one["evaluations"], 30);
 }
 
 /// `analyze --json` for the PID: a stable loop of 4 poles, W_c(1) = 1, a
