@@ -191,6 +191,9 @@ pub fn tune_args(r: &mut Rng, file: &ExperimentFile) -> TuneArgs {
         population: *r.pick(&[1, 2, 3, 0]),
         iterations: *r.pick(&[1, 2, 1, 0]),
         objective: r.pick(&["itae", "rmste", "maxte", "x"]).to_string(),
+        // One thread or two (the same result), without a draw: the cases'
+        // random stream stays as it was.
+        threads: Some(1 + params.len() % 2),
         params,
         seed: r.below(1000) as u64,
         c1: *r.pick(&[1.5, 1.5, 1.5, -1.0, f64::NAN]),
