@@ -10,7 +10,11 @@
 //! Two ways to drive it: [`run`] does everything and reports each iteration
 //! through a callback that may stop it; [`Swarm`] exposes the same procedure
 //! one iteration at a time (for a host that wants to yield between
-//! iterations, such as a Web Worker).
+//! iterations, such as a Web Worker). [`run_batched`] and
+//! [`Swarm::step_batched`] are the same procedure with several runs at once
+//! ([`BatchEvaluator`]: speculation, exact for an evaluator whose answer
+//! depends on the particle alone); the threads are the host's (`std`:
+//! `tune::with_threads`).
 
 use alloc::format;
 use alloc::string::{String, ToString};
