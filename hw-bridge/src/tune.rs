@@ -134,7 +134,7 @@ pub struct TuneReport {
     pub best_cost: f64,
     /// The global best cost after the initial evaluation and after each iteration.
     pub history: Vec<f64>,
-    /// Closed-loop runs made.
+    /// Particle evaluations (a position run before is answered from memory).
     pub evaluations: usize,
     /// True when the swarm was stopped early.
     pub stopped: bool,

@@ -374,7 +374,8 @@ pub struct PsoResult {
     pub history: Vec<f64>,
     /// The global best position at the same moments.
     pub best_history: Vec<Vec<f64>>,
-    /// Closed-loop runs made.
+    /// Particle evaluations (closed-loop runs asked of the evaluator; a
+    /// simulated one answers a position it ran before from its memo).
     pub evaluations: usize,
     /// True when the callback stopped the swarm early.
     pub stopped: bool,
