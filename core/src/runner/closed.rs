@@ -155,6 +155,8 @@ struct Running<'a> {
     preview: &'a mut Preview,
     k: &'a mut usize,
     n: usize,
+    /// The sample before which to stop (≤ n).
+    until: usize,
     run_rows: &'a mut usize,
     state: &'a mut State,
     law: &'static LawInfo,
@@ -162,11 +164,11 @@ struct Running<'a> {
 }
 
 impl Running<'_> {
-    /// Running samples on `stage` to the end, each row to `f`; the miss
-    /// that stopped them, if one did (nothing of that sample ran).
+    /// Running samples on `stage` to the end (or to `until`), each row to
+    /// `f`; the miss that stopped them, if one did (nothing of that sample ran).
     #[inline(always)]
     fn run<S: Stage + ?Sized>(&mut self, stage: &mut S, f: &mut impl Sink) -> Option<Miss> {
-        while *self.k < self.n {
+        while *self.k < self.until {
             let k = *self.k;
             match running_sample(stage, self.ctrl, self.guard, self.preview, k) {
                 Ok((y_d0, y, u)) => {
@@ -784,6 +786,14 @@ impl ClosedLoop {
     /// Any other stage runs no sample here. Never allocates (unless `f` does).
     #[inline(always)]
     pub fn run_running(&mut self, f: &mut impl Sink) {
+        self.run_running_until(usize::MAX, f);
+    }
+
+    /// [`ClosedLoop::run_running`] that also stops before sample `until`
+    /// (the tuner's evaluator checks its bound every few samples): the same
+    /// rows, and the loop left as `step` would leave it at that sample.
+    #[inline(always)]
+    pub fn run_running_until(&mut self, until: usize, f: &mut impl Sink) {
         if self.state != State::Running || self.pending.is_some() {
             return;
         }
@@ -806,6 +816,7 @@ impl ClosedLoop {
             preview,
             k,
             n: *n,
+            until: until.min(*n),
             run_rows,
             state,
             law,

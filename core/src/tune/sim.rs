@@ -10,7 +10,7 @@ use crate::error::ConfigError;
 use crate::experiment::Experiment;
 use crate::metrics::Metrics;
 use crate::reference::ReferenceConfig;
-use crate::runner::{ClosedLoop, Sink, StreamMetrics};
+use crate::runner::{ClosedLoop, Phase, Row, Sink, StreamMetrics};
 use crate::safety::TripReason;
 use crate::stage::StageError;
 
@@ -167,22 +167,36 @@ impl SimEvaluator {
         // many steady-state samples the whole run has (RMSTE's bound).
         let mut sum_e2_ss = 0.0;
         let n_ss = exp.samples().saturating_sub(exp.k_ss());
+        let mut sink = CostSink {
+            m: &mut m,
+            sum_e2_ss: &mut sum_e2_ss,
+            k_ss: if sum_e2 { exp.k_ss() } else { usize::MAX },
+        };
         loop {
-            if let Some(row) = cl.step() {
-                if sum_e2 && row.k >= exp.k_ss() && row.phase == crate::runner::Phase::Run {
-                    sum_e2_ss += row.e * row.e;
-                }
-                m.push(&row);
+            // The plain running samples up to the next bound check in one
+            // go, the stage called by its type ([`ClosedLoop::run_running`]);
+            // anything else (a trip's ramp, the end) one `step` at a time.
+            let k0 = cl.k();
+            let until = if check {
+                (k0 / BOUND_CHECK_EVERY + 1) * BOUND_CHECK_EVERY
+            } else {
+                usize::MAX
+            };
+            cl.run_running_until(until, &mut sink);
+            if cl.k() == k0
+                && let Some(row) = cl.step()
+            {
+                sink.push(&row);
             }
             if cl.finished() {
                 break;
             }
             if check && cl.k() % BOUND_CHECK_EVERY == 0 && cl.trip_info().is_none() {
-                let so_far = m.metrics();
+                let so_far = sink.m.metrics();
                 let reached = match self.objective {
                     Objective::Itae => so_far.itae,
                     Objective::Maxte => so_far.maxte_ss_um,
-                    Objective::Rmste if n_ss > 0 => libm::sqrt(sum_e2_ss / n_ss as f64),
+                    Objective::Rmste if n_ss > 0 => libm::sqrt(*sink.sum_e2_ss / n_ss as f64),
                     Objective::Rmste => 0.0,
                 };
                 if reached >= bound {
@@ -207,6 +221,24 @@ impl SimEvaluator {
         let metrics = m.metrics();
         self.last = Some(metrics);
         Ok(self.objective.cost(&metrics))
+    }
+}
+
+/// Where a particle's rows go: the metrics, and Σe² over the steady
+/// state's run rows for RMSTE's bound (from `k_ss`; `usize::MAX`: not summed).
+struct CostSink<'a> {
+    m: &'a mut StreamMetrics,
+    sum_e2_ss: &'a mut f64,
+    k_ss: usize,
+}
+
+impl Sink for CostSink<'_> {
+    #[inline(always)]
+    fn push(&mut self, row: &Row<'_>) {
+        if row.k >= self.k_ss && row.phase == Phase::Run {
+            *self.sum_e2_ss += row.e * row.e;
+        }
+        self.m.push(row);
     }
 }
 
