@@ -523,6 +523,57 @@ mod tests {
         }
     }
 
+    /// `run_running_until` in chunks (as the tuner's evaluator runs up to
+    /// each bound check), with one `step` where it runs nothing, gives the
+    /// rows of one `step` at a time, bit for bit, and stops before `until`.
+    #[test]
+    fn run_running_until_is_step_by_step() {
+        type Bits = (usize, Phase, u64, u64, u64, u64);
+        struct Rows(Vec<Bits>);
+        impl Sink for Rows {
+            fn push(&mut self, r: &Row<'_>) {
+                let b = |x: f64| x.to_bits();
+                self.0
+                    .push((r.k, r.phase, b(r.y_d), b(r.y), b(r.u), b(r.e)));
+            }
+        }
+        let mut exps = several();
+        let mut f = exps[0].file().clone();
+        f.stage.disturbance.push(crate::stage::DisturbanceConfig {
+            kind: crate::stage::DisturbanceKind::Step,
+            at_s: 0.1,
+            amplitude_um: 50.0,
+            duration_s: 0.01,
+            frequency_hz: 1.0,
+        });
+        exps.push(Experiment::new(f).unwrap());
+        for (i, e) in exps.iter().enumerate() {
+            let mut a = ClosedLoop::new_sim(e).unwrap();
+            let mut rows_a = Rows(Vec::new());
+            while !a.finished() {
+                if let Some(r) = a.step() {
+                    rows_a.push(&r);
+                }
+            }
+            let mut b = ClosedLoop::new_sim(e).unwrap();
+            let mut rows_b = Rows(Vec::new());
+            while !b.finished() {
+                let k0 = b.k();
+                let until = (k0 / 7 + 1) * 7;
+                b.run_running_until(until, &mut rows_b);
+                assert!(b.k() <= until.max(k0 + 1), "{i}: ran past {until}");
+                if b.k() == k0
+                    && let Some(r) = b.step()
+                {
+                    rows_b.push(&r);
+                }
+            }
+            assert_eq!(rows_a.0, rows_b.0, "{i}");
+            assert_eq!(a.trip_info().is_some(), i == exps.len() - 1, "{i}");
+            assert_eq!(b.trip_info().is_some(), i == exps.len() - 1, "{i}");
+        }
+    }
+
     /// The streaming metrics equal the batch functions over the trace's
     /// columns, bit for bit, on several experiments (step figures included).
     #[test]
