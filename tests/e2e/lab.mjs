@@ -320,6 +320,26 @@ try {
   await page.waitForFunction(() => /^Cancelled/.test(document.querySelector("#pso-status").textContent), null, { timeout: 10000 });
   step(`PSO cancel: ${await page.textContent("#pso-status")}`);
   await page.fill("#pso-iter", "15");
+  // The PSO bench's case in the worker (PID on the default 2 s sine, 15 × 15,
+  // seed 1, ITAE: `cargo bench -p piezolab-core --bench pso`'s
+  // pid_sine_ps1h80 on one thread), timed from the request to the result:
+  // reported, never asserted.
+  const pso = await page.evaluate(async () => {
+    const { core } = await import("./js/engine.js");
+    const text = core.defaultExperiment();
+    const options = { population: 15, iterations: 15, objective: "itae", seed: 1 };
+    const times = [];
+    let r = null;
+    for (let i = 0; i < 3; i++) {
+      const t0 = performance.now();
+      r = await window.piezolab.engine.call("tune", { text, options });
+      times.push(performance.now() - t0);
+    }
+    return { times, evaluations: r.pso.evaluations, best_cost: r.best_cost };
+  });
+  figures.wasm_pso_15x15_ms_min = Math.min(...pso.times);
+  assert.equal(pso.evaluations, 240, "the worker's swarm made 15 × 16 runs");
+  step(`PSO 15 × 15 on the 2 s run in the worker: best of 3 ${figures.wasm_pso_15x15_ms_min.toFixed(1)} ms (${pso.times.map((t) => t.toFixed(0)).join(", ")} ms), ITAE ${pso.best_cost.toPrecision(6)}`);
 
   // Identification of the panels' stage, and the analysis tab.
   await page.click("#tabbtn-identify");

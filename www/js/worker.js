@@ -69,7 +69,18 @@ function buffers(cols) {
   return out;
 }
 
-const yieldNow = () => new Promise((r) => setTimeout(r, 0));
+// A task boundary, so that a cancel posted by the page is seen. Not
+// setTimeout(0): nested timers wait at least 4 ms from the fifth on, which
+// was half of a 15-iteration swarm's time in the worker (issue 11). A
+// message to the worker's own channel is a task of its own without a wait.
+const selfChannel = new MessageChannel();
+const resumes = [];
+selfChannel.port1.onmessage = () => resumes.shift()?.();
+const yieldNow = () =>
+  new Promise((r) => {
+    resumes.push(r);
+    selfChannel.port2.postMessage(null);
+  });
 
 const ops = {
   // An instant run: summary, every column, wall time of the core's run.
