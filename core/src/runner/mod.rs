@@ -481,12 +481,9 @@ mod tests {
         ]
     }
 
-    /// `run_to_end` (the running samples with the stage called by its type)
-    /// gives the rows, summary and digest of one `step` at a time, on both
-    /// simulated stages, and on a run that trips on the travel (a 50 µm
-    /// force on ps1h80) and ramps; `run_to_end_with` hands `extra` every row.
-    #[test]
-    fn run_to_end_is_step_by_step() {
+    /// [`several`] and, last, a run that trips on the travel (a 50 µm force
+    /// on ps1h80) and ramps.
+    fn several_and_a_trip() -> Vec<Experiment> {
         let mut exps = several();
         let mut f = exps[0].file().clone();
         f.stage.disturbance.push(crate::stage::DisturbanceConfig {
@@ -497,6 +494,16 @@ mod tests {
             frequency_hz: 1.0,
         });
         exps.push(Experiment::new(f).unwrap());
+        exps
+    }
+
+    /// `run_to_end` (the running samples with the stage called by its type)
+    /// gives the rows, summary and digest of one `step` at a time, on both
+    /// simulated stages, and on a run that trips on the travel (a 50 µm
+    /// force on ps1h80) and ramps; `run_to_end_with` hands `extra` every row.
+    #[test]
+    fn run_to_end_is_step_by_step() {
+        let exps = several_and_a_trip();
         for (i, e) in exps.iter().enumerate() {
             let mut a = Loop::new(e).unwrap();
             a.run_to_end();
@@ -537,16 +544,7 @@ mod tests {
                     .push((r.k, r.phase, b(r.y_d), b(r.y), b(r.u), b(r.e)));
             }
         }
-        let mut exps = several();
-        let mut f = exps[0].file().clone();
-        f.stage.disturbance.push(crate::stage::DisturbanceConfig {
-            kind: crate::stage::DisturbanceKind::Step,
-            at_s: 0.1,
-            amplitude_um: 50.0,
-            duration_s: 0.01,
-            frequency_hz: 1.0,
-        });
-        exps.push(Experiment::new(f).unwrap());
+        let exps = several_and_a_trip();
         for (i, e) in exps.iter().enumerate() {
             let mut a = ClosedLoop::new_sim(e).unwrap();
             let mut rows_a = Rows(Vec::new());

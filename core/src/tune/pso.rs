@@ -296,6 +296,29 @@ impl BatchEvaluator for OneAtATime<'_> {
     }
 }
 
+/// Asks `eval` for the runs `jobs` (no call for none), counted in `counts`;
+/// an evaluator that does not answer each job once ends the swarm.
+fn ask(
+    eval: &mut dyn BatchEvaluator,
+    jobs: &[Job<'_>],
+    out: &mut Vec<Result<f64, EvalError>>,
+    counts: &mut Speculation,
+) -> Result<(), TuneError> {
+    if !jobs.is_empty() {
+        eval.evaluate_batch(jobs, out);
+        counts.batches += 1;
+        counts.runs += jobs.len();
+    }
+    if out.len() != jobs.len() {
+        return Err(TuneError::Evaluator(format!(
+            "the batch evaluator gave {} answers for {} runs",
+            out.len(),
+            jobs.len()
+        )));
+    }
+    Ok(())
+}
+
 /// What the batched swarm's speculation cost ([`Swarm::speculation`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct Speculation {
@@ -686,17 +709,8 @@ impl Swarm {
                 })
                 .collect();
             out.clear();
-            eval.evaluate_batch(&jobs, &mut out);
-            self.speculation.batches += 1;
-            self.speculation.runs += jobs.len();
-            let asked = jobs.len();
+            ask(eval, &jobs, &mut out, &mut self.speculation)?;
             drop(jobs);
-            if out.len() != asked {
-                return Err(TuneError::Evaluator(format!(
-                    "the batch evaluator gave {} answers for {asked} runs",
-                    out.len()
-                )));
-            }
             let mut answered = out.drain(..);
             for p in next..end {
                 if ran[p] {
@@ -747,19 +761,8 @@ impl Swarm {
             .collect();
         self.speculation.known += n - jobs.len();
         let mut out = Vec::with_capacity(jobs.len());
-        if !jobs.is_empty() {
-            eval.evaluate_batch(&jobs, &mut out);
-            self.speculation.batches += 1;
-            self.speculation.runs += jobs.len();
-        }
-        let asked = jobs.len();
+        ask(eval, &jobs, &mut out, &mut self.speculation)?;
         drop(jobs);
-        if out.len() != asked {
-            return Err(TuneError::Evaluator(format!(
-                "the batch evaluator gave {} answers for {asked} runs",
-                out.len()
-            )));
-        }
         let mut answered = out.into_iter();
         for a in answers.iter_mut().filter(|a| a.is_none()) {
             *a = answered.next();
