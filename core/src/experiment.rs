@@ -605,9 +605,16 @@ mod text {
             })
         }
 
+        /// True if [`ExperimentFile::parse`] reads `text` as JSON (its first
+        /// non-blank character is `{`), false for TOML: the one rule, for a
+        /// reader that takes one of the two only (the lab's first module).
+        pub fn is_json(text: &str) -> bool {
+            text.trim_start().starts_with('{')
+        }
+
         /// Parses TOML or JSON, by the first non-blank character.
         pub fn parse(text: &str) -> Result<Self, ConfigError> {
-            if text.trim_start().starts_with('{') {
+            if Self::is_json(text) {
                 Self::from_json(text)
             } else {
                 Self::from_toml(text)

@@ -78,7 +78,7 @@ pub fn parse(text: &str) -> Result<ExperimentFile, ConfigError> {
 /// reads TOML (files, the file box, lessons) through the full module.
 #[cfg(not(feature = "tools"))]
 pub fn parse(text: &str) -> Result<ExperimentFile, ConfigError> {
-    if text.trim_start().starts_with('{') {
+    if ExperimentFile::is_json(text) {
         ExperimentFile::from_json(text)
     } else {
         Err(ConfigError::Syntax {

@@ -130,21 +130,17 @@ pub fn test() -> Result<(), String> {
     let root = root();
     ensure_chromium()?;
     ensure_wasm_bindgen()?;
-    run(cargo(&[
+    let web_tests = [
         "test",
         "-p",
         "piezolab-web",
         "--target",
         "wasm32-unknown-unknown",
-    ]))?;
+    ];
+    run(cargo(&web_tests))?;
     // The first module's own build (no default features): its reader and
     // runs give the same files and digests (the tests that need no tool).
-    run(cargo(&[
-        "test",
-        "-p",
-        "piezolab-web",
-        "--target",
-        "wasm32-unknown-unknown",
+    let first_module = [
         "--no-default-features",
         "--test",
         "digest",
@@ -152,7 +148,8 @@ pub fn test() -> Result<(), String> {
         "golden",
         "--test",
         "parse",
-    ]))?;
+    ];
+    run(cargo(&[&web_tests[..], &first_module[..]].concat()))?;
     run(cargo(&["build", "-p", "piezolab-hw-bridge"]))?;
     let e2e = root.join("tests").join("e2e");
     ensure_node_modules(&e2e, "playwright-core")?;
