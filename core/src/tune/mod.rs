@@ -125,6 +125,26 @@ pub fn tune_with(
     })
 }
 
+/// [`tune`] with the runs made several at once by `batch` (threads, a
+/// cluster's workers): core's speculative schedule
+/// ([`Swarm::step_batched`]), so the result is [`tune`]'s bit for bit when
+/// `batch`'s answer to a job is a function of the job alone (copies of a
+/// [`SimEvaluator`]). Also returns what speculation cost.
+pub fn tune_batched(
+    file: &ExperimentFile,
+    spec: &TuneSpec,
+    batch: &mut dyn BatchEvaluator,
+    progress: &mut dyn FnMut(&Progress) -> Flow,
+) -> Result<(Tuned, Speculation), TuneError> {
+    let mut speculation = Speculation::default();
+    let tuned = tune_by(file, spec, &mut |ranges, cfg, start| {
+        let (r, s) = pso::run_batched(ranges, cfg, start, batch, progress)?;
+        speculation = s;
+        Ok(r)
+    })?;
+    Ok((tuned, speculation))
+}
+
 /// The swarm `run` (sequential or batched) given its ranges, settings and
 /// start, as [`tune_with`] asks for them.
 type SwarmRun<'a> =

@@ -18,7 +18,7 @@ use std::sync::{Condvar, Mutex, PoisonError};
 
 use super::memo::CostMemo;
 use super::pso::{BatchEvaluator, EvalError, Evaluator, Job, Speculation};
-use super::{Flow, Progress, SimEvaluator, TuneError, TuneSpec, Tuned, tune_by};
+use super::{Flow, Progress, SimEvaluator, TuneError, TuneSpec, Tuned};
 use crate::experiment::{Experiment, ExperimentFile};
 
 /// One job: its index in the batch, the position, the bound.
@@ -220,13 +220,7 @@ pub fn tune_threads(
         ));
     }
     with_threads(eval, threads, |batch| {
-        let mut speculation = Speculation::default();
-        let tuned = tune_by(file, spec, &mut |ranges, cfg, start| {
-            let (r, s) = super::pso::run_batched(ranges, cfg, start, batch, progress)?;
-            speculation = s;
-            Ok(r)
-        })?;
-        Ok((tuned, speculation))
+        super::tune_batched(file, spec, batch, progress)
     })
 }
 
