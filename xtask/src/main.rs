@@ -22,6 +22,7 @@
 //! [`run`], [`output`], [`root`], [`target_dir`] and the `ensure_*`
 //! installs; `web` and `firmware` hold only their own steps.
 mod firmware;
+mod python;
 mod web;
 
 use std::borrow::BorrowMut;
@@ -270,6 +271,10 @@ fn test(quick: bool) -> Result<(), String> {
     if !quick {
         steps.extend(web_steps());
         steps.extend(firmware_steps());
+        steps.push(step(
+            "the Python package: pip install ./python[test], pytest (Dask, the notebook)",
+            python::test,
+        ));
     }
     run_steps(&steps)
 }
