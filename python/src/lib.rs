@@ -139,6 +139,14 @@ fn set_path(tree: &mut Json, path: &str, value: Json) -> Result<(), ConfigError>
                     map.insert((*key).to_string(), value);
                     return Ok(());
                 }
+                let index_next = keys[i + 1].parse::<usize>().is_ok();
+                if index_next && !map.contains_key(*key) {
+                    // An absent list (an empty one is not written): no element to set.
+                    return Err(ConfigError::invalid(
+                        piezolab_core::error::echo(&keys[..=i + 1].join(".")),
+                        "index out of range (the list has 0)",
+                    ));
+                }
                 map.entry((*key).to_string())
                     .or_insert_with(|| Json::Object(Default::default()))
             }

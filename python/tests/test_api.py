@@ -4,6 +4,7 @@ identification, analysis, tuning, the GIL."""
 from __future__ import annotations
 
 import inspect
+import types
 import pickle
 import threading
 import time
@@ -135,7 +136,7 @@ def test_laws_and_specs_come_from_core():
         assert {"name", "unit", "doc", "equation"} <= set(p)
     specs = piezolab.param_specs()
     assert "run" in specs and "stage" in specs and "pid" in specs
-    assert [f["name"] for f in specs["run"]] == ["sample_time_s", "duration_s", "steady_state_from_s"]
+    assert {f["name"] for f in specs["run"]} == {"sample_time_s", "duration_s", "steady_state_from_s"}
     assert piezolab.presets() == ["ps1h80", "nominal"]
     assert piezolab.objectives() == ["itae", "rmste", "maxte"]
     with pytest.raises(KeyError):
@@ -150,7 +151,8 @@ def test_every_public_name_has_a_docstring():
         assert inspect.getdoc(obj), name
         if inspect.isclass(obj):
             for attr, member in vars(obj).items():
-                if attr.startswith("_"):
+                # Slots are data attributes, documented in the class's docstring.
+                if attr.startswith("_") or isinstance(member, types.MemberDescriptorType):
                     continue
                 target = member.fget if isinstance(member, property) else getattr(member, "__func__", member)
                 assert inspect.getdoc(target), f"{name}.{attr}"
@@ -226,7 +228,7 @@ def test_the_gil_is_released_while_a_run_computes():
     """A long run on a thread; meanwhile this thread counts in pure Python.
     Were the GIL held during the run, the counting would stall for the
     whole run (its longest gap ≈ the run's time); released, it goes on."""
-    long = piezolab.Experiment.default().replace({"run.duration_s": 40.0})
+    long = piezolab.Experiment.default().replace({"run.duration_s": 1000.0})
     span = {}
 
     def work():

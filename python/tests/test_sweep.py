@@ -46,10 +46,10 @@ def test_local_sweep_rows_are_the_runs_and_refusals_are_rows():
         changes = {"controller.kp": row["controller.kp"], "stage.seed": row["stage.seed"]}
         if row["controller.kp"] < 0:
             assert row["error_path"] == "controller.kp" and "out of range" in row["error"]
-            assert row["digest"] is None and math.isnan(row["rmste_um"])
+            assert pd.isna(row["digest"]) and math.isnan(row["rmste_um"])
             continue
         r = exp.replace(changes).run(trace=False)
-        assert row["digest"] == r.digest and row["error"] is None
+        assert row["digest"] == r.digest and pd.isna(row["error"])
         for k in metric_keys:
             v = r.metrics[k]
             assert (math.isnan(row[k]) and v is None) or row[k] == v, k
