@@ -34,6 +34,9 @@ fn main() -> Result<(), String> {
         digest = out.summary.digest;
     }
     let list: Vec<String> = secs.iter().map(|s| format!("{s:e}")).collect();
-    println!("{{\"secs\": [{}], \"digest\": \"{digest}\"}}", list.join(", "));
+    println!(
+        "{{\"secs\": [{}], \"digest\": \"{digest}\"}}",
+        list.join(", ")
+    );
     Ok(())
 }

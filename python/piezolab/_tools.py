@@ -192,12 +192,26 @@ class Analysis:
     ``report`` is the whole ``--json`` object; the properties give its
     parts as numpy arrays and python-control objects."""
 
-    __slots__ = ("report",)
+    __slots__ = ("report", "_numerators")
 
-    def __init__(self, report: Dict[str, Any]) -> None:
+    def __init__(self, report: Dict[str, Any], numerators: Optional[Dict[str, Any]] = None) -> None:
         """Wraps an analysis report (made by :func:`analyze`)."""
         #: The ``hw-bridge analyze --json`` object.
         self.report = report
+        self._numerators = numerators
+
+    def transfer_function(self, name: str = "wc"):
+        """A closed-loop transfer function as a discrete
+        ``control.TransferFunction`` (dt = Ts): ``"wc"`` = y/y_d (2.49),
+        ``"wpin"`` = y/p_in (2.50), ``"wpout"`` = y/p_out (2.51), core's
+        numerators over the characteristic polynomial P = A R + B S. None
+        for a nonlinear law. Needs python-control."""
+        if self._numerators is None:
+            return None
+        import control
+
+        num, den = _z_polynomials(self._numerators[name], self.report["closed_loop"]["characteristic"])
+        return control.tf(num, den, self.report["sample_time_s"])
 
     @property
     def model(self) -> ArxModel:
@@ -261,6 +275,22 @@ class Analysis:
         return f"<piezolab.Analysis {self.report['controller']}: {st}>"
 
 
+def _z_polynomials(num: Dict[str, Any], den: Dict[str, Any]) -> Tuple[np.ndarray, np.ndarray]:
+    """Two polynomials of core's form ``Σ c[i] q^(lo + i)`` (q = z⁻¹) as
+    numerator and denominator in z, descending powers: both multiplied by
+    zᴷ, K their highest power of q."""
+    top = max(p["lo"] + len(p["c"]) - 1 for p in (num, den))
+    low = min(p["lo"] for p in (num, den))
+    out = []
+    for p in (num, den):
+        z = np.zeros(top - low + 1)
+        for i, c in enumerate(p["c"]):
+            # q^(lo+i) zᴷ = z^(K-lo-i): index from the highest power of z.
+            z[p["lo"] + i - low] = c
+        out.append(z)
+    return out[0], out[1]
+
+
 def analyze(
     exp: Experiment,
     *,
@@ -276,8 +306,8 @@ def analyze(
     ``points`` log-spaced frequencies from ``f_min_hz`` to Nyquist;
     ``impulse_samples`` samples of the impulse responses; ``adapted``: the
     pseudo MPC analysed with the RLS estimate reached at the end of a run."""
-    rep = _native.analyze(exp._native, float(epsilon_um), int(points), float(f_min_hz), int(impulse_samples), bool(adapted))
-    return Analysis(json.loads(rep))
+    rep, nums = _native.analyze(exp._native, float(epsilon_um), int(points), float(f_min_hz), int(impulse_samples), bool(adapted))
+    return Analysis(json.loads(rep), json.loads(nums))
 
 
 def laws() -> List[Dict[str, Any]]:

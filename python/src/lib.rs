@@ -299,7 +299,10 @@ impl NativeExperiment {
     /// Samples of the run, N = round(D/Ts).
     #[getter]
     fn samples(&self) -> usize {
-        self.exp.lock().unwrap_or_else(PoisonError::into_inner).samples()
+        self.exp
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .samples()
     }
 
     /// Ts, s.
@@ -422,8 +425,8 @@ fn identify_sim<'py>(
             (f.stage, f.run.sample_time_s)
         }
         None => {
-            let p = Preset::parse(preset.unwrap_or("ps1h80"), "preset")
-                .map_err(|e| refuse(py, &e))?;
+            let p =
+                Preset::parse(preset.unwrap_or("ps1h80"), "preset").map_err(|e| refuse(py, &e))?;
             let stage = StageConfig {
                 preset: p,
                 seed,
@@ -464,7 +467,11 @@ fn identify_data<'py>(
         if u.len() != y.len() {
             return Err(ConfigError::invalid(
                 "y",
-                format!("{} values for {} values of u: give one y a u", y.len(), u.len()),
+                format!(
+                    "{} values for {} values of u: give one y a u",
+                    y.len(),
+                    u.len()
+                ),
             ));
         }
         let fit = ident::fit_arx(&u, &y, n, m)?;
@@ -474,7 +481,9 @@ fn identify_data<'py>(
     ident_answer(py, "arrays".into(), &fit, data)
 }
 
-/// Closed-loop analysis (core's `analysis::analyze`), as JSON.
+/// Closed-loop analysis (core's `analysis::analyze`): the report as JSON,
+/// and the numerators of its three transfer functions (JSON, null for a
+/// nonlinear law).
 #[pyfunction]
 fn analyze(
     py: Python<'_>,
@@ -484,7 +493,7 @@ fn analyze(
     f_min_hz: f64,
     impulse_samples: usize,
     adapted: bool,
-) -> PyResult<String> {
+) -> PyResult<(String, String)> {
     let x = exp.get();
     let o = piezolab_core::analysis::Options {
         epsilon_um,
@@ -495,7 +504,13 @@ fn analyze(
     };
     let r = compute(py, move || piezolab_core::analysis::analyze(&x, &o))?
         .map_err(|e| refuse(py, &e))?;
-    json(&r)
+    // The numerators of W_c, W_pin, W_pout (2.49)-(2.51), core's, over the
+    // characteristic polynomial the report holds: the transfer functions.
+    let numerators = r.closed_loop.as_ref().map(|cl| {
+        let (wc, wpin, wpout) = cl.numerators();
+        serde_json::json!({ "wc": wc, "wpin": wpin, "wpout": wpout })
+    });
+    Ok((json(&r)?, json(&numerators)?))
 }
 
 /// Core's checked tuning settings for `file`, as every host builds them.
@@ -664,7 +679,8 @@ impl NativeEvaluator {
         let x = exp.get();
         let spec = tune_spec(x.file(), ranges, objective, None, None, None, false)
             .map_err(|e| refuse(py, &e))?;
-        let eval = SimEvaluator::new(x, &spec.ranges, spec.objective).map_err(|e| refuse(py, &e))?;
+        let eval =
+            SimEvaluator::new(x, &spec.ranges, spec.objective).map_err(|e| refuse(py, &e))?;
         Ok(Self {
             eval: Mutex::new(eval),
         })
@@ -725,7 +741,12 @@ fn law_view(l: &'static LawInfo) -> LawView {
 /// Every law of core's registry (`control::LAWS`), as JSON.
 #[pyfunction]
 fn laws_json() -> PyResult<String> {
-    json(&control::LAWS.iter().map(|l| law_view(l)).collect::<Vec<_>>())
+    json(
+        &control::LAWS
+            .iter()
+            .map(|l| law_view(l))
+            .collect::<Vec<_>>(),
+    )
 }
 
 /// The fixed tables' field specs, as the lab's `fieldSpecs` gives them.

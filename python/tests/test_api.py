@@ -174,7 +174,8 @@ def test_identify_simulated_and_from_the_same_data():
 
 
 def test_identified_model_to_control():
-    control = pytest.importorskip("control")
+    import control  # the test extras install it
+
     ident = piezolab.identify(piezolab.Experiment.default(), duration_s=2.0)
     tf = ident.to_control()
     assert isinstance(tf, control.TransferFunction)
@@ -190,9 +191,26 @@ def test_analyze_gives_arrays_and_the_plant():
     assert f["hz"].shape == (50,) and f["wc_db"].shape == (50,) and f["wpout_deg"].shape == (50,)
     assert np.all(np.diff(f["hz"]) > 0)
     assert a.closed_loop_poles is not None and np.all(np.abs(a.closed_loop_poles) < 1)
-    pytest.importorskip("control")
-    assert a.plant.dt == a.report["sample_time_s"]
+    import control  # the test extras install it
+
+    ts = a.report["sample_time_s"]
+    assert a.plant.dt == ts
     assert np.allclose(sorted(np.abs(a.plant.poles())), sorted(np.abs(a.plant_poles)))
+    # The closed loop's transfer functions answer core's frequency responses.
+    z = np.exp(2j * np.pi * f["hz"] * ts)
+    for name in ("wc", "wpin", "wpout"):
+        w = a.transfer_function(name)
+        assert isinstance(w, control.TransferFunction) and w.dt == ts
+        db = 20 * np.log10(np.abs(w(z)))
+        assert np.allclose(db, f[f"{name}_db"], atol=1e-6), name
+    assert np.allclose(sorted(np.abs(a.transfer_function("wc").poles())), sorted(np.abs(a.closed_loop_poles)))
+
+
+def test_analyze_a_nonlinear_law():
+    a = piezolab.analyze(piezolab.Experiment.default().replace({"controller": {"kind": "ppf-dsmc"}}))
+    assert not a.linear and any("nonlinear" in n for n in a.notes)
+    assert a.report["ppf_dsmc"] is not None
+    assert a.frequency is None and a.transfer_function() is None and a.stable is None
 
 
 # -- tuning -------------------------------------------------------------------------

@@ -68,3 +68,22 @@ def test_matplotlib_imported_only_by_plot():
         "assert len(fig.axes) == 2\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_an_untraced_run_keeps_constant_memory():
+    """4 M samples untraced in a fresh process: its peak memory grows by
+    far less than the 224 MB the seven columns of a trace would take."""
+    code = (
+        "import resource, piezolab\n"
+        "exp = piezolab.Experiment.default()\n"
+        "exp.run(trace=False)\n"
+        "long = exp.replace({'run.duration_s': 2000.0})\n"
+        "before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "r = long.run(trace=False)\n"
+        "after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "assert r.samples == 4_000_000 and r.trace is None\n"
+        "print(after - before)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
+    grown_kib = int(out.strip())
+    assert grown_kib < 16 * 1024, f"peak memory grew {grown_kib} KiB"

@@ -50,7 +50,13 @@ fn module(py: &Path, args: &[&str]) -> Command {
 pub fn test() -> Result<(), String> {
     let manifest = root().join("python").join("Cargo.toml");
     let manifest = manifest.to_string_lossy();
-    run(cargo(&["fmt", "--manifest-path", &manifest, "--", "--check"]))?;
+    run(cargo(&[
+        "fmt",
+        "--manifest-path",
+        &manifest,
+        "--",
+        "--check",
+    ]))?;
     run(cargo(&[
         "clippy",
         "--manifest-path",
