@@ -225,6 +225,9 @@ fn run_answer<'py>(py: Python<'py>, out: RunOutput, traced: bool) -> PyResult<Ru
     Ok((summary, stopped, Some(cols)))
 }
 
+/// One sweep point's answer: the summary's JSON, or the refusal's (path, message).
+type PointAnswer = (Option<String>, Option<(String, String)>);
+
 /// A validated experiment (core's `Experiment`), read-only.
 #[pyclass(module = "piezolab._native", frozen)]
 struct NativeExperiment {
@@ -353,7 +356,7 @@ impl NativeExperiment {
         &self,
         py: Python<'_>,
         points: Vec<String>,
-    ) -> PyResult<Vec<(Option<String>, Option<(String, String)>)>> {
+    ) -> PyResult<Vec<PointAnswer>> {
         let file = self.file();
         let answers = compute(py, move || {
             points

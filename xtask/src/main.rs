@@ -5,8 +5,9 @@
 //!   install what is missing, rustfmt, clippy, the native tests, the no_std
 //!   and wasm checks of the core, the benchmarks in smoke mode, the wasm build
 //!   and the browser tests, then the core on an emulated Cortex-M7 under
-//!   QEMU (the golden digest; every law's digest and instructions per step).
-//!   `--quick` skips the wasm build, the browser and QEMU.
+//!   QEMU (the golden digest; every law's digest and instructions per step),
+//!   then the Python package (`python/`: pip install, pytest).
+//!   `--quick` skips the wasm build, the browser, QEMU and Python.
 //! - `cargo xtask lab`: builds the wasm (release) and serves the lab with
 //!   `hw-bridge serve`.
 //! - `cargo xtask web`: only the wasm build and the browser tests.
