@@ -8,6 +8,15 @@ untraced 2 s run (4000 samples). Parallel efficiency = T(sequential) /
 interleaved rounds (sequential, threads, cluster, again), the cluster
 started once before them; every way gives the same rows (checked).
 
+Besides the wall-clock times it reports the CPU seconds each way spent
+(this process's threads, plus the workers' processes for the cluster):
+CPU(sequential) / CPU(parallel) is the work efficiency, what the
+parallel ways cost over the one-thread sweep whatever the machine's load.
+On a machine shared with other sessions under the kernel's autogroup
+scheduling (`/proc/sys/kernel/sched_autogroup_enabled` = 1), one session's
+threads and processes share one group's CPU time, so the wall-clock
+speed-up of two threads is bounded by the group's share, not by the cores.
+
     python python/bench/sweep.py [--rounds 3] [--points 1000]
 """
 
@@ -16,6 +25,11 @@ import os
 import statistics
 import sys
 import time
+
+
+def worker_cpu(client):
+    """CPU seconds the cluster's worker processes have used, in total."""
+    return sum(client.run(time.process_time).values())
 
 import pandas as pd
 
@@ -35,24 +49,34 @@ def main():
             Client(cluster) as client:
         piezolab.sweep(exp, {"stage.seed": range(8)}, client=client)  # workers import piezolab
         times = {"sequential": [], "threads (2)": [], "LocalCluster(2)": []}
+        cpu = {k: [] for k in times}
         ref = None
         for _ in range(args.rounds):
             for name, kw in [("sequential", {"threads": 1}), ("threads (2)", {"threads": 2}),
                              ("LocalCluster(2)", {"client": client})]:
+                c0, w0 = time.process_time(), worker_cpu(client)
                 t0 = time.perf_counter()
                 df = piezolab.sweep(exp, grid, **kw)
                 times[name].append(time.perf_counter() - t0)
+                cpu[name].append(time.process_time() - c0 + worker_cpu(client) - w0)
                 if ref is None:
                     ref = df
                 else:
                     pd.testing.assert_frame_equal(ref, df)
-    print(f"{args.points} points x {exp.samples} samples; {os.cpu_count()} cores, shared with other builds; "
-          f"{args.rounds} interleaved rounds")
-    seq = min(times["sequential"])
+    try:
+        autogroup = open("/proc/sys/kernel/sched_autogroup_enabled").read().strip()
+    except OSError:
+        autogroup = "?"
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"{args.points} points x {exp.samples} samples; {os.cpu_count()} cores, shared with other builds "
+          f"(load average {load:.1f}, autogroup {autogroup}); {args.rounds} interleaved rounds")
+    seq, seq_cpu = min(times["sequential"]), statistics.median(cpu["sequential"])
     for name, t in times.items():
-        b, m = min(t), statistics.median(t)
-        eff = "" if name == "sequential" else f", parallel efficiency {100 * seq / (2 * b):.0f} % (best vs best)"
-        print(f"  {name:16s} best {b:.3f} s, median {m:.3f} s, {b / args.points * 1e3:.3f} ms a point{eff}")
+        b, m, c = min(t), statistics.median(t), statistics.median(cpu[name])
+        eff = "" if name == "sequential" else (
+            f"; parallel efficiency {100 * seq / (2 * b):.0f} % (wall, best vs best), "
+            f"work efficiency {100 * seq_cpu / c:.0f} % (CPU, median)")
+        print(f"  {name:16s} wall best {b:.3f} s, median {m:.3f} s; CPU median {c:.3f} s{eff}")
 
 
 if __name__ == "__main__":

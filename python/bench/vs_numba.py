@@ -10,15 +10,20 @@ piezolab is timed end to end as a user calls it: `Experiment.from_toml`
 of the file's text and `run(trace=False)`; numba warm (its compile time,
 paid once per process, printed apart). Interleaved rounds; both must
 compute the same RMSTE and MAXTE (to 1e-9: libm's sin and the C library's
-may differ in the last bit).
+may differ in the last bit). When `bench/native_run.rs` is built, the
+same file run natively (core called from Rust, the same profile) is timed
+in the same rounds: what the binding costs, apart from what core costs.
 
+    cargo build --release --locked --example native_run --manifest-path python/Cargo.toml
     python python/bench/vs_numba.py [--duration 1000] [--rounds 7]
 """
 
 import argparse
 import importlib.util
-import math
+import json
 import os
+import subprocess
+import tempfile
 import statistics
 import sys
 import time
@@ -33,7 +38,7 @@ vs = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(vs)
 
 # vs_cpython's python_run, jitted as it is: numba compiles the same source.
-jitted = numba.njit(cache=False)(vs.python_run.__wrapped__ if hasattr(vs.python_run, "__wrapped__") else vs.python_run)
+jitted = numba.njit(vs.python_run)
 
 
 def main():
@@ -47,8 +52,18 @@ def main():
     t0 = time.perf_counter()
     jitted(10, 1)
     compile_s = time.perf_counter() - t0
-    pl, nb = [], []
+    target = os.environ.get("CARGO_TARGET_DIR", os.path.join(HERE, "..", "target"))
+    native = os.path.join(target, "release", "examples", "native_run")
+    path = None
+    if os.path.exists(native):
+        with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as f:
+            f.write(text)
+            path = f.name
+    pl, nb, nat = [], [], []
     for _ in range(args.rounds):
+        if path:
+            out = subprocess.run([native, path, "1", "untraced"], check=True, capture_output=True, text=True).stdout
+            nat += json.loads(out)["secs"]
         t0 = time.perf_counter()
         r = piezolab.Experiment.from_toml(text).run(trace=False)
         pl.append(time.perf_counter() - t0)
@@ -60,7 +75,12 @@ def main():
         assert abs(got - v) <= 1e-9 * max(abs(v), 1e-300), f"{key}: piezolab {got} vs numba {v}"
     print(f"{n} samples ({args.duration:g} s), nominal PID on the sine; numba {numba.__version__}, "
           f"Python {sys.version.split()[0]}; {os.cpu_count()} cores, shared with other builds; {args.rounds} interleaved rounds")
-    for name, t in [("piezolab (from_toml + run)", pl), ("numba loop (warm)", nb)]:
+    if path:
+        os.unlink(path)
+    rows = [("piezolab (from_toml + run)", pl), ("numba loop (warm)", nb)]
+    if nat:
+        rows.append(("core natively (Rust call)", nat))
+    for name, t in rows:
         print(f"  {name:28s} best {min(t) * 1e3:.1f} ms, median {statistics.median(t) * 1e3:.1f} ms, "
               f"{min(t) / n * 1e9:.1f} ns a sample")
     print(f"  numba's compile (first call): {compile_s:.2f} s")
