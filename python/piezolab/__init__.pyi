@@ -1,7 +1,7 @@
 """Type stubs of piezolab's public API (the docstrings are in the modules)."""
 
 import os
-from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -191,6 +191,7 @@ def tune(
     start_from_file: bool = ...,
     threads: Optional[int] = ...,
     client: Any = ...,
+    progress: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = ...,
 ) -> TuneResult: ...
 def points(grid: Grid) -> Tuple[List[str], List[Dict[str, Any]]]: ...
 def sweep(

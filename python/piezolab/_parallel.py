@@ -94,7 +94,7 @@ def sweep(
                 answers = list(pool.map(lambda c: exp._native.run_points(list(c)), chunks))
     else:
         chunks = _chunks(texts, _cluster_threads(client) * chunks_per_thread)
-        base = client.scatter(exp.to_json(), broadcast=True)
+        (base,) = client.scatter([exp.to_json()], broadcast=True, hash=False)
         futures = [client.submit(_dask.run_chunk, base, list(c), pure=False) for c in chunks]
         answers = client.gather(futures)
     flat = [a for chunk in answers for a in chunk]
@@ -196,6 +196,7 @@ def tune(
     start_from_file: bool = False,
     threads: Optional[int] = None,
     client=None,
+    progress=None,
 ) -> TuneResult:
     """Tunes ``exp``'s controller by PSO (Sec. 4.4.3) on its simulated stage,
     as ``hw-bridge tune``.
@@ -211,18 +212,32 @@ def tune(
     released; the machine's parallelism by default). With a
     ``dask.distributed.Client`` each iteration's batch — core's exact
     speculative batches — is evaluated on the cluster's workers. Either way
-    the result is the sequential swarm's, bit for bit."""
+    the result is the sequential swarm's, bit for bit.
+
+    ``progress``: called after the initial evaluation and after each
+    iteration with core's progress dict (``iteration``, ``iterations``,
+    ``evaluations``, ``best_cost``, ``best``); returning ``False`` stops the
+    swarm with the best found so far (``report["pso"]["stopped"]``)."""
     rs = _ranges(ranges)
     pop = None if population is None else int(population)
     its = None if iterations is None else int(iterations)
     sd = None if seed is None else int(seed)
+    cb = None
+    if progress is not None:
+
+        def cb(text):
+            return progress(json.loads(text)) is not False
+
     if client is None:
         rep, file_json, spec = _native.tune_run(
-            exp._native, rs, str(objective), pop, its, sd, bool(start_from_file), threads
+            exp._native, rs, str(objective), pop, its, sd, bool(start_from_file), threads, progress=cb
         )
     else:
         width = _cluster_threads(client)
-        payload = client.scatter((uuid.uuid4().hex, exp.to_json(), rs, str(objective)), broadcast=True)
+        # One future for the whole tuple (a scattered list or tuple is
+        # scattered element by element), under a key of its own (hash=False:
+        # a key shared by two tunings could be released by the first).
+        (payload,) = client.scatter([(uuid.uuid4().hex, exp.to_json(), rs, str(objective))], broadcast=True, hash=False)
 
         def batch(jobs):
             # One chunk per worker thread, in particle order.
@@ -231,7 +246,7 @@ def tune(
             return [a for chunk in client.gather(futures) for a in chunk]
 
         rep, file_json, spec = _native.tune_run(
-            exp._native, rs, str(objective), pop, its, sd, bool(start_from_file), None, batch, width
+            exp._native, rs, str(objective), pop, its, sd, bool(start_from_file), None, batch, width, cb
         )
     return TuneResult(Experiment.from_json(file_json), json.loads(rep), json.loads(spec))
 

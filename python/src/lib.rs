@@ -352,11 +352,7 @@ impl NativeExperiment {
 
     /// Runs each of `points` (JSON objects of dotted-key changes) untraced,
     /// all without the GIL: `[(summary JSON, None) | (None, (path, message))]`.
-    fn run_points(
-        &self,
-        py: Python<'_>,
-        points: Vec<String>,
-    ) -> PyResult<Vec<PointAnswer>> {
+    fn run_points(&self, py: Python<'_>, points: Vec<String>) -> PyResult<Vec<PointAnswer>> {
         let file = self.file();
         let answers = compute(py, move || {
             points
@@ -603,9 +599,11 @@ type TuneAnswer = (String, String, String);
 /// PSO tuning (Sec. 4.4.3) on the simulated stage: on `threads` threads
 /// (core's `tune_threads`), or with each batch given to `batch` (core's
 /// `tune_batched`, `width` runs at once). Either way the result is the
-/// sequential swarm's, bit for bit.
+/// sequential swarm's, bit for bit. `progress`, if given, is called with
+/// each iteration's progress (JSON) and stops the swarm by returning a
+/// falsy value.
 #[pyfunction]
-#[pyo3(signature = (exp, ranges, objective, population, iterations, seed, start_from_file, threads, batch=None, width=1))]
+#[pyo3(signature = (exp, ranges, objective, population, iterations, seed, start_from_file, threads, batch=None, width=1, progress=None))]
 fn tune_run(
     py: Python<'_>,
     exp: &NativeExperiment,
@@ -618,6 +616,7 @@ fn tune_run(
     threads: Option<usize>,
     batch: Option<Py<PyAny>>,
     width: usize,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<TuneAnswer> {
     let file = exp.file();
     let spec = tune_spec(
@@ -639,14 +638,35 @@ fn tune_run(
         memo: CostMemo::new(),
         error: None,
     });
-    let (result, pybatch) = compute(py, move || {
-        let r = match pybatch.as_mut() {
-            Some(b) => tune::tune_batched(&file, &spec, b, &mut |_| Flow::Continue),
-            None => tune::tune_threads(&file, &spec, threads, &mut |_| Flow::Continue),
+    let (result, pybatch, raised) = compute(py, move || {
+        // After each iteration: `progress(progress JSON)`, falsy to stop;
+        // an exception stops the swarm and is raised again afterwards.
+        let mut raised: Option<PyErr> = None;
+        let mut on_progress = |p: &tune::Progress| -> Flow {
+            let Some(f) = progress.as_ref() else {
+                return Flow::Continue;
+            };
+            Python::attach(|py| {
+                let answer = json(p)
+                    .and_then(|text| f.bind(py).call1((text,)))
+                    .and_then(|v| v.is_truthy());
+                match answer {
+                    Ok(true) => Flow::Continue,
+                    Ok(false) => Flow::Stop,
+                    Err(e) => {
+                        raised.get_or_insert(e);
+                        Flow::Stop
+                    }
+                }
+            })
         };
-        (r, pybatch)
+        let r = match pybatch.as_mut() {
+            Some(b) => tune::tune_batched(&file, &spec, b, &mut on_progress),
+            None => tune::tune_threads(&file, &spec, threads, &mut on_progress),
+        };
+        (r, pybatch, raised)
     })?;
-    if let Some(e) = pybatch.and_then(|b| b.error) {
+    if let Some(e) = pybatch.and_then(|b| b.error).or(raised) {
         return Err(e);
     }
     let (tuned, speculation) = result.map_err(|e| match e {

@@ -229,6 +229,24 @@ def test_tune_threads_give_the_sequential_result():
     assert one.experiment.run(trace=False).metrics["itae"] == one.best_cost
 
 
+def test_tune_progress_and_stop():
+    exp = piezolab.Experiment.from_toml(SHORT_NOMINAL)
+    seen = []
+    full = piezolab.tune(exp, population=4, iterations=3, seed=2, threads=1, progress=seen.append)
+    assert [p["iteration"] for p in seen] == [0, 1, 2, 3]
+    assert [p["best_cost"] for p in seen] == list(full.history)
+    stopped = piezolab.tune(exp, population=4, iterations=3, seed=2, threads=1,
+                            progress=lambda p: p["iteration"] < 1)
+    assert stopped.report["pso"]["stopped"] and len(stopped.history) == 2
+    assert list(stopped.history) == list(full.history[:2])
+
+    def boom(p):
+        raise KeyError("from the callback")
+
+    with pytest.raises(KeyError, match="from the callback"):
+        piezolab.tune(exp, population=4, iterations=3, seed=2, threads=1, progress=boom)
+
+
 def test_tune_refusals():
     exp = piezolab.Experiment.from_toml(SHORT_NOMINAL)
     with pytest.raises(ConfigError) as e:
@@ -245,23 +263,28 @@ def test_tune_refusals():
 def test_the_gil_is_released_while_a_run_computes():
     """A long run on a thread; meanwhile this thread counts in pure Python.
     Were the GIL held during the run, the counting would stall for the
-    whole run (its longest gap ≈ the run's time); released, it goes on."""
-    long = piezolab.Experiment.default().replace({"run.duration_s": 1000.0})
-    span = {}
+    whole run (its longest gap ≈ the run's time); released, it goes on.
+    The run is made longer until it lasts at least 0.3 s on this machine."""
+    base = piezolab.Experiment.default()
+    for duration in (1000.0, 4000.0, 16000.0, 32000.0):
+        long = base.replace({"run.duration_s": duration})
+        span = {}
 
-    def work():
-        span["start"] = time.perf_counter()
-        long.run(trace=False)
-        span["end"] = time.perf_counter()
+        def work():
+            span["start"] = time.perf_counter()
+            long.run(trace=False)
+            span["end"] = time.perf_counter()
 
-    t = threading.Thread(target=work)
-    stamps = []
-    t.start()
-    while t.is_alive():
-        stamps.append(time.perf_counter())
-    t.join()
-    run_s = span["end"] - span["start"]
+        t = threading.Thread(target=work)
+        stamps = []
+        t.start()
+        while t.is_alive():
+            stamps.append(time.perf_counter())
+        t.join()
+        run_s = span["end"] - span["start"]
+        if run_s >= 0.3:
+            break
+    assert run_s >= 0.3, f"the longest run took {run_s:.3f} s: too short to tell"
     inside = [s for s in stamps if span["start"] <= s <= span["end"]]
     gaps = np.diff([span["start"]] + inside + [span["end"]])
-    assert run_s > 0.2, f"the run took {run_s:.3f} s: too short to tell"
     assert gaps.max() < 0.5 * run_s, f"the counting stalled {gaps.max():.3f} s of a {run_s:.3f} s run"
