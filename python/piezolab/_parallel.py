@@ -53,6 +53,17 @@ def _cluster_threads(client) -> int:
     return max(1, sum(client.nthreads().values()))
 
 
+def _submit_spread(client, fn, first, chunks):
+    """One task per chunk, the chunks dealt to the workers' threads in turn
+    (a worker may still take another's task when it is idle): equal chunks
+    keep every worker busy from the start."""
+    slots = [w for w, n in sorted(client.nthreads().items()) for _ in range(n)]
+    return [
+        client.submit(fn, first, list(c), pure=False, workers=[slots[i % len(slots)]], allow_other_workers=True)
+        for i, c in enumerate(chunks)
+    ]
+
+
 def sweep(
     exp: Experiment,
     grid: Grid,
@@ -95,7 +106,7 @@ def sweep(
     else:
         chunks = _chunks(texts, _cluster_threads(client) * chunks_per_thread)
         (base,) = client.scatter([exp.to_json()], broadcast=True, hash=False)
-        futures = [client.submit(_dask.run_chunk, base, list(c), pure=False) for c in chunks]
+        futures = _submit_spread(client, _dask.run_chunk, base, chunks)
         answers = client.gather(futures)
     flat = [a for chunk in answers for a in chunk]
     metric_keys = [m["key"] for m in json.loads(_native.metric_specs_json())]
@@ -242,7 +253,7 @@ def tune(
         def batch(jobs):
             # One chunk per worker thread, in particle order.
             work = [(p, b) for _, p, b in jobs]
-            futures = [client.submit(_dask.evaluate_chunk, payload, list(c), pure=False) for c in _chunks(work, width)]
+            futures = _submit_spread(client, _dask.evaluate_chunk, payload, _chunks(work, width))
             return [a for chunk in client.gather(futures) for a in chunk]
 
         rep, file_json, spec = _native.tune_run(
