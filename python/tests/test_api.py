@@ -288,3 +288,22 @@ def test_the_gil_is_released_while_a_run_computes():
     inside = [s for s in stamps if span["start"] <= s <= span["end"]]
     gaps = np.diff([span["start"]] + inside + [span["end"]])
     assert gaps.max() < 0.5 * run_s, f"the counting stalled {gaps.max():.3f} s of a {run_s:.3f} s run"
+
+
+def test_from_file_reads_a_reference_csv_beside_the_file(tmp_path):
+    (tmp_path / "steps.csv").write_text("y_d_um\n1.0\n2.5\n4.0\n")
+    body = '[run]\nduration_s = 0.01\nsteady_state_from_s = 0.0\n[reference]\nkind = "samples"\n'
+    (tmp_path / "exp.toml").write_text(body + 'file = "steps.csv"\n')
+    exp = piezolab.Experiment.from_file(tmp_path / "exp.toml")
+    ref = exp.to_dict()["reference"]
+    assert ref["values_um"] == [1.0, 2.5, 4.0] and "file" not in ref
+    inline = piezolab.Experiment.from_toml(body + "values_um = [1.0, 2.5, 4.0]\n")
+    assert exp.run(trace=False).digest == inline.run(trace=False).digest
+    (tmp_path / "bad.toml").write_text(body + 'file = "missing.csv"\n')
+    with pytest.raises(ConfigError) as e:
+        piezolab.Experiment.from_file(tmp_path / "bad.toml")
+    assert e.value.path == "reference.file" and "missing.csv" in str(e.value)
+    (tmp_path / "both.toml").write_text(body + 'file = "steps.csv"\nvalues_um = [1.0]\n')
+    with pytest.raises(ConfigError) as e:
+        piezolab.Experiment.from_file(tmp_path / "both.toml")
+    assert e.value.path == "reference.file" and "together" in str(e.value)
