@@ -23,8 +23,19 @@ export async function loadLesson(file, base = "lessons/") {
 
 const esc = (s) => s.replace(/[&<>"']/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]);
 
+// A figure the simulator gives, marked `{{id: value}}` in a lesson (a
+// bound: `{{id: <value}}`): shown as the value, a blank on a printed
+// worksheet (css/print.css); tests/tests/lessons.rs checks each against
+// the simulator. `{{thesis: value}}` quotes the thesis: shown as it is.
+function figure(_, id, value) {
+  const v = value.trim().replace(/^&lt;/, "below ").replace(/^&gt;/, "above ").replace(/^-/, "−");
+  if (id === "thesis") return `<span class="thesis-fig">${v}</span>`;
+  return `<span class="fig" data-fig="${id}" title="checked against the simulator">${v}</span>`;
+}
+
 function inline(s) {
   return esc(s)
+    .replace(/\{\{\s*([a-z0-9_]+)\s*:\s*([^}]+)\}\}/g, figure)
     .replace(/`([^`]+)`/g, "<code>$1</code>")
     .replace(/\*\*([^*]+)\*\*/g, "<strong>$1</strong>")
     .replace(/(^|[^*])\*([^*]+)\*/g, "$1<em>$2</em>");
@@ -69,8 +80,11 @@ export function markdown(src) {
       out.push(`<h${n}>${inline(m[2])}</h${n}>`);
     } else if ((m = /^\s*[-*]\s+(.*)$/.exec(line)) || (m = /^\s*\d+\.\s+(.*)$/.exec(line))) {
       if (para.length) { out.push(`<p>${inline(para.join(" "))}</p>`); para = []; }
-      const kind = /^\s*\d+\./.test(line) ? "ol" : "ul";
-      if (list !== kind) { if (list) out.push(`</${list}>`); out.push(`<${kind}>`); list = kind; }
+      const num = /^\s*(\d+)\./.exec(line);
+      const kind = num ? "ol" : "ul";
+      // A numbered list resumed after a heading or a paragraph keeps its numbers.
+      const start = num && num[1] !== "1" ? ` start="${num[1]}"` : "";
+      if (list !== kind) { if (list) out.push(`</${list}>`); out.push(`<${kind}${start}>`); list = kind; }
       out.push(`<li>${inline(m[1])}</li>`);
     } else if ((m = /^>\s?(.*)$/.exec(line))) {
       // Consecutive quote lines are one quote.
