@@ -683,10 +683,13 @@ fn lesson3_hit_out_of_the_zone_and_back() {
 
 // ---------------------------------------------- lesson 4: fractional, PSO, fuzzy
 
-/// Lesson 4's starting experiment: the fractional PID's step, its settling
-/// time and overshoot.
+/// Lesson 4's starting experiment, a known deviation: the fractional PID
+/// at its defaults, Table 4.1's first row (the thesis's tuned gains),
+/// settles the step but overshoots by about 20 %, where Fig. 4.8 shows a
+/// smooth step without overshoot (see also claims_fractional.rs,
+/// `known_deviation_fopid_table_4_1_time_base`).
 #[test]
-fn lesson4_starting_experiment_settles() {
+fn known_deviation_lesson4_table_4_1_gains_overshoot_where_fig_4_8_shows_none() {
     let l = lesson(L4);
     let mut c = Checks::new(&l);
     let (_, o) = run(&l.toml);
@@ -785,35 +788,75 @@ fn lesson4_pso_tunes_to_a_fractional_integral_law() {
     c.done();
 }
 
-/// Lesson 4, change 3, a known deviation: DFISMC with the fuzzy tuning of
-/// K_I and α (4.53)–(4.56) off, then on (Fig. 4.24). The thesis finds both
-/// a lower overshoot and a lower ITAE with the fuzzy rules; on the
-/// simulated stage the ITAE falls but the overshoot rises. The fuzzy block
-/// really moves K_I.
+/// Lesson 4, change 3, a known deviation: DFISMC at its defaults on the
+/// lesson's step, which starts at 0.01 s. After the wait at 0 µm, where u
+/// sits at 0 V (the bottom of the actuator range), every DFISMC setting
+/// overshoots by about 10 %, and the fuzzy rules (4.53)–(4.56) make it a
+/// little more while they lower the ITAE; with the step at t = 0 (as the
+/// thesis and claims_fractional.rs run it) the overshoot is a few sensor
+/// quanta with or without the rules. Not diagnosed further.
 #[test]
-fn known_deviation_lesson4_fuzzy_lowers_itae_but_not_overshoot() {
+fn known_deviation_lesson4_dfismc_overshoots_after_a_wait_at_0_um() {
     let l = lesson(L4);
     let mut c = Checks::new(&l);
-    let with = |fuzzy: bool| {
+    let with = |toml: &str, fuzzy: bool| {
         run(&with_controller(
-            &l.toml,
+            toml,
             &format!("kind = \"dfismc\"\nfuzzy = {fuzzy}"),
         ))
         .1
     };
-    let (off, on) = (with(false), with(true));
+    let (off, on) = (with(&l.toml, false), with(&l.toml, true));
     let (m_off, m_on) = (off.summary.metrics, on.summary.metrics);
+    // The step at 0.01 s is sample 20; the law sees it one sample ahead.
+    let before = &off.trace.u[..19];
+    c.fig("l4_u_before", before.iter().copied().fold(0.0, f64::max), 0.0);
+    c.holds(
+        "u clamped at 0 V on many samples before the step",
+        before.iter().filter(|&&u| u == 0.0).count() >= 5,
+    );
     c.fig("l4_dfismc_off_overshoot", m_off.overshoot_pct.expect("step"), 0.3);
     c.fig("l4_dfismc_on_overshoot", m_on.overshoot_pct.expect("step"), 0.3);
     c.fig("l4_dfismc_off_itae", m_off.itae, 1e-5);
     c.fig("l4_dfismc_on_itae", m_on.itae, 1e-5);
-    c.holds("fuzzy lowers ITAE", m_on.itae < m_off.itae);
-    c.holds(
-        "fuzzy raises the overshoot (the thesis: lowers it)",
-        m_on.overshoot_pct > m_off.overshoot_pct,
-    );
     let ki = signal(&on, "ki_fuzzy");
     c.holds("the fuzzy block moves K_I", ki.iter().any(|&x| x != ki[0]));
+    let at0 = with_line(&l.toml, "at_s = 0.01", "at_s = 0.0");
+    let (off0, on0) = (with(&at0, false), with(&at0, true));
+    let os0 = |o: &RunOutput| o.summary.metrics.overshoot_pct.expect("step");
+    c.fig("l4_dfismc_at0_overshoot", os0(&off0).max(os0(&on0)), 0.0);
+    c.done();
+}
+
+/// Lesson 4, change 3, the thesis's comparison (Fig. 4.24, as in
+/// claims_fractional.rs), with the step at t = 0: the fuzzy-tuned DFISMC (`ki = 2000`, `alpha = 1`,
+/// `fuzzy = true`) against the fixed ends of the fuzzy block's output
+/// ranges, fast (`ki = 2000`, `alpha = 1`) and slow (`ki = 400`,
+/// `alpha = 0.8`): it overshoots no more than the fast end and has a lower
+/// ITAE than the slow end.
+#[test]
+fn lesson4_fuzzy_against_the_fixed_fast_and_slow_ends_fig_4_24() {
+    let l = lesson(L4);
+    let mut c = Checks::new(&l);
+    let at0 = with_line(&l.toml, "at_s = 0.01", "at_s = 0.0");
+    let m = |ctl: &str| {
+        run(&with_controller(&at0, &format!("kind = \"dfismc\"\n{ctl}")))
+            .1
+            .summary
+            .metrics
+    };
+    let fuzzy = m("ki = 2000.0\nalpha = 1.0\nfuzzy = true");
+    let fast = m("ki = 2000.0\nalpha = 1.0\nfuzzy = false");
+    let slow = m("ki = 400.0\nalpha = 0.8\nfuzzy = false");
+    let os = |m: &piezolab_core::metrics::Metrics| m.overshoot_pct.expect("a step");
+    c.fig("l4_f_fuzzy_overshoot", os(&fuzzy), 0.3);
+    c.fig("l4_f_fast_overshoot", os(&fast), 0.3);
+    c.fig("l4_f_slow_overshoot", os(&slow), 0.3);
+    c.fig("l4_f_fuzzy_itae", fuzzy.itae, 1e-5);
+    c.fig("l4_f_fast_itae", fast.itae, 1e-5);
+    c.fig("l4_f_slow_itae", slow.itae, 1e-5);
+    c.holds("fuzzy overshoots no more than fast", os(&fuzzy) <= os(&fast));
+    c.holds("fuzzy ITAE below slow", fuzzy.itae < slow.itae);
     c.done();
 }
 
@@ -1139,3 +1182,4 @@ fn the_lints_catch_a_planted_figure() {
     assert_eq!(claim_of("<0.02"), Claim::Below(0.02));
     assert_eq!(claim_of(">100"), Claim::Above(100.0));
 }
+
