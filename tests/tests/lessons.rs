@@ -87,7 +87,10 @@ fn lesson(file: &'static str) -> Lesson {
     let mut parts = text.splitn(3, "+++\n");
     assert_eq!(parts.next(), Some(""), "{file}: no front matter");
     let toml = parts.next().expect("front matter").to_string();
-    let body = parts.next().expect("a text after the front matter").to_string();
+    let body = parts
+        .next()
+        .expect("a text after the front matter")
+        .to_string();
     Lesson { file, toml, body }
 }
 
@@ -131,9 +134,9 @@ impl Lesson {
         marks(&self.body)
             .into_iter()
             .filter_map(|(inside, _)| {
-                let (id, v) = inside
-                    .split_once(':')
-                    .unwrap_or_else(|| panic!("{}: a mark without `id: value`: {inside:?}", self.file));
+                let (id, v) = inside.split_once(':').unwrap_or_else(|| {
+                    panic!("{}: a mark without `id: value`: {inside:?}", self.file)
+                });
                 let id = id.trim();
                 (id != "thesis").then(|| Figure {
                     id: id.to_string(),
@@ -249,7 +252,10 @@ fn with_controller(toml: &str, body: &str) -> String {
 /// The `[reference]` table of `toml` replaced by `body`.
 fn with_reference(toml: &str, body: &str) -> String {
     let at = toml.find("[reference]").expect("a [reference] table");
-    let end = toml[at..].find("[controller]").expect("[controller] after it") + at;
+    let end = toml[at..]
+        .find("[controller]")
+        .expect("[controller] after it")
+        + at;
     format!("{}[reference]\n{body}\n\n{}", &toml[..at], &toml[end..])
 }
 
@@ -469,7 +475,11 @@ fn lesson2_force_rejected() {
     let stage_end = l.toml.find("[reference]").expect("[reference]");
     let mut worst = 0.0f64;
     for law in ["pseudo-mpc", "mpc"] {
-        let t = with_line(&l.toml, "kind = \"pseudo-mpc\"", &format!("kind = \"{law}\""));
+        let t = with_line(
+            &l.toml,
+            "kind = \"pseudo-mpc\"",
+            &format!("kind = \"{law}\""),
+        );
         let t = format!("{}{force}\n{}", &t[..stage_end], &t[stage_end..]);
         let (_, o) = run(&t);
         let e = &o.trace.e;
@@ -586,7 +596,11 @@ fn known_deviation_lesson3_dsmc_step_lambda_0_1_settles_after_0_5() {
     c.fig("l3_step_l01_ms", ms(&a), 0.5);
     c.fig("l3_step_l05_ms", ms(&b), 0.5);
     c.fig("l3_step_l09_ms", ms(&d), 1.0);
-    c.fig("l3_step_l01_overshoot", a.overshoot_pct.expect("a step"), 1.5);
+    c.fig(
+        "l3_step_l01_overshoot",
+        a.overshoot_pct.expect("a step"),
+        1.5,
+    );
     c.holds("settling grows from λ = 0.5 to 0.9", ms(&d) > ms(&b));
     c.holds("λ = 0.1 settles after λ = 0.5", ms(&a) > ms(&b));
     c.done();
@@ -601,7 +615,10 @@ fn lesson3_dismc_against_dsmc_on_the_10hz_sine() {
     let mut c = Checks::new(&l);
     let (_, di) = run(&with_controller(&l.toml, "kind = \"dismc\""));
     let (_, ds) = run(&with_controller(&l.toml, "kind = \"dsmc\""));
-    let (di, ds) = (di.summary.metrics.rmste_ss_um, ds.summary.metrics.rmste_ss_um);
+    let (di, ds) = (
+        di.summary.metrics.rmste_ss_um,
+        ds.summary.metrics.rmste_ss_um,
+    );
     c.fig("l3_dismc10", di, 0.002);
     c.fig("l3_dsmc10_default", ds, 0.004);
     c.holds("DISMC below DSMC", di < ds);
@@ -671,8 +688,16 @@ fn lesson3_hit_out_of_the_zone_and_back() {
     let small: Vec<usize> = at.iter().map(|&k| hit_run(&l.toml, 0.5, k).0).collect();
     let big: Vec<(usize, Option<isize>)> = at.iter().map(|&k| hit_run(&l.toml, 2.0, k)).collect();
     eprintln!("samples out of the zone: 0.5 µm {small:?}, 2 µm {big:?}");
-    c.fig("l3_hit05_out", small.iter().copied().max().unwrap_or(0) as f64, 0.0);
-    c.fig("l3_hit2_out", big.iter().map(|b| b.0).min().unwrap_or(0) as f64, 0.0);
+    c.fig(
+        "l3_hit05_out",
+        small.iter().copied().max().unwrap_or(0) as f64,
+        0.0,
+    );
+    c.fig(
+        "l3_hit2_out",
+        big.iter().map(|b| b.0).min().unwrap_or(0) as f64,
+        0.0,
+    );
     c.fig(
         "l3_hit2_back",
         big.iter().filter_map(|b| b.1).max().unwrap_or(0) as f64,
@@ -694,7 +719,11 @@ fn known_deviation_lesson4_table_4_1_gains_overshoot_where_fig_4_8_shows_none() 
     let mut c = Checks::new(&l);
     let (_, o) = run(&l.toml);
     let m = o.summary.metrics;
-    c.fig("l4_settle_ms", 1e3 * m.settling_time_s.expect("settles"), 1.0);
+    c.fig(
+        "l4_settle_ms",
+        1e3 * m.settling_time_s.expect("settles"),
+        1.0,
+    );
     c.fig("l4_overshoot", m.overshoot_pct.expect("a step"), 1.0);
     c.done();
 }
@@ -770,7 +799,10 @@ fn lesson4_pso_tunes_to_a_fractional_integral_law() {
     let file = ExperimentFile::from_toml(&l.toml).expect("parses");
     let t = lab_tuning(&file);
     let h = &t.pso.history;
-    c.holds("the history never rises", h.windows(2).all(|w| w[1] <= w[0]));
+    c.holds(
+        "the history never rises",
+        h.windows(2).all(|w| w[1] <= w[0]),
+    );
     c.fig("l4_pso_runs", t.pso.evaluations as f64, 0.0);
     c.fig("l4_itae_default", default.summary.metrics.itae, 2e-5);
     c.fig("l4_itae_tuned", t.best_cost, 2e-5);
@@ -783,7 +815,11 @@ fn lesson4_pso_tunes_to_a_fractional_integral_law() {
     c.fig("l4_tuned_alpha", p("alpha"), 0.005);
     let (_, tuned) = run(&t.file.to_toml());
     let m = tuned.summary.metrics;
-    c.fig("l4_tuned_settle_ms", 1e3 * m.settling_time_s.expect("settles"), 1.0);
+    c.fig(
+        "l4_tuned_settle_ms",
+        1e3 * m.settling_time_s.expect("settles"),
+        1.0,
+    );
     c.fig("l4_tuned_overshoot", m.overshoot_pct.expect("a step"), 0.5);
     c.done();
 }
@@ -810,13 +846,25 @@ fn known_deviation_lesson4_dfismc_overshoots_after_a_wait_at_0_um() {
     let (m_off, m_on) = (off.summary.metrics, on.summary.metrics);
     // The step at 0.01 s is sample 20; the law sees it one sample ahead.
     let before = &off.trace.u[..19];
-    c.fig("l4_u_before", before.iter().copied().fold(0.0, f64::max), 0.0);
+    c.fig(
+        "l4_u_before",
+        before.iter().copied().fold(0.0, f64::max),
+        0.0,
+    );
     c.holds(
         "u clamped at 0 V on many samples before the step",
         before.iter().filter(|&&u| u == 0.0).count() >= 5,
     );
-    c.fig("l4_dfismc_off_overshoot", m_off.overshoot_pct.expect("step"), 0.3);
-    c.fig("l4_dfismc_on_overshoot", m_on.overshoot_pct.expect("step"), 0.3);
+    c.fig(
+        "l4_dfismc_off_overshoot",
+        m_off.overshoot_pct.expect("step"),
+        0.3,
+    );
+    c.fig(
+        "l4_dfismc_on_overshoot",
+        m_on.overshoot_pct.expect("step"),
+        0.3,
+    );
     c.fig("l4_dfismc_off_itae", m_off.itae, 1e-5);
     c.fig("l4_dfismc_on_itae", m_on.itae, 1e-5);
     let ki = signal(&on, "ki_fuzzy");
@@ -855,7 +903,10 @@ fn lesson4_fuzzy_against_the_fixed_fast_and_slow_ends_fig_4_24() {
     c.fig("l4_f_fuzzy_itae", fuzzy.itae, 1e-5);
     c.fig("l4_f_fast_itae", fast.itae, 1e-5);
     c.fig("l4_f_slow_itae", slow.itae, 1e-5);
-    c.holds("fuzzy overshoots no more than fast", os(&fuzzy) <= os(&fast));
+    c.holds(
+        "fuzzy overshoots no more than fast",
+        os(&fuzzy) <= os(&fast),
+    );
     c.holds("fuzzy ITAE below slow", fuzzy.itae < slow.itae);
     c.done();
 }
@@ -897,6 +948,27 @@ fn lesson5_identification_gives_back_2_2() {
     c.fig("l5_residual_nm", 1e3 * r.residual_rms_um, 0.5);
     c.fig("l5_pole_abs", r.poles[0].abs, 0.005);
     c.holds("the identified model is stable", r.stable);
+    let thesis = piezolab_core::model::ArxModel::thesis();
+    let worst = r
+        .model
+        .a
+        .iter()
+        .chain(&r.model.b)
+        .zip(thesis.a.iter().chain(&thesis.b))
+        .map(|(g, w)| ((g - w) / w).abs())
+        .fold(0.0, f64::max);
+    c.holds(
+        &format!(
+            "every coefficient within a few per cent of (2.2) (worst {:.1} %)",
+            100.0 * worst
+        ),
+        worst < 0.05,
+    );
+    let gain_2_2 = thesis.b.iter().sum::<f64>() / (1.0 + thesis.a.iter().sum::<f64>());
+    c.holds(
+        "the static gain within a fraction of a per cent of (2.2)'s",
+        ((r.static_gain_um_per_v - gain_2_2) / gain_2_2).abs() < 0.005,
+    );
     let r11 = lab_identify(&l.toml, 1, 1);
     let r33 = lab_identify(&l.toml, 3, 3);
     c.fig("l5_fit_11", r11.fit_pct, 0.1);
@@ -904,6 +976,15 @@ fn lesson5_identification_gives_back_2_2() {
     let nominal = with_line(&l.toml, "preset = \"ps1h80\"", "preset = \"nominal\"");
     let rn = lab_identify(&nominal, 2, 2);
     c.fig("l5_fit_nominal", rn.fit_pct, 0.001);
+    c.holds(
+        "the nominal stage gives (2.2)'s coefficients",
+        rn.model
+            .a
+            .iter()
+            .chain(&rn.model.b)
+            .zip(thesis.a.iter().chain(&thesis.b))
+            .all(|(g, w)| (g - w).abs() < 1e-6),
+    );
     c.done();
 }
 
@@ -919,13 +1000,24 @@ fn lesson5_analysis_poles_and_bandwidth() {
     let cl = a.closed_loop.expect("a linear closed loop");
     c.holds("the PID loop is stable", cl.stable);
     c.fig("l5_pid_radius", cl.spectral_radius, 0.005);
-    c.fig("l5_pid_bandwidth_hz", cl.bandwidth_hz.expect("a bandwidth"), 0.5);
-    let pm = with_controller(&l.toml, "kind = \"pseudo-mpc\"\npoles = [0.6, 0.6, 0.5, 0.5]");
+    c.fig(
+        "l5_pid_bandwidth_hz",
+        cl.bandwidth_hz.expect("a bandwidth"),
+        0.5,
+    );
+    let pm = with_controller(
+        &l.toml,
+        "kind = \"pseudo-mpc\"\npoles = [0.6, 0.6, 0.5, 0.5]",
+    );
     let a = analysis::analyze(&experiment(&pm), &o).expect("analyses");
     let cl = a.closed_loop.expect("a linear closed loop");
     eprintln!("pseudo MPC poles {:?}", cl.poles);
     c.fig("l5_pmpc_radius", cl.spectral_radius, 0.001);
-    c.fig("l5_pmpc_bandwidth_hz", cl.bandwidth_hz.expect("a bandwidth"), 0.5);
+    c.fig(
+        "l5_pmpc_bandwidth_hz",
+        cl.bandwidth_hz.expect("a bandwidth"),
+        0.5,
+    );
     c.done();
 }
 
@@ -954,7 +1046,11 @@ fn lesson6_every_law_on_the_multisine_fig_5_1() {
     eprintln!("{all:?}");
     let get = |k: &str| all.iter().find(|(kind, _)| *kind == k).expect(k).1;
     for (kind, r) in &all {
-        c.fig(&format!("l6_{}", kind.replace('-', "_")), *r, 0.1 * r.max(0.01));
+        c.fig(
+            &format!("l6_{}", kind.replace('-', "_")),
+            *r,
+            0.1 * r.max(0.01),
+        );
     }
     let worst_advanced = ["pseudo-mpc", "ppf-dsmc", "dfismc"]
         .map(get)
@@ -964,6 +1060,10 @@ fn lesson6_every_law_on_the_multisine_fig_5_1() {
     c.holds(
         "pseudo MPC, PPF-DSMC and DFISMC each below PID and fractional PID",
         worst_advanced < best_conventional,
+    );
+    c.holds(
+        "the integral laws DISMC and DFISMC below DSMC and PPF-DSMC",
+        get("dismc").max(get("dfismc")) < get("dsmc").min(get("ppf-dsmc")),
     );
     let ratio = get("ppf-dsmc") / get("pseudo-mpc");
     c.holds(
@@ -984,7 +1084,10 @@ fn lesson7_same_digest_and_the_e_stop_ramp() {
     let l = lesson(L7);
     let mut c = Checks::new(&l);
     let exp = experiment(&l.toml);
-    let (a, b) = (runner::run(&exp).expect("runs"), runner::run(&exp).expect("runs"));
+    let (a, b) = (
+        runner::run(&exp).expect("runs"),
+        runner::run(&exp).expect("runs"),
+    );
     c.holds("two runs, one digest", a.summary.digest == b.summary.digest);
     let mut cl = ClosedLoop::new_sim(&exp).expect("builds");
     let trip_k = 2000;
@@ -1000,7 +1103,7 @@ fn lesson7_same_digest_and_the_e_stop_ramp() {
             cl.trip(TripReason::EStop);
         }
     }
-    let info = cl.stage_info().clone();
+    let info = *cl.stage_info();
     c.holds(
         "tripped at the next sample",
         cl.trip_info().map(|(k, r)| (k, r.code())) == Some((trip_k, TripReason::ESTOP)),
@@ -1080,16 +1183,24 @@ fn numbers(text: &str) -> Vec<(f64, usize)> {
     let mut out = Vec::new();
     let mut i = 0;
     while i < b.len() {
-        let starts = b[i].is_ascii_digit() && (i == 0 || !(b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_' || b[i - 1] == b'.'));
+        let starts = b[i].is_ascii_digit()
+            && (i == 0
+                || !(b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_' || b[i - 1] == b'.'));
         if !starts {
             i += 1;
             continue;
         }
         let s = i;
-        while i < b.len() && (b[i].is_ascii_digit() || (b[i] == b'.' && i + 1 < b.len() && b[i + 1].is_ascii_digit())) {
+        while i < b.len()
+            && (b[i].is_ascii_digit()
+                || (b[i] == b'.' && i + 1 < b.len() && b[i + 1].is_ascii_digit()))
+        {
             i += 1;
         }
-        if i + 1 < b.len() && (b[i] == b'e' || b[i] == b'E') && (b[i + 1].is_ascii_digit() || b[i + 1] == b'-') {
+        if i + 1 < b.len()
+            && (b[i] == b'e' || b[i] == b'E')
+            && (b[i + 1].is_ascii_digit() || b[i + 1] == b'-')
+        {
             i += 2;
             while i < b.len() && b[i].is_ascii_digit() {
                 i += 1;
@@ -1166,8 +1277,9 @@ fn the_lints_catch_a_planted_figure() {
     let l = Lesson {
         file: "planted.md",
         toml: "[run]\nduration_s = 2.0\n".into(),
-        body: "It settles in 12 ms over `2` s, {{l1_loop_pi: 0.81}} µm, {{thesis: 8}} samples, 2 s."
-            .into(),
+        body:
+            "It settles in 12 ms over `2` s, {{l1_loop_pi: 0.81}} µm, {{thesis: 8}} samples, 2 s."
+                .into(),
     };
     let (prose, settings) = prose_and_settings(&l);
     let flagged: Vec<f64> = numbers(&prose)
@@ -1182,4 +1294,3 @@ fn the_lints_catch_a_planted_figure() {
     assert_eq!(claim_of("<0.02"), Claim::Below(0.02));
     assert_eq!(claim_of(">100"), Claim::Above(100.0));
 }
-
