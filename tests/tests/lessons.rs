@@ -1076,7 +1076,8 @@ fn lesson6_every_law_on_the_multisine_fig_5_1() {
 // ---------------------------------------------- lesson 7: the real stage
 
 /// Lesson 7: the same experiment gives the same run, bit for bit (its
-/// digest), wherever core runs it; an e-stop at t = 1 s trips the loop at
+/// digest), wherever core runs it (that a session run of `hw-bridge serve`
+/// has the CLI's digest is hw-bridge/tests/session.rs's); an e-stop at t = 1 s trips the loop at
 /// its next sample and ramps u to the safe output (0 V) at the stage's slew
 /// limit, then parks.
 #[test]
