@@ -947,6 +947,12 @@ fn lesson5_identification_gives_back_2_2() {
     c.fig("l5_fit", r.fit_pct, 0.05);
     c.fig("l5_residual_nm", 1e3 * r.residual_rms_um, 0.5);
     c.fig("l5_pole_abs", r.poles[0].abs, 0.005);
+    c.holds(
+        "a complex pair (a1² < 4 a2) of modulus √a2",
+        r.model.a[0].powi(2) < 4.0 * r.model.a[1]
+            && r.poles[0].im != 0.0
+            && (r.poles[0].abs - r.model.a[1].sqrt()).abs() < 1e-9,
+    );
     c.holds("the identified model is stable", r.stable);
     let thesis = piezolab_core::model::ArxModel::thesis();
     let worst = r
