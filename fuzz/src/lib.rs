@@ -1,7 +1,7 @@
 //! An in-process fuzz target of `hw-bridge` (issue 13), an ordinary crate
 //! on stable Rust: no libFuzzer. Each case is an input generated from the
 //! experiment schema and the laws' `ParamSpec`s ([`generate`]) or a byte mutation
-//! ([`mutate`]) of a seed (the spec examples, generated files), run through
+//! ([`mutate`]) of a seed (the repository's `examples/`, generated files), run through
 //! the library functions of one subcommand ([`targets`]) and checked
 //! against the contract ([`contract`]): no panic, one-line refusals naming a
 //! key or a line, finite numbers wherever the output promises one, and at
@@ -41,7 +41,7 @@ pub struct Config {
     pub seconds: Option<f64>,
     /// The targets, each with its share of the cases.
     pub targets: Vec<(Target, u32)>,
-    /// Seed texts for the mutator (the spec examples).
+    /// Seed texts for the mutator (the repository's `examples/`).
     pub seeds: Vec<String>,
 }
 
@@ -92,25 +92,19 @@ pub struct Failure {
     pub what: String,
 }
 
-/// The shared spec examples folder: `$PIEZOLAB_EXAMPLES` if set, else
-/// `../shared/spec/examples` beside the repository (as the tests take it).
+/// The repository's `examples/` folder: the experiment format's examples,
+/// the mutator's seeds.
 pub fn examples_dir() -> PathBuf {
-    match std::env::var_os("PIEZOLAB_EXAMPLES") {
-        Some(p) if !p.is_empty() => PathBuf::from(p),
-        _ => PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("..")
-            .join("..")
-            .join("shared")
-            .join("spec")
-            .join("examples"),
-    }
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("examples")
 }
 
-/// The text of every `.toml` and `.json` file in `dir` (none if it is absent).
-pub fn read_seeds(dir: &std::path::Path) -> Vec<String> {
-    let Ok(rd) = std::fs::read_dir(dir) else {
-        return Vec::new();
-    };
+/// The text of every `.toml` and `.json` file in `dir`, by name; an error
+/// naming the folder or file that cannot be read (the folder is part of the
+/// repository: a fuzz run without its seeds would test less than it says).
+pub fn read_seeds(dir: &std::path::Path) -> Result<Vec<String>, String> {
+    let rd = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut paths: Vec<PathBuf> = rd
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml" || x == "json"))
@@ -118,7 +112,7 @@ pub fn read_seeds(dir: &std::path::Path) -> Vec<String> {
     paths.sort();
     paths
         .iter()
-        .filter_map(|p| std::fs::read_to_string(p).ok())
+        .map(|p| std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display())))
         .collect()
 }
 
@@ -289,4 +283,38 @@ pub fn fuzz(cfg: &Config, progress: &mut dyn FnMut(u64, f64, &Stats)) -> Result<
         }
     }
     Ok(stats)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// The seeds are the repository's examples, every `.toml` of them (the
+    /// folder is part of the repository, so there is always at least one).
+    #[test]
+    fn seeds_are_the_repository_examples() {
+        let dir = examples_dir();
+        let seeds = read_seeds(&dir).unwrap();
+        let tomls = std::fs::read_dir(&dir)
+            .unwrap()
+            .filter(|e| {
+                e.as_ref()
+                    .unwrap()
+                    .path()
+                    .extension()
+                    .is_some_and(|x| x == "toml")
+            })
+            .count();
+        assert!(tomls >= 9, "{tomls} examples in {}", dir.display());
+        assert_eq!(seeds.len(), tomls);
+        assert!(seeds.iter().any(|s| s.contains("kind = \"pid\"")));
+    }
+
+    /// A folder that is not there is an error naming it, not zero seeds.
+    #[test]
+    fn a_missing_folder_is_an_error() {
+        let e = read_seeds(std::path::Path::new("no-such-folder-here")).unwrap_err();
+        assert!(e.starts_with("no-such-folder-here: "), "{e}");
+    }
 }

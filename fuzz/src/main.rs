@@ -53,13 +53,20 @@ fn table(cases: u64, secs: f64, stats: &[(Target, TargetStats)]) {
 }
 
 fn main() -> ExitCode {
+    let seeds = match read_seeds(&examples_dir()) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("piezolab-fuzz: the examples (mutation seeds): {e}");
+            return ExitCode::from(2);
+        }
+    };
     let mut cfg = Config {
         seed: 1,
         from: 0,
         cases: 1_000_000,
         seconds: None,
         targets: MIX.to_vec(),
-        seeds: read_seeds(&examples_dir()),
+        seeds,
     };
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut it = args.iter();
@@ -86,7 +93,7 @@ fn main() -> ExitCode {
         }
     }
     println!(
-        "piezolab-fuzz: seed {}, cases {}..{}, {} spec examples as mutation seeds",
+        "piezolab-fuzz: seed {}, cases {}..{}, {} examples as mutation seeds",
         cfg.seed,
         cfg.from,
         cfg.from.saturating_add(cfg.cases),

@@ -1,4 +1,4 @@
-//! Byte-level mutation of seed texts (the spec examples and generated
+//! Byte-level mutation of seed texts (the repository's `examples/` and generated
 //! files): flips, inserted tokens that matter to TOML and JSON, deletions,
 //! duplications and lines spliced from another seed.
 

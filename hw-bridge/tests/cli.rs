@@ -325,10 +325,7 @@ fn human_summary() {
 /// thesis is built now; a refusal here is a regression.)
 #[test]
 fn every_example_runs() {
-    let Some(dir) = examples_dir() else {
-        eprintln!("skipped: no examples folder (set PIEZOLAB_EXAMPLES)");
-        return;
-    };
+    let dir = examples_dir();
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())

@@ -379,10 +379,7 @@ fn tune_where_every_particle_trips() {
 /// backend's digest.
 #[test]
 fn run_through_the_emulator_gives_the_sim_digest() {
-    let Some(dir) = examples_dir() else {
-        eprintln!("skipped: the spec's examples were not found");
-        return;
-    };
+    let dir = examples_dir();
     for name in ["sine-pid.toml", "step-ppf-dsmc.toml"] {
         let f = dir.join(name);
         let f = f.to_str().unwrap();
@@ -434,10 +431,7 @@ fn emulate_stage_refuses_bad_input() {
 /// opens the device for each run), both with the sim's digest; SIGTERM ends it.
 #[test]
 fn emulate_stage_stays_for_the_next_host() {
-    let Some(dir) = examples_dir() else {
-        eprintln!("skipped: the spec's examples were not found");
-        return;
-    };
+    let dir = examples_dir();
     let f = dir.join("step-ppf-dsmc.toml");
     let f = f.to_str().unwrap();
     let sim = common::json(&["run", f, "--json"]);

@@ -27,9 +27,10 @@ fn file(name: &str, text: &str) -> PathBuf {
     p
 }
 
+/// The example `name` of the repository's `examples/`.
 fn example(name: &str) -> String {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/spec/examples")
+        .join("../examples")
         .join(name)
         .display()
         .to_string()
@@ -263,12 +264,18 @@ fn analyze_ppf_window() {
 /// Every example analyses without error.
 #[test]
 fn analyze_every_example() {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/spec/examples");
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples");
+    let mut n = 0;
     for e in std::fs::read_dir(dir).unwrap() {
         let p = e.unwrap().path();
+        if p.extension().is_none_or(|x| x != "toml") {
+            continue; // a samples reference's CSV, the digest table
+        }
+        n += 1;
         let v = json(&["analyze", p.to_str().unwrap(), "--json", "--points", "10"]);
         assert!(v["controller"].is_string(), "{}", p.display());
     }
+    assert!(n >= 9, "{n} examples");
 }
 
 /// The pseudo MPC pole design: `--settling-s` and `--damping` write the

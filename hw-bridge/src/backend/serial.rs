@@ -703,19 +703,12 @@ mod tests {
     use crate::emulate::Emulator;
     use piezolab_core::runner::{self, Loop};
 
-    /// The spec's examples, found as the CLI tests find them.
-    fn example(name: &str) -> Option<Experiment> {
-        let dir = std::env::var_os("PIEZOLAB_EXAMPLES")
-            .map(std::path::PathBuf::from)
-            .unwrap_or_else(|| {
-                Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/spec/examples")
-            });
-        let path = dir.join(name);
-        if !path.is_file() {
-            eprintln!("skipped: {} not found", path.display());
-            return None;
-        }
-        Some(Experiment::new(crate::run::load(&path).unwrap()).unwrap())
+    /// The example `name` of the repository's `examples/`.
+    fn example(name: &str) -> Experiment {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../examples")
+            .join(name);
+        Experiment::new(crate::run::load(&path).unwrap()).unwrap()
     }
 
     /// Runs `exp` on a serial stage at `path` and returns the run.
@@ -732,7 +725,7 @@ mod tests {
     #[test]
     fn emulated_runs_give_the_sim_digest() {
         for name in ["sine-pid.toml", "step-ppf-dsmc.toml"] {
-            let Some(exp) = example(name) else { continue };
+            let exp = example(name);
             let emu = Emulator::ps1h80();
             let serial = run_serial(&emu.path, &exp);
             let sim = runner::run(&exp).unwrap();
@@ -796,9 +789,7 @@ mod tests {
     /// output of tick k) gives the sim's bits as well.
     #[test]
     fn streaming_in_lock_step_gives_the_sim_digest() {
-        let Some(exp) = example("sine-pid.toml") else {
-            return;
-        };
+        let exp = example("sine-pid.toml");
         let emu = Emulator::ps1h80();
         let opts = SerialOptions {
             streaming: true,
@@ -869,7 +860,7 @@ mod tests {
     #[test]
     fn converter_codes_on_the_sim_grid_keep_the_digest() {
         for name in ["sine-pid.toml", "step-ppf-dsmc.toml"] {
-            let Some(exp) = example(name) else { continue };
+            let exp = example(name);
             let emu = Emulator::spawn(crate::emulate::EmuOptions {
                 stage: StageConfig::default(),
                 file_ts: None,

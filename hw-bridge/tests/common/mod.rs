@@ -61,13 +61,24 @@ pub fn refused(args: &[&str]) -> String {
     line
 }
 
-/// Where the spec's examples are: `$PIEZOLAB_EXAMPLES`, else the shared
-/// folder next to the repository (`../shared/spec/examples`); None if absent.
-pub fn examples_dir() -> Option<PathBuf> {
-    let d = std::env::var_os("PIEZOLAB_EXAMPLES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/spec/examples")
-        });
-    d.is_dir().then_some(d)
+/// The repository's `examples/` folder (the experiment format's examples).
+pub fn examples_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples")
+}
+
+/// The path of the example `name` in [`examples_dir`], as a string.
+pub fn example(name: &str) -> String {
+    examples_dir().join(name).display().to_string()
+}
+
+/// Every experiment file (`.toml`, `.json`) of [`examples_dir`], by name.
+pub fn example_files() -> Vec<PathBuf> {
+    let dir = examples_dir();
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml" || x == "json"))
+        .collect();
+    v.sort();
+    v
 }
