@@ -1,5 +1,5 @@
 //! The experiment file: one stage + one reference + one controller + run
-//! settings (`shared/spec/experiment.md`, the public contract). TOML and JSON
+//! settings (`docs/experiment-format.md`, the public contract). TOML and JSON
 //! are two spellings of one schema.
 
 use alloc::string::{String, ToString};

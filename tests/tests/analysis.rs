@@ -404,7 +404,7 @@ fn dsmc_band_and_bound_hold() {
     }
 }
 
-/// PPF-DSMC with Table 3.1 (shared/spec/examples/step-ppf-dsmc.toml): the
+/// PPF-DSMC with Table 3.1 (examples/step-ppf-dsmc.toml): the
 /// switching-gain window (3.71)–(3.73) is empty (THESIS-NOTES), the initial
 /// error lies in the initial zone, and the modified zone has no offset (3.62).
 #[test]

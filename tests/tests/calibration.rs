@@ -43,7 +43,7 @@ fn run(v: &Variant, reference: &str, controller: &str, dur: f64, ss: f64) -> Met
     out.summary.metrics
 }
 
-/// Fig. 2.6: 0 → 5 µm at 10 ms (shared/spec/examples/step-pseudo-mpc.toml).
+/// Fig. 2.6: 0 → 5 µm at 10 ms (examples/step-pseudo-mpc.toml).
 const STEP_10MS: &str = "kind = \"step\"\nfrom_um = 0.0\nto_um = 5.0\nat_s = 0.01";
 /// Fig. 3.1, 3.22: 0 → 5 µm at t = 0 (THESIS-NOTES, "Steps and preview").
 const STEP_0: &str = "kind = \"step\"\nfrom_um = 0.0\nto_um = 5.0\nat_s = 0.0";

@@ -4,7 +4,7 @@
 //! The reference is the multisine of Fig. 3.29 (`multisine-ppf-dsmc.toml`:
 //! 0.5 cos(2π5t) + 1.5 sin(2π10t) + 0.7 cos(2π25t) + 1.3 cos(2π30t) + 6 µm) on the simulated
 //! PS1H80 stage; every law runs with the parameters of its own example file in
-//! `shared/spec/examples/`, unchanged: nothing is tuned for this test.
+//! `examples/`, unchanged: nothing is tuned for this test.
 
 use piezolab_core::{Experiment, ExperimentFile, runner};
 use piezolab_tests::spec_examples;

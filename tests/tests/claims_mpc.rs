@@ -37,7 +37,7 @@ fn run(stage: &str, reference: &str, controller: &str, dur: f64, ss: f64) -> Run
     out
 }
 
-/// Fig. 2.6: a step 0 → 5 µm (at 10 ms, as in shared/spec/examples/step-pseudo-mpc.toml).
+/// Fig. 2.6: a step 0 → 5 µm (at 10 ms, as in examples/step-pseudo-mpc.toml).
 const STEP: &str = "kind = \"step\"\nfrom_um = 0.0\nto_um = 5.0\nat_s = 0.01";
 /// Fig. 2.9: 0.5 cos(2π5t) + 2 cos(2π15t) + 1.5 sin(2π30t) + 8.
 const MULTISINE: &str = "kind = \"multisine\"\noffset_um = 8.0\n\

@@ -1,7 +1,7 @@
 //! PSO tuning on the simulated stage: the claims of Sec. 4.4.4.
 //!
 //! Every run here is the thesis's step of Fig. 4.8
-//! (`shared/spec/examples/step-fopid.toml`, 0 → 5 µm at t = 0, default
+//! (`examples/step-fopid.toml`, 0 → 5 µm at t = 0, default
 //! `ps1h80` stage, the fractional law's default `time_base = "samples"`)
 //! shortened from 3 s to 0.5 s so that a swarm of 5 particles stays within
 //! the test budget in debug builds; the transient that PSO shapes is over
