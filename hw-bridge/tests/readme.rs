@@ -50,15 +50,16 @@ fn commands(md: &str) -> Vec<Shown> {
         if matches!(lang.as_str(), "json" | "text" | "toml") {
             continue;
         }
-        if line.starts_with(char::is_whitespace) && !line.trim().is_empty() {
-            if let Some(last) = out.last_mut().filter(|s| s.line + 1 == i) {
-                last.text.push(' ');
-                last.text.push_str(line.trim());
-                last.args
-                    .extend(line.split_whitespace().map(str::to_string));
-                last.line = i;
-                continue;
-            }
+        if line.starts_with(char::is_whitespace)
+            && !line.trim().is_empty()
+            && let Some(last) = out.last_mut().filter(|s| s.line + 1 == i)
+        {
+            last.text.push(' ');
+            last.text.push_str(line.trim());
+            last.args
+                .extend(line.split_whitespace().map(str::to_string));
+            last.line = i;
+            continue;
         }
         let words: Vec<&str> = line.split_whitespace().collect();
         let args = if words.first() == Some(&"hw-bridge") {
@@ -142,11 +143,11 @@ fn every_readme_command_works_from_the_repository_root() {
     let (mut ran, mut checked, mut failed) = (0, 0, Vec::new());
     for s in &shown {
         let at = format!("README.md line {}: {}", s.line + 1, s.text);
-        if let Some(why) = skip_reason(&s.args) {
-            if !is_synopsis(&s.args) {
-                eprintln!("skipped ({why}): {at}");
-                continue;
-            }
+        if let Some(why) = skip_reason(&s.args)
+            && !is_synopsis(&s.args)
+        {
+            eprintln!("skipped ({why}): {at}");
+            continue;
         }
         if is_synopsis(&s.args) {
             checked += 1;
