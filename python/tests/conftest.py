@@ -9,6 +9,19 @@ import pytest
 #: The repository root (python/tests/ is two levels below it).
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = REPO / "tests" / "golden"
+#: The experiment format's examples, with digests.txt (what `hw-bridge run` gives).
+EXAMPLES = REPO / "examples"
+
+
+def example_digests() -> dict:
+    """examples/digests.txt: file name -> the digest `hw-bridge run FILE --json` gives."""
+    out = {}
+    for line in (EXAMPLES / "digests.txt").read_text().splitlines():
+        line = line.strip()
+        if line and not line.startswith("#"):
+            name, digest = line.split()
+            out[name] = digest
+    return out
 
 
 def golden_digest() -> str:

@@ -9,12 +9,22 @@ import numpy as np
 
 import piezolab
 
-from conftest import GOLDEN, golden_digest
+from conftest import EXAMPLES, GOLDEN, example_digests, golden_digest
 
 
 def test_golden_digest_from_file():
     exp = piezolab.Experiment.from_file(GOLDEN / "experiment.toml")
     assert exp.run().digest == golden_digest()
+
+
+def test_every_example_gives_hw_bridges_digest():
+    """Every file of examples/ (a `samples` reference read from its CSV
+    too) gives the digest examples/digests.txt records for `hw-bridge run`."""
+    digests = example_digests()
+    files = sorted(p.name for p in EXAMPLES.glob("*.toml"))
+    assert files and set(files) == set(digests)
+    for name in files:
+        assert piezolab.Experiment.from_file(EXAMPLES / name).run(trace=False).digest == digests[name], name
 
 
 def test_golden_digest_untraced_and_from_every_spelling():
