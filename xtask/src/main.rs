@@ -13,6 +13,7 @@
 //! - `cargo xtask web`: only the wasm build and the browser tests.
 //! - `cargo xtask firmware`: only the core on the emulated Cortex-M7 and
 //!   the NUCLEO-H743ZI2 firmware's build.
+//! - `cargo xtask python`: only the Python package's step.
 //! - `cargo xtask setup`: only the install step (what `test` does first).
 //!
 //! Never sets RUSTFLAGS: it would replace `.cargo/config.toml`'s rustflags
@@ -57,6 +58,7 @@ fn main() -> ExitCode {
             steps.extend(firmware_steps());
             run_steps(&steps)
         }
+        ["python"] => run_steps(&[step("the Python package", python::test)]),
         ["lab", rest @ ..] => lab(rest),
         ["fuzz", rest @ ..] => fuzz(rest),
         _ => {
@@ -65,6 +67,7 @@ fn main() -> ExitCode {
                  \x20      cargo xtask lab [--port N]   build the wasm and serve the lab\n\
                  \x20      cargo xtask web              only the wasm build and the browser tests\n\
                  \x20      cargo xtask firmware         only the core under QEMU (Cortex-M7), the board firmware's build\n\
+                 \x20      cargo xtask python           only the Python package: pip install ./python[test], pytest\n\
                  \x20      cargo xtask fuzz [ARGS]      the fuzz target, 10^6 cases (ARGS: piezolab-fuzz's, e.g. --seed 2)\n\
                  \x20      cargo xtask setup            install the targets and tools the tests need"
             );

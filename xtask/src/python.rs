@@ -31,6 +31,12 @@ fn venv() -> Result<PathBuf, String> {
              with venv (Debian: apt-get install python3-venv)"
         ));
     }
+    if output(&base, &["-c", "import ensurepip, venv"]).is_none() {
+        // Debian splits venv's pip bootstrap into its own package.
+        eprintln!("{base} has no venv/ensurepip: installing Debian's python3-venv");
+        crate::apt_get(&["update"])?;
+        crate::apt_get(&["install", "-y", "python3-venv"])?;
+    }
     let mut c = Command::new(&base);
     c.args(["-m", "venv"]).arg(&dir);
     run(c)?;
