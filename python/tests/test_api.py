@@ -158,6 +158,31 @@ def test_every_public_name_has_a_docstring():
                 assert inspect.getdoc(target), f"{name}.{attr}"
 
 
+def test_the_stubs_declare_every_public_name_and_member():
+    import ast
+    from pathlib import Path
+
+    tree = ast.parse((Path(piezolab.__file__).parent / "__init__.pyi").read_text())
+    declared = {}
+    for node in tree.body:
+        if isinstance(node, ast.ClassDef):
+            declared[node.name] = {
+                n.target.id if isinstance(n, ast.AnnAssign) else n.name
+                for n in node.body
+                if isinstance(n, (ast.FunctionDef, ast.AnnAssign))
+            }
+        elif isinstance(node, ast.FunctionDef):
+            declared[node.name] = set()
+        elif isinstance(node, ast.AnnAssign):
+            declared[node.target.id] = set()
+    for name in piezolab.__all__:
+        assert name in declared, name
+        obj = getattr(piezolab, name)
+        if inspect.isclass(obj) and not issubclass(obj, BaseException):
+            public = {a for a in dir(obj) if not a.startswith("_")} - set(dir(tuple))
+            assert public <= declared[name], f"{name}: {public - declared[name]} not in the stub"
+
+
 # -- identification and analysis -------------------------------------------------
 
 
