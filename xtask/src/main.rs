@@ -5,13 +5,15 @@
 //!   install what is missing, rustfmt, clippy, the native tests, the no_std
 //!   and wasm checks of the core, the benchmarks in smoke mode, the wasm build
 //!   and the browser tests, then the core on an emulated Cortex-M7 under
-//!   QEMU (the golden digest; every law's digest and instructions per step).
-//!   `--quick` skips the wasm build, the browser and QEMU.
+//!   QEMU (the golden digest; every law's digest and instructions per step),
+//!   then the Python package (`python/`: pip install, pytest).
+//!   `--quick` skips the wasm build, the browser, QEMU and Python.
 //! - `cargo xtask lab`: builds the wasm (release) and serves the lab with
 //!   `hw-bridge serve`.
 //! - `cargo xtask web`: only the wasm build and the browser tests.
 //! - `cargo xtask firmware`: only the core on the emulated Cortex-M7 and
 //!   the NUCLEO-H743ZI2 firmware's build.
+//! - `cargo xtask python`: only the Python package's step.
 //! - `cargo xtask setup`: only the install step (what `test` does first).
 //!
 //! Never sets RUSTFLAGS: it would replace `.cargo/config.toml`'s rustflags
@@ -22,6 +24,7 @@
 //! [`run`], [`output`], [`root`], [`target_dir`] and the `ensure_*`
 //! installs; `web` and `firmware` hold only their own steps.
 mod firmware;
+mod python;
 mod web;
 
 use std::borrow::BorrowMut;
@@ -55,6 +58,7 @@ fn main() -> ExitCode {
             steps.extend(firmware_steps());
             run_steps(&steps)
         }
+        ["python"] => run_steps(&[step("the Python package", python::test)]),
         ["lab", rest @ ..] => lab(rest),
         ["fuzz", rest @ ..] => fuzz(rest),
         _ => {
@@ -63,6 +67,7 @@ fn main() -> ExitCode {
                  \x20      cargo xtask lab [--port N]   build the wasm and serve the lab\n\
                  \x20      cargo xtask web              only the wasm build and the browser tests\n\
                  \x20      cargo xtask firmware         only the core under QEMU (Cortex-M7), the board firmware's build\n\
+                 \x20      cargo xtask python           only the Python package: pip install ./python[test], pytest\n\
                  \x20      cargo xtask fuzz [ARGS]      the fuzz target, 10^6 cases (ARGS: piezolab-fuzz's, e.g. --seed 2)\n\
                  \x20      cargo xtask setup            install the targets and tools the tests need"
             );
@@ -270,6 +275,10 @@ fn test(quick: bool) -> Result<(), String> {
     if !quick {
         steps.extend(web_steps());
         steps.extend(firmware_steps());
+        steps.push(step(
+            "the Python package: pip install ./python[test], pytest (Dask, the notebook)",
+            python::test,
+        ));
     }
     run_steps(&steps)
 }
