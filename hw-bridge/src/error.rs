@@ -52,7 +52,7 @@ impl BridgeError {
     /// "; "), safe for a terminal: any other control character escaped, and
     /// cut after [`MAX_LINE_CHARS`] characters.
     pub fn one_line(&self) -> String {
-        let s = self.to_string();
+        let s = self.shortened();
         let folded = s
             .lines()
             .map(str::trim)
@@ -63,5 +63,22 @@ impl BridgeError {
             &piezolab_core::error::escape_controls(&folded),
             MAX_LINE_CHARS,
         )
+    }
+
+    /// The message with the echoed input cut, the reason whole: a refusal's
+    /// key path is the input (a nested key of 10 000 characters is a path
+    /// of 10 000 characters), so it is cut as core cuts every echo
+    /// ([`piezolab_core::error::echo`]) before the reason that follows it;
+    /// the line's own cut at [`MAX_LINE_CHARS`] then never reaches the
+    /// reason of a refusal.
+    fn shortened(&self) -> String {
+        let s = self.to_string();
+        if let Self::Config(e) = self
+            && let Some(reason) = s.strip_prefix(e.path())
+            && e.path().chars().count() > piezolab_core::error::MAX_ECHO_CHARS
+        {
+            return format!("{}{reason}", piezolab_core::error::echo(e.path()));
+        }
+        s
     }
 }

@@ -282,3 +282,28 @@ fn tune_ppf_dsmc_accepts_its_own_particles() {
         assert_eq!(out.status.code(), Some(0), "seed {seed}: {err}");
     }
 }
+
+/// A refusal keeps its reason however long the echoed key: a nested key of
+/// 10 000 characters is cut, the "unknown key" after it is whole (the line
+/// was cut at 1 000 characters inside the key, so the reason was lost).
+#[test]
+fn long_nested_key_keeps_its_reason() {
+    let key = "k".repeat(10_000);
+    let p = file(
+        "m.toml",
+        &format!("[controller]\nkind = \"mpc\"\n\n[controller.model]\n{key} = 1\n"),
+    );
+    let line = refused(&["run", p.to_str().unwrap()]);
+    assert!(
+        line.starts_with("hw-bridge: controller.model.kkkk"),
+        "{}",
+        &line[..60]
+    );
+    assert!(line.contains("…: unknown key (expected one of: "), "{line}");
+    assert!(line.ends_with(')'), "{line}");
+    assert!(
+        line.chars().count() <= 1000,
+        "{} characters",
+        line.chars().count()
+    );
+}
