@@ -8,6 +8,9 @@
 //! counted as dropped (reported in the JSON), never waited for.
 //! [`Recorder::finish`] drains the queue, fsyncs the CSV and replaces the
 //! JSON atomically (write `NAME.json.tmp`, fsync, rename) with the summary.
+//! Every file of a record is created new (`O_CREAT | O_EXCL | O_NOFOLLOW`):
+//! a file or link planted in the folder is never opened, so it cannot
+//! redirect a record's bytes elsewhere.
 //!
 //! The CSV is byte for byte what `hw-bridge run --csv` writes for the same
 //! run (core's [`piezolab_core::Trace::write_csv`]: `t = k as f64 * ts`,
@@ -29,7 +32,10 @@
 //! writer records the error (see [`Recorder::health`]), truncates the file
 //! to its last whole row, and from then on drains and counts the rows as
 //! dropped; `finish` writes the JSON with `"status": "failed"` and returns
-//! the error.
+//! the error. When the disk has no room for the JSON's new document either,
+//! `finish` overwrites the "running" one in place, within the bytes it
+//! holds already, with `"status": "failed"` and what could not be written
+//! (see `overwrite_in_place`), and leaves no temporary file.
 
 use std::fs::{File, OpenOptions};
 use std::io::Write as _;
@@ -365,7 +371,25 @@ impl Recorder {
         if let Some(e) = &failure {
             doc.insert("error".into(), json!(e.to_string()));
         }
-        write_json_atomically(&self.files.json, &Value::Object(doc))?;
+        let doc = Value::Object(doc);
+        if let Err(e) = write_json_atomically(&self.files.json, &doc) {
+            // No room for a new document (a full disk, a file-size limit):
+            // the "running" one is overwritten in place, within the bytes
+            // it holds already, by as much of the end as fits, so that the
+            // record never keeps saying "running" and says what it lost.
+            let why = match &failure {
+                Some(f) => format!("{f}; {e}"),
+                None => e.to_string(),
+            };
+            let _ = overwrite_in_place(&self.files.json, &doc, &why, &health);
+            return Err(match failure {
+                None => e,
+                Some(f) => RecordError::Invalid {
+                    path: self.files.json.clone(),
+                    why: format!("{f}; and {e}"),
+                },
+            });
+        }
         match failure {
             Some(e) => Err(e),
             None => Ok(RecordReport {
@@ -666,7 +690,7 @@ fn create_unique(dir: &Path, label: &str) -> Result<(RecordFiles, File), RecordE
         if json.exists() {
             continue;
         }
-        match OpenOptions::new().write(true).create_new(true).open(&csv) {
+        match open_new(&csv) {
             Ok(f) => return Ok((RecordFiles { name, csv, json }, f)),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
             Err(source) => {
@@ -737,12 +761,132 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
     (y, m, d)
 }
 
-/// Writes `path.tmp`, fsyncs it, renames it over `path`, fsyncs the folder:
-/// a reader sees the old document or the new one, never half of one.
+/// Replaces the JSON at `path` in place, within its present length (so
+/// that a full file system, which has no block for a new file, still takes
+/// it): `doc` compact if it fits, else its identity (`name`, `csv`,
+/// `columns`, `ts_s`, `started_utc`) with `status`, the rows, `summary` if
+/// that fits, and `error` (`why`: what could not be written); padded with
+/// spaces to the old length. Not atomic (a crash mid-write tears it): only
+/// for when the atomic replacement failed.
+fn overwrite_in_place(
+    path: &Path,
+    doc: &Value,
+    why: &str,
+    health: &RecordHealth,
+) -> Result<(), RecordError> {
+    use std::os::unix::fs::{FileExt as _, OpenOptionsExt as _};
+    let io = |op: &'static str| {
+        let p = path.to_path_buf();
+        move |source| RecordError::Io {
+            path: p,
+            op,
+            source,
+        }
+    };
+    let f = OpenOptions::new()
+        .write(true)
+        .custom_flags(nix::fcntl::OFlag::O_NOFOLLOW.bits())
+        .open(path)
+        .map_err(io("open"))?;
+    let room = usize::try_from(f.metadata().map_err(io("stat"))?.len()).unwrap_or(0);
+    let mut full = doc.clone();
+    full["status"] = json!("failed");
+    full["error"] = json!(format!("the record could not be completed: {why}"));
+    let mut short = Map::new();
+    for key in ["name", "csv", "columns", "ts_s", "started_utc"] {
+        if let Some(v) = doc.get(key) {
+            short.insert(key.into(), v.clone());
+        }
+    }
+    short.insert("status".into(), json!("failed"));
+    short.insert("rows_written".into(), json!(health.rows_written));
+    short.insert("rows_dropped".into(), json!(health.rows_dropped));
+    short.insert("error".into(), full["error"].clone());
+    let mut with_summary = short.clone();
+    with_summary.insert(
+        "summary".into(),
+        doc.get("summary").cloned().unwrap_or(Value::Null),
+    );
+    let minimal = json!({"status": "failed", "error": "the record could not be completed"});
+    let text = [
+        full,
+        Value::Object(with_summary),
+        Value::Object(short),
+        minimal,
+    ]
+    .iter()
+    .filter_map(|d| serde_json::to_vec(d).ok())
+    .find(|t| t.len() < room)
+    .ok_or_else(|| RecordError::Invalid {
+        path: path.to_path_buf(),
+        why: format!("not even the shortest end fits in its {room} bytes"),
+    })?;
+    let mut padded = text;
+    padded.resize(room.saturating_sub(1), b' ');
+    padded.push(b'\n');
+    f.write_all_at(&padded, 0).map_err(io("overwrite"))?;
+    f.sync_all().map_err(io("sync"))
+}
+
+/// Opens `path` for writing only if nothing is there yet: `O_CREAT |
+/// O_EXCL` (`create_new`), which never follows a symbolic link (a link
+/// planted at `path`, dangling or not, is `AlreadyExists`), plus
+/// `O_NOFOLLOW` to say so twice. Every file of a record is opened this way,
+/// so that nobody who can write the record folder can redirect a record's
+/// bytes into another file.
+fn open_new(path: &Path) -> std::io::Result<File> {
+    use std::os::unix::fs::OpenOptionsExt as _;
+    OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .custom_flags(nix::fcntl::OFlag::O_NOFOLLOW.bits())
+        .mode(0o644)
+        .open(path)
+}
+
+/// Creates the temporary file for replacing `path`: `path.tmp`, or, when
+/// something is there already (a stale file, a planted link), `path.tmp-N`
+/// under the first free N; never opens an existing file.
+fn create_tmp(path: &Path) -> Result<(PathBuf, File), RecordError> {
+    let mut last = None;
+    for n in 0..100u32 {
+        let mut tmp = path.as_os_str().to_owned();
+        if n == 0 {
+            tmp.push(".tmp");
+        } else {
+            tmp.push(format!(".tmp-{n}"));
+        }
+        let tmp = PathBuf::from(tmp);
+        match open_new(&tmp) {
+            Ok(f) => return Ok((tmp, f)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => last = Some((tmp, e)),
+            Err(source) => {
+                return Err(RecordError::Io {
+                    path: tmp,
+                    op: "create",
+                    source,
+                });
+            }
+        }
+    }
+    let (path, source) = last.unwrap_or_else(|| {
+        (
+            path.to_path_buf(),
+            std::io::Error::from(std::io::ErrorKind::AlreadyExists),
+        )
+    });
+    Err(RecordError::Io {
+        path,
+        op: "create (100 temporary names are taken)",
+        source,
+    })
+}
+
+/// Writes a new temporary file beside `path` (see [`create_tmp`]), fsyncs
+/// it, renames it over `path`, fsyncs the folder: a reader sees the old
+/// document or the new one, never half of one. On failure the temporary
+/// file is removed and `path` is left as it was.
 fn write_json_atomically(path: &Path, doc: &Value) -> Result<(), RecordError> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
     let io = |p: &Path, op: &'static str| {
         let p = p.to_path_buf();
         move |source| RecordError::Io {
@@ -756,11 +900,19 @@ fn write_json_atomically(path: &Path, doc: &Value) -> Result<(), RecordError> {
         why: e.to_string(),
     })?;
     text.push(b'\n');
-    let mut f = File::create(&tmp).map_err(io(&tmp, "create"))?;
-    f.write_all(&text).map_err(io(&tmp, "write"))?;
-    f.sync_all().map_err(io(&tmp, "sync"))?;
+    let (tmp, mut f) = create_tmp(path)?;
+    let written = f
+        .write_all(&text)
+        .map_err(io(&tmp, "write"))
+        .and_then(|()| f.sync_all().map_err(io(&tmp, "sync")));
     drop(f);
-    std::fs::rename(&tmp, path).map_err(io(path, "rename into place"))?;
+    if let Err(e) =
+        written.and_then(|()| std::fs::rename(&tmp, path).map_err(io(path, "rename into place")))
+    {
+        // A half-written temporary file is no record: leave none behind.
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
     if let Some(dir) = path.parent() {
         // Best effort: the rename is durable once the folder is synced.
         if let Ok(d) = File::open(if dir.as_os_str().is_empty() {
@@ -1076,6 +1228,68 @@ mod tests {
             }
             assert_eq!((next, rows), (*ends.last().unwrap(), ends.len()));
         }
+    }
+
+    /// A symbolic link planted where the JSON's temporary file goes is
+    /// never followed: its target keeps its bytes, the JSON is a regular
+    /// file of its own, and no temporary file is left. (With `File::create`
+    /// the document went into the link's target.)
+    #[test]
+    fn planted_link_at_the_temporary_file_is_not_followed() {
+        use std::os::unix::fs::symlink;
+        let dir = tmpdir("link");
+        let victim = dir.join("victim.txt");
+        std::fs::write(&victim, "precious\n").unwrap();
+        let json = dir.join("x.json");
+        symlink(&victim, dir.join("x.json.tmp")).unwrap();
+        symlink(dir.join("nowhere"), dir.join("x.json.tmp-1")).unwrap();
+        write_json_atomically(&json, &json!({"status": "running"})).unwrap();
+        assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious\n");
+        assert!(
+            !dir.join("nowhere").exists(),
+            "a dangling link was followed"
+        );
+        let meta = std::fs::symlink_metadata(&json).unwrap();
+        assert!(meta.file_type().is_file(), "{meta:?}");
+        let doc: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_eq!(doc["status"], "running");
+        // The planted links are left as they were; nothing else is added.
+        let mut names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        names.sort();
+        assert_eq!(
+            names,
+            ["victim.txt", "x.json", "x.json.tmp", "x.json.tmp-1"]
+        );
+    }
+
+    /// The same through a whole record: links planted at the names the
+    /// record will take (this second's and the next) redirect nothing.
+    #[test]
+    fn planted_links_redirect_no_record_file() {
+        use std::os::unix::fs::symlink;
+        let dir = tmpdir("links");
+        let victim = dir.join("victim.txt");
+        std::fs::write(&victim, "precious\n").unwrap();
+        let now = SystemTime::now();
+        for s in 0..3 {
+            let name = record_name(now + Duration::from_secs(s), "t", std::process::id());
+            symlink(&victim, dir.join(format!("{name}.json.tmp"))).unwrap();
+        }
+        let header = csv_columns(&[]);
+        let (rec, mut sink) = Recorder::start(&dir, "t", &header, 0.001, json!({})).unwrap();
+        sink.push_wait(0, 1.0, 2.0, 3.0, 4.0, &[]);
+        let files = rec.files().clone();
+        rec.finish(end()).unwrap();
+        assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious\n");
+        for f in [&files.csv, &files.json] {
+            assert!(std::fs::symlink_metadata(f).unwrap().file_type().is_file());
+        }
+        let doc: Value =
+            serde_json::from_str(&std::fs::read_to_string(&files.json).unwrap()).unwrap();
+        assert_eq!(doc["status"], "finished");
     }
 
     /// Names: UTC stamp, safe label, pid; the calendar is right.
