@@ -122,6 +122,14 @@ fn run_live(args: &RunArgs, exp: Experiment) -> Result<(), BridgeError> {
         signal_hook::flag::register(sig, Arc::clone(&signalled))
             .map_err(|e| BridgeError::Other(format!("signal handlers: {e}")))?;
     }
+    // A file-size limit (RLIMIT_FSIZE) must fail the record's write
+    // (EFBIG, reported), not kill the process with the stage driven:
+    // SIGXFSZ's default action is to terminate.
+    signal_hook::flag::register(
+        signal_hook::consts::SIGXFSZ,
+        Arc::new(AtomicBool::new(false)),
+    )
+    .map_err(|e| BridgeError::Other(format!("signal handlers: {e}")))?;
     let samples = exp.samples();
     let plan = Plan {
         exp: exp.clone(),
@@ -155,7 +163,12 @@ fn run_live(args: &RunArgs, exp: Experiment) -> Result<(), BridgeError> {
             "stopped".to_string()
         });
     }
-    report(args, &exp, &out.summary, stopped)
+    let reported = report(args, &exp, &out.summary, stopped);
+    match out.record_error {
+        // The summary is out (stdout); the status says the record is not whole.
+        Some(e) if reported.is_ok() => Err(BridgeError::Other(format!("the record failed: {e}"))),
+        _ => reported,
+    }
 }
 
 /// Prints the summary, and turns an early stop into an error (exit status 1).

@@ -206,7 +206,12 @@ fn signals() -> std::io::Result<impl Future<Output = ()> + Send + 'static> {
     use tokio::signal::unix::{SignalKind, signal};
     let mut int = signal(SignalKind::interrupt())?;
     let mut term = signal(SignalKind::terminate())?;
+    // A file-size limit (RLIMIT_FSIZE) must fail a record's write (EFBIG,
+    // reported), not kill the bridge with the stage driven: SIGXFSZ's
+    // default action is to terminate; a handler (never polled) replaces it.
+    let xfsz = signal(SignalKind::from_raw(signal_hook::consts::SIGXFSZ))?;
     Ok(async move {
+        let _xfsz = xfsz;
         let name = tokio::select! {
             _ = int.recv() => "SIGINT",
             _ = term.recv() => "SIGTERM",

@@ -198,6 +198,9 @@ pub struct Outcome {
     pub tripped: bool,
     /// Where it was recorded.
     pub record: Option<RecordFiles>,
+    /// Why the record is incomplete (a full disk, …), if it is; the summary's
+    /// warnings say it too.
+    pub record_error: Option<String>,
 }
 
 /// The real-time thread's work.
@@ -323,6 +326,8 @@ pub struct LiveRun {
     recorder: Option<Recorder>,
     ts: f64,
     watchdog_ms: u128,
+    /// Whether anyone read the telemetry ([`LiveRun::drain_telemetry`]).
+    telemetry_read: bool,
 }
 
 impl std::fmt::Debug for LiveRun {
@@ -425,6 +430,7 @@ impl LiveRun {
             recorder,
             ts: exp.ts(),
             watchdog_ms: plan.watchdog.map_or(0, |w| w.as_millis()),
+            telemetry_read: false,
         })
     }
 
@@ -441,6 +447,7 @@ impl LiveRun {
     /// Moves up to `max_rows` whole rows of telemetry into `out`; returns
     /// how many.
     pub fn drain_telemetry(&mut self, out: &mut Vec<f64>, max_rows: usize) -> usize {
+        self.telemetry_read = true;
         let width = self.columns.len();
         let rows = (self.telemetry.slots() / width).min(max_rows);
         if rows == 0 {
@@ -518,15 +525,25 @@ impl LiveRun {
         let mut out = lp.finish();
         let s = &mut out.summary;
         s.warnings.extend(rt_warnings);
-        if telemetry_dropped > 0 {
+        // Only a reader of the telemetry (the hub) can have missed rows; a
+        // run nobody streams (`hw-bridge run --paced`) fills the queue and
+        // loses nothing.
+        if telemetry_dropped > 0 && self.telemetry_read {
             s.warnings.push(format!(
-                "{telemetry_dropped} rows did not fit the telemetry queue (the record has them)"
+                "{telemetry_dropped} rows did not fit the telemetry queue ({})",
+                if self.recorder.is_some() {
+                    "the record has them"
+                } else {
+                    "the summary counts every sample; nothing records them"
+                }
             ));
         }
         s.timing = Some(timing_summary(&timing));
         let tripped = out.trip.is_some();
         let json = serde_json::to_string(&out.summary)
             .map_err(|e| BridgeError::Other(format!("summary: {e}")))?;
+        let mut json = json;
+        let mut record_error = None;
         let record = match self.recorder.take() {
             Some(r) => {
                 let files = r.files().clone();
@@ -536,8 +553,16 @@ impl LiveRun {
                     trips: serde_json::to_value(&out.summary.trips)
                         .unwrap_or(serde_json::Value::Null),
                 };
-                r.finish(end)
-                    .map_err(|e| BridgeError::Other(e.to_string()))?;
+                // A failing disk costs the record, never the summary: the
+                // run's end still reaches stdout and every client, saying
+                // what the record lost (the record's JSON says it too).
+                if let Err(e) = r.finish(end) {
+                    let e = e.to_string();
+                    out.summary.warnings.push(format!("the record failed: {e}"));
+                    json = serde_json::to_string(&out.summary)
+                        .map_err(|e| BridgeError::Other(format!("summary: {e}")))?;
+                    record_error = Some(e);
+                }
                 Some(files)
             }
             None => None,
@@ -547,6 +572,7 @@ impl LiveRun {
             json,
             tripped,
             record,
+            record_error,
         })
     }
 }
