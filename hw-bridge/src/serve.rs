@@ -79,9 +79,17 @@ pub struct ServeArgs {
     #[arg(long, hide = true, default_value_t = duration_ms(server::DEFAULT_IDLE_TIMEOUT),
           value_parser = clap::value_parser!(u64).range(100..=3_600_000))]
     pub idle_timeout_ms: u64,
-    /// Test knob: the most connections open at once.
+    /// Test knob: the most lab sessions (authorised WebSockets) at once.
     #[arg(long, hide = true, default_value_t = server::DEFAULT_MAX_CONNECTIONS)]
     pub max_connections: NonZeroUsize,
+    /// Test knob: the most connections at once that are not an authorised
+    /// WebSocket (the oldest is closed for each new one beyond it).
+    #[arg(long, hide = true, default_value_t = server::DEFAULT_MAX_UNAUTHENTICATED)]
+    pub max_unauthenticated: NonZeroUsize,
+    /// Test knob: how long a connection may stay unauthenticated, in ms.
+    #[arg(long, hide = true, default_value_t = duration_ms(server::DEFAULT_UNAUTHENTICATED_DEADLINE),
+          value_parser = clap::value_parser!(u64).range(100..=3_600_000))]
+    pub unauthenticated_deadline_ms: u64,
 }
 
 /// A default duration as whole ms, for clap's defaults.
@@ -132,6 +140,8 @@ pub fn main(args: ServeArgs) -> Result<(), BridgeError> {
     cfg.header_timeout = Duration::from_millis(args.header_timeout_ms);
     cfg.idle_timeout = Duration::from_millis(args.idle_timeout_ms);
     cfg.max_connections = args.max_connections;
+    cfg.max_unauthenticated = args.max_unauthenticated;
+    cfg.unauthenticated_deadline = Duration::from_millis(args.unauthenticated_deadline_ms);
     let session = SessionConfig {
         backend: args.backend,
         record_dir: args.record_dir,

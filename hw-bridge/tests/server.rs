@@ -587,46 +587,6 @@ async fn idle_connections_are_closed() {
     assert!(partial_closed, "a half-sent request was kept");
 }
 
-/// The connection cap (here 3): beyond it a connection is closed at once,
-/// with one log line for the episode; service resumes when one ends.
-#[test]
-fn connection_cap_closes_extra_connections() {
-    let b = Bridge::start(&[
-        "--max-connections",
-        "3",
-        "--header-timeout-ms",
-        "60000",
-        "--idle-timeout-ms",
-        "60000",
-    ]);
-    let mut held: Vec<TcpStream> = (0..3)
-        .map(|_| {
-            let mut s = TcpStream::connect(b.addr).unwrap();
-            s.write_all(b"GET / HTTP/1.1\r\n").unwrap();
-            s
-        })
-        .collect();
-    for i in 0..5 {
-        let mut extra = TcpStream::connect(b.addr).unwrap();
-        let (got, closed) = read_until_closed(&mut extra, Duration::from_secs(5));
-        assert!(closed && got.is_empty(), "extra connection {i} was kept");
-    }
-    // Held ones are still open.
-    for s in &mut held {
-        assert!(!read_until_closed(s, Duration::from_millis(50)).1);
-    }
-    held.pop();
-    let t0 = Instant::now();
-    while b.get_may_fail("/") != Some(200) {
-        assert!(t0.elapsed() < Duration::from_secs(10), "never served again");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    b.wait_log("below the connection limit again");
-    let start = b.log_lines("connections open (the limit)");
-    assert_eq!(start.len(), 1, "{}", b.stderr());
-    assert_eq!(b.log_lines("below the connection limit again").len(), 1);
-}
-
 impl Bridge {
     /// A GET's status, or None if the connection was closed without one.
     fn get_may_fail(&self, target: &str) -> Option<u16> {

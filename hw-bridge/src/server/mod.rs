@@ -23,7 +23,9 @@
 //! | methods on files | `GET`, `HEAD` | 405 |
 //! | time to send a request's head | [`ServerConfig::header_timeout`] (also the keep-alive wait between requests) | close |
 //! | no byte either way, any connection, WebSockets included | [`ServerConfig::idle_timeout`] | close |
-//! | open connections (WebSockets included) | [`ServerConfig::max_connections`] | accepted and closed at once, one log line per episode |
+//! | connections not (yet) an authorised WebSocket: every HTTP connection, a `/ws` before its checks | [`ServerConfig::max_unauthenticated`] | the oldest of them is closed for each new one, one log line per episode |
+//! | life of such a connection | [`ServerConfig::unauthenticated_deadline`] | closed after its current response |
+//! | authorised WebSocket sessions | [`ServerConfig::max_connections`] | the upgrade is refused with 503, one log line per episode |
 //! | accept failing (out of descriptors: EMFILE, ENFILE, ENOBUFS, ENOMEM) | — | pause 10 ms, doubling to 1 s, one log line per episode |
 //! | WebSocket message or frame | [`MAX_WS_MESSAGE`] | the WebSocket layer closes the socket |
 //!
@@ -68,7 +70,7 @@ use futures_util::future::BoxFuture;
 use hyper::server::conn::http1;
 use hyper_util::rt::{TokioIo, TokioTimer};
 use tokio::net::{TcpListener, TcpStream};
-use tokio::sync::{OwnedSemaphorePermit, Semaphore, watch};
+use tokio::sync::{Semaphore, watch};
 use tower::ServiceExt;
 use tower_http::compression::CompressionLayer;
 use tower_http::limit::RequestBodyLimitLayer;
@@ -81,7 +83,7 @@ pub use auth::{Origin, Token};
 pub use files::WwwRoot;
 
 use auth::Gate;
-use net::{AcceptBackoff, CapEpisode, IdleTimeout};
+use net::{AcceptBackoff, CapEpisode, IdleTimeout, UnauthSlot, Unauthenticated};
 
 /// Largest WebSocket message and frame accepted from a client, in bytes.
 /// It must equal the lab protocol's `MAX_FRAME`
@@ -106,6 +108,13 @@ pub const DEFAULT_IDLE_TIMEOUT: Duration = Duration::from_secs(30);
 // Evaluated at compile time: the `expect` cannot fire at run time.
 pub const DEFAULT_MAX_CONNECTIONS: NonZeroUsize = NonZeroUsize::new(128).expect("not zero");
 
+/// Default [`ServerConfig::max_unauthenticated`].
+// Evaluated at compile time: the `expect` cannot fire at run time.
+pub const DEFAULT_MAX_UNAUTHENTICATED: NonZeroUsize = NonZeroUsize::new(32).expect("not zero");
+
+/// Default [`ServerConfig::unauthenticated_deadline`].
+pub const DEFAULT_UNAUTHENTICATED_DEADLINE: Duration = Duration::from_secs(5);
+
 /// What the server needs to run. Build with [`ServerConfig::new`], then
 /// adjust the limits.
 #[derive(Clone, Debug)]
@@ -126,10 +135,23 @@ pub struct ServerConfig {
     /// closed, WebSockets included (their session pings to stay up).
     /// Default 30 s; must not be zero.
     pub idle_timeout: Duration,
-    /// Most connections open at once, WebSockets included; beyond it a new
-    /// connection is accepted and closed at once. Default 128 (a browser
-    /// opens about 6; keep it below the process's descriptor limit).
+    /// Most authorised WebSocket sessions at once; an upgrade beyond it is
+    /// refused with 503. Default 128 (a lab page holds one; together with
+    /// [`ServerConfig::max_unauthenticated`], keep it below the process's
+    /// descriptor limit).
     pub max_connections: NonZeroUsize,
+    /// Most connections at once that are not an authorised WebSocket (every
+    /// HTTP connection, the page's files included, and a `/ws` request
+    /// before its checks pass). They never take a session's place; at this
+    /// budget the oldest of them is closed for each new one, so that a
+    /// process that opens connections and never authenticates churns its
+    /// own connections and keeps nobody out. Default 32 (a browser opens
+    /// about 6 for a page).
+    pub max_unauthenticated: NonZeroUsize,
+    /// How long a connection may stay unauthenticated: this long after its
+    /// accept it is closed after its current response (a browser opens
+    /// another when it needs one). Default 5 s; must not be zero.
+    pub unauthenticated_deadline: Duration,
 }
 
 impl ServerConfig {
@@ -142,6 +164,8 @@ impl ServerConfig {
             header_timeout: DEFAULT_HEADER_TIMEOUT,
             idle_timeout: DEFAULT_IDLE_TIMEOUT,
             max_connections: DEFAULT_MAX_CONNECTIONS,
+            max_unauthenticated: DEFAULT_MAX_UNAUTHENTICATED,
+            unauthenticated_deadline: DEFAULT_UNAUTHENTICATED_DEADLINE,
         }
     }
 }
@@ -165,7 +189,7 @@ pub struct ClientInfo {
 /// by the session hub.
 pub trait SessionHandler: Send + Sync + 'static {
     /// Runs one WebSocket client to its end (the server holds no other state
-    /// about it). The socket counts against
+    /// about it). The session counts against
     /// [`ServerConfig::max_connections`] until the returned future ends.
     fn connected(
         &self,
@@ -196,13 +220,17 @@ struct Shared {
     handler: Arc<dyn SessionHandler>,
     next_id: AtomicU32,
     idle_timeout: Duration,
+    /// The budget of connections not yet an authorised WebSocket.
+    unauth: Arc<Unauthenticated>,
+    /// The authorised sessions' places ([`ServerConfig::max_connections`]).
+    sessions: Arc<Semaphore>,
+    max_sessions: usize,
+    sessions_full: std::sync::Mutex<CapEpisode>,
 }
 
-/// A connection's slot under the cap, held by the connection and by its
-/// WebSocket session if it upgrades; the slot frees when the last holder
-/// drops it.
-#[derive(Clone)]
-struct ConnPermit(#[allow(dead_code, reason = "held for its Drop")] Arc<OwnedSemaphorePermit>);
+/// A connection's id in the [`Unauthenticated`] budget, for its requests.
+#[derive(Clone, Copy, Debug)]
+struct ConnId(u64);
 
 /// Serves the lab on `listener` until `shutdown` resolves; see the module
 /// doc for the checks, the limits and the shutdown order. Returns as soon
@@ -216,10 +244,13 @@ pub async fn serve(
     handler: Arc<dyn SessionHandler>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> io::Result<()> {
-    if cfg.header_timeout.is_zero() || cfg.idle_timeout.is_zero() {
+    if cfg.header_timeout.is_zero()
+        || cfg.idle_timeout.is_zero()
+        || cfg.unauthenticated_deadline.is_zero()
+    {
         return Err(io::Error::new(
             io::ErrorKind::InvalidInput,
-            "the header and idle timeouts must not be zero",
+            "the header and idle timeouts and the unauthenticated deadline must not be zero",
         ));
     }
     let local = listener.local_addr()?;
@@ -229,7 +260,12 @@ pub async fn serve(
         handler,
         next_id: AtomicU32::new(1),
         idle_timeout: cfg.idle_timeout,
+        unauth: Unauthenticated::new(cfg.max_unauthenticated.get()),
+        sessions: Arc::new(Semaphore::new(cfg.max_connections.get())),
+        max_sessions: cfg.max_connections.get(),
+        sessions_full: std::sync::Mutex::default(),
     });
+    let unauth = Arc::clone(&shared.unauth);
     log(format_args!(
         "WebSocket upgrades accepted from origins {}",
         shared.gate.origins().join(", ")
@@ -240,11 +276,8 @@ pub async fn serve(
         .header_read_timeout(cfg.header_timeout)
         .max_buf_size(MAX_HEAD_BYTES)
         .keep_alive(true);
-    let cap = cfg.max_connections.get();
-    let slots = Arc::new(Semaphore::new(cap));
     let (stop_tx, stop_rx) = watch::channel(false);
     let mut backoff = AcceptBackoff::default();
-    let mut episode = CapEpisode::default();
     let mut shutdown = std::pin::pin!(shutdown);
     loop {
         let accepted = tokio::select! {
@@ -255,26 +288,22 @@ pub async fn serve(
         match accepted {
             Ok((stream, peer)) => {
                 backoff.succeeded();
-                match slots.clone().try_acquire_owned() {
-                    Ok(permit) => {
-                        episode.admitted();
-                        tokio::spawn(connection(
-                            stream,
-                            peer,
-                            permit,
-                            app.clone(),
-                            http.clone(),
-                            cfg.idle_timeout,
-                            stop_rx.clone(),
-                        ));
-                    }
-                    // At the cap: close at once (the client sees EOF now,
-                    // not a hang), one log line per episode.
-                    Err(_) => {
-                        episode.refused(cap);
-                        drop(stream);
-                    }
-                }
+                // At the budget the oldest unauthenticated connection makes
+                // room: a new one is always served.
+                let (slot, evicted) = unauth.admit();
+                tokio::spawn(connection(
+                    stream,
+                    peer,
+                    Unauth {
+                        slot,
+                        evicted,
+                        deadline: cfg.unauthenticated_deadline,
+                    },
+                    app.clone(),
+                    http.clone(),
+                    cfg.idle_timeout,
+                    stop_rx.clone(),
+                ));
             }
             Err(e) if net::per_connection(&e) => {}
             Err(e) => {
@@ -294,11 +323,25 @@ pub async fn serve(
     Ok(())
 }
 
+/// How long a connection past its unauthenticated deadline may take to
+/// finish the response it is in before it is cut.
+const UNAUTHENTICATED_GRACE: Duration = Duration::from_secs(1);
+
+/// A connection's standing in the unauthenticated budget.
+struct Unauth {
+    slot: UnauthSlot,
+    evicted: net::Evicted,
+    deadline: Duration,
+}
+
 /// Runs one HTTP/1.1 connection (and hands its upgrade, if any, to `/ws`).
+/// Until it is an authorised WebSocket it is closed at once when evicted
+/// from the unauthenticated budget, and after its current response once
+/// its deadline has passed.
 async fn connection(
     stream: TcpStream,
     peer: SocketAddr,
-    permit: OwnedSemaphorePermit,
+    unauth: Unauth,
     app: Router,
     http: http1::Builder,
     idle: Duration,
@@ -306,21 +349,60 @@ async fn connection(
 ) {
     // Telemetry goes out in small frames: no Nagle delay.
     let _ = stream.set_nodelay(true);
-    let permit = ConnPermit(Arc::new(permit));
+    let Unauth {
+        slot,
+        evicted,
+        deadline,
+    } = unauth;
+    let id = ConnId(slot.id);
     let io = TokioIo::new(IdleTimeout::new(stream, idle));
     let svc = hyper::service::service_fn(move |mut req: hyper::Request<hyper::body::Incoming>| {
         req.extensions_mut().insert(ConnectInfo(peer));
-        req.extensions_mut().insert(permit.clone());
+        req.extensions_mut().insert(id);
         app.clone().oneshot(req)
     });
     let conn = http.serve_connection(io, svc).with_upgrades();
     let mut conn = std::pin::pin!(conn);
+    let mut evicted = Some(evicted);
+    let expiry = tokio::time::sleep(deadline);
+    let mut expiry = std::pin::pin!(expiry);
+    let mut expired = false;
     // Errors (a timeout, a malformed or oversized head, a reset) end the
     // connection silently: logging them would hand the log to any client.
-    tokio::select! {
-        _ = conn.as_mut() => return,
-        _ = stop.wait_for(|s| *s) => conn.as_mut().graceful_shutdown(),
+    loop {
+        tokio::select! {
+            _ = conn.as_mut() => return,
+            _ = stop.wait_for(|s| *s) => break,
+            Some(r) = async {
+                match evicted.as_mut() {
+                    Some(e) => Some(e.await),
+                    None => None,
+                }
+            }, if evicted.is_some() => {
+                match r {
+                    // Room for a newer connection: closed now.
+                    Ok(()) => return,
+                    // Authorised: neither evicted nor expired from now on.
+                    Err(_) => evicted = None,
+                }
+            }
+            () = &mut expiry, if evicted.is_some() => {
+                if expired {
+                    // The grace is over (a request still half sent): closed.
+                    return;
+                }
+                expired = true;
+                if !slot.owner_has(slot.id) {
+                    continue;
+                }
+                conn.as_mut().graceful_shutdown();
+                expiry
+                    .as_mut()
+                    .reset(tokio::time::Instant::now() + UNAUTHENTICATED_GRACE);
+            }
+        }
     }
+    conn.as_mut().graceful_shutdown();
     let _ = conn.await;
 }
 
@@ -412,7 +494,7 @@ async fn security_headers(mut resp: Response) -> Response {
 async fn ws_upgrade(
     State(shared): State<Arc<Shared>>,
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
-    Extension(permit): Extension<ConnPermit>,
+    Extension(ConnId(conn)): Extension<ConnId>,
     headers: HeaderMap,
     uri: Uri,
     upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
@@ -427,6 +509,24 @@ async fn ws_upgrade(
         Ok(u) => u,
         Err(rejection) => return rejection.into_response(),
     };
+    // A session's place, apart from the unauthenticated budget; none left:
+    // 503, one log line per episode.
+    let permit = match Arc::clone(&shared.sessions).try_acquire_owned() {
+        Ok(p) => {
+            lock_episode(&shared).admitted();
+            p
+        }
+        Err(_) => {
+            lock_episode(&shared).refused(shared.max_sessions);
+            return (
+                StatusCode::SERVICE_UNAVAILABLE,
+                [(header::CONTENT_TYPE, "text/plain; charset=utf-8")],
+                "too many lab sessions\n",
+            )
+                .into_response();
+        }
+    };
+    shared.unauth.authorised(conn);
     let client = ClientInfo {
         id: shared.next_id.fetch_add(1, Ordering::Relaxed),
         peer,
@@ -439,8 +539,15 @@ async fn ws_upgrade(
         .max_frame_size(MAX_WS_MESSAGE)
         .on_failed_upgrade(move |e| log(format_args!("WebSocket upgrade from {peer} failed: {e}")))
         .on_upgrade(move |ws| async move {
-            // The slot stays taken while the session runs.
+            // The session's place stays taken while it runs.
             let _permit = permit;
             handler.connected(ws, client).await;
         })
+}
+
+fn lock_episode(shared: &Shared) -> std::sync::MutexGuard<'_, CapEpisode> {
+    shared
+        .sessions_full
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }

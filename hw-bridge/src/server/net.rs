@@ -238,7 +238,8 @@ impl CapEpisode {
             Some(n) => *n += 1,
             None => {
                 log(format_args!(
-                    "{cap} connections open (the limit): closing new ones at once until one ends"
+                    "{cap} lab sessions open (the limit): refusing new WebSocket upgrades \
+                     (503) until one ends"
                 ));
                 self.refused = Some(1);
             }
@@ -249,7 +250,137 @@ impl CapEpisode {
     pub fn admitted(&mut self) {
         if let Some(n) = self.refused.take() {
             log(format_args!(
-                "below the connection limit again ({n} connections were closed at once)"
+                "below the session limit again ({n} upgrades were refused)"
+            ));
+        }
+    }
+}
+
+/// The connections that have not (yet) become an authorised WebSocket:
+/// every HTTP connection, from its accept until its `/ws` upgrade passes
+/// the checks. They have a budget of their own, apart from the lab's
+/// sessions, so that connections which never authenticate cannot keep the
+/// lab's clients out: at the budget, the oldest of them is closed to make
+/// room for the newest (a flood churns its own connections only), and each
+/// has a deadline (see [`super::ServerConfig::unauthenticated_deadline`]).
+#[derive(Debug)]
+pub struct Unauthenticated {
+    max: usize,
+    inner: std::sync::Mutex<UnauthInner>,
+}
+
+#[derive(Debug, Default)]
+struct UnauthInner {
+    next: u64,
+    /// In order of accept: each connection's eviction signal.
+    live: std::collections::BTreeMap<u64, tokio::sync::oneshot::Sender<()>>,
+    /// Evictions in the current episode (None: not at the budget).
+    evicted: Option<u64>,
+}
+
+/// One connection's place in [`Unauthenticated`]; it leaves the budget
+/// when dropped or [`Unauthenticated::authorised`].
+#[derive(Debug)]
+pub struct UnauthSlot {
+    /// The connection's id in the budget.
+    pub id: u64,
+    owner: std::sync::Arc<Unauthenticated>,
+}
+
+/// Resolves `Ok` when its connection is evicted; `Err` once it has left
+/// the budget (authorised), which is no reason to close.
+pub type Evicted = tokio::sync::oneshot::Receiver<()>;
+
+impl UnauthSlot {
+    /// Whether connection `id` is still counted in this slot's budget.
+    pub fn owner_has(&self, id: u64) -> bool {
+        self.owner.contains(id)
+    }
+}
+
+impl Drop for UnauthSlot {
+    fn drop(&mut self) {
+        self.owner.leave(self.id);
+    }
+}
+
+impl Unauthenticated {
+    /// A budget of `max` (at least 1) connections.
+    pub fn new(max: usize) -> std::sync::Arc<Self> {
+        std::sync::Arc::new(Self {
+            max: max.max(1),
+            inner: std::sync::Mutex::default(),
+        })
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, UnauthInner> {
+        self.inner
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Admits a new connection; at the budget, evicts the oldest first (one
+    /// log line per episode).
+    pub fn admit(self: &std::sync::Arc<Self>) -> (UnauthSlot, Evicted) {
+        let mut g = self.lock();
+        while g.live.len() >= self.max {
+            let Some((_, tx)) = g.live.pop_first() else {
+                break;
+            };
+            let _ = tx.send(());
+            match &mut g.evicted {
+                Some(n) => *n += 1,
+                None => {
+                    log(format_args!(
+                        "{} unauthenticated connections open (their limit): closing the                          oldest for each new one",
+                        self.max
+                    ));
+                    g.evicted = Some(1);
+                }
+            }
+        }
+        let id = g.next;
+        g.next += 1;
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        g.live.insert(id, tx);
+        (
+            UnauthSlot {
+                id,
+                owner: std::sync::Arc::clone(self),
+            },
+            rx,
+        )
+    }
+
+    /// Connection `id` is now an authorised WebSocket: it leaves this
+    /// budget (the session's own cap holds it from now on).
+    pub fn authorised(&self, id: u64) {
+        self.leave(id);
+    }
+
+    /// Whether connection `id` is still unauthenticated (and counted).
+    pub fn contains(&self, id: u64) -> bool {
+        self.lock().live.contains_key(&id)
+    }
+
+    /// How many are counted now.
+    pub fn len(&self) -> usize {
+        self.lock().live.len()
+    }
+
+    /// True when none is counted.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn leave(&self, id: u64) {
+        let mut g = self.lock();
+        g.live.remove(&id);
+        if g.live.len() <= self.max / 2
+            && let Some(n) = g.evicted.take()
+        {
+            log(format_args!(
+                "unauthenticated connections below their limit again ({n} were closed to make room)"
             ));
         }
     }
@@ -313,5 +444,30 @@ mod tests {
         assert_eq!(d, [10, 20, 40, 80, 160, 320, 640, 1000, 1000, 1000]);
         b.succeeded();
         assert_eq!(b.failed(&e), BACKOFF_MIN);
+    }
+
+    /// At the budget the oldest is evicted, never the newest; leaving
+    /// (authorised or closed) frees a place; an authorised one is no
+    /// eviction.
+    #[tokio::test]
+    async fn unauthenticated_budget_evicts_the_oldest() {
+        let u = Unauthenticated::new(3);
+        let (a, mut a_ev) = u.admit();
+        let (b, mut b_ev) = u.admit();
+        let (c, _c_ev) = u.admit();
+        assert_eq!(u.len(), 3);
+        let (d, mut d_ev) = u.admit();
+        assert_eq!((&mut a_ev).await, Ok(()));
+        assert!(b_ev.try_recv().is_err());
+        assert_eq!(u.len(), 3);
+        assert!(!u.contains(a.id) && u.contains(d.id));
+        u.authorised(b.id);
+        assert!((&mut b_ev).await.is_err(), "authorised is not evicted");
+        assert_eq!(u.len(), 2);
+        drop(c);
+        assert_eq!(u.len(), 1);
+        assert!(d_ev.try_recv().is_err());
+        drop((a, b));
+        assert_eq!(u.len(), 1);
     }
 }
