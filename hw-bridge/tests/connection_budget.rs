@@ -8,7 +8,7 @@ use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
-use futures_util::{SinkExt, StreamExt};
+use futures_util::SinkExt;
 use piezolab_core::protocol::lab::ServerMsg;
 use tokio_tungstenite::tungstenite::{Error as WsError, Message};
 

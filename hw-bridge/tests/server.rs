@@ -441,10 +441,15 @@ async fn authorised_client_gets_through() {
     assert!(err.contains("client 1 connected from 127.0.0.1:"), "{err}");
 }
 
-/// A WebSocket message over the cap closes the socket instead of being
-/// buffered; one under it is read (and answered as the bad frame it is).
+/// A WebSocket message over the cap is refused as PROTOCOL.md states: not
+/// read (not buffered), an `Error(TooLarge)` with seq 0, then a Close with
+/// code 1009, and no reset (the client's send completes and the Error and
+/// the Close arrive). One under the cap is read (and answered as the bad
+/// frame it is), the socket staying up. (The oversized message reset the
+/// TCP connection: no Error, no close code; issue 20, defect 8.)
 #[tokio::test]
 async fn websocket_message_size_is_capped() {
+    use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
     const MAX: usize = 8 << 20;
     let b = Bridge::start(&[]);
     let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
@@ -457,13 +462,36 @@ async fn websocket_message_size_is_capped() {
         matches!(ServerMsg::decode(&reply), Ok(ServerMsg::Error { .. })),
         "{reply:?}"
     );
-    // The send itself may fail once the server has closed.
-    let _ = ws.send(Message::binary(vec![0u8; MAX + 1])).await;
+    ws.send(Message::binary(vec![0u8; MAX + 1])).await.unwrap();
+    let mut refused = None;
+    let close = loop {
+        match ws.next().await {
+            Some(Ok(Message::Binary(b))) => refused = Some(ServerMsg::decode(&b).unwrap()),
+            Some(Ok(Message::Close(c))) => break c,
+            Some(Ok(_)) => {}
+            other => panic!("no Close frame: {other:?} (after {refused:?})"),
+        }
+    };
+    match refused {
+        Some(ServerMsg::Error {
+            seq: 0,
+            code,
+            message,
+            ..
+        }) => {
+            assert_eq!(code, piezolab_core::protocol::lab::ErrorCode::TooLarge);
+            assert!(message.contains(&format!("{}", MAX + 1)), "{message}");
+        }
+        other => panic!("not an Error(TooLarge): {other:?}"),
+    }
+    let close = close.expect("a close code");
+    assert_eq!(close.code, CloseCode::Size, "{close:?}");
+    // The close handshake ends the stream cleanly, without a reset.
     loop {
         match ws.next().await {
-            Some(Ok(Message::Binary(_))) => panic!("an oversized message was answered"),
+            None | Some(Err(WsError::ConnectionClosed)) => break,
             Some(Ok(_)) => {}
-            Some(Err(_)) | None => break,
+            Some(Err(e)) => panic!("{e}"),
         }
     }
 }

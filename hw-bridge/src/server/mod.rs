@@ -27,7 +27,7 @@
 //! | life of such a connection | [`ServerConfig::unauthenticated_deadline`] | closed after its current response |
 //! | authorised WebSocket sessions | [`ServerConfig::max_connections`] | the upgrade is refused with 503, one log line per episode |
 //! | accept failing (out of descriptors: EMFILE, ENFILE, ENOBUFS, ENOMEM) | — | pause 10 ms, doubling to 1 s, one log line per episode |
-//! | WebSocket message or frame | [`MAX_WS_MESSAGE`] | the WebSocket layer closes the socket |
+//! | WebSocket message or frame | [`MAX_WS_MESSAGE`] | not read: `Error(TooLarge)`, close code 1009, the rest of it read and discarded ([`ws`]) |
 //!
 //! The idle timeout applies to upgraded WebSockets too: **a session handler
 //! must keep reading its socket and send a Ping more often than
@@ -78,17 +78,19 @@ use tower_http::limit::RequestBodyLimitLayer;
 pub mod auth;
 pub mod files;
 pub mod net;
+pub mod ws;
 
 pub use auth::{Origin, Token};
 pub use files::WwwRoot;
+pub use ws::WebSocket;
 
 use auth::Gate;
-use net::{AcceptBackoff, CapEpisode, IdleTimeout, UnauthSlot, Unauthenticated};
+use net::{AcceptBackoff, CapEpisode, IdleTimeout, Linger, UnauthSlot, Unauthenticated};
 
-/// Largest WebSocket message and frame accepted from a client, in bytes.
-/// It must equal the lab protocol's `MAX_FRAME`
-/// (`piezolab_core::protocol::lab`); use that constant once it exists.
-pub const MAX_WS_MESSAGE: usize = 8 << 20;
+/// Largest WebSocket message and frame accepted from a client, in bytes:
+/// the lab protocol's `MAX_FRAME`. A longer one is refused as the protocol
+/// states (see [`ws`]: `Error(TooLarge)`, close code 1009).
+pub const MAX_WS_MESSAGE: usize = piezolab_core::protocol::lab::MAX_FRAME;
 
 /// Largest request line plus headers, in bytes (hyper's read buffer; hyper
 /// answers 431 and closes beyond it). The lab's longest request, the page
@@ -191,11 +193,7 @@ pub trait SessionHandler: Send + Sync + 'static {
     /// Runs one WebSocket client to its end (the server holds no other state
     /// about it). The session counts against
     /// [`ServerConfig::max_connections`] until the returned future ends.
-    fn connected(
-        &self,
-        ws: axum::extract::ws::WebSocket,
-        client: ClientInfo,
-    ) -> BoxFuture<'static, ()>;
+    fn connected(&self, ws: WebSocket, client: ClientInfo) -> BoxFuture<'static, ()>;
 }
 
 /// Writes one log line on stderr, `hw-bridge: ...`. Never fails, never
@@ -228,9 +226,10 @@ struct Shared {
     sessions_full: std::sync::Mutex<CapEpisode>,
 }
 
-/// A connection's id in the [`Unauthenticated`] budget, for its requests.
-#[derive(Clone, Copy, Debug)]
-struct ConnId(u64);
+/// What a connection's requests know of it: its id in the
+/// [`Unauthenticated`] budget, and its linger flag ([`net::Linger`]).
+#[derive(Clone, Debug)]
+struct ConnId(u64, Arc<std::sync::atomic::AtomicBool>);
 
 /// Serves the lab on `listener` until `shutdown` resolves; see the module
 /// doc for the checks, the limits and the shutdown order. Returns as soon
@@ -354,11 +353,12 @@ async fn connection(
         evicted,
         deadline,
     } = unauth;
-    let id = ConnId(slot.id);
-    let io = TokioIo::new(IdleTimeout::new(stream, idle));
+    let linger = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let id = ConnId(slot.id, Arc::clone(&linger));
+    let io = TokioIo::new(IdleTimeout::new(Linger::new(stream, linger), idle));
     let svc = hyper::service::service_fn(move |mut req: hyper::Request<hyper::body::Incoming>| {
         req.extensions_mut().insert(ConnectInfo(peer));
-        req.extensions_mut().insert(id);
+        req.extensions_mut().insert(id.clone());
         app.clone().oneshot(req)
     });
     let conn = http.serve_connection(io, svc).with_upgrades();
@@ -494,7 +494,7 @@ async fn security_headers(mut resp: Response) -> Response {
 async fn ws_upgrade(
     State(shared): State<Arc<Shared>>,
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
-    Extension(ConnId(conn)): Extension<ConnId>,
+    Extension(ConnId(conn, linger)): Extension<ConnId>,
     headers: HeaderMap,
     uri: Uri,
     upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
@@ -541,7 +541,7 @@ async fn ws_upgrade(
         .on_upgrade(move |ws| async move {
             // The session's place stays taken while it runs.
             let _permit = permit;
-            handler.connected(ws, client).await;
+            handler.connected(WebSocket::new(ws, linger), client).await;
         })
 }
 

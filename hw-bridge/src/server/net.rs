@@ -256,6 +256,126 @@ impl CapEpisode {
     }
 }
 
+/// How long a lingering connection reads and discards what its client
+/// still sends (see [`Linger`]).
+pub const LINGER_TIME: Duration = Duration::from_secs(2);
+/// The most bytes a lingering connection reads and discards.
+pub const LINGER_BYTES: usize = 64 << 20;
+
+/// A TCP stream that, when dropped with its flag set, lingers: its write
+/// side is shut (FIN after everything written) and what the client still
+/// sends is read and discarded, for at most [`LINGER_TIME`] and
+/// [`LINGER_BYTES`], before the socket closes. Closing a socket with unread
+/// bytes makes the kernel send a reset, and a reset can make the client's
+/// kernel discard what it had received but not yet delivered: the last
+/// messages before a refusal (see [`super::ws`]) would be lost.
+#[derive(Debug)]
+pub struct Linger {
+    stream: Option<tokio::net::TcpStream>,
+    flag: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl Linger {
+    /// Wraps `stream`; it lingers on drop if `flag` is set by then.
+    pub fn new(
+        stream: tokio::net::TcpStream,
+        flag: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    ) -> Self {
+        Self {
+            stream: Some(stream),
+            flag,
+        }
+    }
+
+    fn stream(&mut self) -> io::Result<&mut tokio::net::TcpStream> {
+        self.stream
+            .as_mut()
+            .ok_or_else(|| io::Error::from(io::ErrorKind::NotConnected))
+    }
+}
+
+impl Drop for Linger {
+    fn drop(&mut self) {
+        if !self.flag.load(std::sync::atomic::Ordering::Relaxed) {
+            return;
+        }
+        let (Some(mut s), Ok(rt)) = (self.stream.take(), tokio::runtime::Handle::try_current())
+        else {
+            return;
+        };
+        rt.spawn(async move {
+            use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
+            let _ = s.shutdown().await;
+            let mut buf = vec![0u8; 64 * 1024];
+            let mut total = 0;
+            let _ = tokio::time::timeout(LINGER_TIME, async {
+                while total < LINGER_BYTES {
+                    match s.read(&mut buf).await {
+                        Ok(0) | Err(_) => break,
+                        Ok(n) => total += n,
+                    }
+                }
+            })
+            .await;
+        });
+    }
+}
+
+impl AsyncRead for Linger {
+    fn poll_read(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<io::Result<()>> {
+        match self.get_mut().stream() {
+            Ok(s) => Pin::new(s).poll_read(cx, buf),
+            Err(e) => Poll::Ready(Err(e)),
+        }
+    }
+}
+
+impl AsyncWrite for Linger {
+    fn poll_write(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &[u8],
+    ) -> Poll<io::Result<usize>> {
+        match self.get_mut().stream() {
+            Ok(s) => Pin::new(s).poll_write(cx, buf),
+            Err(e) => Poll::Ready(Err(e)),
+        }
+    }
+
+    fn poll_write_vectored(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        bufs: &[io::IoSlice<'_>],
+    ) -> Poll<io::Result<usize>> {
+        match self.get_mut().stream() {
+            Ok(s) => Pin::new(s).poll_write_vectored(cx, bufs),
+            Err(e) => Poll::Ready(Err(e)),
+        }
+    }
+
+    fn is_write_vectored(&self) -> bool {
+        self.stream.as_ref().is_some_and(|s| s.is_write_vectored())
+    }
+
+    fn poll_flush(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        match self.get_mut().stream() {
+            Ok(s) => Pin::new(s).poll_flush(cx),
+            Err(e) => Poll::Ready(Err(e)),
+        }
+    }
+
+    fn poll_shutdown(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        match self.get_mut().stream() {
+            Ok(s) => Pin::new(s).poll_shutdown(cx),
+            Err(e) => Poll::Ready(Err(e)),
+        }
+    }
+}
+
 /// The connections that have not (yet) become an authorised WebSocket:
 /// every HTTP connection, from its accept until its `/ws` upgrade passes
 /// the checks. They have a budget of their own, apart from the lab's

@@ -27,8 +27,9 @@ use std::collections::{BTreeMap, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
+use crate::server::WebSocket;
 use axum::body::Bytes;
-use axum::extract::ws::{Message, WebSocket};
+use axum::extract::ws::Message;
 use futures_util::future::BoxFuture;
 use futures_util::{SinkExt, StreamExt};
 use piezolab_core::experiment::{Experiment, ExperimentFile, MAX_SAMPLES};
