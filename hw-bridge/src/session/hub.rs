@@ -27,7 +27,6 @@ use std::collections::{BTreeMap, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
-use crate::server::WebSocket;
 use axum::body::Bytes;
 use axum::extract::ws::Message;
 use futures_util::future::BoxFuture;
@@ -44,7 +43,7 @@ use tokio::sync::{Notify, mpsc};
 
 use super::live::{self, Controls, LiveRun, Plan};
 use crate::serve::SessionConfig;
-use crate::server::{ClientInfo, SessionHandler, log};
+use crate::server::{ClientInfo, SessionHandler, WebSocket, log};
 use piezolab_core::runner::Summary;
 
 /// Frames waiting for one client before it counts as hopelessly behind:
