@@ -105,6 +105,9 @@ pub struct RtConfig {
     /// tens of µs; default [`DEFAULT_SPIN`]). Capped at half the period, so
     /// that the thread leaves its core at least half of every period.
     pub spin: Duration,
+    /// Spin with the CPU's pause hint (`std::hint::spin_loop`, x86's
+    /// `PAUSE`) between clock reads (default true).
+    pub spin_pause: bool,
 }
 
 impl Default for RtConfig {
@@ -118,6 +121,7 @@ impl Default for RtConfig {
             lock_memory: true,
             fifo_priority: DEFAULT_FIFO_PRIORITY,
             spin: DEFAULT_SPIN,
+            spin_pause: true,
         }
     }
 }
@@ -399,7 +403,7 @@ fn rt_main<B: Body>(
     os::no_timer_slack();
     os::prefault_stack();
     let spin = cfg.spin.min(cfg.period / 2);
-    let pacer = match pacer::Pacer::new(cfg.period, spin, cfg.period) {
+    let pacer = match pacer::Pacer::new(cfg.period, spin, cfg.period, cfg.spin_pause) {
         Ok(p) => p,
         Err(e) => {
             let _ = setup_tx.send(Err(RtError::Clock(e)));

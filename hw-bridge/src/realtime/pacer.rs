@@ -32,6 +32,8 @@ pub(crate) struct Pacer {
     period_ns: u128,
     /// How long before each deadline to stop sleeping and spin.
     spin: Duration,
+    /// Spin with the pause hint.
+    pause: bool,
 }
 
 impl Pacer {
@@ -40,6 +42,7 @@ impl Pacer {
         period: Duration,
         spin: Duration,
         first_after: Duration,
+        pause: bool,
     ) -> Result<Self, Errno> {
         let mono = clock_gettime(ClockId::CLOCK_MONOTONIC)?;
         let now = Instant::now();
@@ -49,6 +52,7 @@ impl Pacer {
             t0_mono_ns: mono_ns + first_after.as_nanos(),
             period_ns: period.as_nanos(),
             spin,
+            pause,
         })
     }
 
@@ -71,7 +75,9 @@ impl Pacer {
             sleep_until_mono_ns(wake_ns);
         }
         while Instant::now() < deadline {
-            std::hint::spin_loop();
+            if self.pause {
+                std::hint::spin_loop();
+            }
         }
     }
 }
@@ -120,6 +126,7 @@ mod tests {
             Duration::from_nanos(333_333),
             Duration::ZERO,
             Duration::ZERO,
+            true,
         )
         .unwrap();
         let d0 = p.deadline(0);
@@ -134,8 +141,13 @@ mod tests {
     #[test]
     fn wait_reaches_the_deadline() {
         for spin in [Duration::ZERO, Duration::from_micros(20)] {
-            let p =
-                Pacer::new(Duration::from_micros(200), spin, Duration::from_micros(100)).unwrap();
+            let p = Pacer::new(
+                Duration::from_micros(200),
+                spin,
+                Duration::from_micros(100),
+                true,
+            )
+            .unwrap();
             for k in 0..20 {
                 let d = p.deadline(k);
                 p.wait(k, d);
@@ -148,7 +160,13 @@ mod tests {
     /// a whole period.
     #[test]
     fn past_deadline_returns() {
-        let p = Pacer::new(Duration::from_secs(3600), Duration::ZERO, Duration::ZERO).unwrap();
+        let p = Pacer::new(
+            Duration::from_secs(3600),
+            Duration::ZERO,
+            Duration::ZERO,
+            true,
+        )
+        .unwrap();
         // Sample 0 is due now: already past when wait runs.
         let d = p.deadline(0);
         p.wait(0, d);
