@@ -12,7 +12,12 @@
 //!   `clock_nanosleep(TIMER_ABSTIME)` ([`pacer`]); t0 is one period after the
 //!   thread's setup.
 //! * Jitter: the wake-up lateness, actual start − deadline_k, of every
-//!   sample, in a histogram allocated before the loop ([`Timing`]).
+//!   sample, in a histogram allocated before the loop ([`Timing`]). A stall
+//!   of n periods makes n late samples (the catch-up below), where
+//!   `cyclictest` counts one latency per wake-up and skips the periods it
+//!   missed: under load that alone puts the loop's p99.9 several times
+//!   above `cyclictest`'s. `hw-bridge rt-bench` gives both figures and runs
+//!   the two side by side ([`bench`]).
 //! * Overrun: a sample whose body ended after deadline_{k+1}. What follows
 //!   an overrun: the schedule stays absolute and the late samples run at
 //!   once, back to back, until the thread has caught up; no sample is ever
@@ -106,7 +111,11 @@ pub struct RtConfig {
     /// that the thread leaves its core at least half of every period.
     pub spin: Duration,
     /// Spin with the CPU's pause hint (`std::hint::spin_loop`, x86's
-    /// `PAUSE`) between clock reads (default true).
+    /// `PAUSE`) between clock reads (default true). Under a hypervisor a
+    /// pause loop can make the host deschedule the vCPU (pause-loop
+    /// exiting); measured on the development VM with `rt-bench
+    /// --against-cyclictest --spin-no-pause`, leaving it out did not shorten
+    /// the tail, so the hint stays (it spares the sibling hyper-thread).
     pub spin_pause: bool,
 }
 
