@@ -270,12 +270,15 @@ impl Recorder {
         let (files, mut csv) = create_unique(dir, label)?;
         let mut head = header.join(",");
         head.push('\n');
-        csv.write_all(head.as_bytes())
-            .map_err(|source| RecordError::Io {
+        if let Err(source) = csv.write_all(head.as_bytes()) {
+            drop(csv);
+            let _ = std::fs::remove_file(&files.csv);
+            return Err(RecordError::Io {
                 path: files.csv.clone(),
                 op: "write",
                 source,
-            })?;
+            });
+        }
 
         let mut doc = match meta {
             Value::Object(m) => m,
@@ -289,7 +292,12 @@ impl Recorder {
         doc.insert("started_utc".into(), json!(utc_stamp(SystemTime::now())));
         let mut running = doc.clone();
         running.insert("status".into(), json!("running"));
-        write_json_atomically(&files.json, &Value::Object(running))?;
+        if let Err(e) = write_json_atomically(&files.json, &Value::Object(running)) {
+            // Nothing ran: no half-made record is left (a full disk fails here).
+            drop(csv);
+            let _ = std::fs::remove_file(&files.csv);
+            return Err(e);
+        }
 
         let (writer, sink, shared) =
             start_writer(csv, files.csv.clone(), header.len(), ts, head.len() as u64)?;
@@ -1290,6 +1298,38 @@ mod tests {
         let doc: Value =
             serde_json::from_str(&std::fs::read_to_string(&files.json).unwrap()).unwrap();
         assert_eq!(doc["status"], "finished");
+    }
+
+    /// A record that cannot start (here its JSON cannot be created: a
+    /// directory stands where its temporary files go) leaves no file.
+    #[test]
+    fn a_record_that_cannot_start_leaves_nothing() {
+        let dir = tmpdir("nostart");
+        let now = SystemTime::now();
+        for s in 0..3 {
+            let name = record_name(now + Duration::from_secs(s), "z", std::process::id());
+            for n in 0..100 {
+                let tmp = if n == 0 {
+                    format!("{name}.json.tmp")
+                } else {
+                    format!("{name}.json.tmp-{n}")
+                };
+                std::fs::create_dir(dir.join(tmp)).unwrap();
+            }
+        }
+        let header = csv_columns(&[]);
+        let e = Recorder::start(&dir, "z", &header, 0.001, json!({}))
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("temporary names"), "{e}");
+        let csvs = std::fs::read_dir(&dir)
+            .unwrap()
+            .filter(|e| {
+                let n = e.as_ref().unwrap().file_name();
+                n.to_string_lossy().ends_with(".csv")
+            })
+            .count();
+        assert_eq!(csvs, 0);
     }
 
     /// Names: UTC stamp, safe label, pid; the calendar is right.
