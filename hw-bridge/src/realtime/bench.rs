@@ -103,7 +103,15 @@ struct StageBody {
     /// The other samples: due before the sample before them ended, run at
     /// once, back to back (the catch-up after a stall or an overrun).
     catch_up: u64,
+    /// The first [`STALLS`] wake-ups later than [`STALL_NS`]: (k, ns late).
+    stalls: [(u64, u64); STALLS],
+    stall_count: usize,
 }
+
+/// How many stalls rt-bench lists.
+const STALLS: usize = 32;
+/// A wake-up this late (ns) is listed as a stall.
+const STALL_NS: u64 = 1_000_000;
 
 impl super::Body for StageBody {
     fn tick(&mut self, t: &Tick) -> Flow {
@@ -114,7 +122,15 @@ impl super::Body for StageBody {
         // counts as cyclictest does: only samples the thread waited for.
         match self.last_end {
             Some(end) if end >= t.deadline => self.catch_up += 1,
-            _ => self.wake.record(t.late_ns),
+            _ => {
+                self.wake.record(t.late_ns);
+                if t.late_ns >= STALL_NS {
+                    if let Some(slot) = self.stalls.get_mut(self.stall_count) {
+                        *slot = (t.k, t.late_ns);
+                    }
+                    self.stall_count += 1;
+                }
+            }
         }
         let y = match self.stage.read() {
             Ok(y) => y,
@@ -145,6 +161,9 @@ struct LoopRun {
     timing: Timing,
     wake: Jitter,
     catch_up: u64,
+    /// Wake-ups 1 ms late or more: how many, and the first ones as
+    /// (s since the start, ms late).
+    stalls: (usize, Vec<(f64, f64)>),
     setup: super::RtSetup,
     spin: Duration,
     body_us: f64,
@@ -166,6 +185,8 @@ fn run_loop(args: &RtBenchArgs, period: Duration, n: u64) -> Result<LoopRun, Bri
         last_end: None,
         wake: LateStats::new().map_err(BridgeError::Other)?,
         catch_up: 0,
+        stalls: [(0, 0); STALLS],
+        stall_count: 0,
     };
     let mut cfg = rt_config(period, args.no_rt, args.spin_us);
     cfg.spin_pause = !args.spin_no_pause;
@@ -181,6 +202,13 @@ fn run_loop(args: &RtBenchArgs, period: Duration, n: u64) -> Result<LoopRun, Bri
         timing,
         wake: body.wake.jitter(),
         catch_up: body.catch_up,
+        stalls: (
+            body.stall_count,
+            body.stalls[..body.stall_count.min(STALLS)]
+                .iter()
+                .map(|&(k, ns)| (k as f64 * ts, ns as f64 * 1e-6))
+                .collect(),
+        ),
         setup,
         spin,
         body_us: body.busy.as_secs_f64() * 1e6 / body.samples.max(1) as f64,
@@ -207,6 +235,8 @@ pub fn rt_bench(args: RtBenchArgs) -> Result<(), BridgeError> {
             "timing": r.timing,
             "wake_us": r.wake,
             "catch_up_samples": r.catch_up,
+            "stalls_over_1ms": r.stalls.0,
+            "first_stalls_s_ms": r.stalls.1,
         })
         .to_string()
     } else {
@@ -411,6 +441,7 @@ fn against_cyclictest(args: &RtBenchArgs, period: Duration, n: u64) -> Result<()
             "round": round,
             "loop_first": loop_first,
             "loop": {"timing": lr.timing, "wake_us": lr.wake, "catch_up_samples": lr.catch_up,
+                     "stalls_over_1ms": lr.stalls.0, "first_stalls_s_ms": lr.stalls.1,
                      "fifo": lr.setup.fifo, "memory_locked": lr.setup.memory_locked,
                      "spin_us": lr.spin.as_secs_f64() * 1e6, "spin_pause": !args.spin_no_pause},
             "cyclictest": {"jitter_us": ct.jitter, "cycles": ct.cycles, "overflows": ct.overflows},
@@ -595,6 +626,8 @@ mod tests {
             last_end: None,
             wake: LateStats::new().unwrap(),
             catch_up: 0,
+            stalls: [(0, 0); STALLS],
+            stall_count: 0,
         };
         let t0 = Instant::now();
         let tick = |k: u64, late_us: u64| Tick {
