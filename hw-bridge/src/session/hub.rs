@@ -28,7 +28,7 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
 use axum::body::Bytes;
-use axum::extract::ws::{Message, WebSocket};
+use axum::extract::ws::Message;
 use futures_util::future::BoxFuture;
 use futures_util::{SinkExt, StreamExt};
 use piezolab_core::experiment::{Experiment, ExperimentFile, MAX_SAMPLES};
@@ -43,7 +43,7 @@ use tokio::sync::{Notify, mpsc};
 
 use super::live::{self, Controls, LiveRun, Plan};
 use crate::serve::SessionConfig;
-use crate::server::{ClientInfo, SessionHandler, log};
+use crate::server::{ClientInfo, SessionHandler, WebSocket, log};
 use piezolab_core::runner::Summary;
 
 /// Frames waiting for one client before it counts as hopelessly behind:
