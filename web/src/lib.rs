@@ -254,6 +254,9 @@ struct Validated {
     k_ss: usize,
     controller: String,
     warnings: Vec<WarningView>,
+    /// The most samples of a run the lab keeps whole (core's
+    /// `experiment::MAX_TRACE_SAMPLES`): a longer run is refused at its field.
+    max_trace_samples: usize,
 }
 
 #[derive(Serialize)]
@@ -274,6 +277,7 @@ pub fn validate(text: &str) -> Result<JsValue, JsValue> {
         ts: x.ts(),
         k_ss: x.k_ss(),
         controller: x.controller_kind(),
+        max_trace_samples: piezolab_core::experiment::MAX_TRACE_SAMPLES,
         warnings: x
             .warnings()
             .iter()
@@ -331,6 +335,21 @@ impl RunResult {
         let mut s = String::new();
         // Writing into a String cannot fail.
         let _ = self.out.trace.write_csv(&mut s);
+        s
+    }
+
+    /// Rows `from..to` of the trace as CSV, the header first when `from` is
+    /// 0: the slices of a long run's export, each a string of bounded
+    /// length (`csv()` of 5 M rows passes a JS string's length limit).
+    #[wasm_bindgen(js_name = csvRows)]
+    pub fn csv_rows(&self, from: usize, to: usize) -> String {
+        let mut s = String::new();
+        // Writing into a String cannot fail.
+        if from == 0 {
+            s.push_str(&self.out.trace.csv_header());
+            s.push('\n');
+        }
+        let _ = self.out.trace.write_csv_rows(&mut s, from, to);
         s
     }
 

@@ -29,6 +29,14 @@ pub struct FieldSpecs {
     pub hysteresis: Vec<ModelTable>,
     /// `[stage.creep_model]`.
     pub creep: ModelTable,
+    /// The Tune tab's swarm settings (core's `tune::pso::PSO_FIELDS`).
+    pub pso: &'static [FieldSpec],
+    /// The "Hit the stage" fields (core's `stage::HIT_FIELDS`).
+    pub hit: &'static [FieldSpec],
+    /// The open-loop sweep's fields (core's `stage::SWEEP_FIELDS`).
+    pub sweep: &'static [FieldSpec],
+    /// The most samples of one sweep (core's `stage::SWEEP_MAX_SAMPLES`).
+    pub sweep_max_samples: usize,
 }
 
 /// One of the stage's model sub-tables: the model it belongs to (a
@@ -66,6 +74,10 @@ pub fn field_specs_native() -> FieldSpecs {
             table: "creep_model",
             fields: params::CREEP_FIELDS,
         },
+        pso: piezolab_core::tune::pso::PSO_FIELDS,
+        hit: piezolab_core::stage::HIT_FIELDS,
+        sweep: piezolab_core::stage::SWEEP_FIELDS,
+        sweep_max_samples: piezolab_core::stage::SWEEP_MAX_SAMPLES,
     }
 }
 
@@ -167,6 +179,17 @@ mod tests {
         );
         assert!(f.hysteresis.iter().all(|t| !t.fields.is_empty()));
         assert_eq!(f.creep.fields.len(), 4);
+    }
+
+    /// The Tune, hit and sweep fields reach the lab with core's names.
+    #[test]
+    fn tool_fields_cross() {
+        let f = field_specs_native();
+        let names = |x: &[FieldSpec]| x.iter().map(|s| s.spec.name).collect::<Vec<_>>();
+        assert_eq!(names(f.pso), ["population", "iterations", "objective", "seed"]);
+        assert_eq!(names(f.hit), ["amplitude_um", "duration_s"]);
+        assert_eq!(names(f.sweep), ["peak_v", "frequency_hz", "cycles"]);
+        assert_eq!(f.sweep_max_samples, 2_000_000);
     }
 
     /// The chirp's rate fields reach the lab with their rate units.

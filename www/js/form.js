@@ -46,7 +46,7 @@ let uid = 0;
  * `optional`: an empty input deletes the key (core's default applies).
  * Calls `onChange(value)` with the parsed value (or `undefined`).
  */
-export function field({ path, label, symbol, unit, hint, type = "number", options, value, placeholder, optional, onChange, min, max, step, title }) {
+export function field({ path, label, symbol, unit, hint, type = "number", options, value, placeholder, optional, onChange, min, max, step, title, check }) {
   const id = `f${uid++}`;
   const msgId = `${id}-msg`;
   const lab = el("label", { for: id, title: title ?? hint }, symbol ? el("span", { class: "sym", text: symbol }) : null, label);
@@ -91,10 +91,14 @@ export function field({ path, label, symbol, unit, hint, type = "number", option
     input.value = value === undefined || value === null ? "" : String(value);
     input.addEventListener("change", () => {
       const t = input.value.trim();
+      wrap.localError = null;
       if (t === "" && optional) return emit(undefined);
       if (type === "text") return emit(t);
       const v = Number(t);
-      // A number the field cannot parse goes to core as text: its refusal names the key.
+      // A value the field itself refuses (`check`: the spec's words, not a
+      // parser's) is said here; it still goes to the experiment as typed,
+      // so the experiment stays refused until it is fixed.
+      wrap.localError = check?.(t) ?? (t === "" || !Number.isFinite(v) ? `"${t}" is not a number` : null);
       emit(t === "" || !Number.isFinite(v) ? t : v);
     });
   }

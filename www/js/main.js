@@ -1,20 +1,29 @@
 // The piezolab lab: boots the core, fills the shared state (state.js) and
 // wires the page. The sections: panels.js (fields from core's specs,
 // validation), runs.js (instant and animated runs, their plots and
-// metrics), compare.js, tuning.js (PSO), tools.js (sweep, identification,
-// analysis, lessons, files), tabs.js; stage.js is the "Connect to a stage" panel.
+// metrics), compare.js (with comparison.js, what it computes, and store.js,
+// what survives a reload), tuning.js (PSO), sweep.js, identify.js,
+// analysis.js, lesson-view.js, files.js (open, save, share, export),
+// toolfields.js (the tools' checked fields), tabs.js; stage.js is the
+// "Connect to a stage" panel.
 
 import { loadCore, Engine, tools } from "./engine.js";
 import { TimePlots } from "./plots.js";
-import { decodeShare } from "./share.js";
+import { decodeCompare, decodeShare } from "./share.js";
 import { setupStage } from "./stage.js";
 import { $, app, clone, status } from "./state.js";
 import { changed, showFile } from "./panels.js";
 import { animate, draw, finishAnim, hit, labelOf, runNow, showRun, stopAnim, togglePause } from "./runs.js";
-import { everyLaw, keep, renderCompare, teacherScenario } from "./compare.js";
+import { clearKept, everyLaw, keep, keepExperiments, renderCompare, restoreKept, teacherScenario } from "./compare.js";
 import { cancelTune, stageTuneProgress, stageTuneResult, tune, tuneOnStage } from "./tuning.js";
-import { analyze, applyFileText, exportCsv, identify, identifyCsv, openFile, saveAs, setupLessons, share, sweep } from "./tools.js";
-import { setupTabs, showTab } from "./tabs.js";
+import { sweep } from "./sweep.js";
+import { identify, identifyCsv } from "./identify.js";
+import { analyze } from "./analysis.js";
+import { setupLessons } from "./lesson-view.js";
+import { applyFileText, exportCsv, openFile, saveAs, share } from "./files.js";
+import { bindToolFields } from "./toolfields.js";
+import { forgetExperiment, loadExperiment, loadKept } from "./store.js";
+import { setupLayout, setupTabs, showTab } from "./tabs.js";
 import { timeOf } from "./measures.js";
 
 /** A panic in the core (the page's copy or the worker's): on the console and the status line. */
@@ -48,6 +57,7 @@ window.piezolab = {
   },
   kept: app.kept,
   engine: app.engine,
+  teacherScenario,
 };
 
 // ---------------------------------------------------------------- keyboard
@@ -105,9 +115,12 @@ function wire() {
   on("#every-law", "click", everyLaw);
   on("#sw-run", "click", () => sweep(false));
   on("#sw-models", "click", () => sweep(true));
-  on("#clear-kept", "click", () => {
-    app.kept.length = 0;
-    renderCompare();
+  on("#clear-kept", "click", clearKept);
+  on("#reset-exp", "click", () => {
+    forgetExperiment();
+    app.exp = JSON.parse(core.defaultExperiment());
+    changed({ rerender: true });
+    status("The panels hold the default experiment again");
   });
   on("#reset-zoom", "click", () => app.plots.resetZoom());
   on("#pso-run", "click", tune);
@@ -117,7 +130,9 @@ function wire() {
   on("#an-run", "click", analyze);
   onFile("#id-csv", identifyCsv);
   setupTabs();
+  setupLayout();
   setupKeys();
+  bindToolFields();
 }
 
 async function boot() {
@@ -144,20 +159,38 @@ async function boot() {
     tuneProgress: stageTuneProgress,
     tuneResult: stageTuneResult,
   });
+  // The experiment: a share link's, else the one this browser left on the
+  // panels (store.js), else core's default.
   let shareProblem = null;
+  let shared = null;
+  let comparison = null;
   try {
-    const shared = await decodeShare(location.hash);
+    shared = await decodeShare(location.hash);
     if (shared) app.exp = JSON.parse(core.toJson(shared));
+    const c = await decodeCompare(location.hash);
+    if (c) comparison = JSON.parse(c);
   } catch (e) {
     shareProblem = `The share link could not be read: ${e.message}`;
     status(shareProblem, "error");
+  }
+  if (!shared) {
+    const saved = loadExperiment();
+    try {
+      if (saved) app.exp = JSON.parse(core.toJson(saved));
+    } catch {
+      // An experiment this version no longer reads: the default, said below.
+      shareProblem = "The experiment saved by an earlier visit could not be read: the panels hold the default one";
+    }
   }
   changed({ rerender: true });
   $("#version").textContent = `core ${core.version()}`;
   document.body.dataset.ready = "1";
   window.piezolab.readyMs = performance.now();
   await runNow();
-  await teacherScenario();
+  // The kept runs: a share link's comparison (run again here), else the
+  // ones this browser kept. Nothing is kept that nobody asked for.
+  if (comparison) await keepExperiments(comparison);
+  else restoreKept(await loadKept());
   setupLessons();
   // A refused share link stays said after the first run's status.
   if (shareProblem) status(shareProblem, "error");

@@ -4,9 +4,10 @@
 
 import { el, field, showMessage, setPath } from "./form.js";
 import { tools, toolsAsked } from "./engine.js";
-import { fieldDefault, fieldOptions, messageTarget, referenceSpecs } from "./specs.js";
+import { checkValue, fieldDefault, fieldOptions, messageTarget, plainMessage, referenceSpecs } from "./specs.js";
 import { $, app, clone, law, status } from "./state.js";
 import { runNow } from "./runs.js";
+import { saveExperiment } from "./store.js";
 
 // In this module, not share.js: share.js stays free of the wasm so that
 // its unit tests run before the wasm build.
@@ -42,7 +43,9 @@ function onSet(path, rerender = false) {
 function specField(spec, path, value, rerender = false, derivedText = undefined) {
   const { parse, ...o } = fieldOptions(spec, value, derivedText);
   const set = onSet(path, rerender);
-  return reg(field({ ...o, path, onChange: (v) => set(parse(v)) }));
+  const numeric = spec.kind.type === "real" || spec.kind.type === "int";
+  const check = numeric ? (t) => checkValue(spec, t).error ?? null : undefined;
+  return reg(field({ ...o, path, check, onChange: (v) => set(parse(v)) }));
 }
 
 /** The fields of one of the stage's model sub-tables (`fieldSpecs().hysteresis[i]`, `.creep`), from core's specs. */
@@ -225,6 +228,10 @@ function renderAll() {
 export function changed({ rerender = false } = {}) {
   if (rerender) renderAll();
   validateNow();
+  saveExperiment(JSON.stringify(app.exp));
+  // The animation goes on with the experiment it started with: say so, so
+  // an edit is not taken for what is on screen.
+  if (app.anim && app.valid) status("Edited: the animation on screen is still the experiment as it started. Run (R) or Animate (A) again to see the edit.", "warning");
   // "Run on every change": a 2 s run costs about a millisecond, so the plots
   // follow the panels (not during an animation, nor for a long experiment).
   if (app.valid && !app.anim && !app.stage?.busy() && $("#auto").checked && document.body.dataset.booted && app.valid.samples <= 200000) {
@@ -267,28 +274,49 @@ function showAt(path, text, kind) {
   else panelMsg(t.panel, text, kind);
 }
 
+/** Refuses the experiment: `text` at `path`'s field (or panel), in the banner and the status line. */
+function refuse(path, text) {
+  app.valid = null;
+  showAt(path, text, "error");
+  $("#refusal").hidden = false;
+  $("#refusal").textContent = `Refused: ${text}`;
+  setRunEnabled(false);
+  status("The experiment is refused: see the message at the field", "error");
+}
+
 function validateNow() {
   for (const f of app.fields.values()) showMessage(f, null);
   for (const s of document.querySelectorAll(".panel-msg")) {
     s.textContent = "";
     s.dataset.kind = "";
   }
-  try {
-    const v = app.core.validate(JSON.stringify(app.exp));
-    app.valid = v;
-    // A guarantee warning goes to the key core says it is about.
-    for (const w of v.warnings) showAt(w.path, `⚠ ${w.message}`, "warning");
-    $("#refusal").hidden = true;
-    setRunEnabled(true);
-    status(`Ready: ${v.samples} samples at Ts = ${v.ts * 1e3} ms${v.warnings.length ? ` · ${v.warnings.length} guarantee warning(s)` : ""}`);
-  } catch (e) {
-    app.valid = null;
-    showAt(e.path, e.message, "error");
-    $("#refusal").hidden = false;
-    $("#refusal").textContent = `Refused: ${e.message}`;
-    setRunEnabled(false);
-    status("The experiment is refused: see the message at the field", "error");
+  // A value a field refused itself (empty, not a number, off its range) is
+  // said in the spec's words at that field, before core reads the file.
+  const local = [...app.fields.entries()].filter(([, f]) => f.localError);
+  if (local.length) {
+    for (const [p, f] of local.slice(1)) showAt(p, f.localError, "error");
+    return refuse(local[0][0], `${local[0][0]}: ${local[0][1].localError}`);
   }
+  let v;
+  try {
+    v = app.core.validate(JSON.stringify(app.exp));
+  } catch (e) {
+    return refuse(e.path, plainMessage(e.message));
+  }
+  // The lab keeps a run's whole trace: a longer run is refused here, at its
+  // duration, before Run (core's limit; hw-bridge streams longer runs).
+  if (v.samples > v.max_trace_samples) {
+    return refuse(
+      "run.duration_s",
+      `gives ${v.samples.toLocaleString("en")} samples; the lab keeps every sample of a run in memory, at most ${v.max_trace_samples.toLocaleString("en")}: shorten the run, or run it with hw-bridge run --csv (which streams)`,
+    );
+  }
+  app.valid = v;
+  // A guarantee warning goes to the key core says it is about.
+  for (const w of v.warnings) showAt(w.path, `⚠ ${w.message}`, "warning");
+  $("#refusal").hidden = true;
+  setRunEnabled(true);
+  if (!app.anim) status(`Ready: ${v.samples} samples at Ts = ${v.ts * 1e3} ms${v.warnings.length ? ` · ${v.warnings.length} guarantee warning(s)` : ""}`);
 }
 
 function panelMsg(section, text, kind) {

@@ -5,6 +5,7 @@ import { DECIMATE_BUCKETS, Decimator, COLORS, fmt, xyPlot } from "./plots.js";
 import { el } from "./form.js";
 import { fpsOf, labelOf as label, timeOf } from "./measures.js";
 import { signalLayout, signalsOf } from "./specs.js";
+import { readInputs } from "./toolfields.js";
 import { $, app, clone, law, status } from "./state.js";
 
 /** A run's label: its law and first parameters. */
@@ -56,8 +57,12 @@ export function drawLoop(cols, n) {
 }
 
 
-/** One row a run, one column a metric (RMSTE, MAXTE, ITAE, overshoot, settling, ns a step). */
-export function metricsTable(runs) {
+/**
+ * One row a run, one column a metric (RMSTE, MAXTE, ITAE, overshoot,
+ * settling, ns a step), in a wrapper that scrolls sideways when the table
+ * is wider than its box: focusable and named, so a keyboard scrolls it too.
+ */
+export function metricsTable(runs, name = "Metrics of the run") {
   const head = el(
     "tr",
     {},
@@ -79,7 +84,7 @@ export function metricsTable(runs) {
       el("td", { "data-key": "samples", text: String(r.summary.samples) }),
     ),
   );
-  return el("div", { class: "table-wrap" }, el("table", { class: "metrics" }, el("thead", {}, head), el("tbody", {}, rows)));
+  return el("div", { class: "table-wrap", tabindex: 0, role: "region", "aria-label": name }, el("table", { class: "metrics" }, el("caption", { class: "visually-hidden", text: name }), el("thead", {}, head), el("tbody", {}, rows)));
 }
 
 /**
@@ -108,6 +113,17 @@ export function showRun(r, e) {
   }
   box.replaceChildren(metricsTable([current]), el("p", { class: "hint" }, `trace digest `, el("code", { "data-key": "digest", text: r.summary.digest }), where));
   box.dataset.summary = JSON.stringify(r.summary);
+  // A run that tripped says where and why above the plots: a trip at the
+  // first samples leaves nearly empty plots and figures of a few samples.
+  const trip = r.summary.trips?.[0];
+  if (!r.stage) {
+    const banner = $("#trip");
+    banner.hidden = !trip;
+    if (trip) {
+      const at = fmt(trip.k * (r.cols?.ts ?? e?.run?.sample_time_s ?? 0), 4);
+      banner.textContent = `The run tripped at sample ${trip.k} (t = ${at} s): ${trip.reason}. The loop ramped u to its safe value there; the plots and figures cover the ${r.summary.samples} sample${r.summary.samples === 1 ? "" : "s"} before the trip.`;
+    }
+  }
   const w = $("#warnings");
   const warnings = r.summary.warnings ?? [];
   w.replaceChildren(...warnings.map((m) => el("li", { text: m })));
@@ -258,8 +274,10 @@ export function togglePause() {
 export async function hit() {
   const a = app.anim;
   if (!a) return status("Hit works during an animated run", "warning");
-  const amp = Number($("#hit-amp").value);
-  const dur = Number($("#hit-dur").value);
+  const v = readInputs(["#hit-amp", "#hit-dur"]);
+  if (!v) return status("The hit is refused: see the message at its field", "error");
+  const amp = v["#hit-amp"];
+  const dur = v["#hit-dur"];
   const ok = await app.engine.call("sessionHit", { amplitude_um: amp, duration_s: dur });
   status(ok ? `Hit the stage: ${amp} µm for ${dur} s at t = ${fmt(a.k * a.ts, 3)} s` : "This stage cannot be hit", ok ? "info" : "warning");
 }

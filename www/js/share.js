@@ -1,9 +1,9 @@
 // Files and links: download a text, a share link carrying the whole
 // experiment in the URL (base64url of deflated JSON in the hash).
 
-/** Offers `text` as a download named `name`. */
+/** Offers `text` (a string or a Blob) as a download named `name`. */
 export function download(name, text, type = "text/plain") {
-  const url = URL.createObjectURL(new Blob([text], { type }));
+  const url = URL.createObjectURL(text instanceof Blob ? text : new Blob([text], { type }));
   const a = document.createElement("a");
   a.href = url;
   a.download = name;
@@ -64,6 +64,25 @@ async function inflateCapped(bytes, max) {
 export async function encodeShare(json) {
   const z = await pipe(new TextEncoder().encode(json), new CompressionStream("deflate-raw"));
   return `x=${b64url(z)}`;
+}
+
+/**
+ * `c=…`, the part of a share link that carries a comparison: the JSON of
+ * `[{exp, name?}…]` (each kept run's experiment and the name it was given),
+ * deflated, base64url; appended to the experiment's part with `&`. The page
+ * that opens the link runs each experiment again (the runs are bit for bit
+ * reproducible) and keeps it.
+ */
+export async function encodeCompare(json) {
+  const z = await pipe(new TextEncoder().encode(json), new CompressionStream("deflate-raw"));
+  return `c=${b64url(z)}`;
+}
+
+/** The comparison JSON of a hash's `c=…` part, or null; refused as [`decodeShare`] refuses. */
+export async function decodeCompare(hash, max = SHARE_MAX_BYTES) {
+  const m = /(?:^#|&)c=([A-Za-z0-9_-]+)/.exec(hash);
+  if (!m) return null;
+  return new TextDecoder().decode(await inflateCapped(unb64url(m[1]), max));
 }
 
 /**

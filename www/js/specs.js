@@ -114,3 +114,42 @@ export function signalLayout(names, byName) {
     }),
   };
 }
+
+/**
+ * A typed value checked against a spec, as the field shows it: `{value}`
+ * (a number, or the option) or `{error}` in words a student reads: what is
+ * needed and the spec's range. `text`: what the field holds.
+ */
+export function checkValue(spec, text) {
+  const k = spec.kind;
+  const t = String(text ?? "").trim();
+  if (k.type === "choice") return k.options.includes(t) ? { value: t } : { error: `choose one of ${k.options.join(", ")}` };
+  if (k.type !== "real" && k.type !== "int") return { value: t };
+  const range = rangeText(k);
+  const needs = k.type === "int" ? "a whole number" : "a number";
+  if (t === "") return { error: `empty: ${needs} is needed${range ? `, in ${range}` : ""}` };
+  const v = Number(t);
+  if (!Number.isFinite(v)) return { error: `"${t}" is not ${needs}${range ? `; allowed ${range}` : ""}` };
+  if (k.type === "int") {
+    if (!Number.isInteger(v)) return { error: `${t} is not a whole number${range ? `; allowed ${range}` : ""}` };
+    if (v < k.min || v > k.max) return { error: `${t} is outside ${range}` };
+    return { value: v };
+  }
+  const ok = (b, cmp) => b.type === "none" || (b.type === "open" ? cmp(v, b.value, false) : cmp(v, b.value, true));
+  const above = ok(k.min, (x, b, eq) => (eq ? x >= b : x > b));
+  const below = ok(k.max, (x, b, eq) => (eq ? x <= b : x < b));
+  if (!above || !below) return { error: `${t} is outside ${range}` };
+  return { value: v };
+}
+
+/**
+ * A refusal's text without a parser's wording: serde's "invalid type:
+ * string \"\", expected f64 at line 1 column 46" becomes what the key needs.
+ */
+export function plainMessage(message) {
+  const m = /invalid (?:type|value): (.*?), expected (.*?)(?: at line \d+ column \d+)?$/.exec(message ?? "");
+  if (!m) return String(message ?? "").replace(/ at line \d+ column \d+$/, "");
+  const what = { f64: "a number", f32: "a number", u64: "a whole number ≥ 0", u32: "a whole number ≥ 0", usize: "a whole number ≥ 0", i64: "a whole number", bool: "on or off", "a boolean": "on or off" }[m[2]] ?? m[2];
+  const got = m[1] === 'string ""' ? "an empty field" : m[1].replace(/^integer /, "").replace(/^floating point /, "").replace(/^string /, "");
+  return `${what} is needed here, not ${got}`;
+}

@@ -378,7 +378,11 @@ export function setupStage(ctx) {
     const e = mine?.exp ?? null;
     const trip = l?.trip ?? trips.find((t) => t.run === m.run) ?? null;
     const backend = client?.welcome?.backend ?? "the stage";
-    const label = `stage run ${m.run}: ${e ? ctx.labelOf(e) : s.controller}${trip ? ", tripped" : ""}`;
+    // A run that ended before its last sample without a trip was stopped
+    // (the Stop button, or another client's): it is not "done".
+    const stopped = !trip && l !== null && s.samples < l.n;
+    const end = trip ? "tripped" : stopped ? `stopped after ${s.samples} of ${l.n} samples` : "done";
+    const label = `stage run ${m.run}: ${e ? ctx.labelOf(e) : s.controller}${trip ? ", tripped" : stopped ? ", stopped" : ""}`;
     // Every sample, when the run was kept whole and none went missing.
     const cols = l?.whole && l.received >= Math.min(l.n, s.samples) ? l.cols : null;
     const r = { summary: s, cols, exp: e, label, short: "stage", stage: { run: m.run, backend, timing, trip } };
@@ -387,8 +391,8 @@ export function setupStage(ctx) {
     // late, nor one a local run took the plots from).
     if (l?.shown) ctx.showRun(r, e);
     ctx.keep(r);
-    $("#bridge-live").textContent = `run #${m.run} done: ${s.samples} samples, RMSTE ${fmt(s.metrics.rmste_ss_um)} µm, digest ${s.digest}`;
-    ctx.status(`Stage run #${m.run} on ${backend} done: ${s.samples} samples · RMSTE ${fmt(s.metrics.rmste_ss_um)} µm · kept in Compare${cols ? "" : " (metrics only: the bridge's record has the samples)"}`);
+    $("#bridge-live").textContent = `run #${m.run} ${end}: ${s.samples} samples, RMSTE ${fmt(s.metrics.rmste_ss_um)} µm, digest ${s.digest}`;
+    ctx.status(`Stage run #${m.run} on ${backend} ${end}: ${s.samples} samples · RMSTE ${fmt(s.metrics.rmste_ss_um)} µm · kept in Compare${cols ? "" : " (metrics only: the bridge's record has the samples)"}`);
     if ($("#results").dataset.state === "stage") $("#results").dataset.state = "done";
   }
 

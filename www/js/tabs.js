@@ -1,8 +1,10 @@
-// The tabs of the results area, with arrow-key navigation.
+// The tabs of the results area, with arrow-key navigation, and the page's
+// folding columns: the experiment's panels on the left, the lesson on the
+// right (beside the plots, so a task stays in view while its run does).
 
 import { renderCompare } from "./compare.js";
 import { drawLoop } from "./runs.js";
-import { analyze } from "./tools.js";
+import { analyze } from "./analysis.js";
 import { $, app } from "./state.js";
 
 const TABS = ["plots", "loop", "compare", "tune", "identify", "analysis", "lessons"];
@@ -43,4 +45,49 @@ export function setupTabs() {
     showTab(TABS[j]);
     $(`#tabbtn-${TABS[j]}`).focus();
   });
+  // The skip link lands on the selected tab (the bar itself is not a stop).
+  $("#tabs").tabIndex = -1;
+  $("#tabs").addEventListener("focus", () => $("#tabs [aria-selected=true]")?.focus());
+}
+
+/** The plots follow a column that folds or opens (their width changed). */
+function relayout() {
+  requestAnimationFrame(() => {
+    app.plots.resize();
+    app.compareOverlay.resize();
+  });
+}
+
+/** Folds or opens a side column: `cls` on the body, the toggle's state and text. */
+function fold(cls, toggle, on, [openText, foldedText]) {
+  document.body.classList.toggle(cls, on);
+  toggle.setAttribute("aria-expanded", String(!on));
+  toggle.textContent = on ? foldedText : openText;
+  localStorage.setItem(`piezolab.${cls}`, on ? "1" : "");
+  relayout();
+}
+
+const SIDE_TEXT = ["◂ Hide panels", "▸ Panels"];
+const DOCK_TEXT = ["Hide ▸", "◂ Lesson"];
+
+/** Shows the lesson column (opened, not folded). */
+export function openDock() {
+  $("#lesson-dock").hidden = false;
+  document.body.classList.add("lesson-open");
+  fold("dock-collapsed", $("#dock-toggle"), false, DOCK_TEXT);
+}
+
+/** The folding columns' toggles; a fold is remembered across reloads. */
+export function setupLayout() {
+  const side = $("#side-toggle");
+  const dock = $("#dock-toggle");
+  side.addEventListener("click", () => fold("side-collapsed", side, !document.body.classList.contains("side-collapsed"), SIDE_TEXT));
+  dock.addEventListener("click", () => fold("dock-collapsed", dock, !document.body.classList.contains("dock-collapsed"), DOCK_TEXT));
+  $("#dock-close").addEventListener("click", () => {
+    $("#lesson-dock").hidden = true;
+    document.body.classList.remove("lesson-open");
+    relayout();
+    $("#tabbtn-lessons").focus();
+  });
+  if (localStorage.getItem("piezolab.side-collapsed")) fold("side-collapsed", side, true, SIDE_TEXT);
 }

@@ -6,12 +6,21 @@ import { fmt, linePlot } from "./plots.js";
 import { changed } from "./panels.js";
 import { runNow } from "./runs.js";
 import { showTab } from "./tabs.js";
+import { readInputs } from "./toolfields.js";
 import { $, app } from "./state.js";
 
 /** This section's own state: the tuning running in the worker, and the one this page queued on the stage ({hist, objective, run}). */
 const tuning = { job: null, onStage: null };
 
-const options = () => ({ population: Number($("#pso-pop").value), iterations: Number($("#pso-iter").value), objective: $("#pso-obj").value, seed: Number($("#pso-seed").value) });
+/** The swarm's settings from the Tune fields, or null when one is refused (said at its field). */
+function options() {
+  const v = readInputs(["#pso-pop", "#pso-iter", "#pso-seed"]);
+  if (!v) {
+    $("#pso-status").textContent = "The tuning is refused: see the message at its field.";
+    return null;
+  }
+  return { population: v["#pso-pop"], iterations: v["#pso-iter"], objective: $("#pso-obj").value, seed: v["#pso-seed"] };
+}
 
 const bestText = (best) => Object.entries(best).map(([k, v]) => `${k} = ${fmt(v, 5)}`).join(", ");
 
@@ -24,6 +33,7 @@ const costPlot = (hist, objective, label) => linePlot($("#pso-plot"), { xLabel: 
 export async function tuneOnStage() {
   if (!app.valid) return $("#tune-out").replaceChildren(el("p", { class: "error", text: "The experiment is refused: fix it first." }));
   const opts = options();
+  if (!opts) return;
   tuning.onStage = { hist: [], objective: opts.objective };
   $("#pso-progress").value = 0;
   $("#tune-out").replaceChildren();
@@ -69,6 +79,7 @@ export async function tune() {
   const box = $("#tune-out");
   if (!app.valid) return box.replaceChildren(el("p", { class: "error", text: "The experiment is refused: fix it first." }));
   const opts = options();
+  if (!opts) return;
   const hist = [];
   const bar = $("#pso-progress");
   bar.value = 0;

@@ -94,6 +94,15 @@ const ops = {
     return { value: { runId, summary, cols, ms }, transfer: buffers(cols) };
   },
 
+  // Rows from..to of a kept run's CSV (the header with the first), as
+  // UTF-8 bytes: the page assembles a long trace's export slice by slice.
+  async csvRows({ runId, from, to }) {
+    const r = runs.get(runId);
+    if (!r) throw new Error("that run is no longer kept; run it again");
+    const bytes = new TextEncoder().encode(r.csvRows(from, to));
+    return { value: { bytes, rows: r.len() }, transfer: [bytes.buffer] };
+  },
+
   async csv({ runId }) {
     const r = runs.get(runId);
     if (!r) throw new Error("that run is no longer kept; run it again");

@@ -211,7 +211,19 @@ impl Trace {
     /// Writes the trace as CSV (header first), one row a sample.
     pub fn write_csv<W: core::fmt::Write>(&self, w: &mut W) -> core::fmt::Result {
         writeln!(w, "{}", self.csv_header())?;
-        for k in 0..self.len() {
+        self.write_csv_rows(w, 0, self.len())
+    }
+
+    /// Writes rows `from..to` (clamped to the trace) as [`Trace::write_csv`]
+    /// writes them, without the header: a host that streams a long trace
+    /// writes the header, then one slice of rows after another.
+    pub fn write_csv_rows<W: core::fmt::Write>(
+        &self,
+        w: &mut W,
+        from: usize,
+        to: usize,
+    ) -> core::fmt::Result {
+        for k in from.min(self.len())..to.min(self.len()) {
             write!(
                 w,
                 "{},{},{},{},{}",

@@ -172,6 +172,91 @@ impl<S: Stage + ?Sized> Stage for Box<S> {
     }
 }
 
+/// The hit a user types (the lab's "Hit the stage" fields, the argument of
+/// [`Stage::hit`]): an output-equivalent force pulse of `amplitude_um` for
+/// `duration_s`. The bounds are a user's, not the stage's: a pulse larger
+/// than any stage's travel, or longer than a lesson's run, is a typing slip.
+pub static HIT_FIELDS: &[crate::params::FieldSpec] = &[
+    crate::params::FieldSpec {
+        spec: crate::params::ParamSpec::real(
+            "amplitude_um",
+            "",
+            0.5,
+            crate::params::Bound::Closed(-100.0),
+            crate::params::Bound::Closed(100.0),
+            "µm",
+            "",
+            "the pulse's output-equivalent displacement (negative pushes down)",
+        ),
+        absent: crate::params::Absent::Default,
+    },
+    crate::params::FieldSpec {
+        spec: crate::params::ParamSpec::real(
+            "duration_s",
+            "",
+            0.01,
+            crate::params::Bound::Open(0.0),
+            crate::params::Bound::Closed(10.0),
+            "s",
+            "",
+            "how long the pulse lasts (at least one sample)",
+        ),
+        absent: crate::params::Absent::Default,
+    },
+];
+
+/// The open-loop sweep a user types (the lab's u–y tab, Fig. 1.2): `cycles`
+/// raised cosines u = peak·(1 − cos 2πft)/2 of `peak_v` at `frequency_hz`,
+/// fed to [`drive_open_loop`] (which clamps u to the stage's safe range).
+/// At most [`SWEEP_MAX_SAMPLES`] samples.
+pub static SWEEP_FIELDS: &[crate::params::FieldSpec] = &[
+    crate::params::FieldSpec {
+        spec: crate::params::ParamSpec::real(
+            "peak_v",
+            "",
+            60.0,
+            crate::params::Bound::Open(0.0),
+            crate::params::Bound::Closed(1000.0),
+            "V",
+            "",
+            "the first cycle's peak input (the stage clamps u to its safe range)",
+        ),
+        absent: crate::params::Absent::Default,
+    },
+    crate::params::FieldSpec {
+        spec: crate::params::ParamSpec::real(
+            "frequency_hz",
+            "f",
+            1.0,
+            crate::params::Bound::Open(0.0),
+            crate::params::Bound::Closed(1000.0),
+            "Hz",
+            "",
+            "cycles a second; cycles/f is the sweep's duration",
+        ),
+        absent: crate::params::Absent::Default,
+    },
+    crate::params::FieldSpec {
+        spec: crate::params::ParamSpec {
+            name: "cycles",
+            symbol: "",
+            kind: crate::params::ParamKind::Int {
+                default: 4,
+                min: 1,
+                max: 100,
+            },
+            unit: "",
+            equation: "",
+            doc: "raised-cosine cycles (with shrinking, each smaller than the last)",
+        },
+        absent: crate::params::Absent::Default,
+    },
+];
+
+/// The most samples of one open-loop sweep (the lab's u–y tab): 2,000,000,
+/// 16 MB per column.
+pub const SWEEP_MAX_SAMPLES: usize = 2_000_000;
+
 /// Drives a stage open loop (no controller): for each u_k, reads y_k, then
 /// applies u_k clamped to the stage's safe range, written back into `u` so
 /// the caller keeps what was really applied. Returns the readings. Used by

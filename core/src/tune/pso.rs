@@ -24,7 +24,7 @@ use core::fmt;
 use serde::Serialize;
 
 use crate::error::ConfigError;
-use crate::params::{Bound, format_range};
+use crate::params::{Absent, Bound, FieldSpec, ParamKind, ParamSpec, format_range};
 use crate::rng::Rng;
 
 /// The cost given to a particle whose run was refused, stopped or produced a
@@ -191,6 +191,68 @@ impl PsoConfig {
         Ok(())
     }
 }
+
+/// The swarm's settings a user types (the lab's Tune fields, `hw-bridge
+/// tune`'s flags): population and iterations as [`PsoConfig::validate`]
+/// checks them, the seed as the lab's tuner takes it (a u32), the objective
+/// of (4.24)–(4.25). The lab builds and checks its fields from these.
+pub static PSO_FIELDS: &[FieldSpec] = &[
+    FieldSpec {
+        spec: ParamSpec {
+            name: "population",
+            symbol: "NumofPo",
+            kind: ParamKind::Int {
+                default: 5,
+                min: 1,
+                max: 1000,
+            },
+            unit: "",
+            equation: "(4.28)",
+            doc: "particles of the swarm (Table 4.1: 5 or 15), one closed-loop run each per iteration",
+        },
+        absent: Absent::Default,
+    },
+    FieldSpec {
+        spec: ParamSpec {
+            name: "iterations",
+            symbol: "NumofIter",
+            kind: ParamKind::Int {
+                default: 15,
+                min: 0,
+                max: 10_000,
+            },
+            unit: "",
+            equation: "(4.29)",
+            doc: "iterations after the initial evaluation (Table 4.1: 15)",
+        },
+        absent: Absent::Default,
+    },
+    FieldSpec {
+        spec: ParamSpec::choice(
+            "objective",
+            "itae",
+            &["itae", "rmste", "maxte"],
+            "(4.25)",
+            "the figure the swarm minimises: ITAE (4.25), RMSTE (2.95) or MAXTE (2.96)",
+        ),
+        absent: Absent::Default,
+    },
+    FieldSpec {
+        spec: ParamSpec {
+            name: "seed",
+            symbol: "",
+            kind: ParamKind::Int {
+                default: 1,
+                min: 0,
+                max: u32::MAX as i64,
+            },
+            unit: "",
+            equation: "",
+            doc: "seed of every random draw of the swarm: the same seed gives the same tuning",
+        },
+        absent: Absent::Default,
+    },
+];
 
 /// Why an evaluation gave no cost.
 #[derive(Clone, Debug, PartialEq)]
@@ -844,6 +906,35 @@ fn drive(
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    /// The typed fields' ranges are the ones `PsoConfig::validate` and the
+    /// objective's parser apply: each end is taken, one past it refused.
+    #[test]
+    fn pso_fields_are_what_validate_checks() {
+        let int = |name: &str| {
+            let f = PSO_FIELDS.iter().find(|f| f.spec.name == name).unwrap();
+            match f.spec.kind {
+                ParamKind::Int { min, max, .. } => (min, max),
+                _ => panic!("{name} is not an integer"),
+            }
+        };
+        let (lo, hi) = int("population");
+        let with = |population: i64, iterations: i64| PsoConfig {
+            population: population as usize,
+            iterations: iterations as usize,
+            ..PsoConfig::default()
+        };
+        assert!(with(lo, 0).validate().is_ok() && with(hi, 0).validate().is_ok());
+        assert!(with(lo - 1, 0).validate().is_err() && with(hi + 1, 0).validate().is_err());
+        let (lo, hi) = int("iterations");
+        assert!(with(5, lo).validate().is_ok() && with(5, hi).validate().is_ok());
+        assert!(with(5, hi + 1).validate().is_err());
+        assert_eq!(int("seed"), (0, u32::MAX as i64));
+        let f = PSO_FIELDS.iter().find(|f| f.spec.name == "objective").unwrap();
+        let ParamKind::Choice { options, .. } = f.spec.kind else { panic!("objective") };
+        let names: Vec<&str> = crate::tune::Objective::ALL.iter().map(|o| o.name()).collect();
+        assert_eq!(options, names.as_slice());
+    }
 
     /// A quadratic bowl with its minimum at `at`.
     struct Bowl {
