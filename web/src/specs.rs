@@ -132,6 +132,23 @@ pub fn metric_specs() -> Result<JsValue, JsValue> {
     to_js(&piezolab_core::metrics::METRIC_SPECS)
 }
 
+/// The figures of the Analysis tab's theorems: `{dsmc: [spec], ppf_dsmc:
+/// [spec]}`, each `{key, label, unit, equation, doc}` (core's
+/// `analysis::theorems::DSMC_BOUNDS_SPECS`, `PPF_BOUNDS_SPECS`).
+#[wasm_bindgen(js_name = analysisSpecs)]
+pub fn analysis_specs() -> Result<JsValue, JsValue> {
+    use piezolab_core::analysis::theorems;
+    #[derive(Serialize)]
+    struct Specs {
+        dsmc: &'static [piezolab_core::metrics::MetricSpec],
+        ppf_dsmc: &'static [piezolab_core::metrics::MetricSpec],
+    }
+    to_js(&Specs {
+        dsmc: theorems::DSMC_BOUNDS_SPECS,
+        ppf_dsmc: theorems::PPF_BOUNDS_SPECS,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,16 +2,31 @@
 // frequency response, the error dynamics, Theorems 3.1 and 3.3).
 
 import { el } from "./form.js";
-import { COLORS, fmt, linePlot, xyPlot } from "./plots.js";
+import { COLORS, figuresTable, fmt, linePlot, xyPlot } from "./plots.js";
 import { $, app } from "./state.js";
 
-/** A small definition list of an object's numbers, booleans and short texts. */
-function facts(title, o) {
+/**
+ * A theorem's figures as a definition list, by core's specs (label, unit,
+ * equation; `analysisSpecs()`), in their order; a key without a spec is
+ * shown by its name.
+ */
+function facts(title, o, specs = []) {
   if (!o) return null;
+  const value = (v) => {
+    if (typeof v === "number") return fmt(v, 5);
+    if (typeof v === "boolean") return v ? "yes" : "no";
+    if (v === null) return "∞";
+    if (Array.isArray(v)) return `[${v.map((x) => (x === null ? "∞" : fmt(x, 4))).join(", ")}]`;
+    return String(v);
+  };
+  const keys = [...specs.map((s) => s.key).filter((k) => k in o), ...Object.keys(o).filter((k) => !specs.some((s) => s.key === k))];
   const rows = [];
-  for (const [k, v] of Object.entries(o)) {
-    if (typeof v === "number" || typeof v === "boolean" || typeof v === "string" || v === null) rows.push(el("dt", { text: k }), el("dd", { text: typeof v === "number" ? fmt(v, 5) : String(v) }));
-    else if (Array.isArray(v) && v.length <= 4 && v.every((x) => typeof x === "number" || x === null)) rows.push(el("dt", { text: k }), el("dd", { text: `[${v.map((x) => fmt(x, 4)).join(", ")}]` }));
+  for (const k of keys) {
+    const v = o[k];
+    if (typeof v === "object" && v !== null && !Array.isArray(v)) continue;
+    const spec = specs.find((s) => s.key === k);
+    const label = spec ? `${spec.label}${spec.unit ? ` (${spec.unit})` : ""}` : k;
+    rows.push(el("dt", { title: spec ? `${spec.doc}${spec.equation ? ` ${spec.equation}` : ""}` : undefined }, label, spec?.equation ? el("span", { class: "eqref", text: ` ${spec.equation}` }) : null), el("dd", { text: value(v) }));
   }
   return el("section", { class: "facts" }, el("h3", { text: title }), el("dl", {}, rows));
 }
@@ -44,7 +59,7 @@ export async function analyze() {
       equation ? el("p", { class: "hint", text: equation }) : "",
       el("div", { class: "analysis-grid" }, el("div", { id: "poles-plot" }), el("div", {}, el("div", { id: "bode-mag" }), el("div", { id: "bode-phase" }))),
       el("div", { id: "impulse-plot" }),
-      el("div", { class: "facts-row" }, facts("Theorem 3.1 (DSMC)", a.dsmc), facts("Theorem 3.3 (PPF-DSMC)", a.ppf_dsmc)),
+      el("div", { class: "facts-row" }, facts("Theorem 3.1 (DSMC)", a.dsmc, app.analysisSpecs?.dsmc), facts("Theorem 3.3 (PPF-DSMC)", a.ppf_dsmc, app.analysisSpecs?.ppf_dsmc)),
       measured,
       a.notes.length ? el("ul", { class: "hint" }, a.notes.map((n) => el("li", { text: n }))) : "",
     );
@@ -69,6 +84,8 @@ export async function analyze() {
       ],
       decorate: unitCircle,
     });
+    const zrow = (kind) => (p) => [kind, p.re, p.im, Math.hypot(p.re, p.im)];
+    $("#poles-plot").append(figuresTable("The poles and zeros as a table", ["", "Re z", "Im z", "|z|"], [...poles.map(zrow("closed-loop pole")), ...a.plant_zeros.map(zrow("plant zero"))]));
     if (cl) {
       const f = cl.frequency;
       const mag = [{ label: "|W_c| (2.49)" }, { label: "|W_pin| (2.50)", dash: [5, 3] }, { label: "|W_pout| (2.51)", dash: [2, 2] }];

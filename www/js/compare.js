@@ -4,9 +4,9 @@
 // renamed, is kept once, and keeps only a display copy of its columns; the
 // kept runs survive a reload (store.js).
 
-import { barChart } from "./plots.js";
+import { barChart, figuresTable } from "./plots.js";
 import { el } from "./form.js";
-import { alignTables, displayCopy, freeColor, referenceGroups, runKey, runLabels } from "./comparison.js";
+import { alignTables, diffLabels, displayCopy, freeColor, referenceGroups, runKey, runLabels } from "./comparison.js";
 import { changed, defaultsOf } from "./panels.js";
 import { labelOf, metricsTable } from "./runs.js";
 import { saveKept } from "./store.js";
@@ -137,8 +137,10 @@ function keptItem(r, i) {
 function overlay(traced) {
   const groups = referenceGroups(traced);
   const oneRef = groups.length === 1;
-  const refs = groups.map((g) => ({
-    label: oneRef ? "y_d" : `y_d of ${g.map((i) => traced[i].label).join(", ")}`,
+  // Each reference is named by what differs between the references alone.
+  const refNames = oneRef ? ["y_d"] : diffLabels(groups.map((g) => ({ exp: { reference: traced[g[0]].exp?.reference, run: traced[g[0]].exp?.run } })), law, () => "", 2);
+  const refs = groups.map((g, j) => ({
+    label: oneRef ? "y_d" : `y_d (${refNames[j] || traced[g[0]].label}${g.length > 1 ? `: ${g.length} runs` : ""})`,
     color: oneRef ? "#444" : traced[g[0]].color,
     dash: [6, 4],
     spanGaps: true,
@@ -178,7 +180,9 @@ function renderViews() {
   } else {
     app.compareOverlay.set([], { t: new Float64Array(0) });
   }
-  barChart($("#compare-bars"), { yLabel: "RMSTE (2.95), steady state (µm)", bars: vis.map((r) => ({ label: r.short, value: r.summary.metrics.rmste_ss_um, color: r.color })) });
+  const bars = vis.map((r) => ({ label: r.short, value: r.summary.metrics.rmste_ss_um, color: r.color }));
+  barChart($("#compare-bars"), { yLabel: "RMSTE (2.95), steady state (µm)", bars });
+  $("#compare-bars").append(figuresTable("The bars as a table", ["run", "RMSTE steady state (µm)"], bars.map((b) => [b.label, b.value])));
 }
 
 /** Runs each law on a copy of `base` at its defaults and keeps it; the refusals in the note. */

@@ -49,7 +49,9 @@ let uid = 0;
 export function field({ path, label, symbol, unit, hint, type = "number", options, value, placeholder, optional, onChange, min, max, step, title, check }) {
   const id = `f${uid++}`;
   const msgId = `${id}-msg`;
-  const lab = el("label", { for: id, title: title ?? hint }, symbol ? el("span", { class: "sym", text: symbol }) : null, label);
+  // The symbol is shown, not read: a screen reader names the field by its
+  // key ("kp"), not "K_Pkp"; the hint, read after it, says what it is.
+  const lab = el("label", { for: id, title: title ?? hint }, symbol ? el("span", { class: "sym", "aria-hidden": "true", text: symbol }) : null, label);
   let input;
   const emit = (v) => onChange?.(v);
   if (type === "bool") {

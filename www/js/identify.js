@@ -26,7 +26,7 @@ export async function identify() {
 
 function showIdent(r, source) {
   const box = $("#ident-out");
-  const poly = (c, v) => c.map((x, i) => `${x < 0 ? "−" : "+"} ${fmt(Math.abs(x), 5)} ${v}${i + 1 > 1 ? `_{k−${i}}` : "_k"}`).join(" ");
+  const poly = (c, v) => c.map((x, i) => `${x < 0 ? "−" : "+"} ${fmt(Math.abs(x), 5)}·${v}(k${i ? `−${i}` : ""})`).join(" ");
   const list = (c) => c.map((x) => fmt(x, 5)).join(", ");
   const use = () => {
     app.exp.controller.model = r.model;
@@ -34,7 +34,7 @@ function showIdent(r, source) {
     status("The controller now uses the identified model");
   };
   box.replaceChildren(
-    el("p", {}, el("strong", { text: `Identified from ${source}: ` }), `y_{k+1} = ${poly(r.model.a.map((x) => -x), "y")} ${poly(r.model.b, "u")}`),
+    el("p", {}, el("strong", { text: `Identified from ${source}: ` }), `y(k+1) = ${poly(r.model.a.map((x) => -x), "y")} ${poly(r.model.b, "u")}`),
     el("p", { class: "mono", text: `a = [${list(r.model.a)}]   b = [${list(r.model.b)}]   (thesis (2.2): a = [${list(app.choices.model.a)}], b = [${list(app.choices.model.b)}])` }),
     el("p", {
       text: [
@@ -46,11 +46,17 @@ function showIdent(r, source) {
       ].join(" · "),
     }),
     el("div", { class: "buttons" }, el("button", { type: "button", text: "Use this model in the controller", onclick: use })),
+    el("h3", { text: "Position: measured and model (µm)" }),
     el("div", { id: "ident-plot" }),
+    el("h3", { text: "Excitation u (V)" }),
+    el("div", { id: "ident-u" }),
   );
   const t = timeOf(r.y.length, r.sample_time_s);
-  const series = [{ label: "measured y", color: COLORS[0] }, { label: "model output (Fig. 2.4)", color: COLORS[1], dash: [6, 3] }, { label: "u (V)", color: "#999" }];
-  linePlot($("#ident-plot"), { xLabel: "t (s)", yLabel: "y (µm)", series }, [t, r.y, r.y_model, r.u]);
+  // Position and input on their own axes (µm and V): one plot each, the
+  // same time axis.
+  const series = [{ label: "measured y (µm)", color: COLORS[0] }, { label: "model output y (µm), Fig. 2.4", color: COLORS[1], dash: [6, 3] }];
+  linePlot($("#ident-plot"), { xLabel: "t (s)", yLabel: "y (µm)", series }, [t, r.y, r.y_model]);
+  linePlot($("#ident-u"), { xLabel: "t (s)", yLabel: "u (V)", height: 150, series: [{ label: "excitation u (V)", color: COLORS[2] }] }, [t, r.u]);
 }
 
 /** Identifies a model from a measured CSV (`t_s,u_v,y_um`). */

@@ -44,7 +44,7 @@ async function openLesson(l) {
       };
       box.prepend(el("div", { class: "row" }, el("button", { type: "button", class: "primary", text: "Load this lesson's experiment and run it", onclick: load })));
     }
-    openDock();
+    if (openDock()) status("The lesson opened beside the plots; the experiment's panels folded to make room (▸ Panels opens them)");
     box.focus({ preventScroll: true });
   } catch (e) {
     openDock();

@@ -43,6 +43,7 @@ app.choices = core.choices();
 app.fieldSpecs = core.fieldSpecs();
 app.signals = core.signalSpecs();
 app.metricSpecs = core.metricSpecs();
+app.analysisSpecs = core.analysisSpecs();
 app.exp = JSON.parse(core.defaultExperiment());
 app.plots = new TimePlots($("#plots"));
 app.compareOverlay = new TimePlots($("#compare-plots"), { syncKey: "compare" });

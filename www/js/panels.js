@@ -226,7 +226,13 @@ function renderAll() {
 
 /** The experiment changed: re-render (if asked), validate, run on every change, show the file. */
 export function changed({ rerender = false } = {}) {
-  if (rerender) renderAll();
+  if (rerender) {
+    // The panels are rebuilt: the field that had the focus (the law picked
+    // with the arrow keys, a kind of reference) has it again.
+    const at = document.activeElement?.closest?.(".field")?.dataset.path;
+    renderAll();
+    if (at) app.fields.get(at)?.input?.focus();
+  }
   validateNow();
   saveExperiment(JSON.stringify(app.exp));
   // The animation goes on with the experiment it started with: say so, so

@@ -2,12 +2,13 @@
 // time series (the u–y loop, bars, the unit circle).
 
 import uPlot from "../vendor/uPlot.esm.js";
-import { fmt } from "./format.js";
+import { fmt, niceTicks, tickLabels } from "./format.js";
+import { PALETTE } from "./comparison.js";
 
 export { fmt };
 
-/** Okabe–Ito: distinguishable with every common colour-vision deficiency. */
-export const COLORS = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#999933"];
+/** Okabe–Ito (and more past eight, comparison.js): distinguishable with every common colour-vision deficiency. */
+export const COLORS = PALETTE;
 
 const css = (name) => getComputedStyle(document.documentElement).getPropertyValue(name).trim();
 const big = () => document.body.classList.contains("projector");
@@ -15,7 +16,14 @@ const axisFont = () => (big() ? "17px system-ui, sans-serif" : "12px system-ui, 
 const lw = () => (big() ? 2.5 : 1.5);
 
 
-function axis(label) {
+/**
+ * An axis of a linear scale: nice ticks, at least three (a small plot too),
+ * about one per `gap` px, labelled with the decimals their step needs and
+ * in engineering notation far from 1 (format.js). `log`: uPlot's own ticks
+ * (decades) with the same labels.
+ */
+function axis(label, { vertical = false, log = false } = {}) {
+  const gap = vertical ? (big() ? 45 : 35) : big() ? 110 : 80;
   return {
     label,
     stroke: css("--fg"),
@@ -23,10 +31,31 @@ function axis(label) {
     labelFont: axisFont(),
     grid: { stroke: css("--grid"), width: 1 },
     ticks: { stroke: css("--grid"), width: 1 },
-    size: big() ? 70 : 55,
+    size: big() ? 78 : 60,
     labelSize: big() ? 26 : 20,
+    ...(log
+      ? {}
+      : {
+          splits: (u, i, min, max) => {
+            const px = vertical ? u.bbox.height / devicePixelRatio : u.bbox.width / devicePixelRatio;
+            return niceTicks(min, max, Math.max(3, Math.floor(px / gap)));
+          },
+        }),
+    values: (u, ticks) => tickLabels(ticks),
   };
 }
+
+/**
+ * The path of a sampled signal: held samples (a step at each sample, the
+ * zero-order hold the loop applies) where the plot shows fewer samples than
+ * it has pixels, a plain line where it shows more (steps are then invisible,
+ * and the line is cheaper).
+ */
+const heldOrLine = (() => {
+  const held = uPlot.paths.stepped({ align: 1 });
+  const line = uPlot.paths.linear();
+  return (u, si, i0, i1) => (i1 - i0 < u.bbox.width ? held : line)(u, si, i0, i1);
+})();
 
 /**
  * A stack of time plots sharing one x axis: cursor, zoom and pan are linked.
@@ -85,7 +114,7 @@ export class TimePlots {
             range: (u, lo, hi) => (self.xRange && !self.zoomed ? self.xRange : [lo, hi]),
           },
         },
-        axes: [last ? axis("t (s)") : { ...axis(undefined), labelSize: 0 }, axis(p.unit)],
+        axes: [last ? axis("t (s)") : { ...axis(undefined), labelSize: 0 }, axis(p.unit, { vertical: true })],
         series: [
           { label: "t (s)", value: (u, v) => (v === null || v === undefined ? "–" : v.toFixed(4)) },
           ...p.series.map((s, i) => ({
@@ -95,7 +124,11 @@ export class TimePlots {
             // far cheaper to rasterise than wide or dashed ones.
             width: self.xRange ? 1 : (s.width ?? 1) * lw(),
             dash: self.xRange ? undefined : s.dash,
-            points: { show: false },
+            paths: s.line ? undefined : heldOrLine,
+            spanGaps: s.spanGaps ?? false,
+            // uPlot's own rule: a marker per sample once they are far enough
+            // apart (zoomed in), so samples can be counted.
+            points: self.xRange ? { show: false } : { space: 10, size: big() ? 7 : 5 },
             value: (u, v) => fmt(v),
           })),
         ],
@@ -218,7 +251,7 @@ export function linePlot(root, { xLabel, yLabel, series, log = false, height }, 
     height: height ?? (big() ? 280 : 220),
     cursor: { drag: { x: true, y: false } },
     scales: { x: { time: false, distr: log ? 3 : 1 } },
-    axes: [axis(xLabel), axis(yLabel)],
+    axes: [axis(xLabel, { log }), axis(yLabel, { vertical: true })],
     series: [
       { label: xLabel, value: (u, v) => fmt(v) },
       ...series.map((s, i) => ({
@@ -234,15 +267,6 @@ export function linePlot(root, { xLabel, yLabel, series, log = false, height }, 
   return new uPlot(opts, data, root);
 }
 
-function niceTicks(lo, hi, n = 5) {
-  if (!(hi > lo)) return [lo];
-  const raw = (hi - lo) / n;
-  const mag = 10 ** Math.floor(Math.log10(raw));
-  const step = [1, 2, 2.5, 5, 10].map((m) => m * mag).find((s) => s >= raw) ?? raw;
-  const out = [];
-  for (let v = Math.ceil(lo / step) * step; v <= hi + step * 1e-9; v += step) out.push(Math.abs(v) < step * 1e-9 ? 0 : v);
-  return out;
-}
 
 function range(arrs, pad = 0.05) {
   let lo = Infinity;
@@ -298,16 +322,20 @@ export function xyPlot(root, { xLabel, yLabel, series, equal = false, height, xr
   g.lineWidth = 1;
   g.textAlign = "center";
   g.textBaseline = "top";
-  for (const v of niceTicks(x0, x1)) {
+  const xt = niceTicks(x0, x1, Math.max(3, Math.floor(pw / 80)));
+  tickLabels(xt).forEach((label, i) => {
+    const v = xt[i];
     g.beginPath(); g.moveTo(X(v), m.t); g.lineTo(X(v), m.t + ph); g.stroke();
-    g.fillText(fmt(v, 3), X(v), m.t + ph + 4);
-  }
+    g.fillText(label, X(v), m.t + ph + 4);
+  });
   g.textAlign = "right";
   g.textBaseline = "middle";
-  for (const v of niceTicks(y0, y1)) {
+  const yt = niceTicks(y0, y1, Math.max(3, Math.floor(ph / 40)));
+  tickLabels(yt).forEach((label, i) => {
+    const v = yt[i];
     g.beginPath(); g.moveTo(m.l, Y(v)); g.lineTo(m.l + pw, Y(v)); g.stroke();
-    g.fillText(fmt(v, 3), m.l - 4, Y(v));
-  }
+    g.fillText(label, m.l - 4, Y(v));
+  });
   g.textAlign = "center";
   g.textBaseline = "bottom";
   g.fillText(xLabel, m.l + pw / 2, h - 2);
@@ -364,14 +392,180 @@ export function xyPlot(root, { xLabel, yLabel, series, equal = false, height, xr
   });
   c.setAttribute("role", "img");
   c.setAttribute("aria-label", `${yLabel} against ${xLabel}: ${series.map((s) => s.label).filter(Boolean).join(", ")}`);
+  c.view = { x0, x1, y0, y1, m, pw, ph };
   return c;
+}
+
+/** A table of figures (a canvas's text alternative), folded under its summary: `rows` [[th, td…]]. */
+export function figuresTable(summary, head, rows) {
+  const details = document.createElement("details");
+  details.className = "figures";
+  const s = document.createElement("summary");
+  s.textContent = summary;
+  const t = document.createElement("table");
+  const tr = (cells, header) => {
+    const r = document.createElement("tr");
+    cells.forEach((c, i) => {
+      const cell = document.createElement(header || i === 0 ? "th" : "td");
+      if (header) cell.scope = "col";
+      else if (i === 0) cell.scope = "row";
+      cell.textContent = typeof c === "number" ? fmt(c) : String(c ?? "–");
+      r.append(cell);
+    });
+    return r;
+  };
+  const thead = document.createElement("thead");
+  thead.append(tr(head, true));
+  const tbody = document.createElement("tbody");
+  tbody.append(...rows.map((r) => tr(r, false)));
+  t.append(thead, tbody);
+  details.append(s, t);
+  return details;
+}
+
+/**
+ * An x–y canvas plot (xyPlot) with zoom, pan and a cursor, as the time
+ * plots have them: drag a rectangle to zoom, shift-drag to pan, ctrl + wheel
+ * to zoom at the pointer, double-click to reset; focused, the arrow keys pan,
+ * + − zoom and 0 resets. The cursor names the nearest point (its sample, when
+ * `t` is given) in a readout under the plot. `figures`: the text
+ * alternative (figuresTable), shown under it.
+ */
+export function zoomableXY(root, opts, { t = null, figures = null } = {}) {
+  root.replaceChildren();
+  const box = document.createElement("figure");
+  box.className = "xy-box";
+  box.tabIndex = 0;
+  box.setAttribute("aria-label", `${opts.title ?? `${opts.yLabel} against ${opts.xLabel}`} plot: drag to zoom, shift-drag to pan; arrow keys pan, + and − zoom, 0 resets`);
+  const readout = document.createElement("p");
+  readout.className = "readout mono hint";
+  readout.textContent = "Point at the plot for a sample's values.";
+  root.append(box, readout);
+  if (figures) root.append(figures);
+  let view = null; // {xr, yr} while zoomed
+  let c = null;
+  const draw = () => {
+    c = xyPlot(box, { ...opts, xr: view?.xr ?? opts.xr, yr: view?.yr ?? opts.yr });
+  };
+  draw();
+  const valAt = (ev) => {
+    const r = c.getBoundingClientRect();
+    const { x0, x1, y0, y1, m, pw, ph } = c.view;
+    return [x0 + ((ev.clientX - r.left - m.l) / pw) * (x1 - x0), y1 - ((ev.clientY - r.top - m.t) / ph) * (y1 - y0)];
+  };
+  const current = () => ({ xr: [c.view.x0, c.view.x1], yr: [c.view.y0, c.view.y1] });
+  const zoom = (f, at) => {
+    const { xr, yr } = current();
+    const [cx, cy] = at ?? [(xr[0] + xr[1]) / 2, (yr[0] + yr[1]) / 2];
+    view = { xr: [cx - (cx - xr[0]) * f, cx + (xr[1] - cx) * f], yr: [cy - (cy - yr[0]) * f, cy + (yr[1] - cy) * f] };
+    draw();
+  };
+  const pan = (fx, fy) => {
+    const { xr, yr } = current();
+    const dx = (xr[1] - xr[0]) * fx;
+    const dy = (yr[1] - yr[0]) * fy;
+    view = { xr: [xr[0] + dx, xr[1] + dx], yr: [yr[0] + dy, yr[1] + dy] };
+    draw();
+  };
+  const reset = () => {
+    view = null;
+    draw();
+  };
+  box.addEventListener("keydown", (ev) => {
+    const k = ev.key;
+    if (k === "ArrowLeft") pan(-0.1, 0);
+    else if (k === "ArrowRight") pan(0.1, 0);
+    else if (k === "ArrowUp") pan(0, 0.1);
+    else if (k === "ArrowDown") pan(0, -0.1);
+    else if (k === "+" || k === "=") zoom(0.5);
+    else if (k === "-" || k === "_") zoom(2);
+    else if (k === "0") reset();
+    else return;
+    ev.preventDefault();
+  });
+  box.addEventListener("dblclick", reset);
+  box.addEventListener("wheel", (ev) => {
+    if (!(ev.ctrlKey || ev.altKey || ev.metaKey)) return;
+    ev.preventDefault();
+    zoom(ev.deltaY < 0 ? 0.8 : 1.25, valAt(ev));
+  }, { passive: false });
+  let drag = null;
+  box.addEventListener("mousedown", (ev) => {
+    if (ev.button !== 0) return;
+    drag = { start: valAt(ev), px: [ev.clientX, ev.clientY], shift: ev.shiftKey, view: current() };
+    const move = (e) => {
+      if (!drag?.shift) return;
+      const { xr, yr } = drag.view;
+      const dx = ((e.clientX - drag.px[0]) / c.view.pw) * (xr[1] - xr[0]);
+      const dy = ((e.clientY - drag.px[1]) / c.view.ph) * (yr[1] - yr[0]);
+      view = { xr: [xr[0] - dx, xr[1] - dx], yr: [yr[0] + dy, yr[1] + dy] };
+      draw();
+    };
+    const up = (e) => {
+      removeEventListener("mousemove", move);
+      removeEventListener("mouseup", up);
+      const d = drag;
+      drag = null;
+      if (!d || d.shift || Math.hypot(e.clientX - d.px[0], e.clientY - d.px[1]) < 6) return;
+      const [xa, ya] = d.start;
+      const [xb, yb] = valAt(e);
+      view = { xr: [Math.min(xa, xb), Math.max(xa, xb)], yr: [Math.min(ya, yb), Math.max(ya, yb)] };
+      draw();
+    };
+    addEventListener("mousemove", move);
+    addEventListener("mouseup", up);
+  });
+  // The cursor: the nearest drawn point in screen distance.
+  box.addEventListener("mousemove", (ev) => {
+    if (drag) return;
+    const r = c.getBoundingClientRect();
+    const { x0, x1, y0, y1, m, pw, ph } = c.view;
+    const px = ev.clientX - r.left;
+    const py = ev.clientY - r.top;
+    let best = null;
+    opts.series.forEach((s, si) => {
+      const step = Math.max(1, Math.floor(s.x.length / 20000));
+      for (let k = 0; k < s.x.length; k += step) {
+        const dx = m.l + ((s.x[k] - x0) / (x1 - x0)) * pw - px;
+        const dy = m.t + ph - ((s.y[k] - y0) / (y1 - y0)) * ph - py;
+        const d = dx * dx + dy * dy;
+        if (!best || d < best.d) best = { d, si, k };
+      }
+    });
+    if (!best || best.d > 900) return;
+    const s = opts.series[best.si];
+    const at = t ? `, sample ${best.k}, t = ${fmt(t[best.k])} s` : "";
+    readout.textContent = `${s.label ? `${s.label}: ` : ""}${opts.xLabel} = ${fmt(s.x[best.k])}, ${opts.yLabel} = ${fmt(s.y[best.k])}${at}`;
+  });
+  return { reset };
+}
+
+/** `text` in at most `lines` lines of at most `width` px (words kept whole where they fit; the last line ends in "…" if cut). */
+function wrapText(g, text, width, lines) {
+  const out = [];
+  let line = "";
+  const fit = (s) => {
+    if (g.measureText(s).width <= width) return s;
+    while (s.length > 1 && g.measureText(`${s}…`).width > width) s = s.slice(0, -1);
+    return `${s}…`;
+  };
+  for (const w of text.split(/(?<=[\s,=(])/)) {
+    if (g.measureText(line + w).width <= width || !line) line += w;
+    else {
+      out.push(line.trim());
+      line = w;
+    }
+  }
+  if (line) out.push(line.trim());
+  if (out.length > lines) out.splice(lines - 1, out.length, `${out.slice(lines - 1).join(" ")}`);
+  return out.map(fit);
 }
 
 /** A bar chart: bars [{label, value, color}] (Fig. 5.1's RMSTE per controller). */
 export function barChart(root, { bars, yLabel, height }) {
   const { c, g, w, h } = canvasFor(root, height ?? (big() ? 340 : 260));
   const fs = big() ? 16 : 12;
-  const m = { l: 8 * fs * 0.6 + 20, r: 12, t: 12, b: fs * 4.5 };
+  const m = { l: 8 * fs * 0.6 + 20, r: 12, t: 12, b: fs * 5 };
   const pw = w - m.l - m.r;
   const ph = h - m.t - m.b;
   const top = Math.max(1e-12, ...bars.map((b) => b.value)) * 1.15;
@@ -381,10 +575,12 @@ export function barChart(root, { bars, yLabel, height }) {
   g.fillStyle = css("--fg");
   g.textAlign = "right";
   g.textBaseline = "middle";
-  for (const v of niceTicks(0, top)) {
+  const yt = niceTicks(0, top, Math.max(3, Math.floor(ph / 40)));
+  tickLabels(yt).forEach((label, i) => {
+    const v = yt[i];
     g.beginPath(); g.moveTo(m.l, Y(v)); g.lineTo(m.l + pw, Y(v)); g.stroke();
-    g.fillText(fmt(v, 3), m.l - 4, Y(v));
-  }
+    g.fillText(label, m.l - 4, Y(v));
+  });
   const bw = pw / Math.max(1, bars.length);
   bars.forEach((b, i) => {
     const x = m.l + i * bw + bw * 0.15;
@@ -395,9 +591,7 @@ export function barChart(root, { bars, yLabel, height }) {
     g.textBaseline = "bottom";
     g.fillText(fmt(b.value, 3), x + bw * 0.35, Y(b.value) - 2);
     g.textBaseline = "top";
-    const words = b.label.split(" ");
-    g.fillText(words[0], x + bw * 0.35, m.t + ph + 4);
-    if (words.length > 1) g.fillText(words.slice(1).join(" "), x + bw * 0.35, m.t + ph + 4 + fs * 1.2);
+    wrapText(g, b.label, bw * 0.95, 3).forEach((line, j) => g.fillText(line, x + bw * 0.35, m.t + ph + 4 + fs * 1.2 * j));
   });
   g.save();
   g.translate(fs, m.t + ph / 2);

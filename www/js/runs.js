@@ -1,7 +1,7 @@
 // Runs: an instant run in the worker, an animated one stepped a chunk a
 // frame, and how a finished run is shown (plots, metrics, digest, warnings).
 
-import { DECIMATE_BUCKETS, Decimator, COLORS, fmt, xyPlot } from "./plots.js";
+import { DECIMATE_BUCKETS, Decimator, COLORS, figuresTable, fmt, zoomableXY } from "./plots.js";
 import { el } from "./form.js";
 import { fpsOf, labelOf as label, timeOf } from "./measures.js";
 import { signalLayout, signalsOf } from "./specs.js";
@@ -46,14 +46,30 @@ export function draw(cols, n, t, hideZero = false, kind = app.exp.controller.kin
   app.plots.set(panels, data);
 }
 
-/** The u–y loop of a run (Fig. 1.2). */
-export function drawLoop(cols, n) {
-  xyPlot($("#loop-plot"), {
-    title: "Input–output loop of the stage (compare Fig. 1.2)",
-    xLabel: "u (V)",
-    yLabel: "y (µm)",
-    series: [{ x: cols.u.subarray(0, n), y: cols.y.subarray(0, n), label: "y against u", color: COLORS[0] }],
+/** The ranges of x–y series, a canvas's table of figures: [[label, points, x min, x max, y min, y max]]. */
+export function rangesRows(series) {
+  return series.map((s) => {
+    let [a, b, c, d] = [Infinity, -Infinity, Infinity, -Infinity];
+    for (let k = 0; k < s.x.length; k++) {
+      const x = s.x[k];
+      const y = s.y[k];
+      if (x < a) a = x;
+      if (x > b) b = x;
+      if (y < c) c = y;
+      if (y > d) d = y;
+    }
+    return [s.label, s.x.length, a, b, c, d];
   });
+}
+
+/** The u–y loop of a run (Fig. 1.2), with zoom, pan, a cursor and its figures. */
+export function drawLoop(cols, n) {
+  const series = [{ x: cols.u.subarray(0, n), y: cols.y.subarray(0, n), label: "y against u", color: COLORS[0] }];
+  zoomableXY(
+    $("#loop-plot"),
+    { title: "Input–output loop of the stage (compare Fig. 1.2)", xLabel: "u (V)", yLabel: "y (µm)", series },
+    { t: timeOf(n, cols.ts), figures: figuresTable("The loop's figures as a table", ["series", "samples", "u min (V)", "u max (V)", "y min (µm)", "y max (µm)"], rangesRows(series)) },
+  );
 }
 
 

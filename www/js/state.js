@@ -17,6 +17,8 @@ export const app = {
   fieldSpecs: null,
   /** Core's specs of the run's figures, in the metrics table's order (`metricSpecs()`). */
   metricSpecs: [],
+  /** Core's specs of the Analysis tab's theorem figures, `{dsmc, ppf_dsmc}` (`analysisSpecs()`). */
+  analysisSpecs: null,
   /** Core's signal specs of every law, `{kind: [spec]}` (specs.js `signalsOf` picks one law's). */
   signals: {},
   /** The experiment on the panels. */

@@ -1,8 +1,9 @@
 // The open-loop sweep of the u–y tab (Fig. 1.2): the panels' stage, or one
 // copy of it per hysteresis model, driven without a controller.
 
-import { COLORS, xyPlot } from "./plots.js";
-import { sweepInput } from "./measures.js";
+import { COLORS, figuresTable, zoomableXY } from "./plots.js";
+import { rangesRows } from "./runs.js";
+import { sweepInput, timeOf } from "./measures.js";
 import { fieldDefault } from "./specs.js";
 import { checkInput, readInputs } from "./toolfields.js";
 import { $, app, clone, status } from "./state.js";
@@ -30,13 +31,12 @@ export async function sweep(everyModel) {
   });
   try {
     const ys = await app.engine.call("sweep", { texts, u });
-    xyPlot($("#sweep-plot"), {
-      title: `Open-loop u–y of the ${presetOf(app.exp)} stage at ${$("#sw-f").value} Hz`,
-      xLabel: "u (V)",
-      yLabel: "y (µm)",
-      height: 420,
-      series: ys.map((y, i) => ({ x: u, y, label: kinds[i] ?? "preset's hysteresis", color: COLORS[i % COLORS.length] })),
-    });
+    const series = ys.map((y, i) => ({ x: u, y, label: kinds[i] ?? "preset's hysteresis", color: COLORS[i % COLORS.length] }));
+    zoomableXY(
+      $("#sweep-plot"),
+      { title: `Open-loop u–y of the ${presetOf(app.exp)} stage at ${v["#sw-f"]} Hz`, xLabel: "u (V)", yLabel: "y (µm)", height: 420, series },
+      { t: timeOf(u.length, ts), figures: figuresTable("The sweep's figures as a table", ["model", "samples", "u min (V)", "u max (V)", "y min (µm)", "y max (µm)"], rangesRows(series)) },
+    );
     status(`Swept ${u.length} samples open loop${everyModel ? ` for ${kinds.length} hysteresis models` : ""}`);
   } catch (err) {
     status(err.message, "error");

@@ -70,11 +70,26 @@ function fold(cls, toggle, on, [openText, foldedText]) {
 const SIDE_TEXT = ["◂ Hide panels", "▸ Panels"];
 const DOCK_TEXT = ["Hide ▸", "◂ Lesson"];
 
-/** Shows the lesson column (opened, not folded). */
+/** Below this width the lesson and the experiment's panels do not both fit beside the views. */
+const THREE_COLUMNS_PX = 1500;
+
+/**
+ * Shows the lesson column (opened, not folded). On a screen too narrow for
+ * three columns (a 1280 px projector) the experiment's panels fold, so the
+ * plots and their figures keep their width; "▸ Panels" opens them again.
+ * True when it folded them.
+ */
 export function openDock() {
+  const wasOpen = document.body.classList.contains("lesson-open");
   $("#lesson-dock").hidden = false;
   document.body.classList.add("lesson-open");
   fold("dock-collapsed", $("#dock-toggle"), false, DOCK_TEXT);
+  if (!wasOpen && innerWidth < THREE_COLUMNS_PX && !document.body.classList.contains("side-collapsed")) {
+    fold("side-collapsed", $("#side-toggle"), true, SIDE_TEXT);
+    localStorage.setItem("piezolab.side-collapsed", "");
+    return true;
+  }
+  return false;
 }
 
 /** The folding columns' toggles; a fold is remembered across reloads. */

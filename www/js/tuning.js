@@ -67,9 +67,11 @@ export function stageTuneResult(m) {
   tuning.onStage = null;
   $("#pso-progress").value = 1;
   $("#pso-status").textContent = `${r.stopped ? "Stopped" : "Done"} on the stage after ${r.evaluations} particle runs: best ${r.objective} ${fmt(r.best_cost)} with ${bestText(r.best)}`;
-  const use = () => {
+  const use = (ev) => {
+    const button = ev.currentTarget;
     app.exp = r.file;
     changed({ rerender: true });
+    button.focus();
   };
   $("#tune-out").replaceChildren(el("button", { type: "button", class: "primary", text: "Use the tuned parameters", onclick: use }));
 }
@@ -118,11 +120,13 @@ export async function tune() {
     plot();
     bar.value = r.pso.stopped ? bar.value : 1;
     $("#pso-status").textContent = `${r.pso.stopped ? "Cancelled" : "Done"} after ${r.pso.evaluations} runs in ${fmt(secs, 3)} s: best ${r.objective} ${fmt(r.best_cost)} with ${bestText(r.best)}`;
+    // The task goes on at the time plots: the focus moves to their tab.
     const use = () => {
       app.exp = JSON.parse(r.file);
       changed({ rerender: true });
       runNow();
       showTab("plots");
+      $("#tabbtn-plots").focus();
     };
     box.replaceChildren(el("button", { type: "button", class: "primary", text: "Use the tuned parameters and run", onclick: use }));
   } catch (err) {

@@ -4,6 +4,7 @@
 use serde::Serialize;
 
 use crate::control::ppf_dsmc;
+use crate::metrics::MetricSpec;
 
 /// The numbers of Theorem 3.1 for DSMC (3.1)–(3.12).
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -58,6 +59,52 @@ pub struct PpfBounds {
     /// 0 for the modified zone (3.62), µm.
     pub offset_um: f64,
 }
+
+const fn fig(
+    key: &'static str,
+    label: &'static str,
+    unit: &'static str,
+    equation: &'static str,
+    doc: &'static str,
+) -> MetricSpec {
+    MetricSpec {
+        key,
+        label,
+        unit,
+        equation,
+        doc,
+    }
+}
+
+/// What each figure of [`DsmcBounds`] is, in its fields' order: the lab's
+/// Analysis tab shows these labels and units instead of the keys.
+pub static DSMC_BOUNDS_SPECS: &[MetricSpec] = &[
+    fig("epsilon_um", "ε", "µm", "(3.6)", "bound of the estimate error |p̃|"),
+    fig("k_sw", "K_sw", "µm", "(3.1)", "switching gain"),
+    fig("gamma_um", "γ = K_sw − ε", "µm", "(3.8)", "the theorem needs γ > 0"),
+    fig("theorem_applies", "Theorem 3.1 applies", "", "(3.8)", "γ > 0"),
+    fig("band_um", "quasi-sliding band 2ε + γ", "µm", "(3.11)", "|S| stays below it"),
+    fig("error_bound_um", "ultimate error bound", "µm", "(3.12)", "(2ε + γ)/(1 − λ)"),
+];
+
+/// What each figure of [`PpfBounds`] is, in its fields' order (see
+/// [`DSMC_BOUNDS_SPECS`]).
+pub static PPF_BOUNDS_SPECS: &[MetricSpec] = &[
+    fig("zone", "zone", "", "(3.50), (3.62)", "modified or conventional prescribed performance zone"),
+    fig("epsilon_um", "ε", "µm", "(3.72)", "bound of the estimate error"),
+    fig("k_sw", "K_sw", "µm", "", "switching gain"),
+    fig("k_sw_min", "K_min = ε + γ", "µm", "(3.72)", "lower end of the K_sw window"),
+    fig("k_sw_max", "K_max", "µm", "(3.73)", "upper end of the K_sw window"),
+    fig("window_open", "window open", "", "(3.71)", "K_min < K_max"),
+    fig("k_sw_in_window", "K_sw in the window", "", "(3.71)", "K_min < K_sw < K_max"),
+    fig("e0_um", "e₀ = y_d,0", "µm", "", "the initial error (the stage starts at rest)"),
+    fig("initial_zone_um", "initial zone", "µm", "Theorem 3.3", "where e₀ must lie"),
+    fig("initial_zone_ok", "e₀ inside the initial zone", "", "Theorem 3.3", ""),
+    fig("final_zone_um", "final zone (k → ∞)", "µm", "(3.62)", "the zone the error settles in"),
+    fig("theta", "Θ_min, Θ_max", "", "(3.95)–(3.96)", ""),
+    fig("steady_qsmb", "steady QSMB_N, QSMB_P", "µm", "(3.76)–(3.77)", "null: infinite"),
+    fig("offset_um", "steady-state offset", "µm", "(3.55)", "μ∞(δ̄ − δ̲)/2, 0 for the modified zone"),
+];
 
 /// Theorem 3.1's numbers for DSMC with λ, K_sw and the estimate-error bound ε.
 pub fn dsmc_bounds(lambda: f64, k_sw: f64, epsilon: f64) -> DsmcBounds {
@@ -124,5 +171,36 @@ pub fn ppf_bounds(p: &ppf_dsmc::PpfParams, epsilon: f64, e0: f64) -> PpfBounds {
         } else {
             p.mu_inf * (du - dl) / 2.0
         },
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use alloc::string::String;
+    use alloc::vec::Vec;
+
+    /// Every figure the bounds serialise has its spec, in the fields' order.
+    #[cfg(feature = "text")]
+    #[test]
+    fn every_bound_has_its_spec() {
+        let keys = |v: serde_json::Value| -> Vec<String> {
+            v.as_object()
+                .map(|o| o.keys().cloned().collect())
+                .unwrap_or_default()
+        };
+        let specs = |s: &[MetricSpec]| -> Vec<String> {
+            let mut k: Vec<String> = s.iter().map(|m| m.key.into()).collect();
+            k.sort();
+            k
+        };
+        let mut d = keys(serde_json::to_value(dsmc_bounds(0.5, 0.1, 0.01)).unwrap());
+        d.sort();
+        assert_eq!(d, specs(DSMC_BOUNDS_SPECS));
+        let p = ppf_bounds(&ppf_dsmc::PpfParams::table_3_1(), 0.0, 2.0);
+        let mut k = keys(serde_json::to_value(p).unwrap());
+        k.sort();
+        assert_eq!(k, specs(PPF_BOUNDS_SPECS));
     }
 }
