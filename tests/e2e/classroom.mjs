@@ -292,11 +292,12 @@ try {
   }
 
   // ------------------------------------------------------------ keyboard, axe
-  if (!only || only === "a11y") {
+  if (!only || only === "a11y" || only === "axe") {
     const context = await browser.newContext();
     const page = await newPage(context);
     await open(page);
-    await waitRun(page);
+    await page.waitForFunction(() => window.piezolab.current, null, { timeout: 20000 });
+    if (only !== "axe") {
     // The law changed with the arrow keys keeps the focus.
     await page.focus('.field[data-path="controller.kind"] select');
     await page.keyboard.press("ArrowDown");
@@ -304,8 +305,8 @@ try {
     assert.equal(await page.evaluate(() => document.activeElement.closest(".field")?.dataset.path), "controller.kind", "the law's field keeps the focus");
     step("changing the law with the arrow keys keeps the focus on it");
     // The skip link reaches the tab bar.
-    await page.evaluate(() => document.activeElement.blur());
-    await page.evaluate(() => window.scrollTo(0, 0));
+    await open(page);
+    await waitRun(page);
     await page.keyboard.press("Tab");
     assert.match(await page.evaluate(() => document.activeElement.textContent), /Skip to the views/);
     await page.keyboard.press("Enter");
@@ -315,6 +316,7 @@ try {
     const names = await page.evaluate(() => [...document.querySelectorAll(".field > label")].map((l) => l.textContent));
     const glued = await page.evaluate(() => [...document.querySelectorAll(".field input, .field select")].map((i) => i.labels?.[0]).filter(Boolean).map((l) => [...l.childNodes].filter((n) => !(n.nodeType === 1 && n.getAttribute("aria-hidden") === "true")).map((n) => n.textContent).join("")));
     assert.ok(!glued.some((n) => /K_P|λ/.test(n)), `accessible names without the symbol (${names.slice(0, 3).join(", ")})`);
+    }
 
     // axe-core on every tab.
     await page.addScriptTag({ content: axeSource });

@@ -281,11 +281,11 @@ function showAt(path, text, kind) {
 }
 
 /** Refuses the experiment: `text` at `path`'s field (or panel), in the banner and the status line. */
-function refuse(path, text) {
+function refuse(path, text, banner = text) {
   app.valid = null;
   showAt(path, text, "error");
   $("#refusal").hidden = false;
-  $("#refusal").textContent = `Refused: ${text}`;
+  $("#refusal").textContent = `Refused: ${banner}`;
   setRunEnabled(false);
   status("The experiment is refused: see the message at the field", "error");
 }
@@ -301,7 +301,7 @@ function validateNow() {
   const local = [...app.fields.entries()].filter(([, f]) => f.localError);
   if (local.length) {
     for (const [p, f] of local.slice(1)) showAt(p, f.localError, "error");
-    return refuse(local[0][0], `${local[0][0]}: ${local[0][1].localError}`);
+    return refuse(local[0][0], local[0][1].localError, `${local[0][0]}: ${local[0][1].localError}`);
   }
   let v;
   try {
@@ -312,10 +312,8 @@ function validateNow() {
   // The lab keeps a run's whole trace: a longer run is refused here, at its
   // duration, before Run (core's limit; hw-bridge streams longer runs).
   if (v.samples > v.max_trace_samples) {
-    return refuse(
-      "run.duration_s",
-      `gives ${v.samples.toLocaleString("en")} samples; the lab keeps every sample of a run in memory, at most ${v.max_trace_samples.toLocaleString("en")}: shorten the run, or run it with hw-bridge run --csv (which streams)`,
-    );
+    const why = `gives ${v.samples.toLocaleString("en")} samples; the lab keeps every sample of a run in memory, at most ${v.max_trace_samples.toLocaleString("en")}: shorten the run, or run it with hw-bridge run --csv (which streams)`;
+    return refuse("run.duration_s", why, `run.duration_s ${why}`);
   }
   app.valid = v;
   // A guarantee warning goes to the key core says it is about.
