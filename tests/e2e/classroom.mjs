@@ -279,6 +279,44 @@ try {
     assert.match(await page.textContent("#sweep-plot .readout"), /u \(V\) = .*sample \d+, t = /);
     step(`the u–y plot zooms and its cursor reads "${await page.textContent("#sweep-plot .readout")}"`);
 
+    // Editing during an animation says that the animation is the old run.
+    await page.click("#tabbtn-plots");
+    await page.selectOption("#speed", "1");
+    await page.click("#animate");
+    await page.waitForSelector("body.animating");
+    await setField(page, "reference.amplitude_um", 3);
+    assert.match(await page.textContent("#status"), /Edited: the animation on screen is still the experiment as it started/);
+    await page.click("#stop");
+    await page.waitForFunction(() => !document.body.classList.contains("animating"));
+    step("an edit during an animation says the animation is the old run");
+
+    // A long run: Compare keeps its envelope; its CSV is written in slices
+    // equal to the one-string export; past the cap it is refused with what to do.
+    await setField(page, "reference.amplitude_um", 4);
+    await setField(page, "run.duration_s", 250);
+    await page.click("#run");
+    await page.waitForFunction(() => window.piezolab.current?.summary.samples === 500000, null, { timeout: 60000 });
+    await page.click("#keep");
+    const env = await page.evaluate(() => ({ decimated: window.piezolab.kept.at(-1).display.decimated, points: window.piezolab.kept.at(-1).display.t.length, columns: Object.keys(window.piezolab.kept.at(-1).display) }));
+    assert.ok(env.decimated && env.points <= 4000, `a kept 500k-sample run keeps ${env.points} points`);
+    const [dl] = await Promise.all([page.waitForEvent("download", { timeout: 60000 }), page.click("#csv")]);
+    const file = join(shots, "long-trace.csv");
+    await dl.saveAs(file);
+    const { createHash } = await import("node:crypto");
+    const got = createHash("sha256").update(readFileSync(file)).digest("hex");
+    const want = await page.evaluate(async () => {
+      const text = await window.piezolab.engine.call("csv", { runId: window.piezolab.current.runId });
+      const h = await crypto.subtle.digest("SHA-256", new TextEncoder().encode(text));
+      return [...new Uint8Array(h)].map((b) => b.toString(16).padStart(2, "0")).join("");
+    });
+    assert.equal(got, want, "the sliced CSV equals the one-string CSV");
+    step(`a 500,000-sample run: Compare keeps ${env.points} points (${env.columns.join(", ")}); its CSV (${(readFileSync(file).length / 2 ** 20).toFixed(0)} MB, 3 slices) equals the one-string export`);
+    await page.evaluate(() => (window.piezolab.csvMaxBytes = 10 << 20));
+    await page.click("#csv");
+    await page.waitForFunction(() => /hw-bridge run FILE --csv/.test(document.querySelector("#status").textContent));
+    step(`past the cap: "${(await page.textContent("#status")).slice(0, 120)}…"`);
+    await setField(page, "run.duration_s", 2);
+
     // A run that trips at once says why.
     await page.click("#tabbtn-plots");
     await page.selectOption('.field[data-path="controller.kind"] select', "pid");

@@ -80,11 +80,10 @@ export async function exportCsv() {
       // The first slice tells the size of the whole.
       const done = Math.max(1, Math.min(rows, from + CSV_SLICE_ROWS));
       const estimate = (bytes / done) * rows;
-      if (estimate > CSV_MAX_BYTES) {
-        return status(
-          `The trace CSV of this run would be about ${(estimate / 2 ** 30).toFixed(1)} GB, more than the page writes (1 GB): run it with hw-bridge run FILE --csv (it streams to disk), or export a shorter run`,
-          "error",
-        );
+      const cap = app.csvMaxBytes ?? CSV_MAX_BYTES;
+      if (estimate > cap) {
+        const mb = (x) => (x >= 2 ** 30 ? `${(x / 2 ** 30).toFixed(1)} GB` : `${(x / 2 ** 20).toFixed(0)} MB`);
+        return status(`The trace CSV of this run would be about ${mb(estimate)}, more than the page writes (${mb(cap)}): run it with hw-bridge run FILE --csv (it streams to disk), or export a shorter run`, "error");
       }
       if (rows > CSV_SLICE_ROWS) status(`Writing the trace CSV: ${done.toLocaleString("en")} of ${rows.toLocaleString("en")} rows…`);
     }

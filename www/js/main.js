@@ -59,6 +59,10 @@ window.piezolab = {
   kept: app.kept,
   engine: app.engine,
   teacherScenario,
+  /** The largest trace CSV the page writes (a test lowers it to see the refusal). */
+  set csvMaxBytes(v) {
+    app.csvMaxBytes = v;
+  },
 };
 
 // ---------------------------------------------------------------- keyboard

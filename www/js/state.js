@@ -39,6 +39,8 @@ export const app = {
   compareOverlay: null,
   /** Normalised path → field element, for messages at a field. */
   fields: new Map(),
+  /** The largest trace CSV the page writes, bytes (files.js CSV_MAX_BYTES; a test lowers it). */
+  csvMaxBytes: undefined,
   /** The pending run of "run on every change". */
   autoTimer: null,
 };

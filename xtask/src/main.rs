@@ -8,7 +8,8 @@
 //!   QEMU (the golden digest; every law's digest and instructions per step).
 //!   `--quick` skips the wasm build, the browser and QEMU.
 //! - `cargo xtask lab`: builds the wasm (release) and serves the lab with
-//!   `hw-bridge serve`.
+//!   `hw-bridge serve` (release, built with cargo's progress shown; `--debug`
+//!   serves the debug build the tests made).
 //! - `cargo xtask web`: only the wasm build and the browser tests.
 //! - `cargo xtask firmware`: only the core on the emulated Cortex-M7 and
 //!   the NUCLEO-H743ZI2 firmware's build.
@@ -60,7 +61,7 @@ fn main() -> ExitCode {
         _ => {
             eprintln!(
                 "usage: cargo xtask test [--quick]   every test (--quick: no wasm build, no browser)\n\
-                 \x20      cargo xtask lab [--port N]   build the wasm and serve the lab\n\
+                 \x20      cargo xtask lab [--debug] [--port N]   build the wasm and serve the lab (--debug: the tests' bridge build)\n\
                  \x20      cargo xtask web              only the wasm build and the browser tests\n\
                  \x20      cargo xtask firmware         only the core under QEMU (Cortex-M7), the board firmware's build\n\
                  \x20      cargo xtask fuzz [ARGS]      the fuzz target, 10^6 cases (ARGS: piezolab-fuzz's, e.g. --seed 2)\n\
@@ -433,24 +434,38 @@ fn ensure_chromium() -> Result<(), String> {
     apt_get(&["install", "-y", "chromium", "chromium-driver"])
 }
 
-/// `cargo xtask lab [--port N] [--www DIR]`: the release wasm, then
-/// `hw-bridge serve` (release) with the given options.
+/// `cargo xtask lab [--debug] [--port N] [--www DIR]`: the release wasm,
+/// then `hw-bridge serve` with the given options. The bridge is built in
+/// its own step with cargo's progress on screen (the release build, LTO,
+/// takes minutes the first time); `--debug` serves the debug build instead,
+/// the one `cargo xtask test` built, so a clone where the tests just passed
+/// serves in seconds.
 fn lab(rest: &[&str]) -> Result<(), String> {
+    let debug = rest.contains(&"--debug");
+    let rest: Vec<&str> = rest.iter().copied().filter(|a| *a != "--debug").collect();
+    let profile = if debug { "debug" } else { "release" };
+    let bin = target_dir().join(profile).join("hw-bridge");
+    let first = !bin.exists();
     run_steps(&[
         step("rustup targets and components", ensure_targets),
         step("wasm-bindgen CLI", ensure_wasm_bindgen),
         step("npm", ensure_npm),
         step("wasm build (release)", || web::build(true)),
+        step("hw-bridge (the lab's server)", move || {
+            if first && !debug {
+                eprintln!(
+                    "xtask: building hw-bridge in release (LTO): a few minutes the first time, \
+                     seconds after; `cargo xtask lab --debug` serves the debug build the tests made"
+                );
+            }
+            let mut args = vec!["build", "-p", "piezolab-hw-bridge", "--bin", "hw-bridge"];
+            if !debug {
+                args.push("--release");
+            }
+            run(cargo(&args))
+        }),
     ])?;
-    let mut c = cargo(&[
-        "run",
-        "--release",
-        "--quiet",
-        "-p",
-        "piezolab-hw-bridge",
-        "--",
-        "serve",
-    ]);
-    c.args(rest);
+    let mut c = Command::new(&bin);
+    c.arg("serve").args(&rest).current_dir(root());
     run(c)
 }
