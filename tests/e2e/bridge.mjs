@@ -70,8 +70,8 @@ const problems = [];
 async function newPage(expected = null) {
   const page = await browser.newPage({ viewport: { width: 1440, height: 1000 } });
   const note = (what) => { if (!expected?.test(what)) problems.push(what); };
-  page.on("console", (m) => { if (m.type() === "error" || m.type() === "warning") note(`console ${m.type()}: ${m.text()}`); });
-  page.on("pageerror", (e) => problems.push(`page error: ${e.message}`));
+  page.on("console", (m) => { if (m.type() === "error" || m.type() === "warning") { note(`console ${m.type()}: ${m.text()}`); if (process.env.DEBUG_E2E) console.log(m.text()); } });
+  page.on("pageerror", (e) => { problems.push(`page error: ${e.message}`); if (process.env.DEBUG_E2E) console.log(`page error: ${e.message}`); });
   page.on("response", (r) => { if (r.status() >= 400) note(`HTTP ${r.status()} ${r.url()}`); });
   return page;
 }
@@ -142,6 +142,13 @@ async function stageChecks(name, a, b, goAway, hub) {
   assert.ok(await b.isVisible("#estop"), "an observer may press the e-stop too");
   assert.equal(await b.textContent("#bridge-run"), "Queue on stage");
   say("a second page connects as an observer");
+
+  // A local run kept on each page (a page load keeps none), to sit beside
+  // the stage's in Compare.
+  for (const p of [a, b]) {
+    await p.waitForFunction(() => window.piezolab.current);
+    await p.click("#keep");
+  }
 
   // The panels' experiment: PID on the standard sine.
   assert.equal(await a.inputValue(fieldInput("controller.kind")), "pid");

@@ -249,6 +249,10 @@ try {
   // The lesson's experiment is TOML: read by the full module, loaded for it.
   assert.ok(wasmFetched.includes("/pkg/piezolab_web_bg.wasm"), "a lesson loads the full module");
   step("the PPF-DSMC lesson loads and runs its experiment (TOML: the full module loaded for it)");
+  // The lesson opened beside the plots and, on this 1440 px screen, folded
+  // the experiment's panels: open them again, close the lesson.
+  if (await page.evaluate(() => document.body.classList.contains("side-collapsed"))) await page.click("#side-toggle");
+  await page.click("#dock-close");
 
   // Open a TOML file: the page runs what `hw-bridge run` runs from the same file.
   const golden = join(root, "tests", "golden", "experiment.toml");

@@ -203,7 +203,10 @@ mod tests {
     fn tool_fields_cross() {
         let f = field_specs_native();
         let names = |x: &[FieldSpec]| x.iter().map(|s| s.spec.name).collect::<Vec<_>>();
-        assert_eq!(names(f.pso), ["population", "iterations", "objective", "seed"]);
+        assert_eq!(
+            names(f.pso),
+            ["population", "iterations", "objective", "seed"]
+        );
         assert_eq!(names(f.hit), ["amplitude_um", "duration_s"]);
         assert_eq!(names(f.sweep), ["peak_v", "frequency_hz", "cycles"]);
         assert_eq!(f.sweep_max_samples, 2_000_000);

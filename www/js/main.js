@@ -7,15 +7,15 @@
 // toolfields.js (the tools' checked fields), tabs.js; stage.js is the
 // "Connect to a stage" panel.
 
-import { loadCore, Engine, tools } from "./engine.js";
+import { loadCore, Engine } from "./engine.js";
 import { TimePlots } from "./plots.js";
 import { decodeCompare, decodeShare } from "./share.js";
 import { setupStage } from "./stage.js";
 import { $, app, clone, status } from "./state.js";
 import { changed, showFile } from "./panels.js";
-import { animate, draw, finishAnim, hit, labelOf, runNow, showRun, stopAnim, togglePause } from "./runs.js";
+import { animate, finishAnim, hit, runNow, showRun, togglePause } from "./runs.js";
 import { clearKept, everyLaw, keep, keepExperiments, renderCompare, restoreKept, teacherScenario } from "./compare.js";
-import { cancelTune, stageTuneProgress, stageTuneResult, tune, tuneOnStage } from "./tuning.js";
+import { cancelTune, tune, tuneOnStage } from "./tuning.js";
 import { sweep } from "./sweep.js";
 import { identify, identifyCsv } from "./identify.js";
 import { analyze } from "./analysis.js";
@@ -23,8 +23,7 @@ import { setupLessons } from "./lesson-view.js";
 import { applyFileText, exportCsv, openFile, saveAs, share } from "./files.js";
 import { bindToolFields } from "./toolfields.js";
 import { forgetExperiment, loadExperiment, loadKept } from "./store.js";
-import { setupLayout, setupTabs, showTab } from "./tabs.js";
-import { timeOf } from "./measures.js";
+import { setupLayout, setupTabs } from "./tabs.js";
 
 /** A panic in the core (the page's copy or the worker's): on the console and the status line. */
 function panicked(line) {
@@ -146,24 +145,8 @@ async function boot() {
     $("#projector").checked = true;
   }
   wire();
-  app.stage = setupStage({
-    core,
-    tools,
-    status,
-    experiment: () => clone(app.exp),
-    isValid: () => app.valid !== null,
-    stopLocal: stopAnim,
-    plots: app.plots,
-    draw: (cols, n, t, kind) => draw(cols, n, t, false, kind),
-    showRun,
-    keep,
-    labelOf,
-    timeOf,
-    showTab,
-    cancelAutoRun: () => clearTimeout(app.autoTimer),
-    tuneProgress: stageTuneProgress,
-    tuneResult: stageTuneResult,
-  });
+  app.stage = setupStage();
+
   // The experiment: a share link's, else the one this browser left on the
   // panels (store.js), else core's default.
   let shareProblem = null;

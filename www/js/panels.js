@@ -44,7 +44,16 @@ function specField(spec, path, value, rerender = false, derivedText = undefined)
   const { parse, ...o } = fieldOptions(spec, value, derivedText);
   const set = onSet(path, rerender);
   const numeric = spec.kind.type === "real" || spec.kind.type === "int";
-  const check = numeric ? (t) => checkValue(spec, t).error ?? null : undefined;
+  // The field says what core's reader would word as a parser's type error
+  // (empty, not a number, not a whole number, a negative count); a real
+  // number off its range is core's to refuse, with its equation.
+  const check = numeric
+    ? (t) => {
+        const { error } = checkValue(spec, t);
+        const finite = t.trim() !== "" && Number.isFinite(Number(t));
+        return error && !(spec.kind.type === "real" && finite) ? error : null;
+      }
+    : undefined;
   return reg(field({ ...o, path, check, onChange: (v) => set(parse(v)) }));
 }
 

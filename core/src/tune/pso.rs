@@ -930,9 +930,17 @@ mod tests {
         assert!(with(5, lo).validate().is_ok() && with(5, hi).validate().is_ok());
         assert!(with(5, hi + 1).validate().is_err());
         assert_eq!(int("seed"), (0, u32::MAX as i64));
-        let f = PSO_FIELDS.iter().find(|f| f.spec.name == "objective").unwrap();
-        let ParamKind::Choice { options, .. } = f.spec.kind else { panic!("objective") };
-        let names: Vec<&str> = crate::tune::Objective::ALL.iter().map(|o| o.name()).collect();
+        let f = PSO_FIELDS
+            .iter()
+            .find(|f| f.spec.name == "objective")
+            .unwrap();
+        let ParamKind::Choice { options, .. } = f.spec.kind else {
+            panic!("objective")
+        };
+        let names: Vec<&str> = crate::tune::Objective::ALL
+            .iter()
+            .map(|o| o.name())
+            .collect();
         assert_eq!(options, names.as_slice());
     }
 
