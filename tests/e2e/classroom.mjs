@@ -390,6 +390,14 @@ try {
       counts[t] = { serious: bad.filter((v) => v.impact === "serious").reduce((s, v) => s + v.n, 0), critical: bad.filter((v) => v.impact === "critical").reduce((s, v) => s + v.n, 0), other: r.filter((v) => !bad.includes(v)).map((v) => `${v.id} (${v.impact})`) };
       if (bad.length) problems.push(`axe on ${t}: ${JSON.stringify(bad)}`);
     }
+    if (only !== "axe") {
+      // "Use the tuned parameters" moves the focus where the task goes on: the time plots' tab.
+      await page.click("#tabbtn-tune");
+      await page.click("#tune-out button.primary");
+      await page.waitForFunction(() => !document.querySelector("#tab-plots").hidden);
+      assert.equal(await page.evaluate(() => document.activeElement.id), "tabbtn-plots", "the focus follows the task to the time plots");
+      step("\"Use the tuned parameters\" leaves the focus on the time plots' tab");
+    }
     step(`axe-core serious/critical per tab: ${Object.entries(counts).map(([t, c]) => `${t} ${c.serious}/${c.critical}${c.other.length ? ` (minor: ${c.other.join(", ")})` : ""}`).join(" · ")}`);
     await context.close();
   }
