@@ -62,6 +62,23 @@ fn validate_and_round_trip() {
     assert_eq!(web::to_json(&toml).unwrap(), json);
 }
 
+/// The trace CSV written in slices (the lab's export of a long run) is the
+/// one-string CSV; validate names the lab's trace limit.
+#[wasm_bindgen_test]
+fn csv_rows_make_the_csv() {
+    let r = web::run("").unwrap();
+    let n = r.len();
+    let mut s = String::new();
+    let mut from = 0;
+    while from < n {
+        s.push_str(&r.csv_rows(from, from + 1500));
+        from += 1500;
+    }
+    assert_eq!(s, r.csv());
+    let v = web::validate("").unwrap();
+    assert_eq!(get(&v, "max_trace_samples").as_f64().unwrap(), 10_000_000.0);
+}
+
 /// A run's columns are the trace, and its summary's digest is the native path's.
 #[wasm_bindgen_test]
 fn run_columns_and_summary() {

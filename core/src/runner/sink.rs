@@ -279,3 +279,35 @@ impl Row<'_> {
         Ok(())
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// The header, then slices of rows (clamped to the trace), are the
+    /// whole CSV byte for byte: what a host that streams a long trace
+    /// writes.
+    #[test]
+    fn csv_in_slices_is_the_whole_csv() {
+        let mut t = Trace::with_capacity(0.5, 7, &["s"]);
+        for k in 0..7 {
+            let x = k as f64;
+            t.y_d.push(x);
+            t.y.push(x / 3.0);
+            t.u.push(-x);
+            t.e.push(x * 0.1);
+            t.signals[0].push(x * x);
+        }
+        let mut whole = String::new();
+        t.write_csv(&mut whole).unwrap();
+        let mut sliced = alloc::format!("{}\n", t.csv_header());
+        for from in (0..10).step_by(3) {
+            t.write_csv_rows(&mut sliced, from, from + 3).unwrap();
+        }
+        assert_eq!(sliced, whole);
+        let mut none = String::new();
+        t.write_csv_rows(&mut none, 5, 2).unwrap();
+        assert!(none.is_empty());
+    }
+}
