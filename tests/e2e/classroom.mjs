@@ -134,6 +134,7 @@ try {
     assert.deepEqual((await kept(other)).map((r) => r.label), ["frequency_hz=1", "ten hertz", "frequency_hz=20"]);
     const digests = async (p) => p.evaluate(() => window.piezolab.kept.map((r) => r.summary.digest));
     assert.deepEqual(await digests(other), await digests(page), "the link's runs are bit for bit the kept ones");
+    assert.equal(await other.evaluate(() => location.hash), "", "the link is read once: a reload keeps the edits made since");
     step(`a share link (${link.length} characters) carries the comparison: the same 3 runs, digests equal`);
     await fresh.close();
 

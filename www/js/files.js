@@ -39,8 +39,10 @@ export async function share() {
   const sim = app.kept.filter((r) => r.exp && !r.stage);
   const left = app.kept.length - sim.length;
   if (sim.length) h += `&${await encodeCompare(JSON.stringify(sim.map((r) => ({ exp: r.exp, name: r.name }))))}`;
-  const url = `${location.origin}${location.pathname}#${h}`;
-  history.replaceState(null, "", `#${h}`);
+  // The link goes to the box and the clipboard, not to this page's
+  // address: a reload here finds the lab as it was left (store.js), with
+  // the edits made after sharing.
+  const url = `${location.origin}${location.pathname}${location.search}#${h}`;
   $("#share-url").value = url;
   $("#share-box").hidden = false;
   $("#share-url").select();

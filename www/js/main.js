@@ -161,6 +161,9 @@ async function boot() {
     shareProblem = `The share link could not be read: ${e.message}`;
     status(shareProblem, "error");
   }
+  // Read once: the link's experiment and comparison are now this browser's
+  // (saved as they change), so a reload keeps the edits made since.
+  if (location.hash) history.replaceState(history.state, "", `${location.pathname}${location.search}`);
   if (!shared) {
     const saved = loadExperiment();
     try {

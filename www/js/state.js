@@ -29,7 +29,7 @@ export const app = {
   current: null,
   /** The animated run, if any. */
   anim: null,
-  /** Runs kept for comparison, and how many were ever kept (their colours). */
+  /** Runs kept for comparison (compare.js), and how many were ever kept (their ids). */
   kept: [],
   keptSeq: 0,
   /** The "Connect to a stage" panel (stage.js). */

@@ -125,7 +125,9 @@ pub fn build(release: bool) -> Result<(), String> {
 /// stepping protocol, determinism digest; the reader and digests of the
 /// first module's build too), then the end-to-end test of the
 /// lab against `hw-bridge run`, then the lab on a stage through `hw-bridge
-/// serve` (`tests/e2e/bridge.mjs`). Expects [`build`] to have run.
+/// serve` (`tests/e2e/bridge.mjs`), the board over WebUSB (`usb.mjs`) and
+/// the lab as a class uses it, with axe-core on every tab
+/// (`classroom.mjs`). Expects [`build`] to have run.
 pub fn test() -> Result<(), String> {
     let root = root();
     ensure_chromium()?;
@@ -152,8 +154,10 @@ pub fn test() -> Result<(), String> {
     run(cargo(&[&web_tests[..], &first_module[..]].concat()))?;
     run(cargo(&["build", "-p", "piezolab-hw-bridge"]))?;
     let e2e = root.join("tests").join("e2e");
-    ensure_node_modules(&e2e, "playwright-core")?;
-    for test in ["lab.mjs", "bridge.mjs", "usb.mjs"] {
+    // Probed by the package added last, so a checkout that has only the
+    // first installs the rest.
+    ensure_node_modules(&e2e, "axe-core")?;
+    for test in ["lab.mjs", "bridge.mjs", "usb.mjs", "classroom.mjs"] {
         run(Command::new("node").arg(e2e.join(test)).current_dir(&root))?;
     }
     Ok(())
