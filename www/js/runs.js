@@ -1,10 +1,11 @@
 // Runs: an instant run in the worker, an animated one stepped a chunk a
 // frame, and how a finished run is shown (plots, metrics, digest, warnings).
 
-import { DECIMATE_BUCKETS, Decimator, COLORS, fmt, xyPlot } from "./plots.js";
+import { DECIMATE_BUCKETS, Decimator, COLORS, figuresTable, fmt, zoomableXY } from "./plots.js";
 import { el } from "./form.js";
 import { fpsOf, labelOf as label, timeOf } from "./measures.js";
 import { signalLayout, signalsOf } from "./specs.js";
+import { readInputs } from "./toolfields.js";
 import { $, app, clone, law, status } from "./state.js";
 
 /** A run's label: its law and first parameters. */
@@ -45,19 +46,39 @@ export function draw(cols, n, t, hideZero = false, kind = app.exp.controller.kin
   app.plots.set(panels, data);
 }
 
-/** The u–y loop of a run (Fig. 1.2). */
-export function drawLoop(cols, n) {
-  xyPlot($("#loop-plot"), {
-    title: "Input–output loop of the stage (compare Fig. 1.2)",
-    xLabel: "u (V)",
-    yLabel: "y (µm)",
-    series: [{ x: cols.u.subarray(0, n), y: cols.y.subarray(0, n), label: "y against u", color: COLORS[0] }],
+/** The ranges of x–y series, a canvas's table of figures: [[label, points, x min, x max, y min, y max]]. */
+export function rangesRows(series) {
+  return series.map((s) => {
+    let [a, b, c, d] = [Infinity, -Infinity, Infinity, -Infinity];
+    for (let k = 0; k < s.x.length; k++) {
+      const x = s.x[k];
+      const y = s.y[k];
+      if (x < a) a = x;
+      if (x > b) b = x;
+      if (y < c) c = y;
+      if (y > d) d = y;
+    }
+    return [s.label, s.x.length, a, b, c, d];
   });
 }
 
+/** The u–y loop of a run (Fig. 1.2), with zoom, pan, a cursor and its figures. */
+export function drawLoop(cols, n) {
+  const series = [{ x: cols.u.subarray(0, n), y: cols.y.subarray(0, n), label: "y against u", color: COLORS[0] }];
+  zoomableXY(
+    $("#loop-plot"),
+    { title: "Input–output loop of the stage (compare Fig. 1.2)", xLabel: "u (V)", yLabel: "y (µm)", series },
+    { t: timeOf(n, cols.ts), figures: figuresTable("The loop's figures as a table", ["series", "samples", "u min (V)", "u max (V)", "y min (µm)", "y max (µm)"], rangesRows(series)) },
+  );
+}
 
-/** One row a run, one column a metric (RMSTE, MAXTE, ITAE, overshoot, settling, ns a step). */
-export function metricsTable(runs) {
+
+/**
+ * One row a run, one column a metric (RMSTE, MAXTE, ITAE, overshoot,
+ * settling, ns a step), in a wrapper that scrolls sideways when the table
+ * is wider than its box: focusable and named, so a keyboard scrolls it too.
+ */
+export function metricsTable(runs, name = "Metrics of the run") {
   const head = el(
     "tr",
     {},
@@ -79,7 +100,7 @@ export function metricsTable(runs) {
       el("td", { "data-key": "samples", text: String(r.summary.samples) }),
     ),
   );
-  return el("div", { class: "table-wrap" }, el("table", { class: "metrics" }, el("thead", {}, head), el("tbody", {}, rows)));
+  return el("div", { class: "table-wrap", tabindex: 0, role: "region", "aria-label": name }, el("table", { class: "metrics" }, el("caption", { class: "visually-hidden", text: name }), el("thead", {}, head), el("tbody", {}, rows)));
 }
 
 /**
@@ -108,6 +129,17 @@ export function showRun(r, e) {
   }
   box.replaceChildren(metricsTable([current]), el("p", { class: "hint" }, `trace digest `, el("code", { "data-key": "digest", text: r.summary.digest }), where));
   box.dataset.summary = JSON.stringify(r.summary);
+  // A run that tripped says where and why above the plots: a trip at the
+  // first samples leaves nearly empty plots and figures of a few samples.
+  const trip = r.summary.trips?.[0];
+  if (!r.stage) {
+    const banner = $("#trip");
+    banner.hidden = !trip;
+    if (trip) {
+      const at = fmt(trip.k * (r.cols?.ts ?? e?.run?.sample_time_s ?? 0), 4);
+      banner.textContent = `The run tripped at sample ${trip.k} (t = ${at} s): ${trip.reason}. The loop ramped u to its safe value there; the plots and figures cover the ${r.summary.samples} sample${r.summary.samples === 1 ? "" : "s"} before the trip.`;
+    }
+  }
   const w = $("#warnings");
   const warnings = r.summary.warnings ?? [];
   w.replaceChildren(...warnings.map((m) => el("li", { text: m })));
@@ -258,8 +290,10 @@ export function togglePause() {
 export async function hit() {
   const a = app.anim;
   if (!a) return status("Hit works during an animated run", "warning");
-  const amp = Number($("#hit-amp").value);
-  const dur = Number($("#hit-dur").value);
+  const v = readInputs(["#hit-amp", "#hit-dur"]);
+  if (!v) return status("The hit is refused: see the message at its field", "error");
+  const amp = v["#hit-amp"];
+  const dur = v["#hit-dur"];
   const ok = await app.engine.call("sessionHit", { amplitude_um: amp, duration_s: dur });
   status(ok ? `Hit the stage: ${amp} µm for ${dur} s at t = ${fmt(a.k * a.ts, 3)} s` : "This stage cannot be hit", ok ? "info" : "warning");
 }

@@ -17,6 +17,8 @@ export const app = {
   fieldSpecs: null,
   /** Core's specs of the run's figures, in the metrics table's order (`metricSpecs()`). */
   metricSpecs: [],
+  /** Core's specs of the Analysis tab's theorem figures, `{dsmc, ppf_dsmc}` (`analysisSpecs()`). */
+  analysisSpecs: null,
   /** Core's signal specs of every law, `{kind: [spec]}` (specs.js `signalsOf` picks one law's). */
   signals: {},
   /** The experiment on the panels. */
@@ -27,7 +29,7 @@ export const app = {
   current: null,
   /** The animated run, if any. */
   anim: null,
-  /** Runs kept for comparison, and how many were ever kept (their colours). */
+  /** Runs kept for comparison (compare.js), and how many were ever kept (their ids). */
   kept: [],
   keptSeq: 0,
   /** The "Connect to a stage" panel (stage.js). */
@@ -37,6 +39,8 @@ export const app = {
   compareOverlay: null,
   /** Normalised path → field element, for messages at a field. */
   fields: new Map(),
+  /** The largest trace CSV the page writes, bytes (files.js CSV_MAX_BYTES; a test lowers it). */
+  csvMaxBytes: undefined,
   /** The pending run of "run on every change". */
   autoTimer: null,
 };

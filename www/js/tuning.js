@@ -6,12 +6,21 @@ import { fmt, linePlot } from "./plots.js";
 import { changed } from "./panels.js";
 import { runNow } from "./runs.js";
 import { showTab } from "./tabs.js";
+import { readInputs } from "./toolfields.js";
 import { $, app } from "./state.js";
 
 /** This section's own state: the tuning running in the worker, and the one this page queued on the stage ({hist, objective, run}). */
 const tuning = { job: null, onStage: null };
 
-const options = () => ({ population: Number($("#pso-pop").value), iterations: Number($("#pso-iter").value), objective: $("#pso-obj").value, seed: Number($("#pso-seed").value) });
+/** The swarm's settings from the Tune fields, or null when one is refused (said at its field). */
+function options() {
+  const v = readInputs(["#pso-pop", "#pso-iter", "#pso-seed"]);
+  if (!v) {
+    $("#pso-status").textContent = "The tuning is refused: see the message at its field.";
+    return null;
+  }
+  return { population: v["#pso-pop"], iterations: v["#pso-iter"], objective: $("#pso-obj").value, seed: v["#pso-seed"] };
+}
 
 const bestText = (best) => Object.entries(best).map(([k, v]) => `${k} = ${fmt(v, 5)}`).join(", ");
 
@@ -24,6 +33,7 @@ const costPlot = (hist, objective, label) => linePlot($("#pso-plot"), { xLabel: 
 export async function tuneOnStage() {
   if (!app.valid) return $("#tune-out").replaceChildren(el("p", { class: "error", text: "The experiment is refused: fix it first." }));
   const opts = options();
+  if (!opts) return;
   tuning.onStage = { hist: [], objective: opts.objective };
   $("#pso-progress").value = 0;
   $("#tune-out").replaceChildren();
@@ -57,9 +67,11 @@ export function stageTuneResult(m) {
   tuning.onStage = null;
   $("#pso-progress").value = 1;
   $("#pso-status").textContent = `${r.stopped ? "Stopped" : "Done"} on the stage after ${r.evaluations} particle runs: best ${r.objective} ${fmt(r.best_cost)} with ${bestText(r.best)}`;
-  const use = () => {
+  const use = (ev) => {
+    const button = ev.currentTarget;
     app.exp = r.file;
     changed({ rerender: true });
+    button.focus();
   };
   $("#tune-out").replaceChildren(el("button", { type: "button", class: "primary", text: "Use the tuned parameters", onclick: use }));
 }
@@ -69,6 +81,7 @@ export async function tune() {
   const box = $("#tune-out");
   if (!app.valid) return box.replaceChildren(el("p", { class: "error", text: "The experiment is refused: fix it first." }));
   const opts = options();
+  if (!opts) return;
   const hist = [];
   const bar = $("#pso-progress");
   bar.value = 0;
@@ -107,11 +120,13 @@ export async function tune() {
     plot();
     bar.value = r.pso.stopped ? bar.value : 1;
     $("#pso-status").textContent = `${r.pso.stopped ? "Cancelled" : "Done"} after ${r.pso.evaluations} runs in ${fmt(secs, 3)} s: best ${r.objective} ${fmt(r.best_cost)} with ${bestText(r.best)}`;
+    // The task goes on at the time plots: the focus moves to their tab.
     const use = () => {
       app.exp = JSON.parse(r.file);
       changed({ rerender: true });
       runNow();
       showTab("plots");
+      $("#tabbtn-plots").focus();
     };
     box.replaceChildren(el("button", { type: "button", class: "primary", text: "Use the tuned parameters and run", onclick: use }));
   } catch (err) {
