@@ -80,6 +80,7 @@ pub mod reference;
 pub mod rng;
 pub mod runner;
 pub mod safety;
+pub mod session;
 pub mod stage;
 pub mod tune;
 
