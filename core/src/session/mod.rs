@@ -113,8 +113,10 @@ pub enum RunEvent {
     Started {
         /// The run.
         run: u32,
-        /// Its telemetry columns.
-        columns: Vec<String>,
+        /// Its telemetry columns, for the `RunStarted` every client gets;
+        /// `None`: a job whose parts announce themselves (a tuning's
+        /// particle runs), no `RunStarted` of its own.
+        columns: Option<Vec<String>>,
     },
     /// It could not start (the stage, the record): nothing moved.
     Failed {
@@ -153,13 +155,14 @@ pub enum RunEvent {
         /// The message.
         msg: ServerMsg,
     },
-    /// The run is over and the stage parked: its summary (JSON), or why
-    /// it failed.
+    /// The run is over and the stage parked: what every client is told
+    /// (its `Summary`, a tuning's `TuneResult`, or an `Error` push if it
+    /// failed, which disarms the queue).
     Ended {
         /// The run.
         run: u32,
-        /// `Ok(json)`: the summary; `Err(message)`: it failed.
-        summary: Result<String, String>,
+        /// The message.
+        msg: ServerMsg,
     },
 }
 
@@ -595,12 +598,14 @@ impl<P> Session<P> {
                 let info = cur.info.clone();
                 // The watchdog watches from the first sample.
                 self.watchdog.feed(now_us);
-                self.out.push_back(Output::Broadcast(ServerMsg::RunStarted {
-                    run,
-                    samples: info.samples,
-                    ts_s: info.ts_s,
-                    columns,
-                }));
+                if let Some(columns) = columns {
+                    self.out.push_back(Output::Broadcast(ServerMsg::RunStarted {
+                        run,
+                        samples: info.samples,
+                        ts_s: info.ts_s,
+                        columns,
+                    }));
+                }
                 self.broadcast_queue();
                 // Started with nobody controlling (the controller left
                 // meanwhile; its Stop went out already): nothing to add.
@@ -642,24 +647,15 @@ impl<P> Session<P> {
                 live,
             })),
             RunEvent::Push { msg, .. } => self.out.push_back(Output::Broadcast(msg)),
-            RunEvent::Ended { run, summary } => {
+            RunEvent::Ended { run, msg } => {
                 if cur_run != Some(run) {
                     return;
                 }
                 self.current = None;
-                let m = match summary {
-                    Ok(json) => ServerMsg::Summary { run, json },
-                    Err(message) => {
-                        self.armed = 0;
-                        lab::error(
-                            0,
-                            ErrorCode::Internal,
-                            "",
-                            &format!("run {run} failed: {message}"),
-                        )
-                    }
-                };
-                self.out.push_back(Output::Broadcast(m));
+                if matches!(msg, ServerMsg::Error { .. }) {
+                    self.armed = 0;
+                }
+                self.out.push_back(Output::Broadcast(msg));
                 self.broadcast_queue();
                 self.next(now_us);
             }

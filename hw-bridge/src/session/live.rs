@@ -27,6 +27,7 @@ use piezolab_core::runner::{
     prepare_param,
 };
 use piezolab_core::safety::TripReason;
+use piezolab_core::session::Watchdog;
 use piezolab_core::stage::{Stage, StageInfo};
 use serde_json::json;
 
@@ -54,20 +55,30 @@ pub struct Plan {
 }
 
 /// The watchdog's food: when the controlling client was last heard from,
-/// ns since the run's epoch (an atomic: fed from the socket tasks, read on
-/// the real-time thread).
+/// ns since an epoch (an atomic: fed from the socket tasks without a lock,
+/// read on the real-time thread). The limit and the comparison are core's
+/// [`Watchdog`].
 #[derive(Debug)]
 pub struct Heartbeat {
     epoch: Instant,
     last_ns: AtomicU64,
 }
 
+impl Default for Heartbeat {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl Heartbeat {
-    fn new(epoch: Instant) -> Self {
-        Self {
-            epoch,
+    /// Heard from now.
+    pub fn new() -> Self {
+        let hb = Self {
+            epoch: Instant::now(),
             last_ns: AtomicU64::new(0),
-        }
+        };
+        hb.feed();
+        hb
     }
 
     /// The client was heard from now.
@@ -77,16 +88,48 @@ impl Heartbeat {
 
     /// The client counts as heard from at `at` (the first sample: the
     /// watchdog watches from the moment the loop drives the stage).
-    fn feed_at(&self, at: Instant) {
-        let ns =
-            u64::try_from(at.saturating_duration_since(self.epoch).as_nanos()).unwrap_or(u64::MAX);
-        self.last_ns.fetch_max(ns, Ordering::Relaxed);
+    pub fn feed_at(&self, at: Instant) {
+        self.last_ns.fetch_max(self.ns(at), Ordering::Relaxed);
     }
 
-    fn silent_for_ns(&self, now: Instant) -> u64 {
-        let now_ns =
-            u64::try_from(now.saturating_duration_since(self.epoch).as_nanos()).unwrap_or(u64::MAX);
-        now_ns.saturating_sub(self.last_ns.load(Ordering::Relaxed))
+    fn ns(&self, at: Instant) -> u64 {
+        u64::try_from(at.saturating_duration_since(self.epoch).as_nanos()).unwrap_or(u64::MAX)
+    }
+
+    fn last_ns(&self) -> u64 {
+        self.last_ns.load(Ordering::Relaxed)
+    }
+}
+
+/// A run's safety inputs, made before the run is built: an e-stop or a stop
+/// raised while it starts is read before its first sample. A tuning's
+/// particle runs share their tuning's (a stop ends them all).
+#[derive(Clone, Debug)]
+pub struct Safety {
+    /// Emergency stop: trips at the next sample (or before the first).
+    pub estop: Flag,
+    /// Stop: ends the run at the next sample (ramp, park).
+    pub stop: Flag,
+    /// The session's watchdog tripped: trips at the next sample.
+    pub watchdog: Flag,
+    /// The controlling client's liveness.
+    pub heartbeat: Arc<Heartbeat>,
+}
+
+impl Safety {
+    /// Lowered flags over `heartbeat`.
+    pub fn new(heartbeat: Arc<Heartbeat>) -> Self {
+        Self {
+            estop: Flag::new(),
+            stop: Flag::new(),
+            watchdog: Flag::new(),
+            heartbeat,
+        }
+    }
+
+    /// True once any of the flags is raised.
+    pub fn raised(&self) -> bool {
+        self.estop.is_raised() || self.stop.is_raised() || self.watchdog.is_raised()
     }
 }
 
@@ -96,8 +139,10 @@ pub struct Controls {
     pub estop: Flag,
     /// Stop: ends the run at the next sample (ramp, park).
     pub stop: Flag,
+    /// The session's watchdog: trips at the next sample.
+    pub watchdog: Flag,
     /// The controlling client's liveness.
-    pub heartbeat: Heartbeat,
+    pub heartbeat: Arc<Heartbeat>,
     /// The last sample the real-time thread started (for the e-stop's log).
     progress: AtomicU64,
     info: StageInfo,
@@ -262,6 +307,9 @@ impl Body for LiveBody {
         if self.controls.stop.is_raised() {
             cl.stop();
         }
+        if self.controls.watchdog.is_raised() {
+            cl.trip(TripReason::Watchdog);
+        }
         self.controls.progress.store(tick.k, Ordering::Relaxed);
         if tick.k == 0 {
             self.controls.heartbeat.feed_at(tick.deadline);
@@ -273,9 +321,10 @@ impl Body for LiveBody {
         if let Some(limit) = self.watchdog_ns
             && !self.trip_seen
         {
-            let silent = self.controls.heartbeat.silent_for_ns(tick.deadline);
-            if silent > limit {
-                self.watchdog_late_ns = silent - limit;
+            let hb = &self.controls.heartbeat;
+            let (last, now) = (hb.last_ns(), hb.ns(tick.deadline));
+            if Watchdog::expired_since(limit, last, now) {
+                self.watchdog_late_ns = now.saturating_sub(last) - limit;
                 cl.trip(TripReason::Watchdog);
             }
         }
@@ -338,6 +387,12 @@ impl LiveRun {
     /// real-time thread. Blocking (opening a serial device): call it off
     /// the async runtime.
     pub fn start(plan: Plan) -> Result<Self, BridgeError> {
+        Self::start_with(plan, Safety::new(Arc::new(Heartbeat::new())))
+    }
+
+    /// [`LiveRun::start`] with safety inputs made beforehand: whatever
+    /// they say when the loop begins is taken at its first sample.
+    pub fn start_with(plan: Plan, safety: Safety) -> Result<Self, BridgeError> {
         let exp = plan.exp;
         let stage: Box<dyn Stage> = backend::open(&plan.backend, &exp)?;
         let cl = ClosedLoop::new(&exp, stage)?;
@@ -375,11 +430,11 @@ impl LiveRun {
         let (events_tx, events) = rtrb::RingBuffer::new(64);
         let (params_tx, params_rx) = rtrb::RingBuffer::new(4);
         let (spent_tx, spent_rx) = rtrb::RingBuffer::new(8);
-        let epoch = Instant::now();
         let controls = Arc::new(Controls {
-            estop: Flag::new(),
-            stop: Flag::new(),
-            heartbeat: Heartbeat::new(epoch),
+            estop: safety.estop,
+            stop: safety.stop,
+            watchdog: safety.watchdog,
+            heartbeat: safety.heartbeat,
             progress: AtomicU64::new(0),
             info,
             params: Mutex::new(ParamQueue {
@@ -389,7 +444,6 @@ impl LiveRun {
                 exp: exp.clone(),
             }),
         });
-        controls.heartbeat.feed();
         let body = LiveBody {
             lp,
             controls: Arc::clone(&controls),
