@@ -8,7 +8,7 @@
 
 mod session_harness;
 
-use session_harness::{Act, World};
+use session_harness::{Act, Req, World};
 use stateright::{Checker, Model, Property};
 
 struct SessionModel;
@@ -30,12 +30,25 @@ impl Model for SessionModel {
     type State = World;
     type Action = Act;
 
+    /// Three clients connected and said Hello (client 1 controls): the
+    /// depth goes to what they do, not to the order they arrived in (the
+    /// property test covers arrivals).
     fn init_states(&self) -> Vec<World> {
-        vec![World::new()]
+        let mut w = World::new();
+        for c in 1..=3 {
+            w.step(&Act::Connect(c));
+            w.step(&Act::Request(c, Req::Hello));
+        }
+        assert!(w.broken.is_empty());
+        w.steps = 0;
+        vec![w]
     }
 
+    /// Every action but a second Hello (always refused, the property test
+    /// sends it): depth for what matters.
     fn actions(&self, s: &World, out: &mut Vec<Act>) {
         s.actions(out);
+        out.retain(|a| !matches!(a, Act::Request(_, Req::Hello)));
     }
 
     fn next_state(&self, s: &World, a: Act) -> Option<World> {
@@ -46,10 +59,15 @@ impl Model for SessionModel {
     }
 
     fn properties(&self) -> Vec<Property<Self>> {
-        let mut p: Vec<Property<Self>> = INVARIANTS
-            .iter()
-            .map(|&name| Property::always(name, move |_, s: &World| !s.broken.contains(&name)))
-            .collect();
+        // stateright takes fn pointers: one closure without captures each.
+        macro_rules! holds {
+            ($($i:literal),*) => {
+                vec![$(Property::always(INVARIANTS[$i], |_, s: &World| {
+                    !s.broken.contains(&INVARIANTS[$i])
+                })),*]
+            };
+        }
+        let mut p: Vec<Property<Self>> = holds!(0, 1, 2, 3, 4, 5, 6, 7, 8, 9);
         p.push(Property::always("no other invariant broke", |_, s: &World| {
             s.broken.iter().all(|b| INVARIANTS.contains(b))
         }));
@@ -65,7 +83,7 @@ fn every_interleaving_keeps_the_session_rules() {
     let depth: usize = std::env::var("SESSION_MODEL_DEPTH")
         .ok()
         .and_then(|d| d.parse().ok())
-        .unwrap_or(7);
+        .unwrap_or(8);
     let checker = SessionModel
         .checker()
         .target_max_depth(depth)

@@ -254,3 +254,29 @@ fn a_release_while_starting_stops_the_run() {
     assert!(w.runs[&run].halted);
     assert!(w.broken.is_empty(), "{:?}", w.broken);
 }
+
+/// The shortest trace of defect 1 (an e-stop while the run starts): what
+/// the model checker gave, at depth 8, for a session that sends the e-stop
+/// only to a live run ("no sample of any run follows an e-stop until a new
+/// Start", path of 6 actions). No invariant may break.
+#[test]
+fn trace_estop_while_starting() {
+    let mut w = World::new();
+    for c in 1..=3 {
+        w.step(&Act::Connect(c));
+        w.step(&Act::Request(c, Req::Hello));
+    }
+    w.step(&Act::Request(1, Req::Load));
+    let t = *w.parsing.keys().next().unwrap();
+    w.step(&Act::Parsed(t, true));
+    w.step(&Act::Request(1, Req::Start));
+    let run = *w.runs.keys().next().unwrap();
+    w.step(&Act::Request(2, Req::EStop));
+    w.step(&Act::Started(run));
+    let mut acts = Vec::new();
+    w.actions(&mut acts);
+    if acts.contains(&Act::Sample(run)) {
+        w.step(&Act::Sample(run));
+    }
+    assert!(w.broken.is_empty(), "{:?}", w.broken);
+}

@@ -295,6 +295,36 @@ pub struct Session<P> {
     out: VecDeque<Output<P>>,
 }
 
+/// The session's state without its config (the same for every state of a
+/// host) and without pending outputs: what a model checker tells states
+/// apart by.
+impl<P: core::hash::Hash> core::hash::Hash for Session<P> {
+    fn hash<H: core::hash::Hasher>(&self, h: &mut H) {
+        fn info<H: core::hash::Hasher>(i: &RunInfo, h: &mut H) {
+            use core::hash::Hash;
+            (i.run, i.owner, &i.controller_kind, i.samples, i.ts_s.to_bits()).hash(h);
+        }
+        use core::hash::Hash;
+        self.clients.hash(h);
+        self.order.hash(h);
+        self.controller.hash(h);
+        self.watchdog.hash(h);
+        self.queue.len().hash(h);
+        for e in &self.queue {
+            info(&e.info, h);
+            e.job.hash(h);
+            e.bytes.hash(h);
+        }
+        self.armed.hash(h);
+        if let Some(c) = &self.current {
+            info(&c.info, h);
+            (c.phase, c.stopping).hash(h);
+        }
+        self.reserved.hash(h);
+        (self.next_ticket, self.next_run, self.shutting_down).hash(h);
+    }
+}
+
 impl<P> Session<P> {
     /// A session with nobody connected and an empty queue.
     pub fn new(cfg: Config) -> Self {

@@ -187,13 +187,23 @@ impl fmt::Debug for World {
 
 impl Hash for World {
     fn hash<H: Hasher>(&self, h: &mut H) {
-        format!("{self:?}").hash(h);
+        // Everything but the step count.
+        self.s.hash(h);
+        (self.now, self.connected, self.gone, self.next_seq).hash(h);
+        (&self.outstanding, &self.parsing, &self.params, &self.runs).hash(h);
+        (&self.believes, &self.authorized, self.estop_latch, self.heard).hash(h);
+        (&self.saw_start, &self.saw_end, self.shut, &self.broken).hash(h);
     }
 }
 
 impl PartialEq for World {
     fn eq(&self, o: &Self) -> bool {
-        format!("{self:?}") == format!("{o:?}")
+        let f = |w: &World| {
+            let mut h = std::collections::hash_map::DefaultHasher::new();
+            w.hash(&mut h);
+            h.finish()
+        };
+        f(self) == f(o)
     }
 }
 
