@@ -83,7 +83,7 @@ pub struct Config {
     pub max_client_bytes: usize,
     /// One host on a private link (a board's page): it always controls;
     /// `TakeControl` and `Release` answer `Role(Controller)` and change
-    /// nothing.
+    /// nothing; its disconnect empties the queue.
     pub one_host: bool,
 }
 
@@ -301,10 +301,8 @@ pub struct Session<P> {
 impl<P: core::hash::Hash> core::hash::Hash for Session<P> {
     fn hash<H: core::hash::Hasher>(&self, h: &mut H) {
         fn info<H: core::hash::Hasher>(i: &RunInfo, h: &mut H) {
-            use core::hash::Hash;
             (i.run, i.owner, &i.controller_kind, i.samples, i.ts_s.to_bits()).hash(h);
         }
-        use core::hash::Hash;
         self.clients.hash(h);
         self.order.hash(h);
         self.controller.hash(h);
@@ -417,6 +415,19 @@ impl<P> Session<P> {
         self.leave_control(now_us, client, false);
         self.order.retain(|&c| c != client);
         self.clients.remove(&client);
+        if self.cfg.one_host {
+            // Nobody is left to run the queue: it empties.
+            self.queue.clear();
+            self.armed = 0;
+            self.broadcast_queue();
+        }
+    }
+
+    /// The host's own emergency stop (a fault, a reset coming): the queue
+    /// disarms and the run on the stage trips.
+    pub fn halt(&mut self, _now_us: u64) {
+        self.armed = 0;
+        self.command_current(|run| RunCmd::EStop { run });
     }
 
     /// One request of `client`. Its reply is among the outputs, or comes

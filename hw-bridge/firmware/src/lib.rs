@@ -68,12 +68,11 @@ use piezolab_core::error::ConfigError;
 use piezolab_core::experiment::{Experiment, ExperimentFile};
 use piezolab_core::params::Value;
 use piezolab_core::protocol::device::{Caps, HostMsg};
-use piezolab_core::protocol::lab::{
-    self, ClientMsg, ErrorCode, Role, RunInfo, ServerMsg, StageFacts, error,
-};
+use piezolab_core::protocol::lab::{self, ClientMsg, ErrorCode, RunInfo, ServerMsg, StageFacts, error};
 use piezolab_core::protocol::stream::{self, StreamDecoder};
 use piezolab_core::runner::{Applied, ClosedLoop, Loop, ParamChange, State, prepare_param};
 use piezolab_core::safety::TripReason;
+use piezolab_core::session::{self, Admitted, Output, RunCmd, RunEvent, Session, Ticket, Watchdog};
 use piezolab_core::stage::{self, Stage};
 use piezolab_device::Device;
 
@@ -155,6 +154,28 @@ struct Live {
     last_tick_us: u64,
 }
 
+/// A command that stops a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Halt {
+    /// Ramp to safe and park.
+    Stop,
+    /// Trip: e-stop.
+    EStop,
+    /// Trip: the host's watchdog.
+    Watchdog,
+}
+
+impl Halt {
+    /// Applies it to a loop.
+    fn apply(self, cl: &mut ClosedLoop) {
+        match self {
+            Self::Stop => cl.stop(),
+            Self::EStop => cl.trip(TripReason::EStop),
+            Self::Watchdog => cl.trip(TripReason::Watchdog),
+        }
+    }
+}
+
 /// Who holds the stage.
 enum Holder {
     /// Nobody: it holds its last (safe) output.
@@ -174,6 +195,7 @@ pub struct Job(JobKind);
 enum JobKind {
     Parse {
         seq: u32,
+        ticket: Ticket,
         text: String,
         parse: Parser,
     },
@@ -201,6 +223,8 @@ pub struct Done(DoneKind);
 enum DoneKind {
     Parsed {
         seq: u32,
+        ticket: Ticket,
+        bytes: usize,
         result: Result<Box<Experiment>, ConfigError>,
     },
     Built {
@@ -226,8 +250,16 @@ impl Job {
     /// Does the work (thread mode; may take milliseconds and allocate).
     pub fn run(self) -> Done {
         Done(match self.0 {
-            JobKind::Parse { seq, text, parse } => DoneKind::Parsed {
+            JobKind::Parse {
                 seq,
+                ticket,
+                text,
+                parse,
+            } => DoneKind::Parsed {
+                seq,
+                ticket,
+                // The parsed experiment keeps about twice its text.
+                bytes: text.len().saturating_mul(2),
                 result: parse(&text).and_then(Experiment::new).map(Box::new),
             },
             JobKind::Build { queued, stage, sim } => {
@@ -316,20 +348,24 @@ pub struct Board {
     lab_rx: StreamDecoder,
     lab_tx: Vec<u8>,
     scratch: Vec<u8>,
-    /// A `Hello` opened a session on the lab link.
-    session: bool,
+    /// The lab session (core's, as `hw-bridge serve`'s): roles, the
+    /// queue, Start / Stop / EStop, the watchdog, one reply per request.
+    session: Session<Box<Experiment>>,
+    /// The link's client (a new one after the link closes).
     client: u32,
     lab_heard_us: u64,
     lab_dropped: u64,
     /// Frames decoded but not handled yet (handled by `poll`).
     inbox: VecDeque<(u32, ClientMsg)>,
+    /// Heavy work the session asked for, in order.
+    jobs: VecDeque<JobKind>,
     /// A request whose [`Job`] is out: the next one waits for it.
     job_out: bool,
-    // ---- the queue (controller mode)
-    waiting: VecDeque<Queued>,
-    next_run: u32,
-    /// `Start` was said and no `Stop` since: the queue runs.
-    started: bool,
+    // ---- the run the session started
+    /// Commanded, waiting for the stage to be free (DAQ mode may hold it).
+    pending: Option<Box<Queued>>,
+    /// A stop or e-stop that came while the run was being built.
+    halt: Option<Halt>,
     /// Reads DAQ frames while a run holds the stage (each answered `Nak(Busy)`).
     daq_rx_refusal: piezolab_core::protocol::device::FrameDecoder<HostMsg>,
     daq_tx: Vec<u8>,
@@ -352,25 +388,42 @@ impl Board {
         Self::with_parser(stage, facts, true, parse)
     }
 
+    fn new_session(facts: &BoardFacts, info: &stage::StageInfo) -> Session<Box<Experiment>> {
+        let mut s = Session::new(session::Config {
+            noun: "board",
+            backend: facts.name.to_string(),
+            stage: StageFacts::from_info(info),
+            max_frame: MAX_FRAME as u32,
+            watchdog_us: u64::from(WATCHDOG_MS) * 1000,
+            max_queue: MAX_WAITING,
+            max_queue_bytes: MAX_WAITING * 2 * MAX_FRAME,
+            max_client_bytes: MAX_WAITING * 2 * MAX_FRAME,
+            one_host: true,
+        });
+        s.connect(0, 1);
+        s
+    }
+
     fn with_parser(stage: Box<dyn Stage>, facts: BoardFacts, sim: bool, parse: Parser) -> Self {
+        let info = stage.info();
         Self {
+            session: Self::new_session(&facts, &info),
             facts,
-            info: stage.info(),
+            info,
             holder: Holder::Idle(stage),
             sim,
             parse,
             lab_rx: StreamDecoder::new(MAX_FRAME),
             lab_tx: Vec::with_capacity(LAB_TX_CAPACITY),
             scratch: Vec::with_capacity(ROWS_PER_FRAME * 8 * 16 + 64),
-            session: false,
-            client: 0,
+            client: 1,
             lab_heard_us: 0,
             lab_dropped: 0,
             inbox: VecDeque::new(),
+            jobs: VecDeque::new(),
             job_out: false,
-            waiting: VecDeque::new(),
-            next_run: 1,
-            started: false,
+            pending: None,
+            halt: None,
             daq_rx_refusal: Default::default(),
             daq_tx: Vec::new(),
             last_tick_us: None,
@@ -435,8 +488,8 @@ impl Board {
         match &mut self.holder {
             Holder::Daq(d) => d.tick(now_us),
             Holder::Run(l) => {
-                let silent = now_us.saturating_sub(self.lab_heard_us);
-                if silent > u64::from(WATCHDOG_MS) * 1000 {
+                let limit = u64::from(WATCHDOG_MS) * 1000;
+                if Watchdog::expired_since(limit, self.lab_heard_us, now_us) {
                     l.lp.closed_loop_mut().trip(TripReason::Watchdog);
                 }
                 l.jitter.tick(now_us);
@@ -476,7 +529,8 @@ impl Board {
             }
             Holder::Lent => {}
         }
-        self.started = false;
+        self.session.halt(self.last_tick_us.unwrap_or(0));
+        self.drive();
     }
 
     // ------------------------------------------------------------ the lab link
@@ -516,10 +570,13 @@ impl Board {
         if let Holder::Run(l) = &mut self.holder {
             l.lp.closed_loop_mut().trip(TripReason::Watchdog);
         }
-        self.session = false;
-        self.started = false;
-        self.waiting.clear();
+        let now = self.last_tick_us.unwrap_or(0);
+        self.session.disconnect(now, self.client);
         self.inbox.clear();
+        self.drive();
+        // The next page is a new client.
+        self.client = self.client.wrapping_add(1).max(1);
+        self.session.connect(now, self.client);
         self.lab_rx.reset();
         self.lab_tx.clear();
     }
@@ -604,6 +661,8 @@ impl Board {
                 self.reclaim_from_daq();
             }
         }
+        self.session.tick(now_us);
+        self.drive();
         self.report_live(now_us);
         if self.job_out {
             return None;
@@ -611,13 +670,15 @@ impl Board {
         if let Some(job) = self.finish_run() {
             return Some(job);
         }
-        while let Some((seq, msg)) = self.inbox.pop_front() {
-            if let Some(job) = self.handle(seq, msg) {
-                return Some(job);
+        loop {
+            if let Some(kind) = self.jobs.pop_front() {
+                self.job_out = true;
+                return Some(Job(kind));
             }
-            if self.job_out {
-                return None;
-            }
+            let Some((seq, msg)) = self.inbox.pop_front() else {
+                break;
+            };
+            self.handle(seq, msg, now_us);
         }
         self.next_from_queue()
     }
@@ -626,57 +687,57 @@ impl Board {
     pub fn complete(&mut self, done: Done, now_us: u64) {
         self.job_out = false;
         match done.0 {
-            DoneKind::Parsed { seq, result } => match result.and_then(|e| self.fits(e)) {
-                Ok(exp) => {
-                    if self.waiting.len() >= MAX_WAITING {
-                        self.send(&error(
-                            seq,
-                            ErrorCode::Busy,
-                            "",
-                            "the board's queue is full",
-                        ));
-                        return;
-                    }
-                    let run = self.next_run;
-                    self.next_run = self.next_run.wrapping_add(1).max(1);
-                    let info = RunInfo {
-                        run,
-                        owner: self.client,
+            DoneKind::Parsed {
+                seq,
+                ticket,
+                bytes,
+                result,
+            } => {
+                let result = match result.and_then(|e| self.fits(e)) {
+                    Ok(exp) => Ok(Admitted {
                         controller_kind: exp.controller_kind(),
                         samples: exp.samples() as u64,
                         ts_s: exp.ts(),
-                    };
-                    self.waiting.push_back(Queued { info, exp: *exp });
-                    self.send_queue();
-                    self.send(&ServerMsg::Ack { seq });
-                }
-                Err(e) => self.send(&lab::refusal(seq, &e)),
-            },
+                        bytes,
+                        job: exp,
+                    }),
+                    Err(e) => Err(lab::refusal(seq, &e)),
+                };
+                self.session
+                    .loaded(now_us, self.client, seq, ticket, result);
+            }
             DoneKind::Built { queued, result } => match result {
                 Ok(mut live) => {
                     let columns = live_columns(&live);
                     live.last_timing_us = now_us;
-                    let started = ServerMsg::RunStarted {
-                        run: live.info.run,
-                        samples: live.info.samples,
-                        ts_s: live.info.ts_s,
-                        columns,
-                    };
+                    let run = live.info.run;
+                    // A stop or an e-stop that came while it was built acts
+                    // before its first sample.
+                    if let Some(h) = self.halt.take() {
+                        h.apply(live.lp.closed_loop_mut());
+                    }
                     self.info = *live.lp.closed_loop().stage_info();
                     self.holder = Holder::Run(live);
                     // The host watchdog counts from the run's start.
                     self.lab_heard_us = now_us;
-                    self.send_queue();
-                    self.send(&started);
+                    self.session.run_event(
+                        now_us,
+                        RunEvent::Started {
+                            run,
+                            columns: Some(columns),
+                        },
+                    );
                 }
                 Err((e, stage)) => {
+                    self.halt = None;
                     self.holder = Holder::Idle(stage);
                     let mut m = lab::refusal(0, &e);
                     if let ServerMsg::Error { message, .. } = &mut m {
                         *message = format!("run {}: {message}", queued.info.run);
                     }
-                    self.send(&m);
-                    self.send_queue();
+                    let run = queued.info.run;
+                    self.session
+                        .run_event(now_us, RunEvent::Failed { run, msg: m });
                 }
             },
             DoneKind::Prepared {
@@ -686,47 +747,51 @@ impl Board {
                 value,
                 result,
             } => {
-                let Ok((mut change, exp)) = result.map_err(|e| self.send(&lab::refusal(seq, &e)))
-                else {
-                    return;
+                let client = self.client;
+                let reply = match result {
+                    Err(e) => Err(lab::refusal(seq, &e)),
+                    Ok((mut change, exp)) => match &mut self.holder {
+                        Holder::Run(l) if l.info.run == run => {
+                            match l.lp.closed_loop_mut().apply(&mut change) {
+                                Applied::Refused => Err(error(
+                                    seq,
+                                    ErrorCode::Refused,
+                                    "",
+                                    "the change no longer applies",
+                                )),
+                                applied => {
+                                    l.exp = *exp;
+                                    self.session.run_event(
+                                        now_us,
+                                        RunEvent::Param {
+                                            run,
+                                            name,
+                                            value,
+                                            live: applied == Applied::Live,
+                                        },
+                                    );
+                                    Ok(())
+                                }
+                            }
+                        }
+                        _ => Err(error(seq, ErrorCode::NotFound, "", "the run has ended")),
+                    },
                 };
-                let Holder::Run(l) = &mut self.holder else {
-                    self.send(&error(seq, ErrorCode::NotFound, "", "the run has ended"));
-                    return;
-                };
-                if l.info.run != run {
-                    self.send(&error(seq, ErrorCode::NotFound, "", "the run has ended"));
-                    return;
-                }
-                match l.lp.closed_loop_mut().apply(&mut change) {
-                    Applied::Refused => {
-                        self.send(&error(
-                            seq,
-                            ErrorCode::Refused,
-                            "",
-                            "the change no longer applies",
-                        ));
-                    }
-                    applied => {
-                        l.exp = *exp;
-                        let m = ServerMsg::ParamSet {
-                            run,
-                            name,
-                            value,
-                            live: applied == Applied::Live,
-                        };
-                        self.send(&m);
-                        self.send(&ServerMsg::Ack { seq });
-                    }
-                }
+                self.session.param_done(now_us, client, seq, reply);
             }
             DoneKind::Summarised { run, json, stage } => {
                 self.info = stage.info();
                 self.holder = Holder::Idle(stage);
-                self.send(&ServerMsg::Summary { run, json });
-                self.send_queue();
+                self.session.run_event(
+                    now_us,
+                    RunEvent::Ended {
+                        run,
+                        msg: ServerMsg::Summary { run, json },
+                    },
+                );
             }
         }
+        self.drive();
     }
 
     /// [`Board::poll`], [`Job::run`] and [`Board::complete`] until no work
@@ -760,9 +825,9 @@ impl Board {
         Ok(exp)
     }
 
-    /// Controller mode would take the stage: a run waits and the queue runs.
+    /// Controller mode would take the stage: the session started a run.
     fn wants_stage(&self) -> bool {
-        self.started && !self.waiting.is_empty()
+        self.pending.is_some()
     }
 
     fn reclaim_from_daq(&mut self) {
@@ -773,145 +838,132 @@ impl Board {
         }
     }
 
-    /// A request from the lab. Cheap ones are answered here; heavy ones
-    /// go out as a job.
-    fn handle(&mut self, seq: u32, msg: ClientMsg) -> Option<Job> {
-        if !self.session && !matches!(msg, ClientMsg::Hello { .. }) {
-            self.send(&error(seq, ErrorCode::OutOfOrder, "", "say Hello first"));
-            return None;
-        }
-        match msg {
-            ClientMsg::Hello { version, .. } => {
-                if version != lab::VERSION {
+    /// A request from the lab, for the session (a tuning is refused here:
+    /// the board does not tune).
+    fn handle(&mut self, seq: u32, msg: ClientMsg, now_us: u64) {
+        if self.session.joined(self.client) {
+            match msg {
+                ClientMsg::Tune { .. } => {
                     self.send(&error(
                         seq,
-                        ErrorCode::BadVersion,
+                        ErrorCode::Refused,
                         "",
-                        &format!("the board speaks lab protocol version {}", lab::VERSION),
+                        "the board does not tune: a tuning runs hundreds of experiments and is \
+                         hw-bridge's work (hw-bridge tune FILE --backend serial:PATH, with this \
+                         board in DAQ mode)",
                     ));
-                    return None;
+                    return;
                 }
-                self.session = true;
-                self.client = self.client.wrapping_add(1).max(1);
-                let w = ServerMsg::Welcome {
-                    version: lab::VERSION,
-                    client: self.client,
-                    role: Role::Controller,
-                    backend: self.facts.name.to_string(),
-                    stage: StageFacts::from_info(&self.info),
-                    watchdog_ms: WATCHDOG_MS,
-                    max_frame: MAX_FRAME as u32,
-                };
-                self.send(&w);
-                self.send_queue();
-                self.send(&ServerMsg::Ack { seq });
-                None
-            }
-            ClientMsg::Load { text } => {
-                self.job_out = true;
-                Some(Job(JobKind::Parse {
-                    seq,
-                    text,
-                    parse: self.parse,
-                }))
-            }
-            ClientMsg::Start => {
-                self.started = true;
-                self.send(&ServerMsg::Ack { seq });
-                None
-            }
-            ClientMsg::Stop | ClientMsg::EStop => {
-                let estop = matches!(msg, ClientMsg::EStop);
-                if !estop {
-                    self.started = false;
-                }
-                match &mut self.holder {
-                    Holder::Run(l) => {
-                        let cl = l.lp.closed_loop_mut();
-                        if estop {
-                            cl.trip(TripReason::EStop);
-                        } else {
-                            cl.stop();
-                        }
+                ClientMsg::EStop => {
+                    if let Holder::Daq(d) = &mut self.holder {
+                        d.park();
                     }
-                    Holder::Daq(d) if estop => d.park(),
-                    _ => {}
                 }
-                if estop {
-                    self.started = false;
-                }
-                self.send(&ServerMsg::Ack { seq });
-                None
+                _ => {}
             }
-            ClientMsg::SetParam { name, value } => {
-                let Holder::Run(l) = &self.holder else {
-                    self.send(&error(seq, ErrorCode::NotFound, "", "no run on the stage"));
-                    return None;
-                };
-                self.job_out = true;
-                Some(Job(JobKind::Prepare {
+        }
+        self.session.request(now_us, self.client, seq, msg);
+        self.drive();
+    }
+
+    /// Carries out the session's outputs: frames to the link, work for
+    /// thread mode, commands to the run.
+    fn drive(&mut self) {
+        while let Some(out) = self.session.poll() {
+            match out {
+                Output::Send { to, msg } => {
+                    if to == self.client {
+                        self.send(&msg);
+                    }
+                }
+                Output::Broadcast(msg) => {
+                    if self.session.joined(self.client) {
+                        self.send(&msg);
+                    }
+                }
+                Output::Parse {
+                    seq, ticket, msg, ..
+                } => {
+                    if let ClientMsg::Load { text } = msg {
+                        self.jobs.push_back(JobKind::Parse {
+                            seq,
+                            ticket,
+                            text,
+                            parse: self.parse,
+                        });
+                    }
+                }
+                Output::SetParam {
+                    client,
                     seq,
-                    run: l.info.run,
-                    exp: Box::new(l.exp.clone()),
-                    info: self.info,
+                    run,
                     name,
                     value,
-                }))
-            }
-            // One host on the USB link, always the controller.
-            ClientMsg::TakeControl | ClientMsg::Release | ClientMsg::Heartbeat => {
-                if !matches!(msg, ClientMsg::Heartbeat) {
-                    self.send(&ServerMsg::Role {
-                        role: Role::Controller,
-                    });
-                }
-                self.send(&ServerMsg::Ack { seq });
-                None
-            }
-            ClientMsg::QueueStatus => {
-                self.send_queue();
-                self.send(&ServerMsg::Ack { seq });
-                None
-            }
-            ClientMsg::Cancel { run } => {
-                let before = self.waiting.len();
-                self.waiting.retain(|q| q.info.run != run);
-                if self.waiting.len() < before {
-                    self.send_queue();
-                    self.send(&ServerMsg::Ack { seq });
-                } else {
-                    self.send(&error(
+                } => match &self.holder {
+                    Holder::Run(l) if l.info.run == run => {
+                        self.jobs.push_back(JobKind::Prepare {
+                            seq,
+                            run,
+                            exp: Box::new(l.exp.clone()),
+                            info: self.info,
+                            name,
+                            value,
+                        });
+                    }
+                    _ => self.session.param_done(
+                        0,
+                        client,
                         seq,
-                        ErrorCode::NotFound,
-                        "",
-                        &format!("no run {run} waits"),
-                    ));
+                        Err(error(seq, ErrorCode::NotFound, "", "no run on the stage")),
+                    ),
+                },
+                Output::Run(RunCmd::Start { info, job }) => {
+                    self.pending = Some(Box::new(Queued { info, exp: *job }));
                 }
-                None
-            }
-            ClientMsg::Tune { .. } => {
-                self.send(&error(
-                    seq,
-                    ErrorCode::Refused,
-                    "",
-                    "the board does not tune: a tuning runs hundreds of experiments and is \
-                     hw-bridge's work (hw-bridge tune FILE --backend serial:PATH, with this \
-                     board in DAQ mode)",
-                ));
-                None
+                Output::Run(RunCmd::Stop { run }) => self.halt_run(run, Halt::Stop),
+                Output::Run(RunCmd::EStop { run }) => self.halt_run(run, Halt::EStop),
+                Output::Run(RunCmd::Watchdog { run }) => self.halt_run(run, Halt::Watchdog),
             }
         }
     }
 
-    /// Starts the next waiting run if the queue runs and the stage is free.
+    /// Stops or trips run `run`, wherever it is: live, being built, or
+    /// waiting for the stage.
+    fn halt_run(&mut self, run: u32, why: Halt) {
+        match &mut self.holder {
+            Holder::Run(l) if l.info.run == run => {
+                why.apply(l.lp.closed_loop_mut());
+                return;
+            }
+            Holder::Lent if self.pending.is_none() => {
+                // Being built: applied before its first sample. A trip
+                // outranks a stop.
+                if self.halt.is_none() || self.halt == Some(Halt::Stop) {
+                    self.halt = Some(why);
+                }
+                return;
+            }
+            _ => {}
+        }
+        if self.pending.as_ref().is_some_and(|q| q.info.run == run) {
+            self.pending = None;
+            let m = error(
+                0,
+                ErrorCode::Internal,
+                "",
+                &format!("run {run} was stopped before its first sample"),
+            );
+            self.session
+                .run_event(self.last_tick_us.unwrap_or(0), RunEvent::Failed { run, msg: m });
+        }
+    }
+
+    /// Builds the run the session started once the stage is free.
     fn next_from_queue(&mut self) -> Option<Job> {
-        if !self.started || self.waiting.is_empty() {
+        if self.pending.is_none() || !matches!(self.holder, Holder::Idle(_)) {
             return None;
         }
-        if !matches!(self.holder, Holder::Idle(_)) {
-            return None;
-        }
-        let queued = Box::new(self.waiting.pop_front()?);
+        let queued = self.pending.take()?;
         let Holder::Idle(stage) = core::mem::replace(&mut self.holder, Holder::Lent) else {
             return None;
         };
@@ -949,12 +1001,15 @@ impl Board {
             && let Some((k, r)) = l.lp.closed_loop().trip_info()
         {
             l.trip_sent = true;
-            out.push(ServerMsg::Trip {
-                run,
-                k: k as u64,
-                reason: r.code(),
-                message: r.to_string(),
-            });
+            self.session.run_event(
+                now_us,
+                RunEvent::Tripped {
+                    run,
+                    k: k as u64,
+                    code: r.code(),
+                    message: r.to_string(),
+                },
+            );
         }
         if now_us.saturating_sub(l.last_timing_us) >= TIMING_EVERY_US && l.jitter.samples() > 0 {
             l.last_timing_us = now_us;
@@ -991,15 +1046,6 @@ impl Board {
             return;
         }
         stream::encode(&self.scratch, &mut self.lab_tx);
-    }
-
-    fn send_queue(&mut self) {
-        let running = match &self.holder {
-            Holder::Run(l) => Some(l.info.clone()),
-            _ => None,
-        };
-        let waiting = self.waiting.iter().map(|q| q.info.clone()).collect();
-        self.send(&ServerMsg::Queue { running, waiting });
     }
 }
 

@@ -1,0 +1,491 @@
+//! The session's rules against the real bridge (`hw-bridge serve`, the sim
+//! backend and `serial:` through `emulate-stage`) over WebSocket: the
+//! defects of issue 20 (an e-stop or a stop just after Start, a Load
+//! after a run, big files beside a run, SIGTERM mid-run) and a short slice
+//! of random interleavings of three clients.
+#![allow(clippy::unwrap_used)]
+
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use futures_util::{SinkExt, StreamExt};
+use piezolab_core::protocol::lab::{self, ClientMsg, ErrorCode, Role, ServerMsg};
+use piezolab_core::safety::TripReason;
+use tokio_tungstenite::tungstenite::Message;
+
+mod common;
+
+use common::BIN;
+use common::serve::Bridge;
+
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// A lab-protocol client that keeps every message it received.
+struct Lab {
+    ws: Ws,
+    seq: u32,
+    seen: Vec<ServerMsg>,
+}
+
+impl Lab {
+    async fn hello(b: &Bridge) -> (Self, Role) {
+        let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
+        let (ws, _) = tokio_tungstenite::connect_async(req).await.unwrap();
+        let mut c = Self {
+            ws,
+            seq: 0,
+            seen: Vec::new(),
+        };
+        c.request(ClientMsg::Hello {
+            version: lab::VERSION,
+            name: "rules test".into(),
+        })
+        .await
+        .unwrap();
+        let role = c
+            .seen
+            .iter()
+            .find_map(|m| match m {
+                ServerMsg::Welcome { role, .. } => Some(*role),
+                _ => None,
+            })
+            .unwrap();
+        (c, role)
+    }
+
+    async fn send(&mut self, m: &ClientMsg) -> u32 {
+        self.seq += 1;
+        let mut v = Vec::new();
+        m.encode(self.seq, &mut v);
+        self.ws.send(Message::binary(v)).await.unwrap();
+        self.seq
+    }
+
+    /// The next message within `t`, kept; None on timeout or a closed socket.
+    async fn recv_within(&mut self, t: Duration) -> Option<ServerMsg> {
+        loop {
+            let m = tokio::time::timeout(t, self.ws.next()).await.ok()??.ok()?;
+            if let Message::Binary(b) = m {
+                let m = ServerMsg::decode(&b).unwrap();
+                self.seen.push(m.clone());
+                return Some(m);
+            }
+        }
+    }
+
+    async fn recv(&mut self) -> ServerMsg {
+        self.recv_within(Duration::from_secs(20))
+            .await
+            .expect("a message within 20 s")
+    }
+
+    /// The reply to `seq`: Ok on Ack, Err(code) on Error.
+    async fn reply(&mut self, seq: u32) -> Result<(), ErrorCode> {
+        loop {
+            match self.recv().await {
+                ServerMsg::Ack { seq: s } if s == seq => return Ok(()),
+                ServerMsg::Error { seq: s, code, .. } if s == seq => return Err(code),
+                _ => {}
+            }
+        }
+    }
+
+    async fn request(&mut self, m: ClientMsg) -> Result<(), ErrorCode> {
+        let seq = self.send(&m).await;
+        self.reply(seq).await
+    }
+
+    /// Waits for run `run`'s Summary (heartbeats every 100 ms meanwhile),
+    /// at most 30 s; a pushed Error fails.
+    async fn summary_of(&mut self, run: Option<u32>) -> serde_json::Value {
+        let mut beat = tokio::time::interval(Duration::from_millis(100));
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            assert!(Instant::now() < deadline, "no Summary in 30 s: {:?}", self.seen.last());
+            if let Some(m) = self.seen.iter().find(|m| matches!(m, ServerMsg::Error { seq: 0, .. })) {
+                panic!("the run failed: {m:?}");
+            }
+            if let Some(j) = self.seen.iter().find_map(|m| match m {
+                ServerMsg::Summary { run: r, json } if run.is_none_or(|x| x == *r) => {
+                    Some(serde_json::from_str(json).unwrap())
+                }
+                _ => None,
+            }) {
+                return j;
+            }
+            tokio::select! {
+                _ = beat.tick() => { self.send(&ClientMsg::Heartbeat).await; }
+                _ = self.recv() => {}
+            }
+        }
+    }
+
+    fn trips(&self) -> Vec<(u64, u16)> {
+        self.seen
+            .iter()
+            .filter_map(|m| match m {
+                ServerMsg::Trip { k, reason, .. } => Some((*k, *reason)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn started(&self) -> Vec<u32> {
+        self.seen
+            .iter()
+            .filter_map(|m| match m {
+                ServerMsg::RunStarted { run, .. } => Some(*run),
+                _ => None,
+            })
+            .collect()
+    }
+}
+
+/// A PID run on the simulated stage.
+fn experiment(duration_s: f64, ts: f64) -> String {
+    format!(
+        "[run]\nsample_time_s = {ts}\nduration_s = {duration_s}\nsteady_state_from_s = 0.0\n\n\
+         [reference]\nkind = \"sine\"\namplitude_um = 2.0\nfrequency_hz = 10.0\noffset_um = 5.0\n\n\
+         [controller]\nkind = \"pid\"\nkp = 0.1\nki = 0.05\nkd = 0.0\n"
+    )
+}
+
+/// A running `emulate-stage`: killed and reaped on drop.
+struct Emulator {
+    child: Child,
+    path: PathBuf,
+}
+
+impl Emulator {
+    fn start() -> Self {
+        let mut child = Command::new(BIN)
+            .args(["emulate-stage", "--stay"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        Self {
+            child,
+            path: PathBuf::from(line.trim_end()),
+        }
+    }
+
+    fn backend(&self) -> String {
+        format!("serial:{}", self.path.display())
+    }
+}
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The two backends: sim, and serial through an emulator (kept alive).
+fn backends() -> Vec<(Option<Emulator>, Vec<String>)> {
+    let emu = Emulator::start();
+    let serial = vec!["--backend".to_string(), emu.backend()];
+    vec![(None, vec![]), (Some(emu), serial)]
+}
+
+fn args(a: &[String]) -> Vec<&str> {
+    a.iter().map(String::as_str).collect()
+}
+
+/// Defect 1: an e-stop from an observer sent right after the controller's
+/// Start (while the run is being built) trips that run at once, and the
+/// controller's own Stop right after Start stops it: neither is lost, with
+/// the sim backend and with `serial:` (whose start takes longer).
+#[tokio::test]
+async fn defect1_estop_or_stop_right_after_start_is_never_lost() {
+    for (_emu, extra) in backends() {
+        let b = Bridge::start(&args(&extra));
+        let (mut c, _) = Lab::hello(&b).await;
+        let (mut o, _) = Lab::hello(&b).await;
+        // EStop from the observer, sent as soon as the Start is.
+        c.request(ClientMsg::Load {
+            text: experiment(5.0, 1e-3),
+        })
+        .await
+        .unwrap();
+        let start = c.send(&ClientMsg::Start).await;
+        let estop = o.send(&ClientMsg::EStop).await;
+        c.reply(start).await.unwrap();
+        o.reply(estop).await.unwrap();
+        let s = c.summary_of(None).await;
+        let samples = s["samples"].as_u64().unwrap();
+        assert!(samples < 100, "{extra:?}: the e-stop was lost: {samples} samples");
+        assert!(
+            c.trips().iter().any(|t| t.1 == TripReason::ESTOP),
+            "{extra:?}: no e-stop trip: {:?}",
+            c.trips()
+        );
+        // The controller's Stop, sent as soon as its Start.
+        c.seen.clear();
+        c.request(ClientMsg::Load {
+            text: experiment(5.0, 1e-3),
+        })
+        .await
+        .unwrap();
+        let start = c.send(&ClientMsg::Start).await;
+        let stop = c.send(&ClientMsg::Stop).await;
+        c.reply(start).await.unwrap();
+        c.reply(stop).await.unwrap();
+        let s = c.summary_of(None).await;
+        let samples = s["samples"].as_u64().unwrap();
+        assert!(samples < 100, "{extra:?}: the stop was lost: {samples} samples");
+    }
+}
+
+/// Defect 2: after a run that ended without a trip, an observer's Load
+/// does not start a run; it waits for the controller's Start.
+#[tokio::test]
+async fn defect2_an_observers_load_after_a_run_waits_for_start() {
+    let b = Bridge::start(&[]);
+    let (mut c, _) = Lab::hello(&b).await;
+    let (mut o, _) = Lab::hello(&b).await;
+    c.request(ClientMsg::Load {
+        text: experiment(0.05, 5e-4),
+    })
+    .await
+    .unwrap();
+    c.request(ClientMsg::Start).await.unwrap();
+    let s = c.summary_of(None).await;
+    assert!(s["trips"].as_array().is_none_or(|t| t.is_empty()), "{s}");
+    o.request(ClientMsg::Load {
+        text: experiment(0.05, 5e-4),
+    })
+    .await
+    .unwrap();
+    let until = Instant::now() + Duration::from_millis(800);
+    while let Some(_m) = o
+        .recv_within(until.saturating_duration_since(Instant::now()))
+        .await
+    {}
+    assert_eq!(o.started().len(), 1, "the observer's Load ran with no Start");
+    c.request(ClientMsg::Start).await.unwrap();
+    loop {
+        if matches!(o.recv().await, ServerMsg::Summary { .. }) && o.started().len() == 2 {
+            break;
+        }
+    }
+}
+
+/// A big experiment file refused at its end (an unknown key after a long
+/// inline reference): megabytes to read.
+fn big_refused_file(values: usize) -> String {
+    let mut s = String::from(
+        r#"{"run": {"sample_time_s": 0.0005, "duration_s": 1.0}, "controller": {"kind": "pid"},
+"reference": {"kind": "samples", "values_um": ["#,
+    );
+    for i in 0..values {
+        if i > 0 {
+            s.push(',');
+        }
+        s.push_str("1.2345");
+    }
+    s.push_str(r#"]}, "not_a_key": 1}"#);
+    s
+}
+
+/// Defect 3: two observers sending large files (refused at their end)
+/// while the controller's run drives the stage never trip it: files are
+/// read off the session's lock, one at a time, and the controller's
+/// heartbeats reach the watchdog meanwhile.
+#[tokio::test]
+async fn defect3_big_files_from_observers_never_trip_the_controllers_run() {
+    let b = Bridge::start(&["--watchdog-ms", "300"]);
+    let (mut c, _) = Lab::hello(&b).await;
+    let file = big_refused_file(800_000);
+    assert!(file.len() > 5_000_000);
+    let mut observers = Vec::new();
+    for _ in 0..2 {
+        observers.push(Lab::hello(&b).await.0);
+    }
+    c.request(ClientMsg::Load {
+        text: experiment(4.0, 5e-4),
+    })
+    .await
+    .unwrap();
+    c.request(ClientMsg::Start).await.unwrap();
+    loop {
+        if matches!(c.recv().await, ServerMsg::RunStarted { .. }) {
+            break;
+        }
+    }
+    let senders: Vec<_> = observers
+        .into_iter()
+        .map(|mut o| {
+            let f = file.clone();
+            tokio::spawn(async move {
+                let mut refused = 0;
+                for _ in 0..2 {
+                    let r = o.request(ClientMsg::Load { text: f.clone() }).await;
+                    assert_eq!(r, Err(ErrorCode::Refused));
+                    refused += 1;
+                }
+                refused
+            })
+        })
+        .collect();
+    let s = c.summary_of(None).await;
+    assert!(
+        s["trips"].as_array().is_none_or(|t| t.is_empty()),
+        "the controller's run tripped: {}",
+        s["trips"]
+    );
+    assert_eq!(s["samples"].as_u64(), Some(8000));
+    for t in senders {
+        assert_eq!(t.await.unwrap(), 2);
+    }
+}
+
+/// Defect 10: SIGTERM to `serve` mid-run: the run is stopped and parked,
+/// and every client that saw it start gets its Summary before the
+/// connection closes.
+#[tokio::test]
+async fn defect10_sigterm_mid_run_sends_every_client_the_summary() {
+    let mut b = Bridge::start(&[]);
+    let (mut c, _) = Lab::hello(&b).await;
+    let (mut o, _) = Lab::hello(&b).await;
+    c.request(ClientMsg::Load {
+        text: experiment(60.0, 5e-4),
+    })
+    .await
+    .unwrap();
+    c.request(ClientMsg::Start).await.unwrap();
+    for l in [&mut c, &mut o] {
+        loop {
+            if matches!(l.recv().await, ServerMsg::Telemetry { .. }) {
+                break;
+            }
+        }
+    }
+    let ok = Command::new("kill")
+        .args(["-TERM", &b.child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    for (who, l) in [("controller", &mut c), ("observer", &mut o)] {
+        let mut summary = None;
+        while let Some(m) = l.recv_within(Duration::from_secs(10)).await {
+            if let ServerMsg::Summary { json, .. } = m {
+                summary = Some(json);
+            }
+        }
+        let s: serde_json::Value = serde_json::from_str(&summary.unwrap_or_else(|| {
+            panic!("the {who} got no Summary before the socket closed")
+        }))
+        .unwrap();
+        assert!(s["samples"].as_u64().unwrap() < 120_000, "{s}");
+    }
+    let status = b.child.wait().unwrap();
+    assert_eq!(status.code(), Some(0));
+}
+
+/// A tiny xorshift: the interleavings are random but replayable by seed.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+}
+
+/// A short slice of the property test against the real bridge: three
+/// clients send random requests (each waits for its reply), with the sim
+/// backend and with `serial:`; every request gets exactly one reply, at
+/// most one client holds control, and every run a client saw start ends
+/// (Summary) for it once everything is stopped.
+#[tokio::test]
+async fn random_interleavings_over_websocket() {
+    for (_emu, extra) in backends() {
+        let b = Bridge::start(&args(&extra));
+        let mut clients = Vec::new();
+        for _ in 0..3 {
+            clients.push(Lab::hello(&b).await.0);
+        }
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        let mut roles: Vec<Role> = Vec::new();
+        let mut requests = 0;
+        let deadline = Instant::now() + Duration::from_secs(3);
+        while Instant::now() < deadline {
+            let i = (rng.next() % 3) as usize;
+            let msg = match rng.next() % 10 {
+                0 | 1 => ClientMsg::Load {
+                    text: experiment(0.05, 1e-3),
+                },
+                2 | 3 => ClientMsg::Start,
+                4 => ClientMsg::Stop,
+                5 => ClientMsg::EStop,
+                6 => ClientMsg::TakeControl,
+                7 => ClientMsg::Release,
+                8 => ClientMsg::Cancel {
+                    run: (rng.next() % 8) as u32,
+                },
+                _ => ClientMsg::Heartbeat,
+            };
+            let c = &mut clients[i];
+            let seq = c.send(&msg).await;
+            // Exactly one reply: the first; a second would show below.
+            c.reply(seq).await.ok();
+            requests += 1;
+            roles.clear();
+            for c in &clients {
+                let last = c.seen.iter().rev().find_map(|m| match m {
+                    ServerMsg::Welcome { role, .. } | ServerMsg::Role { role } => Some(*role),
+                    _ => None,
+                });
+                roles.extend(last);
+            }
+            let n = roles.iter().filter(|r| **r == Role::Controller).count();
+            assert!(n <= 1, "{extra:?}: {n} controllers after {requests} requests");
+        }
+        // Stop everything, let every run end, and count.
+        for c in clients.iter_mut() {
+            let _ = c.request(ClientMsg::EStop).await;
+        }
+        for c in clients.iter_mut() {
+            while c.recv_within(Duration::from_millis(600)).await.is_some() {}
+        }
+        for (n, c) in clients.iter().enumerate() {
+            let mut replies: std::collections::BTreeMap<u32, usize> = Default::default();
+            for m in &c.seen {
+                if let ServerMsg::Ack { seq } | ServerMsg::Error { seq, .. } = m
+                    && *seq != 0
+                {
+                    *replies.entry(*seq).or_default() += 1;
+                }
+            }
+            assert!(
+                replies.values().all(|&k| k == 1),
+                "{extra:?}: client {n}: a request answered twice"
+            );
+            assert_eq!(replies.len() as u32, c.seq, "{extra:?}: client {n}: a reply missing");
+            for run in c.started() {
+                assert!(
+                    c.seen
+                        .iter()
+                        .any(|m| matches!(m, ServerMsg::Summary { run: r, .. } if *r == run)),
+                    "{extra:?}: client {n} saw run {run} start and never end"
+                );
+            }
+        }
+        println!(
+            "websocket interleavings {extra:?}: {requests} random requests from 3 clients, {} runs",
+            clients.iter().map(|c| c.started().len()).max().unwrap_or(0)
+        );
+    }
+}
