@@ -353,7 +353,8 @@ async fn defect3_big_files_from_observers_never_trip_the_controllers_run() {
 /// connection closes.
 #[tokio::test]
 async fn defect10_sigterm_mid_run_sends_every_client_the_summary() {
-    let mut b = Bridge::start(&[]);
+    let dir = common::tmpdir("rules-term");
+    let mut b = Bridge::start(&["--record-dir", dir.to_str().unwrap()]);
     let (mut c, _) = Lab::hello(&b).await;
     let (mut o, _) = Lab::hello(&b).await;
     c.request(ClientMsg::Load {

@@ -843,6 +843,15 @@ impl Board {
     fn handle(&mut self, seq: u32, msg: ClientMsg, now_us: u64) {
         if self.session.joined(self.client) {
             match msg {
+                // A new page on the same link (a reload): the old one is
+                // gone, as if the link had closed (its run stops, its
+                // queue empties), and the new one starts a session.
+                ClientMsg::Hello { .. } => {
+                    self.session.disconnect(now_us, self.client);
+                    self.drive();
+                    self.client = self.client.wrapping_add(1).max(1);
+                    self.session.connect(now_us, self.client);
+                }
                 ClientMsg::Tune { .. } => {
                     self.send(&error(
                         seq,

@@ -248,9 +248,12 @@ fn a_silent_host_trips_the_watchdog_and_the_stage_parks() {
         })
         .unwrap();
     assert_eq!(trip.1, TripReason::WATCHDOG);
+    // Silent for the limit trips (core's one Watchdog, `>=`): at the
+    // first sample at or past it, within one sample either side of the
+    // clock's phase against the run's start.
     let at_ms = trip.0 as f64 * 0.5;
     assert!(
-        (f64::from(WATCHDOG_MS)..=f64::from(WATCHDOG_MS) + 1.0).contains(&at_ms),
+        (f64::from(WATCHDOG_MS) - 0.5..=f64::from(WATCHDOG_MS) + 1.0).contains(&at_ms),
         "tripped at {at_ms} ms"
     );
     let j = h.summary().unwrap();
