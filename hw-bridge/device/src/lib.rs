@@ -56,6 +56,7 @@ use piezolab_core::protocol::device::{
     Caps, Config, DeviceMsg, FaultCode, FrameDecoder, HostMsg, NakCode, SeqCounter, SeqTracker,
     Stats, VERSION, encode_frame_to_slice,
 };
+use piezolab_core::session::Watchdog;
 use piezolab_core::stage::Stage;
 
 /// Bytes of encoded frames the transmit buffer holds: 34 `Sample`s of
@@ -637,10 +638,11 @@ impl<S: Stage> Device<S> {
         let Some(cfg) = self.limits else {
             return;
         };
+        // Core's one watchdog comparison (watchdog_ms 0: off).
+        let limit_us = u64::from(cfg.watchdog_ms) * 1000;
         if self.configured
-            && cfg.watchdog_ms > 0
             && (self.driven || self.streaming)
-            && now_us.saturating_sub(self.last_rx_us) >= u64::from(cfg.watchdog_ms) * 1000
+            && Watchdog::expired_since(limit_us, self.last_rx_us, now_us)
         {
             self.trip(FaultCode::Watchdog);
         }
