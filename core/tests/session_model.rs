@@ -68,9 +68,10 @@ impl Model for SessionModel {
             };
         }
         let mut p: Vec<Property<Self>> = holds!(0, 1, 2, 3, 4, 5, 6, 7, 8, 9);
-        p.push(Property::always("no other invariant broke", |_, s: &World| {
-            s.broken.iter().all(|b| INVARIANTS.contains(b))
-        }));
+        p.push(Property::always(
+            "no other invariant broke",
+            |_, s: &World| s.broken.iter().all(|b| INVARIANTS.contains(b)),
+        ));
         p
     }
 }

@@ -26,7 +26,11 @@ fn play(choices: &[u16]) -> World {
         w.actions(&mut acts);
         let a = acts[c as usize % acts.len()].clone();
         w.step(&a);
-        assert!(w.broken.is_empty(), "broken {:?} after {a:?}: {w:?}", w.broken);
+        assert!(
+            w.broken.is_empty(),
+            "broken {:?} after {a:?}: {w:?}",
+            w.broken
+        );
     }
     w
 }
@@ -94,7 +98,14 @@ fn hello(s: &mut Session<u32>, c: u32) {
 
 /// Loads a file for client `c` and answers its parse: the queued run's id.
 fn load(s: &mut Session<u32>, c: u32, seq: u32) -> u32 {
-    s.request(0, c, seq, ClientMsg::Load { text: "x".repeat(4) });
+    s.request(
+        0,
+        c,
+        seq,
+        ClientMsg::Load {
+            text: "x".repeat(4),
+        },
+    );
     let ticket = drain(s)
         .into_iter()
         .find_map(|o| match o {
@@ -162,11 +173,29 @@ fn defect2_a_load_after_a_finished_run_waits_for_start() {
     let run = load(&mut s, 1, 1);
     s.request(0, 1, 2, ClientMsg::Start);
     drain(&mut s);
-    s.run_event(0, RunEvent::Started { run, columns: Some(vec![]) });
-    s.run_event(0, RunEvent::Ended { run, msg: ServerMsg::Summary { run, json: "{}".into() } });
+    s.run_event(
+        0,
+        RunEvent::Started {
+            run,
+            columns: Some(vec![]),
+        },
+    );
+    s.run_event(
+        0,
+        RunEvent::Ended {
+            run,
+            msg: ServerMsg::Summary {
+                run,
+                json: "{}".into(),
+            },
+        },
+    );
     drain(&mut s);
     let theirs = load(&mut s, 2, 3);
-    assert!(starts(&drain(&mut s)).is_empty(), "an observer's Load moved the stage");
+    assert!(
+        starts(&drain(&mut s)).is_empty(),
+        "an observer's Load moved the stage"
+    );
     s.request(0, 1, 4, ClientMsg::Start);
     assert_eq!(starts(&drain(&mut s)), [theirs]);
 }
@@ -199,17 +228,44 @@ fn defect10_shutdown_stops_the_run_and_every_client_gets_its_summary() {
     hello(&mut s, 2);
     let run = load(&mut s, 1, 1);
     s.request(0, 1, 2, ClientMsg::Start);
-    s.run_event(0, RunEvent::Started { run, columns: Some(vec![]) });
+    s.run_event(
+        0,
+        RunEvent::Started {
+            run,
+            columns: Some(vec![]),
+        },
+    );
     drain(&mut s);
     s.shutdown(0);
     assert!(drain(&mut s).contains(&Output::Run(RunCmd::Stop { run })));
-    s.run_event(0, RunEvent::Ended { run, msg: ServerMsg::Summary { run, json: "{}".into() } });
+    s.run_event(
+        0,
+        RunEvent::Ended {
+            run,
+            msg: ServerMsg::Summary {
+                run,
+                json: "{}".into(),
+            },
+        },
+    );
     let out = drain(&mut s);
-    assert!(out.contains(&Output::Broadcast(ServerMsg::Summary { run, json: "{}".into() })));
+    assert!(out.contains(&Output::Broadcast(ServerMsg::Summary {
+        run,
+        json: "{}".into()
+    })));
     assert!(s.idle());
     // No new job after it.
     s.request(0, 2, 9, ClientMsg::Load { text: "x".into() });
-    assert!(matches!(&drain(&mut s)[..], [Output::Send { msg: ServerMsg::Error { code: ErrorCode::Busy, .. }, .. }]));
+    assert!(matches!(
+        &drain(&mut s)[..],
+        [Output::Send {
+            msg: ServerMsg::Error {
+                code: ErrorCode::Busy,
+                ..
+            },
+            ..
+        }]
+    ));
 }
 
 /// A silent controller trips at the first tick at or past its watchdog.
@@ -219,7 +275,13 @@ fn a_silent_controller_trips_at_its_limit() {
     hello(&mut s, 1);
     let run = load(&mut s, 1, 1);
     s.request(0, 1, 2, ClientMsg::Start);
-    s.run_event(10, RunEvent::Started { run, columns: Some(vec![]) });
+    s.run_event(
+        10,
+        RunEvent::Started {
+            run,
+            columns: Some(vec![]),
+        },
+    );
     drain(&mut s);
     s.tick(10 + session_harness::WATCHDOG_US - 1);
     assert!(drain(&mut s).is_empty());

@@ -104,8 +104,16 @@ impl Lab {
         let mut beat = tokio::time::interval(Duration::from_millis(100));
         let deadline = Instant::now() + Duration::from_secs(30);
         loop {
-            assert!(Instant::now() < deadline, "no Summary in 30 s: {:?}", self.seen.last());
-            if let Some(m) = self.seen.iter().find(|m| matches!(m, ServerMsg::Error { seq: 0, .. })) {
+            assert!(
+                Instant::now() < deadline,
+                "no Summary in 30 s: {:?}",
+                self.seen.last()
+            );
+            if let Some(m) = self
+                .seen
+                .iter()
+                .find(|m| matches!(m, ServerMsg::Error { seq: 0, .. }))
+            {
                 panic!("the run failed: {m:?}");
             }
             if let Some(j) = self.seen.iter().find_map(|m| match m {
@@ -222,7 +230,10 @@ async fn defect1_estop_or_stop_right_after_start_is_never_lost() {
         o.reply(estop).await.unwrap();
         let s = c.summary_of(None).await;
         let samples = s["samples"].as_u64().unwrap();
-        assert!(samples < 100, "{extra:?}: the e-stop was lost: {samples} samples");
+        assert!(
+            samples < 100,
+            "{extra:?}: the e-stop was lost: {samples} samples"
+        );
         assert!(
             c.trips().iter().any(|t| t.1 == TripReason::ESTOP),
             "{extra:?}: no e-stop trip: {:?}",
@@ -241,7 +252,10 @@ async fn defect1_estop_or_stop_right_after_start_is_never_lost() {
         c.reply(stop).await.unwrap();
         let s = c.summary_of(None).await;
         let samples = s["samples"].as_u64().unwrap();
-        assert!(samples < 100, "{extra:?}: the stop was lost: {samples} samples");
+        assert!(
+            samples < 100,
+            "{extra:?}: the stop was lost: {samples} samples"
+        );
     }
 }
 
@@ -270,7 +284,11 @@ async fn defect2_an_observers_load_after_a_run_waits_for_start() {
         .recv_within(until.saturating_duration_since(Instant::now()))
         .await
     {}
-    assert_eq!(o.started().len(), 1, "the observer's Load ran with no Start");
+    assert_eq!(
+        o.started().len(),
+        1,
+        "the observer's Load ran with no Start"
+    );
     c.request(ClientMsg::Start).await.unwrap();
     loop {
         if matches!(o.recv().await, ServerMsg::Summary { .. }) && o.started().len() == 2 {
@@ -383,9 +401,9 @@ async fn defect10_sigterm_mid_run_sends_every_client_the_summary() {
                 summary = Some(json);
             }
         }
-        let s: serde_json::Value = serde_json::from_str(&summary.unwrap_or_else(|| {
-            panic!("the {who} got no Summary before the socket closed")
-        }))
+        let s: serde_json::Value = serde_json::from_str(
+            &summary.unwrap_or_else(|| panic!("the {who} got no Summary before the socket closed")),
+        )
         .unwrap();
         assert!(s["samples"].as_u64().unwrap() < 120_000, "{s}");
     }
@@ -452,7 +470,10 @@ async fn random_interleavings_over_websocket() {
                 roles.extend(last);
             }
             let n = roles.iter().filter(|r| **r == Role::Controller).count();
-            assert!(n <= 1, "{extra:?}: {n} controllers after {requests} requests");
+            assert!(
+                n <= 1,
+                "{extra:?}: {n} controllers after {requests} requests"
+            );
         }
         // Stop everything, let every run end, and count.
         for c in clients.iter_mut() {
@@ -474,7 +495,11 @@ async fn random_interleavings_over_websocket() {
                 replies.values().all(|&k| k == 1),
                 "{extra:?}: client {n}: a request answered twice"
             );
-            assert_eq!(replies.len() as u32, c.seq, "{extra:?}: client {n}: a reply missing");
+            assert_eq!(
+                replies.len() as u32,
+                c.seq,
+                "{extra:?}: client {n}: a reply missing"
+            );
             for run in c.started() {
                 assert!(
                     c.seen

@@ -301,7 +301,14 @@ pub struct Session<P> {
 impl<P: core::hash::Hash> core::hash::Hash for Session<P> {
     fn hash<H: core::hash::Hasher>(&self, h: &mut H) {
         fn info<H: core::hash::Hasher>(i: &RunInfo, h: &mut H) {
-            (i.run, i.owner, &i.controller_kind, i.samples, i.ts_s.to_bits()).hash(h);
+            (
+                i.run,
+                i.owner,
+                &i.controller_kind,
+                i.samples,
+                i.ts_s.to_bits(),
+            )
+                .hash(h);
         }
         self.clients.hash(h);
         self.order.hash(h);

@@ -191,7 +191,13 @@ impl Hash for World {
         self.s.hash(h);
         (self.now, self.connected, self.gone, self.next_seq).hash(h);
         (&self.outstanding, &self.parsing, &self.params, &self.runs).hash(h);
-        (&self.believes, &self.authorized, self.estop_latch, self.heard).hash(h);
+        (
+            &self.believes,
+            &self.authorized,
+            self.estop_latch,
+            self.heard,
+        )
+            .hash(h);
         (&self.saw_start, &self.saw_end, self.shut, &self.broken).hash(h);
     }
 }
@@ -523,23 +529,21 @@ impl World {
 
     fn output(&mut self, o: Output<u32>) {
         match o {
-            Output::Send { to, msg } => {
-                match &msg {
-                    ServerMsg::Ack { seq } | ServerMsg::Error { seq, .. } if *seq != 0 => {
-                        let ok = self.outstanding.remove(seq) == Some(to);
-                        self.check(ok, "every request gets exactly one reply");
-                    }
-                    ServerMsg::Welcome { role, .. } | ServerMsg::Role { role } => {
-                        if *role == Role::Controller {
-                            self.believes.insert(to);
-                            self.heard = self.now;
-                        } else {
-                            self.believes.remove(&to);
-                        }
-                    }
-                    _ => {}
+            Output::Send { to, msg } => match &msg {
+                ServerMsg::Ack { seq } | ServerMsg::Error { seq, .. } if *seq != 0 => {
+                    let ok = self.outstanding.remove(seq) == Some(to);
+                    self.check(ok, "every request gets exactly one reply");
                 }
-            }
+                ServerMsg::Welcome { role, .. } | ServerMsg::Role { role } => {
+                    if *role == Role::Controller {
+                        self.believes.insert(to);
+                        self.heard = self.now;
+                    } else {
+                        self.believes.remove(&to);
+                    }
+                }
+                _ => {}
+            },
             Output::Broadcast(msg) => {
                 let to = self.joined();
                 match msg {
@@ -579,7 +583,9 @@ impl World {
                 );
                 self.runs.insert(info.run, Exec::default());
             }
-            Output::Run(RunCmd::Stop { run } | RunCmd::EStop { run } | RunCmd::Watchdog { run }) => {
+            Output::Run(
+                RunCmd::Stop { run } | RunCmd::EStop { run } | RunCmd::Watchdog { run },
+            ) => {
                 if let Some(e) = self.runs.get_mut(&run) {
                     e.halted = true;
                 }
@@ -618,7 +624,10 @@ impl World {
         let heard = self.heard;
         let now = self.now;
         let silent = self.runs.values().any(|e| {
-            e.started && !e.halted && !e.ended && now.saturating_sub(heard.max(e.started_at)) >= WATCHDOG_US
+            e.started
+                && !e.halted
+                && !e.ended
+                && now.saturating_sub(heard.max(e.started_at)) >= WATCHDOG_US
         });
         self.check(!silent, "a silent controller always trips within its limit");
         // Every client that saw a run start and is still here saw it end.
@@ -631,7 +640,10 @@ impl World {
         for c in self.joined() {
             let start = self.saw_start.get(&c).cloned().unwrap_or_default();
             let end = self.saw_end.get(&c).cloned().unwrap_or_default();
-            let ok = start.iter().filter(|r| ended.contains(r)).all(|r| end.contains(r));
+            let ok = start
+                .iter()
+                .filter(|r| ended.contains(r))
+                .all(|r| end.contains(r));
             self.check(ok, "every client that saw a run start sees how it ended");
         }
     }

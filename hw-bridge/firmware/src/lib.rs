@@ -68,7 +68,9 @@ use piezolab_core::error::ConfigError;
 use piezolab_core::experiment::{Experiment, ExperimentFile};
 use piezolab_core::params::Value;
 use piezolab_core::protocol::device::{Caps, HostMsg};
-use piezolab_core::protocol::lab::{self, ClientMsg, ErrorCode, RunInfo, ServerMsg, StageFacts, error};
+use piezolab_core::protocol::lab::{
+    self, ClientMsg, ErrorCode, RunInfo, ServerMsg, StageFacts, error,
+};
 use piezolab_core::protocol::stream::{self, StreamDecoder};
 use piezolab_core::runner::{Applied, ClosedLoop, Loop, ParamChange, State, prepare_param};
 use piezolab_core::safety::TripReason;
@@ -962,8 +964,10 @@ impl Board {
                 "",
                 &format!("run {run} was stopped before its first sample"),
             );
-            self.session
-                .run_event(self.last_tick_us.unwrap_or(0), RunEvent::Failed { run, msg: m });
+            self.session.run_event(
+                self.last_tick_us.unwrap_or(0),
+                RunEvent::Failed { run, msg: m },
+            );
         }
     }
 

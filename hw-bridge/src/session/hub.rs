@@ -688,7 +688,12 @@ impl Hub {
         .await;
         let failed = |m: String| {
             log(format_args!("tuning {run} failed: {m}"));
-            lab::error(0, ErrorCode::Internal, "", &format!("tuning {run} failed: {m}"))
+            lab::error(
+                0,
+                ErrorCode::Internal,
+                "",
+                &format!("tuning {run} failed: {m}"),
+            )
         };
         match job {
             Ok(Ok(json)) => {
