@@ -36,7 +36,7 @@ fn play(choices: &[u16]) -> World {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 2000, failure_persistence: None, ..ProptestConfig::default() })]
 
     /// Random interleavings of up to 200 steps keep every invariant.
     #[test]
@@ -47,10 +47,11 @@ proptest! {
     }
 }
 
-/// Runs after the property (alphabetical order in one thread is not
-/// promised: it prints whatever ran by then, and a total of its own).
+/// A replayable sweep of 2,000 random interleavings (a fixed xorshift
+/// seed), with the counts printed (`-- --nocapture`); the proptest's own
+/// cases that ran by then are counted too.
 #[test]
-fn zz_report_counts() {
+fn a_replayable_sweep_of_random_interleavings() {
     let mut seqs = 0;
     let mut steps = 0;
     let mut rng = 0x2545_f491_4f6c_dd1du64;

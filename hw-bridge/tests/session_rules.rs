@@ -366,6 +366,59 @@ async fn defect3_big_files_from_observers_never_trip_the_controllers_run() {
     }
 }
 
+/// Defect 4: the queue's memory is bounded in bytes per client: a client
+/// that sends file after file without waiting (each held while it waits to
+/// be read) is refused `Busy`, naming the bound, past 64 MiB; every request
+/// still gets its one reply, and the connection stays up.
+#[tokio::test]
+async fn defect4_a_client_past_its_memory_bound_is_refused_busy() {
+    let b = Bridge::start(&[]);
+    let (mut c, _) = Lab::hello(&b).await;
+    let file = big_refused_file(1_150_000);
+    assert!(file.len() > 8_000_000 && file.len() < lab::MAX_TEXT);
+    let mut seqs = Vec::new();
+    for _ in 0..10 {
+        seqs.push(c.send(&ClientMsg::Load { text: file.clone() }).await);
+    }
+    // Replies in any order: a refusal past the bound comes at once, a
+    // file's after it is read.
+    let reply_of = |c: &Lab, seq: u32| {
+        c.seen.iter().find_map(|m| match m {
+            ServerMsg::Ack { seq: s } if *s == seq => Some(Ok(())),
+            ServerMsg::Error { seq: s, code, .. } if *s == seq => Some(Err(*code)),
+            _ => None,
+        })
+    };
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while seqs.iter().any(|&s| reply_of(&c, s).is_none()) {
+        assert!(Instant::now() < deadline, "replies missing: {}", b.stderr());
+        c.recv().await;
+    }
+    let mut busy = 0;
+    for &seq in &seqs {
+        match reply_of(&c, seq).unwrap() {
+            Err(ErrorCode::Busy) => busy += 1,
+            Err(ErrorCode::Refused) => {}
+            other => panic!("request {seq}: {other:?}"),
+        }
+    }
+    assert!(busy > 0, "ten 8 MB files in flight and none refused busy");
+    let msg = c
+        .seen
+        .iter()
+        .find_map(|m| match m {
+            ServerMsg::Error {
+                code: ErrorCode::Busy,
+                message,
+                ..
+            } => Some(message.clone()),
+            _ => None,
+        })
+        .unwrap();
+    assert!(msg.contains("MiB"), "{msg}");
+    c.request(ClientMsg::Heartbeat).await.unwrap();
+}
+
 /// Defect 10: SIGTERM to `serve` mid-run: the run is stopped and parked,
 /// and every client that saw it start gets its Summary before the
 /// connection closes.
