@@ -375,7 +375,7 @@ pub fn poles(a: &[f64]) -> Vec<Pole> {
     let mut monic = Vec::with_capacity(a.len() + 1);
     monic.push(1.0);
     monic.extend_from_slice(a);
-    crate::analysis::roots(&monic)
+    crate::poly::roots(&monic)
         .into_iter()
         .map(|z| Pole {
             re: z.re,

@@ -49,16 +49,25 @@
 //! on a microcontroller. The core never reads a clock: the caller passes the
 //! sample time and paces real time.
 //!
-//! - [`experiment`]: the experiment file (the public contract), validated.
-//! - [`stage`]: the [`stage::Stage`] trait and the simulated stage.
-//! - [`control`]: the [`control::Controller`] trait and every law of the thesis.
-//! - [`reference`], [`metrics`], [`runner`]: the closed loop and its figures;
-//!   [`safety`]: the output clamp, slew limit, trips and park ramp.
-//! - [`ident`]: least-squares ARX identification; [`tune`]: PSO; [`analysis`]:
-//!   closed-loop analysis of the linear laws; [`csv`]: the one CSV reader of
-//!   every front end (identification data, reference files).
-//! - [`protocol`]: the bridge's messages (lab ⇄ bridge, bridge ⇄ device),
-//!   their byte layouts and their codec.
+//! ## The map: floors
+//!
+//! Each module stands on a floor and imports only from the floors below its
+//! own, never from its own floor or above (`tests/tests/floors.rs` reads
+//! every `crate::` path outside `#[cfg(test)]` and holds this table). Read
+//! it bottom up: each floor is what the one above it is built from.
+//!
+//! | floor | modules | what they hold |
+//! |---|---|---|
+//! | 9 | `session` | the lab's sans-IO session: a run, its safety and its messages, with no socket |
+//! | 8 | `protocol`, `tune`, `analysis` | users of runs: the bridge's messages and codec; PSO tuning; closed-loop analysis of the laws on the nominal model |
+//! | 7 | `runner`, `ident` | the closed loop of an experiment and its trace; least-squares ARX identification |
+//! | 6 | `experiment` | the experiment file (the public contract), validated once |
+//! | 5 | `control`, `safety` | every law of the thesis, its parameters and its linear form; the output clamp, slew limit, trips and park ramp |
+//! | 4 | `stage` | the [`stage::Stage`] trait, the simulated stage (hysteresis, creep, noise, the converters' scale and rounding) |
+//! | 3 | `model`, `reference`, `metrics`, `csv` | the ARX model `A(q) y = B(q) u`; the reference signals; the figures of a trace; the one CSV reader |
+//! | 2 | `params` | the parameter reader: values, specs and ranges, with no table's schema (each schema sits beside its type) |
+//! | 1 | `poly`, `rng` | pure math: polynomials in q and their roots; the deterministic random numbers |
+//! | 0 | `error` | the errors and warnings every floor returns |
 #![no_std]
 #![deny(clippy::unwrap_used)]
 
@@ -75,6 +84,7 @@ pub mod ident;
 pub mod metrics;
 pub mod model;
 pub mod params;
+pub mod poly;
 pub mod protocol;
 pub mod reference;
 pub mod rng;

@@ -137,7 +137,7 @@ fn human(r: &AnalyzeReport) -> String {
         "{} on the nominal model {} (a = {:?}, b = {:?})\n",
         rep.controller, rep.model_source, rep.model.a, rep.model.b
     );
-    let fmt_poles = |p: &[analysis::Complex]| {
+    let fmt_poles = |p: &[piezolab_core::poly::Complex]| {
         p.iter()
             .map(|z| {
                 if z.im == 0.0 {

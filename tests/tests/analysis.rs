@@ -5,8 +5,9 @@
 //! disturbance response is the simulated one, and the predicted error
 //! dynamics (3.19), (3.46), (4.49) are the simulated errors'.
 
-use piezolab_core::analysis::{self, ClosedLoop, Complex, Options, Report, filter, from_roots};
+use piezolab_core::analysis::{self, ClosedLoop, Options, Report, filter};
 use piezolab_core::params::{Params, Value};
+use piezolab_core::poly::{Complex, from_roots};
 use piezolab_core::reference::ReferenceConfig;
 use piezolab_core::runner::{self, Trace};
 use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, Preset};

@@ -29,12 +29,15 @@
 //! - nonlinear (`ppf-dsmc`).
 //!
 //! For `dsmc` and `ppf-dsmc` the switching term makes the law nonlinear; the
-//! report gives the numbers of Theorems 3.1 and 3.3 instead ([`theorems`]):
+//! report gives the numbers of Theorems 3.1 and 3.3 instead
+//! ([`crate::control::theorems`]):
 //! the quasi-sliding band and the error bound (3.11)–(3.12), the K_sw window
 //! (3.71)–(3.73), the initial-zone check, the offset (3.55).
 //!
 //! Inside, one file per concern: `linear` (the shapes and their R, S, T),
-//! `response` (the closed loop's poles and responses), [`theorems`], [`poly`].
+//! `rst` (each shape's R, S and T), `response` (the closed loop's poles and
+//! responses); the
+//! polynomial arithmetic is [`crate::poly`].
 
 use alloc::format;
 use alloc::string::{String, ToString};
@@ -42,25 +45,23 @@ use alloc::vec::Vec;
 
 use serde::Serialize;
 
-use crate::control;
+use crate::control::linear::{Form, LinearContext, RunEnd};
+use crate::control::theorems::{DsmcBounds, PpfBounds};
+use crate::control::{self};
 use crate::error::ConfigError;
 use crate::experiment::Experiment;
 use crate::model::ArxModel;
 use crate::params::ParamReader;
+use crate::poly::{Complex, Poly};
 use crate::stage::Preset;
 
-mod linear;
-pub mod poly;
 mod response;
-pub mod theorems;
+mod rst;
 
-pub use linear::{Form, Linear, LinearContext, nonlinear};
-pub use poly::{Complex, Poly, from_roots, roots};
 pub use response::{Bode, ClosedLoop, ErrorDynamics, Frequency, filter};
-pub use theorems::{DsmcBounds, PpfBounds, dsmc_bounds, ppf_bounds};
 
-use linear::{inversion_rst, nmss_rst};
 use response::error_of_loop;
+use rst::{inversion_rst, nmss_rst};
 
 /// What the analysis is asked for besides the experiment.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -180,6 +181,21 @@ fn nominal_model(exp: &Experiment, uses_model: bool) -> Result<(ArxModel, String
     Ok((ArxModel::thesis(), "(2.2)".to_string()))
 }
 
+/// A run of the experiment on its own stage, and the last finite value of
+/// each of its signals.
+fn run_end(exp: &Experiment) -> Result<RunEnd, ConfigError> {
+    let out = crate::runner::run(exp)?;
+    let last = (out.trace.signal_names.iter())
+        .zip(&out.trace.signals)
+        .filter_map(|(name, xs)| Some((name.clone(), *xs.iter().rev().find(|x| x.is_finite())?)))
+        .collect();
+    Ok(RunEnd {
+        samples: out.summary.samples,
+        stage: out.summary.stage.clone(),
+        last,
+    })
+}
+
 /// The longest fractional memory N (`controller.memory` of `fopid` and
 /// `dfismc`) an analysis takes: the closed loop's characteristic polynomial
 /// then has degree ≈ N + n, whose roots take about a second at N = 1000.
@@ -219,10 +235,14 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
     let (model, model_source) = nominal_model(exp, uses_model)?;
     let ts = exp.ts();
     let mut reader = ParamReader::new(&exp.file().controller, "controller", &["kind"]);
+    let end_of_run = || run_end(exp);
     let cx = LinearContext {
-        exp,
-        options: o,
+        kind: &kind,
+        ts,
+        y_d0: exp.file().reference.value(0, ts),
+        epsilon_um: o.epsilon_um,
         model: &model,
+        end_of_run: o.adapted.then_some(&end_of_run as &dyn Fn() -> _),
     };
     let lin = (info.linear)(&mut reader, &cx)?;
     let inversion = matches!(lin.form, Form::Inversion { .. });
@@ -370,7 +390,7 @@ mod tests {
     /// Table 3.1's PPF-DSMC has an empty K_sw window (THESIS-NOTES) and e0 = 2 inside the initial zone.
     #[test]
     fn ppf_table_3_1_window_empty() {
-        let b = ppf_bounds(&ppf_dsmc::PpfParams::table_3_1(), 0.0, 2.0);
+        let b = crate::control::theorems::ppf_bounds(&ppf_dsmc::PpfParams::table_3_1(), 0.0, 2.0);
         assert!(!b.window_open);
         assert!(b.initial_zone_ok);
         assert_eq!(b.offset_um, 0.0);

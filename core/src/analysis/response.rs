@@ -11,7 +11,8 @@ use serde::Serialize;
 
 use crate::model::ArxModel;
 
-use super::{Complex, Options, Poly, roots};
+use super::Options;
+use crate::poly::{Complex, Poly, roots};
 
 /// Magnitude and phase of a frequency response over the grid.
 #[derive(Clone, Debug, PartialEq, Serialize)]

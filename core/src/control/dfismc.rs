@@ -37,11 +37,12 @@ use alloc::vec::Vec;
 
 use super::fractional::{Window, dot, increment_weights};
 use super::fuzzy::{FuzzyConfig, FuzzyTuner};
+use super::linear::{Form, Linear, LinearContext};
 use super::{BuildContext, Controller, LawInfo, Sample};
-use crate::analysis::{Form, Linear, LinearContext};
 use crate::error::{ConfigError, Warning};
 use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, SignalSpec, Value};
+use crate::poly::Poly;
 
 const KI: ParamSpec = ParamSpec::real(
     "ki",
@@ -157,9 +158,9 @@ fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, Con
     let ki = r.real(&KI)?;
     let alpha = r.real(&ALPHA)?;
     let memory = r.int(&MEMORY)? as usize;
-    let c = error_dynamics(ki, alpha, memory, cx.exp.ts());
-    let n = crate::analysis::Poly::new(&c).scale(-1.0);
-    let d = crate::analysis::Poly::constant(1.0);
+    let c = error_dynamics(ki, alpha, memory, cx.ts);
+    let n = Poly::new(&c).scale(-1.0);
+    let d = Poly::constant(1.0);
     let mut l = Linear::new("(4.48)", Form::Inversion { n, d }).with_recursion("(4.49)", c);
     if matches!(r.raw(&FUZZY), Some(Value::Bool(true) | Value::Table(_))) {
         l = l.with_note(format!(

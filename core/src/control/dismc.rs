@@ -5,11 +5,12 @@
 use alloc::boxed::Box;
 
 use super::dsmc::{finite_u, sample_finite};
+use super::linear::{Form, Linear, LinearContext};
 use super::{BuildContext, Controller, LawInfo, Sample};
-use crate::analysis::{Form, Linear, LinearContext, Poly};
 use crate::error::ConfigError;
 use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamReader, ParamSpec, SignalSpec};
+use crate::poly::Poly;
 
 const KI: ParamSpec = ParamSpec::real(
     "ki",
@@ -72,7 +73,7 @@ fn build(
 fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
     let ki = r.real(&KI)?;
     let chi = r.real(&CHI)?;
-    let ts = cx.exp.ts();
+    let ts = cx.ts;
     let kt = ki * ts;
     let d = Poly::delta().scale(1.0 + kt);
     let n = Poly::delta()

@@ -3,11 +3,13 @@
 
 use alloc::boxed::Box;
 
+use super::linear::{Form, Linear, LinearContext};
+use super::theorems::dsmc_bounds;
 use super::{BuildContext, Controller, LawInfo, Sample, sign};
-use crate::analysis::{Form, Linear, LinearContext, Poly, dsmc_bounds};
 use crate::error::ConfigError;
 use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamReader, ParamSpec, SignalSpec};
+use crate::poly::Poly;
 
 const LAMBDA: ParamSpec = ParamSpec::real(
     "lambda",
@@ -77,7 +79,7 @@ fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, Con
             "dsmc: the closed loop is the linear part (K_sw = 0); the switching term keeps |S| \
              in the band (3.11) instead",
         );
-    l.dsmc = Some(dsmc_bounds(lambda, k_sw, cx.options.epsilon_um));
+    l.dsmc = Some(dsmc_bounds(lambda, k_sw, cx.epsilon_um));
     Ok(l)
 }
 

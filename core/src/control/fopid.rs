@@ -40,10 +40,11 @@ use alloc::boxed::Box;
 
 use super::fractional;
 use super::fractional::{GlDerivative, RecursiveFoi, ShortMemoryFoi};
+use super::linear::{Form, Linear, LinearContext};
 use super::{BuildContext, Controller, LawInfo, Sample};
-use crate::analysis::{Form, Linear, LinearContext, Poly};
 use crate::error::ConfigError;
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
+use crate::poly::Poly;
 use alloc::vec::Vec;
 
 const KP: ParamSpec = ParamSpec::real(
@@ -161,7 +162,7 @@ fn build(
 fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
     let (p, per_sample) = read_params(r)?;
     let memory = p.memory.max(1);
-    let ts = if per_sample { 1.0 } else { cx.exp.ts() };
+    let ts = if per_sample { 1.0 } else { cx.ts };
     // u^fD = K_D Ts^{−β} Σ_{j=0}^{N} (−1)^j C(β, j) e_{k−j} (4.22), (4.4).
     let gl = fractional::gl_coefficients(p.beta, memory);
     let d = Poly::new(&gl).scale(p.kd * libm::pow(ts, -p.beta));

@@ -11,9 +11,9 @@ use alloc::boxed::Box;
 use alloc::string::String;
 use alloc::vec::Vec;
 
-use crate::analysis::{Linear, LinearContext};
 use crate::error::{ConfigError, Warning};
 use crate::params::{ParamReader, ParamSpec, Params, SignalSpec, Value};
+use linear::{Linear, LinearContext};
 
 pub mod dfismc;
 pub mod dismc;
@@ -21,10 +21,12 @@ pub mod dsmc;
 pub mod fopid;
 pub mod fractional;
 pub mod fuzzy;
+pub mod linear;
 pub mod mpc;
 pub mod pid;
 pub mod ppf_dsmc;
 pub mod pseudo_mpc;
+pub mod theorems;
 
 /// What a controller sees at sample k.
 #[derive(Clone, Copy, Debug)]
@@ -390,7 +392,7 @@ mod tests {
         signals: &["a", "b", "c"],
         signal_specs: &[],
         build: |_, _| Ok(Box::new(TwoSignals)),
-        linear: crate::analysis::nonlinear,
+        linear: linear::nonlinear,
     };
 
     /// A law that returns fewer signals than its entry names is refused by

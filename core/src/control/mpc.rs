@@ -33,8 +33,8 @@ use alloc::vec::Vec;
 
 use nalgebra::{DMatrix, DVector};
 
+use super::linear::{Form, Linear, LinearContext};
 use super::{BuildContext, Controller, LawInfo, Sample};
-use crate::analysis::{Form, Linear, LinearContext};
 use crate::error::{ConfigError, Warning};
 use crate::model::{ArxModel, DisturbanceEstimator, MAX_ORDER, MODEL_SPEC};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};

@@ -28,10 +28,11 @@
 use alloc::boxed::Box;
 use alloc::format;
 
+use super::linear::{Form, Linear, LinearContext};
 use super::{BuildContext, Controller, LawInfo, Sample};
-use crate::analysis::{Form, Linear, LinearContext, Poly};
 use crate::error::ConfigError;
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
+use crate::poly::Poly;
 use crate::stage::hysteresis::{InversePi, PiParams};
 
 const KP: ParamSpec = ParamSpec::real(

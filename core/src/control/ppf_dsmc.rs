@@ -30,8 +30,9 @@ use alloc::boxed::Box;
 use alloc::format;
 
 use super::dsmc::{finite_u, sample_finite};
+use super::linear::{Form, Linear, LinearContext};
+use super::theorems::ppf_bounds;
 use super::{BuildContext, Controller, LawInfo, Sample, sign};
-use crate::analysis::{Form, Linear, LinearContext, ppf_bounds};
 use crate::error::{ConfigError, Warning};
 use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, SignalSpec};
@@ -385,11 +386,11 @@ fn build(
 /// closed loop; the numbers of Theorem 3.3 instead, with e_0 = y_{d,0}.
 fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
     let p = read_params(r)?;
-    let e0 = cx.exp.file().reference.value(0, cx.exp.ts());
+    let e0 = cx.y_d0;
     let mut l = Linear::new(INFO.equations, Form::Nonlinear).with_note(
         "ppf-dsmc: nonlinear (τ_k (3.64) and the switching term); no linear closed loop",
     );
-    l.ppf_dsmc = Some(ppf_bounds(&p, cx.options.epsilon_um, e0));
+    l.ppf_dsmc = Some(ppf_bounds(&p, cx.epsilon_um, e0));
     Ok(l)
 }
 

@@ -55,9 +55,9 @@ use alloc::vec::Vec;
 
 use nalgebra::{DMatrix, DVector};
 
+use super::linear::{Form, Linear, LinearContext};
 use super::mpc::{DISTURBANCE_ESTIMATE, MAX_HORIZON, NmssFeedback, Rst, a_poly, b_poly, poly_mul};
 use super::{BuildContext, Controller, LawInfo, Sample};
-use crate::analysis::{Form, Linear, LinearContext};
 use crate::error::ConfigError;
 use crate::model::{ArxModel, MAX_ORDER, MODEL_SPEC};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, Value};
@@ -225,8 +225,8 @@ fn build(
 
 /// The pseudo MPC's linear form: the NMSS law (2.43) with the pole-placed
 /// polynomials (2.56)–(2.66). Its R's r_i are the RLS estimate: r̂_0 = 0 at
-/// the start of a run or, with the analysis option `adapted`, the r̂ a run
-/// of the experiment ends with (2.74); they never move the poles.
+/// the start of a run or, with the analysis option `adapted` (the context's
+/// `end_of_run`), the r̂ a run of the experiment ends with (2.74); they never move the poles.
 /// `disturbance_estimate = false` is not reflected yet: q_p (which only
 /// shapes W_pin and W_pout, never P) is kept, as the analysis always did.
 fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
@@ -234,30 +234,25 @@ fn linear(r: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, Con
     let lambda = r.real(&RLS_LAMBDA)?;
     let poles = read_poles(r, cx.model)?;
     let mut p = PseudoMpc::new(cx.model, horizon, &poles, lambda)?.polynomials();
-    if !cx.options.adapted {
+    let Some(end_of_run) = cx.end_of_run else {
         return Ok(
             Linear::new("(2.43), (2.56)–(2.66) with r̂_0", Form::Nmss(p)).with_note(
                 "pseudo-mpc: W_c uses the RLS estimate r̂_0 = 0 of the start of a run; r̂ adapts \
              on line (2.94) and changes W_c's numerator only, never the poles",
             ),
         );
-    }
-    // r̂ at the end of a run: the trace's last r_i (2.74); the last finite
-    // one (a run that trips ends on NaN signal rows).
-    let out = crate::runner::run(cx.exp)?;
+    };
+    // r̂ at the end of a run: the trace's last finite r_i (2.74).
+    let end = end_of_run()?;
     for (i, ri) in p.r.iter_mut().enumerate() {
-        if let Some(last) = out
-            .trace
-            .signal(&format!("r_{}", i + 1))
-            .and_then(|s| s.iter().rev().find(|x| x.is_finite()))
-        {
-            *ri = *last;
+        if let Some(last) = end.last(&format!("r_{}", i + 1)) {
+            *ri = last;
         }
     }
     let note = format!(
         "pseudo-mpc: W_c uses the RLS estimate r̂ at the end of a run of the experiment \
          ({} samples on {}); the poles do not depend on it",
-        out.summary.samples, out.summary.stage
+        end.samples, end.stage
     );
     Ok(Linear::new(
         "(2.43), (2.56)–(2.66) with r̂ at the end of the run",

@@ -1,33 +1,79 @@
-//! A law's linear form as its registry entry ([`LawInfo::linear`]) gives it
-//! to the analysis, and the RST polynomials of each shape.
+//! A law's linear form: what its registry entry ([`LawInfo::linear`]) says
+//! about the law on the nominal model, for the analysis
+//! ([`crate::analysis`], which turns each shape into the closed loop's R, S
+//! and T). A law gives its polynomials from its own parameters and this
+//! context; it never runs an experiment itself.
 //!
-//! [`LawInfo::linear`]: crate::control::LawInfo::linear
+//! [`LawInfo::linear`]: super::LawInfo::linear
 
 use alloc::string::String;
 use alloc::vec::Vec;
 
-use crate::control::mpc;
-use crate::experiment::Experiment;
+use crate::error::ConfigError;
 use crate::model::ArxModel;
+use crate::params::ParamReader;
+use crate::poly::Poly;
 
-use super::{DsmcBounds, Options, Poly, PpfBounds};
+use super::mpc;
+use super::theorems::{DsmcBounds, PpfBounds};
 
-/// What a law's [`LinearFn`](crate::control::LinearFn) may use besides its
-/// own parameters.
-#[derive(Clone, Copy, Debug)]
+/// What a law's [`LinearFn`](super::LinearFn) may use besides its own
+/// parameters: facts of the experiment, never the experiment itself.
+#[derive(Clone, Copy)]
 pub struct LinearContext<'a> {
-    /// The validated experiment.
-    pub exp: &'a Experiment,
-    /// The analysis options (ε, the pseudo MPC's `adapted`, …).
-    pub options: &'a Options,
+    /// The controller's kind.
+    pub kind: &'a str,
+    /// The sample time Ts, s.
+    pub ts: f64,
+    /// The reference's first value y_{d,0}, µm.
+    pub y_d0: f64,
+    /// ε of (3.6), the bound on the disturbance-estimate error |p̃_k|, µm.
+    pub epsilon_um: f64,
     /// The nominal model analysed on: a model-based law's own
     /// `controller.model`, otherwise the `nominal` stage's `stage.model`,
     /// otherwise (2.2).
     pub model: &'a ArxModel,
+    /// The end of a run of the experiment on its own stage, run when a law
+    /// calls it; `Some` when the analysis is asked for the form adapted
+    /// during a run (the pseudo MPC's r̂), otherwise `None`.
+    pub end_of_run: Option<&'a dyn Fn() -> Result<RunEnd, ConfigError>>,
+}
+
+impl core::fmt::Debug for LinearContext<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("LinearContext")
+            .field("kind", &self.kind)
+            .field("ts", &self.ts)
+            .field("y_d0", &self.y_d0)
+            .field("epsilon_um", &self.epsilon_um)
+            .field("model", self.model)
+            .field("end_of_run", &self.end_of_run.is_some())
+            .finish()
+    }
+}
+
+/// What a run of the experiment ended with, for a law whose linear form
+/// moves during a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunEnd {
+    /// The samples of the run.
+    pub samples: usize,
+    /// The stage it ran on.
+    pub stage: String,
+    /// Each signal of the trace with its last finite value (a run that
+    /// trips ends on NaN signal rows); a signal with none is left out.
+    pub last: Vec<(String, f64)>,
+}
+
+impl RunEnd {
+    /// The last finite value of the signal `name`.
+    pub fn last(&self, name: &str) -> Option<f64> {
+        self.last.iter().find(|(n, _)| n == name).map(|(_, x)| *x)
+    }
 }
 
 /// The controller polynomials of a law, in one of the shapes of the
-/// [module doc](super).
+/// [analysis](crate::analysis).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Form {
     /// `R(q) u_k = T(q) y_{d,k} − S(q) y_k` given directly.
@@ -70,13 +116,10 @@ pub struct Linear {
     pub notes: Vec<String>,
 }
 
-/// The [`LinearFn`](crate::control::LinearFn) of a law with no linear form to
+/// The [`LinearFn`](super::LinearFn) of a law with no linear form to
 /// give (a new law's first commit): the report says so and nothing else.
-pub fn nonlinear(
-    _: &mut crate::params::ParamReader<'_>,
-    cx: &LinearContext<'_>,
-) -> Result<Linear, crate::error::ConfigError> {
-    let kind = cx.exp.controller_kind();
+pub fn nonlinear(_: &mut ParamReader<'_>, cx: &LinearContext<'_>) -> Result<Linear, ConfigError> {
+    let kind = cx.kind;
     Ok(Linear::new("", Form::Nonlinear).with_note(alloc::format!(
         "{kind}: no linear form given; no linear closed loop"
     )))
@@ -106,41 +149,4 @@ impl Linear {
         self.notes.push(note.into());
         self
     }
-}
-
-/// The RST polynomials of the one-step inversion laws for a feedback term
-/// `(N/D) e_k` (module doc).
-pub(super) fn inversion_rst(model: &ArxModel, n: &Poly, d: &Poly) -> (Poly, Poly, Poly) {
-    let a = Poly::a_of(&model.a);
-    let b = Poly::b_of(&model.b);
-    let qinv = Poly::monomial(1.0, -1);
-    let delta2 = Poly::delta().mul(&Poly::delta());
-    let dq = d.mul(&qinv);
-    let r = dq.mul(&delta2).mul(&b);
-    let t = dq.add(n);
-    let s = dq.sub(&dq.mul(&delta2).mul(&a)).add(n);
-    (r, s, t)
-}
-
-/// The RST polynomials of an NMSS law (2.43) with the disturbance-estimate
-/// gain q_p (module doc).
-pub(super) fn nmss_rst(model: &ArxModel, p: &mpc::Rst) -> (Poly, Poly, Poly) {
-    let a = Poly::a_of(&model.a);
-    let b = Poly::b_of(&model.b);
-    let delta = Poly::delta();
-    let est = delta.mul(&Poly::new(&[2.0, -1.0])).scale(p.q_p);
-    let l = Poly::new(&p.l);
-    let s_mpc = Poly::new(&p.s);
-    let r = delta.mul(&l).sub(&est.mul(&b));
-    let s = delta
-        .mul(&s_mpc)
-        .add(&Poly::constant(p.k_i))
-        .add(&est.mul(&a));
-    // Σ r_i y_{d,k+i} = Σ r_i q^{−i} y_{d,k}.
-    let mut pre = Poly::constant(0.0);
-    for (i, ri) in p.r.iter().enumerate() {
-        pre = pre.add(&Poly::monomial(*ri, -(i as i32 + 1)));
-    }
-    let t = Poly::constant(p.k_i).sub(&delta.mul(&pre));
-    (r, s, t)
 }
