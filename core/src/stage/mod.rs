@@ -10,6 +10,7 @@ use core::fmt;
 use crate::error::ConfigError;
 
 pub mod config;
+pub mod converter;
 pub mod creep;
 pub mod hysteresis;
 pub mod nominal;

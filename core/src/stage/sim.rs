@@ -22,11 +22,11 @@
 //!
 //! See [`SimStage`] for the preset's constants and the choices behind them.
 
+use super::converter::{Scale, round};
 use super::creep::Creep;
 use super::hysteresis::{Decay, Hysteresis, PathSink};
 use super::{HysteresisKind, Stage, StageConfig, StageError, StageInfo};
 use crate::error::ConfigError;
-use crate::protocol::device::{Scale, round};
 use crate::rng::Rng;
 
 /// Sub-steps of the integration per sample period (see the module doc).
