@@ -12,7 +12,7 @@ use crate::control::{self, BuildContext, Built};
 use crate::error::{ConfigError, Warning};
 use crate::params::{Params, Value};
 use crate::reference::ReferenceConfig;
-use crate::stage::{SimPlan, Stage, StageConfig, StageInfo};
+use crate::stage::{self, SimPlan, Stage, StageConfig, StageInfo};
 
 /// The most samples one run may have: one hour at 20 kHz. A run streams in
 /// constant memory (`runner::ClosedLoop`), so only its time is bounded;
@@ -357,8 +357,8 @@ impl Experiment {
         let (law, law_warnings) = build_law(&file.controller, y_d0, &info, ts)?;
         warnings.extend(law_warnings.iter().cloned());
         // A stage whose small-signal gain departs from the law's model by
-        // more than the law tolerates (crate::stage::MODEL_GAIN_TOLERANCE).
-        if let Some(w) = crate::stage::model_mismatch_warning(&file.stage, &file.controller) {
+        // more than the law tolerates ([`MODEL_GAIN_TOLERANCE`]).
+        if let Some(w) = model_mismatch_warning(&file.stage, &file.controller) {
             warnings.push(w);
         }
         Ok(Self {
@@ -434,7 +434,7 @@ impl Experiment {
             .cloned()
             .collect();
         warnings.extend(law_warnings.iter().cloned());
-        if let Some(w) = crate::stage::model_mismatch_warning(&self.file.stage, &table) {
+        if let Some(w) = model_mismatch_warning(&self.file.stage, &table) {
             warnings.push(w);
         }
         self.file.controller = table;
@@ -753,6 +753,56 @@ mod text {
             reason: echo(&reason),
         }
     }
+}
+
+/// How far the stage's small-signal gain may stray from the law's model
+/// before the run is warned, as a ratio: ±30 %. Chosen from the laws'
+/// one-step inversion (3.10): the loop sees the gain ratio ρ = K_stage/K_model
+/// through e_{k+1} ≈ (1 − ρ)(…) and the disturbance estimate (2.16)
+/// extrapolates that miss by up to 3 at the Nyquist frequency, so
+/// |1 − ρ| · 3 < 1 is the margin (docs/calibration.md: at ρ = 1.55, the
+/// former `hysteresis = "none"`, DSMC with λ = 0.1 loses the 10 Hz sine).
+pub const MODEL_GAIN_TOLERANCE: f64 = 0.3;
+
+/// The warning `stage-model-mismatch` when the law of `controller` designs
+/// on a model (2.1) (it has a `model` parameter) whose static gain differs
+/// from the stage's small-signal gain ([`stage::small_signal_gain`]) by more than
+/// [`MODEL_GAIN_TOLERANCE`]; `None` otherwise, or when either gain is unknown.
+pub fn model_mismatch_warning(
+    cfg: &StageConfig,
+    controller: &crate::params::Params,
+) -> Option<crate::error::Warning> {
+    use crate::params::Value;
+    let Some(Value::Str(kind)) = controller.get("kind") else {
+        return None;
+    };
+    let info = crate::control::law(kind)?;
+    if !info
+        .params
+        .iter()
+        .any(|p| p.name == crate::model::MODEL_SPEC.name)
+    {
+        return None;
+    }
+    let mut r = crate::params::ParamReader::new(controller, "controller", &["kind"]);
+    let model = crate::model::ArxModel::read(&mut r).ok()?;
+    let k_model = model.static_gain();
+    let k_stage = stage::small_signal_gain(cfg)?;
+    let ratio = k_stage / k_model;
+    if !(ratio.is_finite() && k_model > 0.0) || (ratio - 1.0).abs() <= MODEL_GAIN_TOLERANCE {
+        return None;
+    }
+    Some(crate::error::Warning {
+        code: "stage-model-mismatch",
+        path: "controller.model",
+        message: alloc::format!(
+            "{kind}: the stage's small-signal gain {k_stage:.4} um/V is {ratio:.2} times the \
+             static gain {k_model:.4} um/V of the law's model (2.1); beyond +/-{:.0} % the one-step \
+             inversion (3.10) with the estimate (2.16) may ring or lose the reference: identify \
+             the stage and give the law its model",
+            MODEL_GAIN_TOLERANCE * 100.0
+        ),
+    })
 }
 
 #[cfg(all(test, feature = "text"))]
