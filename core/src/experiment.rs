@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::{self, BuildContext, Built};
 use crate::error::{ConfigError, Warning};
-use crate::params::{Params, Value};
+use crate::params::{Bound, FieldSpec, ParamSpec, Params, Value};
 use crate::reference::ReferenceConfig;
 use crate::stage::{self, SimPlan, Stage, StageConfig, StageInfo};
 
@@ -179,7 +179,7 @@ pub fn check_sample_time(ts: f64) -> Result<(), ConfigError> {
 }
 
 /// The `[run]` table's defaults, the thesis's: Ts = 0.5 ms, a 2 s run, the
-/// steady state from 0.5 s (its field specs, `params::RUN_FIELDS`, state
+/// steady state from 0.5 s (its field specs, [`RUN_FIELDS`], state
 /// these same values).
 pub const DEFAULT_RUN: RunConfig = RunConfig {
     sample_time_s: 0.0005,
@@ -204,6 +204,42 @@ impl Default for RunConfig {
         DEFAULT_RUN
     }
 }
+
+/// The keys of `[run]` (`experiment::RunConfig`), in the order the lab shows
+/// them. Their ranges are what `Experiment::new` accepts of each key alone;
+/// the rules between keys are in the docs (a test checks both).
+pub static RUN_FIELDS: &[FieldSpec] = &[
+    FieldSpec::given(ParamSpec::real(
+        "duration_s",
+        "D",
+        DEFAULT_RUN.duration_s,
+        Bound::Open(0.0),
+        Bound::None,
+        "s",
+        "",
+        "duration of the run: round(D/Ts) samples, at most 72,000,000 (experiment::MAX_SAMPLES)",
+    )),
+    FieldSpec::given(ParamSpec::real(
+        "sample_time_s",
+        "T_s",
+        DEFAULT_RUN.sample_time_s,
+        Bound::Closed(SAMPLE_TIME_RANGE_S.0),
+        Bound::Closed(SAMPLE_TIME_RANGE_S.1),
+        "s",
+        "",
+        "sample time; the thesis's 0.5 ms (2 kHz)",
+    )),
+    FieldSpec::given(ParamSpec::real(
+        "steady_state_from_s",
+        "k_ss·T_s",
+        DEFAULT_RUN.steady_state_from_s,
+        Bound::Closed(0.0),
+        Bound::None,
+        "s",
+        "(2.95)",
+        "where the steady-state metrics (RMSTE (2.95), MAXTE) start; below duration_s",
+    )),
+];
 
 fn default_controller() -> Params {
     let mut p = Params::new();
@@ -804,6 +840,10 @@ pub fn model_mismatch_warning(
         ),
     })
 }
+
+/// The fixed tables' specs against the config types and their `validate`.
+#[cfg(all(test, feature = "text"))]
+mod field_tests;
 
 #[cfg(all(test, feature = "text"))]
 #[allow(clippy::unwrap_used)]

@@ -7,6 +7,7 @@ use core::f64::consts::TAU;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
+use crate::params::{Bound, FieldSpec, ParamSpec};
 
 /// One sine component of a multisine.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -509,6 +510,222 @@ impl Sampler {
     fn other(r: &ReferenceConfig, k: usize, ts: f64) -> f64 {
         r.value(k, ts)
     }
+}
+
+// ---------------------------------------------------------------- schema
+
+const ANY: Bound = Bound::None;
+const ZERO: Bound = Bound::Closed(0.0);
+
+const REF_AMPLITUDE: FieldSpec = FieldSpec::required(ParamSpec::real(
+    "amplitude_um",
+    "A",
+    4.0,
+    ANY,
+    ANY,
+    "µm",
+    "",
+    "amplitude",
+));
+const REF_PHASE: FieldSpec = FieldSpec::given(ParamSpec::real(
+    "phase_rad",
+    "φ",
+    0.0,
+    ANY,
+    ANY,
+    "rad",
+    "",
+    "phase",
+));
+const REF_OFFSET: FieldSpec = FieldSpec::given(ParamSpec::real(
+    "offset_um",
+    "",
+    0.0,
+    ANY,
+    ANY,
+    "µm",
+    "",
+    "offset",
+));
+const REF_LOW: FieldSpec = FieldSpec::required(ParamSpec::real(
+    "low_um", "", 2.0, ANY, ANY, "µm", "", "low end",
+));
+const REF_HIGH: FieldSpec = FieldSpec::required(ParamSpec::real(
+    "high_um", "", 10.0, ANY, ANY, "µm", "", "high end",
+));
+const REF_REPEAT: FieldSpec = FieldSpec::required(ParamSpec::real(
+    "frequency_hz",
+    "f",
+    5.0,
+    Bound::Open(0.0),
+    ANY,
+    "Hz",
+    "",
+    "repetition frequency",
+));
+
+/// The keys of `[reference]` of each kind (`reference::ReferenceConfig`),
+/// without `kind` itself.
+pub static REFERENCE_FIELDS: &[(&str, &[FieldSpec])] = &[
+    (
+        "step",
+        &[
+            FieldSpec::given(ParamSpec::real(
+                "from_um",
+                "",
+                0.0,
+                ANY,
+                ANY,
+                "µm",
+                "",
+                "value before the step",
+            )),
+            FieldSpec::required(ParamSpec::real(
+                "to_um",
+                "",
+                5.0,
+                ANY,
+                ANY,
+                "µm",
+                "",
+                "value after the step",
+            )),
+            FieldSpec::given(ParamSpec::real(
+                "at_s",
+                "",
+                0.0,
+                ZERO,
+                ANY,
+                "s",
+                "",
+                "step time",
+            )),
+        ],
+    ),
+    (
+        "sine",
+        &[
+            REF_AMPLITUDE,
+            FieldSpec::required(ParamSpec::real(
+                "frequency_hz",
+                "f",
+                10.0,
+                ZERO,
+                ANY,
+                "Hz",
+                "",
+                "frequency; the thesis's standard sine is 4 sin(2π·10t − π/2) + 6",
+            )),
+            REF_PHASE,
+            REF_OFFSET,
+        ],
+    ),
+    (
+        "multisine",
+        &[
+            REF_OFFSET,
+            FieldSpec::required(ParamSpec::other(
+                "component",
+                "",
+                "",
+                "",
+                "the sine components ([[reference.component]], see COMPONENT_FIELDS), at least one",
+            )),
+        ],
+    ),
+    (
+        "chirp",
+        &[
+            REF_AMPLITUDE,
+            FieldSpec::given(ParamSpec::real(
+                "amplitude_rate_um_per_s",
+                "A′",
+                0.0,
+                ANY,
+                ANY,
+                "µm/s",
+                "Fig. 2.11",
+                "growth of the amplitude: (A + A′t) sin(2π(f + f′t)t + φ) + offset",
+            )),
+            FieldSpec::required(ParamSpec::real(
+                "frequency_hz",
+                "f",
+                1.0,
+                ANY,
+                ANY,
+                "Hz",
+                "Fig. 2.11",
+                "frequency at t = 0",
+            )),
+            FieldSpec::given(ParamSpec::real(
+                "frequency_rate_hz_per_s",
+                "f′",
+                0.0,
+                ANY,
+                ANY,
+                "Hz/s",
+                "Fig. 2.11",
+                "sweep rate of the frequency, as the thesis writes the chirp (Fig. 2.11, 3.19, 3.27)",
+            )),
+            REF_PHASE,
+            REF_OFFSET,
+        ],
+    ),
+    ("sawtooth", &[REF_LOW, REF_HIGH, REF_REPEAT]),
+    ("triangle", &[REF_LOW, REF_HIGH, REF_REPEAT]),
+    (
+        "samples",
+        &[
+            FieldSpec::derived(ParamSpec::other(
+                "values_um",
+                "y_d",
+                "µm",
+                "",
+                "the samples, one a sample period (the last one is held); absent: read from file",
+            )),
+            FieldSpec::derived(ParamSpec::other(
+                "file",
+                "",
+                "",
+                "",
+                "a CSV file (one column, or t_s,y_d_um), read by the host into values_um",
+            )),
+        ],
+    ),
+];
+
+/// The keys of one `[[reference.component]]` of a multisine
+/// (`reference::SineComponent`).
+pub static COMPONENT_FIELDS: &[FieldSpec] = &[
+    FieldSpec::required(ParamSpec::real(
+        "amplitude_um",
+        "A",
+        1.0,
+        ANY,
+        ANY,
+        "µm",
+        "",
+        "amplitude",
+    )),
+    FieldSpec::required(ParamSpec::real(
+        "frequency_hz",
+        "f",
+        1.0,
+        ANY,
+        ANY,
+        "Hz",
+        "",
+        "frequency",
+    )),
+    REF_PHASE,
+];
+
+/// The keys of `[reference]` of a kind, or `None` for an unknown kind.
+pub fn reference_fields(kind: &str) -> Option<&'static [FieldSpec]> {
+    REFERENCE_FIELDS
+        .iter()
+        .find(|(k, _)| *k == kind)
+        .map(|(_, f)| *f)
 }
 
 #[cfg(test)]

@@ -5,9 +5,8 @@
 //! And measured-data CSVs for `identify --csv`.
 
 use piezolab_core::control::LAWS;
-use piezolab_core::params::{
-    Bound, COMPONENT_FIELDS, FieldSpec, ParamKind, ParamSpec, REFERENCE_FIELDS, reference_fields,
-};
+use piezolab_core::params::{Bound, FieldSpec, ParamKind, ParamSpec};
+use piezolab_core::reference::{COMPONENT_FIELDS, REFERENCE_FIELDS, reference_fields};
 use piezolab_core::stage::HysteresisKind;
 
 use crate::rng::Rng;
@@ -376,7 +375,7 @@ fn reals(fields: &[FieldSpec]) -> impl Iterator<Item = (&'static str, f64)> + '_
 }
 
 fn reference_table(r: &mut Rng) -> V {
-    // Core's reference kinds and their keys (params::REFERENCE_FIELDS): each
+    // Core's reference kinds and their keys (reference::REFERENCE_FIELDS): each
     // kind twice, `samples` twice more, and one unknown kind.
     let mut kinds: Vec<&str> = REFERENCE_FIELDS
         .iter()

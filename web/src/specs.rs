@@ -1,12 +1,14 @@
 //! The specs of the experiment file's fixed tables, of the laws' signals and
-//! of the run's figures, forwarded from core (`params::STAGE_FIELDS`,
-//! `params::law_signal_spec`, `metrics::METRIC_SPECS`, …):
+//! of the run's figures, forwarded from core (`stage::fields::STAGE_FIELDS`,
+//! `control::signals::law_signal_spec`, `metrics::METRIC_SPECS`, …):
 //! the lab builds its stage and reference panels and draws each signal from
 //! these, as it builds the controller panel from `laws()`; it guesses nothing
 //! from a key's or a signal's name.
 
-use piezolab_core::control;
-use piezolab_core::params::{self, FieldSpec, SignalSpec};
+use piezolab_core::control::{self, signals};
+use piezolab_core::params::FieldSpec;
+use piezolab_core::stage::fields;
+use piezolab_core::{experiment, reference};
 use serde::Serialize;
 use wasm_bindgen::prelude::*;
 
@@ -54,12 +56,12 @@ pub struct ModelTable {
 /// The specs of the fixed tables, as core declares them.
 pub fn field_specs_native() -> FieldSpecs {
     FieldSpecs {
-        run: params::RUN_FIELDS,
-        stage: params::STAGE_FIELDS,
-        disturbance: params::DISTURBANCE_FIELDS,
-        reference: params::REFERENCE_FIELDS,
-        component: params::COMPONENT_FIELDS,
-        hysteresis: params::HYSTERESIS_FIELDS
+        run: experiment::RUN_FIELDS,
+        stage: fields::STAGE_FIELDS,
+        disturbance: fields::DISTURBANCE_FIELDS,
+        reference: reference::REFERENCE_FIELDS,
+        component: reference::COMPONENT_FIELDS,
+        hysteresis: fields::HYSTERESIS_FIELDS
             .iter()
             .filter_map(|(k, fields)| {
                 Some(ModelTable {
@@ -72,7 +74,7 @@ pub fn field_specs_native() -> FieldSpecs {
         creep: ModelTable {
             kind: "",
             table: "creep_model",
-            fields: params::CREEP_FIELDS,
+            fields: fields::CREEP_FIELDS,
         },
         pso: piezolab_core::tune::pso::PSO_FIELDS,
         hit: piezolab_core::stage::HIT_FIELDS,
@@ -84,7 +86,7 @@ pub fn field_specs_native() -> FieldSpecs {
 /// Every law's signals with their specs, in the law's column order:
 /// `[(kind, [spec…])]`. A signal core has no spec for (a new law's, not yet
 /// declared; core's tests refuse that) gets a panel of its own, no unit.
-pub fn signal_specs_native() -> Vec<(&'static str, Vec<SignalSpec>)> {
+pub fn signal_specs_native() -> Vec<(&'static str, Vec<signals::SignalSpec>)> {
     control::LAWS
         .iter()
         .map(|l| {
@@ -92,13 +94,13 @@ pub fn signal_specs_native() -> Vec<(&'static str, Vec<SignalSpec>)> {
                 .signals
                 .iter()
                 .map(|&n| {
-                    params::law_signal_spec(l, n).unwrap_or(SignalSpec {
+                    signals::law_signal_spec(l, n).unwrap_or(signals::SignalSpec {
                         name: n,
                         symbol: "",
                         unit: "",
                         equation: "",
                         doc: "",
-                        plot: params::Plot::Panel { group: n },
+                        plot: signals::Plot::Panel { group: n },
                     })
                 })
                 .collect();

@@ -38,10 +38,11 @@ use alloc::vec::Vec;
 use super::fractional::{Window, dot, increment_weights};
 use super::fuzzy::{FuzzyConfig, FuzzyTuner};
 use super::linear::{Form, Linear, LinearContext};
+use super::signals::SignalSpec;
 use super::{BuildContext, Controller, LawInfo, Sample};
 use crate::error::{ConfigError, Warning};
 use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
-use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, SignalSpec, Value};
+use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, Value};
 use crate::poly::Poly;
 
 const KI: ParamSpec = ParamSpec::real(

@@ -6,10 +6,11 @@ use alloc::boxed::Box;
 
 use super::dsmc::{finite_u, sample_finite};
 use super::linear::{Form, Linear, LinearContext};
+use super::signals::SignalSpec;
 use super::{BuildContext, Controller, LawInfo, Sample};
 use crate::error::ConfigError;
 use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
-use crate::params::{Bound, ParamReader, ParamSpec, SignalSpec};
+use crate::params::{Bound, ParamReader, ParamSpec};
 use crate::poly::Poly;
 
 const KI: ParamSpec = ParamSpec::real(

@@ -4,11 +4,12 @@
 use alloc::boxed::Box;
 
 use super::linear::{Form, Linear, LinearContext};
+use super::signals::SignalSpec;
 use super::theorems::dsmc_bounds;
 use super::{BuildContext, Controller, LawInfo, Sample, sign};
 use crate::error::ConfigError;
 use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
-use crate::params::{Bound, ParamReader, ParamSpec, SignalSpec};
+use crate::params::{Bound, ParamReader, ParamSpec};
 use crate::poly::Poly;
 
 const LAMBDA: ParamSpec = ParamSpec::real(

@@ -12,8 +12,9 @@ use alloc::string::String;
 use alloc::vec::Vec;
 
 use crate::error::{ConfigError, Warning};
-use crate::params::{ParamReader, ParamSpec, Params, SignalSpec, Value};
+use crate::params::{ParamReader, ParamSpec, Params, Value};
 use linear::{Linear, LinearContext};
+use signals::SignalSpec;
 
 pub mod dfismc;
 pub mod dismc;
@@ -26,6 +27,7 @@ pub mod mpc;
 pub mod pid;
 pub mod ppf_dsmc;
 pub mod pseudo_mpc;
+pub mod signals;
 pub mod theorems;
 
 /// What a controller sees at sample k.
@@ -173,7 +175,7 @@ pub struct LawInfo {
     pub signals: &'static [&'static str],
     /// The specs of the signals whose meaning is this law's own (its
     /// sliding variable `s`); every other name's spec is the shared one of
-    /// [`crate::params::signal_spec`]. See [`crate::params::law_signal_spec`].
+    /// [`signals::signal_spec`]. See [`signals::law_signal_spec`].
     pub signal_specs: &'static [SignalSpec],
     /// Builds the law from a reader over its table; the registry calls
     /// [`ParamReader::finish`] afterwards to refuse unknown keys.

@@ -31,11 +31,12 @@ use alloc::format;
 
 use super::dsmc::{finite_u, sample_finite};
 use super::linear::{Form, Linear, LinearContext};
+use super::signals::SignalSpec;
 use super::theorems::ppf_bounds;
 use super::{BuildContext, Controller, LawInfo, Sample, sign};
 use crate::error::{ConfigError, Warning};
 use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
-use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, SignalSpec};
+use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
 
 const MU0: ParamSpec = ParamSpec::real(
     "mu0",

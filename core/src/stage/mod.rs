@@ -12,6 +12,7 @@ use crate::error::ConfigError;
 pub mod config;
 pub mod converter;
 pub mod creep;
+pub mod fields;
 pub mod hysteresis;
 pub mod nominal;
 pub mod sim;

@@ -1,0 +1,674 @@
+//! The fixed tables' specs against the config types and their `validate`:
+//! a spec that drifts from the code it describes fails here.
+#![allow(clippy::unwrap_used)]
+
+use alloc::format;
+use alloc::string::{String, ToString};
+use alloc::vec::Vec;
+use serde::Serialize;
+
+use crate::control::signals::{Plot, law_signal_spec, signal_spec};
+use crate::error::ConfigError;
+use crate::experiment::RUN_FIELDS;
+use crate::params::{Absent, Bound, FieldSpec, ParamKind, ParamSpec, in_range};
+use crate::reference::ReferenceConfig;
+use crate::reference::{COMPONENT_FIELDS, REFERENCE_FIELDS, reference_fields};
+use crate::stage::StageConfig;
+use crate::stage::fields::{CREEP_FIELDS, DISTURBANCE_FIELDS, HYSTERESIS_FIELDS, STAGE_FIELDS};
+use crate::stage::sim::HYSTERESIS_V_MAX as V_MAX;
+use serde_json::{Map, Value as J, json};
+
+fn names(f: &[FieldSpec]) -> Vec<&'static str> {
+    let mut v: Vec<_> = f.iter().map(|f| f.spec.name).collect();
+    v.sort_unstable();
+    v
+}
+
+fn keys(v: &J) -> Vec<String> {
+    let mut k: Vec<_> = v.as_object().unwrap().keys().cloned().collect();
+    k.sort_unstable();
+    k
+}
+
+/// A value of the spec's kind: the default, or for `Other` a sample the
+/// table accepts.
+fn sample(s: &ParamSpec, other: &J) -> J {
+    match s.kind {
+        ParamKind::Real { default, .. } => json!(default),
+        ParamKind::Int { default, .. } => json!(default),
+        ParamKind::Bool { default } => json!(default),
+        ParamKind::Choice { default, .. } => json!(default),
+        ParamKind::Other => other[s.name].clone(),
+    }
+}
+
+fn full_stage() -> StageConfig {
+    StageConfig {
+        u_min_v: Some(0.0),
+        u_max_v: Some(60.0),
+        hysteresis: Some(crate::stage::HysteresisKind::BoucWen),
+        creep: Some(true),
+        noise_um: Some(0.001),
+        disturbance: serde_json::from_value(json!([{"kind": "step", "amplitude_um": 1.0}]))
+            .unwrap(),
+        model: Some(Default::default()),
+        prandtl_ishlinskii: Some(Default::default()),
+        bouc_wen: Some(Default::default()),
+        preisach: Some(Default::default()),
+        maxwell_slip: Some(Default::default()),
+        creep_model: Some(Default::default()),
+        ..StageConfig::default()
+    }
+}
+
+/// Every key `[stage]` can hold has a spec, and every spec's key and
+/// value are accepted by the table.
+#[test]
+fn stage_specs_name_every_key() {
+    let full = serde_json::to_value(full_stage()).unwrap();
+    assert_eq!(keys(&full), names(STAGE_FIELDS));
+    let mut o = Map::new();
+    for f in STAGE_FIELDS {
+        o.insert(f.spec.name.into(), sample(&f.spec, &full));
+    }
+    let s: StageConfig = serde_json::from_value(J::Object(o)).unwrap();
+    s.validate().unwrap();
+}
+
+/// The choices of `preset` and `hysteresis` are the enums' names, every one.
+#[test]
+fn stage_choices_are_the_enums() {
+    for f in STAGE_FIELDS {
+        if let ParamKind::Choice { default, options } = f.spec.kind {
+            assert!(options.contains(&default), "{}", f.spec.name);
+            for o in options {
+                let s: Result<StageConfig, _> = serde_json::from_value(json!({ f.spec.name: o }));
+                assert!(s.is_ok(), "stage.{} = {o}", f.spec.name);
+            }
+        }
+    }
+    let n = |f: &str| match STAGE_FIELDS
+        .iter()
+        .find(|s| s.spec.name == f)
+        .unwrap()
+        .spec
+        .kind
+    {
+        ParamKind::Choice { options, .. } => options.len(),
+        _ => 0,
+    };
+    assert_eq!(n("preset"), 2);
+    assert_eq!(n("hysteresis"), 5);
+    // One more option than the enum has is refused.
+    assert!(serde_json::from_value::<StageConfig>(json!({"hysteresis": "dahl"})).is_err());
+}
+
+/// The disturbance's specs: its keys, its required ones, its defaults.
+#[test]
+fn disturbance_specs_match_the_type() {
+    let mut o = Map::new();
+    for f in DISTURBANCE_FIELDS {
+        o.insert(f.spec.name.into(), sample(&f.spec, &J::Null));
+    }
+    let d: crate::stage::DisturbanceConfig = serde_json::from_value(J::Object(o)).unwrap();
+    assert_eq!(
+        keys(&serde_json::to_value(&d).unwrap()),
+        names(DISTURBANCE_FIELDS)
+    );
+    check_absent(
+        DISTURBANCE_FIELDS,
+        json!({"kind": "impulse", "amplitude_um": 0.0}),
+        |v| {
+            serde_json::from_value::<crate::stage::DisturbanceConfig>(v)
+                .map(|d| serde_json::to_value(d).unwrap())
+                .map_err(|e| e.to_string())
+        },
+    );
+}
+
+/// For each key: absent, a required key is refused, any other takes its
+/// spec's default (`Default`) or is left out (`Derived`).
+fn check_absent(fields: &[FieldSpec], full: J, parse: impl Fn(J) -> Result<J, String>) {
+    let mut all = full.as_object().unwrap().clone();
+    for f in fields {
+        if !all.contains_key(f.spec.name) {
+            all.insert(f.spec.name.into(), sample(&f.spec, &full));
+        }
+    }
+    for f in fields {
+        let mut o = all.clone();
+        o.remove(f.spec.name);
+        let r = parse(J::Object(o));
+        match f.absent {
+            Absent::Required => assert!(r.is_err(), "{} absent must be refused", f.spec.name),
+            Absent::Default => {
+                let v = r.unwrap();
+                let want = sample(&f.spec, &J::Null);
+                assert_eq!(v[f.spec.name], want, "default of {}", f.spec.name);
+            }
+            Absent::Derived => {
+                r.unwrap();
+            }
+        }
+    }
+}
+
+fn other_samples(kind: &str) -> J {
+    match kind {
+        "multisine" => json!({"component": [{"amplitude_um": 1.0, "frequency_hz": 2.0}]}),
+        "samples" => json!({"values_um": [1.0, 2.0], "file": "y.csv"}),
+        _ => json!({}),
+    }
+}
+
+/// Every reference kind has specs naming exactly its keys, each required
+/// key refused when absent and each default the one the type applies.
+#[test]
+fn reference_specs_match_every_kind() {
+    let kinds: Vec<_> = REFERENCE_FIELDS.iter().map(|(k, _)| *k).collect();
+    assert_eq!(
+        kinds,
+        [
+            "step",
+            "sine",
+            "multisine",
+            "chirp",
+            "sawtooth",
+            "triangle",
+            "samples"
+        ]
+    );
+    for (kind, fields) in REFERENCE_FIELDS {
+        let other = other_samples(kind);
+        let mut o = Map::new();
+        o.insert("kind".into(), json!(kind));
+        for f in *fields {
+            o.insert(f.spec.name.into(), sample(&f.spec, &other));
+        }
+        let r: ReferenceConfig = serde_json::from_value(J::Object(o.clone())).unwrap();
+        assert_eq!(r.kind(), *kind);
+        let mut back = keys(&serde_json::to_value(&r).unwrap());
+        back.retain(|k| k != "kind");
+        assert_eq!(back, names(fields), "{kind}");
+        check_absent(fields, J::Object(o), |v| {
+            serde_json::from_value::<ReferenceConfig>(v)
+                .map(|r| serde_json::to_value(r).unwrap())
+                .map_err(|e| e.to_string())
+        });
+    }
+    assert!(reference_fields("chirp").is_some());
+    assert!(reference_fields("chirps").is_none());
+}
+
+/// A multisine component's specs match `SineComponent`.
+#[test]
+fn component_specs_match_the_type() {
+    let full = json!({"amplitude_um": 1.0, "frequency_hz": 2.0, "phase_rad": 0.5});
+    let c: crate::reference::SineComponent = serde_json::from_value(full.clone()).unwrap();
+    assert_eq!(
+        keys(&serde_json::to_value(c).unwrap()),
+        names(COMPONENT_FIELDS)
+    );
+    check_absent(COMPONENT_FIELDS, full, |v| {
+        serde_json::from_value::<crate::reference::SineComponent>(v)
+            .map(|r| serde_json::to_value(r).unwrap())
+            .map_err(|e| e.to_string())
+    });
+}
+
+/// Each stated bound is the one `validate` applies: the bound itself
+/// (closed) is accepted, a value past it is refused at the key's path.
+fn check_bounds(
+    fields: &[FieldSpec],
+    prefix: &str,
+    validate: impl Fn(&str, f64) -> Result<(), ConfigError>,
+) {
+    for f in fields {
+        let ParamKind::Real { min, max, .. } = f.spec.kind else {
+            continue;
+        };
+        let path = format!("{prefix}{}", f.spec.name);
+        for (b, past) in [(min, -1.0), (max, 1.0)] {
+            let (x, open) = match b {
+                Bound::None => {
+                    // Unbounded: a large value either way is accepted.
+                    assert!(validate(f.spec.name, 1.0e6 * past).is_ok(), "{path}");
+                    continue;
+                }
+                Bound::Closed(x) => (x, false),
+                Bound::Open(x) => (x, true),
+            };
+            assert_eq!(validate(f.spec.name, x).is_err(), open, "{path} = {x}");
+            let e = validate(f.spec.name, x + past).unwrap_err();
+            assert_eq!(e.path(), path);
+        }
+    }
+}
+
+/// The stage's and disturbance's bounds are `StageConfig::validate`'s.
+#[test]
+fn stage_bounds_are_validates() {
+    check_bounds(STAGE_FIELDS, "stage.", |k, x| {
+        // u_min_v/u_max_v: their only rule besides finiteness is their
+        // order, so the other end is set far away.
+        let other = match k {
+            "u_min_v" => json!({ "u_max_v": 1e9 }),
+            "u_max_v" => json!({ "u_min_v": -1e9 }),
+            _ => json!({}),
+        };
+        let mut o = other;
+        o[k] = json!(x);
+        let s: StageConfig = serde_json::from_value(o).unwrap();
+        s.validate()
+    });
+    check_bounds(DISTURBANCE_FIELDS, "stage.disturbance[0].", |k, x| {
+        let mut d = json!({"kind": "impulse", "amplitude_um": 1.0});
+        d[k] = json!(x);
+        let s: StageConfig = serde_json::from_value(json!({ "disturbance": [d] })).unwrap();
+        s.validate()
+    });
+}
+
+/// Every reference kind's bounds are `ReferenceConfig::validate`'s.
+#[test]
+fn reference_bounds_are_validates() {
+    for (kind, fields) in REFERENCE_FIELDS {
+        let other = other_samples(kind);
+        check_bounds(fields, "reference.", |k, x| {
+            let mut o = Map::new();
+            o.insert("kind".into(), json!(kind));
+            for f in *fields {
+                o.insert(f.spec.name.into(), sample(&f.spec, &other));
+            }
+            o.remove("file");
+            o.insert(k.into(), json!(x));
+            let r: ReferenceConfig = serde_json::from_value(J::Object(o)).unwrap();
+            r.validate()
+        });
+    }
+}
+
+/// `[run]`'s specs name every key of `RunConfig`, and each absent key
+/// takes the spec's default.
+#[test]
+fn run_specs_match_the_type() {
+    use crate::experiment::RunConfig;
+    let full = serde_json::to_value(RunConfig::default()).unwrap();
+    assert_eq!(keys(&full), names(RUN_FIELDS));
+    check_absent(RUN_FIELDS, full, |v| {
+        serde_json::from_value::<RunConfig>(v)
+            .map(|r| serde_json::to_value(r).unwrap())
+            .map_err(|e| e.to_string())
+    });
+}
+
+/// `[run]`'s bounds are `Experiment::new`'s, and so are the rules
+/// between its keys that the docs state (at most MAX_SAMPLES samples,
+/// the steady state below the duration).
+#[test]
+fn run_bounds_are_experiment_news() {
+    use crate::experiment::{Experiment, ExperimentFile, MAX_SAMPLES};
+    let new = |run: J| {
+        let f = ExperimentFile {
+            run: serde_json::from_value(run).unwrap(),
+            ..ExperimentFile::default()
+        };
+        Experiment::new(f).map(|_| ())
+    };
+    check_bounds(RUN_FIELDS, "run.", |k, x| {
+        // Each key alone: the others where no rule between keys binds
+        // (Ts = 1 s leaves room for long durations and steady states).
+        let mut run =
+            json!({"sample_time_s": 1.0, "duration_s": 4.0e6, "steady_state_from_s": 0.5});
+        if k == "sample_time_s" {
+            run = json!({ k: x });
+        }
+        run[k] = json!(x);
+        new(run)
+    });
+    let path = |r: Result<(), ConfigError>| r.unwrap_err().path().to_string();
+    let max = MAX_SAMPLES as f64;
+    assert!(new(json!({"sample_time_s": 1.0, "duration_s": max})).is_ok());
+    let e = new(json!({"sample_time_s": 1.0, "duration_s": max + 1.0}));
+    assert_eq!(path(e), "run.duration_s");
+    let e = new(json!({"duration_s": 1.0, "steady_state_from_s": 1.0}));
+    assert_eq!(path(e), "run.steady_state_from_s");
+    assert!(new(json!({"duration_s": 1.0, "steady_state_from_s": 0.999})).is_ok());
+    let doc = |n: &str| {
+        RUN_FIELDS
+            .iter()
+            .find(|f| f.spec.name == n)
+            .unwrap()
+            .spec
+            .doc
+    };
+    assert!(doc("duration_s").contains("72,000,000"));
+    assert_eq!(MAX_SAMPLES, 72_000_000);
+    assert!(doc("steady_state_from_s").contains("below duration_s"));
+}
+
+use crate::stage::HysteresisKind;
+use crate::stage::creep::CreepParams;
+use crate::stage::hysteresis::{
+    BoucWenParams, Hysteresis, MaxwellSlipParams, PiParams, PreisachParams,
+};
+
+/// Every model table with every key given (a struct literal without
+/// `..`: a new key fails to compile here until it has a spec).
+fn full_models() -> Vec<(&'static str, J)> {
+    fn v<T: Serialize>(x: T) -> J {
+        serde_json::to_value(x).unwrap()
+    }
+    alloc::vec![
+        (
+            "prandtl_ishlinskii",
+            v(PiParams {
+                operators: 10,
+                r_max_v: Some(26.0),
+                density_scale_v: Some(9.75),
+                loop_width: 0.12,
+                thresholds_v: alloc::vec![5.0, 10.0],
+                weights: alloc::vec![0.1, 0.1],
+                linear_gain: Some(0.7),
+                centre_v: Some(32.5),
+            }),
+        ),
+        (
+            "bouc_wen",
+            v(BoucWenParams {
+                alpha: 0.6,
+                a: 1.0,
+                beta: 0.095,
+                gamma: 0.095,
+                n: 1.0,
+                d: 1.0,
+                k: Some(1.0),
+            }),
+        ),
+        (
+            "preisach",
+            v(PreisachParams {
+                grid: 20,
+                width_v: Some(22.75),
+                centre_spread_v: Some(30.0),
+                loop_width: 0.12,
+                smooth: true,
+            }),
+        ),
+        (
+            "maxwell_slip",
+            v(MaxwellSlipParams {
+                elements: 8,
+                slip_max_v: Some(26.0),
+                loop_width: 0.12,
+                stiffness: alloc::vec![0.1, 0.2],
+                break_force_v: alloc::vec![1.0, 2.0],
+            }),
+        ),
+        (
+            "creep_model",
+            v(CreepParams {
+                rate_per_decade: 0.015,
+                tau_min_s: 0.5,
+                tau_max_s: 1000.0,
+                elements_per_decade: 2,
+            }),
+        ),
+    ]
+}
+
+/// Every model table's specs, by its `[stage]` key.
+fn model_fields() -> Vec<(&'static str, &'static [FieldSpec])> {
+    let mut v: Vec<_> = HYSTERESIS_FIELDS
+        .iter()
+        .map(|(k, f)| (k.table().unwrap(), *f))
+        .collect();
+    v.push(("creep_model", CREEP_FIELDS));
+    v
+}
+
+/// The table's own parse: its serde defaults, as `[stage]` reads it.
+fn parse_model(table: &str, v: J) -> Result<J, String> {
+    let s: StageConfig = serde_json::from_value(json!({ table: v })).map_err(|e| e.to_string())?;
+    let back = serde_json::to_value(s).unwrap();
+    Ok(back[table].clone())
+}
+
+/// A `[stage]` that uses the table `table` (its model chosen, creep on).
+fn stage_using(table: &str, v: J) -> J {
+    let mut s = json!({ table: v, "creep": true });
+    if let Some(h) = HysteresisKind::ALL
+        .iter()
+        .find(|h| h.table() == Some(table))
+    {
+        s["hysteresis"] = json!(h.name());
+    }
+    s
+}
+
+fn experiment_with(stage: J) -> Result<(), ConfigError> {
+    let f = crate::experiment::ExperimentFile {
+        stage: serde_json::from_value(stage).unwrap(),
+        ..crate::experiment::ExperimentFile::default()
+    };
+    crate::experiment::Experiment::new(f).map(|_| ())
+}
+
+/// Every hysteresis model but the linear one has a table of specs, in
+/// `HysteresisKind::ALL`'s order; each table's specs name exactly the
+/// keys of its type, and each absent key takes the spec's default.
+#[test]
+fn model_specs_match_the_types() {
+    let kinds: Vec<_> = HYSTERESIS_FIELDS.iter().map(|(k, _)| *k).collect();
+    let want: Vec<_> = HysteresisKind::ALL
+        .into_iter()
+        .filter(|k| k.table().is_some())
+        .collect();
+    assert_eq!(kinds, want);
+    let fields = model_fields();
+    for (table, full) in full_models() {
+        let (_, f) = fields.iter().find(|(t, _)| *t == table).unwrap();
+        assert_eq!(keys(&full), names(f), "{table}");
+        check_absent(f, full, |v| parse_model(table, v));
+    }
+}
+
+/// A derived real's default is the value the model takes when the key is
+/// absent, on the default range: the model built with it is the same,
+/// bit for bit (a default outside the key's range says that no value
+/// gives the absent key's model).
+#[test]
+fn model_derived_defaults_are_the_models() {
+    for (kind, fields) in HYSTERESIS_FIELDS {
+        let table = kind.table().unwrap();
+        let model = |v: J| {
+            let s: StageConfig = serde_json::from_value(json!({ table: v })).unwrap();
+            alloc::format!("{:?}", Hysteresis::new(*kind, &s, V_MAX).unwrap())
+        };
+        let absent = model(json!({}));
+        for f in *fields {
+            let ParamKind::Real { default, min, max } = f.spec.kind else {
+                continue;
+            };
+            if f.absent != Absent::Derived || !in_range(default, min, max) {
+                continue;
+            }
+            let given = model(json!({ f.spec.name: default }));
+            assert_eq!(given, absent, "{table}.{}", f.spec.name);
+        }
+    }
+}
+
+/// Each model table's stated bounds are what `Experiment::new` accepts
+/// of the key alone (the rest at the defaults): a closed bound is
+/// accepted, an open one refused, a value past either refused at the
+/// key's path; an unbounded side takes a value a quarter past the
+/// default (rules between keys bind before a far value).
+#[test]
+fn model_bounds_are_experiment_news() {
+    for (table, fields) in model_fields() {
+        let at = |k: &str, x: J| {
+            let mut t = json!({ k: x });
+            // τ_min's bounds with τ_max above them (the rule between the two).
+            if k == "tau_min_s" {
+                t["tau_max_s"] = json!(1e7);
+            }
+            experiment_with(stage_using(table, t))
+        };
+        for f in fields {
+            let name = f.spec.name;
+            let path = alloc::format!("stage.{table}.{name}");
+            match f.spec.kind {
+                ParamKind::Real { default, min, max } => {
+                    for (b, past) in [(min, -1.0), (max, 1.0)] {
+                        let (x, open) = match b {
+                            Bound::None => {
+                                let step = if default == 0.0 {
+                                    1.0
+                                } else {
+                                    0.25 * libm::fabs(default)
+                                };
+                                let far = default + past * step;
+                                assert!(at(name, json!(far)).is_ok(), "{path} = {far}");
+                                continue;
+                            }
+                            Bound::Closed(x) => (x, false),
+                            Bound::Open(x) => (x, true),
+                        };
+                        assert_eq!(at(name, json!(x)).is_err(), open, "{path} = {x}");
+                        let e = at(name, json!(x + past)).unwrap_err();
+                        assert_eq!(e.path(), path);
+                    }
+                }
+                ParamKind::Int { min, max, .. } => {
+                    assert!(at(name, json!(min)).is_ok(), "{path} = {min}");
+                    assert!(at(name, json!(max)).is_ok(), "{path} = {max}");
+                    // Below 0, an unsigned key is refused by its parse.
+                    if min > 0 {
+                        assert_eq!(at(name, json!(min - 1)).unwrap_err().path(), path);
+                    }
+                    assert_eq!(at(name, json!(max + 1)).unwrap_err().path(), path);
+                }
+                _ => {}
+            }
+        }
+    }
+    // The rules between keys that the docs state.
+    let at = |table: &str, v: J| {
+        experiment_with(stage_using(table, v)).map_err(|e| e.path().to_string())
+    };
+    assert_eq!(
+        at("creep_model", json!({"tau_min_s": 10.0, "tau_max_s": 10.0})),
+        Err("stage.creep_model.tau_max_s".into())
+    );
+    assert_eq!(
+        at("bouc_wen", json!({"gamma": -0.095})),
+        Err("stage.bouc_wen.gamma".into())
+    );
+    assert_eq!(
+        at("prandtl_ishlinskii", json!({"r_max_v": 400.0})),
+        Err("stage.prandtl_ishlinskii.r_max_v".into())
+    );
+}
+
+/// The chirp's rates carry their own units (the lab once showed "s").
+#[test]
+fn chirp_rates_have_rate_units() {
+    let f = reference_fields("chirp").unwrap();
+    let unit = |n: &str| f.iter().find(|f| f.spec.name == n).unwrap().spec.unit;
+    assert_eq!(unit("amplitude_rate_um_per_s"), "µm/s");
+    assert_eq!(unit("frequency_rate_hz_per_s"), "Hz/s");
+    assert_eq!(unit("frequency_hz"), "Hz");
+}
+
+/// Every signal of every law has a spec; the zone bounds are drawn on the
+/// error panel, nothing else is.
+#[test]
+fn every_law_signal_has_a_spec() {
+    for l in crate::control::LAWS {
+        for n in l.signals {
+            let s = law_signal_spec(l, n).unwrap_or_else(|| panic!("{}: signal {n}", l.kind));
+            assert_eq!(s.name, *n);
+            let on_e = matches!(s.plot, Plot::ErrorUpper | Plot::ErrorLower);
+            assert_eq!(on_e, n.starts_with("zone_"), "{n}");
+            assert!(!s.doc.is_empty(), "{}: {n}", l.kind);
+        }
+        // A law's own spec is of a signal it has, and not a shared name.
+        for s in l.signal_specs {
+            assert!(l.signals.contains(&s.name), "{}: {}", l.kind, s.name);
+            assert_eq!(signal_spec(s.name), None, "{}: {}", l.kind, s.name);
+        }
+    }
+    assert_eq!(
+        signal_spec("r_12").unwrap().plot,
+        Plot::Panel { group: "r" }
+    );
+    assert_eq!(signal_spec("r_").map(|s| s.name), None);
+    assert_eq!(signal_spec("nonsense"), None);
+}
+
+/// Each sliding-mode law's `s` is its own sliding variable, with the
+/// thesis's equation: (3.1), (3.23), (3.63), (4.45); no shared `s`.
+#[test]
+fn each_sliding_variable_has_its_equation() {
+    assert_eq!(signal_spec("s"), None);
+    let s_of = |kind: &str| {
+        let l = crate::control::law(kind).unwrap();
+        law_signal_spec(l, "s").unwrap()
+    };
+    let want = [
+        ("dsmc", "(3.1)", "µm"),
+        ("dismc", "(3.23)", "µm"),
+        ("ppf-dsmc", "(3.63)", ""),
+        ("dfismc", "(4.45)", "µm"),
+    ];
+    for (kind, eq, unit) in want {
+        let s = s_of(kind);
+        assert_eq!((s.equation, s.unit, s.symbol), (eq, unit, "S_k"), "{kind}");
+    }
+    let with_s: Vec<_> = crate::control::LAWS
+        .iter()
+        .filter(|l| l.signals.contains(&"s"))
+        .map(|l| l.kind)
+        .collect();
+    assert_eq!(with_s, want.map(|w| w.0));
+}
+
+/// Every integer a spec states is one a JS number holds exactly: the lab
+/// reads the specs through serde-wasm-bindgen, which refuses wider ones
+/// (a seed range up to i64::MAX once kept the lab from loading).
+#[test]
+fn spec_integers_fit_a_js_number() {
+    const JS_MAX: i64 = (1 << 53) - 1;
+    let tables = STAGE_FIELDS
+        .iter()
+        .chain(RUN_FIELDS)
+        .chain(CREEP_FIELDS)
+        .chain(HYSTERESIS_FIELDS.iter().flat_map(|(_, f)| f.iter()))
+        .chain(DISTURBANCE_FIELDS)
+        .chain(COMPONENT_FIELDS)
+        .chain(REFERENCE_FIELDS.iter().flat_map(|(_, f)| f.iter()))
+        .map(|f| f.spec);
+    let laws = crate::control::LAWS
+        .iter()
+        .flat_map(|l| l.params.iter().copied());
+    for s in tables.chain(laws) {
+        if let ParamKind::Int { default, min, max } = s.kind {
+            for x in [default, min, max] {
+                assert!(x.abs() <= JS_MAX, "{} = {x}", s.name);
+            }
+        }
+    }
+}
+
+/// A spec crosses to the lab as one flat object: the ParamSpec's keys and `absent`.
+#[test]
+fn field_spec_serialises_flat() {
+    let v = serde_json::to_value(STAGE_FIELDS[3]).unwrap();
+    assert_eq!(v["name"], "noise_um");
+    assert_eq!(v["unit"], "µm RMS");
+    assert_eq!(v["absent"], "derived");
+    assert_eq!(v["kind"]["type"], "real");
+    let z = serde_json::to_value(signal_spec("zone_upper").unwrap()).unwrap();
+    assert_eq!(z["plot"]["type"], "error-upper");
+}
