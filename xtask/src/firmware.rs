@@ -13,6 +13,10 @@
 //!   workspace too) built in release for the NUCLEO-H743ZI2, with its
 //!   flash and RAM read from the ELF's section headers. Not run: it needs
 //!   the board.
+//!
+//! Both crates build `--locked`: their committed `Cargo.lock` is what a
+//! clean clone builds, so a lock gone stale (a dependency core dropped or
+//! added) fails here instead of being rewritten.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -57,8 +61,11 @@ fn build_and_run(bin: &str) -> Result<String, String> {
     ensure_qemu()?;
     // Not a workspace member: the rustfmt step's `cargo fmt --all` does not see it.
     crate::run(cargo(QEMU, &["fmt", "--", "--check"]))?;
-    crate::run(cargo(QEMU, &["build", "--release"]))?;
-    let mut cmd = cargo(QEMU, &["run", "--release", "--quiet", "--bin", bin]);
+    crate::run(cargo(QEMU, &["build", "--release", "--locked"]))?;
+    let mut cmd = cargo(
+        QEMU,
+        &["run", "--release", "--locked", "--quiet", "--bin", bin],
+    );
     let shown = crate::shown(&cmd);
     eprintln!("$ {shown}");
     // cargo execs the runner, so the child is QEMU itself: killing it on
@@ -251,7 +258,7 @@ pub fn laws() -> Result<(), String> {
 pub fn stm32() -> Result<(), String> {
     // Not a workspace member: the rustfmt step's `cargo fmt --all` does not see it.
     crate::run(cargo(STM32, &["fmt", "--", "--check"]))?;
-    crate::run(cargo(STM32, &["build", "--release"]))?;
+    crate::run(cargo(STM32, &["build", "--release", "--locked"]))?;
     // The crate's config puts its output in target/firmware-stm32; a
     // CARGO_TARGET_DIR from the environment overrides that, as for cargo.
     let target = std::env::var_os("CARGO_TARGET_DIR")
