@@ -691,15 +691,15 @@ pub mod testing {
 #[cfg(feature = "tools")]
 #[wasm_bindgen(js_name = telemetryCsv)]
 pub fn telemetry_csv(ts_s: f64, columns: Vec<String>, values: &[f64]) -> Result<String, JsValue> {
-    const BASE: [&str; 4] = ["y_d_um", "y_um", "u_v", "e_um"];
-    if columns.len() < BASE.len() || columns[..4] != BASE {
-        return Err(js_sys::Error::new(
-            "telemetry columns must start with y_d_um, y_um, u_v, e_um",
-        )
-        .into());
+    const BASE: [&str; 4] = runner::BASE_COLUMNS;
+    if columns.len() < BASE.len() || columns[..BASE.len()] != BASE {
+        let want = BASE.join(", ");
+        return Err(
+            js_sys::Error::new(&format!("telemetry columns must start with {want}")).into(),
+        );
     }
     let c = columns.len();
-    let names: Vec<&str> = columns[4..].iter().map(String::as_str).collect();
+    let names: Vec<&str> = columns[BASE.len()..].iter().map(String::as_str).collect();
     let rows = values.len() / c;
     let mut trace = Trace::with_capacity(ts_s, rows, &names);
     for (k, row) in values.chunks_exact(c).enumerate() {

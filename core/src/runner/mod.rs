@@ -35,7 +35,7 @@ mod sink;
 
 pub use crate::metrics::StreamMetrics;
 pub use closed::{Applied, ClosedLoop, ParamChange, Phase, Preview, Row, State, prepare_param};
-pub use sink::{Digest, Sink, Trace, csv_header};
+pub use sink::{BASE_COLUMNS, Digest, Sink, Trace, csv_header, telemetry_columns, write_csv_row};
 
 /// Timing of a paced run, filled by the host that paces it (core keeps no
 /// clock): `{"rate_hz", "jitter_us": {"p50", "p99", "p999", "max"}, "overruns"}`.

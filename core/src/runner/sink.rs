@@ -123,15 +123,49 @@ impl Sink for Digest {
     }
 }
 
+/// The columns of every row before the law's signals, in order: y_{d,k}
+/// (µm), y_k (µm), u_k (V), e_k (µm). A live run's telemetry sends these
+/// ([`telemetry_columns`]); the CSV puts `t_s` first ([`csv_header`]).
+pub const BASE_COLUMNS: [&str; 4] = ["y_d_um", "y_um", "u_v", "e_um"];
+
+/// The telemetry columns of a run (the lab protocol's `RunStarted`):
+/// [`BASE_COLUMNS`], then the law's signals.
+pub fn telemetry_columns<S: AsRef<str>>(signal_names: &[S]) -> Vec<String> {
+    (BASE_COLUMNS.iter().copied())
+        .chain(signal_names.iter().map(AsRef::as_ref))
+        .map(String::from)
+        .collect()
+}
+
 /// The CSV header of `hw-bridge run --csv`: `t_s,y_d_um,y_um,u_v,e_um`, then
 /// the controller's signals.
 pub fn csv_header<S: AsRef<str>>(signal_names: &[S]) -> String {
-    let mut h = String::from("t_s,y_d_um,y_um,u_v,e_um");
-    for n in signal_names {
+    let mut h = String::from("t_s");
+    for n in BASE_COLUMNS
+        .iter()
+        .copied()
+        .chain(signal_names.iter().map(AsRef::as_ref))
+    {
         h.push(',');
-        h.push_str(n.as_ref());
+        h.push_str(n);
     }
     h
+}
+
+/// Writes one CSV line (no newline) in the columns of [`csv_header`]: t,
+/// then `values` (y_d, y, u, e and the law's signals), each as `{}`: the
+/// one row format of every CSV writer.
+#[inline]
+pub fn write_csv_row<W: core::fmt::Write>(
+    w: &mut W,
+    t: f64,
+    values: impl IntoIterator<Item = f64>,
+) -> core::fmt::Result {
+    write!(w, "{t}")?;
+    for v in values {
+        write!(w, ",{v}")?;
+    }
+    Ok(())
 }
 
 /// The recorded run, one column a signal, one row a sample: every row the
@@ -224,18 +258,9 @@ impl Trace {
         to: usize,
     ) -> core::fmt::Result {
         for k in from.min(self.len())..to.min(self.len()) {
-            write!(
-                w,
-                "{},{},{},{},{}",
-                k as f64 * self.ts,
-                self.y_d[k],
-                self.y[k],
-                self.u[k],
-                self.e[k]
-            )?;
-            for s in &self.signals {
-                write!(w, ",{}", s[k])?;
-            }
+            let base = [self.y_d[k], self.y[k], self.u[k], self.e[k]];
+            let signals = self.signals.iter().map(|s| s[k]);
+            write_csv_row(w, k as f64 * self.ts, base.into_iter().chain(signals))?;
             writeln!(w)?;
         }
         Ok(())
@@ -264,19 +289,9 @@ impl Row<'_> {
     /// Writes the row as one CSV line (no newline) in the columns of
     /// [`csv_header`], t = k·`ts`: what [`Trace::write_csv`] writes for it.
     pub fn write_csv<W: core::fmt::Write>(&self, w: &mut W, ts: f64) -> core::fmt::Result {
-        write!(
-            w,
-            "{},{},{},{},{}",
-            self.k as f64 * ts,
-            self.y_d,
-            self.y,
-            self.u,
-            self.e
-        )?;
-        for s in self.signals {
-            write!(w, ",{s}")?;
-        }
-        Ok(())
+        let base = [self.y_d, self.y, self.u, self.e];
+        let signals = self.signals.iter().copied();
+        write_csv_row(w, self.k as f64 * ts, base.into_iter().chain(signals))
     }
 }
 

@@ -1085,14 +1085,5 @@ fn step_live(l: &mut Live) {
 
 /// The telemetry columns of a run (PROTOCOL.md, `RunStarted`).
 fn live_columns(l: &Live) -> Vec<String> {
-    ["y_d_um", "y_um", "u_v", "e_um"]
-        .into_iter()
-        .map(String::from)
-        .chain(
-            l.lp.closed_loop()
-                .signal_names()
-                .iter()
-                .map(|s| (*s).to_string()),
-        )
-        .collect()
+    piezolab_core::runner::telemetry_columns(l.lp.closed_loop().signal_names())
 }
