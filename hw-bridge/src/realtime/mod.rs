@@ -52,8 +52,6 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 pub use queue::Flag;
-#[cfg(test)]
-use stats::Jitter;
 pub use stats::{Timing, TimingWatch};
 
 use stats::{Counters, LateStats};
@@ -480,6 +478,7 @@ fn rt_main<B: Body>(
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use piezolab_core::runner::JitterUs;
 
     fn quiet(period: Duration) -> RtConfig {
         RtConfig {
@@ -585,7 +584,7 @@ mod tests {
         .unwrap();
         let (timing, _) = h.join().unwrap();
         assert_eq!(timing.samples, 10_000);
-        assert_eq!(timing.jitter_us, Jitter::default());
+        assert_eq!(timing.jitter_us, JitterUs::default());
         assert_eq!(timing.overruns, 0);
         assert!(timing.rate_hz > 0.0);
     }

@@ -7,6 +7,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
+use piezolab_core::runner::{JitterUs, TimingSummary};
 use serde::{Deserialize, Serialize};
 
 /// The timing of a real-time run: what `run --json` and the summary carry
@@ -18,27 +19,26 @@ pub struct Timing {
     /// unless the thread fell behind; unpaced, it is as fast as the body goes.
     pub rate_hz: f64,
     /// Wake-up lateness, actual start − deadline, per sample, µs (all zero
-    /// when unpaced: there is no deadline).
-    pub jitter_us: Jitter,
+    /// when unpaced: there is no deadline). The percentiles come from a
+    /// histogram with 3 significant digits (each is within 0.1 % of the
+    /// exact order statistic); `max` is exact.
+    pub jitter_us: JitterUs,
     /// Samples whose body ended after the next sample's deadline.
     pub overruns: u64,
     /// Samples run.
     pub samples: u64,
 }
 
-/// Percentiles of the per-sample wake-up lateness, µs. The percentiles come
-/// from a histogram with 3 significant digits (each is within 0.1 % of the
-/// exact order statistic); `max` is exact.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Jitter {
-    /// Median lateness, µs.
-    pub p50: f64,
-    /// 99th percentile, µs.
-    pub p99: f64,
-    /// 99.9th percentile, µs.
-    pub p999: f64,
-    /// Largest lateness seen, µs.
-    pub max: f64,
+impl Timing {
+    /// What a run's summary carries of it (core's [`TimingSummary`]: all
+    /// but the sample count, which the summary holds already).
+    pub fn summary(&self) -> TimingSummary {
+        TimingSummary {
+            rate_hz: self.rate_hz,
+            jitter_us: self.jitter_us,
+            overruns: self.overruns,
+        }
+    }
 }
 
 /// Lateness histogram: 1 ns to 1 s at 3 significant digits, allocated once
@@ -62,12 +62,12 @@ impl LateStats {
     }
 
     /// The percentiles so far (zeros before the first sample).
-    pub(crate) fn jitter(&self) -> Jitter {
+    pub(crate) fn jitter(&self) -> JitterUs {
         if self.hist.is_empty() {
-            return Jitter::default();
+            return JitterUs::default();
         }
         let us = |ns: u64| ns as f64 / 1000.0;
-        Jitter {
+        JitterUs {
             p50: us(self.hist.value_at_quantile(0.5)),
             p99: us(self.hist.value_at_quantile(0.99)),
             p999: us(self.hist.value_at_quantile(0.999)),
@@ -186,7 +186,7 @@ mod tests {
     /// No sample: all zero, not NaN.
     #[test]
     fn empty_is_zero() {
-        assert_eq!(LateStats::new().unwrap().jitter(), Jitter::default());
+        assert_eq!(LateStats::new().unwrap().jitter(), JitterUs::default());
         assert_eq!(rate_hz(1, Duration::from_secs(1)), 0.0);
     }
 
@@ -204,7 +204,7 @@ mod tests {
     fn timing_json_shape() {
         let t = Timing {
             rate_hz: 20000.0,
-            jitter_us: Jitter {
+            jitter_us: JitterUs {
                 p50: 1.0,
                 p99: 2.0,
                 p999: 3.0,
