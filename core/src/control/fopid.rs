@@ -16,7 +16,8 @@
 //! weights (4.23) carry Ts^α and the derivative (4.22) Ts^−β with Ts in
 //! seconds. With Ts = 0.5 ms that makes Table 4.1's gains unusable: row 1's
 //! integral (K_I Ts^α ≈ 5·10⁻⁴ per sample) needs seconds to remove a step
-//! error (62 % of a 5 µm step after 3 s on the nominal plant), and row 2's
+//! error (71 % of a 5 µm step after 3 s on the nominal plant, the example
+//! below), and row 2's
 //! derivative (K_D Ts^−β ≈ 2.4) destabilises the nominal plant — while the
 //! thesis reports smooth, fast steps (Fig. 4.8, 4.10), and compares against a
 //! PID (3.109) whose gains are per sample inside the same safe zone
@@ -25,6 +26,32 @@
 //! is `time_base = "samples"` (Ts = 1 in (4.4) and (4.18)); `"seconds"` gives
 //! the printed scaling. The two are the same law with rescaled gains:
 //! K_I(seconds) = K_I(samples)/Ts^α, K_D(seconds) = K_D(samples)·Ts^β.
+//!
+//! ```
+//! use piezolab_core::{Experiment, ExperimentFile, runner};
+//!
+//! // Table 4.1 row 1 (the defaults) scaled in seconds as printed, on the
+//! // nominal plant (2.2): after 3 s y holds 71.3 % of the 5 µm step.
+//! let file = ExperimentFile::parse(
+//!     r#"
+//! [run]
+//! duration_s = 3.0
+//! [stage]
+//! preset = "nominal"
+//! [reference]
+//! kind = "step"
+//! to_um = 5.0
+//! at_s = 0.0
+//! [controller]
+//! kind = "fopid"
+//! time_base = "seconds"
+//! "#,
+//! )?;
+//! let out = runner::run(&Experiment::new(file)?)?;
+//! let reached = out.trace.y.last().copied().unwrap_or(0.0) / 5.0;
+//! assert!((reached - 0.713).abs() < 5e-4, "{reached}");
+//! # Ok::<(), piezolab_core::ConfigError>(())
+//! ```
 //!
 //! Anti-windup (not in the thesis). The positional form holds an integral
 //! state u^{fI}; the runner clamps u to the actuator range and reports the
