@@ -13,6 +13,7 @@
 //! answered from the evaluator's memo in both.
 //! Smoke run: `cargo bench -p piezolab-core --bench pso -- --test`.
 
+use core::ops::ControlFlow;
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -20,7 +21,7 @@ use piezolab_core::ExperimentFile;
 use piezolab_core::params::Value;
 use piezolab_core::reference::ReferenceConfig;
 use piezolab_core::stage::Preset;
-use piezolab_core::tune::{self, Flow, PsoConfig, TuneSpec};
+use piezolab_core::tune::{self, PsoConfig, TuneSpec};
 
 fn spec(file: &ExperimentFile) -> TuneSpec {
     TuneSpec {
@@ -69,8 +70,8 @@ fn bench(c: &mut Criterion) {
         let s = spec(&file);
         g.bench_function(name, |b| {
             b.iter(|| {
-                let t =
-                    tune::tune(black_box(&file), &s, &mut |_| Flow::Continue).expect("tuning runs");
+                let t = tune::tune(black_box(&file), &s, &mut |_| ControlFlow::Continue(()))
+                    .expect("tuning runs");
                 assert_eq!(t.pso.evaluations, 240);
                 black_box(t.best_cost)
             })
@@ -85,9 +86,9 @@ fn bench_threads(c: &mut Criterion) {
     for (name, file) in cases() {
         let s = spec(&file);
         // The same result as one core, and what speculation cost (printed once).
-        let one = tune::tune(&file, &s, &mut |_| Flow::Continue).expect("tuning runs");
-        let (two, sp) =
-            tune::tune_threads(&file, &s, 2, &mut |_| Flow::Continue).expect("tuning runs");
+        let one = tune::tune(&file, &s, &mut |_| ControlFlow::Continue(())).expect("tuning runs");
+        let (two, sp) = tune::tune_threads(&file, &s, 2, &mut |_| ControlFlow::Continue(()))
+            .expect("tuning runs");
         assert_eq!(one.pso, two.pso, "{name}: threads changed the result");
         eprintln!(
             "{name}: 240 evaluations: {} runs in {} batches, {} thrown away by speculation, {} known",
@@ -95,8 +96,9 @@ fn bench_threads(c: &mut Criterion) {
         );
         g.bench_function(name, |b| {
             b.iter(|| {
-                let (t, _) = tune::tune_threads(black_box(&file), &s, 2, &mut |_| Flow::Continue)
-                    .expect("tuning runs");
+                let (t, _) =
+                    tune::tune_threads(black_box(&file), &s, 2, &mut |_| ControlFlow::Continue(()))
+                        .expect("tuning runs");
                 assert_eq!(t.pso.evaluations, 240);
                 black_box(t.best_cost)
             })

@@ -220,7 +220,7 @@ pub fn tune_case(
     shorten(&mut file);
     let args = tune_args(r, &file);
     let valid = Experiment::new(file.clone()).is_ok();
-    let out = tune::tune_sim(&args, &file, &mut |_| piezolab_core::tune::Flow::Continue);
+    let out = tune::tune_sim(&args, &file, &mut |_| core::ops::ControlFlow::Continue(()));
     if let Err(BridgeError::Config(e)) = &out
         && valid
         && args.params.is_empty()
@@ -291,6 +291,6 @@ pub fn autotune_case(text: &str, base: &Path, r: &mut Rng) -> Result<String, Bri
         out: None,
     };
     json(&autotune::autotune_report(&args, file, &mut |_| {
-        piezolab_core::tune::Flow::Continue
+        core::ops::ControlFlow::Continue(())
     })?)
 }

@@ -149,7 +149,7 @@ pub fn main(args: AutotuneArgs) -> Result<(), BridgeError> {
 pub fn autotune_report(
     args: &AutotuneArgs,
     base: Option<ExperimentFile>,
-    progress: &mut dyn FnMut(&piezolab_core::tune::Progress) -> piezolab_core::tune::Flow,
+    progress: &mut dyn FnMut(&piezolab_core::tune::Progress) -> core::ops::ControlFlow<()>,
 ) -> Result<AutotuneReport, BridgeError> {
     let info = control::law(&args.law).ok_or_else(|| {
         ConfigError::invalid(

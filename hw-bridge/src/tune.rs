@@ -38,6 +38,7 @@
 //! runs speculation threw away. A real stage is one stage: one particle at
 //! a time.
 
+use core::ops::ControlFlow;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -47,7 +48,7 @@ use piezolab_core::runner::{self, ClosedLoop, Loop, RunOutput, Summary};
 use piezolab_core::safety::TripReason;
 use piezolab_core::stage::{Stage, StageError};
 use piezolab_core::tune::{
-    self, EvalError, Evaluator, FAIL_COST, Flow, Objective, ParamRange, Progress, PsoConfig,
+    self, EvalError, Evaluator, FAIL_COST, Objective, ParamRange, Progress, PsoConfig,
     RangeRequest, TuneRequest, TuneSpec, Tuned,
 };
 use piezolab_core::{ConfigError, Experiment, ExperimentFile};
@@ -177,7 +178,7 @@ pub fn report(t: Tuned, pso: &PsoConfig, out: Summary) -> Result<TuneReport, Bri
 }
 
 /// Prints one progress line on stderr.
-pub fn progress_line(p: &Progress, objective: Objective) -> Flow {
+pub fn progress_line(p: &Progress, objective: Objective) -> ControlFlow<()> {
     eprintln!(
         "hw-bridge: pso iteration {}/{}: best {} = {:.6e} after {} runs",
         p.iteration,
@@ -186,7 +187,7 @@ pub fn progress_line(p: &Progress, objective: Objective) -> Flow {
         p.best_cost,
         p.evaluations
     );
-    Flow::Continue
+    ControlFlow::Continue(())
 }
 
 /// Writes text to a file (an output: exit status 1 on failure).
@@ -276,7 +277,7 @@ fn args_objective(args: &TuneArgs) -> Objective {
 pub fn tune_sim(
     args: &TuneArgs,
     file: &ExperimentFile,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<TuneReport, BridgeError> {
     let (spec, pso) = setup(args, file)?;
     let threads = sim_threads(args.threads, pso.population)?;
@@ -644,7 +645,7 @@ mod tests {
             objective: Objective::Itae,
             start_from_file: true,
         };
-        let t = tune::tune_with(&file, &spec, &mut e, &mut |_| Flow::Continue).unwrap();
+        let t = tune::tune_with(&file, &spec, &mut e, &mut |_| ControlFlow::Continue(())).unwrap();
         assert!(t.best_cost < FAIL_COST);
         assert!(t.pso.history.iter().all(|c| c.is_finite()));
     }

@@ -67,7 +67,7 @@ fn ppf_dsmc_one_particle_tunes() {
             objective: tune::Objective::Itae,
             start_from_file: false,
         };
-        let t = tune::tune(&file, &spec, &mut |_| tune::Flow::Continue);
+        let t = tune::tune(&file, &spec, &mut |_| core::ops::ControlFlow::Continue(()));
         assert!(t.is_ok(), "seed {seed}: {:?}", t.err());
     }
 }

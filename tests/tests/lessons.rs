@@ -16,6 +16,7 @@
 //! of the experiment (a value of the front matter, or one written in a code
 //! span such as `frequency_hz = 0.2`).
 
+use core::ops::ControlFlow;
 use std::collections::BTreeSet;
 
 use piezolab_core::analysis;
@@ -24,7 +25,7 @@ use piezolab_core::ident::{self, Excitation, IdentReport};
 use piezolab_core::runner::{self, ClosedLoop, Phase, RunOutput};
 use piezolab_core::safety::TripReason;
 use piezolab_core::stage;
-use piezolab_core::tune::{self, Flow, Objective, TuneRequest};
+use piezolab_core::tune::{self, Objective, TuneRequest};
 use piezolab_core::{Experiment, ExperimentFile};
 
 const TS: f64 = 5e-4;
@@ -783,7 +784,7 @@ fn lab_tuning(file: &ExperimentFile) -> tune::Tuned {
     }
     .spec(file)
     .expect("a tunable law");
-    tune::tune(file, &spec, &mut |_| Flow::Continue).expect("tunes")
+    tune::tune(file, &spec, &mut |_| ControlFlow::Continue(())).expect("tunes")
 }
 
 /// Lesson 4, change 2: PSO with 5 particles and 15 iterations, as the

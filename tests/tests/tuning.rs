@@ -7,9 +7,10 @@
 //! the test budget in debug builds; the transient that PSO shapes is over
 //! long before 0.5 s.
 
+use core::ops::ControlFlow;
 use piezolab_core::params::{Bound, Value};
 use piezolab_core::tune::{
-    self, EvalError, Evaluator, Flow, Objective, ParamRange, PsoConfig, SimEvaluator, TuneSpec,
+    self, EvalError, Evaluator, Objective, ParamRange, PsoConfig, SimEvaluator, TuneSpec,
 };
 use piezolab_core::{Experiment, ExperimentFile, control};
 use piezolab_tests::spec_examples;
@@ -54,7 +55,7 @@ fn spec(file: &ExperimentFile, iterations: usize, seed: u64) -> TuneSpec {
 fn pso_safe_zone_converges_within_15_iterations() {
     let f = step_file("fopid");
     for seed in [1, 2] {
-        let t = tune::tune(&f, &spec(&f, 30, seed), &mut |_| Flow::Continue).unwrap();
+        let t = tune::tune(&f, &spec(&f, 30, seed), &mut |_| ControlFlow::Continue(())).unwrap();
         let h = &t.pso.history;
         assert_eq!(h.len(), 31);
         assert!(h.windows(2).all(|w| w[1] <= w[0]), "seed {seed}: {h:?}");
@@ -88,8 +89,8 @@ fn pso_safe_zone_converges_within_15_iterations() {
 fn known_deviation_fopid_not_better_than_pso_pid_fig_4_11() {
     let fo = step_file("fopid");
     let pid = step_file("pid");
-    let t_fo = tune::tune(&fo, &spec(&fo, 15, 1), &mut |_| Flow::Continue).unwrap();
-    let t_pid = tune::tune(&pid, &spec(&pid, 15, 1), &mut |_| Flow::Continue).unwrap();
+    let t_fo = tune::tune(&fo, &spec(&fo, 15, 1), &mut |_| ControlFlow::Continue(())).unwrap();
+    let t_pid = tune::tune(&pid, &spec(&pid, 15, 1), &mut |_| ControlFlow::Continue(())).unwrap();
     let ratio = t_fo.best_cost / t_pid.best_cost;
     assert!((0.95..1.2).contains(&ratio), "fopid/pid ITAE = {ratio}");
     // The swarm's fractional law is nearly integer: α near 1.
@@ -101,7 +102,7 @@ fn known_deviation_fopid_not_better_than_pso_pid_fig_4_11() {
 #[test]
 fn tuned_file_reproduces_best_cost() {
     let f = step_file("pid");
-    let t = tune::tune(&f, &spec(&f, 3, 7), &mut |_| Flow::Continue).unwrap();
+    let t = tune::tune(&f, &spec(&f, 3, 7), &mut |_| ControlFlow::Continue(())).unwrap();
     let text = t.file.to_toml();
     let again = Experiment::new(ExperimentFile::parse(&text).unwrap()).unwrap();
     let m = piezolab_core::runner::run(&again).unwrap().summary.metrics;
@@ -117,9 +118,9 @@ fn tuned_file_reproduces_best_cost() {
 fn objective_rmste_selectable() {
     let f = step_file("pid");
     let mut s = spec(&f, 5, 3);
-    let by_itae = tune::tune(&f, &s, &mut |_| Flow::Continue).unwrap();
+    let by_itae = tune::tune(&f, &s, &mut |_| ControlFlow::Continue(())).unwrap();
     s.objective = Objective::Rmste;
-    let by_rmste = tune::tune(&f, &s, &mut |_| Flow::Continue).unwrap();
+    let by_rmste = tune::tune(&f, &s, &mut |_| ControlFlow::Continue(())).unwrap();
     let run = |file: &ExperimentFile| {
         piezolab_core::runner::run(&Experiment::new(file.clone()).unwrap())
             .unwrap()
@@ -159,7 +160,7 @@ fn any_evaluator_works() {
     )
     .unwrap();
     let mut remote = Remote { inner, runs: 0 };
-    let t = tune::tune_with(&f, &s, &mut remote, &mut |_| Flow::Continue).unwrap();
+    let t = tune::tune_with(&f, &s, &mut remote, &mut |_| ControlFlow::Continue(())).unwrap();
     assert_eq!(remote.runs, 5 * 5);
     assert!(t.best["kp"].as_f64().unwrap() <= 0.45);
     assert!(t.pso.history.iter().all(|c| c.is_finite()));
@@ -173,9 +174,9 @@ fn cancellable() {
     let t = tune::tune(&f, &spec(&f, 15, 1), &mut |p| {
         seen += 1;
         if p.iteration == 2 {
-            Flow::Stop
+            ControlFlow::Break(())
         } else {
-            Flow::Continue
+            ControlFlow::Continue(())
         }
     })
     .unwrap();

@@ -17,10 +17,11 @@
 //! through an [`super::Evaluator`] and an identification record measured on it.
 
 use alloc::string::{String, ToString};
+use core::ops::ControlFlow;
 
 use serde::Serialize;
 
-use super::{Flow, Objective, Progress, PsoConfig, TuneError, TuneSpec, Tuned};
+use super::{Objective, Progress, PsoConfig, TuneError, TuneSpec, Tuned};
 use crate::control;
 use crate::error::ConfigError;
 use crate::experiment::{Experiment, ExperimentFile};
@@ -118,7 +119,7 @@ pub fn figures(file: &ExperimentFile, objective: Objective) -> Result<RunFigures
 pub fn autotune(
     base: &ExperimentFile,
     spec: &AutotuneSpec,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Autotuned, TuneError> {
     let info = control::law(&spec.law).ok_or_else(|| {
         ConfigError::invalid(
@@ -194,7 +195,7 @@ mod tests {
             },
             objective: Objective::Itae,
         };
-        let r = autotune(&base, &spec, &mut |_| Flow::Continue).unwrap();
+        let r = autotune(&base, &spec, &mut |_| ControlFlow::Continue(())).unwrap();
         let a = &r.identified.model.a;
         assert!(
             (a[0] - 0.1993).abs() < 1e-6 && (a[1] - 0.3411).abs() < 1e-6,
@@ -214,7 +215,10 @@ mod tests {
             pso: PsoConfig::default(),
             objective: Objective::Itae,
         };
-        let e = autotune(&ExperimentFile::default(), &spec, &mut |_| Flow::Continue).unwrap_err();
+        let e = autotune(&ExperimentFile::default(), &spec, &mut |_| {
+            ControlFlow::Continue(())
+        })
+        .unwrap_err();
         assert!(matches!(e, TuneError::Config(c) if c.path() == "autotune.law"));
     }
 }

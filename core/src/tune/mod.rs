@@ -23,6 +23,7 @@
 use alloc::format;
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
+use core::ops::ControlFlow;
 
 use serde::Serialize;
 
@@ -47,7 +48,7 @@ pub use apply::apply;
 pub use memo::CostMemo;
 pub use objective::Objective;
 pub use pso::{
-    BatchEvaluator, EvalError, Evaluator, FAIL_COST, Flow, Job, OneAtATime, ParamRange, Progress,
+    BatchEvaluator, EvalError, Evaluator, FAIL_COST, Job, OneAtATime, ParamRange, Progress,
     PsoConfig, PsoResult, Speculation, Swarm, TuneError,
 };
 pub use request::{RangeRequest, TuneRequest, TuneSpec};
@@ -105,7 +106,7 @@ pub struct Tuned {
 pub fn tune(
     file: &ExperimentFile,
     spec: &TuneSpec,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Tuned, TuneError> {
     let exp = Experiment::new(file.clone())?;
     let mut eval = SimEvaluator::new(exp, &spec.ranges, spec.objective)?;
@@ -118,7 +119,7 @@ pub fn tune_with(
     file: &ExperimentFile,
     spec: &TuneSpec,
     eval: &mut dyn Evaluator,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Tuned, TuneError> {
     tune_by(file, spec, &mut |ranges, cfg, start| {
         pso::run(ranges, cfg, start, eval, progress)
@@ -134,7 +135,7 @@ pub fn tune_batched(
     file: &ExperimentFile,
     spec: &TuneSpec,
     batch: &mut dyn BatchEvaluator,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<(Tuned, Speculation), TuneError> {
     let mut speculation = Speculation::default();
     let tuned = tune_by(file, spec, &mut |ranges, cfg, start| {
@@ -229,7 +230,7 @@ pub(crate) mod tests {
             },
             ..TuneSpec::defaults(&f).unwrap()
         };
-        let t = tune(&f, &spec, &mut |_| Flow::Continue).unwrap();
+        let t = tune(&f, &spec, &mut |_| ControlFlow::Continue(())).unwrap();
         assert!(matches!(
             t.file.controller.get("poles"),
             Some(Value::List(_))
@@ -258,7 +259,7 @@ pub(crate) mod tests {
         let mut calls = 0;
         let t = tune(&f, &spec, &mut |_| {
             calls += 1;
-            Flow::Continue
+            ControlFlow::Continue(())
         })
         .unwrap();
         assert_eq!(calls, 4);

@@ -20,6 +20,7 @@ use alloc::format;
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
 use core::fmt;
+use core::ops::ControlFlow;
 
 use serde::Serialize;
 
@@ -438,15 +439,6 @@ pub struct Progress {
     pub best: Vec<f64>,
 }
 
-/// What the progress callback answers.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Flow {
-    /// Go on with the next iteration.
-    Continue,
-    /// Stop now and return the best found so far.
-    Stop,
-}
-
 /// The swarm's result.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PsoResult {
@@ -857,14 +849,14 @@ impl Swarm {
 
 /// Runs the whole procedure of Sec. 4.4.3: the initial evaluation, then
 /// `cfg.iterations` iterations, calling `progress` after each (iteration 0 is
-/// the initial evaluation). `progress` returning [`Flow::Stop`] ends the run
+/// the initial evaluation). `progress` returning `ControlFlow::Break(())` ends the run
 /// with the best found so far (`stopped = true`).
 pub fn run(
     ranges: Vec<ParamRange>,
     cfg: PsoConfig,
     start: Option<&[f64]>,
     eval: &mut dyn Evaluator,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<PsoResult, TuneError> {
     let mut swarm = Swarm::new(ranges, cfg, start)?;
     drive(&mut swarm, &mut |s| s.step(eval), progress)
@@ -878,7 +870,7 @@ pub fn run_batched(
     cfg: PsoConfig,
     start: Option<&[f64]>,
     eval: &mut dyn BatchEvaluator,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<(PsoResult, Speculation), TuneError> {
     let mut swarm = Swarm::new(ranges, cfg, start)?;
     let r = drive(&mut swarm, &mut |s| s.step_batched(eval), progress)?;
@@ -889,11 +881,11 @@ pub fn run_batched(
 fn drive(
     swarm: &mut Swarm,
     step: &mut dyn FnMut(&mut Swarm) -> Result<Progress, TuneError>,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<PsoResult, TuneError> {
     loop {
         let p = step(swarm)?;
-        if progress(&p) == Flow::Stop {
+        if progress(&p).is_break() {
             return Ok(swarm.result(!swarm.done()));
         }
         if swarm.done() {
@@ -966,7 +958,7 @@ mod tests {
     }
 
     fn go(cfg: PsoConfig, eval: &mut dyn Evaluator) -> PsoResult {
-        run(box3(), cfg, None, eval, &mut |_| Flow::Continue).unwrap()
+        run(box3(), cfg, None, eval, &mut |_| ControlFlow::Continue(())).unwrap()
     }
 
     /// The swarm finds the minimum of a bowl inside the box, and the history is non-increasing.
@@ -1041,7 +1033,7 @@ mod tests {
             },
             None,
             &mut b,
-            &mut |_| Flow::Continue,
+            &mut |_| ControlFlow::Continue(()),
         )
         .unwrap();
         assert!(r.best[0] > 0.0 && r.best[0] < 1e-6, "{:?}", r.best);
@@ -1114,9 +1106,9 @@ mod tests {
             &mut |p: &Progress| {
                 seen.push(p.iteration);
                 if p.iteration == 3 {
-                    Flow::Stop
+                    ControlFlow::Break(())
                 } else {
-                    Flow::Continue
+                    ControlFlow::Continue(())
                 }
             },
         )
@@ -1137,7 +1129,7 @@ mod tests {
             }
         }
         let e = run(box3(), PsoConfig::default(), None, &mut Gone, &mut |_| {
-            Flow::Continue
+            ControlFlow::Continue(())
         });
         assert_eq!(e, Err(TuneError::Evaluator("link lost".into())));
     }
@@ -1157,7 +1149,7 @@ mod tests {
             },
             Some(&[0.5, 0.5, 5.5]),
             &mut b,
-            &mut |_| Flow::Continue,
+            &mut |_| ControlFlow::Continue(()),
         )
         .unwrap();
         assert_eq!(r.best_cost, 0.0);
@@ -1253,7 +1245,7 @@ mod tests {
                             let mut seen = Vec::new();
                             let seq = run(box3(), cfg.clone(), None, &mut seq_eval, &mut |p| {
                                 seen.push(p.clone());
-                                Flow::Continue
+                                ControlFlow::Continue(())
                             });
                             let mut b = PureBatch {
                                 eval: Pure { fatal_at },
@@ -1264,7 +1256,7 @@ mod tests {
                             let mut seen_b = Vec::new();
                             let bat = run_batched(box3(), cfg, None, &mut b, &mut |p| {
                                 seen_b.push(p.clone());
-                                Flow::Continue
+                                ControlFlow::Continue(())
                             });
                             let ctx = (seed, population, width, memo, fatal_at);
                             assert_eq!(seen, seen_b, "{ctx:?}");
@@ -1316,9 +1308,9 @@ mod tests {
     fn batched_callback_stops() {
         let stop_at = |p: &Progress| {
             if p.iteration == 3 {
-                Flow::Stop
+                ControlFlow::Break(())
             } else {
-                Flow::Continue
+                ControlFlow::Continue(())
             }
         };
         let cfg = PsoConfig {
@@ -1359,10 +1351,13 @@ mod tests {
         }
         let cfg = PsoConfig::default();
         let mut a = Drifting(Vec::new());
-        let s = run(box3(), cfg.clone(), None, &mut a, &mut |_| Flow::Continue).unwrap();
+        let s = run(box3(), cfg.clone(), None, &mut a, &mut |_| {
+            ControlFlow::Continue(())
+        })
+        .unwrap();
         let mut b = Drifting(Vec::new());
         let (r, spec) = run_batched(box3(), cfg, None, &mut OneAtATime(&mut b), &mut |_| {
-            Flow::Continue
+            ControlFlow::Continue(())
         })
         .unwrap();
         assert_eq!(s, r);

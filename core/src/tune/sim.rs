@@ -262,7 +262,8 @@ mod tests {
     use crate::control;
     use crate::params::Value;
     use crate::tune::tests::pid_file;
-    use crate::tune::{Flow, PsoConfig, TuneSpec, apply, default_ranges, tune_with};
+    use crate::tune::{PsoConfig, TuneSpec, apply, default_ranges, tune_with};
+    use core::ops::ControlFlow;
 
     /// Stopping runs early at the particle's best changes nothing: the swarm
     /// through `evaluate_below` gives the result, bit for bit, of the same
@@ -290,8 +291,12 @@ mod tests {
                 SimEvaluator::new(Experiment::new(f.clone()).unwrap(), &spec.ranges, objective)
                     .unwrap()
             };
-            let fast = tune_with(&f, &spec, &mut eval(), &mut |_| Flow::Continue).unwrap();
-            let whole = tune_with(&f, &spec, &mut Whole(eval()), &mut |_| Flow::Continue).unwrap();
+            let fast =
+                tune_with(&f, &spec, &mut eval(), &mut |_| ControlFlow::Continue(())).unwrap();
+            let whole = tune_with(&f, &spec, &mut Whole(eval()), &mut |_| {
+                ControlFlow::Continue(())
+            })
+            .unwrap();
             assert_eq!(fast.pso, whole.pso, "{objective:?}");
             assert_eq!(fast.best_cost.to_bits(), whole.best_cost.to_bits());
             for (a, b) in fast.pso.history.iter().zip(&whole.pso.history) {
@@ -332,8 +337,11 @@ mod tests {
             .unwrap()
         };
         let mut memo = eval();
-        let a = tune_with(&f, &spec, &mut memo, &mut |_| Flow::Continue).unwrap();
-        let b = tune_with(&f, &spec, &mut Fresh(eval()), &mut |_| Flow::Continue).unwrap();
+        let a = tune_with(&f, &spec, &mut memo, &mut |_| ControlFlow::Continue(())).unwrap();
+        let b = tune_with(&f, &spec, &mut Fresh(eval()), &mut |_| {
+            ControlFlow::Continue(())
+        })
+        .unwrap();
         assert_eq!(a.pso, b.pso);
         assert!(memo.memo_hits() > 0, "no position visited twice");
     }

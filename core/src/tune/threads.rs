@@ -12,13 +12,14 @@
 use alloc::collections::VecDeque;
 use alloc::string::ToString;
 use alloc::vec::Vec;
+use core::ops::ControlFlow;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::mpsc::{self, Receiver};
 use std::sync::{Condvar, Mutex, PoisonError};
 
 use super::memo::CostMemo;
 use super::pso::{BatchEvaluator, EvalError, Evaluator, Job, Speculation};
-use super::{Flow, Progress, SimEvaluator, TuneError, TuneSpec, Tuned};
+use super::{Progress, SimEvaluator, TuneError, TuneSpec, Tuned};
 use crate::experiment::{Experiment, ExperimentFile};
 
 /// One job: its index in the batch, the position, the bound.
@@ -209,7 +210,7 @@ pub fn tune_threads(
     file: &ExperimentFile,
     spec: &TuneSpec,
     threads: usize,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<(Tuned, Speculation), TuneError> {
     let exp = Experiment::new(file.clone())?;
     let mut eval = SimEvaluator::new(exp, &spec.ranges, spec.objective)?;
@@ -272,14 +273,14 @@ mod tests {
                 let mut seen = Vec::new();
                 let a = tune(&f, &s, &mut |p| {
                     seen.push(p.clone());
-                    Flow::Continue
+                    ControlFlow::Continue(())
                 })
                 .unwrap();
                 for threads in [2, 3] {
                     let mut seen_t = Vec::new();
                     let (b, spec) = tune_threads(&f, &s, threads, &mut |p| {
                         seen_t.push(p.clone());
-                        Flow::Continue
+                        ControlFlow::Continue(())
                     })
                     .unwrap();
                     assert_eq!(a.pso, b.pso, "{objective:?} seed {seed} threads {threads}");
@@ -304,9 +305,9 @@ mod tests {
         let s = spec(&f, 6, 3);
         let stop = |p: &Progress| {
             if p.iteration == 2 {
-                Flow::Stop
+                ControlFlow::Break(())
             } else {
-                Flow::Continue
+                ControlFlow::Continue(())
             }
         };
         let a = tune(&f, &s, &mut |p| stop(p)).unwrap();
@@ -341,17 +342,19 @@ mod tests {
         // Refusals only (a box below the panic).
         let low = alloc::vec![crate::tune::ParamRange::closed("a", 0.0, 0.8).unwrap()];
         let s = crate::tune::pso::run(low.clone(), cfg.clone(), None, &mut Odd, &mut |_| {
-            Flow::Continue
+            ControlFlow::Continue(())
         })
         .unwrap();
         let (t, _) = with_threads(Odd, 2, |b| {
-            crate::tune::pso::run_batched(low, cfg.clone(), None, b, &mut |_| Flow::Continue)
+            crate::tune::pso::run_batched(low, cfg.clone(), None, b, &mut |_| {
+                ControlFlow::Continue(())
+            })
         })
         .unwrap();
         assert_eq!(s, t);
         // A panic (its message printed): a fatal error.
         let e = with_threads(Odd, 2, |b| {
-            crate::tune::pso::run_batched(ranges, cfg, None, b, &mut |_| Flow::Continue)
+            crate::tune::pso::run_batched(ranges, cfg, None, b, &mut |_| ControlFlow::Continue(()))
         });
         assert_eq!(
             e.unwrap_err(),

@@ -24,6 +24,7 @@
 //! park), its summary goes to every client, and the clients' queues are
 //! written out before the process exits.
 
+use core::ops::ControlFlow;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
@@ -40,7 +41,7 @@ use piezolab_core::protocol::lab::{
 use piezolab_core::runner::Summary;
 use piezolab_core::session::{self, Admitted, Output, RunCmd, RunEvent, Session};
 use piezolab_core::tune::{
-    self, EvalError, Evaluator, FAIL_COST, Flow, Objective, ParamRange, Progress, TuneRequest,
+    self, EvalError, Evaluator, FAIL_COST, Objective, ParamRange, Progress, TuneRequest,
     TuneSpec,
 };
 use tokio::sync::{Notify, Semaphore, mpsc};
@@ -663,9 +664,9 @@ impl Hub {
                 let now = hub.now_us();
                 hub.with(|s| s.run_event(now, RunEvent::Push { run, msg }));
                 if safety.raised() {
-                    Flow::Stop
+                    ControlFlow::Break(())
                 } else {
-                    Flow::Continue
+                    ControlFlow::Continue(())
                 }
             };
             let tuned = tune::tune_with(exp.file(), &spec, &mut eval, &mut progress)
