@@ -481,7 +481,7 @@ impl StageEvaluator {
         let stage = (self.open)(exp).map_err(|e| EvalError::Fatal(e.one_line()))?;
         // The cost needs the metrics only: no trace is kept (constant memory).
         let mut l = ClosedLoop::new(exp, stage)
-            .and_then(|cl| Loop::from_closed_loop(cl, exp, false))
+            .map(|cl| Loop::untraced_from(cl, exp))
             .map_err(|e| EvalError::Refused(e.to_string()))?;
         l.run_to_end();
         let parked = l.stage_mut().park();

@@ -177,19 +177,19 @@ impl Loop {
     /// The loop of a validated experiment on its own (simulated) stage,
     /// recording the trace.
     pub fn new(exp: &Experiment) -> Result<Self, ConfigError> {
-        Self::from_closed_loop(ClosedLoop::new_sim(exp)?, exp, true)
+        Self::traced_from(ClosedLoop::new_sim(exp)?, exp)
     }
 
     /// The loop of a validated experiment on the given stage (a real one),
     /// recording the trace.
     pub fn with_stage(exp: &Experiment, stage: Box<dyn Stage>) -> Result<Self, ConfigError> {
-        Self::from_closed_loop(ClosedLoop::new(exp, stage)?, exp, true)
+        Self::traced_from(ClosedLoop::new(exp, stage)?, exp)
     }
 
     /// The loop on the simulated stage without a trace: metrics and digest
     /// only, in constant memory whatever the run's length.
     pub fn untraced(exp: &Experiment) -> Result<Self, ConfigError> {
-        Self::from_closed_loop(ClosedLoop::new_sim(exp)?, exp, false)
+        Ok(Self::untraced_from(ClosedLoop::new_sim(exp)?, exp))
     }
 
     /// Wraps a closed loop built from `exp` without a trace: metrics and
@@ -205,13 +205,10 @@ impl Loop {
     }
 
     /// Wraps a closed loop built from `exp` (metrics take `exp`'s
-    /// steady-state start and step); `trace` reserves the whole trace.
-    pub fn from_closed_loop(
-        cl: ClosedLoop,
-        exp: &Experiment,
-        trace: bool,
-    ) -> Result<Self, ConfigError> {
-        if trace && exp.samples() > crate::experiment::MAX_TRACE_SAMPLES {
+    /// steady-state start and step), reserving the whole trace; refused
+    /// past [`MAX_TRACE_SAMPLES`](crate::experiment::MAX_TRACE_SAMPLES).
+    pub fn traced_from(cl: ClosedLoop, exp: &Experiment) -> Result<Self, ConfigError> {
+        if exp.samples() > crate::experiment::MAX_TRACE_SAMPLES {
             return Err(ConfigError::invalid(
                 "run.duration_s",
                 alloc::format!(
@@ -224,18 +221,13 @@ impl Loop {
                 ),
             ));
         }
-        let rows = if trace {
-            let ramp = cl.guard().limits().max_ramp_samples().min(exp.samples());
-            exp.samples().saturating_add(ramp)
-        } else {
-            0
-        };
-        let trace_buf = Trace::with_capacity(exp.ts(), rows, cl.signal_names());
+        let ramp = cl.guard().limits().max_ramp_samples().min(exp.samples());
+        let rows = exp.samples().saturating_add(ramp);
         Ok(Self {
             metrics: StreamMetrics::new(exp.ts(), exp.k_ss(), exp.file().reference.as_step()),
             digest: Digest::new(),
-            trace: trace_buf,
-            traced: trace,
+            trace: Trace::with_capacity(exp.ts(), rows, cl.signal_names()),
+            traced: true,
             cl,
         })
     }

@@ -403,7 +403,7 @@ impl LiveRun {
         let cl = ClosedLoop::new(&exp, stage)?;
         let info = *cl.stage_info();
         let signals = cl.signal_names();
-        let lp = Loop::from_closed_loop(cl, &exp, false)?;
+        let lp = Loop::untraced_from(cl, &exp);
         let mut columns: Vec<String> = ["y_d_um", "y_um", "u_v", "e_um"]
             .iter()
             .map(|s| s.to_string())
