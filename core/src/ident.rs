@@ -814,8 +814,8 @@ mod tests {
     /// The fit figure is a finite number whatever the model did: an
     /// unstable fit's simulated output overflows (inf, then NaN) and a
     /// constant record that the model misses both give the stated floor,
-    /// not the NaN that `identify --csv` printed as `"fit_pct": null`
-    /// (issue 13); a perfect model gives 100 %.
+    /// never NaN (which JSON would print as `"fit_pct": null`); a perfect
+    /// model gives 100 %.
     #[test]
     fn fit_figure_is_finite() {
         let y = [1.0, 2.0, 3.0, 4.0];

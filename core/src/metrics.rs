@@ -250,7 +250,7 @@ pub fn rmste(e: &[f64], k_ss: usize) -> f64 {
 /// The larger of a running extreme `m` and `x`, keeping `m` when `x` is
 /// NaN (as `f64::max` does) or equal: a comparison the compiler keeps
 /// inline. `f64::max` is a call to `fmax` in wasm, four of them a sample
-/// in the streamed metrics (issue 11). The batch and the stream share it,
+/// in the streamed metrics. The batch and the stream share it,
 /// so they agree bit for bit (signed zeros included).
 #[inline(always)]
 fn larger(m: f64, x: f64) -> f64 {

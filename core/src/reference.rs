@@ -396,7 +396,7 @@ fn block_offset(cycles: f64, j: usize) -> (f64, f64) {
 /// sample ([`block_anchor`]) and δⱼ the advance over j samples
 /// ([`block_offset`]). [`Sampler`] keeps the block's (sin θₘ, cos θₘ) and a
 /// table of the 64 advances, so a sample costs two multiplies and an add
-/// instead of a `sin` of a growing argument (issue 11: the sine was a third
+/// instead of a `sin` of a growing argument (the sine was a third
 /// of a run on the nominal stage). The same bits either way; within a few
 /// ulp of `sin(2π f k Ts + φ)`.
 pub fn sine_at(cycles: f64, phase: f64, k: usize) -> f64 {

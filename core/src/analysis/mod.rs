@@ -213,8 +213,8 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
         ConfigError::invalid("controller.kind", format!("unknown controller \"{kind}\""))
     })?;
     // The work bound of an analysis: a fractional law's polynomials have
-    // degree ≈ its memory N, and their roots cost O(N²)–O(N³) (N = 10000
-    // took 36 s); refused past MAX_ANALYSIS_MEMORY, naming the key.
+    // degree ≈ its memory N, and their roots cost O(N²)–O(N³) (tens of
+    // seconds at N = 10000); refused past MAX_ANALYSIS_MEMORY, naming the key.
     if matches!(info.kind, "fopid" | "dfismc") {
         let memory = match exp.file().controller.get("memory") {
             Some(v) => v.as_f64().unwrap_or(0.0),

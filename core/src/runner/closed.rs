@@ -663,7 +663,7 @@ impl ClosedLoop {
     /// [`ClosedLoop::trip_info`] say which). Never allocates.
     ///
     /// Inlined into its callers' loops (the row then stays in registers),
-    /// with everything but a running sample out of line (issue 11).
+    /// with everything but a running sample out of line.
     #[inline(always)]
     pub fn step(&mut self) -> Option<Row<'_>> {
         match self.state {
@@ -779,7 +779,7 @@ impl ClosedLoop {
     /// Runs samples while the loop runs undisturbed, each row to the sink `f`: the
     /// same samples [`ClosedLoop::step`] gives one at a time, with core's
     /// simulated stages called by their type rather than through the
-    /// vtable ([`Stage::concrete`]; issue 11). Stops at the first step that
+    /// vtable ([`Stage::concrete`]). Stops at the first step that
     /// is not a plain running sample: a trip (its first ramp row goes to
     /// `f` too) or a lost sample, as `step` takes them; a pending stop and
     /// the end, which it leaves to the caller's next [`ClosedLoop::step`].

@@ -137,7 +137,7 @@ pub trait Stage: Send {
 
     /// The simulated stage this is, if it is one of core's: the runner
     /// then runs its samples with the stage's calls inlined rather than
-    /// through the vtable (issue 11). Only core's simulated stages answer;
+    /// through the vtable. Only core's simulated stages answer;
     /// the default, and every other stage, is `None`.
     fn concrete(&mut self) -> Option<Concrete<'_>> {
         None

@@ -248,7 +248,7 @@ impl Discrete {
 /// The same scheme, exactly (the hysteresis is still evaluated at every
 /// sub-step end, in order), folded once at construction: a sample costs
 /// one 2×2 product and n + 1 independent multiply-adds instead of n
-/// dependent 2×2 steps (issue 11: the sub-step chain was a third of a
+/// dependent 2×2 steps (the sub-step chain was a third of a
 /// simulated run). Only the rounding differs from the sequential form.
 #[derive(Clone, Debug)]
 struct Sample {
@@ -453,7 +453,7 @@ pub fn small_signal_fraction() -> f64 {
 }
 
 /// Rounds `x` to a multiple of `q`, given `1/q` (a multiplication, not a
-/// division, on the sample path: issue 11).
+/// division, on the sample path).
 #[inline(always)]
 fn quantise(x: f64, q: f64, inv_q: f64) -> f64 {
     round(x * inv_q) * q
@@ -466,7 +466,7 @@ fn quantise(x: f64, q: f64, inv_q: f64) -> f64 {
 /// [`Scale::to_code`], the very rounding a host applies when it sends codes
 /// to an emulated or real device with these caps (`piezolab_device::sim_caps`),
 /// so that a run over codes gives the in-process run's bits (one fact in one
-/// place, issue 11: the former two's-complement rounding of its own agreed
+/// place: the former two's-complement rounding of its own agreed
 /// with the protocol's only where no rounding tie fell).
 pub const DAC_SCALE: Scale = Scale {
     bits: DAQ_BITS as u8,
@@ -514,7 +514,7 @@ const CODE_MARGIN: f64 = 0.5 - 1e-6;
 /// The code [`Scale::to_code`] gives for `x`, as a float, when the quotient
 /// `(x − offset)·inv` (`inv` ≈ 1/per_code) is clear of a rounding tie and
 /// inside the code range; `None` otherwise (the caller then divides). No
-/// division and no float-integer conversion on the sample path (issue 11):
+/// division and no float-integer conversion on the sample path:
 /// the same codes, the check off the dependency chain.
 #[inline(always)]
 fn code_fast(scale: &Scale, inv: f64, x: f64) -> Option<f64> {

@@ -7,7 +7,7 @@
 //! error raised below it (as serde_path_to_error does over a format's own
 //! deserializer). One instance of the schema's deserialising code for both
 //! formats instead of one a format, each wrapped in path tracking: the lab's
-//! wasm carries it once (issue 11).
+//! wasm carries it once.
 //!
 //! The tree keeps what each format's deserializer handed out: keys in
 //! document order (duplicates too, so serde's "duplicate field" still

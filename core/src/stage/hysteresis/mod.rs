@@ -43,13 +43,13 @@ pub use preisach::{Preisach, PreisachParams};
 /// What takes the outputs of a sub-step path, in order
 /// ([`Hysteresis::update_path`]). A trait with an always-inlined method
 /// rather than a closure: in the lab's wasm (opt-level "s") a closure
-/// passed on was a call an output (issue 11).
+/// passed on was a call an output.
 pub trait PathSink {
     /// The next output, V.
     fn put(&mut self, h: f64);
 
     /// The next `N` outputs, in order: what `put` of each gives (a sink
-    /// may take them in one go: the stage's fold, issue 11).
+    /// may take them in one go: the stage's fold).
     #[inline(always)]
     fn put_all<const N: usize>(&mut self, h: &[f64; N]) {
         for &h in h {
@@ -157,7 +157,7 @@ impl Hysteresis {
     /// of [`Hysteresis::update`], with the model chosen once per path
     /// instead of once per point (the simulated stage's sub-steps, where
     /// the amplifier output follows its exponential towards `target`, and
-    /// `out` folds each output into the mechanics as it comes; issue 11).
+    /// `out` folds each output into the mechanics as it comes).
     #[inline]
     pub fn update_path(&mut self, target: f64, dv: f64, decay: &Decay, out: &mut impl PathSink) {
         #[inline(always)]

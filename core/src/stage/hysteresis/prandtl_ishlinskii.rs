@@ -250,7 +250,7 @@ impl PlayBank {
 
     /// Advances every operator to u by (1.2)–(1.3) and returns k u + Σ d_j w_j.
     /// Always inlined: the stage's sub-step loop calls it eight times a
-    /// sample, and the call itself cost as much as the update (issue 11).
+    /// sample, and the call itself cost as much as the update.
     #[inline(always)]
     fn update(&mut self, u: f64) -> f64 {
         let n = self.r.len();
@@ -289,7 +289,7 @@ impl PlayBank {
     /// same arithmetic in the same order as one `update` a point, so the
     /// same bits; but the bank's state stays in locals across the points,
     /// and the turning point (at most one on a sample's monotone path) is
-    /// taken out of the loop (issue 11: in the lab's wasm the call a point
+    /// taken out of the loop (in the lab's wasm the call a point
     /// was a quarter of a run).
     #[inline(always)]
     fn update_path(
@@ -336,7 +336,7 @@ impl PlayBank {
     /// point before it: `u − r_p` and `u + r_p` are monotone in u), and
     /// each output is the same pure function of its point that
     /// [`PlayBank::run_monotone`] evaluates, in the same order of
-    /// operations: the same bits, computed side by side (issue 11).
+    /// operations: the same bits, computed side by side.
     /// Returns false, having given no output, when the path is not of
     /// that kind; the state is then as before, or just past the turn at
     /// the first point, which is where the point-by-point loop takes it
