@@ -238,6 +238,28 @@ fn fit_figure(y: &[f64], y_hat: &[f64]) -> f64 {
 /// There is no offset term, as in (2.1): the data should start from rest
 /// (y = 0 at u = 0), as the simulated stage does; subtract a real record's
 /// resting values first.
+///
+/// ```
+/// use piezolab_core::ident::fit_arx;
+/// use piezolab_core::model::ArxModel;
+///
+/// // Data from the nominal plant (2.2) driven by a square wave: the fit
+/// // gives back its coefficients.
+/// let p = ArxModel::thesis();
+/// let u: Vec<f64> = (0..400).map(|k| if (k / 25) % 2 == 0 { 1.0 } else { -1.0 }).collect();
+/// let mut y = vec![0.0; u.len()];
+/// for k in 1..u.len() {
+///     let y2 = if k >= 2 { y[k - 2] } else { 0.0 };
+///     let u2 = if k >= 2 { u[k - 2] } else { 0.0 };
+///     y[k] = -p.a[0] * y[k - 1] - p.a[1] * y2 + p.b[0] * u[k - 1] + p.b[1] * u2;
+/// }
+/// let fit = fit_arx(&u, &y, 2, 2)?;
+/// for (got, want) in fit.model.a.iter().chain(&fit.model.b).zip(p.a.iter().chain(&p.b)) {
+///     assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+/// }
+/// assert!(fit.fit_pct > 99.999);
+/// # Ok::<(), piezolab_core::ConfigError>(())
+/// ```
 pub fn fit_arx(u: &[f64], y: &[f64], n: usize, m: usize) -> Result<ArxFit, ConfigError> {
     if !(1..=MAX_ORDER).contains(&n) {
         return Err(out_of_range(

@@ -283,6 +283,28 @@ pub fn in_range(x: f64, min: Bound, max: Bound) -> bool {
 
 /// Reads a [`Params`] table through specs: each getter checks type and range
 /// and remembers the key, so [`ParamReader::finish`] can refuse unknown keys.
+///
+/// ```
+/// use piezolab_core::params::{Bound, ParamReader, ParamSpec, Params, Value};
+///
+/// const GAIN: ParamSpec = ParamSpec::real(
+///     "gain", "K", 0.5, Bound::Open(0.0), Bound::Closed(10.0), "", "", "a gain",
+/// );
+/// let mut table = Params::new();
+/// // An absent key takes its default; a present one is checked.
+/// let mut r = ParamReader::new(&table, "controller", &[]);
+/// assert_eq!(r.real(&GAIN)?, 0.5);
+/// table.insert("gain".into(), Value::Float(12.0));
+/// let mut r = ParamReader::new(&table, "controller", &[]);
+/// let e = r.real(&GAIN).unwrap_err();
+/// assert_eq!(e.to_string(), "controller.gain = 12: out of range, allowed (0, 10]");
+/// // A key no getter read is refused by finish.
+/// table.clear();
+/// table.insert("gian".into(), Value::Float(1.0));
+/// let r = ParamReader::new(&table, "controller", &[]);
+/// assert_eq!(r.finish().unwrap_err().path(), "controller.gian");
+/// # Ok::<(), piezolab_core::ConfigError>(())
+/// ```
 pub struct ParamReader<'a> {
     table: &'a Params,
     section: String,

@@ -206,6 +206,19 @@ pub const MAX_ANALYSIS_MEMORY: usize = 1000;
 /// its closed loop, error dynamics and theorem numbers.
 ///
 /// [`LawInfo::linear`]: crate::control::LawInfo::linear
+///
+/// ```
+/// use piezolab_core::analysis::{Options, analyze};
+/// use piezolab_core::{Experiment, ExperimentFile};
+///
+/// // The PID (3.109) at its defaults on the nominal model (2.2).
+/// let exp = Experiment::new(ExperimentFile::parse("[controller]\nkind = \"pid\"\n")?)?;
+/// let report = analyze(&exp, &Options::default())?;
+/// let cl = report.closed_loop.expect("the PID is linear");
+/// assert!(cl.stable);
+/// assert!((cl.dc_gain - 1.0).abs() < 1e-12); // integral action: W_c(1) = 1
+/// # Ok::<(), piezolab_core::ConfigError>(())
+/// ```
 pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
     o.validate()?;
     let kind = exp.controller_kind();

@@ -266,6 +266,22 @@ impl RunInfo {
 }
 
 /// A message from a lab client to the bridge.
+///
+/// ```
+/// use piezolab_core::protocol::lab::{ClientMsg, ServerMsg};
+///
+/// // A request is one frame; decoding gives back its seq and itself.
+/// let m = ClientMsg::SetParam { name: "kp".into(), value: 0.2 };
+/// let mut frame = Vec::new();
+/// m.encode(7, &mut frame);
+/// assert_eq!(ClientMsg::decode(&frame), Ok((7, m)));
+/// // A bridge's answer, the same way; a cut frame is refused, not guessed.
+/// let ack = ServerMsg::Ack { seq: 7 };
+/// let mut frame = Vec::new();
+/// ack.encode(&mut frame);
+/// assert_eq!(ServerMsg::decode(&frame), Ok(ack));
+/// assert!(ServerMsg::decode(&frame[..frame.len() - 1]).is_err());
+/// ```
 #[derive(Clone, Debug, PartialEq)]
 pub enum ClientMsg {
     /// 0x01: the first message of a connection.

@@ -405,6 +405,24 @@ fn same_range(exp: &Experiment, stage: &StageInfo) -> bool {
 /// At the end of a run ([`State::Done`]) the stage keeps the last u: the
 /// simulation's trace ends exactly as before. A caller driving a real stage
 /// parks it by [`ClosedLoop::stop`] and stepping until [`State::Parked`].
+///
+/// ```
+/// use piezolab_core::runner::{ClosedLoop, Phase};
+/// use piezolab_core::{Experiment, ExperimentFile};
+///
+/// let file = ExperimentFile::parse("[run]\nduration_s = 0.01\nsteady_state_from_s = 0.005\n")?;
+/// let exp = Experiment::new(file)?;
+/// // Step by step on the file's simulated stage: one row a sample, then None.
+/// let mut cl = ClosedLoop::new_sim(&exp)?;
+/// let mut rows = 0;
+/// while let Some(row) = cl.step() {
+///     assert_eq!(row.phase, Phase::Run);
+///     assert_eq!(row.e, row.y_d - row.y);
+///     rows += 1;
+/// }
+/// assert_eq!(rows, exp.samples());
+/// # Ok::<(), piezolab_core::ConfigError>(())
+/// ```
 pub struct ClosedLoop {
     stage: Box<dyn Stage>,
     info: StageInfo,

@@ -459,6 +459,28 @@ pub struct PsoResult {
 }
 
 /// The swarm, one iteration at a time.
+///
+/// ```
+/// use piezolab_core::params::Bound;
+/// use piezolab_core::tune::{EvalError, Evaluator, ParamRange, PsoConfig, Swarm};
+///
+/// // Any cost: here (x − 0.3)², whose minimum the swarm finds.
+/// struct Bowl;
+/// impl Evaluator for Bowl {
+///     fn evaluate(&mut self, p: &[f64]) -> Result<f64, EvalError> {
+///         Ok((p[0] - 0.3).powi(2))
+///     }
+/// }
+/// let x = ParamRange::new("x", Bound::Closed(0.0), Bound::Closed(1.0), "pso.params[0]")?;
+/// let cfg = PsoConfig { population: 10, iterations: 30, ..PsoConfig::default() };
+/// let mut swarm = Swarm::new(vec![x], cfg, None)?;
+/// while !swarm.done() {
+///     swarm.step(&mut Bowl).expect("the cost never fails");
+/// }
+/// let best = swarm.result(false);
+/// assert!((best.best[0] - 0.3).abs() < 1e-3, "{:?}", best.best);
+/// # Ok::<(), piezolab_core::ConfigError>(())
+/// ```
 #[derive(Clone, Debug)]
 pub struct Swarm {
     ranges: Vec<ParamRange>,
