@@ -1,84 +1,20 @@
 //! The closed loop in constant memory: one sample a [`ClosedLoop::step`],
-//! the reference produced on the fly, the [`Guard`] between the law and the
-//! stage, the park ramp after a trip or a stop, and live parameter changes
-//! swapped in between samples.
+//! the reference produced on the fly ([`Preview`]), the [`Guard`] between
+//! the law and the stage, the park ramp after a trip or a stop, and live
+//! parameter changes ([`ParamChange`]) swapped in between samples.
 
 use alloc::boxed::Box;
-use alloc::string::String;
 use alloc::vec;
 use alloc::vec::Vec;
 
+use super::param_change::{Applied, ParamChange, same_range};
+use super::preview::Preview;
 use super::sink::Sink;
 use crate::control::{self, BuildContext, Controller, LawInfo, Sample};
 use crate::error::{ConfigError, Warning};
 use crate::experiment::Experiment;
-use crate::params::{ParamKind, Params, Value};
-use crate::reference::{ReferenceConfig, Sampler};
 use crate::safety::{Guard, Limits, Ramp, TripReason};
 use crate::stage::{Concrete, Stage, StageError, StageInfo};
-
-/// The reference with preview, produced one value a sample.
-///
-/// Holds the `preview + 1` values `y_{d,k} … y_{d,k+preview}` in a ring
-/// written twice (at `i` and `i + preview + 1`), so the window is always one
-/// contiguous slice. Each value is [`ReferenceConfig::value`]`(k, ts)`, the
-/// same call [`ReferenceConfig::samples`] makes, so the window at k equals
-/// `samples(..)[k..=k + preview]` value for value (a `samples` list holds
-/// its last value past its end, as `value` does).
-#[derive(Clone, Debug)]
-pub struct Preview {
-    reference: Sampler,
-    buf: Vec<f64>,
-    w: usize,
-    head: usize,
-    next_k: usize,
-}
-
-impl Preview {
-    /// The window at k = 0 of `reference` sampled every `ts`, `preview`
-    /// samples ahead.
-    pub fn new(reference: ReferenceConfig, ts: f64, preview: usize) -> Self {
-        let w = preview + 1;
-        let mut buf = vec![0.0; 2 * w];
-        let mut reference = Sampler::new(reference, ts);
-        for j in 0..w {
-            let v = reference.value(j);
-            buf[j] = v;
-            buf[j + w] = v;
-        }
-        Self {
-            reference,
-            buf,
-            w,
-            head: 0,
-            next_k: w,
-        }
-    }
-
-    /// `y_{d,k} … y_{d,k+preview}` of the current sample k.
-    #[inline(always)]
-    pub fn window(&self) -> &[f64] {
-        &self.buf[self.head..self.head + self.w]
-    }
-
-    /// On to sample k + 1 (computes `y_{d,k+1+preview}`). Never allocates.
-    #[inline(always)]
-    pub fn advance(&mut self) {
-        let v = self.reference.value(self.next_k);
-        self.buf[self.head] = v;
-        self.buf[self.head + self.w] = v;
-        self.head += 1;
-        if self.head == self.w {
-            self.head = 0;
-        }
-        self.next_k += 1;
-    }
-
-    /// Samples of preview beyond y_{d,k}.
-    pub fn preview(&self) -> usize {
-        self.w - 1
-    }
-}
 
 /// Why a running sample did not run ([`running_sample`]).
 #[derive(Debug)]
@@ -234,149 +170,6 @@ pub enum State {
 enum Pending {
     Stop,
     Trip(TripReason),
-}
-
-/// How [`ClosedLoop::apply`] took a [`ParamChange`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Applied {
-    /// The running law changed the value in place, keeping its state
-    /// ([`Controller::set_param`]).
-    Live,
-    /// The law was replaced by the rebuilt one, whose state starts at rest.
-    Rebuilt,
-    /// Not taken: the change was prepared for another law or preview, or
-    /// was applied already. The loop is unchanged.
-    Refused,
-}
-
-/// A controller parameter change, validated and built off the real-time
-/// thread by [`prepare_param`], taken by [`ClosedLoop::apply`] between
-/// samples without allocating. After `apply` it holds the controller that
-/// is no longer used (the old one, or the unused rebuilt one): drop it off
-/// the real-time thread too.
-pub struct ParamChange {
-    name: String,
-    live_value: Option<f64>,
-    kind: &'static str,
-    preview: usize,
-    controller: Box<dyn Controller>,
-    table: Params,
-    warnings: Vec<Warning>,
-    spent: bool,
-}
-
-impl core::fmt::Debug for ParamChange {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("ParamChange")
-            .field("name", &self.name)
-            .field("live_value", &self.live_value)
-            .field("kind", &self.kind)
-            .field("spent", &self.spent)
-            .finish()
-    }
-}
-
-impl ParamChange {
-    /// The key changed, e.g. `kp`.
-    pub fn name(&self) -> &str {
-        &self.name
-    }
-
-    /// The whole `[controller]` table with the new value: the caller's
-    /// experiment takes it once the change is applied.
-    pub fn table(&self) -> &Params {
-        &self.table
-    }
-
-    /// Guarantee conditions that fail with the new value (the change goes on).
-    pub fn warnings(&self) -> &[Warning] {
-        &self.warnings
-    }
-
-    /// True once [`ClosedLoop::apply`] took it.
-    pub fn is_spent(&self) -> bool {
-        self.spent
-    }
-}
-
-/// Validates a change of the running law's parameter `name` to `value`
-/// through the law's [`crate::params::ParamSpec`]s (the same build as the
-/// experiment's, so a refusal names the key, e.g. `controller.kp`, with its
-/// range and equation), and builds the law with it. Allocates: call it off
-/// the real-time thread, then hand the result to [`ClosedLoop::apply`].
-/// `stage` gives the actuator range the law is designed for.
-///
-/// Refused: `kind` (another law is another experiment), an unknown key, a
-/// value out of range, and a change of the law's preview (e.g. an MPC
-/// horizon): the loop's reference window has a fixed size.
-pub fn prepare_param(
-    exp: &Experiment,
-    stage: &StageInfo,
-    name: &str,
-    value: Value,
-) -> Result<ParamChange, ConfigError> {
-    if name == "kind" {
-        return Err(ConfigError::invalid(
-            "controller.kind",
-            "the law cannot change during a run (load another experiment)",
-        ));
-    }
-    let build = |warnings: &mut Vec<Warning>, table: &Params| {
-        let mut d = BuildContext {
-            ts: exp.ts(),
-            u_min: stage.u_min_v,
-            u_max: stage.u_max_v,
-            y_d0: exp.file().reference.value(0, exp.ts()),
-            warnings,
-        };
-        control::build(table, &mut d)
-    };
-    // The law now running: the experiment's own on a stage of its range,
-    // else the one designed for this stage's range.
-    let (law, _) = exp.law();
-    let old_preview = if same_range(exp, stage) {
-        law.controller.preview()
-    } else {
-        build(&mut Vec::new(), &exp.file().controller)?
-            .controller
-            .preview()
-    };
-    let mut table = exp.file().controller.clone();
-    let live_value = match law.info.params.iter().find(|p| p.name == name) {
-        Some(p) if matches!(p.kind, ParamKind::Real { .. } | ParamKind::Int { .. }) => {
-            value.as_f64()
-        }
-        _ => None,
-    };
-    table.insert(name.into(), value);
-    let mut warnings = Vec::new();
-    let new = build(&mut warnings, &table)?;
-    let preview = new.controller.preview();
-    if preview != old_preview {
-        return Err(ConfigError::invalid(
-            alloc::format!("controller.{name}"),
-            alloc::format!(
-                "changes the law's preview from {old_preview} to {preview} samples, which cannot change during a run",
-            ),
-        ));
-    }
-    Ok(ParamChange {
-        name: name.into(),
-        live_value,
-        kind: new.info.kind,
-        preview,
-        controller: new.controller,
-        table,
-        warnings,
-        spent: false,
-    })
-}
-
-/// True if `stage` has the actuator range of the experiment's simulated
-/// stage, the range its law was built for.
-fn same_range(exp: &Experiment, stage: &StageInfo) -> bool {
-    let sim = exp.stage_info();
-    (stage.u_min_v, stage.u_max_v) == (sim.u_min_v, sim.u_max_v)
 }
 
 /// The closed loop of one experiment on one stage, in constant memory.
@@ -905,7 +698,10 @@ impl ClosedLoop {
 mod tests {
     use super::*;
     use crate::experiment::{ExperimentFile, RunConfig};
+    use crate::params::{Params, Value};
+    use crate::reference::ReferenceConfig;
     use crate::reference::SineComponent;
+    use crate::runner::prepare_param;
     use crate::stage::{Preset, StageConfig};
     use alloc::sync::Arc;
     use alloc::vec::Vec;

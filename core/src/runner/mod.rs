@@ -31,10 +31,14 @@ use crate::safety::TripReason;
 use crate::stage::{Stage, StageError};
 
 mod closed;
+mod param_change;
+mod preview;
 mod sink;
 
 pub use crate::metrics::StreamMetrics;
-pub use closed::{Applied, ClosedLoop, ParamChange, Phase, Preview, Row, State, prepare_param};
+pub use closed::{ClosedLoop, Phase, Row, State};
+pub use param_change::{Applied, ParamChange, prepare_param};
+pub use preview::Preview;
 pub use sink::{BASE_COLUMNS, Digest, Sink, Trace, csv_header, telemetry_columns, write_csv_row};
 
 /// Timing of a paced run, filled by the host that paces it (core keeps no
