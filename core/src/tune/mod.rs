@@ -35,6 +35,7 @@ use crate::params::{Params, Value};
 mod apply;
 pub mod autotune;
 pub mod design;
+mod evaluator;
 mod memo;
 mod objective;
 pub mod pso;
@@ -45,12 +46,10 @@ mod space;
 mod threads;
 
 pub use apply::apply;
+pub use evaluator::{BatchEvaluator, EvalError, Evaluator, FAIL_COST, Job, OneAtATime};
 pub use memo::CostMemo;
 pub use objective::Objective;
-pub use pso::{
-    BatchEvaluator, EvalError, Evaluator, FAIL_COST, Job, OneAtATime, ParamRange, Progress,
-    PsoConfig, PsoResult, Speculation, Swarm, TuneError,
-};
+pub use pso::{ParamRange, Progress, PsoConfig, PsoResult, Speculation, Swarm, TuneError};
 pub use request::{RangeRequest, TuneRequest, TuneSpec};
 pub use sim::SimEvaluator;
 pub use space::{

@@ -17,8 +17,9 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::mpsc::{self, Receiver};
 use std::sync::{Condvar, Mutex, PoisonError};
 
+use super::evaluator::{BatchEvaluator, EvalError, Evaluator, Job};
 use super::memo::CostMemo;
-use super::pso::{BatchEvaluator, EvalError, Evaluator, Job, Speculation};
+use super::pso::Speculation;
 use super::{Progress, SimEvaluator, TuneError, TuneSpec, Tuned};
 use crate::experiment::{Experiment, ExperimentFile};
 
