@@ -816,12 +816,12 @@ pub fn model_mismatch_warning(
     if !info
         .params
         .iter()
-        .any(|p| p.name == crate::model::MODEL_SPEC.name)
+        .any(|p| p.name == crate::arx::MODEL_SPEC.name)
     {
         return None;
     }
     let mut r = crate::params::ParamReader::new(controller, "controller", &["kind"]);
-    let model = crate::model::ArxModel::read(&mut r).ok()?;
+    let model = crate::arx::ArxModel::read(&mut r).ok()?;
     let k_model = model.static_gain();
     let k_stage = stage::small_signal_gain(cfg)?;
     let ratio = k_stage / k_model;

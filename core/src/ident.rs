@@ -18,8 +18,8 @@ use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
+use crate::arx::{ArxModel, MAX_ORDER};
 use crate::error::ConfigError;
-use crate::model::{ArxModel, MAX_ORDER};
 use crate::rng::Rng;
 use crate::stage::{self, StageConfig};
 
@@ -241,7 +241,7 @@ fn fit_figure(y: &[f64], y_hat: &[f64]) -> f64 {
 ///
 /// ```
 /// use piezolab_core::ident::fit_arx;
-/// use piezolab_core::model::ArxModel;
+/// use piezolab_core::arx::ArxModel;
 ///
 /// // Data from the nominal plant (2.2) driven by a square wave: the fit
 /// // gives back its coefficients.

@@ -64,7 +64,7 @@
 //! | 6 | `experiment` | the experiment file (the public contract), validated once |
 //! | 5 | `control`, `safety` | every law of the thesis, its parameters and its linear form; the output clamp, slew limit, trips and park ramp |
 //! | 4 | `stage` | the [`stage::Stage`] trait, the simulated stage (hysteresis, creep, noise, the converters' scale and rounding) |
-//! | 3 | `model`, `reference`, `metrics`, `csv` | the ARX model `A(q) y = B(q) u`; the reference signals; the figures of a trace; the one CSV reader |
+//! | 3 | `arx`, `reference`, `metrics`, `csv` | the ARX model `A(q) y = B(q) u` (2.1); the reference signals; the figures of a trace; the one CSV reader |
 //! | 2 | `params` | the parameter reader: values, specs and ranges, with no table's schema (each schema sits beside its type) |
 //! | 1 | `poly`, `rng` | pure math: polynomials in q and their roots; the deterministic random numbers |
 //! | 0 | `error` | the errors and warnings every floor returns |
@@ -76,13 +76,13 @@ extern crate alloc;
 extern crate std;
 
 pub mod analysis;
+pub mod arx;
 pub mod control;
 pub mod csv;
 pub mod error;
 pub mod experiment;
 pub mod ident;
 pub mod metrics;
-pub mod model;
 pub mod params;
 pub mod poly;
 pub mod protocol;

@@ -15,7 +15,7 @@
 use std::path::PathBuf;
 
 use piezolab_core::analysis::{self, Options, Report};
-use piezolab_core::model::ArxModel;
+use piezolab_core::arx::ArxModel;
 use piezolab_core::params::{ParamReader, Value};
 use piezolab_core::tune::design::{self, Pole};
 use piezolab_core::{ConfigError, Experiment, ExperimentFile};

@@ -83,9 +83,9 @@ pub static INFO: LawInfo = LawInfo {
 };
 // README: end
 
+use piezolab_core::arx::ArxModel;
 use piezolab_core::control::linear::RunEnd;
 use piezolab_core::control::signals::law_signal_spec;
-use piezolab_core::model::ArxModel;
 use piezolab_core::params::{Params, Value};
 
 fn table(kp: Option<f64>) -> Params {

@@ -549,8 +549,8 @@ fn dfismc_impulse_slower_as_alpha_decreases_fig_4_16() {
 /// `K_I B + (1 − z⁻¹)[S B + L A]`, coefficient by coefficient.
 #[test]
 fn nmss_characteristic_is_2_52() {
+    use piezolab_core::arx::ArxModel;
     use piezolab_core::control::{mpc, pseudo_mpc};
-    use piezolab_core::model::ArxModel;
     let model = ArxModel::thesis();
     let laws = [
         mpc::Mpc::new(&model, 10, 1.0, 0.01).unwrap().polynomials(),

@@ -2,12 +2,12 @@
 //! the simulated stage: claim 5 (the recursive fractional integral, Fig. 4.3,
 //! 4.4) and claim 6 (DFISMC's error dynamics (4.51), fuzzy tuning Fig. 4.24).
 
+use piezolab_core::arx::ArxModel;
 use piezolab_core::control::dfismc::error_dynamics;
 use piezolab_core::control::fractional::{
     ExactFoi, RecursiveFoi, ShortMemoryFoi, gl_coefficients, omega,
 };
 use piezolab_core::metrics::Metrics;
-use piezolab_core::model::ArxModel;
 use piezolab_core::{Experiment, ExperimentFile, runner};
 
 fn run(text: &str) -> runner::RunOutput {

@@ -13,9 +13,9 @@
 //! λu = 0.1 I), and the comparisons use the same horizon N_p for both laws,
 //! at N_p = 5 and N_p = 10.
 
+use piezolab_core::arx::ArxModel;
 use piezolab_core::control::mpc::{Mpc, characteristic};
 use piezolab_core::control::pseudo_mpc::{Pole, PseudoMpc, d_ref};
-use piezolab_core::model::ArxModel;
 use piezolab_core::runner::{self, RunOutput};
 use piezolab_core::{Experiment, ExperimentFile};
 

@@ -1,7 +1,7 @@
 //! Identification (Sec. 2.3.2) across the stage, the CSV reader and the fit.
 
+use piezolab_core::arx::ArxModel;
 use piezolab_core::ident::{self, Excitation};
-use piezolab_core::model::ArxModel;
 use piezolab_core::stage::{Preset, StageConfig};
 
 const TS: f64 = 5e-4;

@@ -159,7 +159,7 @@ struct Choices {
     references: Vec<ReferenceConfig>,
     disturbances: Vec<DisturbanceConfig>,
     /// The thesis's identified model (2.2), what an identification is compared with.
-    model: piezolab_core::model::ArxModel,
+    model: piezolab_core::arx::ArxModel,
 }
 
 fn force(kind: DisturbanceKind) -> DisturbanceConfig {
@@ -222,7 +222,7 @@ pub fn choices() -> Result<JsValue, JsValue> {
             force(DisturbanceKind::Step),
             force(DisturbanceKind::Sine),
         ],
-        model: piezolab_core::model::ArxModel::thesis(),
+        model: piezolab_core::arx::ArxModel::thesis(),
     })
 }
 

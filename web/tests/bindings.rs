@@ -157,7 +157,7 @@ fn open_loop_drive_reads_the_stage() {
     let y = web::drive_open_loop(text, &u).unwrap().to_vec();
     assert_eq!(y.len(), 400);
     assert_eq!(y[0], 0.0);
-    let m = piezolab_core::model::ArxModel::thesis();
+    let m = piezolab_core::arx::ArxModel::thesis();
     let gain = m.static_gain();
     assert!(
         (y[399] - 2.0 * gain).abs() < 1e-9,

@@ -45,12 +45,12 @@ use alloc::vec::Vec;
 
 use serde::Serialize;
 
+use crate::arx::ArxModel;
 use crate::control::linear::{Form, LinearContext, RunEnd};
 use crate::control::theorems::{DsmcBounds, PpfBounds};
 use crate::control::{self};
 use crate::error::ConfigError;
 use crate::experiment::Experiment;
-use crate::model::ArxModel;
 use crate::params::ParamReader;
 use crate::poly::{Complex, Poly};
 use crate::stage::Preset;

@@ -9,7 +9,7 @@ use core::f64::consts::{FRAC_1_SQRT_2, PI};
 
 use serde::Serialize;
 
-use crate::model::ArxModel;
+use crate::arx::ArxModel;
 
 use super::Options;
 use crate::poly::{Complex, Poly, roots};

@@ -1,8 +1,8 @@
 //! The RST polynomials of each shape of a law's linear form
 //! ([`Form`](crate::control::linear::Form), module doc of [`super`]).
 
+use crate::arx::ArxModel;
 use crate::control::mpc;
-use crate::model::ArxModel;
 use crate::poly::Poly;
 
 /// The RST polynomials of the one-step inversion laws for a feedback term

@@ -40,8 +40,8 @@ use super::fuzzy::{FuzzyConfig, FuzzyTuner};
 use super::linear::{Form, Linear, LinearContext};
 use super::signals::SignalSpec;
 use super::{BuildContext, Controller, LawInfo, Sample};
+use crate::arx::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::error::{ConfigError, Warning};
-use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, Value};
 use crate::poly::Poly;
 

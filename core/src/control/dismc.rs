@@ -8,8 +8,8 @@ use super::dsmc::{finite_u, sample_finite};
 use super::linear::{Form, Linear, LinearContext};
 use super::signals::SignalSpec;
 use super::{BuildContext, Controller, LawInfo, Sample};
+use crate::arx::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::error::ConfigError;
-use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamReader, ParamSpec};
 use crate::poly::Poly;
 

@@ -7,8 +7,8 @@ use super::linear::{Form, Linear, LinearContext};
 use super::signals::SignalSpec;
 use super::theorems::dsmc_bounds;
 use super::{BuildContext, Controller, LawInfo, Sample, sign};
+use crate::arx::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::error::ConfigError;
-use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamReader, ParamSpec};
 use crate::poly::Poly;
 

@@ -9,8 +9,8 @@
 use alloc::string::String;
 use alloc::vec::Vec;
 
+use crate::arx::ArxModel;
 use crate::error::ConfigError;
-use crate::model::ArxModel;
 use crate::params::ParamReader;
 use crate::poly::Poly;
 

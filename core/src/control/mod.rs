@@ -63,7 +63,7 @@ impl Sample<'_> {
 ///
 /// ```
 /// use piezolab_core::control::{Controller, Sample, pid::Pid};
-/// use piezolab_core::model::ArxModel;
+/// use piezolab_core::arx::ArxModel;
 ///
 /// // The PID (3.109) at the registry's default gains, driven by hand on the
 /// // thesis's nominal plant (2.2), y_{k+1} = −a1 y_k − a2 y_{k−1} + b1 u_k + b2 u_{k−1}.

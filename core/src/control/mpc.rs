@@ -35,8 +35,8 @@ use nalgebra::{DMatrix, DVector};
 
 use super::linear::{Form, Linear, LinearContext};
 use super::{BuildContext, Controller, LawInfo, Sample};
+use crate::arx::{ArxModel, DisturbanceEstimator, MAX_ORDER, MODEL_SPEC};
 use crate::error::{ConfigError, Warning};
-use crate::model::{ArxModel, DisturbanceEstimator, MAX_ORDER, MODEL_SPEC};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
 
 /// The largest prediction horizon N_p (fixed arrays: a step never allocates).

@@ -34,8 +34,8 @@ use super::linear::{Form, Linear, LinearContext};
 use super::signals::SignalSpec;
 use super::theorems::ppf_bounds;
 use super::{BuildContext, Controller, LawInfo, Sample, sign};
+use crate::arx::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::error::{ConfigError, Warning};
-use crate::model::{ArxModel, DisturbanceEstimator, MODEL_SPEC};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec};
 
 const MU0: ParamSpec = ParamSpec::real(

@@ -58,8 +58,8 @@ use nalgebra::{DMatrix, DVector};
 use super::linear::{Form, Linear, LinearContext};
 use super::mpc::{DISTURBANCE_ESTIMATE, MAX_HORIZON, NmssFeedback, Rst, a_poly, b_poly, poly_mul};
 use super::{BuildContext, Controller, LawInfo, Sample};
+use crate::arx::{ArxModel, MAX_ORDER, MODEL_SPEC};
 use crate::error::ConfigError;
-use crate::model::{ArxModel, MAX_ORDER, MODEL_SPEC};
 use crate::params::{Bound, ParamKind, ParamReader, ParamSpec, Value};
 
 const HORIZON: ParamSpec = ParamSpec {

@@ -4,8 +4,8 @@ use alloc::vec::Vec;
 
 use serde::{Deserialize, Serialize};
 
+use crate::arx::ArxModel;
 use crate::error::ConfigError;
-use crate::model::ArxModel;
 
 /// Which stage to simulate.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]

@@ -345,7 +345,7 @@ pub fn small_signal_gain(cfg: &StageConfig) -> Option<f64> {
         Preset::Nominal => Some(
             cfg.model
                 .clone()
-                .unwrap_or_else(crate::model::ArxModel::thesis)
+                .unwrap_or_else(crate::arx::ArxModel::thesis)
                 .static_gain(),
         ),
         Preset::Ps1h80 => {

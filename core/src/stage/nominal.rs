@@ -3,8 +3,8 @@
 //! quantisation; sensor noise only if `noise_um` is given.
 
 use super::{Stage, StageConfig, StageError, StageInfo};
+use crate::arx::{ArxModel, MAX_ORDER};
 use crate::error::ConfigError;
-use crate::model::{ArxModel, MAX_ORDER};
 use crate::rng::Rng;
 
 /// The nominal preset's actuator range, V: wide enough never to bind on the

@@ -61,7 +61,7 @@ pub(super) fn write_values(
     }
     if design_asked {
         let mut r = crate::params::ParamReader::new(table, "controller", &[]);
-        let model = crate::model::ArxModel::read(&mut r)?;
+        let model = crate::arx::ArxModel::read(&mut r)?;
         let poles = design::pseudo_mpc_poles(d[0], d[1], ts, model.n() + model.m())?;
         table.insert("poles".into(), design::poles_value(&poles));
     }

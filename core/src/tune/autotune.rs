@@ -22,12 +22,12 @@ use core::ops::ControlFlow;
 use serde::Serialize;
 
 use super::{Objective, Progress, PsoConfig, TuneError, TuneSpec, Tuned};
+use crate::arx::ArxModel;
 use crate::control;
 use crate::error::ConfigError;
 use crate::experiment::{Experiment, ExperimentFile};
 use crate::ident::{self, Excitation};
 use crate::metrics::Metrics;
-use crate::model::ArxModel;
 use crate::params::{Params, Value};
 use crate::runner;
 
