@@ -5,7 +5,7 @@
 //! disturbance response is the simulated one, and the predicted error
 //! dynamics (3.19), (3.46), (4.49) are the simulated errors'.
 
-use piezolab_core::analysis::{self, ClosedLoop, Options, Report, filter};
+use piezolab_core::analysis::{self, LinearLoop, Options, Report, filter};
 use piezolab_core::params::{Params, Value};
 use piezolab_core::poly::{Complex, from_roots};
 use piezolab_core::reference::ReferenceConfig;
@@ -66,7 +66,7 @@ fn report(exp: &Experiment) -> Report {
 
 /// The step response predicted from the closed loop's POLES (the
 /// characteristic polynomial rebuilt from them) and its numerator B T.
-fn predicted_from_poles(cl: &ClosedLoop, y_d: &[f64]) -> Vec<f64> {
+fn predicted_from_poles(cl: &LinearLoop, y_d: &[f64]) -> Vec<f64> {
     let p = cl.characteristic.trimmed();
     let mut den = from_roots(&cl.poles).scale(p.c[0]);
     den.lo = p.lo;

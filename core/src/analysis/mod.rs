@@ -58,7 +58,7 @@ use crate::stage::Preset;
 mod response;
 mod rst;
 
-pub use response::{Bode, ClosedLoop, ErrorDynamics, Frequency, filter};
+pub use response::{Bode, ErrorDynamics, Frequency, LinearLoop, filter};
 
 use response::error_of_loop;
 use rst::{inversion_rst, nmss_rst};
@@ -147,7 +147,7 @@ pub struct Report {
     /// The nominal model's zeros (roots of B).
     pub plant_zeros: Vec<Complex>,
     /// The linear closed loop, for the linear laws.
-    pub closed_loop: Option<ClosedLoop>,
+    pub closed_loop: Option<LinearLoop>,
     /// The error dynamics.
     pub error_dynamics: Option<ErrorDynamics>,
     /// Theorem 3.1's numbers (dsmc).
@@ -265,7 +265,7 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
         Form::Inversion { n, d } => Some(inversion_rst(&model, &n, &d)),
         Form::Nonlinear => None,
     }
-    .map(|(r, s, t)| ClosedLoop::from_rst(lin.equation, &model, r, s, t, ts, o));
+    .map(|(r, s, t)| LinearLoop::from_rst(lin.equation, &model, r, s, t, ts, o));
     let error_dynamics = match (&lin.error_recursion, &closed_loop) {
         (Some((eq, c)), _) => Some(ErrorDynamics::recursion(eq, c, o.impulse_samples)),
         (None, Some(cl)) => Some(error_of_loop(cl, o.impulse_samples)),

@@ -36,9 +36,10 @@ pub struct Frequency {
     pub wpout: Bode,
 }
 
-/// The linear closed loop of a law on the nominal model.
+/// The linear closed loop of a law on the nominal model: its polynomials,
+/// poles and responses (the loop that runs is [`crate::runner::ClosedLoop`]).
 #[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct ClosedLoop {
+pub struct LinearLoop {
     /// Where the controller polynomials come from.
     pub equation: String,
     /// R of `R u = T y_d − S y`.
@@ -71,7 +72,7 @@ pub struct ClosedLoop {
     pub frequency: Frequency,
 }
 
-impl ClosedLoop {
+impl LinearLoop {
     pub(super) fn from_rst(
         equation: String,
         model: &ArxModel,
@@ -329,7 +330,7 @@ fn cut_at_overflow(impulse: &mut Vec<f64>) {
 }
 
 /// The error dynamics 1 − W_c of a closed loop, as an impulse response.
-pub(super) fn error_of_loop(cl: &ClosedLoop, samples: usize) -> ErrorDynamics {
+pub(super) fn error_of_loop(cl: &LinearLoop, samples: usize) -> ErrorDynamics {
     let bt = cl.b.mul(&cl.t);
     let num = cl.characteristic.sub(&bt);
     let mut x = vec![0.0; samples];
