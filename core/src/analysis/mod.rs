@@ -10,7 +10,8 @@
 //! - `W_c = B T / P` (2.49), `W_pin = B R / P` (2.50), `W_pout = A R / P` (2.51).
 //!
 //! Each law's file gives its linear form through its registry entry
-//! ([`LawInfo::linear`](crate::control::LawInfo::linear), a [`Linear`]), in
+//! ([`LawInfo::linear`](crate::control::LawInfo::linear), a
+//! [`Linear`](crate::control::linear::Linear)), in
 //! one of these shapes ([`Form`]):
 //! - R, S, T directly (`pid` (3.109), `fopid` (4.19)–(4.23));
 //! - an NMSS law (2.43) (`mpc`, `pseudo-mpc`): `R = (1 − q)L − q_p(1 − q)(2 − q)B`,

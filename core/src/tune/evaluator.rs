@@ -68,7 +68,8 @@ pub struct Job<'a> {
 }
 
 /// An evaluator that makes several runs at once (threads, several
-/// simulated stages), for [`Swarm::step_batched`] and [`run_batched`].
+/// simulated stages), for [`Swarm::step_batched`](super::Swarm::step_batched) and
+/// [`run_batched`](super::pso::run_batched).
 ///
 /// The swarm is asynchronous (a G_best improved by particle i is seen by
 /// particle i + 1 in the same iteration), yet its random draws do not depend
@@ -78,7 +79,7 @@ pub struct Job<'a> {
 /// answers in particle order; when one improves G_best, each later particle's
 /// position is computed again, and its answer is kept only if that position
 /// has the same bits, else it is evaluated again. The result is then the
-/// sequential swarm's ([`run`]) bit for bit, *provided the answer to a job is
+/// sequential swarm's ([`run`](super::pso::run)) bit for bit, *provided the answer to a job is
 /// a function of `params` and `bound` alone* (a simulated stage; never a real
 /// one, whose runs differ: give it [`OneAtATime`]).
 pub trait BatchEvaluator {
