@@ -13,7 +13,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use common::{example_files, examples_dir, run};
-use piezolab_core::params::{REFERENCE_FIELDS, Value};
+use piezolab_core::params::Value;
+use piezolab_core::reference::REFERENCE_FIELDS;
 use piezolab_core::stage::{HysteresisKind, Preset};
 use piezolab_core::{Experiment, ExperimentFile};
 

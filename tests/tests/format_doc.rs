@@ -1,5 +1,5 @@
 //! `docs/experiment-format.md` cannot drift from core: its key tables are
-//! generated here from core's specs (`params::RUN_FIELDS`, `STAGE_FIELDS`,
+//! generated here from core's specs (`experiment::RUN_FIELDS`, `stage::fields::STAGE_FIELDS`,
 //! the stage's model tables, `REFERENCE_FIELDS`, every law's `ParamSpec`s and
 //! signals, `metrics::METRIC_SPECS`), and the committed document must equal
 //! the document with its generated blocks rendered afresh. The hand-written
@@ -16,11 +16,15 @@ use std::collections::BTreeSet;
 use std::fmt::Write;
 
 use piezolab_core::control::LAWS;
+use piezolab_core::control::signals::law_signal_spec;
+use piezolab_core::experiment::RUN_FIELDS;
 use piezolab_core::metrics::METRIC_SPECS;
 use piezolab_core::params::{
-    Absent, Bound, COMPONENT_FIELDS, CREEP_FIELDS, DISTURBANCE_FIELDS, FieldSpec,
-    HYSTERESIS_FIELDS, ParamKind, ParamSpec, REFERENCE_FIELDS, RUN_FIELDS, STAGE_FIELDS,
-    format_range, in_range, law_signal_spec,
+    Absent, Bound, FieldSpec, ParamKind, ParamSpec, format_range, in_range,
+};
+use piezolab_core::reference::{COMPONENT_FIELDS, REFERENCE_FIELDS};
+use piezolab_core::stage::fields::{
+    CREEP_FIELDS, DISTURBANCE_FIELDS, HYSTERESIS_FIELDS, STAGE_FIELDS,
 };
 use piezolab_core::{ConfigError, Experiment, ExperimentFile};
 

@@ -955,7 +955,7 @@ fn lesson5_identification_gives_back_2_2() {
             && (r.poles[0].abs - r.model.a[1].sqrt()).abs() < 1e-9,
     );
     c.holds("the identified model is stable", r.stable);
-    let thesis = piezolab_core::model::ArxModel::thesis();
+    let thesis = piezolab_core::arx::ArxModel::thesis();
     let worst = r
         .model
         .a
