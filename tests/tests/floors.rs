@@ -360,6 +360,10 @@ fn violations() -> (Vec<String>, usize) {
 #[test]
 fn every_import_of_core_runs_down_a_floor() {
     let (bad, checked) = violations();
+    println!(
+        "{} of {checked} imports of core run up or across a floor",
+        bad.len()
+    );
     assert!(
         checked > 100,
         "only {checked} imports found: is the reader broken?"
