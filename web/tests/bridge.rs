@@ -9,7 +9,6 @@
 use piezolab_core::protocol::lab::{
     self, ErrorCode, Role, RunInfo, ServerMsg, StageFacts, encode_telemetry,
 };
-use piezolab_web::bridge;
 use serde_json::{Value, json};
 
 #[cfg(target_arch = "wasm32")]
@@ -188,7 +187,7 @@ fn frame(m: &ServerMsg) -> Vec<u8> {
 fn server_messages_become_plain_objects() {
     for (msg, want) in server_messages() {
         let decoded = ServerMsg::decode(&frame(&msg)).expect("decodes");
-        let got = serde_json::to_value(bridge::view(&decoded)).expect("serialises");
+        let got = serde_json::to_value(&decoded).expect("serialises");
         assert_eq!(got, want);
     }
 }
@@ -205,8 +204,8 @@ fn telemetry_in_place_is_the_message() {
         .expect("telemetry");
     let m = ServerMsg::decode(&f).expect("decodes");
     assert_eq!(
-        serde_json::to_value(bridge::telemetry_view(&view)).expect("serialises"),
-        serde_json::to_value(bridge::view(&m)).expect("serialises")
+        serde_json::to_value(view).expect("serialises"),
+        serde_json::to_value(&m).expect("serialises")
     );
     let bits: Vec<u64> = view
         .as_le_bytes()
@@ -221,14 +220,14 @@ fn telemetry_in_place_is_the_message() {
 fn error_codes_have_names() {
     let mut names = Vec::new();
     for c in 1..=11 {
-        let n = bridge::code_name(ErrorCode::from_code(c));
+        let n = ErrorCode::from_code(c).name();
         assert_ne!(n, "other", "code {c}");
         names.push(n);
     }
     names.sort_unstable();
     names.dedup();
     assert_eq!(names.len(), 11, "names are distinct");
-    assert_eq!(bridge::code_name(ErrorCode::from_code(0)), "other");
+    assert_eq!(ErrorCode::from_code(0).name(), "other");
 }
 
 #[cfg(target_arch = "wasm32")]
@@ -237,6 +236,7 @@ mod browser {
     use super::*;
     use js_sys::{Float64Array, JSON, Reflect, Uint8Array};
     use piezolab_core::protocol::lab::ClientMsg;
+    use piezolab_web::bridge;
     use wasm_bindgen::{JsCast, JsValue};
 
     fn js(v: &Value) -> JsValue {

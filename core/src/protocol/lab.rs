@@ -13,6 +13,9 @@ use alloc::borrow::ToOwned;
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
 
+use serde::Serialize;
+use serde::ser::{SerializeMap, Serializer};
+
 use super::wire::{DecodeError, Prefix, Reader, Writer};
 use crate::error::ConfigError;
 use crate::stage::{StageInfo, StageTiming};
@@ -46,8 +49,10 @@ pub const MAX_QUEUE: usize = 4096;
 /// The most columns a run has (telemetry's `cols` is a `u8`).
 pub const MAX_COLUMNS: usize = u8::MAX as usize;
 
-/// What a client may do with the stage.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// What a client may do with the stage. Serialises as `"observer"` or
+/// `"controller"`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Role {
     /// Watches telemetry, may queue experiments and trip the e-stop.
     Observer,
@@ -146,6 +151,25 @@ impl ErrorCode {
         }
     }
 
+    /// The code's name as the lab's JavaScript reads it (PROTOCOL.md's names,
+    /// camelCase); `"other"` for a code this version does not know.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Malformed => "malformed",
+            Self::Truncated => "truncated",
+            Self::TooLarge => "tooLarge",
+            Self::UnknownKind => "unknownKind",
+            Self::BadVersion => "badVersion",
+            Self::OutOfOrder => "outOfOrder",
+            Self::NotController => "notController",
+            Self::Refused => "refused",
+            Self::Busy => "busy",
+            Self::NotFound => "notFound",
+            Self::Internal => "internal",
+            Self::Other(_) => "other",
+        }
+    }
+
     /// The code that answers a frame that failed to decode.
     pub const fn of_decode_error(err: &DecodeError) -> Self {
         match err {
@@ -162,8 +186,25 @@ impl ErrorCode {
     }
 }
 
+/// An error code serialises as two keys, its [`ErrorCode::name`] as
+/// `code` and its number as `code_value`: the fields it gives
+/// [`ServerMsg::Error`]'s object.
+impl Serialize for ErrorCode {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut m = s.serialize_map(Some(2))?;
+        m.serialize_entry("code", self.name())?;
+        m.serialize_entry("code_value", &self.code())?;
+        m.end()
+    }
+}
+
+/// A count as a JS number (an f64: exact up to 2^53), never refused.
+fn js_number<S: Serializer>(x: &u64, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_f64(*x as f64)
+}
+
 /// The stage's limits as the lab needs them ([`ServerMsg::Welcome`]).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct StageFacts {
     /// The lowest output the loop lets through, V.
     pub u_min_v: f64,
@@ -228,7 +269,7 @@ impl StageFacts {
 }
 
 /// One run in the queue ([`ServerMsg::Queue`]).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RunInfo {
     /// The run's id, unique for the bridge's lifetime.
     pub run: u32,
@@ -237,6 +278,7 @@ pub struct RunInfo {
     /// The controller kind, e.g. `ppf-dsmc`.
     pub controller_kind: String,
     /// Its length, samples.
+    #[serde(serialize_with = "js_number")]
     pub samples: u64,
     /// Its sample time, s.
     pub ts_s: f64,
@@ -339,7 +381,14 @@ pub enum ClientMsg {
 }
 
 /// A message from the bridge to a lab client.
-#[derive(Clone, Debug, PartialEq)]
+///
+/// It serialises as the plain object the lab's JavaScript reads (web's
+/// `decodeServer`): `kind` the variant in camelCase, the fields as here,
+/// counts (`u64`) as JS numbers, an error's code as its name `code` and
+/// number `code_value`, a telemetry batch as its `rows` without its values
+/// (the lab takes those in one typed array, see [`TelemetryView`]).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "camelCase")]
 pub enum ServerMsg {
     /// 0x81: the answer to `Hello` (a push: seq 0; the `Ack` follows).
     Welcome {
@@ -368,6 +417,7 @@ pub enum ServerMsg {
         /// The request's seq (in the header).
         seq: u32,
         /// Why.
+        #[serde(flatten)]
         code: ErrorCode,
         /// The key path at fault (e.g. `controller.lambda`), or empty.
         path: String,
@@ -391,6 +441,7 @@ pub enum ServerMsg {
         /// The run's id.
         run: u32,
         /// Its length, samples.
+        #[serde(serialize_with = "js_number")]
         samples: u64,
         /// Its sample time, s.
         ts_s: f64,
@@ -398,10 +449,12 @@ pub enum ServerMsg {
         columns: Vec<String>,
     },
     /// 0x87: a batch of samples, row-major: row `r` is sample `first_k + r`.
+    #[serde(serialize_with = "telemetry_object")]
     Telemetry {
         /// The run's id.
         run: u32,
         /// The sample index of the first row.
+        #[serde(serialize_with = "js_number")]
         first_k: u64,
         /// Values per row (≥ 1), the run's column count.
         cols: u8,
@@ -413,6 +466,7 @@ pub enum ServerMsg {
         /// The run's id.
         run: u32,
         /// The sample at which it tripped.
+        #[serde(serialize_with = "js_number")]
         k: u64,
         /// The trip reason's code (core's `safety::TripReason`).
         reason: u16,
@@ -434,8 +488,10 @@ pub enum ServerMsg {
         /// Largest period jitter, µs.
         max_us: f64,
         /// Periods that overran their deadline.
+        #[serde(serialize_with = "js_number")]
         overruns: u64,
         /// Samples measured.
+        #[serde(serialize_with = "js_number")]
         samples: u64,
     },
     /// 0x8A: a run ended; its summary.
@@ -476,6 +532,53 @@ pub enum ServerMsg {
         /// The result.
         json: String,
     },
+}
+
+/// What a telemetry batch's object says of it: the same from a decoded
+/// [`ServerMsg::Telemetry`] and from a [`TelemetryView`] read in place.
+#[derive(Serialize)]
+struct TelemetryHead {
+    run: u32,
+    #[serde(serialize_with = "js_number")]
+    first_k: u64,
+    cols: u8,
+    rows: usize,
+}
+
+/// [`ServerMsg::Telemetry`]'s object (its `kind` is the enum's tag).
+fn telemetry_object<S: Serializer>(
+    run: &u32,
+    first_k: &u64,
+    cols: &u8,
+    values: &[f64],
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    TelemetryHead {
+        run: *run,
+        first_k: *first_k,
+        cols: *cols,
+        rows: values.len() / usize::from((*cols).max(1)),
+    }
+    .serialize(s)
+}
+
+/// A telemetry batch read in place serialises as [`ServerMsg::Telemetry`]'s
+/// object: `{kind: "telemetry", run, first_k, cols, rows}`.
+impl Serialize for TelemetryView<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        #[derive(Serialize)]
+        #[serde(tag = "kind", rename_all = "camelCase")]
+        enum Tagged {
+            Telemetry(TelemetryHead),
+        }
+        Tagged::Telemetry(TelemetryHead {
+            run: self.run,
+            first_k: self.first_k,
+            cols: self.cols,
+            rows: self.rows(),
+        })
+        .serialize(s)
+    }
 }
 
 mod kind {
