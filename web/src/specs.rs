@@ -136,10 +136,10 @@ pub fn metric_specs() -> Result<JsValue, JsValue> {
 
 /// The figures of the Analysis tab's theorems: `{dsmc: [spec], ppf_dsmc:
 /// [spec]}`, each `{key, label, unit, equation, doc}` (core's
-/// `analysis::theorems::DSMC_BOUNDS_SPECS`, `PPF_BOUNDS_SPECS`).
+/// `control::theorems::DSMC_BOUNDS_SPECS`, `PPF_BOUNDS_SPECS`).
 #[wasm_bindgen(js_name = analysisSpecs)]
 pub fn analysis_specs() -> Result<JsValue, JsValue> {
-    use piezolab_core::analysis::theorems;
+    use piezolab_core::control::theorems;
     #[derive(Serialize)]
     struct Specs {
         dsmc: &'static [piezolab_core::metrics::MetricSpec],

@@ -18,10 +18,11 @@ use piezolab_core::ConfigError;
 use piezolab_core::stage::{self, Stage, StageConfig};
 use serde_json::json;
 
-use super::stats::{Jitter, LateStats};
+use super::stats::LateStats;
 use super::{Flow, RtConfig, Tick, Timing};
 use crate::BridgeError;
 use crate::record::{RecordEnd, Recorder, csv_columns};
+use piezolab_core::runner::JitterUs;
 
 /// Options of `hw-bridge rt-bench`.
 #[derive(clap::Args, Debug)]
@@ -159,7 +160,7 @@ impl super::Body for StageBody {
 /// One run of the loop in rt-bench.
 struct LoopRun {
     timing: Timing,
-    wake: Jitter,
+    wake: JitterUs,
     catch_up: u64,
     /// Wake-ups 1 ms late or more: how many, and the first ones as
     /// (s since the start, ms late).
@@ -279,7 +280,7 @@ pub fn rt_bench(args: RtBenchArgs) -> Result<(), BridgeError> {
 /// Percentiles of a cyclictest histogram, µs.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct CyclicStats {
-    jitter: Jitter,
+    jitter: JitterUs,
     /// Wake-ups measured (cyclictest skips the periods it missed).
     cycles: u64,
     /// Wake-ups beyond the histogram's range (their percentile is reported
@@ -330,7 +331,7 @@ fn parse_cyclictest_hist(text: &str) -> Result<CyclicStats, String> {
         top as f64
     };
     Ok(CyclicStats {
-        jitter: Jitter {
+        jitter: JitterUs {
             p50: at(0.5),
             p99: at(0.99),
             p999: at(0.999),
@@ -383,7 +384,7 @@ fn against_cyclictest(args: &RtBenchArgs, period: Duration, n: u64) -> Result<()
         "{:>5}  {:<12} {:>9} {:>9} {:>9} {:>9}  {}",
         "round", "who", "p50 µs", "p99 µs", "p99.9 µs", "max µs", "counted"
     )];
-    let fmt = |round: u32, who: &str, j: &Jitter, counted: String| {
+    let fmt = |round: u32, who: &str, j: &JitterUs, counted: String| {
         format!(
             "{round:>5}  {who:<12} {:>9.1} {:>9.1} {:>9.1} {:>9.1}  {counted}",
             j.p50, j.p99, j.p999, j.max
