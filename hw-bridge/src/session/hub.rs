@@ -41,8 +41,7 @@ use piezolab_core::protocol::lab::{
 use piezolab_core::runner::Summary;
 use piezolab_core::session::{self, Admitted, Output, RunCmd, RunEvent, Session};
 use piezolab_core::tune::{
-    self, EvalError, Evaluator, FAIL_COST, Objective, ParamRange, Progress, TuneRequest,
-    TuneSpec,
+    self, EvalError, Evaluator, FAIL_COST, Objective, ParamRange, Progress, TuneRequest, TuneSpec,
 };
 use tokio::sync::{Notify, Semaphore, mpsc};
 
