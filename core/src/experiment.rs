@@ -10,9 +10,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::{self, BuildContext, Built};
 use crate::error::{ConfigError, Warning};
-use crate::params::{Params, Value};
+use crate::params::{Bound, FieldSpec, ParamSpec, Params, Value};
 use crate::reference::ReferenceConfig;
-use crate::stage::{SimPlan, Stage, StageConfig, StageInfo};
+use crate::stage::{self, SimPlan, Stage, StageConfig, StageInfo};
 
 /// The most samples one run may have: one hour at 20 kHz. A run streams in
 /// constant memory (`runner::ClosedLoop`), so only its time is bounded;
@@ -179,7 +179,7 @@ pub fn check_sample_time(ts: f64) -> Result<(), ConfigError> {
 }
 
 /// The `[run]` table's defaults, the thesis's: Ts = 0.5 ms, a 2 s run, the
-/// steady state from 0.5 s (its field specs, `params::RUN_FIELDS`, state
+/// steady state from 0.5 s (its field specs, [`RUN_FIELDS`], state
 /// these same values).
 pub const DEFAULT_RUN: RunConfig = RunConfig {
     sample_time_s: 0.0005,
@@ -204,6 +204,42 @@ impl Default for RunConfig {
         DEFAULT_RUN
     }
 }
+
+/// The keys of `[run]` (`experiment::RunConfig`), in the order the lab shows
+/// them. Their ranges are what `Experiment::new` accepts of each key alone;
+/// the rules between keys are in the docs (a test checks both).
+pub static RUN_FIELDS: &[FieldSpec] = &[
+    FieldSpec::given(ParamSpec::real(
+        "duration_s",
+        "D",
+        DEFAULT_RUN.duration_s,
+        Bound::Open(0.0),
+        Bound::None,
+        "s",
+        "",
+        "duration of the run: round(D/Ts) samples, at most 72,000,000 (experiment::MAX_SAMPLES)",
+    )),
+    FieldSpec::given(ParamSpec::real(
+        "sample_time_s",
+        "T_s",
+        DEFAULT_RUN.sample_time_s,
+        Bound::Closed(SAMPLE_TIME_RANGE_S.0),
+        Bound::Closed(SAMPLE_TIME_RANGE_S.1),
+        "s",
+        "",
+        "sample time; the thesis's 0.5 ms (2 kHz)",
+    )),
+    FieldSpec::given(ParamSpec::real(
+        "steady_state_from_s",
+        "k_ss·T_s",
+        DEFAULT_RUN.steady_state_from_s,
+        Bound::Closed(0.0),
+        Bound::None,
+        "s",
+        "(2.95)",
+        "where the steady-state metrics (RMSTE (2.95), MAXTE) start; below duration_s",
+    )),
+];
 
 fn default_controller() -> Params {
     let mut p = Params::new();
@@ -357,8 +393,8 @@ impl Experiment {
         let (law, law_warnings) = build_law(&file.controller, y_d0, &info, ts)?;
         warnings.extend(law_warnings.iter().cloned());
         // A stage whose small-signal gain departs from the law's model by
-        // more than the law tolerates (crate::stage::MODEL_GAIN_TOLERANCE).
-        if let Some(w) = crate::stage::model_mismatch_warning(&file.stage, &file.controller) {
+        // more than the law tolerates ([`MODEL_GAIN_TOLERANCE`]).
+        if let Some(w) = model_mismatch_warning(&file.stage, &file.controller) {
             warnings.push(w);
         }
         Ok(Self {
@@ -434,7 +470,7 @@ impl Experiment {
             .cloned()
             .collect();
         warnings.extend(law_warnings.iter().cloned());
-        if let Some(w) = crate::stage::model_mismatch_warning(&self.file.stage, &table) {
+        if let Some(w) = model_mismatch_warning(&self.file.stage, &table) {
             warnings.push(w);
         }
         self.file.controller = table;
@@ -754,6 +790,60 @@ mod text {
         }
     }
 }
+
+/// How far the stage's small-signal gain may stray from the law's model
+/// before the run is warned, as a ratio: ±30 %. Chosen from the laws'
+/// one-step inversion (3.10): the loop sees the gain ratio ρ = K_stage/K_model
+/// through e_{k+1} ≈ (1 − ρ)(…) and the disturbance estimate (2.16)
+/// extrapolates that miss by up to 3 at the Nyquist frequency, so
+/// |1 − ρ| · 3 < 1 is the margin (docs/calibration.md: at ρ = 1.55, the
+/// former `hysteresis = "none"`, DSMC with λ = 0.1 loses the 10 Hz sine).
+pub const MODEL_GAIN_TOLERANCE: f64 = 0.3;
+
+/// The warning `stage-model-mismatch` when the law of `controller` designs
+/// on a model (2.1) (it has a `model` parameter) whose static gain differs
+/// from the stage's small-signal gain ([`stage::small_signal_gain`]) by more than
+/// [`MODEL_GAIN_TOLERANCE`]; `None` otherwise, or when either gain is unknown.
+pub fn model_mismatch_warning(
+    cfg: &StageConfig,
+    controller: &crate::params::Params,
+) -> Option<crate::error::Warning> {
+    use crate::params::Value;
+    let Some(Value::Str(kind)) = controller.get("kind") else {
+        return None;
+    };
+    let info = crate::control::law(kind)?;
+    if !info
+        .params
+        .iter()
+        .any(|p| p.name == crate::arx::MODEL_SPEC.name)
+    {
+        return None;
+    }
+    let mut r = crate::params::ParamReader::new(controller, "controller", &["kind"]);
+    let model = crate::arx::ArxModel::read(&mut r).ok()?;
+    let k_model = model.static_gain();
+    let k_stage = stage::small_signal_gain(cfg)?;
+    let ratio = k_stage / k_model;
+    if !(ratio.is_finite() && k_model > 0.0) || (ratio - 1.0).abs() <= MODEL_GAIN_TOLERANCE {
+        return None;
+    }
+    Some(crate::error::Warning {
+        code: "stage-model-mismatch",
+        path: "controller.model",
+        message: alloc::format!(
+            "{kind}: the stage's small-signal gain {k_stage:.4} um/V is {ratio:.2} times the \
+             static gain {k_model:.4} um/V of the law's model (2.1); beyond +/-{:.0} % the one-step \
+             inversion (3.10) with the estimate (2.16) may ring or lose the reference: identify \
+             the stage and give the law its model",
+            MODEL_GAIN_TOLERANCE * 100.0
+        ),
+    })
+}
+
+/// The fixed tables' specs against the config types and their `validate`.
+#[cfg(all(test, feature = "text"))]
+mod field_tests;
 
 #[cfg(all(test, feature = "text"))]
 #[allow(clippy::unwrap_used)]

@@ -5,8 +5,9 @@
 //! disturbance response is the simulated one, and the predicted error
 //! dynamics (3.19), (3.46), (4.49) are the simulated errors'.
 
-use piezolab_core::analysis::{self, ClosedLoop, Complex, Options, Report, filter, from_roots};
+use piezolab_core::analysis::{self, LinearLoop, Options, Report, filter};
 use piezolab_core::params::{Params, Value};
+use piezolab_core::poly::{Complex, from_roots};
 use piezolab_core::reference::ReferenceConfig;
 use piezolab_core::runner::{self, Trace};
 use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, Preset};
@@ -65,7 +66,7 @@ fn report(exp: &Experiment) -> Report {
 
 /// The step response predicted from the closed loop's POLES (the
 /// characteristic polynomial rebuilt from them) and its numerator B T.
-fn predicted_from_poles(cl: &ClosedLoop, y_d: &[f64]) -> Vec<f64> {
+fn predicted_from_poles(cl: &LinearLoop, y_d: &[f64]) -> Vec<f64> {
     let p = cl.characteristic.trimmed();
     let mut den = from_roots(&cl.poles).scale(p.c[0]);
     den.lo = p.lo;
@@ -548,8 +549,8 @@ fn dfismc_impulse_slower_as_alpha_decreases_fig_4_16() {
 /// `K_I B + (1 − z⁻¹)[S B + L A]`, coefficient by coefficient.
 #[test]
 fn nmss_characteristic_is_2_52() {
+    use piezolab_core::arx::ArxModel;
     use piezolab_core::control::{mpc, pseudo_mpc};
-    use piezolab_core::model::ArxModel;
     let model = ArxModel::thesis();
     let laws = [
         mpc::Mpc::new(&model, 10, 1.0, 0.01).unwrap().polynomials(),

@@ -159,7 +159,7 @@ struct Choices {
     references: Vec<ReferenceConfig>,
     disturbances: Vec<DisturbanceConfig>,
     /// The thesis's identified model (2.2), what an identification is compared with.
-    model: piezolab_core::model::ArxModel,
+    model: piezolab_core::arx::ArxModel,
 }
 
 fn force(kind: DisturbanceKind) -> DisturbanceConfig {
@@ -222,7 +222,7 @@ pub fn choices() -> Result<JsValue, JsValue> {
             force(DisturbanceKind::Step),
             force(DisturbanceKind::Sine),
         ],
-        model: piezolab_core::model::ArxModel::thesis(),
+        model: piezolab_core::arx::ArxModel::thesis(),
     })
 }
 
@@ -691,15 +691,15 @@ pub mod testing {
 #[cfg(feature = "tools")]
 #[wasm_bindgen(js_name = telemetryCsv)]
 pub fn telemetry_csv(ts_s: f64, columns: Vec<String>, values: &[f64]) -> Result<String, JsValue> {
-    const BASE: [&str; 4] = ["y_d_um", "y_um", "u_v", "e_um"];
-    if columns.len() < BASE.len() || columns[..4] != BASE {
-        return Err(js_sys::Error::new(
-            "telemetry columns must start with y_d_um, y_um, u_v, e_um",
-        )
-        .into());
+    const BASE: [&str; 4] = runner::BASE_COLUMNS;
+    if columns.len() < BASE.len() || columns[..BASE.len()] != BASE {
+        let want = BASE.join(", ");
+        return Err(
+            js_sys::Error::new(&format!("telemetry columns must start with {want}")).into(),
+        );
     }
     let c = columns.len();
-    let names: Vec<&str> = columns[4..].iter().map(String::as_str).collect();
+    let names: Vec<&str> = columns[BASE.len()..].iter().map(String::as_str).collect();
     let rows = values.len() / c;
     let mut trace = Trace::with_capacity(ts_s, rows, &names);
     for (k, row) in values.chunks_exact(c).enumerate() {

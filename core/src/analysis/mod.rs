@@ -10,7 +10,8 @@
 //! - `W_c = B T / P` (2.49), `W_pin = B R / P` (2.50), `W_pout = A R / P` (2.51).
 //!
 //! Each law's file gives its linear form through its registry entry
-//! ([`LawInfo::linear`](crate::control::LawInfo::linear), a [`Linear`]), in
+//! ([`LawInfo::linear`](crate::control::LawInfo::linear), a
+//! [`Linear`](crate::control::linear::Linear)), in
 //! one of these shapes ([`Form`]):
 //! - R, S, T directly (`pid` (3.109), `fopid` (4.19)–(4.23));
 //! - an NMSS law (2.43) (`mpc`, `pseudo-mpc`): `R = (1 − q)L − q_p(1 − q)(2 − q)B`,
@@ -29,12 +30,15 @@
 //! - nonlinear (`ppf-dsmc`).
 //!
 //! For `dsmc` and `ppf-dsmc` the switching term makes the law nonlinear; the
-//! report gives the numbers of Theorems 3.1 and 3.3 instead ([`theorems`]):
+//! report gives the numbers of Theorems 3.1 and 3.3 instead
+//! ([`crate::control::theorems`]):
 //! the quasi-sliding band and the error bound (3.11)–(3.12), the K_sw window
 //! (3.71)–(3.73), the initial-zone check, the offset (3.55).
 //!
 //! Inside, one file per concern: `linear` (the shapes and their R, S, T),
-//! `response` (the closed loop's poles and responses), [`theorems`], [`poly`].
+//! `rst` (each shape's R, S and T), `response` (the closed loop's poles and
+//! responses); the
+//! polynomial arithmetic is [`crate::poly`].
 
 use alloc::format;
 use alloc::string::{String, ToString};
@@ -42,25 +46,23 @@ use alloc::vec::Vec;
 
 use serde::Serialize;
 
-use crate::control;
+use crate::arx::ArxModel;
+use crate::control::linear::{Form, LinearContext, RunEnd};
+use crate::control::theorems::{DsmcBounds, PpfBounds};
+use crate::control::{self};
 use crate::error::ConfigError;
 use crate::experiment::Experiment;
-use crate::model::ArxModel;
 use crate::params::ParamReader;
+use crate::poly::{Complex, Poly};
 use crate::stage::Preset;
 
-mod linear;
-pub mod poly;
 mod response;
-pub mod theorems;
+mod rst;
 
-pub use linear::{Form, Linear, LinearContext, nonlinear};
-pub use poly::{Complex, Poly, from_roots, roots};
-pub use response::{Bode, ClosedLoop, ErrorDynamics, Frequency, filter};
-pub use theorems::{DsmcBounds, PpfBounds, dsmc_bounds, ppf_bounds};
+pub use response::{Bode, ErrorDynamics, Frequency, LinearLoop, filter};
 
-use linear::{inversion_rst, nmss_rst};
 use response::error_of_loop;
+use rst::{inversion_rst, nmss_rst};
 
 /// What the analysis is asked for besides the experiment.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -146,7 +148,7 @@ pub struct Report {
     /// The nominal model's zeros (roots of B).
     pub plant_zeros: Vec<Complex>,
     /// The linear closed loop, for the linear laws.
-    pub closed_loop: Option<ClosedLoop>,
+    pub closed_loop: Option<LinearLoop>,
     /// The error dynamics.
     pub error_dynamics: Option<ErrorDynamics>,
     /// Theorem 3.1's numbers (dsmc).
@@ -180,6 +182,21 @@ fn nominal_model(exp: &Experiment, uses_model: bool) -> Result<(ArxModel, String
     Ok((ArxModel::thesis(), "(2.2)".to_string()))
 }
 
+/// A run of the experiment on its own stage, and the last finite value of
+/// each of its signals.
+fn run_end(exp: &Experiment) -> Result<RunEnd, ConfigError> {
+    let out = crate::runner::run(exp)?;
+    let last = (out.trace.signal_names.iter())
+        .zip(&out.trace.signals)
+        .filter_map(|(name, xs)| Some((name.clone(), *xs.iter().rev().find(|x| x.is_finite())?)))
+        .collect();
+    Ok(RunEnd {
+        samples: out.summary.samples,
+        stage: out.summary.stage.clone(),
+        last,
+    })
+}
+
 /// The longest fractional memory N (`controller.memory` of `fopid` and
 /// `dfismc`) an analysis takes: the closed loop's characteristic polynomial
 /// then has degree ≈ N + n, whose roots take about a second at N = 1000.
@@ -190,6 +207,19 @@ pub const MAX_ANALYSIS_MEMORY: usize = 1000;
 /// its closed loop, error dynamics and theorem numbers.
 ///
 /// [`LawInfo::linear`]: crate::control::LawInfo::linear
+///
+/// ```
+/// use piezolab_core::analysis::{Options, analyze};
+/// use piezolab_core::{Experiment, ExperimentFile};
+///
+/// // The PID (3.109) at its defaults on the nominal model (2.2).
+/// let exp = Experiment::new(ExperimentFile::parse("[controller]\nkind = \"pid\"\n")?)?;
+/// let report = analyze(&exp, &Options::default())?;
+/// let cl = report.closed_loop.expect("the PID is linear");
+/// assert!(cl.stable);
+/// assert!((cl.dc_gain - 1.0).abs() < 1e-12); // integral action: W_c(1) = 1
+/// # Ok::<(), piezolab_core::ConfigError>(())
+/// ```
 pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
     o.validate()?;
     let kind = exp.controller_kind();
@@ -197,8 +227,8 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
         ConfigError::invalid("controller.kind", format!("unknown controller \"{kind}\""))
     })?;
     // The work bound of an analysis: a fractional law's polynomials have
-    // degree ≈ its memory N, and their roots cost O(N²)–O(N³) (N = 10000
-    // took 36 s); refused past MAX_ANALYSIS_MEMORY, naming the key.
+    // degree ≈ its memory N, and their roots cost O(N²)–O(N³) (tens of
+    // seconds at N = 10000); refused past MAX_ANALYSIS_MEMORY, naming the key.
     if matches!(info.kind, "fopid" | "dfismc") {
         let memory = match exp.file().controller.get("memory") {
             Some(v) => v.as_f64().unwrap_or(0.0),
@@ -219,10 +249,14 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
     let (model, model_source) = nominal_model(exp, uses_model)?;
     let ts = exp.ts();
     let mut reader = ParamReader::new(&exp.file().controller, "controller", &["kind"]);
+    let end_of_run = || run_end(exp);
     let cx = LinearContext {
-        exp,
-        options: o,
+        kind: &kind,
+        ts,
+        y_d0: exp.file().reference.value(0, ts),
+        epsilon_um: o.epsilon_um,
         model: &model,
+        end_of_run: o.adapted.then_some(&end_of_run as &dyn Fn() -> _),
     };
     let lin = (info.linear)(&mut reader, &cx)?;
     let inversion = matches!(lin.form, Form::Inversion { .. });
@@ -232,7 +266,7 @@ pub fn analyze(exp: &Experiment, o: &Options) -> Result<Report, ConfigError> {
         Form::Inversion { n, d } => Some(inversion_rst(&model, &n, &d)),
         Form::Nonlinear => None,
     }
-    .map(|(r, s, t)| ClosedLoop::from_rst(lin.equation, &model, r, s, t, ts, o));
+    .map(|(r, s, t)| LinearLoop::from_rst(lin.equation, &model, r, s, t, ts, o));
     let error_dynamics = match (&lin.error_recursion, &closed_loop) {
         (Some((eq, c)), _) => Some(ErrorDynamics::recursion(eq, c, o.impulse_samples)),
         (None, Some(cl)) => Some(error_of_loop(cl, o.impulse_samples)),
@@ -370,7 +404,7 @@ mod tests {
     /// Table 3.1's PPF-DSMC has an empty K_sw window (THESIS-NOTES) and e0 = 2 inside the initial zone.
     #[test]
     fn ppf_table_3_1_window_empty() {
-        let b = ppf_bounds(&ppf_dsmc::PpfParams::table_3_1(), 0.0, 2.0);
+        let b = crate::control::theorems::ppf_bounds(&ppf_dsmc::PpfParams::table_3_1(), 0.0, 2.0);
         assert!(!b.window_open);
         assert!(b.initial_zone_ok);
         assert_eq!(b.offset_um, 0.0);

@@ -11,9 +11,10 @@ use alloc::boxed::Box;
 use alloc::string::String;
 use alloc::vec::Vec;
 
-use crate::analysis::{Linear, LinearContext};
 use crate::error::{ConfigError, Warning};
-use crate::params::{ParamReader, ParamSpec, Params, SignalSpec, Value};
+use crate::params::{ParamReader, ParamSpec, Params, Value};
+use linear::{Linear, LinearContext};
+use signals::SignalSpec;
 
 pub mod dfismc;
 pub mod dismc;
@@ -21,10 +22,13 @@ pub mod dsmc;
 pub mod fopid;
 pub mod fractional;
 pub mod fuzzy;
+pub mod linear;
 pub mod mpc;
 pub mod pid;
 pub mod ppf_dsmc;
 pub mod pseudo_mpc;
+pub mod signals;
+pub mod theorems;
 
 /// What a controller sees at sample k.
 #[derive(Clone, Copy, Debug)]
@@ -59,7 +63,7 @@ impl Sample<'_> {
 ///
 /// ```
 /// use piezolab_core::control::{Controller, Sample, pid::Pid};
-/// use piezolab_core::model::ArxModel;
+/// use piezolab_core::arx::ArxModel;
 ///
 /// // The PID (3.109) at the registry's default gains, driven by hand on the
 /// // thesis's nominal plant (2.2), y_{k+1} = −a1 y_k − a2 y_{k−1} + b1 u_k + b2 u_{k−1}.
@@ -171,7 +175,7 @@ pub struct LawInfo {
     pub signals: &'static [&'static str],
     /// The specs of the signals whose meaning is this law's own (its
     /// sliding variable `s`); every other name's spec is the shared one of
-    /// [`crate::params::signal_spec`]. See [`crate::params::law_signal_spec`].
+    /// [`signals::signal_spec`]. See [`signals::law_signal_spec`].
     pub signal_specs: &'static [SignalSpec],
     /// Builds the law from a reader over its table; the registry calls
     /// [`ParamReader::finish`] afterwards to refuse unknown keys.
@@ -390,7 +394,7 @@ mod tests {
         signals: &["a", "b", "c"],
         signal_specs: &[],
         build: |_, _| Ok(Box::new(TwoSignals)),
-        linear: crate::analysis::nonlinear,
+        linear: linear::nonlinear,
     };
 
     /// A law that returns fewer signals than its entry names is refused by

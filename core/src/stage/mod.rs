@@ -10,7 +10,9 @@ use core::fmt;
 use crate::error::ConfigError;
 
 pub mod config;
+pub mod converter;
 pub mod creep;
+pub mod fields;
 pub mod hysteresis;
 pub mod nominal;
 pub mod sim;
@@ -135,7 +137,7 @@ pub trait Stage: Send {
 
     /// The simulated stage this is, if it is one of core's: the runner
     /// then runs its samples with the stage's calls inlined rather than
-    /// through the vtable (issue 11). Only core's simulated stages answer;
+    /// through the vtable. Only core's simulated stages answer;
     /// the default, and every other stage, is `None`.
     fn concrete(&mut self) -> Option<Concrete<'_>> {
         None
@@ -343,7 +345,7 @@ pub fn small_signal_gain(cfg: &StageConfig) -> Option<f64> {
         Preset::Nominal => Some(
             cfg.model
                 .clone()
-                .unwrap_or_else(crate::model::ArxModel::thesis)
+                .unwrap_or_else(crate::arx::ArxModel::thesis)
                 .static_gain(),
         ),
         Preset::Ps1h80 => {
@@ -361,54 +363,4 @@ pub fn small_signal_gain(cfg: &StageConfig) -> Option<f64> {
             }
         }
     }
-}
-
-/// How far the stage's small-signal gain may stray from the law's model
-/// before the run is warned, as a ratio: ±30 %. Chosen from the laws'
-/// one-step inversion (3.10): the loop sees the gain ratio ρ = K_stage/K_model
-/// through e_{k+1} ≈ (1 − ρ)(…) and the disturbance estimate (2.16)
-/// extrapolates that miss by up to 3 at the Nyquist frequency, so
-/// |1 − ρ| · 3 < 1 is the margin (docs/calibration.md: at ρ = 1.55, the
-/// former `hysteresis = "none"`, DSMC with λ = 0.1 loses the 10 Hz sine).
-pub const MODEL_GAIN_TOLERANCE: f64 = 0.3;
-
-/// The warning `stage-model-mismatch` when the law of `controller` designs
-/// on a model (2.1) (it has a `model` parameter) whose static gain differs
-/// from the stage's small-signal gain ([`small_signal_gain`]) by more than
-/// [`MODEL_GAIN_TOLERANCE`]; `None` otherwise, or when either gain is unknown.
-pub fn model_mismatch_warning(
-    cfg: &StageConfig,
-    controller: &crate::params::Params,
-) -> Option<crate::error::Warning> {
-    use crate::params::Value;
-    let Some(Value::Str(kind)) = controller.get("kind") else {
-        return None;
-    };
-    let info = crate::control::law(kind)?;
-    if !info
-        .params
-        .iter()
-        .any(|p| p.name == crate::model::MODEL_SPEC.name)
-    {
-        return None;
-    }
-    let mut r = crate::params::ParamReader::new(controller, "controller", &["kind"]);
-    let model = crate::model::ArxModel::read(&mut r).ok()?;
-    let k_model = model.static_gain();
-    let k_stage = small_signal_gain(cfg)?;
-    let ratio = k_stage / k_model;
-    if !(ratio.is_finite() && k_model > 0.0) || (ratio - 1.0).abs() <= MODEL_GAIN_TOLERANCE {
-        return None;
-    }
-    Some(crate::error::Warning {
-        code: "stage-model-mismatch",
-        path: "controller.model",
-        message: alloc::format!(
-            "{kind}: the stage's small-signal gain {k_stage:.4} um/V is {ratio:.2} times the \
-             static gain {k_model:.4} um/V of the law's model (2.1); beyond +/-{:.0} % the one-step \
-             inversion (3.10) with the estimate (2.16) may ring or lose the reference: identify \
-             the stage and give the law its model",
-            MODEL_GAIN_TOLERANCE * 100.0
-        ),
-    })
 }

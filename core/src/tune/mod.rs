@@ -23,6 +23,7 @@
 use alloc::format;
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
+use core::ops::ControlFlow;
 
 use serde::Serialize;
 
@@ -34,6 +35,7 @@ use crate::params::{Params, Value};
 mod apply;
 pub mod autotune;
 pub mod design;
+mod evaluator;
 mod memo;
 mod objective;
 pub mod pso;
@@ -44,12 +46,10 @@ mod space;
 mod threads;
 
 pub use apply::apply;
+pub use evaluator::{BatchEvaluator, EvalError, Evaluator, FAIL_COST, Job, OneAtATime};
 pub use memo::CostMemo;
 pub use objective::Objective;
-pub use pso::{
-    BatchEvaluator, EvalError, Evaluator, FAIL_COST, Flow, Job, OneAtATime, ParamRange, Progress,
-    PsoConfig, PsoResult, Speculation, Swarm, TuneError,
-};
+pub use pso::{ParamRange, Progress, PsoConfig, PsoResult, Speculation, Swarm, TuneError};
 pub use request::{RangeRequest, TuneRequest, TuneSpec};
 pub use sim::SimEvaluator;
 pub use space::{
@@ -105,7 +105,7 @@ pub struct Tuned {
 pub fn tune(
     file: &ExperimentFile,
     spec: &TuneSpec,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Tuned, TuneError> {
     let exp = Experiment::new(file.clone())?;
     let mut eval = SimEvaluator::new(exp, &spec.ranges, spec.objective)?;
@@ -118,7 +118,7 @@ pub fn tune_with(
     file: &ExperimentFile,
     spec: &TuneSpec,
     eval: &mut dyn Evaluator,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<Tuned, TuneError> {
     tune_by(file, spec, &mut |ranges, cfg, start| {
         pso::run(ranges, cfg, start, eval, progress)
@@ -134,7 +134,7 @@ pub fn tune_batched(
     file: &ExperimentFile,
     spec: &TuneSpec,
     batch: &mut dyn BatchEvaluator,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<(Tuned, Speculation), TuneError> {
     let mut speculation = Speculation::default();
     let tuned = tune_by(file, spec, &mut |ranges, cfg, start| {
@@ -229,7 +229,7 @@ pub(crate) mod tests {
             },
             ..TuneSpec::defaults(&f).unwrap()
         };
-        let t = tune(&f, &spec, &mut |_| Flow::Continue).unwrap();
+        let t = tune(&f, &spec, &mut |_| ControlFlow::Continue(())).unwrap();
         assert!(matches!(
             t.file.controller.get("poles"),
             Some(Value::List(_))
@@ -258,7 +258,7 @@ pub(crate) mod tests {
         let mut calls = 0;
         let t = tune(&f, &spec, &mut |_| {
             calls += 1;
-            Flow::Continue
+            ControlFlow::Continue(())
         })
         .unwrap();
         assert_eq!(calls, 4);

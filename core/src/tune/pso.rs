@@ -3,7 +3,7 @@
 //!
 //! The swarm is generic: a particle is a vector of real parameters, each
 //! confined to its own range (the thesis's "safe zone", e.g. (4.33)–(4.37)).
-//! The cost of a particle comes from an [`Evaluator`], one closed-loop run per
+//! The cost of a particle comes from an [`Evaluator`] (`tune/evaluator.rs`), one closed-loop run per
 //! particle as in the thesis; nothing here knows whether the stage behind the
 //! evaluator is simulated or real.
 //!
@@ -20,17 +20,14 @@ use alloc::format;
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
 use core::fmt;
+use core::ops::ControlFlow;
 
 use serde::Serialize;
 
+use super::evaluator::{BatchEvaluator, EvalError, Evaluator, FAIL_COST, Job};
 use crate::error::ConfigError;
 use crate::params::{Absent, Bound, FieldSpec, ParamKind, ParamSpec, format_range};
 use crate::rng::Rng;
-
-/// The cost given to a particle whose run was refused, stopped or produced a
-/// non-finite figure: large and finite, so the swarm's comparisons stay
-/// ordinary numbers (never NaN) and such a particle never becomes a best.
-pub const FAIL_COST: f64 = 1.0e12;
 
 /// One searched parameter: its name (the key in the controller table) and its
 /// range. Both ends must be finite; an open end is searched up to a hair's
@@ -254,110 +251,6 @@ pub static PSO_FIELDS: &[FieldSpec] = &[
     },
 ];
 
-/// Why an evaluation gave no cost.
-#[derive(Clone, Debug, PartialEq)]
-pub enum EvalError {
-    /// This particle's parameters were refused, or its run failed in a way
-    /// that only concerns this particle: it gets [`FAIL_COST`] and the swarm
-    /// goes on.
-    Refused(String),
-    /// The evaluator cannot go on (a real stage's link is gone): the swarm
-    /// stops and reports it.
-    Fatal(String),
-}
-
-impl fmt::Display for EvalError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Refused(m) => write!(f, "particle refused: {m}"),
-            Self::Fatal(m) => write!(f, "evaluation failed: {m}"),
-        }
-    }
-}
-
-/// The objective of the swarm: one closed-loop run with the given parameter
-/// values (in the order of the swarm's ranges), returning the cost to
-/// minimise. The set of evaluators is open (the simulated stage, a real stage
-/// through the bridge, a test function), hence a trait.
-pub trait Evaluator {
-    /// The cost of `params`; lower is better.
-    fn evaluate(&mut self, params: &[f64]) -> Result<f64, EvalError>;
-
-    /// The cost of `params` when the caller only acts on a cost below
-    /// `bound` (the swarm passes the particle's own best, P_best,i's cost:
-    /// a cost at or above it changes neither best). An evaluator may stop
-    /// the run as soon as the cost is known to be ≥ `bound` and return any
-    /// value ≥ `bound` instead; the swarm's result is then the same, bit for
-    /// bit. `bound` is +∞ when the exact cost is needed. The default runs
-    /// [`Evaluator::evaluate`] to the end.
-    fn evaluate_below(&mut self, params: &[f64], bound: f64) -> Result<f64, EvalError> {
-        let _ = bound;
-        self.evaluate(params)
-    }
-}
-
-/// One closed-loop run asked of a [`BatchEvaluator`]: the answer wanted is
-/// [`Evaluator::evaluate_below`]`(params, bound)`.
-#[derive(Clone, Copy, Debug)]
-pub struct Job<'a> {
-    /// The particle (0..population); a host may use it to keep a particle
-    /// on one worker.
-    pub particle: usize,
-    /// Its position, in the order of the swarm's ranges.
-    pub params: &'a [f64],
-    /// Only a cost below this matters (+∞: the exact cost is needed).
-    pub bound: f64,
-}
-
-/// An evaluator that makes several runs at once (threads, several
-/// simulated stages), for [`Swarm::step_batched`] and [`run_batched`].
-///
-/// The swarm is asynchronous (a G_best improved by particle i is seen by
-/// particle i + 1 in the same iteration), yet its random draws do not depend
-/// on any cost, and particle i + 1's position depends on the others only
-/// through G_best. So the swarm speculates: it computes the next particles'
-/// positions as if G_best stayed, has them evaluated together, and takes the
-/// answers in particle order; when one improves G_best, each later particle's
-/// position is computed again, and its answer is kept only if that position
-/// has the same bits, else it is evaluated again. The result is then the
-/// sequential swarm's ([`run`]) bit for bit, *provided the answer to a job is
-/// a function of `params` and `bound` alone* (a simulated stage; never a real
-/// one, whose runs differ: give it [`OneAtATime`]).
-pub trait BatchEvaluator {
-    /// How many runs it makes at once (≥ 1): the swarm speculates that many
-    /// runs ahead.
-    fn width(&self) -> usize;
-
-    /// The answer to `evaluate_below(params, bound)` if it is known without
-    /// a run (an evaluator's memo), else None; the default knows nothing.
-    /// A known answer costs no run, so the swarm speculates past it.
-    fn known(&mut self, params: &[f64], bound: f64) -> Option<Result<f64, EvalError>> {
-        let _ = (params, bound);
-        None
-    }
-
-    /// Evaluates every job, `out` receiving one answer per job, in the jobs'
-    /// order (it arrives empty).
-    fn evaluate_batch(&mut self, jobs: &[Job<'_>], out: &mut Vec<Result<f64, EvalError>>);
-}
-
-/// A plain [`Evaluator`] as a [`BatchEvaluator`] of width 1, the jobs run one
-/// after the other: the batched swarm then runs exactly the sequential
-/// procedure (nothing speculated), whatever the evaluator.
-pub struct OneAtATime<'a>(pub &'a mut dyn Evaluator);
-
-impl BatchEvaluator for OneAtATime<'_> {
-    fn width(&self) -> usize {
-        1
-    }
-
-    fn evaluate_batch(&mut self, jobs: &[Job<'_>], out: &mut Vec<Result<f64, EvalError>>) {
-        for j in jobs {
-            out.push(self.0.evaluate_below(j.params, j.bound));
-        }
-    }
-}
-
 /// Asks `eval` for the runs `jobs` (no call for none), counted in `counts`;
 /// an evaluator that does not answer each job once ends the swarm.
 fn ask(
@@ -438,15 +331,6 @@ pub struct Progress {
     pub best: Vec<f64>,
 }
 
-/// What the progress callback answers.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Flow {
-    /// Go on with the next iteration.
-    Continue,
-    /// Stop now and return the best found so far.
-    Stop,
-}
-
 /// The swarm's result.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PsoResult {
@@ -467,6 +351,28 @@ pub struct PsoResult {
 }
 
 /// The swarm, one iteration at a time.
+///
+/// ```
+/// use piezolab_core::params::Bound;
+/// use piezolab_core::tune::{EvalError, Evaluator, ParamRange, PsoConfig, Swarm};
+///
+/// // Any cost: here (x − 0.3)², whose minimum the swarm finds.
+/// struct Bowl;
+/// impl Evaluator for Bowl {
+///     fn evaluate(&mut self, p: &[f64]) -> Result<f64, EvalError> {
+///         Ok((p[0] - 0.3).powi(2))
+///     }
+/// }
+/// let x = ParamRange::new("x", Bound::Closed(0.0), Bound::Closed(1.0), "pso.params[0]")?;
+/// let cfg = PsoConfig { population: 10, iterations: 30, ..PsoConfig::default() };
+/// let mut swarm = Swarm::new(vec![x], cfg, None)?;
+/// while !swarm.done() {
+///     swarm.step(&mut Bowl).expect("the cost never fails");
+/// }
+/// let best = swarm.result(false);
+/// assert!((best.best[0] - 0.3).abs() < 1e-3, "{:?}", best.best);
+/// # Ok::<(), piezolab_core::ConfigError>(())
+/// ```
 #[derive(Clone, Debug)]
 pub struct Swarm {
     ranges: Vec<ParamRange>,
@@ -857,14 +763,14 @@ impl Swarm {
 
 /// Runs the whole procedure of Sec. 4.4.3: the initial evaluation, then
 /// `cfg.iterations` iterations, calling `progress` after each (iteration 0 is
-/// the initial evaluation). `progress` returning [`Flow::Stop`] ends the run
+/// the initial evaluation). `progress` returning `ControlFlow::Break(())` ends the run
 /// with the best found so far (`stopped = true`).
 pub fn run(
     ranges: Vec<ParamRange>,
     cfg: PsoConfig,
     start: Option<&[f64]>,
     eval: &mut dyn Evaluator,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<PsoResult, TuneError> {
     let mut swarm = Swarm::new(ranges, cfg, start)?;
     drive(&mut swarm, &mut |s| s.step(eval), progress)
@@ -878,7 +784,7 @@ pub fn run_batched(
     cfg: PsoConfig,
     start: Option<&[f64]>,
     eval: &mut dyn BatchEvaluator,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<(PsoResult, Speculation), TuneError> {
     let mut swarm = Swarm::new(ranges, cfg, start)?;
     let r = drive(&mut swarm, &mut |s| s.step_batched(eval), progress)?;
@@ -889,11 +795,11 @@ pub fn run_batched(
 fn drive(
     swarm: &mut Swarm,
     step: &mut dyn FnMut(&mut Swarm) -> Result<Progress, TuneError>,
-    progress: &mut dyn FnMut(&Progress) -> Flow,
+    progress: &mut dyn FnMut(&Progress) -> ControlFlow<()>,
 ) -> Result<PsoResult, TuneError> {
     loop {
         let p = step(swarm)?;
-        if progress(&p) == Flow::Stop {
+        if progress(&p).is_break() {
             return Ok(swarm.result(!swarm.done()));
         }
         if swarm.done() {
@@ -906,6 +812,7 @@ fn drive(
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use crate::tune::OneAtATime;
 
     /// The typed fields' ranges are the ones `PsoConfig::validate` and the
     /// objective's parser apply: each end is taken, one past it refused.
@@ -966,7 +873,7 @@ mod tests {
     }
 
     fn go(cfg: PsoConfig, eval: &mut dyn Evaluator) -> PsoResult {
-        run(box3(), cfg, None, eval, &mut |_| Flow::Continue).unwrap()
+        run(box3(), cfg, None, eval, &mut |_| ControlFlow::Continue(())).unwrap()
     }
 
     /// The swarm finds the minimum of a bowl inside the box, and the history is non-increasing.
@@ -1041,7 +948,7 @@ mod tests {
             },
             None,
             &mut b,
-            &mut |_| Flow::Continue,
+            &mut |_| ControlFlow::Continue(()),
         )
         .unwrap();
         assert!(r.best[0] > 0.0 && r.best[0] < 1e-6, "{:?}", r.best);
@@ -1114,9 +1021,9 @@ mod tests {
             &mut |p: &Progress| {
                 seen.push(p.iteration);
                 if p.iteration == 3 {
-                    Flow::Stop
+                    ControlFlow::Break(())
                 } else {
-                    Flow::Continue
+                    ControlFlow::Continue(())
                 }
             },
         )
@@ -1137,7 +1044,7 @@ mod tests {
             }
         }
         let e = run(box3(), PsoConfig::default(), None, &mut Gone, &mut |_| {
-            Flow::Continue
+            ControlFlow::Continue(())
         });
         assert_eq!(e, Err(TuneError::Evaluator("link lost".into())));
     }
@@ -1157,7 +1064,7 @@ mod tests {
             },
             Some(&[0.5, 0.5, 5.5]),
             &mut b,
-            &mut |_| Flow::Continue,
+            &mut |_| ControlFlow::Continue(()),
         )
         .unwrap();
         assert_eq!(r.best_cost, 0.0);
@@ -1253,7 +1160,7 @@ mod tests {
                             let mut seen = Vec::new();
                             let seq = run(box3(), cfg.clone(), None, &mut seq_eval, &mut |p| {
                                 seen.push(p.clone());
-                                Flow::Continue
+                                ControlFlow::Continue(())
                             });
                             let mut b = PureBatch {
                                 eval: Pure { fatal_at },
@@ -1264,7 +1171,7 @@ mod tests {
                             let mut seen_b = Vec::new();
                             let bat = run_batched(box3(), cfg, None, &mut b, &mut |p| {
                                 seen_b.push(p.clone());
-                                Flow::Continue
+                                ControlFlow::Continue(())
                             });
                             let ctx = (seed, population, width, memo, fatal_at);
                             assert_eq!(seen, seen_b, "{ctx:?}");
@@ -1316,9 +1223,9 @@ mod tests {
     fn batched_callback_stops() {
         let stop_at = |p: &Progress| {
             if p.iteration == 3 {
-                Flow::Stop
+                ControlFlow::Break(())
             } else {
-                Flow::Continue
+                ControlFlow::Continue(())
             }
         };
         let cfg = PsoConfig {
@@ -1359,10 +1266,13 @@ mod tests {
         }
         let cfg = PsoConfig::default();
         let mut a = Drifting(Vec::new());
-        let s = run(box3(), cfg.clone(), None, &mut a, &mut |_| Flow::Continue).unwrap();
+        let s = run(box3(), cfg.clone(), None, &mut a, &mut |_| {
+            ControlFlow::Continue(())
+        })
+        .unwrap();
         let mut b = Drifting(Vec::new());
         let (r, spec) = run_batched(box3(), cfg, None, &mut OneAtATime(&mut b), &mut |_| {
-            Flow::Continue
+            ControlFlow::Continue(())
         })
         .unwrap();
         assert_eq!(s, r);
