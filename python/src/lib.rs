@@ -27,17 +27,20 @@ use pyo3::prelude::*;
 use serde::Serialize;
 use serde_json::Value as Json;
 
+use core::ops::ControlFlow;
+use piezolab_core::control::signals::{self, SignalSpec};
 use piezolab_core::control::{self, LawInfo};
 use piezolab_core::ident::{self, Excitation, IdentReport, MeasuredData};
-use piezolab_core::params::{self, FieldSpec, ParamSpec, SignalSpec};
+use piezolab_core::params::{FieldSpec, ParamSpec};
 use piezolab_core::reference::ReferenceConfig;
 use piezolab_core::runner::{self, RunOutput};
 use piezolab_core::stage::{Preset, StageConfig};
 use piezolab_core::tune::{
-    self, BatchEvaluator, CostMemo, EvalError, Evaluator, Flow, Job, Objective, RangeRequest,
+    self, BatchEvaluator, CostMemo, EvalError, Evaluator, Job, Objective, RangeRequest,
     SimEvaluator, TuneError, TuneRequest, TuneSpec,
 };
 use piezolab_core::{ConfigError, Experiment, ExperimentFile};
+use piezolab_core::{experiment, reference, stage};
 
 /// A core refusal as `piezolab.ConfigError(message, path)`.
 fn refuse(py: Python<'_>, e: &ConfigError) -> PyErr {
@@ -642,20 +645,20 @@ fn tune_run(
         // After each iteration: `progress(progress JSON)`, falsy to stop;
         // an exception stops the swarm and is raised again afterwards.
         let mut raised: Option<PyErr> = None;
-        let mut on_progress = |p: &tune::Progress| -> Flow {
+        let mut on_progress = |p: &tune::Progress| -> ControlFlow<()> {
             let Some(f) = progress.as_ref() else {
-                return Flow::Continue;
+                return ControlFlow::Continue(());
             };
             Python::attach(|py| {
                 let answer = json(p)
                     .and_then(|text| f.bind(py).call1((text,)))
                     .and_then(|v| v.is_truthy());
                 match answer {
-                    Ok(true) => Flow::Continue,
-                    Ok(false) => Flow::Stop,
+                    Ok(true) => ControlFlow::Continue(()),
+                    Ok(false) => ControlFlow::Break(()),
                     Err(e) => {
                         raised.get_or_insert(e);
-                        Flow::Stop
+                        ControlFlow::Break(())
                     }
                 }
             })
@@ -756,7 +759,7 @@ fn law_view(l: &'static LawInfo) -> LawView {
         signals: l
             .signals
             .iter()
-            .filter_map(|&n| params::law_signal_spec(l, n))
+            .filter_map(|&n| signals::law_signal_spec(l, n))
             .collect(),
     }
 }
@@ -784,20 +787,20 @@ struct FieldSpecs {
     creep: &'static [FieldSpec],
 }
 
-/// The specs of the experiment file's fixed tables (core's `params::*_FIELDS`).
+/// The specs of the experiment file's fixed tables (core's `*_FIELDS`, each beside its table's type).
 #[pyfunction]
 fn field_specs_json() -> PyResult<String> {
     json(&FieldSpecs {
-        run: params::RUN_FIELDS,
-        stage: params::STAGE_FIELDS,
-        disturbance: params::DISTURBANCE_FIELDS,
-        reference: params::REFERENCE_FIELDS,
-        component: params::COMPONENT_FIELDS,
-        hysteresis: params::HYSTERESIS_FIELDS
+        run: experiment::RUN_FIELDS,
+        stage: stage::fields::STAGE_FIELDS,
+        disturbance: stage::fields::DISTURBANCE_FIELDS,
+        reference: reference::REFERENCE_FIELDS,
+        component: reference::COMPONENT_FIELDS,
+        hysteresis: stage::fields::HYSTERESIS_FIELDS
             .iter()
             .filter_map(|(k, f)| Some((k.name(), k.table()?, *f)))
             .collect(),
-        creep: params::CREEP_FIELDS,
+        creep: stage::fields::CREEP_FIELDS,
     })
 }
 
