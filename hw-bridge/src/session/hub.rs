@@ -561,7 +561,7 @@ impl Hub {
             if since_timing >= TIMING_PERIOD || finished {
                 since_timing = Duration::ZERO;
                 if let Some(t) = live.live_timing() {
-                    let f = encode(&lab::timing(run, &live::timing_summary(&t), t.samples));
+                    let f = encode(&lab::timing(run, &t.summary(), t.samples));
                     Self::broadcast(&mut self.lock(), &f);
                 }
             }

@@ -23,8 +23,7 @@ use piezolab_core::ConfigError;
 use piezolab_core::experiment::Experiment;
 use piezolab_core::params::Value;
 use piezolab_core::runner::{
-    Applied, ClosedLoop, JitterUs, Loop, ParamChange, Phase, Row, Sink, Summary, TimingSummary,
-    prepare_param,
+    self, Applied, ClosedLoop, Loop, ParamChange, Phase, Row, Sink, Summary, prepare_param,
 };
 use piezolab_core::safety::TripReason;
 use piezolab_core::session::Watchdog;
@@ -404,11 +403,7 @@ impl LiveRun {
         let info = *cl.stage_info();
         let signals = cl.signal_names();
         let lp = Loop::untraced_from(cl, &exp);
-        let mut columns: Vec<String> = ["y_d_um", "y_um", "u_v", "e_um"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        columns.extend(signals.iter().map(|s| s.to_string()));
+        let columns = runner::telemetry_columns(signals);
         let exp_json: serde_json::Value =
             serde_json::from_str(&exp.file().to_json()).unwrap_or(serde_json::Value::Null);
         let (recorder, record) = match &plan.record_dir {
@@ -592,7 +587,7 @@ impl LiveRun {
                 }
             ));
         }
-        s.timing = Some(timing_summary(&timing));
+        s.timing = Some(timing.summary());
         let tripped = out.trip.is_some();
         let json = serde_json::to_string(&out.summary)
             .map_err(|e| BridgeError::Other(format!("summary: {e}")))?;
@@ -628,19 +623,5 @@ impl LiveRun {
             record,
             record_error,
         })
-    }
-}
-
-/// core's timing summary from the real-time thread's.
-pub(crate) fn timing_summary(t: &Timing) -> TimingSummary {
-    TimingSummary {
-        rate_hz: t.rate_hz,
-        jitter_us: JitterUs {
-            p50: t.jitter_us.p50,
-            p99: t.jitter_us.p99,
-            p999: t.jitter_us.p999,
-            max: t.jitter_us.max,
-        },
-        overruns: t.overruns,
     }
 }
