@@ -51,7 +51,6 @@ impl Limits {
     /// value lies in it, the slew rate is positive (infinity allowed) and
     /// the travel is ordered (infinite ends allowed).
     pub fn new(info: &StageInfo, ts: f64) -> Result<Self, ConfigError> {
-        let bad = |path: &str, reason: &str| Err(ConfigError::invalid(path, reason));
         if !(ts.is_finite() && ts > 0.0) {
             return Err(ConfigError::OutOfRange {
                 path: "run.sample_time_s".into(),
@@ -60,38 +59,49 @@ impl Limits {
                 equation: "",
             });
         }
-        if !(info.u_min_v.is_finite() && info.u_max_v.is_finite() && info.u_min_v <= info.u_max_v) {
-            return bad(
-                "stage.u_max_v",
-                "the stage's output range must be finite with u_min_v <= u_max_v",
-            );
-        }
-        if !(info.u_safe_v >= info.u_min_v && info.u_safe_v <= info.u_max_v) {
-            return bad(
-                "stage.u_safe_v",
-                "the stage's safe output must lie inside its output range",
-            );
-        }
-        if info.slew_v_per_s.is_nan() || info.slew_v_per_s <= 0.0 {
-            return bad(
-                "stage.slew_v_per_s",
-                "the stage's slew limit must be positive (infinity: none)",
-            );
-        }
-        if info.y_min_um.is_nan() || info.y_max_um.is_nan() || info.y_min_um >= info.y_max_um {
-            return bad(
-                "stage.y_max_um",
-                "the stage's travel must have y_min_um < y_max_um",
-            );
-        }
-        Ok(Self {
+        Self {
             u_min: info.u_min_v,
             u_max: info.u_max_v,
             u_safe: info.u_safe_v,
             slew_per_sample: info.slew_v_per_s * ts,
             y_min: info.y_min_um,
             y_max: info.y_max_um,
-        })
+        }
+        .checked()
+    }
+
+    /// These limits if they are consistent, refused (naming the stage
+    /// field) unless the range is finite and ordered, the safe value lies
+    /// in it, the slew step is positive (infinity allowed) and the travel
+    /// is ordered (infinite ends allowed). For limits given per sample, as
+    /// a DAQ device receives them in its configuration.
+    pub fn checked(self) -> Result<Self, ConfigError> {
+        let bad = |path: &str, reason: &str| Err(ConfigError::invalid(path, reason));
+        if !(self.u_min.is_finite() && self.u_max.is_finite() && self.u_min <= self.u_max) {
+            return bad(
+                "stage.u_max_v",
+                "the stage's output range must be finite with u_min_v <= u_max_v",
+            );
+        }
+        if !(self.u_safe >= self.u_min && self.u_safe <= self.u_max) {
+            return bad(
+                "stage.u_safe_v",
+                "the stage's safe output must lie inside its output range",
+            );
+        }
+        if self.slew_per_sample.is_nan() || self.slew_per_sample <= 0.0 {
+            return bad(
+                "stage.slew_v_per_s",
+                "the stage's slew limit must be positive (infinity: none)",
+            );
+        }
+        if self.y_min.is_nan() || self.y_max.is_nan() || self.y_min >= self.y_max {
+            return bad(
+                "stage.y_max_um",
+                "the stage's travel must have y_min_um < y_max_um",
+            );
+        }
+        Ok(self)
     }
 
     /// Samples a full park ramp takes at most from anywhere in the range
@@ -352,6 +362,23 @@ impl Ramp {
         }
     }
 
+    /// A ramp from the output a stage holds, wherever it lies (outside the
+    /// range too, e.g. held from before limits that do not allow it): it
+    /// moves from `held` at the slew limit, never jumping into the range
+    /// first as [`Ramp::new`] does. A non-finite `held` (nothing known)
+    /// goes straight to the safe value.
+    pub fn from_held(held: f64, limits: &Limits) -> Self {
+        Self {
+            u: if held.is_finite() {
+                held
+            } else {
+                limits.u_safe
+            },
+            target: limits.u_safe,
+            step: limits.slew_per_sample,
+        }
+    }
+
     /// The output of the next sample: one step closer to the safe value,
     /// landing on it exactly.
     #[inline]
@@ -502,6 +529,33 @@ mod tests {
             alloc::format!("{}", TripReason::Travel { y_um: 40.0 }),
             "the reading y = 40 µm is outside the stage's travel"
         );
+    }
+
+    /// Limits given per sample are checked by the same rules as a stage's.
+    #[test]
+    fn per_sample_limits_are_checked() {
+        let l = Limits::new(&info(), 5e-5).unwrap();
+        assert_eq!(l.checked().unwrap(), l);
+        let bad = Limits {
+            slew_per_sample: 0.0,
+            ..l
+        };
+        assert_eq!(bad.checked().unwrap_err().path(), "stage.slew_v_per_s");
+        let bad = Limits { u_safe: -1.0, ..l };
+        assert_eq!(bad.checked().unwrap_err().path(), "stage.u_safe_v");
+    }
+
+    /// A ramp from a held output outside the range moves from it at the
+    /// slew limit; [`Ramp::new`] would start from the range's edge.
+    #[test]
+    fn ramp_from_held_never_jumps() {
+        let l = Limits::new(&info(), 5e-5).unwrap();
+        let mut r = Ramp::from_held(80.0, &l);
+        assert_eq!(r.next_u(), 72.5);
+        assert_eq!(Ramp::new(80.0, &l).next_u(), 57.5);
+        let mut r = Ramp::from_held(f64::NAN, &l);
+        assert!(r.done());
+        assert_eq!(r.next_u(), 0.0);
     }
 
     /// The park ramp moves by the slew step and lands on u_safe exactly.

@@ -26,6 +26,10 @@
 //! (`now_us`); the library never reads a clock.
 //!
 //! ## Safety, enforced here whatever the host sends
+//! By core's guard on core's limits ([`piezolab_core::safety`]): a
+//! configuration's limits are a [`Limits`] ([`limits_of`]), every output
+//! goes through [`Guard::limit`], every reading through [`Guard::check`],
+//! and every ramp step is a [`Ramp`]'s.
 //! - Every output is clamped to the configuration's `[u_min_v, u_max_v]`
 //!   and slew-limited to `slew_v_per_sample` per sample (host-paced: from
 //!   the output held; streaming: from the output at the last tick, however
@@ -56,6 +60,7 @@ use piezolab_core::protocol::device::{
     Caps, Config, DeviceMsg, FaultCode, FrameDecoder, HostMsg, NakCode, SeqCounter, SeqTracker,
     Stats, VERSION, encode_frame_to_slice,
 };
+use piezolab_core::safety::{Guard, Limits, Ramp, TripReason};
 use piezolab_core::session::Watchdog;
 use piezolab_core::stage::Stage;
 
@@ -91,6 +96,34 @@ pub fn sim_caps(encoding: piezolab_core::protocol::device::Encoding, min_ts_ns: 
 /// now holds output `u` (a rebuilt stage at rest); `Err(code)` refuses the
 /// configuration with that `Nak` code.
 pub type ConfigureHook<S> = fn(&mut S, &Config) -> Result<Option<f64>, NakCode>;
+
+/// The limits a configuration sets, as core's guard enforces them (the
+/// wire's fields are a [`Limits`]'s, the slew limit already per sample).
+pub fn limits_of(c: &Config) -> Limits {
+    Limits {
+        u_min: c.u_min_v,
+        u_max: c.u_max_v,
+        u_safe: c.u_safe_v,
+        slew_per_sample: c.slew_v_per_sample,
+        y_min: c.y_min_um,
+        y_max: c.y_max_um,
+    }
+}
+
+/// The configuration that asks a device for `limits` at sample time
+/// `ts_ns` with a watchdog of `watchdog_ms` (the inverse of [`limits_of`]).
+pub fn config_for(limits: &Limits, ts_ns: u32, watchdog_ms: u16) -> Config {
+    Config {
+        ts_ns,
+        watchdog_ms,
+        u_min_v: limits.u_min,
+        u_max_v: limits.u_max,
+        u_safe_v: limits.u_safe,
+        slew_v_per_sample: limits.slew_per_sample,
+        y_min_um: limits.y_min,
+        y_max_um: limits.y_max,
+    }
+}
 
 /// An answer held back until a safety ramp ends.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -151,6 +184,9 @@ pub struct Device<S> {
     /// The last accepted configuration: its limits also bound a ramp that
     /// outlives it (after a trip or a `Hello`).
     limits: Option<Config>,
+    /// Core's guard on that configuration's limits. Its last applied
+    /// output is set to the slew reference before each output.
+    guard: Option<Guard>,
     /// Outputs and reads are accepted (configured, not tripped since).
     configured: bool,
     fault: Option<FaultCode>,
@@ -193,6 +229,7 @@ impl<S: Stage> Device<S> {
             tx_dropped: 0,
             session: false,
             limits: None,
+            guard: None,
             configured: false,
             fault: None,
             u: 0.0,
@@ -475,29 +512,29 @@ impl<S: Stage> Device<S> {
         });
     }
 
-    /// Whether the device can serve `c` on its stage.
-    fn acceptable(&self, c: &Config) -> bool {
+    /// The limits of `c` if the device can serve it on its stage: core's
+    /// checks of the limits ([`Limits::checked`]: a finite ordered range
+    /// holding the safe value, a positive slew step, an ordered travel, +∞
+    /// allowed), then the device's own: a range of some width, inside the
+    /// stage's, and a sample time its clock serves.
+    fn acceptable(&self, c: &Config) -> Option<Limits> {
         let info = self.stage.info();
-        let finite = c.u_min_v.is_finite() && c.u_max_v.is_finite() && c.u_safe_v.is_finite();
-        finite
-            && c.ts_ns > 0
+        let limits = limits_of(c).checked().ok()?;
+        (c.ts_ns > 0
             && c.ts_ns >= self.caps.min_ts_ns
             && c.u_min_v < c.u_max_v
-            && (c.u_min_v..=c.u_max_v).contains(&c.u_safe_v)
             && c.u_min_v >= info.u_min_v
-            && c.u_max_v <= info.u_max_v
-            // NaN fails both comparisons; +∞ (no slew limit, no travel) passes.
-            && c.slew_v_per_sample > 0.0
-            && c.y_min_um < c.y_max_um
+            && c.u_max_v <= info.u_max_v)
+            .then_some(limits)
     }
 
     fn configure(&mut self, seq: u8, cfg: Config, now_us: u64) {
         if self.streaming || self.ramping {
             return self.nak(seq, NakCode::Busy);
         }
-        if !self.acceptable(&cfg) {
+        let Some(limits) = self.acceptable(&cfg) else {
             return self.nak(seq, NakCode::Refused);
-        }
+        };
         if let Some(hook) = self.hook {
             match hook(&mut self.stage, &cfg) {
                 Ok(Some(u)) => self.u = u,
@@ -506,6 +543,7 @@ impl<S: Stage> Device<S> {
             }
         }
         self.limits = Some(cfg);
+        self.guard = Some(Guard::new(limits, self.u));
         self.configured = true;
         self.fault = None;
         self.driven = false;
@@ -522,9 +560,10 @@ impl<S: Stage> Device<S> {
 
     /// Applies a host output `x` (V): clamped, slew-limited, written.
     fn set_output(&mut self, k: u32, x: f64) {
-        let Some(cfg) = self.limits else {
+        if self.guard.is_none() {
             return;
-        };
+        }
+        // The guard would hold the last output; a device trips instead.
         if !x.is_finite() {
             return self.trip(FaultCode::BadOutput);
         }
@@ -546,11 +585,12 @@ impl<S: Stage> Device<S> {
         } else {
             self.u
         };
-        let u = slew(
-            x.clamp(cfg.u_min_v, cfg.u_max_v),
-            from,
-            cfg.slew_v_per_sample,
-        );
+        let Some(guard) = self.guard.as_mut() else {
+            return;
+        };
+        guard.commit(from);
+        let u = guard.limit(x);
+        guard.commit(u);
         self.u = u;
         self.driven = true;
         if self.stage.write(u).is_err() {
@@ -560,23 +600,30 @@ impl<S: Stage> Device<S> {
 
     /// Samples the sensor and sends `Sample { k }`, tripping on a bad reading.
     fn sample(&mut self, k: u32) {
-        let Some(cfg) = self.limits else {
+        let Some(guard) = self.guard.as_ref() else {
             return;
         };
-        match self.stage.read() {
-            Ok(y) if y.is_finite() => {
-                self.send(DeviceMsg::Sample {
-                    k,
-                    y: self.caps.y_value(y),
-                    u_applied: self.caps.u_value(self.u),
-                    late: self.stats.late as u16,
-                });
-                if !(cfg.y_min_um..=cfg.y_max_um).contains(&y) {
-                    self.trip(FaultCode::Travel);
-                }
+        let y = match self.stage.read() {
+            Ok(y) => y,
+            Err(_) => return self.trip(FaultCode::Sensor),
+        };
+        match guard.check(y) {
+            Err(TripReason::Travel { .. }) => {
+                self.send_sample(k, y);
+                self.trip(FaultCode::Travel);
             }
-            _ => self.trip(FaultCode::Sensor),
+            Err(_) => self.trip(FaultCode::Sensor),
+            Ok(y) => self.send_sample(k, y),
         }
+    }
+
+    fn send_sample(&mut self, k: u32, y: f64) {
+        self.send(DeviceMsg::Sample {
+            k,
+            y: self.caps.y_value(y),
+            u_applied: self.caps.u_value(self.u),
+            late: self.stats.late as u16,
+        });
     }
 
     /// Trips: `Fault` once, streaming stopped, outputs refused, ramp to safe.
@@ -594,10 +641,10 @@ impl<S: Stage> Device<S> {
     /// Starts a ramp to `u_safe_v` if one is needed (the output is not at
     /// it, or was driven since the last park). Returns whether it started.
     fn start_ramp(&mut self) -> bool {
-        let Some(cfg) = self.limits else {
+        let Some(guard) = self.guard.as_ref() else {
             return false;
         };
-        if self.u == cfg.u_safe_v && !self.driven && !self.ramping {
+        if self.u == guard.limits().u_safe && !self.driven && !self.ramping {
             return false;
         }
         self.ramping = true;
@@ -611,18 +658,22 @@ impl<S: Stage> Device<S> {
         self.start_ramp();
     }
 
-    /// One step of the ramp to safe, at the slew limit.
+    /// One step of the ramp to safe, at the slew limit: core's ramp from
+    /// the output on the DAC ([`Ramp::from_held`]: an output held outside
+    /// the limits moves from where it is, never jumps into the range).
     fn ramp_step(&mut self) {
-        let Some(cfg) = self.limits else {
+        let Some(guard) = self.guard.as_mut() else {
             self.ramping = false;
             return;
         };
-        let u = slew(cfg.u_safe_v, self.u, cfg.slew_v_per_sample);
+        let mut ramp = Ramp::from_held(self.u, guard.limits());
+        let u = ramp.next_u();
+        guard.commit(u);
         self.u = u;
         if self.stage.write(u).is_err() {
             self.stage_errors = self.stage_errors.wrapping_add(1);
         }
-        if u == cfg.u_safe_v {
+        if ramp.done() {
             self.ramping = false;
             self.driven = false;
             match self.held.take() {
@@ -687,20 +738,6 @@ impl<S: Stage> Device<S> {
             Some(n) => self.tx_len += n,
             None => self.tx_dropped = self.tx_dropped.wrapping_add(1),
         }
-    }
-}
-
-/// `to`, moved from `from` by at most `step` (the slew limit of one
-/// sample). Within the limit it is `to` exactly, so an output the host has
-/// already limited passes bit for bit.
-fn slew(to: f64, from: f64, step: f64) -> f64 {
-    let d = to - from;
-    if d > step {
-        from + step
-    } else if d < -step {
-        from - step
-    } else {
-        to
     }
 }
 

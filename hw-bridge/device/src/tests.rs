@@ -593,3 +593,41 @@ fn sim_stage_through_the_device_is_bit_identical() {
         );
     }
 }
+
+/// An output held from before (here 80 V, above the configuration's
+/// 65 V) is ramped down from where it is at the slew limit before the
+/// `Configure` is answered: core's ramp from the held output
+/// ([`Ramp::from_held`]), not [`Ramp::new`], whose start is clamped into
+/// the range and would jump the DAC by 15 V to 65 V first.
+#[test]
+fn a_held_output_outside_the_range_ramps_without_a_jump() {
+    let mut d = Device::new(test_stage(vec![0.0]), CAPS).holding(80.0);
+    let mut h = Host::new();
+    h.send(&mut d, HostMsg::Hello { version: VERSION });
+    assert!(matches!(
+        h.replies(&mut d)[..],
+        [DeviceMsg::HelloAck { .. }]
+    ));
+    let seq = h.send(&mut d, HostMsg::Configure(config()));
+    assert_eq!(h.replies(&mut d), []);
+    assert!(d.is_ramping());
+    ramp_out(&mut d, 0, 20);
+    let w = &d.stage().written;
+    assert_eq!(w.first(), Some(&72.5));
+    let mut from = 80.0;
+    for &u in w {
+        assert!((u - from).abs() <= 7.5, "{from} V to {u} V");
+        from = u;
+    }
+    assert_eq!(w.last(), Some(&0.0));
+    assert_eq!(h.replies(&mut d), [DeviceMsg::Ack { seq }]);
+}
+
+/// The configuration's limits are core's [`Limits`], and back.
+#[test]
+fn config_limits_round_trip() {
+    let c = config();
+    let l = limits_of(&c);
+    assert_eq!(l.slew_per_sample, 7.5);
+    assert_eq!(config_for(&l, c.ts_ns, c.watchdog_ms), c);
+}
