@@ -59,6 +59,7 @@ use piezolab_core::protocol::device::{
     Caps, Config, DeviceMsg, Encoding, FaultCode, FrameDecoder, HostMsg, NakCode, SeqCounter,
     SeqTracker, VERSION, encode_frame,
 };
+use piezolab_core::safety::Limits;
 use piezolab_core::stage::sim::{PS1H80_SLEW_V_PER_S, PS1H80_TRAVEL_UM, PS1H80_U_RANGE};
 use piezolab_core::stage::{Stage, StageConfig, StageError, StageInfo, StageTiming};
 use piezolab_core::{ConfigError, protocol};
@@ -425,16 +426,10 @@ impl SerialStage {
         let (caps, cfg) = {
             let mut l = lock(&link).map_err(|e| BridgeError::Other(e.to_string()))?;
             let caps = l.hello().map_err(|e| open_error(Path::new(&path), &e))?;
-            let cfg = Config {
-                ts_ns: ts_ns(ts),
-                watchdog_ms: opts.watchdog_ms,
-                u_min_v: info.u_min_v,
-                u_max_v: info.u_max_v,
-                u_safe_v: info.u_safe_v,
-                slew_v_per_sample: info.slew_v_per_s * ts,
-                y_min_um: info.y_min_um,
-                y_max_um: info.y_max_um,
-            };
+            // Core's limits, checked here as the host's guard checks them;
+            // the device checks them again and enforces them itself.
+            let limits = Limits::new(&info, ts)?;
+            let cfg = piezolab_device::config_for(&limits, ts_ns(ts), opts.watchdog_ms);
             if cfg.ts_ns < caps.min_ts_ns {
                 return Err(ConfigError::OutOfRange {
                     path: "run.sample_time_s".into(),
