@@ -719,3 +719,44 @@ async fn a_stopped_tuning_keeps_its_best() {
     assert!(result["best_cost"].as_f64().unwrap() < 1.0, "{result}");
     assert!(result["metrics"]["rmste_um"].as_f64().unwrap().is_finite());
 }
+
+/// A SetParam during a tuning is refused, saying why: the swarm sets every
+/// particle's parameters itself (a change from outside would give the
+/// particle's cost to parameters it does not report).
+#[tokio::test]
+async fn set_param_during_a_tuning_is_refused_with_its_reason() {
+    let b = Bridge::start(&[]);
+    let (mut c, _) = Lab::hello(&b).await;
+    c.request(ClientMsg::Tune {
+        text: experiment(0.5, 5e-4),
+        request: r#"{"population": 2, "iterations": 1, "seed": 3}"#.into(),
+    })
+    .await
+    .unwrap();
+    c.request(ClientMsg::Start).await.unwrap();
+    // A particle is on the stage once its samples stream.
+    let mut pending = std::mem::take(&mut c.pushed);
+    pending.reverse();
+    loop {
+        let m = match pending.pop() {
+            Some(m) => m,
+            None => c.recv().await,
+        };
+        if matches!(m, ServerMsg::Telemetry { .. }) {
+            break;
+        }
+    }
+    let (code, message) = c
+        .request(ClientMsg::SetParam {
+            name: "lambda".into(),
+            value: 1.0,
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(code, ErrorCode::Refused, "{message}");
+    assert!(
+        message.contains("is a tuning") && message.contains("itself"),
+        "{message}"
+    );
+    c.request(ClientMsg::Stop).await.unwrap();
+}

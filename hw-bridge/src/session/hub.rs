@@ -107,6 +107,8 @@ struct Client {
 struct Slot {
     safety: Safety,
     controls: Option<Arc<Controls>>,
+    /// The run is a tuning: its particles' parameters are the swarm's.
+    tuning: bool,
 }
 
 /// The session and the sockets it talks to, behind one lock (never held
@@ -238,10 +240,25 @@ impl Hub {
                     name,
                     value,
                 } => {
-                    let controls = core.runs.get(&run).and_then(|s| s.controls.clone());
+                    let slot = core.runs.get(&run);
+                    let tuning = slot.is_some_and(|s| s.tuning);
+                    let controls = slot.and_then(|s| s.controls.clone());
                     let hub = Arc::clone(self);
                     tokio::spawn(async move {
                         let result = match controls {
+                            // PSO sets every particle's parameters itself: a
+                            // change from outside would make the particle's
+                            // cost belong to parameters it does not report.
+                            _ if tuning => Err(error(
+                                seq,
+                                ErrorCode::Refused,
+                                &name,
+                                &format!(
+                                    "run {run} is a tuning: it sets the law's parameters \
+                                     itself, particle by particle; SetParam changes a run \
+                                     started by Load"
+                                ),
+                            )),
                             None => Err(error(seq, ErrorCode::NotFound, "", "the run has ended")),
                             Some(c) => tokio::task::spawn_blocking(move || {
                                 c.set_param(&name, value).map_err(|e| lab::refusal(seq, &e))
@@ -262,6 +279,7 @@ impl Hub {
                         Slot {
                             safety: safety.clone(),
                             controls: None,
+                            tuning: matches!(job, Job::Tune(..)),
                         },
                     );
                     let hub = Arc::clone(self);
