@@ -181,11 +181,12 @@ pub struct Device<S> {
     tx_dropped: u32,
     /// A `Hello` opened a session.
     session: bool,
-    /// The last accepted configuration: its limits also bound a ramp that
-    /// outlives it (after a trip or a `Hello`).
-    limits: Option<Config>,
-    /// Core's guard on that configuration's limits. Its last applied
-    /// output is set to the slew reference before each output.
+    /// The last accepted configuration's sample time, ns, and watchdog,
+    /// ms; its limits are the guard's.
+    timing: Option<(u32, u16)>,
+    /// Core's guard on the last accepted configuration's limits, which
+    /// also bound a ramp that outlives it (after a trip or a `Hello`). Its
+    /// last applied output is set to the slew reference before each output.
     guard: Option<Guard>,
     /// Outputs and reads are accepted (configured, not tripped since).
     configured: bool,
@@ -228,7 +229,7 @@ impl<S: Stage> Device<S> {
             tx_len: 0,
             tx_dropped: 0,
             session: false,
-            limits: None,
+            timing: None,
             guard: None,
             configured: false,
             fault: None,
@@ -295,8 +296,11 @@ impl<S: Stage> Device<S> {
 
     /// The configuration in force (None before `Configure`, after a trip
     /// and after `Hello`).
-    pub fn config(&self) -> Option<&Config> {
-        self.limits.as_ref().filter(|_| self.configured)
+    pub fn config(&self) -> Option<Config> {
+        let (ts_ns, watchdog_ms) = self.timing?;
+        let guard = self.guard.as_ref()?;
+        self.configured
+            .then(|| config_for(guard.limits(), ts_ns, watchdog_ms))
     }
 
     /// The output on the DAC, V.
@@ -347,8 +351,8 @@ impl<S: Stage> Device<S> {
     /// last configuration's `ts_ns` while configured or ramping; None when
     /// nothing needs a clock.
     pub fn tick_period_ns(&self) -> Option<u32> {
-        match self.limits {
-            Some(c) if self.configured || self.ramping => Some(c.ts_ns),
+        match self.timing {
+            Some((ts_ns, _)) if self.configured || self.ramping => Some(ts_ns),
             _ => None,
         }
     }
@@ -542,7 +546,7 @@ impl<S: Stage> Device<S> {
                 Err(code) => return self.nak(seq, code),
             }
         }
-        self.limits = Some(cfg);
+        self.timing = Some((cfg.ts_ns, cfg.watchdog_ms));
         self.guard = Some(Guard::new(limits, self.u));
         self.configured = true;
         self.fault = None;
@@ -686,11 +690,11 @@ impl<S: Stage> Device<S> {
 
     /// Checks the host watchdog at `now_us`.
     pub fn poll(&mut self, now_us: u64) {
-        let Some(cfg) = self.limits else {
+        let Some((_, watchdog_ms)) = self.timing else {
             return;
         };
         // Core's one watchdog comparison (watchdog_ms 0: off).
-        let limit_us = u64::from(cfg.watchdog_ms) * 1000;
+        let limit_us = u64::from(watchdog_ms) * 1000;
         if self.configured
             && (self.driven || self.streaming)
             && Watchdog::expired_since(limit_us, self.last_rx_us, now_us)
