@@ -45,6 +45,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime};
 
+use piezolab_core::runner;
 use serde_json::{Map, Value, json};
 
 use crate::realtime::Timing;
@@ -671,16 +672,25 @@ fn page_pieces(committed: u64, ends: &[usize]) -> impl Iterator<Item = (usize, u
     })
 }
 
-/// Appends one CSV row exactly as core's `Trace::write_csv` writes it:
-/// `t = k as f64 * ts`, then y_d, y, u, e and the signals, each with `{}`,
-/// comma separated, then `\n`. `row` is [k, y_d, y, u, e, signals…].
+/// Appends one CSV row through core's one row format
+/// ([`runner::write_csv_row`], what `Trace::write_csv` writes): `t = k as
+/// f64 * ts`, then y_d, y, u, e and the signals, then `\n`. `row` is
+/// [k, y_d, y, u, e, signals…].
 fn format_row(buf: &mut Vec<u8>, row: &[f64], ts: f64) {
     // Writing into a Vec cannot fail.
-    let _ = write!(buf, "{}", row[0] * ts);
-    for v in &row[1..] {
-        let _ = write!(buf, ",{v}");
-    }
+    let _ = runner::write_csv_row(&mut Bytes(buf), row[0] * ts, row[1..].iter().copied());
     buf.push(b'\n');
+}
+
+/// A byte buffer as a [`core::fmt::Write`] (core's row writer writes text).
+struct Bytes<'a>(&'a mut Vec<u8>);
+
+impl core::fmt::Write for Bytes<'_> {
+    #[inline]
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        self.0.extend_from_slice(s.as_bytes());
+        Ok(())
+    }
 }
 
 /// Creates `DIR/NAME.csv` exclusively under a fresh name; returns the files
