@@ -218,15 +218,18 @@ async fn defect1_estop_or_stop_right_after_start_is_never_lost() {
         let b = Bridge::start(&args(&extra));
         let (mut c, _) = Lab::hello(&b).await;
         let (mut o, _) = Lab::hello(&b).await;
-        // EStop from the observer, sent as soon as the Start is.
+        // EStop from the observer, sent as soon as the Start is taken: its
+        // Ack is the bridge's word that the Start came first (two sockets
+        // have no order of their own; an e-stop that arrives before the
+        // Start rightly leaves the next Start free to run).
         c.request(ClientMsg::Load {
             text: experiment(5.0, 1e-3),
         })
         .await
         .unwrap();
         let start = c.send(&ClientMsg::Start).await;
-        let estop = o.send(&ClientMsg::EStop).await;
         c.reply(start).await.unwrap();
+        let estop = o.send(&ClientMsg::EStop).await;
         o.reply(estop).await.unwrap();
         let s = c.summary_of(None).await;
         let samples = s["samples"].as_u64().unwrap();
