@@ -87,85 +87,88 @@ pub struct MetricSpec {
     pub doc: &'static str,
 }
 
-const fn metric(
-    key: &'static str,
-    label: &'static str,
-    unit: &'static str,
-    equation: &'static str,
-    doc: &'static str,
-) -> MetricSpec {
-    MetricSpec {
-        key,
-        label,
-        unit,
-        equation,
-        doc,
+impl MetricSpec {
+    /// A figure's spec from its key, label, unit, equation and doc.
+    pub const fn new(
+        key: &'static str,
+        label: &'static str,
+        unit: &'static str,
+        equation: &'static str,
+        doc: &'static str,
+    ) -> Self {
+        Self {
+            key,
+            label,
+            unit,
+            equation,
+            doc,
+        }
     }
 }
 
 /// Every figure of [`Metrics`], in the order a table shows them (the
 /// steady-state figures first: the thesis's tables compare those).
 pub static METRIC_SPECS: &[MetricSpec] = &[
-    metric(
+    MetricSpec::new(
         "rmste_ss_um",
         "RMSTE ss",
         "µm",
         "(2.95)",
         "RMS tracking error from steady_state_from_s on",
     ),
-    metric(
+    MetricSpec::new(
         "maxte_ss_um",
         "MAXTE ss",
         "µm",
         "",
         "max |e| from steady_state_from_s on",
     ),
-    metric(
+    MetricSpec::new(
         "rmste_um",
         "RMSTE",
         "µm",
         "",
         "RMS tracking error over the whole run",
     ),
-    metric("maxte_um", "MAXTE", "µm", "", "max |e| over the whole run"),
-    metric(
+    MetricSpec::new("maxte_um", "MAXTE", "µm", "", "max |e| over the whole run"),
+    MetricSpec::new(
         "itae",
         "ITAE",
         "µm·s²",
         "(4.25)",
         "time-weighted absolute error, Ts Σ kTs |e_k|",
     ),
-    metric(
+    MetricSpec::new(
         "overshoot_pct",
         "Overshoot",
         "%",
         "",
         "overshoot past the final value, % of the step (step references)",
     ),
-    metric(
+    MetricSpec::new(
         "settling_time_s",
         "Settling",
         "s",
         "",
         "2 % settling time from the step (step references)",
     ),
-    metric(
+    MetricSpec::new(
         "rise_time_s",
         "Rise",
         "s",
         "",
         "10–90 % rise time (step references)",
     ),
-    metric(
+    MetricSpec::new(
         "peak_time_s",
         "Peak at",
         "s",
         "",
         "time from the step to the peak (step references)",
     ),
-    metric("u_min_v", "u min", "V", "", "smallest applied u"),
-    metric("u_max_v", "u max", "V", "", "largest applied u"),
-    metric(
+    MetricSpec::new("u_min_v", "u min", "V", "", "smallest applied u"),
+    MetricSpec::new("u_max_v", "u max", "V", "", "largest applied u"),
+    MetricSpec::new(
         "steady_state_samples",
         "ss samples",
         "",

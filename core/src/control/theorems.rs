@@ -60,55 +60,39 @@ pub struct PpfBounds {
     pub offset_um: f64,
 }
 
-const fn fig(
-    key: &'static str,
-    label: &'static str,
-    unit: &'static str,
-    equation: &'static str,
-    doc: &'static str,
-) -> MetricSpec {
-    MetricSpec {
-        key,
-        label,
-        unit,
-        equation,
-        doc,
-    }
-}
-
 /// What each figure of [`DsmcBounds`] is, in its fields' order: the lab's
 /// Analysis tab shows these labels and units instead of the keys.
 pub static DSMC_BOUNDS_SPECS: &[MetricSpec] = &[
-    fig(
+    MetricSpec::new(
         "epsilon_um",
         "ε",
         "µm",
         "(3.6)",
         "bound of the estimate error |p̃|",
     ),
-    fig("k_sw", "K_sw", "µm", "(3.1)", "switching gain"),
-    fig(
+    MetricSpec::new("k_sw", "K_sw", "µm", "(3.1)", "switching gain"),
+    MetricSpec::new(
         "gamma_um",
         "γ = K_sw − ε",
         "µm",
         "(3.8)",
         "the theorem needs γ > 0",
     ),
-    fig(
+    MetricSpec::new(
         "theorem_applies",
         "Theorem 3.1 applies",
         "",
         "(3.8)",
         "γ > 0",
     ),
-    fig(
+    MetricSpec::new(
         "band_um",
         "quasi-sliding band 2ε + γ",
         "µm",
         "(3.11)",
         "|S| stays below it",
     ),
-    fig(
+    MetricSpec::new(
         "error_bound_um",
         "ultimate error bound",
         "µm",
@@ -120,80 +104,80 @@ pub static DSMC_BOUNDS_SPECS: &[MetricSpec] = &[
 /// What each figure of [`PpfBounds`] is, in its fields' order (see
 /// [`DSMC_BOUNDS_SPECS`]).
 pub static PPF_BOUNDS_SPECS: &[MetricSpec] = &[
-    fig(
+    MetricSpec::new(
         "zone",
         "zone",
         "",
         "(3.50), (3.62)",
         "modified or conventional prescribed performance zone",
     ),
-    fig(
+    MetricSpec::new(
         "epsilon_um",
         "ε",
         "µm",
         "(3.72)",
         "bound of the estimate error",
     ),
-    fig("k_sw", "K_sw", "µm", "", "switching gain"),
-    fig(
+    MetricSpec::new("k_sw", "K_sw", "µm", "", "switching gain"),
+    MetricSpec::new(
         "k_sw_min",
         "K_min = ε + γ",
         "µm",
         "(3.72)",
         "lower end of the K_sw window",
     ),
-    fig(
+    MetricSpec::new(
         "k_sw_max",
         "K_max",
         "µm",
         "(3.73)",
         "upper end of the K_sw window",
     ),
-    fig("window_open", "window open", "", "(3.71)", "K_min < K_max"),
-    fig(
+    MetricSpec::new("window_open", "window open", "", "(3.71)", "K_min < K_max"),
+    MetricSpec::new(
         "k_sw_in_window",
         "K_sw in the window",
         "",
         "(3.71)",
         "K_min < K_sw < K_max",
     ),
-    fig(
+    MetricSpec::new(
         "e0_um",
         "e₀ = y_d,0",
         "µm",
         "",
         "the initial error (the stage starts at rest)",
     ),
-    fig(
+    MetricSpec::new(
         "initial_zone_um",
         "initial zone",
         "µm",
         "Theorem 3.3",
         "where e₀ must lie",
     ),
-    fig(
+    MetricSpec::new(
         "initial_zone_ok",
         "e₀ inside the initial zone",
         "",
         "Theorem 3.3",
         "",
     ),
-    fig(
+    MetricSpec::new(
         "final_zone_um",
         "final zone (k → ∞)",
         "µm",
         "(3.62)",
         "the zone the error settles in",
     ),
-    fig("theta", "Θ_min, Θ_max", "", "(3.95)–(3.96)", ""),
-    fig(
+    MetricSpec::new("theta", "Θ_min, Θ_max", "", "(3.95)–(3.96)", ""),
+    MetricSpec::new(
         "steady_qsmb",
         "steady QSMB_N, QSMB_P",
         "µm",
         "(3.76)–(3.77)",
         "null: infinite",
     ),
-    fig(
+    MetricSpec::new(
         "offset_um",
         "steady-state offset",
         "µm",
