@@ -1,9 +1,9 @@
 //! `hw-bridge serve`: the browser lab, and the stage behind it over `/ws`.
 //!
 //! This file is the command line and the wiring: it checks the options,
-//! binds the socket, prints the two URLs, and runs [`crate::server::serve`]
-//! until SIGINT or SIGTERM. The server itself (files, checks, limits) is
-//! `server/`; the session layer that drives the stage ([`Hub`]) gets
+//! binds the socket, prints the two URLs, and runs [`crate::http::serve`]
+//! until SIGINT or SIGTERM. The HTTP server itself (files, checks, limits)
+//! is [`crate::http`]; the session layer that drives the stage ([`Hub`]) gets
 //! [`SessionConfig`] and implements [`SessionHandler`].
 //!
 //! stdout is exactly two lines, each flushed as written:
@@ -23,7 +23,7 @@ use crate::BridgeError;
 // The backend's type and parser live in `backend/`; re-exported for the
 // subcommands that name them through `serve`.
 pub use crate::backend::{BackendSpec as Backend, parse_backend};
-use crate::server::{self, Origin, ServerConfig, SessionHandler, Token, WwwRoot, log};
+use crate::http::{self, Origin, ServerConfig, SessionHandler, Token, WwwRoot, log};
 use crate::session::Hub;
 
 /// Parses `--listen`: an IP address, not a wildcard.
@@ -72,22 +72,22 @@ pub struct ServeArgs {
           value_parser = clap::value_parser!(u64).range(10..=60_000))]
     pub watchdog_ms: u64,
     /// Test knob: the header-read timeout, in ms.
-    #[arg(long, hide = true, default_value_t = duration_ms(server::DEFAULT_HEADER_TIMEOUT),
+    #[arg(long, hide = true, default_value_t = duration_ms(http::DEFAULT_HEADER_TIMEOUT),
           value_parser = clap::value_parser!(u64).range(100..=3_600_000))]
     pub header_timeout_ms: u64,
     /// Test knob: the idle timeout of every connection, in ms.
-    #[arg(long, hide = true, default_value_t = duration_ms(server::DEFAULT_IDLE_TIMEOUT),
+    #[arg(long, hide = true, default_value_t = duration_ms(http::DEFAULT_IDLE_TIMEOUT),
           value_parser = clap::value_parser!(u64).range(100..=3_600_000))]
     pub idle_timeout_ms: u64,
     /// Test knob: the most lab sessions (authorised WebSockets) at once.
-    #[arg(long, hide = true, default_value_t = server::DEFAULT_MAX_CONNECTIONS)]
+    #[arg(long, hide = true, default_value_t = http::DEFAULT_MAX_CONNECTIONS)]
     pub max_connections: NonZeroUsize,
     /// Test knob: the most connections at once that are not an authorised
     /// WebSocket (the oldest is closed for each new one beyond it).
-    #[arg(long, hide = true, default_value_t = server::DEFAULT_MAX_UNAUTHENTICATED)]
+    #[arg(long, hide = true, default_value_t = http::DEFAULT_MAX_UNAUTHENTICATED)]
     pub max_unauthenticated: NonZeroUsize,
     /// Test knob: how long a connection may stay unauthenticated, in ms.
-    #[arg(long, hide = true, default_value_t = duration_ms(server::DEFAULT_UNAUTHENTICATED_DEADLINE),
+    #[arg(long, hide = true, default_value_t = duration_ms(http::DEFAULT_UNAUTHENTICATED_DEADLINE),
           value_parser = clap::value_parser!(u64).range(100..=3_600_000))]
     pub unauthenticated_deadline_ms: u64,
 }
@@ -179,7 +179,7 @@ async fn run(
              network, unencrypted (the token still guards the WebSocket)"
         ));
     }
-    let (page, ws) = server::lab_urls(local, &cfg.token);
+    let (page, ws) = http::lab_urls(local, &cfg.token);
     let mut out = std::io::stdout().lock();
     for line in [page, ws] {
         writeln!(out, "{line}")
@@ -204,7 +204,7 @@ async fn run(
     let hub = Hub::new(session, facts);
     hub.start();
     let handler: Arc<dyn SessionHandler> = Arc::new(Arc::clone(&hub));
-    let served = server::serve(cfg, listener, handler, shutdown).await;
+    let served = http::serve(cfg, listener, handler, shutdown).await;
     // The server has stopped accepting: park the stage (ramp at the slew
     // limit), close the record, then let the runtime cut the clients.
     hub.shutdown().await;

@@ -1,4 +1,7 @@
-//! The lab's server: static files, the `/ws` WebSocket, and who may use them.
+//! The lab's HTTP server: static files, the `/ws` WebSocket upgrade, and
+//! who may use them. It knows nothing of the stage: the session layer
+//! (`crate::session`) implements [`SessionHandler`] on top of it, and the
+//! `serve` subcommand (`crate::serve`) wires the two together.
 //!
 //! axum routes the requests (tower-http serves the files, gzip/brotli
 //! compresses them), but the accept loop and the HTTP/1.1 connections are
