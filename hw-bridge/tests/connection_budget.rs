@@ -8,13 +8,13 @@ use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
-use futures_util::SinkExt;
-use piezolab_core::protocol::lab::ServerMsg;
-use tokio_tungstenite::tungstenite::{Error as WsError, Message};
+use piezolab_core::protocol::lab::{self, ClientMsg};
+use tokio_tungstenite::tungstenite::Error as WsError;
 
 mod common;
 
-use common::serve::{Bridge, hello, next_binary};
+use common::lab::Lab;
+use common::serve::Bridge;
 
 /// Whether the server closed `s` (EOF or reset) within `wait`.
 fn closed_within(s: &mut TcpStream, wait: Duration) -> bool {
@@ -37,36 +37,23 @@ fn closed_within(s: &mut TcpStream, wait: Duration) -> bool {
     }
 }
 
-/// The reply (Ack or Error) to request `seq`, pushes skipped.
-async fn reply_to<S>(ws: &mut S, seq: u32) -> ServerMsg
-where
-    S: futures_util::Stream<Item = Result<Message, WsError>> + Unpin,
-{
-    loop {
-        let m = ServerMsg::decode(&next_binary(ws).await).unwrap();
-        if matches!(m, ServerMsg::Ack { seq: s } | ServerMsg::Error { seq: s, .. } if s == seq) {
-            return m;
-        }
-    }
+/// Connects to the lab's WebSocket and says Hello (its Welcome first);
+/// the handshake's error if the bridge refuses the upgrade.
+async fn lab_client(b: &Bridge) -> Result<Lab, WsError> {
+    let mut c = Lab::try_connect(b).await?;
+    c.say_hello().await;
+    Ok(c)
 }
 
-/// Connects to the lab's WebSocket and says Hello; returns the socket
-/// after its Welcome.
-async fn lab_client(
-    b: &Bridge,
-) -> Result<
-    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>,
-    WsError,
-> {
-    let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
-    let (mut ws, _) = tokio_tungstenite::connect_async(req).await?;
-    ws.send(Message::binary(hello(1))).await?;
-    let welcome = next_binary(&mut ws).await;
-    assert!(
-        matches!(ServerMsg::decode(&welcome), Ok(ServerMsg::Welcome { .. })),
-        "{welcome:?}"
-    );
-    Ok(ws)
+/// A second Hello on a session: refused as out of order, with an Error.
+async fn second_hello_is_refused(c: &mut Lab) {
+    let reply = c
+        .request(ClientMsg::Hello {
+            version: lab::VERSION,
+            name: "again".into(),
+        })
+        .await;
+    assert!(reply.is_err(), "{reply:?}");
 }
 
 /// 160 connections that never authenticate (more than the old cap of 128
@@ -140,9 +127,7 @@ async fn unauthenticated_connections_have_a_deadline() {
     }
     assert!(answered >= 1);
     // The session has been up for longer than the deadline: still served.
-    ws.send(Message::binary(hello(2))).await.unwrap();
-    let reply = reply_to(&mut ws, 2).await;
-    assert!(matches!(reply, ServerMsg::Error { .. }), "{reply:?}");
+    second_hello_is_refused(&mut ws).await;
 }
 
 /// The lab's sessions have their own cap (here 1): an authorised upgrade
@@ -160,9 +145,7 @@ async fn session_cap_refuses_upgrades_with_503() {
         }
     }
     assert_eq!(b.log_lines("lab sessions open (the limit)").len(), 1);
-    first.send(Message::binary(hello(2))).await.unwrap();
-    let reply = reply_to(&mut first, 2).await;
-    assert!(matches!(reply, ServerMsg::Error { .. }), "{reply:?}");
+    second_hello_is_refused(&mut first).await;
     drop(first);
     let t0 = Instant::now();
     loop {

@@ -12,6 +12,7 @@ use piezolab_core::experiment::Experiment;
 use piezolab_hw_bridge::backend::Backend;
 use piezolab_hw_bridge::session::{LiveRun, Plan};
 
+use common::lab::Lab;
 use common::serve::{Bridge, make_www};
 use common::{BIN, file, tmpdir};
 
@@ -183,39 +184,12 @@ fn full_disk_keeps_the_summary() {
     assert_eq!(names.len(), 2, "{names:?}");
 }
 
-type Ws =
-    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
-
-async fn send(ws: &mut Ws, seq: u32, m: &piezolab_core::protocol::lab::ClientMsg) {
-    use futures_util::SinkExt as _;
-    let mut v = Vec::new();
-    m.encode(seq, &mut v);
-    ws.send(tokio_tungstenite::tungstenite::Message::binary(v))
-        .await
-        .unwrap();
-}
-
-/// The next lab message, within 20 s.
-async fn recv(ws: &mut Ws) -> piezolab_core::protocol::lab::ServerMsg {
-    use futures_util::StreamExt as _;
-    loop {
-        let m = tokio::time::timeout(std::time::Duration::from_secs(20), ws.next())
-            .await
-            .expect("a message within 20 s")
-            .expect("the socket open")
-            .unwrap();
-        if let tokio_tungstenite::tungstenite::Message::Binary(b) = m {
-            return piezolab_core::protocol::lab::ServerMsg::decode(&b).unwrap();
-        }
-    }
-}
-
 /// The same through `serve --record-dir` under the file-size limit: the
 /// run's Summary reaches the controller and an observer, its warnings
 /// saying the record failed, and the record's JSON says "failed".
 #[tokio::test]
 async fn full_disk_summary_reaches_every_client() {
-    use piezolab_core::protocol::lab::{ClientMsg, ServerMsg, VERSION};
+    use piezolab_core::protocol::lab::{ClientMsg, ServerMsg};
     if Command::new("prlimit").arg("--version").output().is_err() {
         eprintln!("skipped: util-linux's prlimit is not installed");
         return;
@@ -234,37 +208,23 @@ async fn full_disk_summary_reaches_every_client() {
         .arg("--record-dir")
         .arg(&dir);
     let b = Bridge::spawn(c, www);
-    let mut clients = Vec::new();
-    for name in ["controller", "observer"] {
-        let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
-        let (mut ws, _) = tokio_tungstenite::connect_async(req).await.unwrap();
-        let hello = ClientMsg::Hello {
-            version: VERSION,
-            name: name.into(),
-        };
-        send(&mut ws, 1, &hello).await;
-        while !matches!(recv(&mut ws).await, ServerMsg::Ack { seq: 1 }) {}
-        clients.push(ws);
-    }
+    let (mut controller, _) = Lab::hello(&b).await;
+    let (mut observer, _) = Lab::hello(&b).await;
     let text = std::fs::read_to_string(&exp).unwrap();
-    send(&mut clients[0], 2, &ClientMsg::Load { text }).await;
-    send(&mut clients[0], 3, &ClientMsg::Start).await;
-    let mut observer = clients.pop().unwrap();
-    let mut controller = clients.pop().unwrap();
+    controller.send(&ClientMsg::Load { text }).await;
+    controller.send(&ClientMsg::Start).await;
     // The controller feeds the watchdog while it waits.
     let beat = tokio::spawn(async move {
-        let mut seq = 10;
         let mut every = tokio::time::interval(std::time::Duration::from_millis(100));
         loop {
             tokio::select! {
-                m = recv(&mut controller) => {
+                m = controller.recv() => {
                     if let ServerMsg::Summary { json, .. } = m {
                         return json;
                     }
                 }
                 _ = every.tick() => {
-                    seq += 1;
-                    send(&mut controller, seq, &ClientMsg::Heartbeat).await;
+                    controller.send(&ClientMsg::Heartbeat).await;
                 }
             }
         }
@@ -272,7 +232,7 @@ async fn full_disk_summary_reaches_every_client() {
     let wait = std::time::Duration::from_secs(30);
     let seen_by_observer = tokio::time::timeout(wait, async {
         loop {
-            if let ServerMsg::Summary { json, .. } = recv(&mut observer).await {
+            if let ServerMsg::Summary { json, .. } = observer.recv().await {
                 break json;
             }
         }

@@ -6,9 +6,8 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStderr, Command, Stdio};
+use std::io::{Read, Write};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use piezolab_core::protocol::device::{
@@ -16,62 +15,8 @@ use piezolab_core::protocol::device::{
 };
 use serialport::TTYPort;
 
-use common::{BIN, examples_dir};
-
-/// A running `emulate-stage`: killed and reaped on drop.
-struct Emulator {
-    child: Child,
-    path: PathBuf,
-    stderr: Option<ChildStderr>,
-}
-
-impl Emulator {
-    /// Starts `hw-bridge emulate-stage ARGS` and reads the device path from
-    /// its first stdout line.
-    fn start(args: &[&str]) -> Self {
-        let mut child = Command::new(BIN)
-            .arg("emulate-stage")
-            .args(args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        let stderr = child.stderr.take();
-        let path = PathBuf::from(line.trim_end());
-        Self {
-            child,
-            path,
-            stderr,
-        }
-    }
-
-    fn arg(&self) -> String {
-        format!("serial:{}", self.path.display())
-    }
-
-    /// Waits for the process to end by itself; returns its status code and stderr.
-    fn wait(mut self) -> (Option<i32>, String) {
-        let status = self.child.wait().unwrap();
-        let mut err = String::new();
-        self.stderr
-            .take()
-            .unwrap()
-            .read_to_string(&mut err)
-            .unwrap();
-        (status.code(), err)
-    }
-}
-
-impl Drop for Emulator {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
+use common::emulator::Emulator;
+use common::examples_dir;
 
 /// This test as the host: frames out, frames in, with a deadline.
 struct Host {
@@ -313,7 +258,11 @@ fn tune_through_the_emulator() {
     let file = common::file("step.toml", STEP);
     let stage = file.to_str().unwrap();
     let emu = Emulator::start(&["--stage", stage]);
-    let (serial, err) = tune(&file, "0.001:1", &["--backend", &emu.arg(), "--seed", "3"]);
+    let (serial, err) = tune(
+        &file,
+        "0.001:1",
+        &["--backend", &emu.backend(), "--seed", "3"],
+    );
     let fails = err.lines().filter(|l| l.contains("it costs 1e12")).count();
     assert!(fails >= 1, "no particle tripped: {err}");
     assert!(
@@ -334,7 +283,7 @@ fn tune_through_the_emulator() {
         let mut args = vec!["--stage", stage];
         args.extend_from_slice(extra);
         let emu = Emulator::start(&args);
-        let backend = emu.arg();
+        let backend = emu.backend();
         let mut t = gentle.to_vec();
         t.extend_from_slice(&["--backend", &backend]);
         let (serial, err) = tune(&file, "0.001:0.02", &t);
@@ -367,7 +316,7 @@ fn tune_where_every_particle_trips() {
         .replace("kd = 0.0", "kd = 1.0");
     let file = common::file("step.toml", &hard);
     let emu = Emulator::start(&["--stage", file.to_str().unwrap()]);
-    let (r, err) = tune(&file, "0.5:1", &["--backend", &emu.arg()]);
+    let (r, err) = tune(&file, "0.5:1", &["--backend", &emu.backend()]);
     assert_eq!(r["best_cost"], 1e12);
     assert_eq!(
         err.lines().filter(|l| l.contains("it costs 1e12")).count(),
@@ -385,7 +334,7 @@ fn run_through_the_emulator_gives_the_sim_digest() {
         let f = f.to_str().unwrap();
         let sim = common::json(&["run", f, "--json"]);
         let emu = Emulator::start(&[]);
-        let serial = common::json(&["run", f, "--backend", &emu.arg(), "--json"]);
+        let serial = common::json(&["run", f, "--backend", &emu.backend(), "--json"]);
         assert_eq!(serial["digest"], sim["digest"], "{name}");
         assert_eq!(serial["samples"], sim["samples"], "{name}");
     }
@@ -437,7 +386,7 @@ fn emulate_stage_stays_for_the_next_host() {
     let sim = common::json(&["run", f, "--json"]);
     let emu = Emulator::start(&["--stay"]);
     for _ in 0..2 {
-        let serial = common::json(&["run", f, "--backend", &emu.arg(), "--json"]);
+        let serial = common::json(&["run", f, "--backend", &emu.backend(), "--json"]);
         assert_eq!(serial["digest"], sim["digest"]);
     }
     let pid = nix::unistd::Pid::from_raw(emu.child.id() as i32);

@@ -20,7 +20,8 @@ use tokio_tungstenite::tungstenite::{Error as WsError, Message};
 
 mod common;
 
-use common::serve::{Bridge, WASM_LEN, hello, make_www, next_binary};
+use common::lab::{hello, next_binary};
+use common::serve::{Bridge, WASM_LEN, make_www};
 use common::{BIN, refused, tmpdir};
 
 /// A plain GET of the bridge under test.

@@ -5,7 +5,7 @@
 
 use std::time::{Duration, Instant};
 
-use futures_util::{SinkExt, StreamExt};
+use futures_util::SinkExt;
 use piezolab_core::protocol::lab::{self, ClientMsg, ErrorCode, Role, ServerMsg};
 use piezolab_core::runner::Digest;
 use piezolab_core::safety::TripReason;
@@ -13,99 +13,9 @@ use tokio_tungstenite::tungstenite::Message;
 
 mod common;
 
+use common::lab::{Lab, experiment};
 use common::serve::Bridge;
 use common::{file, json, tmpdir};
-
-type Ws =
-    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
-
-/// A lab-protocol client.
-struct Lab {
-    ws: Ws,
-    seq: u32,
-    /// Pushes received while waiting for a reply, in order.
-    pushed: Vec<ServerMsg>,
-}
-
-impl Lab {
-    async fn connect(b: &Bridge) -> Self {
-        let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
-        let (ws, _) = tokio_tungstenite::connect_async(req).await.unwrap();
-        Self {
-            ws,
-            seq: 0,
-            pushed: Vec::new(),
-        }
-    }
-
-    /// Connects and says Hello; returns the client and its role.
-    async fn hello(b: &Bridge) -> (Self, Role) {
-        let mut c = Self::connect(b).await;
-        let replies = c
-            .request(ClientMsg::Hello {
-                version: lab::VERSION,
-                name: "session test".into(),
-            })
-            .await
-            .unwrap();
-        let role = replies
-            .iter()
-            .find_map(|m| match m {
-                ServerMsg::Welcome { role, .. } => Some(*role),
-                _ => None,
-            })
-            .expect("a Welcome");
-        (c, role)
-    }
-
-    async fn send_raw(&mut self, bytes: Vec<u8>) {
-        self.ws.send(Message::binary(bytes)).await.unwrap();
-    }
-
-    async fn send(&mut self, m: &ClientMsg) -> u32 {
-        self.seq += 1;
-        let mut v = Vec::new();
-        m.encode(self.seq, &mut v);
-        self.send_raw(v).await;
-        self.seq
-    }
-
-    /// The next server message (pings skipped), within 10 s.
-    async fn recv(&mut self) -> ServerMsg {
-        loop {
-            let m = tokio::time::timeout(Duration::from_secs(10), self.ws.next())
-                .await
-                .expect("a message within 10 s")
-                .expect("the socket open")
-                .unwrap();
-            if let Message::Binary(b) = m {
-                return ServerMsg::decode(&b).unwrap();
-            }
-        }
-    }
-
-    /// Sends a request; returns every message up to its Ack (Ok) or its
-    /// Error (Err: code, message).
-    async fn request(&mut self, m: ClientMsg) -> Result<Vec<ServerMsg>, (ErrorCode, String)> {
-        let seq = self.send(&m).await;
-        let mut got = Vec::new();
-        loop {
-            match self.recv().await {
-                ServerMsg::Ack { seq: s } if s == seq => {
-                    self.pushed.extend(got.iter().cloned());
-                    return Ok(got);
-                }
-                ServerMsg::Error {
-                    seq: s,
-                    code,
-                    message,
-                    ..
-                } if s == seq => return Err((code, message)),
-                other => got.push(other),
-            }
-        }
-    }
-}
 
 /// What a client saw of one run.
 #[derive(Debug, Default)]
@@ -173,15 +83,6 @@ async fn watch(c: &mut Lab, silent: bool) -> Seen {
             m = c.recv() => if seen.take(&m) { return seen; },
         }
     }
-}
-
-/// A short PID run on the simulated stage at `ts`, as a file for `hw-bridge run`.
-fn experiment(duration_s: f64, ts: f64) -> String {
-    format!(
-        "[run]\nsample_time_s = {ts}\nduration_s = {duration_s}\nsteady_state_from_s = 0.0\n\n\
-         [reference]\nkind = \"sine\"\namplitude_um = 2.0\nfrequency_hz = 10.0\noffset_um = 5.0\n\n\
-         [controller]\nkind = \"pid\"\nkp = 0.1\nki = 0.05\nkd = 0.0\n"
-    )
 }
 
 /// A client runs an experiment and receives every sample; an observer does
@@ -698,8 +599,22 @@ async fn a_stopped_tuning_keeps_its_best() {
         }
     }
     c.request(ClientMsg::Stop).await.unwrap();
+    // The result is pushed to every client and may overtake the Stop's Ack.
+    let mut early = c.take_pushed().into_iter().find_map(|m| match m {
+        ServerMsg::TuneResult { json, .. } => Some(json),
+        _ => None,
+    });
     let mut started_after_stop = 0;
+    let deadline = Instant::now() + Duration::from_secs(60);
     let result = loop {
+        if let Some(json) = early.take() {
+            break serde_json::from_str::<serde_json::Value>(&json).unwrap();
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no TuneResult within 60 s of the Stop: {}",
+            b.stderr()
+        );
         match c.recv().await {
             ServerMsg::RunStarted { .. } => started_after_stop += 1,
             ServerMsg::TuneResult { json, .. } => {

@@ -5,201 +5,21 @@
 //! of random interleavings of three clients.
 #![allow(clippy::unwrap_used)]
 
-use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
-use futures_util::{SinkExt, StreamExt};
 use piezolab_core::protocol::lab::{self, ClientMsg, ErrorCode, Role, ServerMsg};
 use piezolab_core::safety::TripReason;
-use tokio_tungstenite::tungstenite::Message;
 
 mod common;
 
-use common::BIN;
+use common::emulator::Emulator;
+use common::lab::{Lab, experiment};
 use common::serve::Bridge;
-
-type Ws =
-    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
-
-/// A lab-protocol client that keeps every message it received.
-struct Lab {
-    ws: Ws,
-    seq: u32,
-    seen: Vec<ServerMsg>,
-}
-
-impl Lab {
-    async fn hello(b: &Bridge) -> (Self, Role) {
-        let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
-        let (ws, _) = tokio_tungstenite::connect_async(req).await.unwrap();
-        let mut c = Self {
-            ws,
-            seq: 0,
-            seen: Vec::new(),
-        };
-        c.request(ClientMsg::Hello {
-            version: lab::VERSION,
-            name: "rules test".into(),
-        })
-        .await
-        .unwrap();
-        let role = c
-            .seen
-            .iter()
-            .find_map(|m| match m {
-                ServerMsg::Welcome { role, .. } => Some(*role),
-                _ => None,
-            })
-            .unwrap();
-        (c, role)
-    }
-
-    async fn send(&mut self, m: &ClientMsg) -> u32 {
-        self.seq += 1;
-        let mut v = Vec::new();
-        m.encode(self.seq, &mut v);
-        self.ws.send(Message::binary(v)).await.unwrap();
-        self.seq
-    }
-
-    /// The next message within `t`, kept; None on timeout or a closed socket.
-    async fn recv_within(&mut self, t: Duration) -> Option<ServerMsg> {
-        loop {
-            let m = tokio::time::timeout(t, self.ws.next()).await.ok()??.ok()?;
-            if let Message::Binary(b) = m {
-                let m = ServerMsg::decode(&b).unwrap();
-                self.seen.push(m.clone());
-                return Some(m);
-            }
-        }
-    }
-
-    async fn recv(&mut self) -> ServerMsg {
-        self.recv_within(Duration::from_secs(20))
-            .await
-            .expect("a message within 20 s")
-    }
-
-    /// The reply to `seq`: Ok on Ack, Err(code) on Error.
-    async fn reply(&mut self, seq: u32) -> Result<(), ErrorCode> {
-        loop {
-            match self.recv().await {
-                ServerMsg::Ack { seq: s } if s == seq => return Ok(()),
-                ServerMsg::Error { seq: s, code, .. } if s == seq => return Err(code),
-                _ => {}
-            }
-        }
-    }
-
-    async fn request(&mut self, m: ClientMsg) -> Result<(), ErrorCode> {
-        let seq = self.send(&m).await;
-        self.reply(seq).await
-    }
-
-    /// Waits for run `run`'s Summary (heartbeats every 100 ms meanwhile),
-    /// at most 30 s; a pushed Error fails.
-    async fn summary_of(&mut self, run: Option<u32>) -> serde_json::Value {
-        let mut beat = tokio::time::interval(Duration::from_millis(100));
-        let deadline = Instant::now() + Duration::from_secs(30);
-        loop {
-            assert!(
-                Instant::now() < deadline,
-                "no Summary in 30 s: {:?}",
-                self.seen.last()
-            );
-            if let Some(m) = self
-                .seen
-                .iter()
-                .find(|m| matches!(m, ServerMsg::Error { seq: 0, .. }))
-            {
-                panic!("the run failed: {m:?}");
-            }
-            if let Some(j) = self.seen.iter().find_map(|m| match m {
-                ServerMsg::Summary { run: r, json } if run.is_none_or(|x| x == *r) => {
-                    Some(serde_json::from_str(json).unwrap())
-                }
-                _ => None,
-            }) {
-                return j;
-            }
-            tokio::select! {
-                _ = beat.tick() => { self.send(&ClientMsg::Heartbeat).await; }
-                _ = self.recv() => {}
-            }
-        }
-    }
-
-    fn trips(&self) -> Vec<(u64, u16)> {
-        self.seen
-            .iter()
-            .filter_map(|m| match m {
-                ServerMsg::Trip { k, reason, .. } => Some((*k, *reason)),
-                _ => None,
-            })
-            .collect()
-    }
-
-    fn started(&self) -> Vec<u32> {
-        self.seen
-            .iter()
-            .filter_map(|m| match m {
-                ServerMsg::RunStarted { run, .. } => Some(*run),
-                _ => None,
-            })
-            .collect()
-    }
-}
-
-/// A PID run on the simulated stage.
-fn experiment(duration_s: f64, ts: f64) -> String {
-    format!(
-        "[run]\nsample_time_s = {ts}\nduration_s = {duration_s}\nsteady_state_from_s = 0.0\n\n\
-         [reference]\nkind = \"sine\"\namplitude_um = 2.0\nfrequency_hz = 10.0\noffset_um = 5.0\n\n\
-         [controller]\nkind = \"pid\"\nkp = 0.1\nki = 0.05\nkd = 0.0\n"
-    )
-}
-
-/// A running `emulate-stage`: killed and reaped on drop.
-struct Emulator {
-    child: Child,
-    path: PathBuf,
-}
-
-impl Emulator {
-    fn start() -> Self {
-        let mut child = Command::new(BIN)
-            .args(["emulate-stage", "--stay"])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        Self {
-            child,
-            path: PathBuf::from(line.trim_end()),
-        }
-    }
-
-    fn backend(&self) -> String {
-        format!("serial:{}", self.path.display())
-    }
-}
-
-impl Drop for Emulator {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
 
 /// The two backends: sim, and serial through an emulator (kept alive).
 fn backends() -> Vec<(Option<Emulator>, Vec<String>)> {
-    let emu = Emulator::start();
+    let emu = Emulator::quiet(&["--stay"]);
     let serial = vec!["--backend".to_string(), emu.backend()];
     vec![(None, vec![]), (Some(emu), serial)]
 }
@@ -350,7 +170,7 @@ async fn defect3_big_files_from_observers_never_trip_the_controllers_run() {
                 let mut refused = 0;
                 for _ in 0..2 {
                     let r = o.request(ClientMsg::Load { text: f.clone() }).await;
-                    assert_eq!(r, Err(ErrorCode::Refused));
+                    assert_eq!(r.map_err(|e| e.0), Err(ErrorCode::Refused));
                     refused += 1;
                 }
                 refused

@@ -3,6 +3,8 @@
 // Each test file uses its own subset.
 #![allow(dead_code, clippy::unwrap_used)]
 
+pub mod emulator;
+pub mod lab;
 pub mod serve;
 
 use std::path::{Path, PathBuf};

@@ -1,5 +1,5 @@
 //! A running `hw-bridge serve` for the tests that talk to it (the server's
-//! checks, the session), and the lab protocol's client side in a line or two.
+//! checks, the session); the lab protocol's client side is [`super::lab`].
 #![allow(dead_code, clippy::unwrap_used)]
 
 use std::io::{BufRead, BufReader, Read};
@@ -9,9 +9,6 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use futures_util::StreamExt;
-use piezolab_core::protocol::lab::ClientMsg;
-use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::http::HeaderValue;
 
@@ -201,30 +198,5 @@ impl Bridge {
     /// `?token=TOKEN`.
     pub fn token_query(&self) -> String {
         format!("?token={}", self.token)
-    }
-}
-
-/// A Hello frame of the lab protocol.
-pub fn hello(seq: u32) -> Vec<u8> {
-    let mut v = Vec::new();
-    ClientMsg::Hello {
-        version: piezolab_core::protocol::lab::VERSION,
-        name: "server test".into(),
-    }
-    .encode(seq, &mut v);
-    v
-}
-
-/// The next binary message (pings and pongs skipped).
-pub async fn next_binary<S>(ws: &mut S) -> Vec<u8>
-where
-    S: futures_util::Stream<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
-{
-    loop {
-        match ws.next().await {
-            Some(Ok(Message::Binary(b))) => return b.to_vec(),
-            Some(Ok(_)) => {}
-            other => panic!("no binary message: {other:?}"),
-        }
     }
 }
