@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::{self, BuildContext, Built};
 use crate::error::{ConfigError, Warning};
-use crate::params::{Bound, FieldSpec, ParamSpec, Params, Value};
+use crate::params::{Bound, FieldSpec, ParamSpec, Params, Value, format_range, in_range};
 use crate::reference::ReferenceConfig;
 use crate::stage::{self, SimPlan, Stage, StageConfig, StageInfo};
 
@@ -205,41 +205,56 @@ impl Default for RunConfig {
     }
 }
 
+/// `run.duration_s`: its range is the one `Experiment::new` applies.
+const RUN_DURATION: FieldSpec = FieldSpec::given(ParamSpec::real(
+    "duration_s",
+    "D",
+    DEFAULT_RUN.duration_s,
+    Bound::Open(0.0),
+    Bound::None,
+    "s",
+    "",
+    "duration of the run: round(D/Ts) samples, at most 72,000,000 (experiment::MAX_SAMPLES)",
+));
+
+/// `run.sample_time_s`, in [`SAMPLE_TIME_RANGE_S`] ([`check_sample_time`]).
+const RUN_SAMPLE_TIME: FieldSpec = FieldSpec::given(ParamSpec::real(
+    "sample_time_s",
+    "T_s",
+    DEFAULT_RUN.sample_time_s,
+    Bound::Closed(SAMPLE_TIME_RANGE_S.0),
+    Bound::Closed(SAMPLE_TIME_RANGE_S.1),
+    "s",
+    "",
+    "sample time; the thesis's 0.5 ms (2 kHz)",
+));
+
+/// `run.steady_state_from_s`: its lower bound is the one `Experiment::new`
+/// applies, with `duration_s` above.
+const RUN_STEADY_STATE: FieldSpec = FieldSpec::given(ParamSpec::real(
+    "steady_state_from_s",
+    "k_ss·T_s",
+    DEFAULT_RUN.steady_state_from_s,
+    Bound::Closed(0.0),
+    Bound::None,
+    "s",
+    "(2.95)",
+    "where the steady-state metrics (RMSTE (2.95), MAXTE) start; below duration_s",
+));
+
 /// The keys of `[run]` (`experiment::RunConfig`), in the order the lab shows
-/// them. Their ranges are what `Experiment::new` accepts of each key alone;
-/// the rules between keys are in the docs (a test checks both).
-pub static RUN_FIELDS: &[FieldSpec] = &[
-    FieldSpec::given(ParamSpec::real(
-        "duration_s",
-        "D",
-        DEFAULT_RUN.duration_s,
-        Bound::Open(0.0),
-        Bound::None,
-        "s",
-        "",
-        "duration of the run: round(D/Ts) samples, at most 72,000,000 (experiment::MAX_SAMPLES)",
-    )),
-    FieldSpec::given(ParamSpec::real(
-        "sample_time_s",
-        "T_s",
-        DEFAULT_RUN.sample_time_s,
-        Bound::Closed(SAMPLE_TIME_RANGE_S.0),
-        Bound::Closed(SAMPLE_TIME_RANGE_S.1),
-        "s",
-        "",
-        "sample time; the thesis's 0.5 ms (2 kHz)",
-    )),
-    FieldSpec::given(ParamSpec::real(
-        "steady_state_from_s",
-        "k_ss·T_s",
-        DEFAULT_RUN.steady_state_from_s,
-        Bound::Closed(0.0),
-        Bound::None,
-        "s",
-        "(2.95)",
-        "where the steady-state metrics (RMSTE (2.95), MAXTE) start; below duration_s",
-    )),
-];
+/// them: the schema `Experiment::new` checks the table against (each key
+/// alone; the rules between keys are in the docs).
+pub static RUN_FIELDS: &[FieldSpec] = &[RUN_DURATION, RUN_SAMPLE_TIME, RUN_STEADY_STATE];
+
+crate::params::keys_are_fields!(
+    RUN_FIELDS,
+    RunConfig {
+        sample_time_s,
+        duration_s,
+        steady_state_from_s
+    }
+);
 
 fn default_controller() -> Params {
     let mut p = Params::new();
@@ -305,14 +320,9 @@ impl Experiment {
         let r = &file.run;
         let ts = r.sample_time_s;
         check_sample_time(ts)?;
-        if !(r.duration_s.is_finite() && r.duration_s > 0.0) {
-            return Err(ConfigError::OutOfRange {
-                path: "run.duration_s".into(),
-                value: r.duration_s,
-                range: "(0, inf)".into(),
-                equation: "",
-            });
-        }
+        RUN_DURATION
+            .spec
+            .check_real("run.duration_s", r.duration_s)?;
         let samples = libm::round(r.duration_s / ts);
         if samples < 1.0 || samples > MAX_SAMPLES as f64 {
             return Err(ConfigError::invalid(
@@ -323,15 +333,15 @@ impl Experiment {
             ));
         }
         let samples = samples as usize;
-        if !(r.steady_state_from_s.is_finite()
-            && r.steady_state_from_s >= 0.0
-            && r.steady_state_from_s < r.duration_s)
-        {
+        // The spec's lower bound, and below the duration.
+        let (min, _) = RUN_STEADY_STATE.spec.real_limits();
+        let below = Bound::Open(r.duration_s);
+        if !in_range(r.steady_state_from_s, min, below) {
             return Err(ConfigError::OutOfRange {
                 path: "run.steady_state_from_s".into(),
                 value: r.steady_state_from_s,
-                range: alloc::format!("[0, {}) (run.duration_s)", r.duration_s),
-                equation: "(2.95)",
+                range: alloc::format!("{} (run.duration_s)", format_range(min, below)),
+                equation: RUN_STEADY_STATE.spec.equation,
             });
         }
         let k_ss = (libm::round(r.steady_state_from_s / ts) as usize).min(samples - 1);

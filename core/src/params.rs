@@ -580,6 +580,127 @@ impl FieldSpec {
     }
 }
 
+impl ParamSpec {
+    /// The default of a real spec (0 for any other kind): a type's serde
+    /// default reads it here, so the spec states it once.
+    pub const fn real_default(&self) -> f64 {
+        match self.kind {
+            ParamKind::Real { default, .. } => default,
+            _ => 0.0,
+        }
+    }
+
+    /// The limits `(min, max)` of an integer spec (`(0, 0)` for any other
+    /// kind): for a check that words its range itself.
+    pub const fn int_limits(&self) -> (i64, i64) {
+        match self.kind {
+            ParamKind::Int { min, max, .. } => (min, max),
+            _ => (0, 0),
+        }
+    }
+
+    /// The limits `(min, max)` of a real spec (unbounded for any other kind):
+    /// for a check that adds a rule between keys.
+    pub const fn real_limits(&self) -> (Bound, Bound) {
+        match self.kind {
+            ParamKind::Real { min, max, .. } => (min, max),
+            _ => (Bound::None, Bound::None),
+        }
+    }
+
+    /// Checks `x`, the value of this real key at `path`, against the
+    /// spec's range: the one place a fixed table's range is applied. A key
+    /// that takes any finite number refuses another as "not a finite
+    /// number"; a bounded key refuses a value outside (a non-finite one
+    /// too) with [`ConfigError::OutOfRange`], the spec's range and equation.
+    /// Unlike [`ParamReader::real`], no magnitude cap: a table's own rules
+    /// bound what they need.
+    pub fn check_real(&self, path: impl Into<String>, x: f64) -> Result<f64, ConfigError> {
+        self.check_real_noted(path, x, "")
+    }
+
+    /// As [`Self::check_real`], with `note` after the range of a refusal
+    /// (why the range is what it is).
+    pub fn check_real_noted(
+        &self,
+        path: impl Into<String>,
+        x: f64,
+        note: &str,
+    ) -> Result<f64, ConfigError> {
+        let ParamKind::Real { min, max, .. } = self.kind else {
+            return Err(ConfigError::invalid(path, "internal: not a real parameter"));
+        };
+        if in_range(x, min, max) {
+            return Ok(x);
+        }
+        if min == Bound::None && max == Bound::None {
+            return Err(ConfigError::invalid(path, "not a finite number"));
+        }
+        Err(ConfigError::OutOfRange {
+            path: path.into(),
+            value: x,
+            range: format!("{}{note}", format_range(min, max)),
+            equation: self.equation,
+        })
+    }
+}
+
+/// Whether `fields` names exactly the keys `keys`, each once, in any order:
+/// the compile-time check of [`keys_are_fields`].
+pub const fn names_exactly(fields: &[FieldSpec], keys: &[&str]) -> bool {
+    const fn same(a: &str, b: &str) -> bool {
+        let (a, b) = (a.as_bytes(), b.as_bytes());
+        if a.len() != b.len() {
+            return false;
+        }
+        let mut i = 0;
+        while i < a.len() {
+            if a[i] != b[i] {
+                return false;
+            }
+            i += 1;
+        }
+        true
+    }
+    if fields.len() != keys.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < keys.len() {
+        let mut hits = 0;
+        let mut j = 0;
+        while j < fields.len() {
+            if same(fields[j].spec.name, keys[i]) {
+                hits += 1;
+            }
+            j += 1;
+        }
+        if hits != 1 {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+/// Holds a fixed table's spec list to the fields of the type it describes,
+/// at compile time: `keys_are_fields!(RUN_FIELDS, RunConfig { duration_s,
+/// sample_time_s, steady_state_from_s })` fails to build unless the list
+/// names exactly those keys and the pattern names every field of the type
+/// (no `..`), so a key added to either side fails until the other has it.
+/// The type's fields are the file's keys (no serde renames).
+macro_rules! keys_are_fields {
+    ($fields:expr, $($ty:ident)::+ { $($field:ident),* $(,)? }) => {
+        const _: () = assert!(
+            $crate::params::names_exactly($fields, &[$(stringify!($field)),*]),
+            concat!(stringify!($fields), " must name exactly the fields of ", stringify!($($ty)::+)),
+        );
+        #[allow(irrefutable_let_patterns)]
+        const _: fn(&$($ty)::+) = |t| if let $($ty)::+ { $($field: _),* } = t {};
+    };
+}
+pub(crate) use keys_are_fields;
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {

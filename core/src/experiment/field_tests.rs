@@ -288,25 +288,11 @@ fn reference_bounds_are_validates() {
     }
 }
 
-/// `[run]`'s specs name every key of `RunConfig`, and each absent key
-/// takes the spec's default.
+/// `[run]`'s refusals: each key's range as its spec states it, at the
+/// key's path, and the rules between keys that the docs state (at most
+/// MAX_SAMPLES samples, the steady state below the duration).
 #[test]
-fn run_specs_match_the_type() {
-    use crate::experiment::RunConfig;
-    let full = serde_json::to_value(RunConfig::default()).unwrap();
-    assert_eq!(keys(&full), names(RUN_FIELDS));
-    check_absent(RUN_FIELDS, full, |v| {
-        serde_json::from_value::<RunConfig>(v)
-            .map(|r| serde_json::to_value(r).unwrap())
-            .map_err(|e| e.to_string())
-    });
-}
-
-/// `[run]`'s bounds are `Experiment::new`'s, and so are the rules
-/// between its keys that the docs state (at most MAX_SAMPLES samples,
-/// the steady state below the duration).
-#[test]
-fn run_bounds_are_experiment_news() {
+fn run_refusals_name_key_and_range() {
     use crate::experiment::{Experiment, ExperimentFile, MAX_SAMPLES};
     let new = |run: J| {
         let f = ExperimentFile {
@@ -315,17 +301,22 @@ fn run_bounds_are_experiment_news() {
         };
         Experiment::new(f).map(|_| ())
     };
-    check_bounds(RUN_FIELDS, "run.", |k, x| {
-        // Each key alone: the others where no rule between keys binds
-        // (Ts = 1 s leaves room for long durations and steady states).
-        let mut run =
-            json!({"sample_time_s": 1.0, "duration_s": 4.0e6, "steady_state_from_s": 0.5});
-        if k == "sample_time_s" {
-            run = json!({ k: x });
-        }
-        run[k] = json!(x);
-        new(run)
-    });
+    let msg = |run: J| new(run).unwrap_err().to_string();
+    assert_eq!(
+        msg(json!({"duration_s": 0.0})),
+        "run.duration_s = 0: out of range, allowed (0, inf)"
+    );
+    assert_eq!(
+        msg(json!({"sample_time_s": 1.5})),
+        "run.sample_time_s = 1.5: out of range, allowed [1e-6, 1]"
+    );
+    assert!(
+        new(json!({"sample_time_s": 1e-6, "duration_s": 1e-3, "steady_state_from_s": 0.0})).is_ok()
+    );
+    assert_eq!(
+        msg(json!({"steady_state_from_s": -0.5})),
+        "run.steady_state_from_s = -0.5: out of range, allowed [0, 2) (run.duration_s) (2.95)"
+    );
     let path = |r: Result<(), ConfigError>| r.unwrap_err().path().to_string();
     let max = MAX_SAMPLES as f64;
     assert!(new(json!({"sample_time_s": 1.0, "duration_s": max})).is_ok());
