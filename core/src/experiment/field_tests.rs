@@ -61,12 +61,10 @@ fn full_stage() -> StageConfig {
     }
 }
 
-/// Every key `[stage]` can hold has a spec, and every spec's key and
-/// value are accepted by the table.
+/// Every spec's default (the lab's first value) is accepted by the table.
 #[test]
-fn stage_specs_name_every_key() {
+fn stage_spec_defaults_are_accepted() {
     let full = serde_json::to_value(full_stage()).unwrap();
-    assert_eq!(keys(&full), names(STAGE_FIELDS));
     let mut o = Map::new();
     for f in STAGE_FIELDS {
         o.insert(f.spec.name.into(), sample(&f.spec, &full));
@@ -103,18 +101,10 @@ fn stage_choices_are_the_enums() {
     assert!(serde_json::from_value::<StageConfig>(json!({"hysteresis": "dahl"})).is_err());
 }
 
-/// The disturbance's specs: its keys, its required ones, its defaults.
+/// An absent disturbance key: its required ones refused, the others at
+/// their spec's default.
 #[test]
-fn disturbance_specs_match_the_type() {
-    let mut o = Map::new();
-    for f in DISTURBANCE_FIELDS {
-        o.insert(f.spec.name.into(), sample(&f.spec, &J::Null));
-    }
-    let d: crate::stage::DisturbanceConfig = serde_json::from_value(J::Object(o)).unwrap();
-    assert_eq!(
-        keys(&serde_json::to_value(&d).unwrap()),
-        names(DISTURBANCE_FIELDS)
-    );
+fn disturbance_absent_keys() {
     check_absent(
         DISTURBANCE_FIELDS,
         json!({"kind": "impulse", "amplitude_um": 0.0}),
@@ -245,28 +235,47 @@ fn check_bounds(
     }
 }
 
-/// The stage's and disturbance's bounds are `StageConfig::validate`'s.
+/// `[stage]`'s and a disturbance's refusals name the key and the spec's
+/// range; a key of any finite value, and a disturbance's width of inf,
+/// are "not a finite number".
 #[test]
-fn stage_bounds_are_validates() {
-    check_bounds(STAGE_FIELDS, "stage.", |k, x| {
-        // u_min_v/u_max_v: their only rule besides finiteness is their
-        // order, so the other end is set far away.
-        let other = match k {
-            "u_min_v" => json!({ "u_max_v": 1e9 }),
-            "u_max_v" => json!({ "u_min_v": -1e9 }),
-            _ => json!({}),
-        };
-        let mut o = other;
-        o[k] = json!(x);
-        let s: StageConfig = serde_json::from_value(o).unwrap();
-        s.validate()
-    });
-    check_bounds(DISTURBANCE_FIELDS, "stage.disturbance[0].", |k, x| {
-        let mut d = json!({"kind": "impulse", "amplitude_um": 1.0});
-        d[k] = json!(x);
-        let s: StageConfig = serde_json::from_value(json!({ "disturbance": [d] })).unwrap();
-        s.validate()
-    });
+fn stage_refusals_name_key_and_range() {
+    let msg = |s: StageConfig| s.validate().unwrap_err().to_string();
+    let stage = |v: J| serde_json::from_value::<StageConfig>(v).unwrap();
+    assert_eq!(
+        msg(stage(json!({"noise_um": -1.0}))),
+        "stage.noise_um = -1: out of range, allowed [0, inf)"
+    );
+    let s = StageConfig {
+        u_max_v: Some(f64::INFINITY),
+        ..StageConfig::default()
+    };
+    assert_eq!(msg(s), "stage.u_max_v: not a finite number");
+    let with = |d: J| {
+        let mut d0 = json!({"kind": "impulse", "amplitude_um": 1.0});
+        d0.as_object_mut()
+            .unwrap()
+            .extend(d.as_object().unwrap().clone());
+        stage(json!({ "disturbance": [{"kind": "step", "amplitude_um": 1.0}, d0] }))
+    };
+    assert_eq!(
+        msg(with(json!({"duration_s": -0.5}))),
+        "stage.disturbance[1].duration_s = -0.5: out of range, allowed [0, inf)"
+    );
+    let mut s = with(json!({}));
+    s.disturbance[1].duration_s = f64::INFINITY;
+    assert_eq!(
+        msg(s),
+        "stage.disturbance[1].duration_s: not a finite number"
+    );
+    let mut s = with(json!({}));
+    s.disturbance[1].at_s = f64::NAN;
+    assert_eq!(msg(s), "stage.disturbance[1].at_s: not a finite number");
+    assert!(
+        with(json!({"at_s": -1e6, "frequency_hz": -1e6, "duration_s": 0.0}))
+            .validate()
+            .is_ok()
+    );
 }
 
 /// Every reference kind's bounds are `ReferenceConfig::validate`'s.

@@ -6,6 +6,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::arx::ArxModel;
 use crate::error::ConfigError;
+use crate::params::FieldSpec;
+
+use super::fields::{DIST_AMPLITUDE, DIST_AT, DIST_DURATION, DIST_FREQUENCY, NOISE, U_MAX, U_MIN};
 
 /// Which stage to simulate.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -125,7 +128,7 @@ pub struct DisturbanceConfig {
     /// Impulse, step or sine.
     pub kind: DisturbanceKind,
     /// Start time, s.
-    #[serde(default)]
+    #[serde(default = "default_at_s")]
     pub at_s: f64,
     /// Amplitude, µm (output-equivalent).
     pub amplitude_um: f64,
@@ -137,11 +140,15 @@ pub struct DisturbanceConfig {
     pub frequency_hz: f64,
 }
 
+// An absent key takes its spec's default (`stage::fields`).
+fn default_at_s() -> f64 {
+    DIST_AT.spec.real_default()
+}
 fn default_impulse_s() -> f64 {
-    0.01
+    DIST_DURATION.spec.real_default()
 }
 fn default_sine_hz() -> f64 {
-    1.0
+    DIST_FREQUENCY.spec.real_default()
 }
 
 impl DisturbanceConfig {
@@ -237,14 +244,10 @@ impl StageConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         #[cfg(all(test, feature = "std"))]
         VALIDATIONS.with(|n| n.set(n.get() + 1));
-        for (name, v) in [("u_min_v", self.u_min_v), ("u_max_v", self.u_max_v)] {
-            if let Some(x) = v
-                && !x.is_finite()
-            {
-                return Err(ConfigError::invalid(
-                    alloc::format!("stage.{name}"),
-                    "not a finite number",
-                ));
+        for (f, v) in [(&U_MIN, self.u_min_v), (&U_MAX, self.u_max_v)] {
+            if let Some(x) = v {
+                f.spec
+                    .check_real(alloc::format!("stage.{}", f.spec.name), x)?;
             }
         }
         let (lo, hi) = self.u_range();
@@ -259,38 +262,24 @@ impl StageConfig {
                 alloc::format!("must be above stage.u_min_v = {lo}{given}, got {hi}"),
             ));
         }
-        if let Some(n) = self.noise_um
-            && !(n.is_finite() && n >= 0.0)
-        {
-            return Err(ConfigError::OutOfRange {
-                path: "stage.noise_um".into(),
-                value: n,
-                range: "[0, inf)".into(),
-                equation: "",
-            });
+        if let Some(n) = self.noise_um {
+            NOISE.spec.check_real("stage.noise_um", n)?;
         }
         for (i, d) in self.disturbance.iter().enumerate() {
-            let p = alloc::format!("stage.disturbance[{i}]");
-            for (k, x) in [
-                ("at_s", d.at_s),
-                ("amplitude_um", d.amplitude_um),
-                ("duration_s", d.duration_s),
-                ("frequency_hz", d.frequency_hz),
-            ] {
-                if !x.is_finite() {
-                    return Err(ConfigError::invalid(
-                        alloc::format!("{p}.{k}"),
-                        "not a finite number",
-                    ));
-                }
+            let reals = [
+                (&DIST_AT, d.at_s),
+                (&DIST_AMPLITUDE, d.amplitude_um),
+                (&DIST_DURATION, d.duration_s),
+                (&DIST_FREQUENCY, d.frequency_hz),
+            ];
+            let path = |f: &FieldSpec| alloc::format!("stage.disturbance[{i}].{}", f.spec.name);
+            // Every value finite first (a width of inf is "not a finite
+            // number"), then each against its spec's range.
+            if let Some((f, _)) = reals.iter().find(|(_, x)| !x.is_finite()) {
+                return Err(ConfigError::invalid(path(f), "not a finite number"));
             }
-            if d.duration_s < 0.0 {
-                return Err(ConfigError::OutOfRange {
-                    path: alloc::format!("{p}.duration_s"),
-                    value: d.duration_s,
-                    range: "[0, inf)".into(),
-                    equation: "",
-                });
+            for (f, x) in reals {
+                f.spec.check_real(path(f), x)?;
             }
         }
         if let Some(m) = &self.model {

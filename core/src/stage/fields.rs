@@ -9,9 +9,46 @@ use crate::params::{Bound, FieldSpec, ParamKind, ParamSpec};
 use super::creep::MAX_ELEMENTS as CREEP_MAX_ELEMENTS;
 use super::hysteresis::{maxwell_slip, prandtl_ishlinskii as pi, preisach};
 use super::sim::HYSTERESIS_V_MAX as V_MAX;
+use super::{DisturbanceConfig, StageConfig};
 
 const ANY: Bound = Bound::None;
 const ZERO: Bound = Bound::Closed(0.0);
+
+/// `stage.noise_um`, checked by `StageConfig::validate`.
+pub(crate) const NOISE: FieldSpec = FieldSpec::derived(ParamSpec::real(
+    "noise_um",
+    "",
+    crate::stage::sim::PS1H80_NOISE_UM,
+    ZERO,
+    ANY,
+    "µm RMS",
+    "",
+    "sensor noise; absent: the preset's (ps1h80: 0.002, nominal: 0)",
+));
+
+/// `stage.u_min_v`, checked by `StageConfig::validate` (any finite number).
+pub(crate) const U_MIN: FieldSpec = FieldSpec::derived(ParamSpec::real(
+    "u_min_v",
+    "u_min",
+    crate::stage::sim::PS1H80_U_RANGE.0,
+    ANY,
+    ANY,
+    "V",
+    "",
+    "lower end of the actuator range (the output clamp); absent: the preset's (ps1h80: 0)",
+));
+
+/// `stage.u_max_v`, checked as [`U_MIN`], and above it.
+pub(crate) const U_MAX: FieldSpec = FieldSpec::derived(ParamSpec::real(
+    "u_max_v",
+    "u_max",
+    crate::stage::sim::PS1H80_U_RANGE.1,
+    ANY,
+    ANY,
+    "V",
+    "",
+    "upper end of the actuator range, above u_min_v; absent: the preset's (ps1h80: 65)",
+));
 
 /// The keys of `[stage]` (`stage::StageConfig`), in the order the lab shows them.
 pub static STAGE_FIELDS: &[FieldSpec] = &[
@@ -44,36 +81,9 @@ pub static STAGE_FIELDS: &[FieldSpec] = &[
         equation: "Sec. 1.2.2",
         doc: "slow drift under constant input; absent: the preset's (ps1h80: on, nominal: off)",
     }),
-    FieldSpec::derived(ParamSpec::real(
-        "noise_um",
-        "",
-        crate::stage::sim::PS1H80_NOISE_UM,
-        ZERO,
-        ANY,
-        "µm RMS",
-        "",
-        "sensor noise; absent: the preset's (ps1h80: 0.002, nominal: 0)",
-    )),
-    FieldSpec::derived(ParamSpec::real(
-        "u_min_v",
-        "u_min",
-        crate::stage::sim::PS1H80_U_RANGE.0,
-        ANY,
-        ANY,
-        "V",
-        "",
-        "lower end of the actuator range (the output clamp); absent: the preset's (ps1h80: 0)",
-    )),
-    FieldSpec::derived(ParamSpec::real(
-        "u_max_v",
-        "u_max",
-        crate::stage::sim::PS1H80_U_RANGE.1,
-        ANY,
-        ANY,
-        "V",
-        "",
-        "upper end of the actuator range, above u_min_v; absent: the preset's (ps1h80: 65)",
-    )),
+    NOISE,
+    U_MIN,
+    U_MAX,
     FieldSpec::given(ParamSpec {
         name: "seed",
         symbol: "",
@@ -138,6 +148,26 @@ pub static STAGE_FIELDS: &[FieldSpec] = &[
         "creep model parameters; absent: the defaults",
     )),
 ];
+
+crate::params::keys_are_fields!(
+    STAGE_FIELDS,
+    StageConfig {
+        preset,
+        u_min_v,
+        u_max_v,
+        hysteresis,
+        creep,
+        noise_um,
+        seed,
+        disturbance,
+        model,
+        prandtl_ishlinskii,
+        bouc_wen,
+        preisach,
+        maxwell_slip,
+        creep_model,
+    }
+);
 
 // The stage's model sub-tables. Their ranges are what the stage's build
 // accepts of each key alone; the rules between keys and with the range the
@@ -472,6 +502,53 @@ pub static CREEP_FIELDS: &[FieldSpec] = &[
 const CREEP_COUNT_DOC: &str = "elements per decade of time constant; at most 32 elements in all";
 const _: () = assert!(CREEP_MAX_ELEMENTS == 32);
 
+// The real keys of one `[[stage.disturbance]]`: `StageConfig::validate`
+// checks them, and their defaults are `DisturbanceConfig`'s serde defaults.
+
+pub(crate) const DIST_AT: FieldSpec = FieldSpec::given(ParamSpec::real(
+    "at_s",
+    "",
+    0.0,
+    ANY,
+    ANY,
+    "s",
+    "",
+    "start time",
+));
+
+pub(crate) const DIST_AMPLITUDE: FieldSpec = FieldSpec::required(ParamSpec::real(
+    "amplitude_um",
+    "",
+    0.0,
+    ANY,
+    ANY,
+    "µm",
+    "",
+    "amplitude, as output-equivalent displacement (the static deflection it would cause)",
+));
+
+pub(crate) const DIST_DURATION: FieldSpec = FieldSpec::given(ParamSpec::real(
+    "duration_s",
+    "",
+    0.01,
+    ZERO,
+    ANY,
+    "s",
+    "",
+    "width of an impulse",
+));
+
+pub(crate) const DIST_FREQUENCY: FieldSpec = FieldSpec::given(ParamSpec::real(
+    "frequency_hz",
+    "f",
+    1.0,
+    ANY,
+    ANY,
+    "Hz",
+    "",
+    "frequency of a sine",
+));
+
 /// The keys of one `[[stage.disturbance]]` (`stage::DisturbanceConfig`).
 pub static DISTURBANCE_FIELDS: &[FieldSpec] = &[
     FieldSpec::required(ParamSpec::choice(
@@ -481,44 +558,19 @@ pub static DISTURBANCE_FIELDS: &[FieldSpec] = &[
         "",
         "impulse: a pulse of duration_s; step: from at_s on; sine: amplitude·sin(2πf(t − at_s))",
     )),
-    FieldSpec::given(ParamSpec::real(
-        "at_s",
-        "",
-        0.0,
-        ANY,
-        ANY,
-        "s",
-        "",
-        "start time",
-    )),
-    FieldSpec::required(ParamSpec::real(
-        "amplitude_um",
-        "",
-        0.0,
-        ANY,
-        ANY,
-        "µm",
-        "",
-        "amplitude, as output-equivalent displacement (the static deflection it would cause)",
-    )),
-    FieldSpec::given(ParamSpec::real(
-        "duration_s",
-        "",
-        0.01,
-        ZERO,
-        ANY,
-        "s",
-        "",
-        "width of an impulse",
-    )),
-    FieldSpec::given(ParamSpec::real(
-        "frequency_hz",
-        "f",
-        1.0,
-        ANY,
-        ANY,
-        "Hz",
-        "",
-        "frequency of a sine",
-    )),
+    DIST_AT,
+    DIST_AMPLITUDE,
+    DIST_DURATION,
+    DIST_FREQUENCY,
 ];
+
+crate::params::keys_are_fields!(
+    DISTURBANCE_FIELDS,
+    DisturbanceConfig {
+        kind,
+        at_s,
+        amplitude_um,
+        duration_s,
+        frequency_hz,
+    }
+);
