@@ -690,13 +690,21 @@ pub const fn names_exactly(fields: &[FieldSpec], keys: &[&str]) -> bool {
 /// (no `..`), so a key added to either side fails until the other has it.
 /// The type's fields are the file's keys (no serde renames).
 macro_rules! keys_are_fields {
-    ($fields:expr, $($ty:ident)::+ { $($field:ident),* $(,)? }) => {
+    // A struct: `Type { field, … }`.
+    ($fields:expr, $ty:ident { $($field:ident),* $(,)? }) => {
+        $crate::params::keys_are_fields!(@check $fields, $ty, $ty { $($field),* });
+    };
+    // An enum's variant: `Enum::Variant { field, … }`.
+    ($fields:expr, $ty:ident :: $variant:ident { $($field:ident),* $(,)? }) => {
+        $crate::params::keys_are_fields!(@check $fields, $ty, $ty::$variant { $($field),* });
+    };
+    (@check $fields:expr, $ty:ident, $pat:path { $($field:ident),* }) => {
         const _: () = assert!(
             $crate::params::names_exactly($fields, &[$(stringify!($field)),*]),
-            concat!(stringify!($fields), " must name exactly the fields of ", stringify!($($ty)::+)),
+            concat!(stringify!($fields), " must name exactly the fields of ", stringify!($pat)),
         );
         #[allow(irrefutable_let_patterns)]
-        const _: fn(&$($ty)::+) = |t| if let $($ty)::+ { $($field: _),* } = t {};
+        const _: fn(&$ty) = |t| if let $pat { $($field: _),* } = t {};
     };
 }
 pub(crate) use keys_are_fields;

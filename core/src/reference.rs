@@ -18,7 +18,7 @@ pub struct SineComponent {
     /// Frequency f, Hz.
     pub frequency_hz: f64,
     /// Phase φ, rad.
-    #[serde(default)]
+    #[serde(default = "default_phase_rad")]
     pub phase_rad: f64,
 }
 
@@ -29,12 +29,12 @@ pub enum ReferenceConfig {
     /// `from_um` before `at_s`, `to_um` from then on.
     Step {
         /// Value before the step, µm.
-        #[serde(default)]
+        #[serde(default = "default_from_um")]
         from_um: f64,
         /// Value after the step, µm.
         to_um: f64,
         /// Step time, s.
-        #[serde(default)]
+        #[serde(default = "default_at_s")]
         at_s: f64,
     },
     /// `A sin(2πft + φ) + offset`.
@@ -44,16 +44,16 @@ pub enum ReferenceConfig {
         /// f, Hz.
         frequency_hz: f64,
         /// φ, rad.
-        #[serde(default)]
+        #[serde(default = "default_phase_rad")]
         phase_rad: f64,
         /// Offset, µm.
-        #[serde(default)]
+        #[serde(default = "default_offset_um")]
         offset_um: f64,
     },
     /// `offset + Σ A sin(2πft + φ)`.
     Multisine {
         /// Offset, µm.
-        #[serde(default)]
+        #[serde(default = "default_offset_um")]
         offset_um: f64,
         /// The components (`[[reference.component]]`).
         component: Vec<SineComponent>,
@@ -64,18 +64,18 @@ pub enum ReferenceConfig {
         /// A, µm.
         amplitude_um: f64,
         /// A′, µm/s.
-        #[serde(default)]
+        #[serde(default = "default_amplitude_rate")]
         amplitude_rate_um_per_s: f64,
         /// f, Hz.
         frequency_hz: f64,
         /// f′, Hz/s.
-        #[serde(default)]
+        #[serde(default = "default_frequency_rate")]
         frequency_rate_hz_per_s: f64,
         /// φ, rad.
-        #[serde(default)]
+        #[serde(default = "default_phase_rad")]
         phase_rad: f64,
         /// Offset, µm.
-        #[serde(default)]
+        #[serde(default = "default_offset_um")]
         offset_um: f64,
     },
     /// Rises linearly from `low_um` to `high_um` over each period, then drops.
@@ -120,25 +120,24 @@ impl Default for ReferenceConfig {
     }
 }
 
-fn finite(path: &str, x: f64) -> Result<(), ConfigError> {
-    if x.is_finite() {
-        Ok(())
-    } else {
-        Err(ConfigError::invalid(path, "not a finite number"))
-    }
+/// Checks `x`, the value of `f`'s key in `[reference]` (or under
+/// `prefix`), against the spec's range.
+fn check(prefix: &str, f: &FieldSpec, x: f64) -> Result<(), ConfigError> {
+    f.spec
+        .check_real(alloc::format!("{prefix}.{}", f.spec.name), x)
+        .map(|_| ())
 }
 
-fn positive(path: &str, x: f64) -> Result<(), ConfigError> {
-    if x.is_finite() && x > 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::OutOfRange {
-            path: path.into(),
-            value: x,
-            range: "(0, inf)".into(),
-            equation: "",
-        })
+/// As [`check`], for a key whose non-finite value is refused as "not a
+/// finite number" before its range applies.
+fn check_finite(prefix: &str, f: &FieldSpec, x: f64) -> Result<(), ConfigError> {
+    if !x.is_finite() {
+        return Err(ConfigError::invalid(
+            alloc::format!("{prefix}.{}", f.spec.name),
+            "not a finite number",
+        ));
     }
+    check(prefix, f, x)
 }
 
 impl ReferenceConfig {
@@ -155,25 +154,20 @@ impl ReferenceConfig {
         }
     }
 
-    /// Checks every value; `samples` must have been resolved to `values_um`.
+    /// Checks every value against its kind's specs ([`REFERENCE_FIELDS`],
+    /// [`COMPONENT_FIELDS`]); `samples` must have been resolved to
+    /// `values_um`.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        const R: &str = "reference";
         match self {
             Self::Step {
                 from_um,
                 to_um,
                 at_s,
             } => {
-                finite("reference.from_um", *from_um)?;
-                finite("reference.to_um", *to_um)?;
-                finite("reference.at_s", *at_s)?;
-                if *at_s < 0.0 {
-                    return Err(ConfigError::OutOfRange {
-                        path: "reference.at_s".into(),
-                        value: *at_s,
-                        range: "[0, inf)".into(),
-                        equation: "",
-                    });
-                }
+                check(R, &STEP_FROM, *from_um)?;
+                check(R, &STEP_TO, *to_um)?;
+                check_finite(R, &STEP_AT, *at_s)?;
             }
             Self::Sine {
                 amplitude_um,
@@ -181,24 +175,16 @@ impl ReferenceConfig {
                 phase_rad,
                 offset_um,
             } => {
-                finite("reference.amplitude_um", *amplitude_um)?;
-                finite("reference.frequency_hz", *frequency_hz)?;
-                if *frequency_hz < 0.0 {
-                    return Err(ConfigError::OutOfRange {
-                        path: "reference.frequency_hz".into(),
-                        value: *frequency_hz,
-                        range: "[0, inf)".into(),
-                        equation: "",
-                    });
-                }
-                finite("reference.phase_rad", *phase_rad)?;
-                finite("reference.offset_um", *offset_um)?;
+                check(R, &REF_AMPLITUDE, *amplitude_um)?;
+                check_finite(R, &SINE_FREQUENCY, *frequency_hz)?;
+                check(R, &REF_PHASE, *phase_rad)?;
+                check(R, &REF_OFFSET, *offset_um)?;
             }
             Self::Multisine {
                 offset_um,
                 component,
             } => {
-                finite("reference.offset_um", *offset_um)?;
+                check(R, &REF_OFFSET, *offset_um)?;
                 if component.is_empty() {
                     return Err(ConfigError::invalid(
                         "reference.component",
@@ -207,9 +193,9 @@ impl ReferenceConfig {
                 }
                 for (i, c) in component.iter().enumerate() {
                     let p = alloc::format!("reference.component[{i}]");
-                    finite(&alloc::format!("{p}.amplitude_um"), c.amplitude_um)?;
-                    finite(&alloc::format!("{p}.frequency_hz"), c.frequency_hz)?;
-                    finite(&alloc::format!("{p}.phase_rad"), c.phase_rad)?;
+                    check(&p, &COMPONENT_AMPLITUDE, c.amplitude_um)?;
+                    check(&p, &COMPONENT_FREQUENCY, c.frequency_hz)?;
+                    check(&p, &REF_PHASE, c.phase_rad)?;
                 }
             }
             Self::Chirp {
@@ -220,18 +206,12 @@ impl ReferenceConfig {
                 phase_rad,
                 offset_um,
             } => {
-                finite("reference.amplitude_um", *amplitude_um)?;
-                finite(
-                    "reference.amplitude_rate_um_per_s",
-                    *amplitude_rate_um_per_s,
-                )?;
-                finite("reference.frequency_hz", *frequency_hz)?;
-                finite(
-                    "reference.frequency_rate_hz_per_s",
-                    *frequency_rate_hz_per_s,
-                )?;
-                finite("reference.phase_rad", *phase_rad)?;
-                finite("reference.offset_um", *offset_um)?;
+                check(R, &REF_AMPLITUDE, *amplitude_um)?;
+                check(R, &CHIRP_AMPLITUDE_RATE, *amplitude_rate_um_per_s)?;
+                check(R, &CHIRP_FREQUENCY, *frequency_hz)?;
+                check(R, &CHIRP_FREQUENCY_RATE, *frequency_rate_hz_per_s)?;
+                check(R, &REF_PHASE, *phase_rad)?;
+                check(R, &REF_OFFSET, *offset_um)?;
             }
             Self::Sawtooth {
                 low_um,
@@ -243,9 +223,9 @@ impl ReferenceConfig {
                 high_um,
                 frequency_hz,
             } => {
-                finite("reference.low_um", *low_um)?;
-                finite("reference.high_um", *high_um)?;
-                positive("reference.frequency_hz", *frequency_hz)?;
+                check(R, &REF_LOW, *low_um)?;
+                check(R, &REF_HIGH, *high_um)?;
+                check(R, &REF_REPEAT, *frequency_hz)?;
             }
             Self::Samples { values_um, file } => match (values_um, file) {
                 (Some(v), _) => {
@@ -564,161 +544,233 @@ const REF_REPEAT: FieldSpec = FieldSpec::required(ParamSpec::real(
     "repetition frequency",
 ));
 
+const STEP_FROM: FieldSpec = FieldSpec::given(ParamSpec::real(
+    "from_um",
+    "",
+    0.0,
+    ANY,
+    ANY,
+    "µm",
+    "",
+    "value before the step",
+));
+const STEP_TO: FieldSpec = FieldSpec::required(ParamSpec::real(
+    "to_um",
+    "",
+    5.0,
+    ANY,
+    ANY,
+    "µm",
+    "",
+    "value after the step",
+));
+const STEP_AT: FieldSpec = FieldSpec::given(ParamSpec::real(
+    "at_s",
+    "",
+    0.0,
+    ZERO,
+    ANY,
+    "s",
+    "",
+    "step time",
+));
+const SINE_FREQUENCY: FieldSpec = FieldSpec::required(ParamSpec::real(
+    "frequency_hz",
+    "f",
+    10.0,
+    ZERO,
+    ANY,
+    "Hz",
+    "",
+    "frequency; the thesis's standard sine is 4 sin(2π·10t − π/2) + 6",
+));
+const CHIRP_AMPLITUDE_RATE: FieldSpec = FieldSpec::given(ParamSpec::real(
+    "amplitude_rate_um_per_s",
+    "A′",
+    0.0,
+    ANY,
+    ANY,
+    "µm/s",
+    "Fig. 2.11",
+    "growth of the amplitude: (A + A′t) sin(2π(f + f′t)t + φ) + offset",
+));
+const CHIRP_FREQUENCY: FieldSpec = FieldSpec::required(ParamSpec::real(
+    "frequency_hz",
+    "f",
+    1.0,
+    ANY,
+    ANY,
+    "Hz",
+    "Fig. 2.11",
+    "frequency at t = 0",
+));
+const CHIRP_FREQUENCY_RATE: FieldSpec = FieldSpec::given(ParamSpec::real(
+    "frequency_rate_hz_per_s",
+    "f′",
+    0.0,
+    ANY,
+    ANY,
+    "Hz/s",
+    "Fig. 2.11",
+    "sweep rate of the frequency, as the thesis writes the chirp (Fig. 2.11, 3.19, 3.27)",
+));
+const COMPONENT_AMPLITUDE: FieldSpec = FieldSpec::required(ParamSpec::real(
+    "amplitude_um",
+    "A",
+    1.0,
+    ANY,
+    ANY,
+    "µm",
+    "",
+    "amplitude",
+));
+const COMPONENT_FREQUENCY: FieldSpec = FieldSpec::required(ParamSpec::real(
+    "frequency_hz",
+    "f",
+    1.0,
+    ANY,
+    ANY,
+    "Hz",
+    "",
+    "frequency",
+));
+
+// An absent key takes its spec's default.
+fn default_from_um() -> f64 {
+    STEP_FROM.spec.real_default()
+}
+fn default_at_s() -> f64 {
+    STEP_AT.spec.real_default()
+}
+fn default_phase_rad() -> f64 {
+    REF_PHASE.spec.real_default()
+}
+fn default_offset_um() -> f64 {
+    REF_OFFSET.spec.real_default()
+}
+fn default_amplitude_rate() -> f64 {
+    CHIRP_AMPLITUDE_RATE.spec.real_default()
+}
+fn default_frequency_rate() -> f64 {
+    CHIRP_FREQUENCY_RATE.spec.real_default()
+}
+
+const STEP_FIELDS: &[FieldSpec] = &[STEP_FROM, STEP_TO, STEP_AT];
+const SINE_FIELDS: &[FieldSpec] = &[REF_AMPLITUDE, SINE_FREQUENCY, REF_PHASE, REF_OFFSET];
+const MULTISINE_FIELDS: &[FieldSpec] = &[
+    REF_OFFSET,
+    FieldSpec::required(ParamSpec::other(
+        "component",
+        "",
+        "",
+        "",
+        "the sine components ([[reference.component]], see COMPONENT_FIELDS), at least one",
+    )),
+];
+const CHIRP_FIELDS: &[FieldSpec] = &[
+    REF_AMPLITUDE,
+    CHIRP_AMPLITUDE_RATE,
+    CHIRP_FREQUENCY,
+    CHIRP_FREQUENCY_RATE,
+    REF_PHASE,
+    REF_OFFSET,
+];
+const RAMP_FIELDS: &[FieldSpec] = &[REF_LOW, REF_HIGH, REF_REPEAT];
+const SAMPLES_FIELDS: &[FieldSpec] = &[
+    FieldSpec::derived(ParamSpec::other(
+        "values_um",
+        "y_d",
+        "µm",
+        "",
+        "the samples, one a sample period (the last one is held); absent: read from file",
+    )),
+    FieldSpec::derived(ParamSpec::other(
+        "file",
+        "",
+        "",
+        "",
+        "a CSV file (one column, or t_s,y_d_um), read by the host into values_um",
+    )),
+];
+
 /// The keys of `[reference]` of each kind (`reference::ReferenceConfig`),
-/// without `kind` itself.
+/// without `kind` itself: the schema `ReferenceConfig::validate` checks
+/// the table against.
 pub static REFERENCE_FIELDS: &[(&str, &[FieldSpec])] = &[
-    (
-        "step",
-        &[
-            FieldSpec::given(ParamSpec::real(
-                "from_um",
-                "",
-                0.0,
-                ANY,
-                ANY,
-                "µm",
-                "",
-                "value before the step",
-            )),
-            FieldSpec::required(ParamSpec::real(
-                "to_um",
-                "",
-                5.0,
-                ANY,
-                ANY,
-                "µm",
-                "",
-                "value after the step",
-            )),
-            FieldSpec::given(ParamSpec::real(
-                "at_s",
-                "",
-                0.0,
-                ZERO,
-                ANY,
-                "s",
-                "",
-                "step time",
-            )),
-        ],
-    ),
-    (
-        "sine",
-        &[
-            REF_AMPLITUDE,
-            FieldSpec::required(ParamSpec::real(
-                "frequency_hz",
-                "f",
-                10.0,
-                ZERO,
-                ANY,
-                "Hz",
-                "",
-                "frequency; the thesis's standard sine is 4 sin(2π·10t − π/2) + 6",
-            )),
-            REF_PHASE,
-            REF_OFFSET,
-        ],
-    ),
-    (
-        "multisine",
-        &[
-            REF_OFFSET,
-            FieldSpec::required(ParamSpec::other(
-                "component",
-                "",
-                "",
-                "",
-                "the sine components ([[reference.component]], see COMPONENT_FIELDS), at least one",
-            )),
-        ],
-    ),
-    (
-        "chirp",
-        &[
-            REF_AMPLITUDE,
-            FieldSpec::given(ParamSpec::real(
-                "amplitude_rate_um_per_s",
-                "A′",
-                0.0,
-                ANY,
-                ANY,
-                "µm/s",
-                "Fig. 2.11",
-                "growth of the amplitude: (A + A′t) sin(2π(f + f′t)t + φ) + offset",
-            )),
-            FieldSpec::required(ParamSpec::real(
-                "frequency_hz",
-                "f",
-                1.0,
-                ANY,
-                ANY,
-                "Hz",
-                "Fig. 2.11",
-                "frequency at t = 0",
-            )),
-            FieldSpec::given(ParamSpec::real(
-                "frequency_rate_hz_per_s",
-                "f′",
-                0.0,
-                ANY,
-                ANY,
-                "Hz/s",
-                "Fig. 2.11",
-                "sweep rate of the frequency, as the thesis writes the chirp (Fig. 2.11, 3.19, 3.27)",
-            )),
-            REF_PHASE,
-            REF_OFFSET,
-        ],
-    ),
-    ("sawtooth", &[REF_LOW, REF_HIGH, REF_REPEAT]),
-    ("triangle", &[REF_LOW, REF_HIGH, REF_REPEAT]),
-    (
-        "samples",
-        &[
-            FieldSpec::derived(ParamSpec::other(
-                "values_um",
-                "y_d",
-                "µm",
-                "",
-                "the samples, one a sample period (the last one is held); absent: read from file",
-            )),
-            FieldSpec::derived(ParamSpec::other(
-                "file",
-                "",
-                "",
-                "",
-                "a CSV file (one column, or t_s,y_d_um), read by the host into values_um",
-            )),
-        ],
-    ),
+    ("step", STEP_FIELDS),
+    ("sine", SINE_FIELDS),
+    ("multisine", MULTISINE_FIELDS),
+    ("chirp", CHIRP_FIELDS),
+    ("sawtooth", RAMP_FIELDS),
+    ("triangle", RAMP_FIELDS),
+    ("samples", SAMPLES_FIELDS),
 ];
 
 /// The keys of one `[[reference.component]]` of a multisine
 /// (`reference::SineComponent`).
-pub static COMPONENT_FIELDS: &[FieldSpec] = &[
-    FieldSpec::required(ParamSpec::real(
-        "amplitude_um",
-        "A",
-        1.0,
-        ANY,
-        ANY,
-        "µm",
-        "",
-        "amplitude",
-    )),
-    FieldSpec::required(ParamSpec::real(
-        "frequency_hz",
-        "f",
-        1.0,
-        ANY,
-        ANY,
-        "Hz",
-        "",
-        "frequency",
-    )),
-    REF_PHASE,
-];
+pub static COMPONENT_FIELDS: &[FieldSpec] = &[COMPONENT_AMPLITUDE, COMPONENT_FREQUENCY, REF_PHASE];
+
+use crate::params::keys_are_fields;
+keys_are_fields!(
+    STEP_FIELDS,
+    ReferenceConfig::Step {
+        from_um,
+        to_um,
+        at_s
+    }
+);
+keys_are_fields!(
+    SINE_FIELDS,
+    ReferenceConfig::Sine {
+        amplitude_um,
+        frequency_hz,
+        phase_rad,
+        offset_um
+    }
+);
+keys_are_fields!(
+    MULTISINE_FIELDS,
+    ReferenceConfig::Multisine {
+        offset_um,
+        component
+    }
+);
+keys_are_fields!(
+    CHIRP_FIELDS,
+    ReferenceConfig::Chirp {
+        amplitude_um,
+        amplitude_rate_um_per_s,
+        frequency_hz,
+        frequency_rate_hz_per_s,
+        phase_rad,
+        offset_um
+    }
+);
+keys_are_fields!(
+    RAMP_FIELDS,
+    ReferenceConfig::Sawtooth {
+        low_um,
+        high_um,
+        frequency_hz
+    }
+);
+keys_are_fields!(
+    RAMP_FIELDS,
+    ReferenceConfig::Triangle {
+        low_um,
+        high_um,
+        frequency_hz
+    }
+);
+keys_are_fields!(SAMPLES_FIELDS, ReferenceConfig::Samples { values_um, file });
+keys_are_fields!(
+    COMPONENT_FIELDS,
+    SineComponent {
+        amplitude_um,
+        frequency_hz,
+        phase_rad
+    }
+);
 
 /// The keys of `[reference]` of a kind, or `None` for an unknown kind.
 pub fn reference_fields(kind: &str) -> Option<&'static [FieldSpec]> {

@@ -2,7 +2,6 @@
 //! a spec that drifts from the code it describes fails here.
 #![allow(clippy::unwrap_used)]
 
-use alloc::format;
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
 use serde::Serialize;
@@ -151,8 +150,9 @@ fn other_samples(kind: &str) -> J {
     }
 }
 
-/// Every reference kind has specs naming exactly its keys, each required
-/// key refused when absent and each default the one the type applies.
+/// Every reference kind has specs (their keys are its fields at build
+/// time), each required key refused when absent and each default the one
+/// the type applies.
 #[test]
 fn reference_specs_match_every_kind() {
     let kinds: Vec<_> = REFERENCE_FIELDS.iter().map(|(k, _)| *k).collect();
@@ -177,9 +177,6 @@ fn reference_specs_match_every_kind() {
         }
         let r: ReferenceConfig = serde_json::from_value(J::Object(o.clone())).unwrap();
         assert_eq!(r.kind(), *kind);
-        let mut back = keys(&serde_json::to_value(&r).unwrap());
-        back.retain(|k| k != "kind");
-        assert_eq!(back, names(fields), "{kind}");
         check_absent(fields, J::Object(o), |v| {
             serde_json::from_value::<ReferenceConfig>(v)
                 .map(|r| serde_json::to_value(r).unwrap())
@@ -190,49 +187,16 @@ fn reference_specs_match_every_kind() {
     assert!(reference_fields("chirps").is_none());
 }
 
-/// A multisine component's specs match `SineComponent`.
+/// An absent key of a multisine component: its required ones refused,
+/// the phase at its spec's default.
 #[test]
-fn component_specs_match_the_type() {
+fn component_absent_keys() {
     let full = json!({"amplitude_um": 1.0, "frequency_hz": 2.0, "phase_rad": 0.5});
-    let c: crate::reference::SineComponent = serde_json::from_value(full.clone()).unwrap();
-    assert_eq!(
-        keys(&serde_json::to_value(c).unwrap()),
-        names(COMPONENT_FIELDS)
-    );
     check_absent(COMPONENT_FIELDS, full, |v| {
         serde_json::from_value::<crate::reference::SineComponent>(v)
             .map(|r| serde_json::to_value(r).unwrap())
             .map_err(|e| e.to_string())
     });
-}
-
-/// Each stated bound is the one `validate` applies: the bound itself
-/// (closed) is accepted, a value past it is refused at the key's path.
-fn check_bounds(
-    fields: &[FieldSpec],
-    prefix: &str,
-    validate: impl Fn(&str, f64) -> Result<(), ConfigError>,
-) {
-    for f in fields {
-        let ParamKind::Real { min, max, .. } = f.spec.kind else {
-            continue;
-        };
-        let path = format!("{prefix}{}", f.spec.name);
-        for (b, past) in [(min, -1.0), (max, 1.0)] {
-            let (x, open) = match b {
-                Bound::None => {
-                    // Unbounded: a large value either way is accepted.
-                    assert!(validate(f.spec.name, 1.0e6 * past).is_ok(), "{path}");
-                    continue;
-                }
-                Bound::Closed(x) => (x, false),
-                Bound::Open(x) => (x, true),
-            };
-            assert_eq!(validate(f.spec.name, x).is_err(), open, "{path} = {x}");
-            let e = validate(f.spec.name, x + past).unwrap_err();
-            assert_eq!(e.path(), path);
-        }
-    }
 }
 
 /// `[stage]`'s and a disturbance's refusals name the key and the spec's
@@ -278,23 +242,57 @@ fn stage_refusals_name_key_and_range() {
     );
 }
 
-/// Every reference kind's bounds are `ReferenceConfig::validate`'s.
+/// `[reference]`'s refusals name the key and the spec's range; a key of
+/// any finite value, and a step time or a sine's frequency of inf, are
+/// "not a finite number".
 #[test]
-fn reference_bounds_are_validates() {
-    for (kind, fields) in REFERENCE_FIELDS {
-        let other = other_samples(kind);
-        check_bounds(fields, "reference.", |k, x| {
-            let mut o = Map::new();
-            o.insert("kind".into(), json!(kind));
-            for f in *fields {
-                o.insert(f.spec.name.into(), sample(&f.spec, &other));
-            }
-            o.remove("file");
-            o.insert(k.into(), json!(x));
-            let r: ReferenceConfig = serde_json::from_value(J::Object(o)).unwrap();
-            r.validate()
-        });
+fn reference_refusals_name_key_and_range() {
+    let msg = |v: J| {
+        let r: ReferenceConfig = serde_json::from_value(v).unwrap();
+        r.validate().unwrap_err().to_string()
+    };
+    let step = |at: f64| ReferenceConfig::Step {
+        from_um: 0.0,
+        to_um: 1.0,
+        at_s: at,
+    };
+    assert_eq!(
+        msg(json!({"kind": "step", "to_um": 1.0, "at_s": -1.0})),
+        "reference.at_s = -1: out of range, allowed [0, inf)"
+    );
+    let e = step(f64::INFINITY).validate().unwrap_err().to_string();
+    assert_eq!(e, "reference.at_s: not a finite number");
+    assert_eq!(
+        msg(json!({"kind": "sine", "amplitude_um": 1.0, "frequency_hz": -1.0})),
+        "reference.frequency_hz = -1: out of range, allowed [0, inf)"
+    );
+    assert_eq!(
+        msg(json!({"kind": "sawtooth", "low_um": 0.0, "high_um": 1.0, "frequency_hz": 0.0})),
+        "reference.frequency_hz = 0: out of range, allowed (0, inf)"
+    );
+    let tri = ReferenceConfig::Triangle {
+        low_um: 0.0,
+        high_um: 1.0,
+        frequency_hz: f64::INFINITY,
+    };
+    assert_eq!(
+        tri.validate().unwrap_err().to_string(),
+        "reference.frequency_hz = inf: out of range, allowed (0, inf)"
+    );
+    let mut m: ReferenceConfig = serde_json::from_value(json!({"kind": "multisine",
+        "component": [{"amplitude_um": 1.0, "frequency_hz": 2.0}, {"amplitude_um": 1.0, "frequency_hz": 2.0}]}))
+    .unwrap();
+    if let ReferenceConfig::Multisine { component, .. } = &mut m {
+        component[1].phase_rad = f64::NAN;
     }
+    assert_eq!(
+        m.validate().unwrap_err().to_string(),
+        "reference.component[1].phase_rad: not a finite number"
+    );
+    let chirp = json!({"kind": "chirp", "amplitude_um": -1e6, "frequency_hz": -1e6,
+        "frequency_rate_hz_per_s": -1e6, "amplitude_rate_um_per_s": 1e6});
+    let r: ReferenceConfig = serde_json::from_value(chirp).unwrap();
+    assert!(r.validate().is_ok());
 }
 
 /// `[run]`'s refusals: each key's range as its spec states it, at the
