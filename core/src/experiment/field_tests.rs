@@ -4,30 +4,17 @@
 
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
-use serde::Serialize;
 
 use crate::control::signals::{Plot, law_signal_spec, signal_spec};
 use crate::error::ConfigError;
 use crate::experiment::RUN_FIELDS;
-use crate::params::{Absent, Bound, FieldSpec, ParamKind, ParamSpec, in_range};
+use crate::params::{Absent, FieldSpec, ParamKind, ParamSpec, in_range};
 use crate::reference::ReferenceConfig;
 use crate::reference::{COMPONENT_FIELDS, REFERENCE_FIELDS, reference_fields};
 use crate::stage::StageConfig;
 use crate::stage::fields::{CREEP_FIELDS, DISTURBANCE_FIELDS, HYSTERESIS_FIELDS, STAGE_FIELDS};
 use crate::stage::sim::HYSTERESIS_V_MAX as V_MAX;
 use serde_json::{Map, Value as J, json};
-
-fn names(f: &[FieldSpec]) -> Vec<&'static str> {
-    let mut v: Vec<_> = f.iter().map(|f| f.spec.name).collect();
-    v.sort_unstable();
-    v
-}
-
-fn keys(v: &J) -> Vec<String> {
-    let mut k: Vec<_> = v.as_object().unwrap().keys().cloned().collect();
-    k.sort_unstable();
-    k
-}
 
 /// A value of the spec's kind: the default, or for `Other` a sample the
 /// table accepts.
@@ -346,91 +333,7 @@ fn run_refusals_name_key_and_range() {
 }
 
 use crate::stage::HysteresisKind;
-use crate::stage::creep::CreepParams;
-use crate::stage::hysteresis::{
-    BoucWenParams, Hysteresis, MaxwellSlipParams, PiParams, PreisachParams,
-};
-
-/// Every model table with every key given (a struct literal without
-/// `..`: a new key fails to compile here until it has a spec).
-fn full_models() -> Vec<(&'static str, J)> {
-    fn v<T: Serialize>(x: T) -> J {
-        serde_json::to_value(x).unwrap()
-    }
-    alloc::vec![
-        (
-            "prandtl_ishlinskii",
-            v(PiParams {
-                operators: 10,
-                r_max_v: Some(26.0),
-                density_scale_v: Some(9.75),
-                loop_width: 0.12,
-                thresholds_v: alloc::vec![5.0, 10.0],
-                weights: alloc::vec![0.1, 0.1],
-                linear_gain: Some(0.7),
-                centre_v: Some(32.5),
-            }),
-        ),
-        (
-            "bouc_wen",
-            v(BoucWenParams {
-                alpha: 0.6,
-                a: 1.0,
-                beta: 0.095,
-                gamma: 0.095,
-                n: 1.0,
-                d: 1.0,
-                k: Some(1.0),
-            }),
-        ),
-        (
-            "preisach",
-            v(PreisachParams {
-                grid: 20,
-                width_v: Some(22.75),
-                centre_spread_v: Some(30.0),
-                loop_width: 0.12,
-                smooth: true,
-            }),
-        ),
-        (
-            "maxwell_slip",
-            v(MaxwellSlipParams {
-                elements: 8,
-                slip_max_v: Some(26.0),
-                loop_width: 0.12,
-                stiffness: alloc::vec![0.1, 0.2],
-                break_force_v: alloc::vec![1.0, 2.0],
-            }),
-        ),
-        (
-            "creep_model",
-            v(CreepParams {
-                rate_per_decade: 0.015,
-                tau_min_s: 0.5,
-                tau_max_s: 1000.0,
-                elements_per_decade: 2,
-            }),
-        ),
-    ]
-}
-
-/// Every model table's specs, by its `[stage]` key.
-fn model_fields() -> Vec<(&'static str, &'static [FieldSpec])> {
-    let mut v: Vec<_> = HYSTERESIS_FIELDS
-        .iter()
-        .map(|(k, f)| (k.table().unwrap(), *f))
-        .collect();
-    v.push(("creep_model", CREEP_FIELDS));
-    v
-}
-
-/// The table's own parse: its serde defaults, as `[stage]` reads it.
-fn parse_model(table: &str, v: J) -> Result<J, String> {
-    let s: StageConfig = serde_json::from_value(json!({ table: v })).map_err(|e| e.to_string())?;
-    let back = serde_json::to_value(s).unwrap();
-    Ok(back[table].clone())
-}
+use crate::stage::hysteresis::Hysteresis;
 
 /// A `[stage]` that uses the table `table` (its model chosen, creep on).
 fn stage_using(table: &str, v: J) -> J {
@@ -453,22 +356,16 @@ fn experiment_with(stage: J) -> Result<(), ConfigError> {
 }
 
 /// Every hysteresis model but the linear one has a table of specs, in
-/// `HysteresisKind::ALL`'s order; each table's specs name exactly the
-/// keys of its type, and each absent key takes the spec's default.
+/// `HysteresisKind::ALL`'s order (each table's keys are its type's fields,
+/// at build time).
 #[test]
-fn model_specs_match_the_types() {
+fn every_model_has_its_specs() {
     let kinds: Vec<_> = HYSTERESIS_FIELDS.iter().map(|(k, _)| *k).collect();
     let want: Vec<_> = HysteresisKind::ALL
         .into_iter()
         .filter(|k| k.table().is_some())
         .collect();
     assert_eq!(kinds, want);
-    let fields = model_fields();
-    for (table, full) in full_models() {
-        let (_, f) = fields.iter().find(|(t, _)| *t == table).unwrap();
-        assert_eq!(keys(&full), names(f), "{table}");
-        check_absent(f, full, |v| parse_model(table, v));
-    }
 }
 
 /// A derived real's default is the value the model takes when the key is
@@ -497,68 +394,99 @@ fn model_derived_defaults_are_the_models() {
     }
 }
 
-/// Each model table's stated bounds are what `Experiment::new` accepts
-/// of the key alone (the rest at the defaults): a closed bound is
-/// accepted, an open one refused, a value past either refused at the
-/// key's path; an unbounded side takes a value a quarter past the
-/// default (rules between keys bind before a far value).
+/// A model table's refusals, through `Experiment::new`: the key's path
+/// and its spec's range and equation (a count as `[min, max]`), and the
+/// rules between keys that the docs state.
 #[test]
-fn model_bounds_are_experiment_news() {
-    for (table, fields) in model_fields() {
-        let at = |k: &str, x: J| {
-            let mut t = json!({ k: x });
-            // τ_min's bounds with τ_max above them (the rule between the two).
-            if k == "tau_min_s" {
-                t["tau_max_s"] = json!(1e7);
-            }
-            experiment_with(stage_using(table, t))
-        };
-        for f in fields {
-            let name = f.spec.name;
-            let path = alloc::format!("stage.{table}.{name}");
-            match f.spec.kind {
-                ParamKind::Real { default, min, max } => {
-                    for (b, past) in [(min, -1.0), (max, 1.0)] {
-                        let (x, open) = match b {
-                            Bound::None => {
-                                let step = if default == 0.0 {
-                                    1.0
-                                } else {
-                                    0.25 * libm::fabs(default)
-                                };
-                                let far = default + past * step;
-                                assert!(at(name, json!(far)).is_ok(), "{path} = {far}");
-                                continue;
-                            }
-                            Bound::Closed(x) => (x, false),
-                            Bound::Open(x) => (x, true),
-                        };
-                        assert_eq!(at(name, json!(x)).is_err(), open, "{path} = {x}");
-                        let e = at(name, json!(x + past)).unwrap_err();
-                        assert_eq!(e.path(), path);
-                    }
-                }
-                ParamKind::Int { min, max, .. } => {
-                    assert!(at(name, json!(min)).is_ok(), "{path} = {min}");
-                    assert!(at(name, json!(max)).is_ok(), "{path} = {max}");
-                    // Below 0, an unsigned key is refused by its parse.
-                    if min > 0 {
-                        assert_eq!(at(name, json!(min - 1)).unwrap_err().path(), path);
-                    }
-                    assert_eq!(at(name, json!(max + 1)).unwrap_err().path(), path);
-                }
-                _ => {}
-            }
-        }
+fn model_refusals_name_key_and_range() {
+    let msg = |table: &str, v: J| {
+        experiment_with(stage_using(table, v))
+            .unwrap_err()
+            .to_string()
+    };
+    let cases = [
+        (
+            "bouc_wen",
+            json!({"alpha": 1.0}),
+            "stage.bouc_wen.alpha = 1: out of range, allowed (0, 1) (1.8)",
+        ),
+        (
+            "bouc_wen",
+            json!({"beta": 0.0}),
+            "stage.bouc_wen.beta = 0: out of range, allowed (0, inf): β ≤ 0 lets z escape its bound (1.8)",
+        ),
+        (
+            "bouc_wen",
+            json!({"n": 11.0}),
+            "stage.bouc_wen.n = 11: out of range, allowed [1, 10] (1.8)",
+        ),
+        (
+            "preisach",
+            json!({"grid": 1}),
+            "stage.preisach.grid = 1: out of range, allowed [2, 100] (1.1)",
+        ),
+        (
+            "preisach",
+            json!({"width_v": 0.0}),
+            "stage.preisach.width_v = 0: out of range, allowed (0, inf) (1.1)",
+        ),
+        (
+            "maxwell_slip",
+            json!({"elements": 257}),
+            "stage.maxwell_slip.elements = 257: out of range, allowed [1, 256] (1.7)",
+        ),
+        (
+            "maxwell_slip",
+            json!({"loop_width": 1.0}),
+            "stage.maxwell_slip.loop_width = 1: out of range, allowed [0, 1)",
+        ),
+        (
+            "prandtl_ishlinskii",
+            json!({"operators": 0}),
+            "stage.prandtl_ishlinskii.operators = 0: out of range, allowed [1, 256] (1.5)",
+        ),
+        (
+            "prandtl_ishlinskii",
+            json!({"linear_gain": -1.0}),
+            "stage.prandtl_ishlinskii.linear_gain = -1: out of range, allowed (0, inf) (1.4)",
+        ),
+        (
+            "prandtl_ishlinskii",
+            json!({"density_scale_v": 0.0}),
+            "stage.prandtl_ishlinskii.density_scale_v = 0: out of range, allowed (0, inf) (1.4)",
+        ),
+        (
+            "creep_model",
+            json!({"rate_per_decade": 0.2}),
+            "stage.creep_model.rate_per_decade = 0.2: out of range, allowed [0, 0.1]",
+        ),
+        (
+            "creep_model",
+            json!({"tau_min_s": 0.001}),
+            "stage.creep_model.tau_min_s = 0.001: out of range, allowed [0.002, 1000]",
+        ),
+        (
+            "creep_model",
+            json!({"tau_min_s": 10.0, "tau_max_s": 10.0}),
+            "stage.creep_model.tau_max_s = 10: out of range, allowed (tau_min_s = 10, 1e7]",
+        ),
+        (
+            "creep_model",
+            json!({"elements_per_decade": 9}),
+            "stage.creep_model.elements_per_decade = 9: out of range, allowed 1..=8",
+        ),
+    ];
+    for (table, v, want) in cases {
+        assert_eq!(msg(table, v.clone()), want, "{table}: {v}");
     }
+    // The bounds themselves: a closed one is accepted.
+    assert!(experiment_with(stage_using("bouc_wen", json!({"n": 10.0}))).is_ok());
+    assert!(experiment_with(stage_using("preisach", json!({"grid": 100}))).is_ok());
+    assert!(experiment_with(stage_using("creep_model", json!({"rate_per_decade": 0.0}))).is_ok());
     // The rules between keys that the docs state.
     let at = |table: &str, v: J| {
         experiment_with(stage_using(table, v)).map_err(|e| e.path().to_string())
     };
-    assert_eq!(
-        at("creep_model", json!({"tau_min_s": 10.0, "tau_max_s": 10.0})),
-        Err("stage.creep_model.tau_max_s".into())
-    );
     assert_eq!(
         at("bouc_wen", json!({"gamma": -0.095})),
         Err("stage.bouc_wen.gamma".into())

@@ -30,6 +30,11 @@ use alloc::format;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
+use crate::params::{Bound, FieldSpec, in_range};
+
+use super::fields::{
+    CREEP_ELEMENTS_PER_DECADE, CREEP_RATE_PER_DECADE, CREEP_TAU_MAX_S, CREEP_TAU_MIN_S,
+};
 
 /// The largest number of first-order elements of the bank (fixed array).
 pub const MAX_ELEMENTS: usize = 32;
@@ -74,37 +79,43 @@ impl Default for CreepParams {
     }
 }
 
-fn range_err(key: &str, value: f64, range: &str) -> ConfigError {
-    ConfigError::OutOfRange {
-        path: format!("stage.creep_model.{key}"),
-        value,
-        range: range.into(),
-        equation: "",
-    }
-}
-
 impl CreepParams {
-    /// Checks every value; errors name `stage.creep_model.<key>`.
+    /// Checks every value against its spec (`stage::fields`); errors name
+    /// `stage.creep_model.<key>`.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        let path = |f: &FieldSpec| format!("stage.creep_model.{}", f.spec.name);
         let g = self.rate_per_decade;
-        if !(g.is_finite() && (0.0..=0.1).contains(&g)) {
-            return Err(range_err("rate_per_decade", g, "[0, 0.1]"));
-        }
+        CREEP_RATE_PER_DECADE
+            .spec
+            .check_real(path(&CREEP_RATE_PER_DECADE), g)?;
         let t0 = self.tau_min_s;
-        if !(t0.is_finite() && (0.002..=1000.0).contains(&t0)) {
-            return Err(range_err("tau_min_s", t0, "[0.002, 1000]"));
-        }
+        CREEP_TAU_MIN_S
+            .spec
+            .check_real(path(&CREEP_TAU_MIN_S), t0)?;
+        // τ_max: above τ_min (a rule between keys) and within its spec.
         let t1 = self.tau_max_s;
-        if !(t1.is_finite() && t1 > t0 && t1 <= 1e7) {
-            return Err(range_err(
-                "tau_max_s",
-                t1,
-                &format!("(tau_min_s = {t0}, 1e7]"),
-            ));
+        let (_, max) = CREEP_TAU_MAX_S.spec.real_limits();
+        if !in_range(t1, Bound::Open(t0), max) {
+            let hi = match max {
+                Bound::Closed(x) | Bound::Open(x) => format!("{x:e}"),
+                Bound::None => "inf".into(),
+            };
+            return Err(ConfigError::OutOfRange {
+                path: path(&CREEP_TAU_MAX_S),
+                value: t1,
+                range: format!("(tau_min_s = {t0}, {hi}]"),
+                equation: CREEP_TAU_MAX_S.spec.equation,
+            });
         }
         let rho = self.elements_per_decade;
-        if !(1..=8).contains(&rho) {
-            return Err(range_err("elements_per_decade", f64::from(rho), "1..=8"));
+        let (lo, hi) = CREEP_ELEMENTS_PER_DECADE.spec.int_limits();
+        if !(lo..=hi).contains(&i64::from(rho)) {
+            return Err(ConfigError::OutOfRange {
+                path: path(&CREEP_ELEMENTS_PER_DECADE),
+                value: f64::from(rho),
+                range: format!("{lo}..={hi}"),
+                equation: CREEP_ELEMENTS_PER_DECADE.spec.equation,
+            });
         }
         let n = self.count();
         if n > MAX_ELEMENTS {

@@ -46,8 +46,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{check_v_max, out_of_range};
+use super::{check, check_v_max, out_of_range};
 use crate::error::ConfigError;
+use crate::stage::fields::{BW_A, BW_ALPHA, BW_BETA, BW_D, BW_K, BW_N};
 
 /// The key path of the table in the experiment file.
 pub const PATH: &str = "stage.bouc_wen";
@@ -138,39 +139,15 @@ impl BoucWen {
     pub fn new_at(p: &BoucWenParams, v_max: f64, path: &str) -> Result<Self, ConfigError> {
         use alloc::format;
         check_v_max(v_max)?;
-        let pos = |key: &str, x: f64| -> Result<f64, ConfigError> {
-            if x.is_finite() && x > 0.0 {
-                Ok(x)
-            } else {
-                Err(out_of_range(
-                    format!("{path}.{key}"),
-                    x,
-                    "(0, inf)",
-                    "(1.8)",
-                ))
-            }
-        };
-        if !(p.alpha.is_finite() && p.alpha > 0.0 && p.alpha < 1.0) {
-            return Err(out_of_range(
-                format!("{path}.alpha"),
-                p.alpha,
-                "(0, 1)",
-                "(1.8)",
-            ));
-        }
-        let a = pos("a", p.a)?;
-        let d = pos("d", p.d)?;
-        if !(p.n.is_finite() && (1.0..=10.0).contains(&p.n)) {
-            return Err(out_of_range(format!("{path}.n"), p.n, "[1, 10]", "(1.8)"));
-        }
-        if !(p.beta.is_finite() && p.beta > 0.0) {
-            return Err(out_of_range(
-                format!("{path}.beta"),
-                p.beta,
-                "(0, inf): β ≤ 0 lets z escape its bound",
-                "(1.8)",
-            ));
-        }
+        check(path, &BW_ALPHA, p.alpha)?;
+        let a = check(path, &BW_A, p.a)?;
+        let d = check(path, &BW_D, p.d)?;
+        check(path, &BW_N, p.n)?;
+        BW_BETA.spec.check_real_noted(
+            format!("{path}.beta"),
+            p.beta,
+            ": β ≤ 0 lets z escape its bound",
+        )?;
         if !(p.gamma.is_finite() && p.beta + p.gamma > 0.0) {
             return Err(out_of_range(
                 format!("{path}.gamma"),
@@ -234,7 +211,7 @@ impl BoucWen {
             last: half,
         };
         let k = match p.k {
-            Some(k) => pos("k", k)?,
+            Some(k) => check(path, &BW_K, k)?,
             None => {
                 // Steady major loop between x = ±v_c: z(v_c) = z_c (odd symmetry gives
                 // z(−v_c) = −z_c); H(v_max) − H(0) = 2k(α v_c − (1 − α) D z_c) = v_max.

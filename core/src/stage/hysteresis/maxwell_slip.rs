@@ -41,8 +41,9 @@ use alloc::vec::Vec;
 use serde::{Deserialize, Serialize};
 
 use super::prandtl_ishlinskii::play;
-use super::{check_v_max, out_of_range};
+use super::{check, check_count, check_v_max, out_of_range};
 use crate::error::ConfigError;
+use crate::stage::fields::{MS_ELEMENTS, MS_LOOP_WIDTH, MS_SLIP_MAX_V};
 
 /// The key path of the table in the experiment file.
 pub const PATH: &str = "stage.maxwell_slip";
@@ -84,7 +85,7 @@ impl MaxwellSlipParams {
     pub const DEFAULT: Self = Self {
         elements: DEFAULT_ELEMENTS,
         slip_max_v: None,
-        loop_width: 0.12,
+        loop_width: super::DEFAULT_LOOP_WIDTH,
         stiffness: Vec::new(),
         break_force_v: Vec::new(),
     };
@@ -132,28 +133,13 @@ impl MaxwellSlip {
                     "explicit break forces need explicit stiffness of the same length (1.6)",
                 ));
             }
-            let n = p.elements;
-            if !(1..=MAX_ELEMENTS).contains(&n) {
-                return Err(out_of_range(
-                    format!("{path}.elements"),
-                    n as f64,
-                    format!("[1, {MAX_ELEMENTS}]"),
-                    "(1.7)",
-                ));
-            }
-            let dmax = p.slip_max_v.unwrap_or(SLIP_MAX_FRACTION * v_max);
-            if !(dmax.is_finite() && dmax > 0.0) {
-                return Err(out_of_range(
-                    format!("{path}.slip_max_v"),
-                    dmax,
-                    "(0, inf)",
-                    "(1.6)",
-                ));
-            }
-            let g = p.loop_width;
-            if !(g.is_finite() && (0.0..1.0).contains(&g)) {
-                return Err(out_of_range(format!("{path}.loop_width"), g, "[0, 1)", ""));
-            }
+            let n = check_count(path, &MS_ELEMENTS, p.elements)?;
+            let dmax = check(
+                path,
+                &MS_SLIP_MAX_V,
+                p.slip_max_v.unwrap_or(SLIP_MAX_FRACTION * v_max),
+            )?;
+            let g = check(path, &MS_LOOP_WIDTH, p.loop_width)?;
             let delta: Vec<f64> = (1..=n).map(|i| i as f64 * dmax / n as f64).collect();
             // With unit total stiffness: the force at x = 0 on the ascending
             // branch of the major loop (from −v_c, every spring at −δ_i) and at

@@ -29,6 +29,7 @@ use alloc::string::String;
 
 use super::HysteresisKind;
 use crate::error::ConfigError;
+use crate::params::FieldSpec;
 
 pub mod bouc_wen;
 pub mod maxwell_slip;
@@ -206,6 +207,10 @@ impl Hysteresis {
     }
 }
 
+/// The default `loop_width` of every model with one: the widest gap
+/// between the major loop's branches, as a fraction of the range.
+pub const DEFAULT_LOOP_WIDTH: f64 = 0.12;
+
 /// An [`ConfigError::OutOfRange`] with its parts.
 pub(crate) fn out_of_range(
     path: impl Into<String>,
@@ -219,6 +224,28 @@ pub(crate) fn out_of_range(
         range: range.into(),
         equation,
     }
+}
+
+/// Checks `x`, the value of `f`'s key in the table at `path`, against the
+/// key's spec (`stage::fields`): the one statement of its range.
+pub(crate) fn check(path: &str, f: &FieldSpec, x: f64) -> Result<f64, ConfigError> {
+    f.spec
+        .check_real(alloc::format!("{path}.{}", f.spec.name), x)
+}
+
+/// Checks the count `n` of `f`'s key in the table at `path` against the
+/// key's integer spec, refused as `[min, max]` with the spec's equation.
+pub(crate) fn check_count(path: &str, f: &FieldSpec, n: usize) -> Result<usize, ConfigError> {
+    let (lo, hi) = f.spec.int_limits();
+    if i64::try_from(n).is_ok_and(|m| (lo..=hi).contains(&m)) {
+        return Ok(n);
+    }
+    Err(out_of_range(
+        alloc::format!("{path}.{}", f.spec.name),
+        n as f64,
+        alloc::format!("[{lo}, {hi}]"),
+        f.spec.equation,
+    ))
 }
 
 /// Checks the range end every model is normalised to.

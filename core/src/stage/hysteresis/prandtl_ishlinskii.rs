@@ -43,13 +43,15 @@
 //! its large-signal (major-loop) gain, as on real piezo stacks.
 
 use alloc::format;
-use alloc::string::String;
 use alloc::vec::Vec;
 
 use serde::{Deserialize, Serialize};
 
-use super::{check_v_max, out_of_range};
+use super::{check, check_count, check_v_max, out_of_range};
 use crate::error::ConfigError;
+use crate::stage::fields::{
+    PI_DENSITY_SCALE_V, PI_LINEAR_GAIN, PI_LOOP_WIDTH, PI_OPERATORS, PI_R_MAX_V,
+};
 
 /// The key path of the table in the experiment file.
 pub const PATH: &str = "stage.prandtl_ishlinskii";
@@ -104,7 +106,7 @@ impl PiParams {
         operators: DEFAULT_OPERATORS,
         r_max_v: None,
         density_scale_v: None,
-        loop_width: 0.12,
+        loop_width: super::DEFAULT_LOOP_WIDTH,
         thresholds_v: Vec::new(),
         weights: Vec::new(),
         linear_gain: None,
@@ -506,14 +508,6 @@ struct PiSet {
     d: Vec<f64>,
 }
 
-fn finite_pos(path: String, x: f64, eq: &'static str) -> Result<f64, ConfigError> {
-    if x.is_finite() && x > 0.0 {
-        Ok(x)
-    } else {
-        Err(out_of_range(path, x, "(0, inf)", eq))
-    }
-}
-
 impl PiSet {
     fn build(p: &PiParams, v_max: f64, path: &str) -> Result<Self, ConfigError> {
         check_v_max(v_max)?;
@@ -537,29 +531,18 @@ impl PiSet {
                     "explicit weights need explicit thresholds_v of the same length (1.5)",
                 ));
             }
-            let n = p.operators;
-            if !(1..=MAX_OPERATORS).contains(&n) {
-                return Err(out_of_range(
-                    format!("{path}.operators"),
-                    n as f64,
-                    format!("[1, {MAX_OPERATORS}]"),
-                    "(1.5)",
-                ));
-            }
-            let r_max = finite_pos(
-                format!("{path}.r_max_v"),
+            let n = check_count(path, &PI_OPERATORS, p.operators)?;
+            let r_max = check(
+                path,
+                &PI_R_MAX_V,
                 p.r_max_v.unwrap_or(R_MAX_FRACTION * v_max),
-                "(1.3)",
             )?;
-            let scale = finite_pos(
-                format!("{path}.density_scale_v"),
+            let scale = check(
+                path,
+                &PI_DENSITY_SCALE_V,
                 p.density_scale_v.unwrap_or(DENSITY_SCALE_FRACTION * v_max),
-                "(1.4)",
             )?;
-            let g = p.loop_width;
-            if !(g.is_finite() && (0.0..1.0).contains(&g)) {
-                return Err(out_of_range(format!("{path}.loop_width"), g, "[0, 1)", ""));
-            }
+            let g = check(path, &PI_LOOP_WIDTH, p.loop_width)?;
             let r: Vec<f64> = (1..=n).map(|j| j as f64 * r_max / n as f64).collect();
             let shape: Vec<f64> = r.iter().map(|&r| libm::exp(-r / scale)).collect();
             // Gap at the loop centre: 2 Σ d_j min(r_j, v_c − r_j)⁺ (from (1.3)
@@ -628,7 +611,7 @@ impl PiSet {
             (r, p.weights.clone())
         };
         let k = match p.linear_gain {
-            Some(k) => finite_pos(format!("{path}.linear_gain"), k, "(1.4)")?,
+            Some(k) => check(path, &PI_LINEAR_GAIN, k)?,
             None => {
                 // Major loop 0 → v_max: H(v_max) − H(0) = 2 (K v_c + Σ d_j (v_c − r_j)⁺) = v_max.
                 let k = 1.0

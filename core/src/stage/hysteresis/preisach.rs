@@ -61,8 +61,9 @@ use alloc::vec::Vec;
 use serde::{Deserialize, Serialize};
 
 use super::prandtl_ishlinskii::{fmax, fmin};
-use super::{check_v_max, out_of_range};
+use super::{check, check_count, check_v_max, out_of_range};
 use crate::error::ConfigError;
+use crate::stage::fields::{PR_CENTRE_SPREAD_V, PR_GRID, PR_LOOP_WIDTH, PR_WIDTH_V};
 
 /// The key path of the table in the experiment file.
 pub const PATH: &str = "stage.preisach";
@@ -98,7 +99,7 @@ impl PreisachParams {
         grid: 20,
         width_v: None,
         centre_spread_v: None,
-        loop_width: 0.12,
+        loop_width: super::DEFAULT_LOOP_WIDTH,
         smooth: true,
     };
 }
@@ -158,36 +159,17 @@ impl Preisach {
     /// As [`Self::new`], with errors naming keys under `path`.
     pub fn new_at(p: &PreisachParams, v_max: f64, path: &str) -> Result<Self, ConfigError> {
         check_v_max(v_max)?;
-        let g = p.grid;
-        if !(2..=MAX_GRID).contains(&g) {
-            return Err(out_of_range(
-                format!("{path}.grid"),
-                g as f64,
-                format!("[2, {MAX_GRID}]"),
-                "(1.1)",
-            ));
-        }
-        let pos = |key: &str, x: f64| -> Result<f64, ConfigError> {
-            if x.is_finite() && x > 0.0 {
-                Ok(x)
-            } else {
-                Err(out_of_range(
-                    format!("{path}.{key}"),
-                    x,
-                    "(0, inf)",
-                    "(1.1)",
-                ))
-            }
-        };
-        let w = pos("width_v", p.width_v.unwrap_or(WIDTH_FRACTION * v_max))?;
+        let g = check_count(path, &PR_GRID, p.grid)?;
+        let w = check(
+            path,
+            &PR_WIDTH_V,
+            p.width_v.unwrap_or(WIDTH_FRACTION * v_max),
+        )?;
         let spread = match p.centre_spread_v {
-            Some(c) => Some(pos("centre_spread_v", c)?),
+            Some(c) => Some(check(path, &PR_CENTRE_SPREAD_V, c)?),
             None => None,
         };
-        let lw = p.loop_width;
-        if !(lw.is_finite() && (0.0..1.0).contains(&lw)) {
-            return Err(out_of_range(format!("{path}.loop_width"), lw, "[0, 1)", ""));
-        }
+        let lw = check(path, &PR_LOOP_WIDTH, p.loop_width)?;
         let cell = v_max / g as f64;
         let centre = 0.5 * v_max;
         let n = g * (g + 1) / 2;
