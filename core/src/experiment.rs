@@ -851,7 +851,7 @@ pub fn model_mismatch_warning(
     })
 }
 
-/// The fixed tables' specs against the config types and their `validate`.
+/// The fixed tables' refusals, defaults and specs.
 #[cfg(all(test, feature = "text"))]
 mod field_tests;
 

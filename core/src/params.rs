@@ -8,7 +8,9 @@
 //!
 //! This module is the reader only: the schema of each table (a law's
 //! parameters, `[run]`, `[stage]`, `[reference]`) sits beside the type it
-//! describes, as a list of [`ParamSpec`]s or [`FieldSpec`]s.
+//! describes, as a list of [`ParamSpec`]s or [`FieldSpec`]s. A fixed
+//! table's check applies each key's spec ([`ParamSpec::check_real`]), as a
+//! law reads its keys through [`ParamReader`]: the range is stated once.
 
 use alloc::collections::BTreeMap;
 use alloc::format;
@@ -542,9 +544,13 @@ pub enum Absent {
 ///
 /// Each table's list sits beside the type it describes
 /// (`experiment::RUN_FIELDS`, `stage::fields`, `reference::REFERENCE_FIELDS`).
-/// The ranges state what `Experiment::new`, `StageConfig::validate`, the
-/// stage's build and `ReferenceConfig::validate` accept (a test checks each bound against
-/// them); a bound `None` on both sides of a real means "any finite number".
+/// Each key's spec is the one statement of its range and default: the
+/// table's check (`Experiment::new`, `StageConfig::validate`, the stage's
+/// build, `ReferenceConfig::validate`) applies the range through
+/// [`ParamSpec::check_real`], the type's serde default reads the spec's
+/// default (or the type's `DEFAULT`, which the spec reads), and
+/// `keys_are_fields!` holds the list to the type's fields at build time.
+/// A bound `None` on both sides of a real means "any finite number".
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct FieldSpec {
     /// The key's spec.
@@ -646,8 +652,8 @@ impl ParamSpec {
 }
 
 /// Whether `fields` names exactly the keys `keys`, each once, in any order:
-/// the compile-time check of [`keys_are_fields`].
-pub const fn names_exactly(fields: &[FieldSpec], keys: &[&str]) -> bool {
+/// the compile-time check of `keys_are_fields!`.
+pub(crate) const fn names_exactly(fields: &[FieldSpec], keys: &[&str]) -> bool {
     const fn same(a: &str, b: &str) -> bool {
         let (a, b) = (a.as_bytes(), b.as_bytes());
         if a.len() != b.len() {

@@ -1,5 +1,8 @@
-//! The fixed tables' specs against the config types and their `validate`:
-//! a spec that drifts from the code it describes fails here.
+//! The fixed tables' specs and what the checks built on them refuse: each
+//! refusal names its key, the spec's range and equation; absent keys mean
+//! what the specs say; the rules between keys the docs state hold. (That
+//! each list names its type's fields is checked at build time,
+//! `params::keys_are_fields`.)
 #![allow(clippy::unwrap_used)]
 
 use alloc::string::{String, ToString};

@@ -64,7 +64,7 @@ pub struct CreepParams {
 
 impl CreepParams {
     /// The defaults (what an absent key or table means): the one place
-    /// they are written; the field specs (`params`) state these values.
+    /// they are written; the field specs (`stage::fields`) read these values.
     pub const DEFAULT: Self = Self {
         rate_per_decade: 0.015,
         tau_min_s: 0.5,

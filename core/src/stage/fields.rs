@@ -171,8 +171,8 @@ crate::params::keys_are_fields!(
     }
 );
 
-// The stage's model sub-tables. Their ranges are what the stage's build
-// accepts of each key alone; the rules between keys and with the range the
+// The stage's model sub-tables. The stage's build applies each key's range
+// from these (`hysteresis::check`); the rules between keys and with the range the
 // models are normalised to (v_max = 65 V, `stage::sim::HYSTERESIS_V_MAX`)
 // are in the docs. A derived key's default is its value on that range.
 

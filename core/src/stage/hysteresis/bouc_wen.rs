@@ -79,7 +79,7 @@ pub struct BoucWenParams {
 
 impl BoucWenParams {
     /// The defaults (what an absent key or table means): the one place
-    /// they are written; the field specs (`params`) state these values.
+    /// they are written; the field specs (`stage::fields`) read these values.
     pub const DEFAULT: Self = Self {
         alpha: 0.6,
         a: 1.0,

@@ -81,7 +81,7 @@ pub const DEFAULT_ELEMENTS: usize = 8;
 
 impl MaxwellSlipParams {
     /// The defaults (what an absent key or table means): the one place
-    /// they are written; the field specs (`params`) state these values.
+    /// they are written; the field specs (`stage::fields`) read these values.
     pub const DEFAULT: Self = Self {
         elements: DEFAULT_ELEMENTS,
         slip_max_v: None,

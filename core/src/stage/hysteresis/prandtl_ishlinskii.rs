@@ -101,7 +101,7 @@ pub const DEFAULT_OPERATORS: usize = 10;
 
 impl PiParams {
     /// The defaults (what an absent key or table means): the one place
-    /// they are written; the field specs (`params`) state these values.
+    /// they are written; the field specs (`stage::fields`) read these values.
     pub const DEFAULT: Self = Self {
         operators: DEFAULT_OPERATORS,
         r_max_v: None,

@@ -94,7 +94,7 @@ pub struct PreisachParams {
 
 impl PreisachParams {
     /// The defaults (what an absent key or table means): the one place
-    /// they are written; the field specs (`params`) state these values.
+    /// they are written; the field specs (`stage::fields`) read these values.
     pub const DEFAULT: Self = Self {
         grid: 20,
         width_v: None,
