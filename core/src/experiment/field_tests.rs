@@ -62,32 +62,16 @@ fn stage_spec_defaults_are_accepted() {
     s.validate().unwrap();
 }
 
-/// The choices of `preset` and `hysteresis` are the enums' names, every one.
+/// The choices' options are the enums' names (`Preset::NAMES`, …, held
+/// to serde's by `names_are_the_file_keys`); an absent `preset` is the
+/// spec's default.
 #[test]
-fn stage_choices_are_the_enums() {
-    for f in STAGE_FIELDS {
-        if let ParamKind::Choice { default, options } = f.spec.kind {
-            assert!(options.contains(&default), "{}", f.spec.name);
-            for o in options {
-                let s: Result<StageConfig, _> = serde_json::from_value(json!({ f.spec.name: o }));
-                assert!(s.is_ok(), "stage.{} = {o}", f.spec.name);
-            }
-        }
-    }
-    let n = |f: &str| match STAGE_FIELDS
-        .iter()
-        .find(|s| s.spec.name == f)
-        .unwrap()
-        .spec
-        .kind
-    {
-        ParamKind::Choice { options, .. } => options.len(),
-        _ => 0,
+fn stage_choice_default_is_the_types() {
+    let ParamKind::Choice { default, options } = STAGE_FIELDS[0].spec.kind else {
+        panic!("preset is a choice")
     };
-    assert_eq!(n("preset"), 2);
-    assert_eq!(n("hysteresis"), 5);
-    // One more option than the enum has is refused.
-    assert!(serde_json::from_value::<StageConfig>(json!({"hysteresis": "dahl"})).is_err());
+    assert_eq!((STAGE_FIELDS[0].spec.name, options.len()), ("preset", 2));
+    assert_eq!(StageConfig::default().preset.name(), default);
 }
 
 /// An absent disturbance key: its required ones refused, the others at

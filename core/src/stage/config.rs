@@ -47,8 +47,20 @@ impl Preset {
     /// Every preset, in the order hosts list them.
     pub const ALL: [Self; 2] = [Self::Ps1h80, Self::Nominal];
 
+    /// Every preset's name, in [`Self::ALL`]'s order (the `stage.preset`
+    /// spec's options).
+    pub const NAMES: [&'static str; 2] = {
+        let mut out = [""; 2];
+        let mut i = 0;
+        while i < out.len() {
+            out[i] = Self::ALL[i].name();
+            i += 1;
+        }
+        out
+    };
+
     /// Its name as the `stage.preset` key spells it.
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Self::Ps1h80 => "ps1h80",
             Self::Nominal => "nominal",
@@ -84,6 +96,18 @@ impl HysteresisKind {
         Self::MaxwellSlip,
     ];
 
+    /// Every model's name, in [`Self::ALL`]'s order (the `stage.hysteresis`
+    /// spec's options).
+    pub const NAMES: [&'static str; 5] = {
+        let mut out = [""; 5];
+        let mut i = 0;
+        while i < out.len() {
+            out[i] = Self::ALL[i].name();
+            i += 1;
+        }
+        out
+    };
+
     /// The `[stage]` key of its parameter table (`stage.bouc_wen`, …), or
     /// `None` for the linear stage, which has none.
     pub fn table(self) -> Option<&'static str> {
@@ -97,7 +121,7 @@ impl HysteresisKind {
     }
 
     /// Its name as the `stage.hysteresis` key spells it.
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Self::None => "none",
             Self::PrandtlIshlinskii => "prandtl-ishlinskii",
@@ -118,6 +142,32 @@ pub enum DisturbanceKind {
     Step,
     /// `amplitude sin(2πf(t − at))` from `at_s` on.
     Sine,
+}
+
+impl DisturbanceKind {
+    /// Every kind, in the order hosts list them.
+    pub const ALL: [Self; 3] = [Self::Impulse, Self::Step, Self::Sine];
+
+    /// Every kind's name, in [`Self::ALL`]'s order (the
+    /// `stage.disturbance.kind` spec's options).
+    pub const NAMES: [&'static str; 3] = {
+        let mut out = [""; 3];
+        let mut i = 0;
+        while i < out.len() {
+            out[i] = Self::ALL[i].name();
+            i += 1;
+        }
+        out
+    };
+
+    /// Its name as the `kind` key of a `[[stage.disturbance]]` spells it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Impulse => "impulse",
+            Self::Step => "step",
+            Self::Sine => "sine",
+        }
+    }
 }
 
 /// One `[[stage.disturbance]]`: an external force, as output-equivalent
@@ -314,6 +364,11 @@ mod names_tests {
         for h in HysteresisKind::ALL {
             assert_eq!(serde_json::to_value(h).unwrap(), h.name());
         }
+        for k in DisturbanceKind::ALL {
+            assert_eq!(serde_json::to_value(k).unwrap(), k.name());
+        }
+        // One more name than an enum has is refused.
+        assert!(serde_json::from_value::<HysteresisKind>("dahl".into()).is_err());
         // Each model's table is the StageConfig key of its parameters.
         let tables: Vec<_> = HysteresisKind::ALL
             .iter()

@@ -11,7 +11,7 @@ use super::creep::MAX_ELEMENTS as CREEP_MAX_ELEMENTS;
 use super::hysteresis::{BoucWenParams, MaxwellSlipParams, PiParams, PreisachParams};
 use super::hysteresis::{maxwell_slip, prandtl_ishlinskii as pi, preisach};
 use super::sim::HYSTERESIS_V_MAX as V_MAX;
-use super::{DisturbanceConfig, StageConfig};
+use super::{DisturbanceConfig, DisturbanceKind, HysteresisKind, Preset, StageConfig};
 
 const ANY: Bound = Bound::None;
 const ZERO: Bound = Bound::Closed(0.0);
@@ -56,21 +56,15 @@ pub(crate) const U_MAX: FieldSpec = FieldSpec::derived(ParamSpec::real(
 pub static STAGE_FIELDS: &[FieldSpec] = &[
     FieldSpec::given(ParamSpec::choice(
         "preset",
-        "ps1h80",
-        &["ps1h80", "nominal"],
+        Preset::Ps1h80.name(),
+        &Preset::NAMES,
         "Sec. 2.3.1, (2.1)",
         "ps1h80: the thesis's PS1H80 set-up (Sec. 2.3.1); nominal: the ARX model (2.1) itself",
     )),
     FieldSpec::derived(ParamSpec::choice(
         "hysteresis",
-        "prandtl-ishlinskii",
-        &[
-            "none",
-            "prandtl-ishlinskii",
-            "bouc-wen",
-            "preisach",
-            "maxwell-slip",
-        ],
+        HysteresisKind::PrandtlIshlinskii.name(),
+        &HysteresisKind::NAMES,
         "(1.1)–(1.8)",
         "hysteresis model; absent: the preset's (ps1h80: prandtl-ishlinskii, nominal: none). \
          Prandtl-Ishlinskii (1.2)–(1.5), Bouc-Wen (1.8), Preisach (1.1), Maxwell slip (1.6)–(1.7)",
@@ -608,8 +602,8 @@ pub(crate) const DIST_FREQUENCY: FieldSpec = FieldSpec::given(ParamSpec::real(
 pub static DISTURBANCE_FIELDS: &[FieldSpec] = &[
     FieldSpec::required(ParamSpec::choice(
         "kind",
-        "impulse",
-        &["impulse", "step", "sine"],
+        DisturbanceKind::Impulse.name(),
+        &DisturbanceKind::NAMES,
         "",
         "impulse: a pulse of duration_s; step: from at_s on; sine: amplitude·sin(2πf(t − at_s))",
     )),
