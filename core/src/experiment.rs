@@ -247,14 +247,11 @@ const RUN_STEADY_STATE: FieldSpec = FieldSpec::given(ParamSpec::real(
 /// alone; the rules between keys are in the docs).
 pub static RUN_FIELDS: &[FieldSpec] = &[RUN_DURATION, RUN_SAMPLE_TIME, RUN_STEADY_STATE];
 
-crate::params::keys_are_fields!(
-    RUN_FIELDS,
-    RunConfig {
-        sample_time_s,
-        duration_s,
-        steady_state_from_s
+crate::params::keys_are_fields! {
+    RUN_FIELDS, RunConfig {
+        sample_time_s, duration_s, steady_state_from_s,
     }
-);
+}
 
 fn default_controller() -> Params {
     let mut p = Params::new();

@@ -711,66 +711,23 @@ pub static REFERENCE_FIELDS: &[(&str, &[FieldSpec])] = &[
 pub static COMPONENT_FIELDS: &[FieldSpec] = &[COMPONENT_AMPLITUDE, COMPONENT_FREQUENCY, REF_PHASE];
 
 use crate::params::keys_are_fields;
-keys_are_fields!(
-    STEP_FIELDS,
-    ReferenceConfig::Step {
-        from_um,
-        to_um,
-        at_s
+keys_are_fields! { STEP_FIELDS, ReferenceConfig::Step { from_um, to_um, at_s } }
+keys_are_fields! {
+    SINE_FIELDS, ReferenceConfig::Sine {
+        amplitude_um, frequency_hz, phase_rad, offset_um,
     }
-);
-keys_are_fields!(
-    SINE_FIELDS,
-    ReferenceConfig::Sine {
-        amplitude_um,
-        frequency_hz,
-        phase_rad,
-        offset_um
-    }
-);
-keys_are_fields!(
-    MULTISINE_FIELDS,
-    ReferenceConfig::Multisine {
+}
+keys_are_fields! { MULTISINE_FIELDS, ReferenceConfig::Multisine { offset_um, component } }
+keys_are_fields! {
+    CHIRP_FIELDS, ReferenceConfig::Chirp {
+        amplitude_um, amplitude_rate_um_per_s, frequency_hz, frequency_rate_hz_per_s, phase_rad,
         offset_um,
-        component
     }
-);
-keys_are_fields!(
-    CHIRP_FIELDS,
-    ReferenceConfig::Chirp {
-        amplitude_um,
-        amplitude_rate_um_per_s,
-        frequency_hz,
-        frequency_rate_hz_per_s,
-        phase_rad,
-        offset_um
-    }
-);
-keys_are_fields!(
-    RAMP_FIELDS,
-    ReferenceConfig::Sawtooth {
-        low_um,
-        high_um,
-        frequency_hz
-    }
-);
-keys_are_fields!(
-    RAMP_FIELDS,
-    ReferenceConfig::Triangle {
-        low_um,
-        high_um,
-        frequency_hz
-    }
-);
+}
+keys_are_fields! { RAMP_FIELDS, ReferenceConfig::Sawtooth { low_um, high_um, frequency_hz } }
+keys_are_fields! { RAMP_FIELDS, ReferenceConfig::Triangle { low_um, high_um, frequency_hz } }
 keys_are_fields!(SAMPLES_FIELDS, ReferenceConfig::Samples { values_um, file });
-keys_are_fields!(
-    COMPONENT_FIELDS,
-    SineComponent {
-        amplitude_um,
-        frequency_hz,
-        phase_rad
-    }
-);
+keys_are_fields! { COMPONENT_FIELDS, SineComponent { amplitude_um, frequency_hz, phase_rad } }
 
 /// The keys of `[reference]` of a kind, or `None` for an unknown kind.
 pub fn reference_fields(kind: &str) -> Option<&'static [FieldSpec]> {

@@ -145,25 +145,12 @@ pub static STAGE_FIELDS: &[FieldSpec] = &[
     )),
 ];
 
-crate::params::keys_are_fields!(
-    STAGE_FIELDS,
-    StageConfig {
-        preset,
-        u_min_v,
-        u_max_v,
-        hysteresis,
-        creep,
-        noise_um,
-        seed,
-        disturbance,
-        model,
-        prandtl_ishlinskii,
-        bouc_wen,
-        preisach,
-        maxwell_slip,
-        creep_model,
+crate::params::keys_are_fields! {
+    STAGE_FIELDS, StageConfig {
+        preset, u_min_v, u_max_v, hysteresis, creep, noise_um, seed, disturbance, model,
+        prandtl_ishlinskii, bouc_wen, preisach, maxwell_slip, creep_model,
     }
-);
+}
 
 // The stage's model sub-tables. The stage's build applies each key's range
 // from these (`hysteresis::check`); the rules between keys and with the range the
@@ -613,68 +600,35 @@ pub static DISTURBANCE_FIELDS: &[FieldSpec] = &[
     DIST_FREQUENCY,
 ];
 
-crate::params::keys_are_fields!(
-    DISTURBANCE_FIELDS,
-    DisturbanceConfig {
-        kind,
-        at_s,
-        amplitude_um,
-        duration_s,
-        frequency_hz,
+crate::params::keys_are_fields! {
+    DISTURBANCE_FIELDS, DisturbanceConfig {
+        kind, at_s, amplitude_um, duration_s, frequency_hz,
     }
-);
+}
 
-crate::params::keys_are_fields!(
-    PRANDTL_ISHLINSKII_FIELDS,
-    PiParams {
-        operators,
-        r_max_v,
-        density_scale_v,
-        loop_width,
-        thresholds_v,
-        weights,
-        linear_gain,
+crate::params::keys_are_fields! {
+    PRANDTL_ISHLINSKII_FIELDS, PiParams {
+        operators, r_max_v, density_scale_v, loop_width, thresholds_v, weights, linear_gain,
         centre_v,
     }
-);
-crate::params::keys_are_fields!(
-    BOUC_WEN_FIELDS,
-    BoucWenParams {
-        alpha,
-        a,
-        beta,
-        gamma,
-        n,
-        d,
-        k
+}
+crate::params::keys_are_fields! {
+    BOUC_WEN_FIELDS, BoucWenParams {
+        alpha, a, beta, gamma, n, d, k,
     }
-);
-crate::params::keys_are_fields!(
-    PREISACH_FIELDS,
-    PreisachParams {
-        grid,
-        width_v,
-        centre_spread_v,
-        loop_width,
-        smooth
+}
+crate::params::keys_are_fields! {
+    PREISACH_FIELDS, PreisachParams {
+        grid, width_v, centre_spread_v, loop_width, smooth,
     }
-);
-crate::params::keys_are_fields!(
-    MAXWELL_SLIP_FIELDS,
-    MaxwellSlipParams {
-        elements,
-        slip_max_v,
-        loop_width,
-        stiffness,
-        break_force_v
+}
+crate::params::keys_are_fields! {
+    MAXWELL_SLIP_FIELDS, MaxwellSlipParams {
+        elements, slip_max_v, loop_width, stiffness, break_force_v,
     }
-);
-crate::params::keys_are_fields!(
-    CREEP_FIELDS,
-    CreepParams {
-        rate_per_decade,
-        tau_min_s,
-        tau_max_s,
-        elements_per_decade
+}
+crate::params::keys_are_fields! {
+    CREEP_FIELDS, CreepParams {
+        rate_per_decade, tau_min_s, tau_max_s, elements_per_decade,
     }
-);
+}
