@@ -668,20 +668,35 @@ pub(crate) const fn names_exactly(fields: &[FieldSpec], keys: &[&str]) -> bool {
         }
         true
     }
-    if fields.len() != keys.len() {
-        return false;
-    }
-    let mut i = 0;
-    while i < keys.len() {
-        let mut hits = 0;
-        let mut j = 0;
+    /// How many of `fields` are named `key`.
+    const fn count(fields: &[FieldSpec], key: &str) -> usize {
+        let (mut n, mut j) = (0, 0);
         while j < fields.len() {
-            if same(fields[j].spec.name, keys[i]) {
-                hits += 1;
+            if same(fields[j].spec.name, key) {
+                n += 1;
             }
             j += 1;
         }
-        if hits != 1 {
+        n
+    }
+    if fields.len() != keys.len() {
+        return false;
+    }
+    // Every key names one field and every field's name is a key once.
+    let mut i = 0;
+    while i < keys.len() {
+        if count(fields, keys[i]) != 1 {
+            return false;
+        }
+        let mut in_keys = 0;
+        let mut j = 0;
+        while j < keys.len() {
+            if same(fields[i].spec.name, keys[j]) {
+                in_keys += 1;
+            }
+            j += 1;
+        }
+        if in_keys != 1 {
             return false;
         }
         i += 1;
@@ -778,6 +793,47 @@ mod tests {
         r.real(&LAMBDA).unwrap();
         let e = r.finish().unwrap_err().to_string();
         assert_eq!(e, "controller.x: unknown key (expected one of: lambda)");
+    }
+
+    /// A fixed table's key checked through its spec: a bounded key refuses
+    /// a value outside, non-finite ones too, with the spec's range, the
+    /// note and the equation; a key of any finite value refuses only a
+    /// non-finite one, as "not a finite number".
+    #[test]
+    fn check_real_words_the_specs_range() {
+        assert_eq!(LAMBDA.check_real("t.lambda", 0.5), Ok(0.5));
+        let e = LAMBDA.check_real("t.lambda", f64::INFINITY).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "t.lambda = inf: out of range, allowed (0, 1) (3.1)"
+        );
+        let e = LAMBDA
+            .check_real_noted("t.lambda", 1.0, ": a rate")
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "t.lambda = 1: out of range, allowed (0, 1): a rate (3.1)"
+        );
+        let any = ParamSpec::real("x", "", 0.0, Bound::None, Bound::None, "", "", "");
+        assert_eq!(any.check_real("t.x", -1e300), Ok(-1e300));
+        let e = any.check_real("t.x", f64::NAN).unwrap_err();
+        assert_eq!(e.to_string(), "t.x: not a finite number");
+        assert_eq!(LAMBDA.real_default(), 0.1);
+        assert_eq!(LAMBDA.real_limits(), (Bound::Open(0.0), Bound::Open(1.0)));
+    }
+
+    /// `names_exactly`, the check behind `keys_are_fields!`: the same keys
+    /// in any order, each once; a key missing, extra or twice fails.
+    #[test]
+    fn names_exactly_is_set_equality() {
+        let f = |n| FieldSpec::given(ParamSpec { name: n, ..LAMBDA });
+        let list = [f("a"), f("bb")];
+        assert!(names_exactly(&list, &["bb", "a"]));
+        assert!(!names_exactly(&list, &["a"]));
+        assert!(!names_exactly(&list, &["a", "b"]));
+        assert!(!names_exactly(&list, &["a", "bb", "c"]));
+        assert!(!names_exactly(&[f("a"), f("a")], &["a", "bb"]));
+        assert!(!names_exactly(&list, &["a", "a"]));
     }
 
     /// A string where a number belongs is a type error.
