@@ -585,3 +585,97 @@ fn field_spec_serialises_flat() {
     let z = serde_json::to_value(signal_spec("zone_upper").unwrap()).unwrap();
     assert_eq!(z["plot"]["type"], "error-upper");
 }
+
+/// Every bound a fixed table's spec states is applied: a value past it (or
+/// at an open one) is refused by `Experiment::new` at the key's path, in
+/// every table (a key whose check was forgotten fails here).
+#[test]
+fn every_stated_bound_is_refused_at_its_path() {
+    use crate::experiment::{Experiment, ExperimentFile};
+    use crate::params::Bound;
+    // Each table as a file, with its required keys, and the key's path.
+    let mut tables: Vec<(String, String, &[FieldSpec])> = alloc::vec![
+        ("[run]\n".into(), "run.".into(), RUN_FIELDS),
+        ("[stage]\n".into(), "stage.".into(), STAGE_FIELDS),
+        (
+            "[[stage.disturbance]]\nkind = \"sine\"\namplitude_um = 1.0\n".into(),
+            "stage.disturbance[0].".into(),
+            DISTURBANCE_FIELDS,
+        ),
+        (
+            "[reference]\nkind = \"multisine\"\n[[reference.component]]\namplitude_um = 1.0\nfrequency_hz = 2.0\n".into(),
+            "reference.component[0].".into(),
+            COMPONENT_FIELDS,
+        ),
+        (
+            "[stage]\ncreep = true\n[stage.creep_model]\n".into(),
+            "stage.creep_model.".into(),
+            CREEP_FIELDS,
+        ),
+    ];
+    for (kind, fields) in REFERENCE_FIELDS {
+        let mut head = alloc::format!("[reference]\nkind = \"{kind}\"\n");
+        for f in *fields {
+            if let (Absent::Required, ParamKind::Real { default, .. }) = (f.absent, f.spec.kind) {
+                head += &alloc::format!("{} = {default:?}\n", f.spec.name);
+            }
+        }
+        tables.push((head, "reference.".into(), fields));
+    }
+    for (h, fields) in HYSTERESIS_FIELDS {
+        let t = h.table().unwrap();
+        let head = alloc::format!("[stage]\nhysteresis = \"{}\"\n[stage.{t}]\n", h.name());
+        tables.push((head, alloc::format!("stage.{t}."), fields));
+    }
+    let mut checked = 0;
+    for (head, prefix, fields) in &tables {
+        for f in fields.iter() {
+            let past: Vec<String> = match f.spec.kind {
+                ParamKind::Real { min, max, .. } => [(min, -1.0), (max, 1.0)]
+                    .into_iter()
+                    .flat_map(|(b, step)| match b {
+                        Bound::None => Vec::new(),
+                        Bound::Closed(x) => alloc::vec![alloc::format!("{:?}", x + step)],
+                        Bound::Open(x) => {
+                            alloc::vec![alloc::format!("{x:?}"), alloc::format!("{:?}", x + step)]
+                        }
+                    })
+                    .collect(),
+                // Below 0, an unsigned key is refused by its parse.
+                ParamKind::Int { min, max, .. } if min > 0 => {
+                    alloc::vec![(min - 1).to_string(), (max + 1).to_string()]
+                }
+                ParamKind::Int { max, .. } if f.spec.name != "seed" => {
+                    alloc::vec![(max + 1).to_string()]
+                }
+                _ => Vec::new(),
+            };
+            for v in past {
+                // Multisine components follow their table: the key goes first.
+                // The key's own required value, if any, gives way to it.
+                let own = alloc::format!("{} = ", f.spec.name);
+                let head: String = head
+                    .lines()
+                    .filter(|l| !l.starts_with(&own))
+                    .map(|l| alloc::format!("{l}\n"))
+                    .collect();
+                let text = match head.split_once("[[reference.component]]\n") {
+                    Some((a, b)) => {
+                        alloc::format!("{a}[[reference.component]]\n{} = {v}\n{b}", f.spec.name)
+                    }
+                    None => alloc::format!("{head}{} = {v}\n", f.spec.name),
+                };
+                let Err(e) = Experiment::new(ExperimentFile::parse(&text).unwrap()) else {
+                    panic!("accepted: {text}");
+                };
+                assert_eq!(
+                    e.path(),
+                    alloc::format!("{prefix}{}", f.spec.name),
+                    "{text}"
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 50, "{checked}");
+}
