@@ -8,7 +8,9 @@
 //!
 //! This module is the reader only: the schema of each table (a law's
 //! parameters, `[run]`, `[stage]`, `[reference]`) sits beside the type it
-//! describes, as a list of [`ParamSpec`]s or [`FieldSpec`]s.
+//! describes, as a list of [`ParamSpec`]s or [`FieldSpec`]s. A fixed
+//! table's check applies each key's spec ([`ParamSpec::check_real`]), as a
+//! law reads its keys through [`ParamReader`]: the range is stated once.
 
 use alloc::collections::BTreeMap;
 use alloc::format;
@@ -542,9 +544,13 @@ pub enum Absent {
 ///
 /// Each table's list sits beside the type it describes
 /// (`experiment::RUN_FIELDS`, `stage::fields`, `reference::REFERENCE_FIELDS`).
-/// The ranges state what `Experiment::new`, `StageConfig::validate`, the
-/// stage's build and `ReferenceConfig::validate` accept (a test checks each bound against
-/// them); a bound `None` on both sides of a real means "any finite number".
+/// Each key's spec is the one statement of its range and default: the
+/// table's check (`Experiment::new`, `StageConfig::validate`, the stage's
+/// build, `ReferenceConfig::validate`) applies the range through
+/// [`ParamSpec::check_real`], the type's serde default reads the spec's
+/// default (or the type's `DEFAULT`, which the spec reads), and
+/// `keys_are_fields!` holds the list to the type's fields at build time.
+/// A bound `None` on both sides of a real means "any finite number".
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct FieldSpec {
     /// The key's spec.
@@ -579,6 +585,150 @@ impl FieldSpec {
         }
     }
 }
+
+impl ParamSpec {
+    /// The default of a real spec (0 for any other kind): a type's serde
+    /// default reads it here, so the spec states it once.
+    pub const fn real_default(&self) -> f64 {
+        match self.kind {
+            ParamKind::Real { default, .. } => default,
+            _ => 0.0,
+        }
+    }
+
+    /// The limits `(min, max)` of an integer spec (`(0, 0)` for any other
+    /// kind): for a check that words its range itself.
+    pub const fn int_limits(&self) -> (i64, i64) {
+        match self.kind {
+            ParamKind::Int { min, max, .. } => (min, max),
+            _ => (0, 0),
+        }
+    }
+
+    /// The limits `(min, max)` of a real spec (unbounded for any other kind):
+    /// for a check that adds a rule between keys.
+    pub const fn real_limits(&self) -> (Bound, Bound) {
+        match self.kind {
+            ParamKind::Real { min, max, .. } => (min, max),
+            _ => (Bound::None, Bound::None),
+        }
+    }
+
+    /// Checks `x`, the value of this real key at `path`, against the
+    /// spec's range: the one place a fixed table's range is applied. A key
+    /// that takes any finite number refuses another as "not a finite
+    /// number"; a bounded key refuses a value outside (a non-finite one
+    /// too) with [`ConfigError::OutOfRange`], the spec's range and equation.
+    /// Unlike [`ParamReader::real`], no magnitude cap: a table's own rules
+    /// bound what they need.
+    pub fn check_real(&self, path: impl Into<String>, x: f64) -> Result<f64, ConfigError> {
+        self.check_real_noted(path, x, "")
+    }
+
+    /// As [`Self::check_real`], with `note` after the range of a refusal
+    /// (why the range is what it is).
+    pub fn check_real_noted(
+        &self,
+        path: impl Into<String>,
+        x: f64,
+        note: &str,
+    ) -> Result<f64, ConfigError> {
+        let ParamKind::Real { min, max, .. } = self.kind else {
+            return Err(ConfigError::invalid(path, "internal: not a real parameter"));
+        };
+        if in_range(x, min, max) {
+            return Ok(x);
+        }
+        if min == Bound::None && max == Bound::None {
+            return Err(ConfigError::invalid(path, "not a finite number"));
+        }
+        Err(ConfigError::OutOfRange {
+            path: path.into(),
+            value: x,
+            range: format!("{}{note}", format_range(min, max)),
+            equation: self.equation,
+        })
+    }
+}
+
+/// Whether `fields` names exactly the keys `keys`, each once, in any order:
+/// the compile-time check of `keys_are_fields!`.
+pub(crate) const fn names_exactly(fields: &[FieldSpec], keys: &[&str]) -> bool {
+    const fn same(a: &str, b: &str) -> bool {
+        let (a, b) = (a.as_bytes(), b.as_bytes());
+        if a.len() != b.len() {
+            return false;
+        }
+        let mut i = 0;
+        while i < a.len() {
+            if a[i] != b[i] {
+                return false;
+            }
+            i += 1;
+        }
+        true
+    }
+    /// How many of `fields` are named `key`.
+    const fn count(fields: &[FieldSpec], key: &str) -> usize {
+        let (mut n, mut j) = (0, 0);
+        while j < fields.len() {
+            if same(fields[j].spec.name, key) {
+                n += 1;
+            }
+            j += 1;
+        }
+        n
+    }
+    if fields.len() != keys.len() {
+        return false;
+    }
+    // Every key names one field and every field's name is a key once.
+    let mut i = 0;
+    while i < keys.len() {
+        if count(fields, keys[i]) != 1 {
+            return false;
+        }
+        let mut in_keys = 0;
+        let mut j = 0;
+        while j < keys.len() {
+            if same(fields[i].spec.name, keys[j]) {
+                in_keys += 1;
+            }
+            j += 1;
+        }
+        if in_keys != 1 {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+/// Holds a fixed table's spec list to the fields of the type it describes,
+/// at compile time: `keys_are_fields!(RUN_FIELDS, RunConfig { duration_s,
+/// sample_time_s, steady_state_from_s })` fails to build unless the list
+/// names exactly those keys and the pattern names every field of the type
+/// (no `..`), so a key added to either side fails until the other has it.
+/// The type's fields are the file's keys (no serde renames).
+macro_rules! keys_are_fields {
+    // A struct: `Type { field, … }`.
+    ($fields:expr, $ty:ident { $($field:ident),* $(,)? }) => {
+        $crate::params::keys_are_fields!(@check $fields, $ty, $ty { $($field),* });
+    };
+    // An enum's variant: `Enum::Variant { field, … }`.
+    ($fields:expr, $ty:ident :: $variant:ident { $($field:ident),* $(,)? }) => {
+        $crate::params::keys_are_fields!(@check $fields, $ty, $ty::$variant { $($field),* });
+    };
+    (@check $fields:expr, $ty:ident, $pat:path { $($field:ident),* }) => {
+        const _: () = assert!(
+            $crate::params::names_exactly($fields, &[$(stringify!($field)),*]),
+            concat!(stringify!($fields), " must name exactly the fields of ", stringify!($pat)),
+        );
+        #[allow(irrefutable_let_patterns)]
+        const _: fn(&$ty) = |t| if let $pat { $($field: _),* } = t {};
+    };
+}
+pub(crate) use keys_are_fields;
 
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
@@ -643,6 +793,47 @@ mod tests {
         r.real(&LAMBDA).unwrap();
         let e = r.finish().unwrap_err().to_string();
         assert_eq!(e, "controller.x: unknown key (expected one of: lambda)");
+    }
+
+    /// A fixed table's key checked through its spec: a bounded key refuses
+    /// a value outside, non-finite ones too, with the spec's range, the
+    /// note and the equation; a key of any finite value refuses only a
+    /// non-finite one, as "not a finite number".
+    #[test]
+    fn check_real_words_the_specs_range() {
+        assert_eq!(LAMBDA.check_real("t.lambda", 0.5), Ok(0.5));
+        let e = LAMBDA.check_real("t.lambda", f64::INFINITY).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "t.lambda = inf: out of range, allowed (0, 1) (3.1)"
+        );
+        let e = LAMBDA
+            .check_real_noted("t.lambda", 1.0, ": a rate")
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "t.lambda = 1: out of range, allowed (0, 1): a rate (3.1)"
+        );
+        let any = ParamSpec::real("x", "", 0.0, Bound::None, Bound::None, "", "", "");
+        assert_eq!(any.check_real("t.x", -1e300), Ok(-1e300));
+        let e = any.check_real("t.x", f64::NAN).unwrap_err();
+        assert_eq!(e.to_string(), "t.x: not a finite number");
+        assert_eq!(LAMBDA.real_default(), 0.1);
+        assert_eq!(LAMBDA.real_limits(), (Bound::Open(0.0), Bound::Open(1.0)));
+    }
+
+    /// `names_exactly`, the check behind `keys_are_fields!`: the same keys
+    /// in any order, each once; a key missing, extra or twice fails.
+    #[test]
+    fn names_exactly_is_set_equality() {
+        let f = |n| FieldSpec::given(ParamSpec { name: n, ..LAMBDA });
+        let list = [f("a"), f("bb")];
+        assert!(names_exactly(&list, &["bb", "a"]));
+        assert!(!names_exactly(&list, &["a"]));
+        assert!(!names_exactly(&list, &["a", "b"]));
+        assert!(!names_exactly(&list, &["a", "bb", "c"]));
+        assert!(!names_exactly(&[f("a"), f("a")], &["a", "bb"]));
+        assert!(!names_exactly(&list, &["a", "a"]));
     }
 
     /// A string where a number belongs is a type error.

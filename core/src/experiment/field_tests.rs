@@ -1,34 +1,23 @@
-//! The fixed tables' specs against the config types and their `validate`:
-//! a spec that drifts from the code it describes fails here.
+//! The fixed tables' specs and what the checks built on them refuse: each
+//! refusal names its key, the spec's range and equation; absent keys mean
+//! what the specs say; the rules between keys the docs state hold. (That
+//! each list names its type's fields is checked at build time,
+//! `params::keys_are_fields`.)
 #![allow(clippy::unwrap_used)]
 
-use alloc::format;
 use alloc::string::{String, ToString};
 use alloc::vec::Vec;
-use serde::Serialize;
 
 use crate::control::signals::{Plot, law_signal_spec, signal_spec};
 use crate::error::ConfigError;
 use crate::experiment::RUN_FIELDS;
-use crate::params::{Absent, Bound, FieldSpec, ParamKind, ParamSpec, in_range};
+use crate::params::{Absent, FieldSpec, ParamKind, ParamSpec, in_range};
 use crate::reference::ReferenceConfig;
 use crate::reference::{COMPONENT_FIELDS, REFERENCE_FIELDS, reference_fields};
 use crate::stage::StageConfig;
 use crate::stage::fields::{CREEP_FIELDS, DISTURBANCE_FIELDS, HYSTERESIS_FIELDS, STAGE_FIELDS};
 use crate::stage::sim::HYSTERESIS_V_MAX as V_MAX;
 use serde_json::{Map, Value as J, json};
-
-fn names(f: &[FieldSpec]) -> Vec<&'static str> {
-    let mut v: Vec<_> = f.iter().map(|f| f.spec.name).collect();
-    v.sort_unstable();
-    v
-}
-
-fn keys(v: &J) -> Vec<String> {
-    let mut k: Vec<_> = v.as_object().unwrap().keys().cloned().collect();
-    k.sort_unstable();
-    k
-}
 
 /// A value of the spec's kind: the default, or for `Other` a sample the
 /// table accepts.
@@ -61,12 +50,10 @@ fn full_stage() -> StageConfig {
     }
 }
 
-/// Every key `[stage]` can hold has a spec, and every spec's key and
-/// value are accepted by the table.
+/// Every spec's default (the lab's first value) is accepted by the table.
 #[test]
-fn stage_specs_name_every_key() {
+fn stage_spec_defaults_are_accepted() {
     let full = serde_json::to_value(full_stage()).unwrap();
-    assert_eq!(keys(&full), names(STAGE_FIELDS));
     let mut o = Map::new();
     for f in STAGE_FIELDS {
         o.insert(f.spec.name.into(), sample(&f.spec, &full));
@@ -75,46 +62,22 @@ fn stage_specs_name_every_key() {
     s.validate().unwrap();
 }
 
-/// The choices of `preset` and `hysteresis` are the enums' names, every one.
+/// The choices' options are the enums' names (`Preset::NAMES`, …, held
+/// to serde's by `names_are_the_file_keys`); an absent `preset` is the
+/// spec's default.
 #[test]
-fn stage_choices_are_the_enums() {
-    for f in STAGE_FIELDS {
-        if let ParamKind::Choice { default, options } = f.spec.kind {
-            assert!(options.contains(&default), "{}", f.spec.name);
-            for o in options {
-                let s: Result<StageConfig, _> = serde_json::from_value(json!({ f.spec.name: o }));
-                assert!(s.is_ok(), "stage.{} = {o}", f.spec.name);
-            }
-        }
-    }
-    let n = |f: &str| match STAGE_FIELDS
-        .iter()
-        .find(|s| s.spec.name == f)
-        .unwrap()
-        .spec
-        .kind
-    {
-        ParamKind::Choice { options, .. } => options.len(),
-        _ => 0,
+fn stage_choice_default_is_the_types() {
+    let ParamKind::Choice { default, options } = STAGE_FIELDS[0].spec.kind else {
+        panic!("preset is a choice")
     };
-    assert_eq!(n("preset"), 2);
-    assert_eq!(n("hysteresis"), 5);
-    // One more option than the enum has is refused.
-    assert!(serde_json::from_value::<StageConfig>(json!({"hysteresis": "dahl"})).is_err());
+    assert_eq!((STAGE_FIELDS[0].spec.name, options.len()), ("preset", 2));
+    assert_eq!(StageConfig::default().preset.name(), default);
 }
 
-/// The disturbance's specs: its keys, its required ones, its defaults.
+/// An absent disturbance key: its required ones refused, the others at
+/// their spec's default.
 #[test]
-fn disturbance_specs_match_the_type() {
-    let mut o = Map::new();
-    for f in DISTURBANCE_FIELDS {
-        o.insert(f.spec.name.into(), sample(&f.spec, &J::Null));
-    }
-    let d: crate::stage::DisturbanceConfig = serde_json::from_value(J::Object(o)).unwrap();
-    assert_eq!(
-        keys(&serde_json::to_value(&d).unwrap()),
-        names(DISTURBANCE_FIELDS)
-    );
+fn disturbance_absent_keys() {
     check_absent(
         DISTURBANCE_FIELDS,
         json!({"kind": "impulse", "amplitude_um": 0.0}),
@@ -161,8 +124,9 @@ fn other_samples(kind: &str) -> J {
     }
 }
 
-/// Every reference kind has specs naming exactly its keys, each required
-/// key refused when absent and each default the one the type applies.
+/// Every reference kind has specs (their keys are its fields at build
+/// time), each required key refused when absent and each default the one
+/// the type applies.
 #[test]
 fn reference_specs_match_every_kind() {
     let kinds: Vec<_> = REFERENCE_FIELDS.iter().map(|(k, _)| *k).collect();
@@ -187,9 +151,6 @@ fn reference_specs_match_every_kind() {
         }
         let r: ReferenceConfig = serde_json::from_value(J::Object(o.clone())).unwrap();
         assert_eq!(r.kind(), *kind);
-        let mut back = keys(&serde_json::to_value(&r).unwrap());
-        back.retain(|k| k != "kind");
-        assert_eq!(back, names(fields), "{kind}");
         check_absent(fields, J::Object(o), |v| {
             serde_json::from_value::<ReferenceConfig>(v)
                 .map(|r| serde_json::to_value(r).unwrap())
@@ -200,15 +161,11 @@ fn reference_specs_match_every_kind() {
     assert!(reference_fields("chirps").is_none());
 }
 
-/// A multisine component's specs match `SineComponent`.
+/// An absent key of a multisine component: its required ones refused,
+/// the phase at its spec's default.
 #[test]
-fn component_specs_match_the_type() {
+fn component_absent_keys() {
     let full = json!({"amplitude_um": 1.0, "frequency_hz": 2.0, "phase_rad": 0.5});
-    let c: crate::reference::SineComponent = serde_json::from_value(full.clone()).unwrap();
-    assert_eq!(
-        keys(&serde_json::to_value(c).unwrap()),
-        names(COMPONENT_FIELDS)
-    );
     check_absent(COMPONENT_FIELDS, full, |v| {
         serde_json::from_value::<crate::reference::SineComponent>(v)
             .map(|r| serde_json::to_value(r).unwrap())
@@ -216,97 +173,107 @@ fn component_specs_match_the_type() {
     });
 }
 
-/// Each stated bound is the one `validate` applies: the bound itself
-/// (closed) is accepted, a value past it is refused at the key's path.
-fn check_bounds(
-    fields: &[FieldSpec],
-    prefix: &str,
-    validate: impl Fn(&str, f64) -> Result<(), ConfigError>,
-) {
-    for f in fields {
-        let ParamKind::Real { min, max, .. } = f.spec.kind else {
-            continue;
-        };
-        let path = format!("{prefix}{}", f.spec.name);
-        for (b, past) in [(min, -1.0), (max, 1.0)] {
-            let (x, open) = match b {
-                Bound::None => {
-                    // Unbounded: a large value either way is accepted.
-                    assert!(validate(f.spec.name, 1.0e6 * past).is_ok(), "{path}");
-                    continue;
-                }
-                Bound::Closed(x) => (x, false),
-                Bound::Open(x) => (x, true),
-            };
-            assert_eq!(validate(f.spec.name, x).is_err(), open, "{path} = {x}");
-            let e = validate(f.spec.name, x + past).unwrap_err();
-            assert_eq!(e.path(), path);
-        }
+/// `[stage]`'s and a disturbance's refusals name the key and the spec's
+/// range; a key of any finite value, and a disturbance's width of inf,
+/// are "not a finite number".
+#[test]
+fn stage_refusals_name_key_and_range() {
+    let msg = |s: StageConfig| s.validate().unwrap_err().to_string();
+    let stage = |v: J| serde_json::from_value::<StageConfig>(v).unwrap();
+    assert_eq!(
+        msg(stage(json!({"noise_um": -1.0}))),
+        "stage.noise_um = -1: out of range, allowed [0, inf)"
+    );
+    let s = StageConfig {
+        u_max_v: Some(f64::INFINITY),
+        ..StageConfig::default()
+    };
+    assert_eq!(msg(s), "stage.u_max_v: not a finite number");
+    let with = |d: J| {
+        let mut d0 = json!({"kind": "impulse", "amplitude_um": 1.0});
+        d0.as_object_mut()
+            .unwrap()
+            .extend(d.as_object().unwrap().clone());
+        stage(json!({ "disturbance": [{"kind": "step", "amplitude_um": 1.0}, d0] }))
+    };
+    assert_eq!(
+        msg(with(json!({"duration_s": -0.5}))),
+        "stage.disturbance[1].duration_s = -0.5: out of range, allowed [0, inf)"
+    );
+    let mut s = with(json!({}));
+    s.disturbance[1].duration_s = f64::INFINITY;
+    assert_eq!(
+        msg(s),
+        "stage.disturbance[1].duration_s: not a finite number"
+    );
+    let mut s = with(json!({}));
+    s.disturbance[1].at_s = f64::NAN;
+    assert_eq!(msg(s), "stage.disturbance[1].at_s: not a finite number");
+    assert!(
+        with(json!({"at_s": -1e6, "frequency_hz": -1e6, "duration_s": 0.0}))
+            .validate()
+            .is_ok()
+    );
+}
+
+/// `[reference]`'s refusals name the key and the spec's range; a key of
+/// any finite value, and a step time or a sine's frequency of inf, are
+/// "not a finite number".
+#[test]
+fn reference_refusals_name_key_and_range() {
+    let msg = |v: J| {
+        let r: ReferenceConfig = serde_json::from_value(v).unwrap();
+        r.validate().unwrap_err().to_string()
+    };
+    let step = |at: f64| ReferenceConfig::Step {
+        from_um: 0.0,
+        to_um: 1.0,
+        at_s: at,
+    };
+    assert_eq!(
+        msg(json!({"kind": "step", "to_um": 1.0, "at_s": -1.0})),
+        "reference.at_s = -1: out of range, allowed [0, inf)"
+    );
+    let e = step(f64::INFINITY).validate().unwrap_err().to_string();
+    assert_eq!(e, "reference.at_s: not a finite number");
+    assert_eq!(
+        msg(json!({"kind": "sine", "amplitude_um": 1.0, "frequency_hz": -1.0})),
+        "reference.frequency_hz = -1: out of range, allowed [0, inf)"
+    );
+    assert_eq!(
+        msg(json!({"kind": "sawtooth", "low_um": 0.0, "high_um": 1.0, "frequency_hz": 0.0})),
+        "reference.frequency_hz = 0: out of range, allowed (0, inf)"
+    );
+    let tri = ReferenceConfig::Triangle {
+        low_um: 0.0,
+        high_um: 1.0,
+        frequency_hz: f64::INFINITY,
+    };
+    assert_eq!(
+        tri.validate().unwrap_err().to_string(),
+        "reference.frequency_hz = inf: out of range, allowed (0, inf)"
+    );
+    let mut m: ReferenceConfig = serde_json::from_value(json!({"kind": "multisine",
+        "component": [{"amplitude_um": 1.0, "frequency_hz": 2.0}, {"amplitude_um": 1.0, "frequency_hz": 2.0}]}))
+    .unwrap();
+    if let ReferenceConfig::Multisine { component, .. } = &mut m {
+        component[1].phase_rad = f64::NAN;
     }
+    assert_eq!(
+        m.validate().unwrap_err().to_string(),
+        "reference.component[1].phase_rad: not a finite number"
+    );
+    let chirp = json!({"kind": "chirp", "amplitude_um": -1e6, "frequency_hz": -1e6,
+        "frequency_rate_hz_per_s": -1e6, "amplitude_rate_um_per_s": 1e6});
+    let r: ReferenceConfig = serde_json::from_value(chirp).unwrap();
+    assert!(r.validate().is_ok());
 }
 
-/// The stage's and disturbance's bounds are `StageConfig::validate`'s.
+/// `[run]`'s refusals: each key's range as its spec states it, at the
+/// key's path, and the rules between keys that the docs state (at most
+/// MAX_SAMPLES samples, the steady state below the duration).
 #[test]
-fn stage_bounds_are_validates() {
-    check_bounds(STAGE_FIELDS, "stage.", |k, x| {
-        // u_min_v/u_max_v: their only rule besides finiteness is their
-        // order, so the other end is set far away.
-        let other = match k {
-            "u_min_v" => json!({ "u_max_v": 1e9 }),
-            "u_max_v" => json!({ "u_min_v": -1e9 }),
-            _ => json!({}),
-        };
-        let mut o = other;
-        o[k] = json!(x);
-        let s: StageConfig = serde_json::from_value(o).unwrap();
-        s.validate()
-    });
-    check_bounds(DISTURBANCE_FIELDS, "stage.disturbance[0].", |k, x| {
-        let mut d = json!({"kind": "impulse", "amplitude_um": 1.0});
-        d[k] = json!(x);
-        let s: StageConfig = serde_json::from_value(json!({ "disturbance": [d] })).unwrap();
-        s.validate()
-    });
-}
-
-/// Every reference kind's bounds are `ReferenceConfig::validate`'s.
-#[test]
-fn reference_bounds_are_validates() {
-    for (kind, fields) in REFERENCE_FIELDS {
-        let other = other_samples(kind);
-        check_bounds(fields, "reference.", |k, x| {
-            let mut o = Map::new();
-            o.insert("kind".into(), json!(kind));
-            for f in *fields {
-                o.insert(f.spec.name.into(), sample(&f.spec, &other));
-            }
-            o.remove("file");
-            o.insert(k.into(), json!(x));
-            let r: ReferenceConfig = serde_json::from_value(J::Object(o)).unwrap();
-            r.validate()
-        });
-    }
-}
-
-/// `[run]`'s specs name every key of `RunConfig`, and each absent key
-/// takes the spec's default.
-#[test]
-fn run_specs_match_the_type() {
-    use crate::experiment::RunConfig;
-    let full = serde_json::to_value(RunConfig::default()).unwrap();
-    assert_eq!(keys(&full), names(RUN_FIELDS));
-    check_absent(RUN_FIELDS, full, |v| {
-        serde_json::from_value::<RunConfig>(v)
-            .map(|r| serde_json::to_value(r).unwrap())
-            .map_err(|e| e.to_string())
-    });
-}
-
-/// `[run]`'s bounds are `Experiment::new`'s, and so are the rules
-/// between its keys that the docs state (at most MAX_SAMPLES samples,
-/// the steady state below the duration).
-#[test]
-fn run_bounds_are_experiment_news() {
+fn run_refusals_name_key_and_range() {
     use crate::experiment::{Experiment, ExperimentFile, MAX_SAMPLES};
     let new = |run: J| {
         let f = ExperimentFile {
@@ -315,17 +282,22 @@ fn run_bounds_are_experiment_news() {
         };
         Experiment::new(f).map(|_| ())
     };
-    check_bounds(RUN_FIELDS, "run.", |k, x| {
-        // Each key alone: the others where no rule between keys binds
-        // (Ts = 1 s leaves room for long durations and steady states).
-        let mut run =
-            json!({"sample_time_s": 1.0, "duration_s": 4.0e6, "steady_state_from_s": 0.5});
-        if k == "sample_time_s" {
-            run = json!({ k: x });
-        }
-        run[k] = json!(x);
-        new(run)
-    });
+    let msg = |run: J| new(run).unwrap_err().to_string();
+    assert_eq!(
+        msg(json!({"duration_s": 0.0})),
+        "run.duration_s = 0: out of range, allowed (0, inf)"
+    );
+    assert_eq!(
+        msg(json!({"sample_time_s": 1.5})),
+        "run.sample_time_s = 1.5: out of range, allowed [1e-6, 1]"
+    );
+    assert!(
+        new(json!({"sample_time_s": 1e-6, "duration_s": 1e-3, "steady_state_from_s": 0.0})).is_ok()
+    );
+    assert_eq!(
+        msg(json!({"steady_state_from_s": -0.5})),
+        "run.steady_state_from_s = -0.5: out of range, allowed [0, 2) (run.duration_s) (2.95)"
+    );
     let path = |r: Result<(), ConfigError>| r.unwrap_err().path().to_string();
     let max = MAX_SAMPLES as f64;
     assert!(new(json!({"sample_time_s": 1.0, "duration_s": max})).is_ok());
@@ -348,91 +320,7 @@ fn run_bounds_are_experiment_news() {
 }
 
 use crate::stage::HysteresisKind;
-use crate::stage::creep::CreepParams;
-use crate::stage::hysteresis::{
-    BoucWenParams, Hysteresis, MaxwellSlipParams, PiParams, PreisachParams,
-};
-
-/// Every model table with every key given (a struct literal without
-/// `..`: a new key fails to compile here until it has a spec).
-fn full_models() -> Vec<(&'static str, J)> {
-    fn v<T: Serialize>(x: T) -> J {
-        serde_json::to_value(x).unwrap()
-    }
-    alloc::vec![
-        (
-            "prandtl_ishlinskii",
-            v(PiParams {
-                operators: 10,
-                r_max_v: Some(26.0),
-                density_scale_v: Some(9.75),
-                loop_width: 0.12,
-                thresholds_v: alloc::vec![5.0, 10.0],
-                weights: alloc::vec![0.1, 0.1],
-                linear_gain: Some(0.7),
-                centre_v: Some(32.5),
-            }),
-        ),
-        (
-            "bouc_wen",
-            v(BoucWenParams {
-                alpha: 0.6,
-                a: 1.0,
-                beta: 0.095,
-                gamma: 0.095,
-                n: 1.0,
-                d: 1.0,
-                k: Some(1.0),
-            }),
-        ),
-        (
-            "preisach",
-            v(PreisachParams {
-                grid: 20,
-                width_v: Some(22.75),
-                centre_spread_v: Some(30.0),
-                loop_width: 0.12,
-                smooth: true,
-            }),
-        ),
-        (
-            "maxwell_slip",
-            v(MaxwellSlipParams {
-                elements: 8,
-                slip_max_v: Some(26.0),
-                loop_width: 0.12,
-                stiffness: alloc::vec![0.1, 0.2],
-                break_force_v: alloc::vec![1.0, 2.0],
-            }),
-        ),
-        (
-            "creep_model",
-            v(CreepParams {
-                rate_per_decade: 0.015,
-                tau_min_s: 0.5,
-                tau_max_s: 1000.0,
-                elements_per_decade: 2,
-            }),
-        ),
-    ]
-}
-
-/// Every model table's specs, by its `[stage]` key.
-fn model_fields() -> Vec<(&'static str, &'static [FieldSpec])> {
-    let mut v: Vec<_> = HYSTERESIS_FIELDS
-        .iter()
-        .map(|(k, f)| (k.table().unwrap(), *f))
-        .collect();
-    v.push(("creep_model", CREEP_FIELDS));
-    v
-}
-
-/// The table's own parse: its serde defaults, as `[stage]` reads it.
-fn parse_model(table: &str, v: J) -> Result<J, String> {
-    let s: StageConfig = serde_json::from_value(json!({ table: v })).map_err(|e| e.to_string())?;
-    let back = serde_json::to_value(s).unwrap();
-    Ok(back[table].clone())
-}
+use crate::stage::hysteresis::Hysteresis;
 
 /// A `[stage]` that uses the table `table` (its model chosen, creep on).
 fn stage_using(table: &str, v: J) -> J {
@@ -455,22 +343,16 @@ fn experiment_with(stage: J) -> Result<(), ConfigError> {
 }
 
 /// Every hysteresis model but the linear one has a table of specs, in
-/// `HysteresisKind::ALL`'s order; each table's specs name exactly the
-/// keys of its type, and each absent key takes the spec's default.
+/// `HysteresisKind::ALL`'s order (each table's keys are its type's fields,
+/// at build time).
 #[test]
-fn model_specs_match_the_types() {
+fn every_model_has_its_specs() {
     let kinds: Vec<_> = HYSTERESIS_FIELDS.iter().map(|(k, _)| *k).collect();
     let want: Vec<_> = HysteresisKind::ALL
         .into_iter()
         .filter(|k| k.table().is_some())
         .collect();
     assert_eq!(kinds, want);
-    let fields = model_fields();
-    for (table, full) in full_models() {
-        let (_, f) = fields.iter().find(|(t, _)| *t == table).unwrap();
-        assert_eq!(keys(&full), names(f), "{table}");
-        check_absent(f, full, |v| parse_model(table, v));
-    }
 }
 
 /// A derived real's default is the value the model takes when the key is
@@ -499,68 +381,99 @@ fn model_derived_defaults_are_the_models() {
     }
 }
 
-/// Each model table's stated bounds are what `Experiment::new` accepts
-/// of the key alone (the rest at the defaults): a closed bound is
-/// accepted, an open one refused, a value past either refused at the
-/// key's path; an unbounded side takes a value a quarter past the
-/// default (rules between keys bind before a far value).
+/// A model table's refusals, through `Experiment::new`: the key's path
+/// and its spec's range and equation (a count as `[min, max]`), and the
+/// rules between keys that the docs state.
 #[test]
-fn model_bounds_are_experiment_news() {
-    for (table, fields) in model_fields() {
-        let at = |k: &str, x: J| {
-            let mut t = json!({ k: x });
-            // τ_min's bounds with τ_max above them (the rule between the two).
-            if k == "tau_min_s" {
-                t["tau_max_s"] = json!(1e7);
-            }
-            experiment_with(stage_using(table, t))
-        };
-        for f in fields {
-            let name = f.spec.name;
-            let path = alloc::format!("stage.{table}.{name}");
-            match f.spec.kind {
-                ParamKind::Real { default, min, max } => {
-                    for (b, past) in [(min, -1.0), (max, 1.0)] {
-                        let (x, open) = match b {
-                            Bound::None => {
-                                let step = if default == 0.0 {
-                                    1.0
-                                } else {
-                                    0.25 * libm::fabs(default)
-                                };
-                                let far = default + past * step;
-                                assert!(at(name, json!(far)).is_ok(), "{path} = {far}");
-                                continue;
-                            }
-                            Bound::Closed(x) => (x, false),
-                            Bound::Open(x) => (x, true),
-                        };
-                        assert_eq!(at(name, json!(x)).is_err(), open, "{path} = {x}");
-                        let e = at(name, json!(x + past)).unwrap_err();
-                        assert_eq!(e.path(), path);
-                    }
-                }
-                ParamKind::Int { min, max, .. } => {
-                    assert!(at(name, json!(min)).is_ok(), "{path} = {min}");
-                    assert!(at(name, json!(max)).is_ok(), "{path} = {max}");
-                    // Below 0, an unsigned key is refused by its parse.
-                    if min > 0 {
-                        assert_eq!(at(name, json!(min - 1)).unwrap_err().path(), path);
-                    }
-                    assert_eq!(at(name, json!(max + 1)).unwrap_err().path(), path);
-                }
-                _ => {}
-            }
-        }
+fn model_refusals_name_key_and_range() {
+    let msg = |table: &str, v: J| {
+        experiment_with(stage_using(table, v))
+            .unwrap_err()
+            .to_string()
+    };
+    let cases = [
+        (
+            "bouc_wen",
+            json!({"alpha": 1.0}),
+            "stage.bouc_wen.alpha = 1: out of range, allowed (0, 1) (1.8)",
+        ),
+        (
+            "bouc_wen",
+            json!({"beta": 0.0}),
+            "stage.bouc_wen.beta = 0: out of range, allowed (0, inf): β ≤ 0 lets z escape its bound (1.8)",
+        ),
+        (
+            "bouc_wen",
+            json!({"n": 11.0}),
+            "stage.bouc_wen.n = 11: out of range, allowed [1, 10] (1.8)",
+        ),
+        (
+            "preisach",
+            json!({"grid": 1}),
+            "stage.preisach.grid = 1: out of range, allowed [2, 100] (1.1)",
+        ),
+        (
+            "preisach",
+            json!({"width_v": 0.0}),
+            "stage.preisach.width_v = 0: out of range, allowed (0, inf) (1.1)",
+        ),
+        (
+            "maxwell_slip",
+            json!({"elements": 257}),
+            "stage.maxwell_slip.elements = 257: out of range, allowed [1, 256] (1.7)",
+        ),
+        (
+            "maxwell_slip",
+            json!({"loop_width": 1.0}),
+            "stage.maxwell_slip.loop_width = 1: out of range, allowed [0, 1)",
+        ),
+        (
+            "prandtl_ishlinskii",
+            json!({"operators": 0}),
+            "stage.prandtl_ishlinskii.operators = 0: out of range, allowed [1, 256] (1.5)",
+        ),
+        (
+            "prandtl_ishlinskii",
+            json!({"linear_gain": -1.0}),
+            "stage.prandtl_ishlinskii.linear_gain = -1: out of range, allowed (0, inf) (1.4)",
+        ),
+        (
+            "prandtl_ishlinskii",
+            json!({"density_scale_v": 0.0}),
+            "stage.prandtl_ishlinskii.density_scale_v = 0: out of range, allowed (0, inf) (1.4)",
+        ),
+        (
+            "creep_model",
+            json!({"rate_per_decade": 0.2}),
+            "stage.creep_model.rate_per_decade = 0.2: out of range, allowed [0, 0.1]",
+        ),
+        (
+            "creep_model",
+            json!({"tau_min_s": 0.001}),
+            "stage.creep_model.tau_min_s = 0.001: out of range, allowed [0.002, 1000]",
+        ),
+        (
+            "creep_model",
+            json!({"tau_min_s": 10.0, "tau_max_s": 10.0}),
+            "stage.creep_model.tau_max_s = 10: out of range, allowed (tau_min_s = 10, 1e7]",
+        ),
+        (
+            "creep_model",
+            json!({"elements_per_decade": 9}),
+            "stage.creep_model.elements_per_decade = 9: out of range, allowed 1..=8",
+        ),
+    ];
+    for (table, v, want) in cases {
+        assert_eq!(msg(table, v.clone()), want, "{table}: {v}");
     }
+    // The bounds themselves: a closed one is accepted.
+    assert!(experiment_with(stage_using("bouc_wen", json!({"n": 10.0}))).is_ok());
+    assert!(experiment_with(stage_using("preisach", json!({"grid": 100}))).is_ok());
+    assert!(experiment_with(stage_using("creep_model", json!({"rate_per_decade": 0.0}))).is_ok());
     // The rules between keys that the docs state.
     let at = |table: &str, v: J| {
         experiment_with(stage_using(table, v)).map_err(|e| e.path().to_string())
     };
-    assert_eq!(
-        at("creep_model", json!({"tau_min_s": 10.0, "tau_max_s": 10.0})),
-        Err("stage.creep_model.tau_max_s".into())
-    );
     assert_eq!(
         at("bouc_wen", json!({"gamma": -0.095})),
         Err("stage.bouc_wen.gamma".into())
@@ -671,4 +584,98 @@ fn field_spec_serialises_flat() {
     assert_eq!(v["kind"]["type"], "real");
     let z = serde_json::to_value(signal_spec("zone_upper").unwrap()).unwrap();
     assert_eq!(z["plot"]["type"], "error-upper");
+}
+
+/// Every bound a fixed table's spec states is applied: a value past it (or
+/// at an open one) is refused by `Experiment::new` at the key's path, in
+/// every table (a key whose check was forgotten fails here).
+#[test]
+fn every_stated_bound_is_refused_at_its_path() {
+    use crate::experiment::{Experiment, ExperimentFile};
+    use crate::params::Bound;
+    // Each table as a file, with its required keys, and the key's path.
+    let mut tables: Vec<(String, String, &[FieldSpec])> = alloc::vec![
+        ("[run]\n".into(), "run.".into(), RUN_FIELDS),
+        ("[stage]\n".into(), "stage.".into(), STAGE_FIELDS),
+        (
+            "[[stage.disturbance]]\nkind = \"sine\"\namplitude_um = 1.0\n".into(),
+            "stage.disturbance[0].".into(),
+            DISTURBANCE_FIELDS,
+        ),
+        (
+            "[reference]\nkind = \"multisine\"\n[[reference.component]]\namplitude_um = 1.0\nfrequency_hz = 2.0\n".into(),
+            "reference.component[0].".into(),
+            COMPONENT_FIELDS,
+        ),
+        (
+            "[stage]\ncreep = true\n[stage.creep_model]\n".into(),
+            "stage.creep_model.".into(),
+            CREEP_FIELDS,
+        ),
+    ];
+    for (kind, fields) in REFERENCE_FIELDS {
+        let mut head = alloc::format!("[reference]\nkind = \"{kind}\"\n");
+        for f in *fields {
+            if let (Absent::Required, ParamKind::Real { default, .. }) = (f.absent, f.spec.kind) {
+                head += &alloc::format!("{} = {default:?}\n", f.spec.name);
+            }
+        }
+        tables.push((head, "reference.".into(), fields));
+    }
+    for (h, fields) in HYSTERESIS_FIELDS {
+        let t = h.table().unwrap();
+        let head = alloc::format!("[stage]\nhysteresis = \"{}\"\n[stage.{t}]\n", h.name());
+        tables.push((head, alloc::format!("stage.{t}."), fields));
+    }
+    let mut checked = 0;
+    for (head, prefix, fields) in &tables {
+        for f in fields.iter() {
+            let past: Vec<String> = match f.spec.kind {
+                ParamKind::Real { min, max, .. } => [(min, -1.0), (max, 1.0)]
+                    .into_iter()
+                    .flat_map(|(b, step)| match b {
+                        Bound::None => Vec::new(),
+                        Bound::Closed(x) => alloc::vec![alloc::format!("{:?}", x + step)],
+                        Bound::Open(x) => {
+                            alloc::vec![alloc::format!("{x:?}"), alloc::format!("{:?}", x + step)]
+                        }
+                    })
+                    .collect(),
+                // Below 0, an unsigned key is refused by its parse.
+                ParamKind::Int { min, max, .. } if min > 0 => {
+                    alloc::vec![(min - 1).to_string(), (max + 1).to_string()]
+                }
+                ParamKind::Int { max, .. } if f.spec.name != "seed" => {
+                    alloc::vec![(max + 1).to_string()]
+                }
+                _ => Vec::new(),
+            };
+            for v in past {
+                // Multisine components follow their table: the key goes first.
+                // The key's own required value, if any, gives way to it.
+                let own = alloc::format!("{} = ", f.spec.name);
+                let head: String = head
+                    .lines()
+                    .filter(|l| !l.starts_with(&own))
+                    .map(|l| alloc::format!("{l}\n"))
+                    .collect();
+                let text = match head.split_once("[[reference.component]]\n") {
+                    Some((a, b)) => {
+                        alloc::format!("{a}[[reference.component]]\n{} = {v}\n{b}", f.spec.name)
+                    }
+                    None => alloc::format!("{head}{} = {v}\n", f.spec.name),
+                };
+                let Err(e) = Experiment::new(ExperimentFile::parse(&text).unwrap()) else {
+                    panic!("accepted: {text}");
+                };
+                assert_eq!(
+                    e.path(),
+                    alloc::format!("{prefix}{}", f.spec.name),
+                    "{text}"
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 50, "{checked}");
 }

@@ -6,6 +6,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::arx::ArxModel;
 use crate::error::ConfigError;
+use crate::params::FieldSpec;
+
+use super::fields::{DIST_AMPLITUDE, DIST_AT, DIST_DURATION, DIST_FREQUENCY, NOISE, U_MAX, U_MIN};
 
 /// Which stage to simulate.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -44,8 +47,20 @@ impl Preset {
     /// Every preset, in the order hosts list them.
     pub const ALL: [Self; 2] = [Self::Ps1h80, Self::Nominal];
 
+    /// Every preset's name, in [`Self::ALL`]'s order (the `stage.preset`
+    /// spec's options).
+    pub const NAMES: [&'static str; 2] = {
+        let mut out = [""; 2];
+        let mut i = 0;
+        while i < out.len() {
+            out[i] = Self::ALL[i].name();
+            i += 1;
+        }
+        out
+    };
+
     /// Its name as the `stage.preset` key spells it.
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Self::Ps1h80 => "ps1h80",
             Self::Nominal => "nominal",
@@ -81,6 +96,18 @@ impl HysteresisKind {
         Self::MaxwellSlip,
     ];
 
+    /// Every model's name, in [`Self::ALL`]'s order (the `stage.hysteresis`
+    /// spec's options).
+    pub const NAMES: [&'static str; 5] = {
+        let mut out = [""; 5];
+        let mut i = 0;
+        while i < out.len() {
+            out[i] = Self::ALL[i].name();
+            i += 1;
+        }
+        out
+    };
+
     /// The `[stage]` key of its parameter table (`stage.bouc_wen`, …), or
     /// `None` for the linear stage, which has none.
     pub fn table(self) -> Option<&'static str> {
@@ -94,7 +121,7 @@ impl HysteresisKind {
     }
 
     /// Its name as the `stage.hysteresis` key spells it.
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Self::None => "none",
             Self::PrandtlIshlinskii => "prandtl-ishlinskii",
@@ -117,6 +144,32 @@ pub enum DisturbanceKind {
     Sine,
 }
 
+impl DisturbanceKind {
+    /// Every kind, in the order hosts list them.
+    pub const ALL: [Self; 3] = [Self::Impulse, Self::Step, Self::Sine];
+
+    /// Every kind's name, in [`Self::ALL`]'s order (the
+    /// `stage.disturbance.kind` spec's options).
+    pub const NAMES: [&'static str; 3] = {
+        let mut out = [""; 3];
+        let mut i = 0;
+        while i < out.len() {
+            out[i] = Self::ALL[i].name();
+            i += 1;
+        }
+        out
+    };
+
+    /// Its name as the `kind` key of a `[[stage.disturbance]]` spells it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Impulse => "impulse",
+            Self::Step => "step",
+            Self::Sine => "sine",
+        }
+    }
+}
+
 /// One `[[stage.disturbance]]`: an external force, as output-equivalent
 /// displacement (µm of static deflection it would cause).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -125,7 +178,7 @@ pub struct DisturbanceConfig {
     /// Impulse, step or sine.
     pub kind: DisturbanceKind,
     /// Start time, s.
-    #[serde(default)]
+    #[serde(default = "default_at_s")]
     pub at_s: f64,
     /// Amplitude, µm (output-equivalent).
     pub amplitude_um: f64,
@@ -137,11 +190,15 @@ pub struct DisturbanceConfig {
     pub frequency_hz: f64,
 }
 
+// An absent key takes its spec's default (`stage::fields`).
+fn default_at_s() -> f64 {
+    DIST_AT.spec.real_default()
+}
 fn default_impulse_s() -> f64 {
-    0.01
+    DIST_DURATION.spec.real_default()
 }
 fn default_sine_hz() -> f64 {
-    1.0
+    DIST_FREQUENCY.spec.real_default()
 }
 
 impl DisturbanceConfig {
@@ -237,14 +294,10 @@ impl StageConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         #[cfg(all(test, feature = "std"))]
         VALIDATIONS.with(|n| n.set(n.get() + 1));
-        for (name, v) in [("u_min_v", self.u_min_v), ("u_max_v", self.u_max_v)] {
-            if let Some(x) = v
-                && !x.is_finite()
-            {
-                return Err(ConfigError::invalid(
-                    alloc::format!("stage.{name}"),
-                    "not a finite number",
-                ));
+        for (f, v) in [(&U_MIN, self.u_min_v), (&U_MAX, self.u_max_v)] {
+            if let Some(x) = v {
+                f.spec
+                    .check_real(alloc::format!("stage.{}", f.spec.name), x)?;
             }
         }
         let (lo, hi) = self.u_range();
@@ -259,38 +312,24 @@ impl StageConfig {
                 alloc::format!("must be above stage.u_min_v = {lo}{given}, got {hi}"),
             ));
         }
-        if let Some(n) = self.noise_um
-            && !(n.is_finite() && n >= 0.0)
-        {
-            return Err(ConfigError::OutOfRange {
-                path: "stage.noise_um".into(),
-                value: n,
-                range: "[0, inf)".into(),
-                equation: "",
-            });
+        if let Some(n) = self.noise_um {
+            NOISE.spec.check_real("stage.noise_um", n)?;
         }
         for (i, d) in self.disturbance.iter().enumerate() {
-            let p = alloc::format!("stage.disturbance[{i}]");
-            for (k, x) in [
-                ("at_s", d.at_s),
-                ("amplitude_um", d.amplitude_um),
-                ("duration_s", d.duration_s),
-                ("frequency_hz", d.frequency_hz),
-            ] {
-                if !x.is_finite() {
-                    return Err(ConfigError::invalid(
-                        alloc::format!("{p}.{k}"),
-                        "not a finite number",
-                    ));
-                }
+            let reals = [
+                (&DIST_AT, d.at_s),
+                (&DIST_AMPLITUDE, d.amplitude_um),
+                (&DIST_DURATION, d.duration_s),
+                (&DIST_FREQUENCY, d.frequency_hz),
+            ];
+            let path = |f: &FieldSpec| alloc::format!("stage.disturbance[{i}].{}", f.spec.name);
+            // Every value finite first (a width of inf is "not a finite
+            // number"), then each against its spec's range.
+            if let Some((f, _)) = reals.iter().find(|(_, x)| !x.is_finite()) {
+                return Err(ConfigError::invalid(path(f), "not a finite number"));
             }
-            if d.duration_s < 0.0 {
-                return Err(ConfigError::OutOfRange {
-                    path: alloc::format!("{p}.duration_s"),
-                    value: d.duration_s,
-                    range: "[0, inf)".into(),
-                    equation: "",
-                });
+            for (f, x) in reals {
+                f.spec.check_real(path(f), x)?;
             }
         }
         if let Some(m) = &self.model {
@@ -325,6 +364,11 @@ mod names_tests {
         for h in HysteresisKind::ALL {
             assert_eq!(serde_json::to_value(h).unwrap(), h.name());
         }
+        for k in DisturbanceKind::ALL {
+            assert_eq!(serde_json::to_value(k).unwrap(), k.name());
+        }
+        // One more name than an enum has is refused.
+        assert!(serde_json::from_value::<HysteresisKind>("dahl".into()).is_err());
         // Each model's table is the StageConfig key of its parameters.
         let tables: Vec<_> = HysteresisKind::ALL
             .iter()
