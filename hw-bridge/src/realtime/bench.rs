@@ -18,7 +18,6 @@ use piezolab_core::ConfigError;
 use piezolab_core::stage::{self, Stage, StageConfig};
 use serde_json::json;
 
-use super::stats::LateStats;
 use super::{Flow, RtConfig, Tick, Timing};
 use crate::BridgeError;
 use crate::record::{RecordEnd, Recorder, csv_columns};
@@ -96,17 +95,12 @@ struct StageBody {
     samples: u64,
     busy: Duration,
     failed: Option<String>,
-    /// When the last sample's body ended.
-    last_end: Option<Instant>,
-    /// The lateness of the samples that woke up for their deadline: the
-    /// ones whose deadline had not passed when the sample before ended.
-    wake: LateStats,
-    /// The other samples: due before the sample before them ended, run at
-    /// once, back to back (the catch-up after a stall or an overrun).
-    catch_up: u64,
-    /// The first [`STALLS`] wake-ups later than [`STALL_NS`]: (k, ns late).
-    stalls: [(u64, u64); STALLS],
+    /// The first [`STALLS`] wake-ups later than [`STALL_NS`]: (period,
+    /// ns late, periods skipped).
+    stalls: [(u64, u64, u64); STALLS],
     stall_count: usize,
+    /// Periods skipped so far (the period index is k + this).
+    skipped: u64,
 }
 
 /// How many stalls rt-bench lists.
@@ -114,24 +108,33 @@ const STALLS: usize = 32;
 /// A wake-up this late (ns) is listed as a stall.
 const STALL_NS: u64 = 1_000_000;
 
+impl StageBody {
+    fn new(stage: Box<dyn Stage>, ts: f64) -> Self {
+        let info = stage.info();
+        Self {
+            stage,
+            u_lo: info.u_min_v,
+            u_hi: info.u_max_v,
+            ts,
+            samples: 0,
+            busy: Duration::ZERO,
+            failed: None,
+            stalls: [(0, 0, 0); STALLS],
+            stall_count: 0,
+            skipped: 0,
+        }
+    }
+}
+
 impl super::Body for StageBody {
     fn tick(&mut self, t: &Tick) -> Flow {
         let start = Instant::now();
-        // cyclictest counts one latency per wake-up and skips the periods a
-        // stall made it miss; the loop runs every sample, so a stall of
-        // n periods adds n late samples to its jitter. The wake-up latency
-        // counts as cyclictest does: only samples the thread waited for.
-        match self.last_end {
-            Some(end) if end >= t.deadline => self.catch_up += 1,
-            _ => {
-                self.wake.record(t.late_ns);
-                if t.late_ns >= STALL_NS {
-                    if let Some(slot) = self.stalls.get_mut(self.stall_count) {
-                        *slot = (t.k, t.late_ns);
-                    }
-                    self.stall_count += 1;
-                }
+        self.skipped += t.missed;
+        if t.late_ns >= STALL_NS {
+            if let Some(slot) = self.stalls.get_mut(self.stall_count) {
+                *slot = (t.k + self.skipped, t.late_ns, t.missed);
             }
+            self.stall_count += 1;
         }
         let y = match self.stage.read() {
             Ok(y) => y,
@@ -149,71 +152,127 @@ impl super::Body for StageBody {
             self.failed = Some(e.to_string());
             return Flow::Stop;
         }
-        let end = Instant::now();
-        self.busy += end - start;
-        self.last_end = Some(end);
+        self.busy += start.elapsed();
         self.samples = t.k + 1;
         Flow::Continue
     }
 }
 
+/// What the machine did while one run went: the load average at its start
+/// and the CPU time the hypervisor stole during it (`/proc/stat`'s `steal`
+/// column, per CPU; its resolution is the kernel's tick, 10 ms at 100 Hz).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+struct Machine {
+    load_1min: f64,
+    steal_ms: Vec<f64>,
+}
+
+/// `/proc/stat`'s steal column of each `cpuN` line, in clock ticks.
+fn steal_ticks(stat: &str) -> Vec<u64> {
+    stat.lines()
+        .filter(|l| l.starts_with("cpu") && l.as_bytes().get(3).is_some_and(u8::is_ascii_digit))
+        .map(|l| {
+            l.split_whitespace()
+                .nth(8)
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0)
+        })
+        .collect()
+}
+
+/// Runs `f`, sampling the machine around it.
+fn on_machine<T>(f: impl FnOnce() -> T) -> (T, Machine) {
+    let read = |p: &str| std::fs::read_to_string(p).unwrap_or_default();
+    let load_1min = read("/proc/loadavg")
+        .split_whitespace()
+        .next()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0);
+    let before = steal_ticks(&read("/proc/stat"));
+    let out = f();
+    let after = steal_ticks(&read("/proc/stat"));
+    // USER_HZ is 100 on Linux (what /proc/stat counts in).
+    let steal_ms = after
+        .iter()
+        .zip(before.iter().chain(std::iter::repeat(&0)))
+        .map(|(a, b)| a.saturating_sub(*b) as f64 * 10.0)
+        .collect();
+    (
+        out,
+        Machine {
+            load_1min,
+            steal_ms,
+        },
+    )
+}
+
+fn steal_text(m: &Machine) -> String {
+    let v: Vec<String> = m.steal_ms.iter().map(|x| format!("{x:.0}")).collect();
+    format!("load {:.1}, steal {} ms", m.load_1min, v.join("+"))
+}
+
 /// One run of the loop in rt-bench.
 struct LoopRun {
     timing: Timing,
-    wake: JitterUs,
-    catch_up: u64,
+    usage: super::LoopUsage,
     /// Wake-ups 1 ms late or more: how many, and the first ones as
-    /// (s since the start, ms late).
-    stalls: (usize, Vec<(f64, f64)>),
+    /// (s since the start, ms late, periods skipped).
+    stalls: (usize, Vec<(f64, f64, u64)>),
     setup: super::RtSetup,
     spin: Duration,
     body_us: f64,
+    machine: Machine,
 }
 
 /// Runs the benchmark's loop once.
 fn run_loop(args: &RtBenchArgs, period: Duration, n: u64) -> Result<LoopRun, BridgeError> {
     let ts = period.as_secs_f64();
-    let stage = stage::build(&StageConfig::default(), ts)?;
-    let info = stage.info();
-    let body = StageBody {
-        stage,
-        u_lo: info.u_min_v,
-        u_hi: info.u_max_v,
-        ts,
-        samples: 0,
-        busy: Duration::ZERO,
-        failed: None,
-        last_end: None,
-        wake: LateStats::new().map_err(BridgeError::Other)?,
-        catch_up: 0,
-        stalls: [(0, 0); STALLS],
-        stall_count: 0,
-    };
+    let body = StageBody::new(stage::build(&StageConfig::default(), ts)?, ts);
     let mut cfg = rt_config(period, args.no_rt, args.spin_us);
     cfg.spin_pause = !args.spin_no_pause;
     let spin = cfg.spin.min(period / 2);
     let last = n - 1;
-    let h = super::spawn(cfg, Stopper { body, last }).map_err(rt_err)?;
-    let setup = h.setup().clone();
-    let (timing, Stopper { body, .. }) = h.join().map_err(rt_err)?;
+    let (joined, machine) = on_machine(|| {
+        let h = super::spawn(cfg, Stopper { body, last })?;
+        let setup = h.setup().clone();
+        h.join_usage().map(|j| (setup, j))
+    });
+    let (setup, (timing, usage, Stopper { body, .. })) = joined.map_err(rt_err)?;
     if let Some(e) = body.failed {
         return Err(BridgeError::Other(format!("the stage failed: {e}")));
     }
     Ok(LoopRun {
         timing,
-        wake: body.wake.jitter(),
-        catch_up: body.catch_up,
+        usage,
         stalls: (
             body.stall_count,
             body.stalls[..body.stall_count.min(STALLS)]
                 .iter()
-                .map(|&(k, ns)| (k as f64 * ts, ns as f64 * 1e-6))
+                .map(|&(p, ns, missed)| (p as f64 * ts, ns as f64 * 1e-6, missed))
                 .collect(),
         ),
         setup,
         spin,
         body_us: body.busy.as_secs_f64() * 1e6 / body.samples.max(1) as f64,
+        machine,
     })
+}
+
+/// What the kernel counted for the loop's thread, one line.
+fn usage_text(u: &super::LoopUsage) -> String {
+    format!(
+        "{} prio {}, {} periods skipped in {} stalls, {} minor + {} major page faults, \
+         {} involuntary switches, {:.0} µs runnable but not running, {} migrations",
+        u.policy,
+        u.fifo_priority,
+        u.missed_periods,
+        u.stalls,
+        u.minor_faults,
+        u.major_faults,
+        u.involuntary_switches,
+        u.run_delay_us,
+        u.migrations
+    )
 }
 
 /// Runs `hw-bridge rt-bench`.
@@ -234,20 +293,18 @@ pub fn rt_bench(args: RtBenchArgs) -> Result<(), BridgeError> {
             "body_us_mean": r.body_us,
             "warnings": r.setup.warnings,
             "timing": r.timing,
-            "wake_us": r.wake,
-            "catch_up_samples": r.catch_up,
+            "usage": r.usage,
+            "machine": r.machine,
             "stalls_over_1ms": r.stalls.0,
-            "first_stalls_s_ms": r.stalls.1,
+            "first_stalls_s_ms_skipped": r.stalls.1,
         })
         .to_string()
     } else {
         let j = r.timing.jitter_us;
         format!(
             "rt-bench: {} Hz for {} s (SCHED_FIFO {}, mlockall {}, spin {} µs{}): \
-             rate {:.1} Hz, jitter p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs, \
-             overruns {}/{}, body {:.2} µs; wake-up latency (catch-up samples excluded, \
-             as cyclictest counts) p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs, \
-             catch-up samples {}",
+             rate {:.1} Hz, wake-up latency p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, \
+             max {:.1} µs, overruns {}/{}, body {:.2} µs; {}; {}",
             args.rate_hz,
             args.seconds,
             granted(args.no_rt, r.setup.fifo),
@@ -266,11 +323,8 @@ pub fn rt_bench(args: RtBenchArgs) -> Result<(), BridgeError> {
             r.timing.overruns,
             r.timing.samples,
             r.body_us,
-            r.wake.p50,
-            r.wake.p99,
-            r.wake.p999,
-            r.wake.max,
-            r.catch_up,
+            usage_text(&r.usage),
+            steal_text(&r.machine),
         )
     };
     println!("{out}");
@@ -398,29 +452,23 @@ fn against_cyclictest(args: &RtBenchArgs, period: Duration, n: u64) -> Result<()
             if (step == 0) == loop_first {
                 lr = Some(run_loop(args, period, n)?);
             } else {
-                ct = Some(run_cyclictest(period, args.seconds, &hist)?);
+                let (c, m) = on_machine(|| run_cyclictest(period, args.seconds, &hist));
+                ct = Some((c?, m));
             }
         }
-        let (Some(lr), Some(ct)) = (lr, ct) else {
+        let (Some(lr), Some((ct, cm))) = (lr, ct) else {
             continue;
         };
         lines.push(fmt(
             round,
-            "loop/sample",
+            "loop",
             &lr.timing.jitter_us,
             format!(
-                "{} samples, {} overruns",
-                lr.timing.samples, lr.timing.overruns
-            ),
-        ));
-        lines.push(fmt(
-            round,
-            "loop/wake-up",
-            &lr.wake,
-            format!(
-                "{} wake-ups ({} catch-up samples)",
-                lr.timing.samples - lr.catch_up,
-                lr.catch_up
+                "{} samples, {} periods skipped, {} overruns; {}",
+                lr.timing.samples,
+                lr.usage.missed_periods,
+                lr.timing.overruns,
+                steal_text(&lr.machine)
             ),
         ));
         lines.push(fmt(
@@ -428,24 +476,27 @@ fn against_cyclictest(args: &RtBenchArgs, period: Duration, n: u64) -> Result<()
             "cyclictest",
             &ct.jitter,
             format!(
-                "{} wake-ups ({} periods skipped{})",
+                "{} wake-ups, {} periods skipped{}; {}",
                 ct.cycles,
                 n.saturating_sub(ct.cycles),
                 if ct.overflows > 0 {
                     format!(", {} beyond 10 ms", ct.overflows)
                 } else {
                     String::new()
-                }
+                },
+                steal_text(&cm)
             ),
         ));
+        lines.push(format!("{:>5}  loop thread: {}", "", usage_text(&lr.usage)));
         rows.push(json!({
             "round": round,
             "loop_first": loop_first,
-            "loop": {"timing": lr.timing, "wake_us": lr.wake, "catch_up_samples": lr.catch_up,
-                     "stalls_over_1ms": lr.stalls.0, "first_stalls_s_ms": lr.stalls.1,
+            "loop": {"timing": lr.timing, "usage": lr.usage, "machine": lr.machine,
+                     "stalls_over_1ms": lr.stalls.0, "first_stalls_s_ms_skipped": lr.stalls.1,
                      "fifo": lr.setup.fifo, "memory_locked": lr.setup.memory_locked,
                      "spin_us": lr.spin.as_secs_f64() * 1e6, "spin_pause": !args.spin_no_pause},
-            "cyclictest": {"jitter_us": ct.jitter, "cycles": ct.cycles, "overflows": ct.overflows},
+            "cyclictest": {"jitter_us": ct.jitter, "cycles": ct.cycles, "overflows": ct.overflows,
+                           "machine": cm},
         }));
     }
     let _ = std::fs::remove_file(&hist);
@@ -459,20 +510,28 @@ fn against_cyclictest(args: &RtBenchArgs, period: Duration, n: u64) -> Result<()
     } else {
         println!(
             "rt-bench against cyclictest: {} Hz, {} s each, {} rounds interleaved \
-             (cyclictest -m -p 80 -i{} -D{}); loop/sample counts every sample's lateness \
-             (a stall of n periods is n late samples), loop/wake-up and cyclictest one \
-             latency per wake-up",
+             (cyclictest -m -p 80 -i{} -D{}, uname -v: {}); both count one latency per \
+             wake-up and skip the periods a stall covered",
             args.rate_hz,
             args.seconds,
             args.rounds.max(1),
             (period.as_secs_f64() * 1e6).round() as u64,
-            args.seconds.ceil() as u64
+            args.seconds.ceil() as u64,
+            kernel_version()
         );
         for l in lines {
             println!("{l}");
         }
     }
     Ok(())
+}
+
+/// The kernel's build line (`uname -v`: says PREEMPT_RT on a real-time
+/// kernel, PREEMPT_DYNAMIC on one whose preemption mode is set at boot).
+fn kernel_version() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/version")
+        .map(|v| v.trim().to_string())
+        .unwrap_or_else(|_| "unknown".into())
 }
 
 fn granted(not_asked: bool, b: bool) -> &'static str {
@@ -609,44 +668,36 @@ mod tests {
         assert!(parse_cyclictest_hist("# Histogram\n").is_err());
     }
 
-    /// A sample due before the one before it ended is a catch-up, not a
-    /// wake-up: only wake-ups enter the wake-up latency.
+    /// `/proc/stat`'s steal column, per CPU, the summary line left out.
     #[test]
-    fn catch_up_samples_are_not_wake_ups() {
+    fn steal_column_per_cpu() {
+        let stat = "cpu  1379074 123176 225702 592085 9472 0 2970 13304 0 0\n\
+                    cpu0 660730 56565 106457 338379 2595 0 1151 6651 0 0\n\
+                    cpu1 718343 66610 119244 253705 6877 0 1818 6653 0 0\n\
+                    intr 1 2 3\n";
+        assert_eq!(steal_ticks(stat), vec![6651, 6653]);
+        assert!(steal_ticks("").is_empty());
+    }
+
+    /// A wake-up 1 ms late or more is listed with the periods it skipped.
+    #[test]
+    fn stalls_listed() {
         let ts = 1e-4;
-        let stage = stage::build(&StageConfig::default(), ts).unwrap();
-        let info = stage.info();
-        let mut b = StageBody {
-            stage,
-            u_lo: info.u_min_v,
-            u_hi: info.u_max_v,
-            ts,
-            samples: 0,
-            busy: Duration::ZERO,
-            failed: None,
-            last_end: None,
-            wake: LateStats::new().unwrap(),
-            catch_up: 0,
-            stalls: [(0, 0); STALLS],
-            stall_count: 0,
-        };
+        let mut b = StageBody::new(stage::build(&StageConfig::default(), ts).unwrap(), ts);
         let t0 = Instant::now();
-        let tick = |k: u64, late_us: u64| Tick {
+        let tick = |k: u64, late_us: u64, missed: u64| Tick {
             k,
             deadline: t0 + Duration::from_micros(100 * k),
             late_ns: late_us * 1000,
+            missed,
         };
         use super::super::Body as _;
-        b.tick(&tick(0, 3));
-        // Sample 1's deadline (t0 + 100 µs) is long past: after a stall,
-        // sample 1 woke 900 µs late, 2..=9 were due before it ended.
-        std::thread::sleep(Duration::from_millis(1));
-        b.last_end = Some(t0);
-        b.tick(&tick(1, 900));
-        for k in 2..10 {
-            b.tick(&tick(k, 900 - 100 * (k - 1)));
-        }
-        assert_eq!(b.catch_up, 8);
-        assert_eq!(b.wake.jitter().max, 900.0);
+        b.tick(&tick(0, 3, 0));
+        b.tick(&tick(1, 1_230, 12));
+        b.tick(&tick(2, 999, 9));
+        assert_eq!(b.stall_count, 1);
+        assert_eq!(b.stalls[0], (13, 1_230_000, 12));
+        assert_eq!(b.skipped, 21);
+        assert!(b.failed.is_none());
     }
 }

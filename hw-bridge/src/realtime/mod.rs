@@ -11,19 +11,28 @@
 //! * Schedule: deadline_k = t0 + k·Ts on `CLOCK_MONOTONIC`, slept to with
 //!   `clock_nanosleep(TIMER_ABSTIME)` ([`pacer`]); t0 is one period after the
 //!   thread's setup.
-//! * Jitter: the wake-up lateness, actual start − deadline_k, of every
-//!   sample, in a histogram allocated before the loop ([`Timing`]). A stall
-//!   of n periods makes n late samples (the catch-up below), where
-//!   `cyclictest` counts one latency per wake-up and skips the periods it
-//!   missed: under load that alone puts the loop's p99.9 several times
-//!   above `cyclictest`'s. `hw-bridge rt-bench` gives both figures and runs
-//!   the two side by side ([`bench`]).
-//! * Overrun: a sample whose body ended after deadline_{k+1}. What follows
-//!   an overrun: the schedule stays absolute and the late samples run at
-//!   once, back to back, until the thread has caught up; no sample is ever
-//!   skipped, because the control law's Ts is the law's (a skipped sample
-//!   would change the discrete-time system the law was designed for, and
-//!   the record would have a hole). Each late sample shows in the jitter.
+//! * Jitter: the wake-up latency, actual start − the deadline waited for,
+//!   of every sample, in a histogram allocated before the loop
+//!   ([`Timing`]); one value per wake-up, as `cyclictest` counts.
+//!   `hw-bridge rt-bench --against-cyclictest` runs the two side by side
+//!   ([`bench`]).
+//! * Overrun: a sample whose body ended after the next period's deadline.
+//! * A stall (a wake-up one period late or more, or an overrun): the
+//!   periods already over are skipped, not run. The thread runs ONE sample,
+//!   for the latest period that is due, and goes on from there on the same
+//!   absolute schedule; [`Tick::missed`] says how many periods it skipped
+//!   and [`LoopUsage::missed_periods`] counts them. Why not run the missed
+//!   samples back to back (catch-up): those n samples would read the same
+//!   frozen plant within microseconds and write n outputs in a burst, each
+//!   computed by a law that believes Ts passed since the last: integrators
+//!   and disturbance estimates would advance n steps on one measurement,
+//!   and the guard's slew limit, which is per sample, would let the output
+//!   move n slew steps at once. Skipped, the plant has held the last output
+//!   (as a DAC does) and the law sees one step whose real length was
+//!   (n + 1)·Ts: one perturbation, and the output never moves more than two
+//!   slew steps in any Ts of wall time (see `no_burst_after_a_stall`). The
+//!   sample index [`Tick::k`] still counts every sample run, 0, 1, 2, …, so
+//!   records stay whole; [`Tick::deadline`] is the period's real time.
 //! * Unpaced ([`RtConfig::paced`] false): the same body, back to back,
 //!   never sleeping; `rate_hz` is what was achieved, jitter is zero.
 //! * Real-time scheduling where the OS allows ([`RtSetup`]): SCHED_FIFO for
@@ -164,13 +173,52 @@ pub enum Flow {
 /// One sample's timing, handed to the body.
 #[derive(Clone, Copy, Debug)]
 pub struct Tick {
-    /// The sample index k, 0, 1, 2, … (never skipping one).
+    /// The sample index k, 0, 1, 2, … : every sample run, in order (a
+    /// skipped period has no sample, so no index).
     pub k: u64,
-    /// deadline_k = t0 + k·Ts (unpaced: when the sample started).
+    /// The deadline of the period this sample runs in, t0 + p·Ts, with
+    /// p = k + the periods skipped so far (unpaced: when the sample started).
     pub deadline: Instant,
-    /// How late the sample started, actual start − deadline, ns (unpaced: 0).
+    /// The wake-up latency, ns: actual start − the deadline the thread
+    /// waited for (which is `deadline` unless periods were skipped, then
+    /// it is `missed` periods earlier). Unpaced: 0.
     #[cfg_attr(not(test), allow(dead_code))] // the tests and rt-bench read it
     pub late_ns: u64,
+    /// Periods skipped just before this sample because they were over
+    /// when the thread woke up (a stall); 0 almost always.
+    #[cfg_attr(not(test), allow(dead_code))] // the tests and rt-bench read it
+    pub missed: u64,
+}
+
+/// What the kernel and the schedule counted for the real-time thread over
+/// its loop (from its start to its end, the setup excluded): what explains
+/// a stall, or shows there was none of ours. `rt-bench` prints it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct LoopUsage {
+    /// Periods skipped because they were over when the thread woke up.
+    pub missed_periods: u64,
+    /// Wake-ups that skipped at least one period.
+    pub stalls: u64,
+    /// Minor page faults taken by the thread during the loop (0 with
+    /// locked, pre-faulted memory).
+    pub minor_faults: u64,
+    /// Major page faults (a read from disk) during the loop.
+    pub major_faults: u64,
+    /// Involuntary context switches: the thread was preempted.
+    pub involuntary_switches: u64,
+    /// Voluntary context switches (about one per sleep, one per sample).
+    pub voluntary_switches: u64,
+    /// Time the thread was runnable (woken) but not running, µs: another
+    /// task or the kernel held its CPU (`/proc/thread-self/schedstat`).
+    pub run_delay_us: f64,
+    /// Times the thread moved to another CPU.
+    pub migrations: u64,
+    /// The thread's policy during the loop: "SCHED_FIFO", "SCHED_OTHER", …
+    pub policy: &'static str,
+    /// Its SCHED_FIFO priority (1–99), 0 when not real-time.
+    pub fifo_priority: u32,
+    /// The CPU it ended on.
+    pub cpu: Option<u32>,
 }
 
 /// The work done once per sample, on the real-time thread. A closure
@@ -218,11 +266,46 @@ pub enum RtError {
     Panicked(String),
 }
 
+fn policy_name(p: Option<u32>) -> &'static str {
+    match p {
+        Some(0) => "SCHED_OTHER",
+        Some(1) => "SCHED_FIFO",
+        Some(2) => "SCHED_RR",
+        Some(3) => "SCHED_BATCH",
+        Some(5) => "SCHED_IDLE",
+        Some(6) => "SCHED_DEADLINE",
+        Some(_) => "other",
+        None => "unknown",
+    }
+}
+
+impl LoopUsage {
+    fn between(a: &os::ThreadSnapshot, b: &os::ThreadSnapshot, missed: u64, stalls: u64) -> Self {
+        let rt = matches!(b.policy, Some(1 | 2));
+        Self {
+            missed_periods: missed,
+            stalls,
+            minor_faults: b.minflt.saturating_sub(a.minflt),
+            major_faults: b.majflt.saturating_sub(a.majflt),
+            involuntary_switches: b.nivcsw.saturating_sub(a.nivcsw),
+            voluntary_switches: b.nvcsw.saturating_sub(a.nvcsw),
+            run_delay_us: b.run_delay_ns.saturating_sub(a.run_delay_ns) as f64 / 1000.0,
+            migrations: b.migrations.saturating_sub(a.migrations),
+            policy: policy_name(b.policy),
+            fifo_priority: match (rt, b.prio) {
+                (true, Some(p)) => 99u32.saturating_sub(p),
+                _ => 0,
+            },
+            cpu: b.cpu,
+        }
+    }
+}
+
 /// The running thread. Dropping the handle without [`RtHandle::join`]
 /// detaches the thread: it runs on until its body returns [`Flow::Stop`]
 /// (a control loop is not cut off mid-run without its safe stop).
 pub struct RtHandle<B> {
-    thread: JoinHandle<(Timing, B)>,
+    thread: JoinHandle<(Timing, LoopUsage, B)>,
     stats: Option<JoinHandle<()>>,
     setup: RtSetup,
     stop: Flag,
@@ -272,7 +355,12 @@ impl<B> RtHandle<B> {
     }
 
     /// Waits for the loop to end; returns its exact timing and the body.
-    pub fn join(mut self) -> Result<(Timing, B), RtError> {
+    pub fn join(self) -> Result<(Timing, B), RtError> {
+        self.join_usage().map(|(t, _, b)| (t, b))
+    }
+
+    /// [`RtHandle::join`], with what the kernel counted for the thread.
+    pub fn join_usage(mut self) -> Result<(Timing, LoopUsage, B), RtError> {
         let out = self
             .thread
             .join()
@@ -378,7 +466,7 @@ fn rt_main<B: Body>(
     counters: Arc<Counters>,
     mut live_tx: rtrb::Producer<u64>,
     mut late: LateStats,
-) -> (Timing, B) {
+) -> (Timing, LoopUsage, B) {
     // However the thread ends (a return, a panicking body), the statistics
     // thread is told, so that it ends too.
     struct DoneOnDrop(Arc<Counters>);
@@ -414,7 +502,7 @@ fn rt_main<B: Body>(
         Ok(p) => p,
         Err(e) => {
             let _ = setup_tx.send(Err(RtError::Clock(e)));
-            return (Timing::default(), body);
+            return (Timing::default(), LoopUsage::default(), body);
         }
     };
     let t0 = pacer.deadline(0);
@@ -423,32 +511,41 @@ fn rt_main<B: Body>(
 
     let paced = cfg.paced;
     let mut k: u64 = 0;
+    // The next period to wait for (k + the periods skipped so far).
+    let mut next: u64 = 0;
+    let mut missed_total: u64 = 0;
+    let mut stalls: u64 = 0;
     let mut overruns: u64 = 0;
     let mut first_start: Option<Instant> = None;
     let mut last_start = t0;
+    let before = os::ThreadSnapshot::now();
     loop {
         if stop.is_raised() {
             break;
         }
-        let (deadline, start) = if paced {
-            let d = pacer.deadline(k);
-            pacer.wait(k, d);
-            (d, Instant::now())
+        let (period, deadline, start, late_ns, missed) = if paced {
+            let w = pacer.wait(next);
+            let d = pacer.deadline(w.period);
+            (w.period, d, w.start, w.late_ns, w.missed)
         } else {
             let now = Instant::now();
-            (now, now)
+            (k, now, now, 0, 0)
         };
-        let late_ns =
-            u64::try_from(start.saturating_duration_since(deadline).as_nanos()).unwrap_or(u64::MAX);
+        if missed > 0 {
+            missed_total += missed;
+            stalls += 1;
+            counters.missed.store(missed_total, Ordering::Relaxed);
+        }
         first_start.get_or_insert(start);
         last_start = start;
         let flow = body.tick(&Tick {
             k,
             deadline,
             late_ns,
+            missed,
         });
         if paced {
-            if Instant::now() > pacer.deadline(k + 1) {
+            if Instant::now() > pacer.deadline(period + 1) {
                 overruns += 1;
                 counters.overruns.store(overruns, Ordering::Relaxed);
             }
@@ -457,13 +554,16 @@ fn rt_main<B: Body>(
                 counters.live_lost.fetch_add(1, Ordering::Relaxed);
             }
         }
+        next = period + 1;
         k += 1;
         counters.samples.store(k, Ordering::Relaxed);
         if flow == Flow::Stop {
             break;
         }
     }
+    let after = os::ThreadSnapshot::now();
     counters.done.store(true, Ordering::Release);
+    let usage = LoopUsage::between(&before, &after, missed_total, stalls);
     let span = first_start.map_or(Duration::ZERO, |f| last_start - f);
     let timing = Timing {
         rate_hz: stats::rate_hz(k, span),
@@ -471,7 +571,7 @@ fn rt_main<B: Body>(
         overruns,
         samples: k,
     };
-    (timing, body)
+    (timing, usage, body)
 }
 
 #[cfg(test)]
@@ -495,7 +595,9 @@ mod tests {
         let h = spawn(quiet(Duration::from_micros(500)), |t: &Tick| {
             let now = Instant::now();
             assert!(now >= t.deadline);
-            let late = now.duration_since(t.deadline).as_nanos() as u64;
+            // late_ns counts from the deadline waited for, `missed`
+            // periods before this one's.
+            let late = now.duration_since(t.deadline).as_nanos() as u64 + t.missed * 500_000;
             assert!(late >= t.late_ns);
             if t.k == 99 {
                 Flow::Stop
@@ -509,13 +611,14 @@ mod tests {
         assert!(timing.rate_hz > 0.0);
     }
 
-    /// A body struct gets its state back, and deadlines are exactly k·Ts apart.
+    /// A body struct gets its state back, and deadlines are exactly whole
+    /// periods apart: (k + the periods skipped so far)·Ts from the first.
     #[test]
     fn struct_body_returns_its_state() {
-        struct Rec(Vec<(u64, Instant)>);
+        struct Rec(Vec<(u64, Instant, u64)>);
         impl Body for Rec {
             fn tick(&mut self, t: &Tick) -> Flow {
-                self.0.push((t.k, t.deadline));
+                self.0.push((t.k, t.deadline, t.missed));
                 if self.0.len() == 50 {
                     Flow::Stop
                 } else {
@@ -527,42 +630,105 @@ mod tests {
         let h = spawn(quiet(period), Rec(Vec::with_capacity(50))).unwrap();
         let (timing, Rec(seen)) = h.join().unwrap();
         assert_eq!(timing.samples, 50);
-        let (_, d0) = seen[0];
-        for (i, (k, d)) in seen.iter().enumerate() {
+        let (_, d0, _) = seen[0];
+        let mut skipped = 0;
+        for (i, (k, d, missed)) in seen.iter().enumerate().skip(1) {
+            skipped += *missed as u32;
             assert_eq!(*k, i as u64);
-            assert_eq!(*d - d0, period * i as u32);
+            assert_eq!(*d - d0, period * (i as u32 + skipped));
         }
     }
 
-    /// An overrun is counted, and no sample is skipped after it: the late
-    /// samples run at once (catch-up) on the same schedule.
+    /// A stall (here an overrun: one sample works five periods) is counted
+    /// and the periods it covered are skipped: the next sample runs once,
+    /// for the period that is due, its latency measured from the deadline
+    /// waited for; the sample index stays 0, 1, 2, … .
     #[test]
-    fn overrun_counted_and_caught_up() {
+    fn overrun_counted_then_skipped() {
         let period = Duration::from_micros(200);
-        struct Slow(Vec<(u64, u64)>);
-        impl Body for Slow {
-            fn tick(&mut self, t: &Tick) -> Flow {
-                self.0.push((t.k, t.late_ns));
-                if t.k == 5 {
-                    // Five periods of work: samples 6..=9 are due before it ends.
-                    std::thread::sleep(Duration::from_millis(1));
-                }
-                if t.k == 19 {
-                    Flow::Stop
-                } else {
-                    Flow::Continue
-                }
+        let h = spawn(quiet(period), Starts::new(5, Duration::from_millis(1))).unwrap();
+        let (timing, usage, b) = h.join_usage().unwrap();
+        assert_eq!(timing.samples, 40);
+        assert!(timing.overruns >= 1, "{timing:?}");
+        let ks: Vec<u64> = b.seen.iter().map(|s| s.k).collect();
+        assert_eq!(ks, (0..40).collect::<Vec<_>>());
+        // Sample 5 took ≥ 1 ms: ≥ 4 of the periods after it were over.
+        assert!(b.seen[6].missed >= 4, "{:?}", b.seen[6]);
+        assert!(b.seen[6].late_ns >= 800_000, "{:?}", b.seen[6]);
+        assert!(timing.jitter_us.max >= 800.0, "{timing:?}");
+        let missed: u64 = b.seen.iter().map(|s| s.missed).sum();
+        assert_eq!(usage.missed_periods, missed);
+        assert!(usage.stalls >= 1 && usage.stalls <= missed, "{usage:?}");
+    }
+
+    /// After a stall the missed samples do not run in a burst: whatever
+    /// the load, any three consecutive samples start more than one period
+    /// apart (at most two in any window of Ts), and every sample starts
+    /// within its period, deadline ≤ start < deadline + Ts. Running the
+    /// missed samples back to back (catch-up) starts them microseconds
+    /// apart, and a law's per-sample slew limit would let its output move
+    /// one step per sample of the burst.
+    #[test]
+    fn no_burst_after_a_stall() {
+        let period = Duration::from_micros(200);
+        let h = spawn(quiet(period), Starts::new(5, Duration::from_millis(2))).unwrap();
+        let (_, b) = h.join().unwrap();
+        assert!(b.seen[6].missed >= 9, "{:?}", b.seen[6]);
+        let start =
+            |s: &Seen| s.deadline - period * s.missed as u32 + Duration::from_nanos(s.late_ns);
+        for s in &b.seen {
+            assert!(
+                s.deadline <= start(s) && start(s) < s.deadline + period,
+                "{s:?}"
+            );
+        }
+        for w in b.seen.windows(3) {
+            assert!(start(&w[2]) - start(&w[0]) > period, "{w:?}");
+        }
+    }
+
+    #[derive(Debug)]
+    struct Seen {
+        k: u64,
+        deadline: Instant,
+        late_ns: u64,
+        missed: u64,
+    }
+
+    /// Records every tick; sample `slow` works `work` (a sleep); 40 samples.
+    struct Starts {
+        seen: Vec<Seen>,
+        slow: u64,
+        work: Duration,
+    }
+
+    impl Starts {
+        fn new(slow: u64, work: Duration) -> Self {
+            Self {
+                seen: Vec::with_capacity(40),
+                slow,
+                work,
             }
         }
-        let h = spawn(quiet(period), Slow(Vec::with_capacity(20))).unwrap();
-        let (timing, Slow(seen)) = h.join().unwrap();
-        assert_eq!(timing.samples, 20);
-        assert!(timing.overruns >= 1, "{timing:?}");
-        let ks: Vec<u64> = seen.iter().map(|(k, _)| *k).collect();
-        assert_eq!(ks, (0..20).collect::<Vec<_>>());
-        // Sample 6 was due 200 µs after 5 started but 5 took ≥ 1 ms.
-        assert!(seen[6].1 >= 600_000, "{:?}", seen[6]);
-        assert!(timing.jitter_us.max >= 600.0, "{timing:?}");
+    }
+
+    impl Body for Starts {
+        fn tick(&mut self, t: &Tick) -> Flow {
+            self.seen.push(Seen {
+                k: t.k,
+                deadline: t.deadline,
+                late_ns: t.late_ns,
+                missed: t.missed,
+            });
+            if t.k == self.slow {
+                std::thread::sleep(self.work);
+            }
+            if t.k == 39 {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
+        }
     }
 
     /// Unpaced: the same body, no sleeping, zero jitter, an achieved rate.

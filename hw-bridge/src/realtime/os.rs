@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use nix::errno::Errno;
 use nix::sys::mman::{MlockAllFlags, mlockall};
-use nix::sys::resource::{RLIM_INFINITY, Resource, getrlimit, setrlimit};
+use nix::sys::resource::{RLIM_INFINITY, Resource, UsageWho, getrlimit, getrusage, setrlimit};
 use thread_priority::{
     RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
     set_thread_priority_and_policy, thread_native_id,
@@ -139,6 +139,71 @@ pub(crate) fn prefault_stack() {
     std::hint::black_box(&mut buf);
 }
 
+/// What the kernel counts for the calling thread, read before and after
+/// the loop (never inside it): page faults and context switches
+/// (`getrusage(RUSAGE_THREAD)`), time spent runnable but not running
+/// (`/proc/thread-self/schedstat`), migrations, policy and priority
+/// (`/proc/thread-self/sched`), the CPU it is on (`/proc/thread-self/stat`).
+/// A field the kernel does not give stays 0 (or None).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct ThreadSnapshot {
+    pub(crate) minflt: u64,
+    pub(crate) majflt: u64,
+    pub(crate) nvcsw: u64,
+    pub(crate) nivcsw: u64,
+    pub(crate) run_delay_ns: u64,
+    pub(crate) migrations: u64,
+    /// The scheduling policy (0 SCHED_OTHER, 1 SCHED_FIFO, 2 SCHED_RR).
+    pub(crate) policy: Option<u32>,
+    /// The kernel's prio (99 − rtprio for a real-time thread).
+    pub(crate) prio: Option<u32>,
+    pub(crate) cpu: Option<u32>,
+}
+
+impl ThreadSnapshot {
+    pub(crate) fn now() -> Self {
+        let mut s = Self::default();
+        if let Ok(u) = getrusage(UsageWho::RUSAGE_THREAD) {
+            let n = |v: i64| u64::try_from(v).unwrap_or(0);
+            s.minflt = n(u.minor_page_faults());
+            s.majflt = n(u.major_page_faults());
+            s.nvcsw = n(u.voluntary_context_switches());
+            s.nivcsw = n(u.involuntary_context_switches());
+        }
+        if let Ok(t) = std::fs::read_to_string("/proc/thread-self/schedstat") {
+            s.run_delay_ns = t
+                .split_whitespace()
+                .nth(1)
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0);
+        }
+        if let Ok(t) = std::fs::read_to_string("/proc/thread-self/sched") {
+            s.migrations = sched_field(&t, "se.nr_migrations").unwrap_or(0);
+            s.policy = sched_field(&t, "policy").and_then(|v| u32::try_from(v).ok());
+            s.prio = sched_field(&t, "prio").and_then(|v| u32::try_from(v).ok());
+        }
+        if let Ok(t) = std::fs::read_to_string("/proc/thread-self/stat") {
+            s.cpu = stat_cpu(&t);
+        }
+        s
+    }
+}
+
+/// A `name : value` line of `/proc/*/sched`.
+fn sched_field(text: &str, name: &str) -> Option<u64> {
+    text.lines().find_map(|l| {
+        let (k, v) = l.split_once(':')?;
+        (k.trim() == name).then(|| v.trim().parse().ok())?
+    })
+}
+
+/// The `processor` field (39th) of `/proc/*/stat`; the command name in
+/// parentheses may hold spaces, so fields count from its closing one.
+fn stat_cpu(text: &str) -> Option<u32> {
+    let rest = &text[text.rfind(')')? + 1..];
+    rest.split_whitespace().nth(36)?.parse().ok()
+}
+
 fn errno_desc(e: Errno) -> String {
     format!("{e:?}: {}", e.desc())
 }
@@ -176,6 +241,22 @@ mod tests {
         assert!(!cap_eff_has(status, 24));
         assert!(!cap_eff_has("CapEff:\t0000000000000000\n", CAP_IPC_LOCK));
         assert!(!cap_eff_has("", CAP_IPC_LOCK));
+    }
+
+    /// The kernel's per-thread counters parse; this thread's are read.
+    #[test]
+    fn thread_snapshot_fields() {
+        let sched = "x (1, #threads: 2)\n---\nse.nr_migrations                             :                    7\npolicy                                       :                    1\nprio                                         :                   19\n";
+        assert_eq!(sched_field(sched, "se.nr_migrations"), Some(7));
+        assert_eq!(sched_field(sched, "policy"), Some(1));
+        assert_eq!(sched_field(sched, "prio"), Some(19));
+        assert_eq!(sched_field(sched, "nope"), None);
+        let stat = "42 (a b) S 1 42 42 0 -1 4194560 100 0 0 0 5 3 0 0 20 0 1 0 9 1000 50 \
+                    18446744073709551615 1 1 0 0 0 0 0 0 0 0 0 0 17 1 0 0 0 0 0";
+        assert_eq!(stat_cpu(stat), Some(1));
+        let me = ThreadSnapshot::now();
+        assert_eq!(me.policy, Some(0));
+        assert!(me.cpu.is_some());
     }
 
     /// Pre-faulting a stack well within the thread's stack size completes.

@@ -61,25 +61,58 @@ impl Pacer {
         self.t0 + offset(self.period_ns, k)
     }
 
-    /// Waits until sample k's deadline: sleeps to deadline − spin on the
-    /// absolute clock, then spins the rest. Returns at once when the
-    /// deadline has passed already (a late sample runs immediately: catch-up).
-    pub(crate) fn wait(&self, k: u64, deadline: Instant) {
+    /// Waits for period p's deadline (sleeps to deadline − spin on the
+    /// absolute clock, spins the rest) and returns the wake-up: the period
+    /// to run and how late the wake-up was. A wake-up one period late or
+    /// more (a stall) skips the periods already over and runs the latest
+    /// one that is due: [`Woken::period`] is p + [`Woken::missed`], its
+    /// deadline at or before [`Woken::start`] and the next one after it
+    /// (the same instant decides both, so that holds under any load).
+    pub(crate) fn wait(&self, p: u64) -> Woken {
+        let deadline = self.deadline(p);
         let now = Instant::now();
-        if now >= deadline {
-            return;
-        }
-        if deadline - now > self.spin {
-            let due_ns = self.t0_mono_ns + offset(self.period_ns, k).as_nanos();
-            let wake_ns = due_ns.saturating_sub(self.spin.as_nanos());
-            sleep_until_mono_ns(wake_ns);
-        }
-        while Instant::now() < deadline {
-            if self.pause {
-                std::hint::spin_loop();
+        if now < deadline {
+            if deadline - now > self.spin {
+                let due_ns = self.t0_mono_ns + offset(self.period_ns, p).as_nanos();
+                let wake_ns = due_ns.saturating_sub(self.spin.as_nanos());
+                sleep_until_mono_ns(wake_ns);
+            }
+            while Instant::now() < deadline {
+                if self.pause {
+                    std::hint::spin_loop();
+                }
             }
         }
+        self.woken(p, Instant::now())
     }
+
+    /// The wake-up for period p at `start` (at or after p's deadline).
+    fn woken(&self, p: u64, start: Instant) -> Woken {
+        let late = start.saturating_duration_since(self.deadline(p)).as_nanos();
+        let missed = u64::try_from(late / self.period_ns.max(1)).unwrap_or(u64::MAX);
+        Woken {
+            period: p.saturating_add(missed),
+            missed,
+            start,
+            late_ns: u64::try_from(late).unwrap_or(u64::MAX),
+        }
+    }
+}
+
+/// One wake-up of the real-time thread.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Woken {
+    /// The period whose sample runs now: deadline(period) ≤ start <
+    /// deadline(period + 1).
+    pub(crate) period: u64,
+    /// Periods skipped: they were over before the thread woke up.
+    pub(crate) missed: u64,
+    /// When the sample starts.
+    pub(crate) start: Instant,
+    /// start − the deadline waited for, ns: the wake-up latency, counted
+    /// once per wake-up as `cyclictest` counts it (a stall of n periods is
+    /// one latency of about n·Ts, not n late samples).
+    pub(crate) late_ns: u64,
 }
 
 /// k·Ts as a Duration (saturating: 2^64 ns is 584 years).
@@ -148,16 +181,18 @@ mod tests {
                 true,
             )
             .unwrap();
-            for k in 0..20 {
-                let d = p.deadline(k);
-                p.wait(k, d);
-                assert!(Instant::now() >= d);
+            let mut next = 0;
+            for _ in 0..20 {
+                let w = p.wait(next);
+                assert!(w.start >= p.deadline(w.period));
+                assert!(Instant::now() >= p.deadline(next));
+                next = w.period + 1;
             }
         }
     }
 
-    /// A deadline in the past returns at once (catch-up), it does not sleep
-    /// a whole period.
+    /// A deadline in the past returns at once, it does not sleep a whole
+    /// period.
     #[test]
     fn past_deadline_returns() {
         let p = Pacer::new(
@@ -167,9 +202,34 @@ mod tests {
             true,
         )
         .unwrap();
-        // Sample 0 is due now: already past when wait runs.
-        let d = p.deadline(0);
-        p.wait(0, d);
-        assert!(Instant::now() >= d);
+        // Period 0 is due now: already past when wait runs, less than one
+        // period late (nothing skipped).
+        let w = p.wait(0);
+        assert_eq!((w.period, w.missed), (0, 0));
+        assert!(w.start >= p.deadline(0));
+    }
+
+    /// A wake-up n periods late (and a bit) skips the n periods that are
+    /// over: it runs period p + n, whose deadline is past and whose next
+    /// one is not; its latency is measured from the deadline waited for.
+    #[test]
+    fn a_stall_skips_the_periods_that_are_over() {
+        let p = Pacer::new(
+            Duration::from_micros(50),
+            Duration::ZERO,
+            Duration::ZERO,
+            true,
+        )
+        .unwrap();
+        let start = p.deadline(7) + Duration::from_micros(50 * 20 + 13);
+        let w = p.woken(7, start);
+        assert_eq!((w.period, w.missed), (27, 20));
+        assert_eq!(w.late_ns, 1_013_000);
+        assert!(p.deadline(w.period) <= start && start < p.deadline(w.period + 1));
+        // On the deadline or under a period late: no skip.
+        assert_eq!(p.woken(7, p.deadline(7)).missed, 0);
+        let w = p.woken(7, p.deadline(8) - Duration::from_nanos(1));
+        assert_eq!((w.period, w.missed), (7, 0));
+        assert_eq!(p.woken(7, p.deadline(8)).missed, 1);
     }
 }

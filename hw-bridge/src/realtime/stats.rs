@@ -92,6 +92,8 @@ pub(crate) struct Counters {
     pub(crate) samples: AtomicU64,
     /// Overruns so far.
     pub(crate) overruns: AtomicU64,
+    /// Periods skipped so far (see [`super::Tick::missed`]).
+    pub(crate) missed: AtomicU64,
     /// Lateness values the live queue had no room for (the statistics
     /// thread was starved); the final [`Timing`] is exact regardless.
     pub(crate) live_lost: AtomicU64,
