@@ -1,12 +1,20 @@
 //! The real-time thread and the recorder through the binary: the jitter
 //! benchmark's report, a complete record, and a record killed with SIGKILL
-//! mid-run (no torn row, consecutive samples, nothing lost that was seen).
+//! mid-run (no torn row, consecutive samples, nothing lost that was seen);
+//! and core's closed loop on the real-time thread through a stall.
 #![allow(clippy::unwrap_used)]
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+
+use piezolab_core::runner::{ClosedLoop, State};
+use piezolab_core::safety::TripReason;
+use piezolab_core::stage::{Stage, StageError, StageInfo};
+use piezolab_core::{Experiment, ExperimentFile};
+use piezolab_hw_bridge::realtime::{self, Body, Flow, RtConfig, Tick};
 
 mod common;
 
@@ -139,4 +147,120 @@ fn record_survives_kill_9() {
     let ts = doc["ts_s"].as_f64().unwrap();
     let n = check_rows(&std::fs::read_to_string(&csv_path).unwrap(), ts);
     assert!(n >= seen, "{n} rows after the kill, {seen} seen before");
+}
+
+/// A stage that logs every output with the instant it was written, stalls
+/// its `stall_at`-th read by `stall`, counts parks, and slews at 2000 V/s
+/// (1 V a sample at 2 kHz), so that the guard's slew limit binds.
+struct StallingStage {
+    inner: Box<dyn Stage>,
+    reads: u64,
+    stall_at: u64,
+    stall: Duration,
+    log: Arc<Mutex<StageLog>>,
+}
+
+#[derive(Default)]
+struct StageLog {
+    writes: Vec<(Instant, f64)>,
+    parks: u32,
+}
+
+impl Stage for StallingStage {
+    fn info(&self) -> StageInfo {
+        StageInfo {
+            slew_v_per_s: 2000.0,
+            ..self.inner.info()
+        }
+    }
+    fn read(&mut self) -> Result<f64, StageError> {
+        self.reads += 1;
+        if self.reads == self.stall_at {
+            std::thread::sleep(self.stall);
+        }
+        self.inner.read()
+    }
+    fn write(&mut self, u_v: f64) -> Result<(), StageError> {
+        self.log.lock().unwrap().writes.push((Instant::now(), u_v));
+        self.inner.write(u_v)
+    }
+    fn park(&mut self) -> Result<(), StageError> {
+        self.log.lock().unwrap().parks += 1;
+        self.inner.park()
+    }
+}
+
+/// Core's closed loop on the paced real-time thread, with a 5 ms stall
+/// (ten periods at 2 kHz) in one read and an e-stop later: the periods the
+/// stall covered are skipped, not run in a burst, so the output never gets
+/// four writes in one Ts of wall time (with a catch-up, ten samples write
+/// within microseconds, each one slew step); the guard still limits every
+/// step to one slew step; the e-stop still ramps to the safe value and
+/// parks the stage once.
+#[test]
+fn a_stall_is_skipped_and_the_guard_still_holds() {
+    let toml = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/sine-dsmc.toml"
+    ))
+    .unwrap()
+    .replace("duration_s = 1.0", "duration_s = 0.5");
+    let exp = Experiment::new(ExperimentFile::from_toml(&toml).unwrap()).unwrap();
+    let ts = Duration::from_secs_f64(exp.ts());
+    let log = Arc::new(Mutex::new(StageLog::default()));
+    let stage = StallingStage {
+        inner: exp.sim_stage(),
+        reads: 0,
+        stall_at: 100,
+        stall: Duration::from_millis(5),
+        log: Arc::clone(&log),
+    };
+    let cl = ClosedLoop::new(&exp, Box::new(stage)).unwrap();
+    let limits = *cl.guard().limits();
+    struct Live {
+        cl: ClosedLoop,
+        estop_at: u64,
+    }
+    impl Body for Live {
+        fn tick(&mut self, t: &Tick) -> Flow {
+            if t.k == self.estop_at {
+                self.cl.trip(TripReason::EStop);
+            }
+            match self.cl.step() {
+                Some(_) => Flow::Continue,
+                None => Flow::Stop,
+            }
+        }
+    }
+    let cfg = RtConfig {
+        realtime_priority: false,
+        lock_memory: false,
+        ..RtConfig::paced(ts)
+    };
+    let h = realtime::spawn(cfg, Live { cl, estop_at: 300 }).unwrap();
+    let (_, usage, live) = h.join_usage().unwrap();
+    assert_eq!(live.cl.state(), State::Parked);
+    assert!(matches!(live.cl.trip_info(), Some((_, TripReason::EStop))));
+    let log = log.lock().unwrap();
+    assert_eq!(log.parks, 1);
+    let w = &log.writes;
+    assert!(w.len() > 300, "{}", w.len());
+    let step = limits.slew_per_sample * (1.0 + 1e-12);
+    for p in w.windows(2) {
+        assert!(
+            (p[1].1 - p[0].1).abs() <= step,
+            "{:?} -> {:?}",
+            p[0].1,
+            p[1].1
+        );
+    }
+    for q in w.windows(4) {
+        assert!(
+            q[3].0 - q[0].0 > ts,
+            "four writes within {:?}",
+            q[3].0 - q[0].0
+        );
+    }
+    assert_eq!(w.last().unwrap().1, limits.u_safe);
+    assert!(usage.missed_periods >= 9, "{usage:?}");
 }
