@@ -18,6 +18,7 @@ use piezolab_core::ConfigError;
 use piezolab_core::stage::{self, Stage, StageConfig};
 use serde_json::json;
 
+use super::stats::LateStats;
 use super::{Flow, RtConfig, Tick, Timing};
 use crate::BridgeError;
 use crate::record::{RecordEnd, Recorder, csv_columns};
@@ -101,6 +102,9 @@ struct StageBody {
     stall_count: usize,
     /// Periods skipped so far (the period index is k + this).
     skipped: u64,
+    /// Every sample's wake-up latency (the loop's own histogram is not
+    /// handed out), to pool the rounds.
+    late: LateStats,
 }
 
 /// How many stalls rt-bench lists.
@@ -109,9 +113,9 @@ const STALLS: usize = 32;
 const STALL_NS: u64 = 1_000_000;
 
 impl StageBody {
-    fn new(stage: Box<dyn Stage>, ts: f64) -> Self {
+    fn new(stage: Box<dyn Stage>, ts: f64) -> Result<Self, BridgeError> {
         let info = stage.info();
-        Self {
+        Ok(Self {
             stage,
             u_lo: info.u_min_v,
             u_hi: info.u_max_v,
@@ -122,7 +126,8 @@ impl StageBody {
             stalls: [(0, 0, 0); STALLS],
             stall_count: 0,
             skipped: 0,
-        }
+            late: LateStats::new().map_err(BridgeError::Other)?,
+        })
     }
 }
 
@@ -130,6 +135,7 @@ impl super::Body for StageBody {
     fn tick(&mut self, t: &Tick) -> Flow {
         let start = Instant::now();
         self.skipped += t.missed;
+        self.late.record(t.late_ns);
         if t.late_ns >= STALL_NS {
             if let Some(slot) = self.stalls.get_mut(self.stall_count) {
                 *slot = (t.k + self.skipped, t.late_ns, t.missed);
@@ -222,12 +228,13 @@ struct LoopRun {
     spin: Duration,
     body_us: f64,
     machine: Machine,
+    late: LateStats,
 }
 
 /// Runs the benchmark's loop once.
 fn run_loop(args: &RtBenchArgs, period: Duration, n: u64) -> Result<LoopRun, BridgeError> {
     let ts = period.as_secs_f64();
-    let body = StageBody::new(stage::build(&StageConfig::default(), ts)?, ts);
+    let body = StageBody::new(stage::build(&StageConfig::default(), ts)?, ts)?;
     let mut cfg = rt_config(period, args.no_rt, args.spin_us);
     cfg.spin_pause = !args.spin_no_pause;
     let spin = cfg.spin.min(period / 2);
@@ -255,16 +262,20 @@ fn run_loop(args: &RtBenchArgs, period: Duration, n: u64) -> Result<LoopRun, Bri
         spin,
         body_us: body.busy.as_secs_f64() * 1e6 / body.samples.max(1) as f64,
         machine,
+        late: body.late,
     })
 }
 
 /// What the kernel counted for the loop's thread, one line.
 fn usage_text(u: &super::LoopUsage) -> String {
     format!(
-        "{} prio {}, {} periods skipped in {} stalls, {} minor + {} major page faults, \
-         {} involuntary switches, {:.0} µs runnable but not running, {} migrations",
+        "{} prio {}, timer slack {} ns, CPU {:.0} %, {} periods skipped in {} stalls, \
+         {} minor + {} major page faults, {} involuntary switches, {:.0} µs runnable but \
+         not running, {} migrations",
         u.policy,
         u.fifo_priority,
+        u.timer_slack_ns.map_or("?".into(), |v| v.to_string()),
+        100.0 * u.cpu_us / u.wall_us.max(1.0),
         u.missed_periods,
         u.stalls,
         u.minor_faults,
@@ -332,7 +343,7 @@ pub fn rt_bench(args: RtBenchArgs) -> Result<(), BridgeError> {
 }
 
 /// Percentiles of a cyclictest histogram, µs.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 struct CyclicStats {
     jitter: JitterUs,
     /// Wake-ups measured (cyclictest skips the periods it missed).
@@ -340,6 +351,10 @@ struct CyclicStats {
     /// Wake-ups beyond the histogram's range (their percentile is reported
     /// as the range's end: a lower bound).
     overflows: u64,
+    /// The histogram: (latency µs, wake-ups), by latency.
+    counts: Vec<(u64, u64)>,
+    /// The largest latency, µs, if cyclictest gave it.
+    max_us: Option<u64>,
 }
 
 /// Parses cyclictest's `--histfile` (one thread): `LAT COUNT` lines, µs,
@@ -367,33 +382,61 @@ fn parse_cyclictest_hist(text: &str) -> Result<CyclicStats, String> {
             counts.push((lat, n));
         }
     }
-    let in_range: u64 = counts.iter().map(|c| c.1).sum();
-    let total = in_range + overflows;
-    if total == 0 {
-        return Err("cyclictest's histogram is empty".into());
+    CyclicStats::from_counts(counts, overflows, max)
+}
+
+impl CyclicStats {
+    fn from_counts(
+        mut counts: Vec<(u64, u64)>,
+        overflows: u64,
+        max_us: Option<u64>,
+    ) -> Result<Self, String> {
+        counts.sort_unstable();
+        let in_range: u64 = counts.iter().map(|c| c.1).sum();
+        let total = in_range + overflows;
+        if total == 0 {
+            return Err("cyclictest's histogram is empty".into());
+        }
+        let top = counts.last().map_or(0, |c| c.0 + 1);
+        let at = |q: f64| -> f64 {
+            let want = (q * total as f64).ceil() as u64;
+            let mut seen = 0;
+            for (lat, n) in &counts {
+                seen += n;
+                if seen >= want {
+                    return *lat as f64;
+                }
+            }
+            top as f64
+        };
+        Ok(Self {
+            jitter: JitterUs {
+                p50: at(0.5),
+                p99: at(0.99),
+                p999: at(0.999),
+                max: max_us.map_or(top as f64, |m| m as f64),
+            },
+            cycles: total,
+            overflows,
+            counts,
+            max_us,
+        })
     }
-    let top = counts.last().map_or(0, |c| c.0 + 1);
-    let at = |q: f64| -> f64 {
-        let want = (q * total as f64).ceil() as u64;
-        let mut seen = 0;
-        for (lat, n) in &counts {
-            seen += n;
-            if seen >= want {
-                return *lat as f64;
+
+    /// The histograms of several runs as one.
+    fn pooled(runs: &[CyclicStats]) -> Result<Self, String> {
+        let mut merged = std::collections::BTreeMap::<u64, u64>::new();
+        for r in runs {
+            for &(lat, n) in &r.counts {
+                *merged.entry(lat).or_default() += n;
             }
         }
-        top as f64
-    };
-    Ok(CyclicStats {
-        jitter: JitterUs {
-            p50: at(0.5),
-            p99: at(0.99),
-            p999: at(0.999),
-            max: max.map_or(top as f64, |m| m as f64),
-        },
-        cycles: total,
-        overflows,
-    })
+        Self::from_counts(
+            merged.into_iter().collect(),
+            runs.iter().map(|r| r.overflows).sum(),
+            runs.iter().filter_map(|r| r.max_us).max(),
+        )
+    }
 }
 
 /// Runs cyclictest once at `period` for `seconds`.
@@ -444,6 +487,9 @@ fn against_cyclictest(args: &RtBenchArgs, period: Duration, n: u64) -> Result<()
             j.p50, j.p99, j.p999, j.max
         )
     };
+    let mut pool_loop = LateStats::new().map_err(BridgeError::Other)?;
+    let mut pool_ct: Vec<CyclicStats> = Vec::new();
+    let (mut loop_missed, mut loop_steal, mut ct_steal) = (0u64, 0.0f64, 0.0f64);
     for round in 1..=args.rounds.max(1) {
         let loop_first = round % 2 == 1;
         let mut lr = None;
@@ -487,7 +533,16 @@ fn against_cyclictest(args: &RtBenchArgs, period: Duration, n: u64) -> Result<()
                 steal_text(&cm)
             ),
         ));
-        lines.push(format!("{:>5}  loop thread: {}", "", usage_text(&lr.usage)));
+        pool_loop.add(&lr.late).map_err(BridgeError::Other)?;
+        loop_missed += lr.usage.missed_periods;
+        loop_steal += lr.machine.steal_ms.iter().sum::<f64>();
+        ct_steal += cm.steal_ms.iter().sum::<f64>();
+        lines.push(format!(
+            "{:>5}  loop thread: mlockall {}, {}",
+            "",
+            granted(args.no_rt, lr.setup.memory_locked),
+            usage_text(&lr.usage)
+        ));
         rows.push(json!({
             "round": round,
             "loop_first": loop_first,
@@ -498,26 +553,58 @@ fn against_cyclictest(args: &RtBenchArgs, period: Duration, n: u64) -> Result<()
             "cyclictest": {"jitter_us": ct.jitter, "cycles": ct.cycles, "overflows": ct.overflows,
                            "machine": cm},
         }));
+        pool_ct.push(ct);
     }
+    // The rounds pooled: the two histograms over the same minutes.
+    let pooled_loop = pool_loop.jitter();
+    let pooled_ct = CyclicStats::pooled(&pool_ct).map_err(BridgeError::Other)?;
+    let rounds = pool_ct.len() as u64;
+    lines.push(fmt(
+        0,
+        "loop, all",
+        &pooled_loop,
+        format!(
+            "{} samples, {loop_missed} periods skipped; steal {loop_steal:.0} ms",
+            rounds * n
+        ),
+    ));
+    lines.push(fmt(
+        0,
+        "cyclic, all",
+        &pooled_ct.jitter,
+        format!(
+            "{} wake-ups, {} periods skipped; steal {ct_steal:.0} ms",
+            pooled_ct.cycles,
+            (rounds * n).saturating_sub(pooled_ct.cycles)
+        ),
+    ));
     let _ = std::fs::remove_file(&hist);
     if args.json {
         println!(
             "{}",
             json!({"rate_hz": args.rate_hz, "seconds": args.seconds, "rounds": rows,
+                   "pooled": {"loop": {"jitter_us": pooled_loop, "missed_periods": loop_missed,
+                                       "steal_ms": loop_steal},
+                              "cyclictest": {"jitter_us": pooled_ct.jitter,
+                                             "cycles": pooled_ct.cycles,
+                                             "overflows": pooled_ct.overflows,
+                                             "steal_ms": ct_steal}},
                    "cyclictest": format!("cyclictest -m -p 80 -q -h 10000 -i{} -D{}",
                        (period.as_secs_f64() * 1e6).round() as u64, args.seconds.ceil() as u64)})
         );
     } else {
         println!(
             "rt-bench against cyclictest: {} Hz, {} s each, {} rounds interleaved \
-             (cyclictest -m -p 80 -i{} -D{}, uname -v: {}); both count one latency per \
-             wake-up and skip the periods a stall covered",
+             (cyclictest -m -p 80 -i{} -D{}; uname -v: {}; RT throttling: {}); both count \
+             one latency per wake-up and skip the periods a stall covered; round 0: all \
+             rounds pooled",
             args.rate_hz,
             args.seconds,
             args.rounds.max(1),
             (period.as_secs_f64() * 1e6).round() as u64,
             args.seconds.ceil() as u64,
-            kernel_version()
+            kernel_version(),
+            rt_throttling()
         );
         for l in lines {
             println!("{l}");
@@ -532,6 +619,25 @@ fn kernel_version() -> String {
     std::fs::read_to_string("/proc/sys/kernel/version")
         .map(|v| v.trim().to_string())
         .unwrap_or_else(|_| "unknown".into())
+}
+
+/// The kernel's real-time throttling: SCHED_FIFO threads may use
+/// `sched_rt_runtime_us` of every `sched_rt_period_us` per CPU, then wait
+/// for the next period (a spinning loop past that share would stall).
+fn rt_throttling() -> String {
+    let read = |p: &str| {
+        std::fs::read_to_string(p)
+            .ok()
+            .map(|v| v.trim().to_string())
+    };
+    match (
+        read("/proc/sys/kernel/sched_rt_runtime_us"),
+        read("/proc/sys/kernel/sched_rt_period_us"),
+    ) {
+        (Some(r), _) if r == "-1" => "off".into(),
+        (Some(r), Some(p)) => format!("{r} of every {p} µs"),
+        _ => "unknown".into(),
+    }
 }
 
 fn granted(not_asked: bool, b: bool) -> &'static str {
@@ -668,6 +774,23 @@ mod tests {
         assert!(parse_cyclictest_hist("# Histogram\n").is_err());
     }
 
+    /// Pooled cyclictest histograms: counts added by latency, overflows
+    /// summed, the largest max.
+    #[test]
+    fn cyclictest_histograms_pooled() {
+        let a = CyclicStats::from_counts(vec![(5, 990), (40, 10)], 0, Some(41)).unwrap();
+        let b = CyclicStats::from_counts(vec![(5, 980), (90, 19)], 1, Some(20_000)).unwrap();
+        assert_eq!(a.jitter.p999, 40.0);
+        let p = CyclicStats::pooled(&[a, b]).unwrap();
+        assert_eq!(p.cycles, 2000);
+        assert_eq!(p.overflows, 1);
+        assert_eq!(p.jitter.p50, 5.0);
+        assert_eq!(p.jitter.p99, 90.0);
+        assert_eq!(p.jitter.p999, 90.0);
+        assert_eq!(p.jitter.max, 20_000.0);
+        assert!(CyclicStats::pooled(&[]).is_err());
+    }
+
     /// `/proc/stat`'s steal column, per CPU, the summary line left out.
     #[test]
     fn steal_column_per_cpu() {
@@ -683,7 +806,7 @@ mod tests {
     #[test]
     fn stalls_listed() {
         let ts = 1e-4;
-        let mut b = StageBody::new(stage::build(&StageConfig::default(), ts).unwrap(), ts);
+        let mut b = StageBody::new(stage::build(&StageConfig::default(), ts).unwrap(), ts).unwrap();
         let t0 = Instant::now();
         let tick = |k: u64, late_us: u64, missed: u64| Tick {
             k,

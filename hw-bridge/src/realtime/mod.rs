@@ -219,6 +219,13 @@ pub struct LoopUsage {
     pub fifo_priority: u32,
     /// The CPU it ended on.
     pub cpu: Option<u32>,
+    /// CPU time the thread used during the loop (user + system), µs: the
+    /// body and the spin before each deadline.
+    pub cpu_us: f64,
+    /// Wall time of the loop, from its first sample's start to its end, µs.
+    pub wall_us: f64,
+    /// The thread's timer slack, ns (1 once set; a SCHED_FIFO thread has none).
+    pub timer_slack_ns: Option<u64>,
 }
 
 /// The work done once per sample, on the real-time thread. A closure
@@ -280,7 +287,13 @@ fn policy_name(p: Option<u32>) -> &'static str {
 }
 
 impl LoopUsage {
-    fn between(a: &os::ThreadSnapshot, b: &os::ThreadSnapshot, missed: u64, stalls: u64) -> Self {
+    fn between(
+        a: &os::ThreadSnapshot,
+        b: &os::ThreadSnapshot,
+        wall: Duration,
+        missed: u64,
+        stalls: u64,
+    ) -> Self {
         let rt = matches!(b.policy, Some(1 | 2));
         Self {
             missed_periods: missed,
@@ -297,6 +310,9 @@ impl LoopUsage {
                 _ => 0,
             },
             cpu: b.cpu,
+            cpu_us: b.cpu_ns.saturating_sub(a.cpu_ns) as f64 / 1000.0,
+            wall_us: wall.as_secs_f64() * 1e6,
+            timer_slack_ns: b.timer_slack_ns,
         }
     }
 }
@@ -563,7 +579,8 @@ fn rt_main<B: Body>(
     }
     let after = os::ThreadSnapshot::now();
     counters.done.store(true, Ordering::Release);
-    let usage = LoopUsage::between(&before, &after, missed_total, stalls);
+    let wall = first_start.map_or(Duration::ZERO, |f| f.elapsed());
+    let usage = LoopUsage::between(&before, &after, wall, missed_total, stalls);
     let span = first_start.map_or(Duration::ZERO, |f| last_start - f);
     let timing = Timing {
         rate_hz: stats::rate_hz(k, span),

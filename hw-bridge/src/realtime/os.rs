@@ -158,6 +158,10 @@ pub(crate) struct ThreadSnapshot {
     /// The kernel's prio (99 − rtprio for a real-time thread).
     pub(crate) prio: Option<u32>,
     pub(crate) cpu: Option<u32>,
+    /// User + system CPU time, ns.
+    pub(crate) cpu_ns: u64,
+    /// The timer slack (`prctl(PR_GET_TIMERSLACK)`), ns.
+    pub(crate) timer_slack_ns: Option<u64>,
 }
 
 impl ThreadSnapshot {
@@ -169,7 +173,13 @@ impl ThreadSnapshot {
             s.majflt = n(u.major_page_faults());
             s.nvcsw = n(u.voluntary_context_switches());
             s.nivcsw = n(u.involuntary_context_switches());
+            let ns =
+                |t: nix::sys::time::TimeVal| n(t.tv_sec()) * 1_000_000_000 + n(t.tv_usec()) * 1000;
+            s.cpu_ns = ns(u.user_time()) + ns(u.system_time());
         }
+        s.timer_slack_ns = nix::sys::prctl::get_timerslack()
+            .ok()
+            .and_then(|v| u64::try_from(v).ok());
         if let Ok(t) = std::fs::read_to_string("/proc/thread-self/schedstat") {
             s.run_delay_ns = t
                 .split_whitespace()

@@ -61,6 +61,14 @@ impl LateStats {
         self.max_ns = self.max_ns.max(late_ns);
     }
 
+    /// Adds another histogram's values to this one (to pool runs; off
+    /// the hot path: may allocate).
+    pub(crate) fn add(&mut self, other: &LateStats) -> Result<(), String> {
+        self.hist.add(&other.hist).map_err(|e| format!("{e:?}"))?;
+        self.max_ns = self.max_ns.max(other.max_ns);
+        Ok(())
+    }
+
     /// The percentiles so far (zeros before the first sample).
     pub(crate) fn jitter(&self) -> JitterUs {
         if self.hist.is_empty() {
@@ -181,6 +189,21 @@ mod tests {
         // 3 significant digits: within 0.1 %.
         assert!((j.p50 - 500.0).abs() <= 0.6, "{j:?}");
         assert!((j.p99 - 990.0).abs() <= 1.0, "{j:?}");
+        assert!((j.p999 - 999.0).abs() <= 1.0, "{j:?}");
+        assert_eq!(j.max, 1000.0);
+    }
+
+    /// Pooled histograms give the percentiles of all their values.
+    #[test]
+    fn pooled_percentiles() {
+        let (mut a, mut b) = (LateStats::new().unwrap(), LateStats::new().unwrap());
+        for v in 1..=500u64 {
+            a.record(v * 1000);
+            b.record((v + 500) * 1000);
+        }
+        a.add(&b).unwrap();
+        let j = a.jitter();
+        assert!((j.p50 - 500.0).abs() <= 0.6, "{j:?}");
         assert!((j.p999 - 999.0).abs() <= 1.0, "{j:?}");
         assert_eq!(j.max, 1000.0);
     }
