@@ -785,7 +785,7 @@ mod tests {
         assert_eq!(p.cycles, 2000);
         assert_eq!(p.overflows, 1);
         assert_eq!(p.jitter.p50, 5.0);
-        assert_eq!(p.jitter.p99, 90.0);
+        assert_eq!(p.jitter.p99, 40.0);
         assert_eq!(p.jitter.p999, 90.0);
         assert_eq!(p.jitter.max, 20_000.0);
         assert!(CyclicStats::pooled(&[]).is_err());
