@@ -74,6 +74,25 @@ fn rt_bench_reports_timing() {
     assert!(v["timing"]["overruns"].is_u64(), "{v}");
     assert_eq!(v["fifo"], false);
     assert_eq!(v["memory_locked"], false);
+    // What explains a stall: the thread's counters and the machine's.
+    assert_eq!(v["usage"]["policy"], "SCHED_OTHER", "{v}");
+    assert_eq!(v["usage"]["fifo_priority"], 0, "{v}");
+    assert_eq!(v["usage"]["timer_slack_ns"], 1, "{v}");
+    for key in [
+        "missed_periods",
+        "minor_faults",
+        "major_faults",
+        "involuntary_switches",
+    ] {
+        assert!(v["usage"][key].is_u64(), "{key}: {v}");
+    }
+    assert!(v["usage"]["cpu_us"].as_f64().unwrap() > 0.0, "{v}");
+    assert!(
+        v["machine"]["steal_ms"]
+            .as_array()
+            .is_some_and(|a| !a.is_empty()),
+        "{v}"
+    );
 }
 
 /// A record run to its end holds every sample, and its JSON is the summary.

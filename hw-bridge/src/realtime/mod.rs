@@ -224,7 +224,8 @@ pub struct LoopUsage {
     pub cpu_us: f64,
     /// Wall time of the loop, from its first sample's start to its end, µs.
     pub wall_us: f64,
-    /// The thread's timer slack, ns (1 once set; a SCHED_FIFO thread has none).
+    /// The thread's timer slack, ns: 0 under SCHED_FIFO (the kernel gives
+    /// real-time threads none), else 1 once the loop has set it.
     pub timer_slack_ns: Option<u64>,
 }
 

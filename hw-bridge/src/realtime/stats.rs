@@ -16,10 +16,13 @@ use serde::{Deserialize, Serialize};
 pub struct Timing {
     /// Samples per second achieved: (samples − 1) over the time from the
     /// first sample's start to the last one's, Hz. Paced, this is 1/Ts
-    /// unless the thread fell behind; unpaced, it is as fast as the body goes.
+    /// less the periods skipped after stalls; unpaced, it is as fast as the
+    /// body goes.
     pub rate_hz: f64,
-    /// Wake-up lateness, actual start − deadline, per sample, µs (all zero
-    /// when unpaced: there is no deadline). The percentiles come from a
+    /// Wake-up latency, actual start − the deadline waited for, per sample
+    /// (every sample is a wake-up: a stall is one late sample, and the
+    /// periods it covered are skipped), µs; all zero when unpaced (there is
+    /// no deadline). The percentiles come from a
     /// histogram with 3 significant digits (each is within 0.1 % of the
     /// exact order statistic); `max` is exact.
     pub jitter_us: JitterUs,
