@@ -535,7 +535,7 @@ fn rt_main<B: Body>(
     let mut overruns: u64 = 0;
     let mut first_start: Option<Instant> = None;
     let mut last_start = t0;
-    let before = os::ThreadSnapshot::now();
+    let before = os::ThreadSnapshot::start();
     loop {
         if stop.is_raised() {
             break;
@@ -578,7 +578,7 @@ fn rt_main<B: Body>(
             break;
         }
     }
-    let after = os::ThreadSnapshot::now();
+    let after = os::ThreadSnapshot::end();
     counters.done.store(true, Ordering::Release);
     let wall = first_start.map_or(Duration::ZERO, |f| f.elapsed());
     let usage = LoopUsage::between(&before, &after, wall, missed_total, stalls);

@@ -165,37 +165,57 @@ pub(crate) struct ThreadSnapshot {
 }
 
 impl ThreadSnapshot {
-    pub(crate) fn now() -> Self {
+    /// Reads the counters for the start of a span: the files first (their
+    /// reads allocate, and a first allocation can fault), `getrusage` last,
+    /// so that the span counts none of the reading's own faults.
+    pub(crate) fn start() -> Self {
         let mut s = Self::default();
+        s.read_files();
+        s.read_rusage();
+        s
+    }
+
+    /// Reads the counters for the end of a span: `getrusage` first, then
+    /// the files.
+    pub(crate) fn end() -> Self {
+        let mut s = Self::default();
+        s.read_rusage();
+        s.read_files();
+        s
+    }
+
+    fn read_rusage(&mut self) {
         if let Ok(u) = getrusage(UsageWho::RUSAGE_THREAD) {
             let n = |v: i64| u64::try_from(v).unwrap_or(0);
-            s.minflt = n(u.minor_page_faults());
-            s.majflt = n(u.major_page_faults());
-            s.nvcsw = n(u.voluntary_context_switches());
-            s.nivcsw = n(u.involuntary_context_switches());
+            self.minflt = n(u.minor_page_faults());
+            self.majflt = n(u.major_page_faults());
+            self.nvcsw = n(u.voluntary_context_switches());
+            self.nivcsw = n(u.involuntary_context_switches());
             let ns =
                 |t: nix::sys::time::TimeVal| n(t.tv_sec()) * 1_000_000_000 + n(t.tv_usec()) * 1000;
-            s.cpu_ns = ns(u.user_time()) + ns(u.system_time());
+            self.cpu_ns = ns(u.user_time()) + ns(u.system_time());
         }
-        s.timer_slack_ns = nix::sys::prctl::get_timerslack()
+    }
+
+    fn read_files(&mut self) {
+        self.timer_slack_ns = nix::sys::prctl::get_timerslack()
             .ok()
             .and_then(|v| u64::try_from(v).ok());
         if let Ok(t) = std::fs::read_to_string("/proc/thread-self/schedstat") {
-            s.run_delay_ns = t
+            self.run_delay_ns = t
                 .split_whitespace()
                 .nth(1)
                 .and_then(|v| v.parse().ok())
                 .unwrap_or(0);
         }
         if let Ok(t) = std::fs::read_to_string("/proc/thread-self/sched") {
-            s.migrations = sched_field(&t, "se.nr_migrations").unwrap_or(0);
-            s.policy = sched_field(&t, "policy").and_then(|v| u32::try_from(v).ok());
-            s.prio = sched_field(&t, "prio").and_then(|v| u32::try_from(v).ok());
+            self.migrations = sched_field(&t, "se.nr_migrations").unwrap_or(0);
+            self.policy = sched_field(&t, "policy").and_then(|v| u32::try_from(v).ok());
+            self.prio = sched_field(&t, "prio").and_then(|v| u32::try_from(v).ok());
         }
         if let Ok(t) = std::fs::read_to_string("/proc/thread-self/stat") {
-            s.cpu = stat_cpu(&t);
+            self.cpu = stat_cpu(&t);
         }
-        s
     }
 }
 
@@ -264,7 +284,7 @@ mod tests {
         let stat = "42 (a b) S 1 42 42 0 -1 4194560 100 0 0 0 5 3 0 0 20 0 1 0 9 1000 50 \
                     18446744073709551615 1 1 0 0 0 0 0 0 0 0 0 0 17 1 0 0 0 0 0";
         assert_eq!(stat_cpu(stat), Some(1));
-        let me = ThreadSnapshot::now();
+        let me = ThreadSnapshot::end();
         assert_eq!(me.policy, Some(0));
         assert!(me.cpu.is_some());
     }

@@ -53,7 +53,13 @@ pub(crate) struct LateStats {
 
 impl LateStats {
     pub(crate) fn new() -> Result<Self, String> {
-        let hist = Histogram::new_with_bounds(1, 1_000_000_000, 3).map_err(|e| format!("{e:?}"))?;
+        let mut hist =
+            Histogram::new_with_bounds(1, 1_000_000_000, 3).map_err(|e| format!("{e:?}"))?;
+        // The counts come zeroed from the allocator, on pages not mapped
+        // yet: writing them all now maps them, so that the first value in
+        // each bucket takes no page fault on the real-time thread (where
+        // memory is not locked; mlockall maps them anyway).
+        hist.reset();
         Ok(Self { hist, max_ns: 0 })
     }
 
