@@ -16,10 +16,13 @@ use serde::{Deserialize, Serialize};
 pub struct Timing {
     /// Samples per second achieved: (samples − 1) over the time from the
     /// first sample's start to the last one's, Hz. Paced, this is 1/Ts
-    /// unless the thread fell behind; unpaced, it is as fast as the body goes.
+    /// less the periods skipped after stalls; unpaced, it is as fast as the
+    /// body goes.
     pub rate_hz: f64,
-    /// Wake-up lateness, actual start − deadline, per sample, µs (all zero
-    /// when unpaced: there is no deadline). The percentiles come from a
+    /// Wake-up latency, actual start − the deadline waited for, per sample
+    /// (every sample is a wake-up: a stall is one late sample, and the
+    /// periods it covered are skipped), µs; all zero when unpaced (there is
+    /// no deadline). The percentiles come from a
     /// histogram with 3 significant digits (each is within 0.1 % of the
     /// exact order statistic); `max` is exact.
     pub jitter_us: JitterUs,
@@ -50,7 +53,13 @@ pub(crate) struct LateStats {
 
 impl LateStats {
     pub(crate) fn new() -> Result<Self, String> {
-        let hist = Histogram::new_with_bounds(1, 1_000_000_000, 3).map_err(|e| format!("{e:?}"))?;
+        let mut hist =
+            Histogram::new_with_bounds(1, 1_000_000_000, 3).map_err(|e| format!("{e:?}"))?;
+        // The counts come zeroed from the allocator, on pages not mapped
+        // yet: writing them all now maps them, so that the first value in
+        // each bucket takes no page fault on the real-time thread (where
+        // memory is not locked; mlockall maps them anyway).
+        hist.reset();
         Ok(Self { hist, max_ns: 0 })
     }
 
@@ -59,6 +68,14 @@ impl LateStats {
     pub(crate) fn record(&mut self, late_ns: u64) {
         self.hist.saturating_record(late_ns);
         self.max_ns = self.max_ns.max(late_ns);
+    }
+
+    /// Adds another histogram's values to this one (to pool runs; off
+    /// the hot path: may allocate).
+    pub(crate) fn add(&mut self, other: &LateStats) -> Result<(), String> {
+        self.hist.add(&other.hist).map_err(|e| format!("{e:?}"))?;
+        self.max_ns = self.max_ns.max(other.max_ns);
+        Ok(())
     }
 
     /// The percentiles so far (zeros before the first sample).
@@ -92,6 +109,8 @@ pub(crate) struct Counters {
     pub(crate) samples: AtomicU64,
     /// Overruns so far.
     pub(crate) overruns: AtomicU64,
+    /// Periods skipped so far (see [`super::Tick::missed`]).
+    pub(crate) missed: AtomicU64,
     /// Lateness values the live queue had no room for (the statistics
     /// thread was starved); the final [`Timing`] is exact regardless.
     pub(crate) live_lost: AtomicU64,
@@ -179,6 +198,21 @@ mod tests {
         // 3 significant digits: within 0.1 %.
         assert!((j.p50 - 500.0).abs() <= 0.6, "{j:?}");
         assert!((j.p99 - 990.0).abs() <= 1.0, "{j:?}");
+        assert!((j.p999 - 999.0).abs() <= 1.0, "{j:?}");
+        assert_eq!(j.max, 1000.0);
+    }
+
+    /// Pooled histograms give the percentiles of all their values.
+    #[test]
+    fn pooled_percentiles() {
+        let (mut a, mut b) = (LateStats::new().unwrap(), LateStats::new().unwrap());
+        for v in 1..=500u64 {
+            a.record(v * 1000);
+            b.record((v + 500) * 1000);
+        }
+        a.add(&b).unwrap();
+        let j = a.jitter();
+        assert!((j.p50 - 500.0).abs() <= 0.6, "{j:?}");
         assert!((j.p999 - 999.0).abs() <= 1.0, "{j:?}");
         assert_eq!(j.max, 1000.0);
     }
