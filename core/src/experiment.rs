@@ -363,13 +363,13 @@ impl Experiment {
             });
         }
         let info = stage.info();
-        if peak > info.y_min_um.abs().max(info.y_max_um.abs()) {
+        if peak > info.limits.y_min_um.abs().max(info.limits.y_max_um.abs()) {
             warnings.push(Warning {
                 code: "reference-outside-travel",
                 path: "reference",
                 message: alloc::format!(
                     "{key}: the reference reaches |y_d| = {peak} µm, outside the stage's travel [{}, {}] µm: the stage cannot follow it (the run stops if y leaves the travel)",
-                    info.y_min_um, info.y_max_um
+                    info.limits.y_min_um, info.limits.y_max_um
                 ),
             });
         }
@@ -511,8 +511,8 @@ fn build_law(
     let mut warnings = Vec::new();
     let mut cx = BuildContext {
         ts,
-        u_min: info.u_min_v,
-        u_max: info.u_max_v,
+        u_min: info.limits.u_min_v,
+        u_max: info.limits.u_max_v,
         y_d0,
         warnings: &mut warnings,
     };

@@ -24,33 +24,25 @@
 use core::fmt;
 
 use crate::error::ConfigError;
-use crate::stage::{StageError, StageInfo};
+use crate::stage::{StageError, StageLimits, positive_or_inf, slew_refused};
 
-/// The limits the guard enforces, from a stage's [`StageInfo`] and the
-/// sample time. Built once, checked once ([`Limits::new`]).
+/// The limits the guard enforces: a stage's [`StageLimits`] and the slew
+/// step per sample derived from them and the sample time. Built once,
+/// checked once ([`Limits::new`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Limits {
-    /// Lowest output, V.
-    pub u_min: f64,
-    /// Highest output, V.
-    pub u_max: f64,
-    /// The output a parked stage holds, V (in `[u_min, u_max]`).
-    pub u_safe: f64,
+    /// The stage's limits.
+    pub stage: StageLimits,
     /// Largest change of u from one sample to the next, V:
     /// `slew_v_per_s · Ts` (`f64::INFINITY`: no slew limit).
     pub slew_per_sample: f64,
-    /// Lowest reading inside the travel, µm (may be `-inf`).
-    pub y_min: f64,
-    /// Highest reading inside the travel, µm (may be `inf`).
-    pub y_max: f64,
 }
 
 impl Limits {
-    /// The limits of a stage sampled every `ts` seconds. Refused (naming
-    /// the stage field) unless the range is finite and ordered, the safe
-    /// value lies in it, the slew rate is positive (infinity allowed) and
-    /// the travel is ordered (infinite ends allowed).
-    pub fn new(info: &StageInfo, ts: f64) -> Result<Self, ConfigError> {
+    /// The limits of a stage sampled every `ts` seconds, refused (naming
+    /// the field) unless `ts` is positive and the stage's limits pass
+    /// [`StageLimits::checked`].
+    pub fn new(stage: &StageLimits, ts: f64) -> Result<Self, ConfigError> {
         if !(ts.is_finite() && ts > 0.0) {
             return Err(ConfigError::OutOfRange {
                 path: "run.sample_time_s".into(),
@@ -60,46 +52,34 @@ impl Limits {
             });
         }
         Self {
-            u_min: info.u_min_v,
-            u_max: info.u_max_v,
-            u_safe: info.u_safe_v,
-            slew_per_sample: info.slew_v_per_s * ts,
-            y_min: info.y_min_um,
-            y_max: info.y_max_um,
+            stage: *stage,
+            slew_per_sample: stage.slew_v_per_s * ts,
         }
         .checked()
     }
 
-    /// These limits if they are consistent, refused (naming the stage
-    /// field) unless the range is finite and ordered, the safe value lies
-    /// in it, the slew step is positive (infinity allowed) and the travel
-    /// is ordered (infinite ends allowed). For limits given per sample, as
-    /// a DAQ device receives them in its configuration.
+    /// Limits given with their slew step per sample, as a DAQ device
+    /// receives them in its configuration: the stage's slew rate is that
+    /// step over the sample time `ts` (s), the step itself is kept as
+    /// given, bit for bit. `stage`'s own slew rate is not read. Not checked
+    /// ([`Limits::checked`]).
+    pub fn per_sample(stage: StageLimits, slew_per_sample: f64, ts: f64) -> Self {
+        Self {
+            stage: StageLimits {
+                slew_v_per_s: slew_per_sample / ts,
+                ..stage
+            },
+            slew_per_sample,
+        }
+    }
+
+    /// These limits if they are consistent: the stage's pass
+    /// [`StageLimits::checked`] and the slew step is positive (infinity
+    /// allowed).
     pub fn checked(self) -> Result<Self, ConfigError> {
-        let bad = |path: &str, reason: &str| Err(ConfigError::invalid(path, reason));
-        if !(self.u_min.is_finite() && self.u_max.is_finite() && self.u_min <= self.u_max) {
-            return bad(
-                "stage.u_max_v",
-                "the stage's output range must be finite with u_min_v <= u_max_v",
-            );
-        }
-        if !(self.u_safe >= self.u_min && self.u_safe <= self.u_max) {
-            return bad(
-                "stage.u_safe_v",
-                "the stage's safe output must lie inside its output range",
-            );
-        }
-        if self.slew_per_sample.is_nan() || self.slew_per_sample <= 0.0 {
-            return bad(
-                "stage.slew_v_per_s",
-                "the stage's slew limit must be positive (infinity: none)",
-            );
-        }
-        if self.y_min.is_nan() || self.y_max.is_nan() || self.y_min >= self.y_max {
-            return bad(
-                "stage.y_max_um",
-                "the stage's travel must have y_min_um < y_max_um",
-            );
+        self.stage.checked()?;
+        if !positive_or_inf(self.slew_per_sample) {
+            return Err(slew_refused());
         }
         Ok(self)
     }
@@ -107,7 +87,7 @@ impl Limits {
     /// Samples a full park ramp takes at most from anywhere in the range
     /// (1 with no slew limit): a bound for buffers that record the ramp.
     pub fn max_ramp_samples(&self) -> usize {
-        let span = self.u_max - self.u_min;
+        let span = self.stage.u_max_v - self.stage.u_min_v;
         if span <= 0.0 || !self.slew_per_sample.is_finite() {
             return 1;
         }
@@ -248,9 +228,9 @@ impl Guard {
     /// a stage at rest, as the experiment format starts every run).
     pub fn new(limits: Limits, u_start: f64) -> Self {
         let last = if u_start.is_finite() {
-            u_start.clamp(limits.u_min, limits.u_max)
+            limits.stage.clamp_u(u_start)
         } else {
-            limits.u_safe
+            limits.stage.u_safe_v
         };
         Self {
             limits,
@@ -277,7 +257,7 @@ impl Guard {
     pub fn check(&self, y: f64) -> Result<f64, TripReason> {
         if !y.is_finite() {
             Err(TripReason::SensorNotFinite)
-        } else if y < self.limits.y_min || y > self.limits.y_max {
+        } else if y < self.limits.stage.y_min_um || y > self.limits.stage.y_max_um {
             Err(TripReason::Travel { y_um: y })
         } else {
             Ok(y)
@@ -290,11 +270,12 @@ impl Guard {
     #[inline]
     pub fn limit(&mut self, raw: f64) -> f64 {
         let l = &self.limits;
+        let s = &l.stage;
         if !raw.is_finite() {
             self.held += 1;
             return self.last;
         }
-        let target = raw.clamp(l.u_min, l.u_max);
+        let target = s.clamp_u(raw);
         if target != raw {
             self.clamped += 1;
         }
@@ -308,7 +289,7 @@ impl Guard {
         } else {
             target
         };
-        u.clamp(l.u_min, l.u_max)
+        s.clamp_u(u)
     }
 
     /// Records that `u` was applied (written to the stage).
@@ -348,16 +329,16 @@ pub struct Ramp {
 
 impl Ramp {
     /// A ramp from `from` (clamped into the range; a non-finite start goes
-    /// straight to the safe value) to `limits.u_safe`.
+    /// straight to the safe value) to the stage's `u_safe_v`.
     pub fn new(from: f64, limits: &Limits) -> Self {
         let u = if from.is_finite() {
-            from.clamp(limits.u_min, limits.u_max)
+            limits.stage.clamp_u(from)
         } else {
-            limits.u_safe
+            limits.stage.u_safe_v
         };
         Self {
             u,
-            target: limits.u_safe,
+            target: limits.stage.u_safe_v,
             step: limits.slew_per_sample,
         }
     }
@@ -372,9 +353,9 @@ impl Ramp {
             u: if held.is_finite() {
                 held
             } else {
-                limits.u_safe
+                limits.stage.u_safe_v
             },
-            target: limits.u_safe,
+            target: limits.stage.u_safe_v,
             step: limits.slew_per_sample,
         }
     }
@@ -409,18 +390,15 @@ impl Ramp {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::stage::StageTiming;
 
-    fn info() -> StageInfo {
-        StageInfo {
-            name: "test",
+    fn info() -> StageLimits {
+        StageLimits {
             u_min_v: 0.0,
             u_max_v: 65.0,
             u_safe_v: 0.0,
             slew_v_per_s: 1.5e5,
             y_min_um: -3.0,
             y_max_um: 33.0,
-            timing: StageTiming::Simulated,
         }
     }
 
@@ -541,8 +519,15 @@ mod tests {
             ..l
         };
         assert_eq!(bad.checked().unwrap_err().path(), "stage.slew_v_per_s");
-        let bad = Limits { u_safe: -1.0, ..l };
+        let mut bad = l;
+        bad.stage.u_safe_v = -1.0;
         assert_eq!(bad.checked().unwrap_err().path(), "stage.u_safe_v");
+        // Given per sample: the step is kept bit for bit, the rate derived.
+        let p = Limits::per_sample(info(), 7.5, 5e-5);
+        assert_eq!((p.slew_per_sample, p.stage.slew_v_per_s), (7.5, 7.5 / 5e-5));
+        assert_eq!(p.checked().unwrap(), p);
+        let bad = Limits::per_sample(info(), f64::NAN, 5e-5);
+        assert_eq!(bad.checked().unwrap_err().path(), "stage.slew_v_per_s");
     }
 
     /// A ramp from a held output outside the range moves from it at the

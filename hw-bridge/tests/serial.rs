@@ -14,6 +14,8 @@ use std::time::{Duration, Instant};
 use piezolab_core::protocol::device::{
     Config, DeviceMsg, FaultCode, FrameDecoder, HostMsg, SeqCounter, VERSION, encode_frame,
 };
+use piezolab_core::safety::Limits;
+use piezolab_core::stage::StageLimits;
 use serialport::TTYPort;
 
 use common::{BIN, examples_dir};
@@ -143,15 +145,18 @@ impl Host {
     }
 
     fn configure(&mut self, watchdog_ms: u16) {
-        let seq = self.send(HostMsg::Configure(Config {
-            ts_ns: 500_000,
-            watchdog_ms,
+        let stage = StageLimits {
             u_min_v: 0.0,
             u_max_v: 65.0,
             u_safe_v: 0.0,
-            slew_v_per_sample: 75.0,
+            slew_v_per_s: f64::NAN, // the step's
             y_min_um: -3.0,
             y_max_um: 33.0,
+        };
+        let seq = self.send(HostMsg::Configure(Config {
+            ts_ns: 500_000,
+            watchdog_ms,
+            limits: Limits::per_sample(stage, 75.0, 5e-4),
         }));
         assert_eq!(
             self.until(|m| matches!(m, DeviceMsg::Ack { .. } | DeviceMsg::Nak { .. })),

@@ -1117,7 +1117,7 @@ fn lesson7_same_digest_and_the_e_stop_ramp() {
         cl.trip_info().map(|(k, r)| (k, r.code())) == Some((trip_k, TripReason::ESTOP)),
     );
     c.fig("l7_u_at_estop", u_trip, 0.5);
-    c.fig("l7_slew_v_per_ms", info.slew_v_per_s / 1e3, 0.0);
+    c.fig("l7_slew_v_per_ms", info.limits.slew_v_per_s / 1e3, 0.0);
     c.fig("l7_ramp_ms", 1e3 * ramp.len() as f64 * TS, 0.5);
     c.fig("l7_u_safe", *ramp.last().expect("a ramp"), 0.0);
     c.done();

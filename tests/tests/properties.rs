@@ -235,7 +235,8 @@ fn check_law(info: &'static LawInfo, preset: Preset) -> Tally {
         };
         let info_stage = piezolab_core::stage::build(&exp.file().stage, exp.ts())
             .expect("stage")
-            .info();
+            .info()
+            .limits;
         let one = runner::run(&exp).expect("built once already");
         let two = runner::run(&exp).expect("built once already");
         let t = &one.trace;

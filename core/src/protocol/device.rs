@@ -11,6 +11,8 @@ use alloc::vec::Vec;
 use core::marker::PhantomData;
 
 use super::wire::{DecodeError, Reader, Sink, Writer};
+use crate::safety::Limits;
+use crate::stage::StageLimits;
 use crate::stage::converter::Scale;
 
 /// The protocol version this code speaks ([`HostMsg::Hello`], [`DeviceMsg::HelloAck`]).
@@ -137,24 +139,30 @@ impl Caps {
 
 /// The run's settings ([`HostMsg::Configure`]); the device enforces the
 /// clamp, slew, travel and watchdog itself too.
+///
+/// On the wire the limits are six f64 in the order `u_min_v`, `u_max_v`,
+/// `u_safe_v`, the slew step per sample (V), `y_min_um`, `y_max_um`: the
+/// guard's [`Limits`], whose step is sent and decoded bit for bit (the
+/// stage's slew rate is that step over [`Config::ts_s`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Config {
     /// The sample time, ns (≥ [`Caps::min_ts_ns`]).
     pub ts_ns: u32,
     /// Silence from the host this long trips the device and parks it, ms (0: off).
     pub watchdog_ms: u16,
-    /// The lowest output, V.
-    pub u_min_v: f64,
-    /// The highest output, V.
-    pub u_max_v: f64,
-    /// The output a parked stage holds, V.
-    pub u_safe_v: f64,
-    /// The largest output change per sample, V.
-    pub slew_v_per_sample: f64,
-    /// The lower travel limit, µm: a reading below it trips.
-    pub y_min_um: f64,
-    /// The upper travel limit, µm.
-    pub y_max_um: f64,
+    /// The limits the device enforces, with the slew step per sample.
+    pub limits: Limits,
+}
+
+impl Config {
+    /// The sample time, s: `ts_ns / 1e9`.
+    pub fn ts_s(&self) -> f64 {
+        ns_to_s(self.ts_ns)
+    }
+}
+
+fn ns_to_s(ns: u32) -> f64 {
+    f64::from(ns) / 1e9
 }
 
 /// Why the device refused a frame ([`DeviceMsg::Nak`]).
@@ -447,13 +455,14 @@ impl Message for HostMsg {
             Self::Configure(c) => {
                 w.u32(c.ts_ns);
                 w.u16(c.watchdog_ms);
+                let l = &c.limits.stage;
                 for v in [
-                    c.u_min_v,
-                    c.u_max_v,
-                    c.u_safe_v,
-                    c.slew_v_per_sample,
-                    c.y_min_um,
-                    c.y_max_um,
+                    l.u_min_v,
+                    l.u_max_v,
+                    l.u_safe_v,
+                    c.limits.slew_per_sample,
+                    l.y_min_um,
+                    l.y_max_um,
                 ] {
                     w.f64(v);
                 }
@@ -474,16 +483,25 @@ impl Message for HostMsg {
     fn read_payload(kind: u8, r: &mut Reader<'_>) -> Result<Self, DecodeError> {
         Ok(match kind {
             kind::HELLO => Self::Hello { version: r.u16()? },
-            kind::CONFIGURE => Self::Configure(Config {
-                ts_ns: r.u32()?,
-                watchdog_ms: r.u16()?,
-                u_min_v: r.f64()?,
-                u_max_v: r.f64()?,
-                u_safe_v: r.f64()?,
-                slew_v_per_sample: r.f64()?,
-                y_min_um: r.f64()?,
-                y_max_um: r.f64()?,
-            }),
+            kind::CONFIGURE => {
+                let (ts_ns, watchdog_ms) = (r.u32()?, r.u16()?);
+                let (u_min_v, u_max_v, u_safe_v) = (r.f64()?, r.f64()?, r.f64()?);
+                let step = r.f64()?;
+                let (y_min_um, y_max_um) = (r.f64()?, r.f64()?);
+                let stage = StageLimits {
+                    u_min_v,
+                    u_max_v,
+                    u_safe_v,
+                    slew_v_per_s: f64::NAN, // derived from the step below
+                    y_min_um,
+                    y_max_um,
+                };
+                Self::Configure(Config {
+                    ts_ns,
+                    watchdog_ms,
+                    limits: Limits::per_sample(stage, step, ns_to_s(ts_ns)),
+                })
+            }
             kind::SET_OUTPUT => Self::SetOutput {
                 k: r.u32()?,
                 u: read_value(r)?,
@@ -986,15 +1004,18 @@ mod tests {
     /// the largest), far below MAX_FRAME.
     #[test]
     fn largest_message_fits() {
-        let cfg = HostMsg::Configure(Config {
-            ts_ns: 50_000,
-            watchdog_ms: 500,
+        let stage = StageLimits {
             u_min_v: 0.0,
             u_max_v: 100.0,
             u_safe_v: 0.0,
-            slew_v_per_sample: 7.5,
+            slew_v_per_s: 1.5e5,
             y_min_um: -3.0,
             y_max_um: 33.0,
+        };
+        let cfg = HostMsg::Configure(Config {
+            ts_ns: 50_000,
+            watchdog_ms: 500,
+            limits: Limits::new(&stage, 5e-5).unwrap(),
         });
         let raw = raw_frame(0, &cfg);
         assert_eq!(raw.len, 58);

@@ -18,7 +18,7 @@ use serde::ser::{SerializeMap, Serializer};
 
 use super::wire::{DecodeError, Prefix, Reader, Writer};
 use crate::error::ConfigError;
-use crate::stage::{StageInfo, StageTiming};
+use crate::stage::{StageInfo, StageLimits, StageTiming};
 
 /// The protocol version this code speaks (the header's `version` byte and
 /// [`ClientMsg::Hello`]'s `version`).
@@ -203,21 +203,14 @@ fn js_number<S: Serializer>(x: &u64, s: S) -> Result<S::Ok, S::Error> {
     s.serialize_f64(*x as f64)
 }
 
-/// The stage's limits as the lab needs them ([`ServerMsg::Welcome`]).
+/// The stage's facts as the lab needs them ([`ServerMsg::Welcome`]): its
+/// limits (their keys flattened into this object) and the shortest sample
+/// time.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct StageFacts {
-    /// The lowest output the loop lets through, V.
-    pub u_min_v: f64,
-    /// The highest output the loop lets through, V.
-    pub u_max_v: f64,
-    /// The output a parked stage holds, V.
-    pub u_safe_v: f64,
-    /// The output slew limit, V/s (`inf`: none).
-    pub slew_v_per_s: f64,
-    /// The lower travel limit, µm (a reading below trips the loop).
-    pub y_min_um: f64,
-    /// The upper travel limit, µm.
-    pub y_max_um: f64,
+    /// The stage's limits.
+    #[serde(flatten)]
+    pub limits: StageLimits,
     /// The shortest sample time the backend serves, s (0: a simulation, any Ts).
     pub min_ts_s: f64,
 }
@@ -227,12 +220,7 @@ impl StageFacts {
     /// device-paced stage's `min_ts_s` is its sample time.
     pub fn from_info(info: &StageInfo) -> Self {
         Self {
-            u_min_v: info.u_min_v,
-            u_max_v: info.u_max_v,
-            u_safe_v: info.u_safe_v,
-            slew_v_per_s: info.slew_v_per_s,
-            y_min_um: info.y_min_um,
-            y_max_um: info.y_max_um,
+            limits: info.limits,
             min_ts_s: match info.timing {
                 StageTiming::Simulated => 0.0,
                 StageTiming::HostPaced { min_ts_s } => min_ts_s,
@@ -242,13 +230,14 @@ impl StageFacts {
     }
 
     fn write(&self, w: &mut Writer<'_>) {
+        let l = &self.limits;
         for v in [
-            self.u_min_v,
-            self.u_max_v,
-            self.u_safe_v,
-            self.slew_v_per_s,
-            self.y_min_um,
-            self.y_max_um,
+            l.u_min_v,
+            l.u_max_v,
+            l.u_safe_v,
+            l.slew_v_per_s,
+            l.y_min_um,
+            l.y_max_um,
             self.min_ts_s,
         ] {
             w.f64(v);
@@ -257,12 +246,14 @@ impl StageFacts {
 
     fn read(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
         Ok(Self {
-            u_min_v: r.f64()?,
-            u_max_v: r.f64()?,
-            u_safe_v: r.f64()?,
-            slew_v_per_s: r.f64()?,
-            y_min_um: r.f64()?,
-            y_max_um: r.f64()?,
+            limits: StageLimits {
+                u_min_v: r.f64()?,
+                u_max_v: r.f64()?,
+                u_safe_v: r.f64()?,
+                slew_v_per_s: r.f64()?,
+                y_min_um: r.f64()?,
+                y_max_um: r.f64()?,
+            },
             min_ts_s: r.f64()?,
         })
     }
@@ -1536,16 +1527,19 @@ mod tests {
     fn stage_facts_from_info() {
         let info = StageInfo {
             name: "serial",
-            u_min_v: -10.0,
-            u_max_v: 100.0,
-            u_safe_v: 0.0,
-            slew_v_per_s: 1.5e5,
-            y_min_um: -3.0,
-            y_max_um: 33.0,
+            limits: StageLimits {
+                u_min_v: -10.0,
+                u_max_v: 100.0,
+                u_safe_v: 0.0,
+                slew_v_per_s: 1.5e5,
+                y_min_um: -3.0,
+                y_max_um: 33.0,
+            },
             timing: StageTiming::HostPaced { min_ts_s: 1e-3 },
         };
         let s = StageFacts::from_info(&info);
-        assert_eq!((s.u_max_v, s.y_min_um, s.min_ts_s), (100.0, -3.0, 1e-3));
+        assert_eq!(s.limits, info.limits);
+        assert_eq!(s.min_ts_s, 1e-3);
         let sim = StageInfo {
             timing: StageTiming::Simulated,
             ..info

@@ -63,12 +63,14 @@ pub(crate) mod arb {
             float(),
         ]
         .prop_map(|v| lab::StageFacts {
-            u_min_v: v[0],
-            u_max_v: v[1],
-            u_safe_v: v[2],
-            slew_v_per_s: v[3],
-            y_min_um: v[4],
-            y_max_um: v[5],
+            limits: crate::stage::StageLimits {
+                u_min_v: v[0],
+                u_max_v: v[1],
+                u_safe_v: v[2],
+                slew_v_per_s: v[3],
+                y_min_um: v[4],
+                y_max_um: v[5],
+            },
             min_ts_s: v[6],
         })
     }
@@ -219,15 +221,19 @@ pub(crate) mod arb {
             [float(), float(), float(), float(), float(), float()],
         )
             .prop_map(|(ts_ns, watchdog_ms, v)| {
-                H::Configure(device::Config {
-                    ts_ns,
-                    watchdog_ms,
+                let stage = crate::stage::StageLimits {
                     u_min_v: v[0],
                     u_max_v: v[1],
                     u_safe_v: v[2],
-                    slew_v_per_sample: v[3],
+                    slew_v_per_s: f64::NAN,
                     y_min_um: v[4],
                     y_max_um: v[5],
+                };
+                let ts_s = f64::from(ts_ns) / 1e9;
+                H::Configure(device::Config {
+                    ts_ns,
+                    watchdog_ms,
+                    limits: crate::safety::Limits::per_sample(stage, v[3], ts_s),
                 })
             });
         let msg = prop_oneof![

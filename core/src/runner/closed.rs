@@ -268,7 +268,7 @@ impl ClosedLoop {
         stage: Box<dyn Stage>,
     ) -> Result<Self, (ConfigError, Box<dyn Stage>)> {
         let info = stage.info();
-        let limits = match Limits::new(&info, exp.ts()) {
+        let limits = match Limits::new(&info.limits, exp.ts()) {
             Ok(l) => l,
             Err(e) => return Err((e, stage)),
         };
@@ -282,8 +282,8 @@ impl ClosedLoop {
             let mut warnings = Vec::new();
             let mut cx = BuildContext {
                 ts: exp.ts(),
-                u_min: info.u_min_v,
-                u_max: info.u_max_v,
+                u_min: info.limits.u_min_v,
+                u_max: info.limits.u_max_v,
                 y_d0: exp.file().reference.value(0, exp.ts()),
                 warnings: &mut warnings,
             };
@@ -918,8 +918,8 @@ mod tests {
         let exp = nominal_exp(&pid(), step_ref(), 2000);
         let mut st = Scripted::new(&exp);
         let parks = st.parks.clone();
-        st.info.y_max_um = 5.0;
-        st.info.slew_v_per_s = 4000.0; // 2 V a sample
+        st.info.limits.y_max_um = 5.0;
+        st.info.limits.slew_v_per_s = 4000.0; // 2 V a sample
         let mut cl = ClosedLoop::new(&exp, Box::new(st)).unwrap();
         let rs = rows(&mut cl, 10_000);
         let (k, r) = cl.trip_info().unwrap();
@@ -1002,7 +1002,7 @@ mod tests {
     fn done_holds_then_stop_parks() {
         let exp = nominal_exp(&pid(), step_ref(), 50);
         let mut st = Scripted::new(&exp);
-        st.info.slew_v_per_s = 2000.0; // 1 V a sample
+        st.info.limits.slew_v_per_s = 2000.0; // 1 V a sample
         let mut cl = ClosedLoop::new(&exp, Box::new(st)).unwrap();
         let rs = rows(&mut cl, 1000);
         assert_eq!(rs.len(), 50);

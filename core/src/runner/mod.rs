@@ -364,7 +364,7 @@ impl Loop {
         if g.slewed() > 0 {
             warnings.push(alloc::format!(
                 "the slew limit ({} V/s) cut u in {} samples",
-                cl.stage_info().slew_v_per_s,
+                cl.stage_info().limits.slew_v_per_s,
                 g.slewed()
             ));
         }

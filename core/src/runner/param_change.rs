@@ -100,8 +100,8 @@ pub fn prepare_param(
     let build = |warnings: &mut Vec<Warning>, table: &Params| {
         let mut d = BuildContext {
             ts: exp.ts(),
-            u_min: stage.u_min_v,
-            u_max: stage.u_max_v,
+            u_min: stage.limits.u_min_v,
+            u_max: stage.limits.u_max_v,
             y_d0: exp.file().reference.value(0, exp.ts()),
             warnings,
         };
@@ -152,5 +152,5 @@ pub fn prepare_param(
 /// stage, the range its law was built for.
 pub(super) fn same_range(exp: &Experiment, stage: &StageInfo) -> bool {
     let sim = exp.stage_info();
-    (stage.u_min_v, stage.u_max_v) == (sim.u_min_v, sim.u_max_v)
+    (stage.limits.u_min_v, stage.limits.u_max_v) == (sim.limits.u_min_v, sim.limits.u_max_v)
 }

@@ -20,14 +20,30 @@ pub mod test_stage;
 
 pub use config::{DisturbanceConfig, DisturbanceKind, HysteresisKind, Preset, StageConfig};
 
-/// A stage's fixed facts, including the limits the loop enforces on it.
+/// A stage's fixed facts: its name, the limits the loop enforces on it and
+/// who keeps its time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StageInfo {
     /// A short name, e.g. `sim:ps1h80`, `serial`.
     pub name: &'static str,
-    /// The safe actuator range the loop clamps every u to, V.
+    /// The limits the loop enforces on it.
+    pub limits: StageLimits,
+    /// What the stage promises about time.
+    pub timing: StageTiming,
+}
+
+/// A stage's limits: the output range, its safe value, the slew rate and
+/// the travel, in V, V/s and µm. The one type that holds them: the stage
+/// reports them ([`StageInfo`]), the guard enforces them
+/// ([`crate::safety::Limits`], with the slew step per sample it derives),
+/// the lab protocol tells them to a client and the device protocol to a
+/// DAQ. Checked by [`StageLimits::checked`] before any loop uses them.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct StageLimits {
+    /// The lowest output the loop lets through, V: every u is clamped to
+    /// `[u_min_v, u_max_v]`.
     pub u_min_v: f64,
-    /// The safe actuator range the loop clamps every u to, V.
+    /// The highest output the loop lets through, V.
     pub u_max_v: f64,
     /// The output a parked stage holds, V (inside `[u_min_v, u_max_v]`;
     /// 0 V for a piezo: no field across the ceramic).
@@ -38,11 +54,61 @@ pub struct StageInfo {
     pub slew_v_per_s: f64,
     /// The stage's travel, µm: a reading outside `[y_min_um, y_max_um]`
     /// trips the loop (the sensor or the stage is not what the law assumes).
+    /// May be `-inf`.
     pub y_min_um: f64,
-    /// The stage's travel, µm (see `y_min_um`).
+    /// The upper end of the travel, µm (see `y_min_um`; may be `inf`).
     pub y_max_um: f64,
-    /// What the stage promises about time.
-    pub timing: StageTiming,
+}
+
+impl StageLimits {
+    /// These limits if they are consistent, refused (naming the stage
+    /// field) unless the output range is finite and ordered, the safe value
+    /// lies in it, the slew rate is positive (infinity allowed) and the
+    /// travel is ordered (infinite ends allowed).
+    pub fn checked(self) -> Result<Self, ConfigError> {
+        let bad = |path: &str, reason: &str| Err(ConfigError::invalid(path, reason));
+        if !(self.u_min_v.is_finite() && self.u_max_v.is_finite() && self.u_min_v <= self.u_max_v) {
+            return bad(
+                "stage.u_max_v",
+                "the stage's output range must be finite with u_min_v <= u_max_v",
+            );
+        }
+        if !(self.u_safe_v >= self.u_min_v && self.u_safe_v <= self.u_max_v) {
+            return bad(
+                "stage.u_safe_v",
+                "the stage's safe output must lie inside its output range",
+            );
+        }
+        if !positive_or_inf(self.slew_v_per_s) {
+            return Err(slew_refused());
+        }
+        if self.y_min_um.is_nan() || self.y_max_um.is_nan() || self.y_min_um >= self.y_max_um {
+            return bad(
+                "stage.y_max_um",
+                "the stage's travel must have y_min_um < y_max_um",
+            );
+        }
+        Ok(self)
+    }
+
+    /// `u` clamped into the output range, V.
+    #[inline]
+    pub fn clamp_u(&self, u: f64) -> f64 {
+        u.clamp(self.u_min_v, self.u_max_v)
+    }
+}
+
+/// True for a positive slew limit (per second or per sample; infinity: none).
+pub(crate) fn positive_or_inf(slew: f64) -> bool {
+    !(slew.is_nan() || slew <= 0.0)
+}
+
+/// The refusal of a slew limit that is not positive.
+pub(crate) fn slew_refused() -> ConfigError {
+    ConfigError::invalid(
+        "stage.slew_v_per_s",
+        "the stage's slew limit must be positive (infinity: none)",
+    )
 }
 
 /// Who keeps time for a stage.
@@ -116,14 +182,14 @@ pub trait Stage: Send {
     /// Applies u_k (already clamped and slew-limited), V, held until the next sample.
     fn write(&mut self, u_v: f64) -> Result<(), StageError>;
 
-    /// Makes the stage safe and leaves it so: hold [`StageInfo::u_safe_v`]
+    /// Makes the stage safe and leaves it so: hold [`StageLimits::u_safe_v`]
     /// and stop driving. The loop first ramps u to the safe value at the
     /// slew limit, sample by sample, then calls this once; it is also the
     /// last resort when the loop cannot ramp (the link is gone, the process
     /// exits). A device with its own safety ramps by itself. MUST be safe to
     /// call more than once. The default writes the safe value.
     fn park(&mut self) -> Result<(), StageError> {
-        let safe = self.info().u_safe_v;
+        let safe = self.info().limits.u_safe_v;
         self.write(safe)
     }
 
@@ -267,11 +333,11 @@ pub fn drive_open_loop(
     stage: &mut dyn Stage,
     u: &mut [f64],
 ) -> Result<alloc::vec::Vec<f64>, StageError> {
-    let info = stage.info();
+    let limits = stage.info().limits;
     let mut y = alloc::vec::Vec::with_capacity(u.len());
     for uk in u.iter_mut() {
         y.push(stage.read()?);
-        *uk = uk.clamp(info.u_min_v, info.u_max_v);
+        *uk = limits.clamp_u(*uk);
         stage.write(*uk)?;
     }
     Ok(y)

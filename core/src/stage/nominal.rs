@@ -2,7 +2,7 @@
 //! theorems speak of. Forces enter as p_k; no hysteresis, creep or
 //! quantisation; sensor noise only if `noise_um` is given.
 
-use super::{Stage, StageConfig, StageError, StageInfo};
+use super::{Stage, StageConfig, StageError, StageInfo, StageLimits};
 use crate::arx::{ArxModel, MAX_ORDER};
 use crate::error::ConfigError;
 use crate::rng::Rng;
@@ -122,15 +122,17 @@ impl Stage for NominalStage {
     fn info(&self) -> StageInfo {
         StageInfo {
             name: "sim:nominal",
-            u_min_v: self.range.0,
-            u_max_v: self.range.1,
-            u_safe_v: self.range.0.max(0.0).min(self.range.1),
-            // The linear model of the theorems has no slew limit and no
-            // travel of its own; a diverging loop trips once |y| passes
-            // NOMINAL_TRAVEL_UM, before y overflows and the metrics with it.
-            slew_v_per_s: f64::INFINITY,
-            y_min_um: -NOMINAL_TRAVEL_UM,
-            y_max_um: NOMINAL_TRAVEL_UM,
+            limits: StageLimits {
+                u_min_v: self.range.0,
+                u_max_v: self.range.1,
+                u_safe_v: self.range.0.max(0.0).min(self.range.1),
+                // The linear model of the theorems has no slew limit and no
+                // travel of its own; a diverging loop trips once |y| passes
+                // NOMINAL_TRAVEL_UM, before y overflows and the metrics with it.
+                slew_v_per_s: f64::INFINITY,
+                y_min_um: -NOMINAL_TRAVEL_UM,
+                y_max_um: NOMINAL_TRAVEL_UM,
+            },
             timing: super::StageTiming::Simulated,
         }
     }

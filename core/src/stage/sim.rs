@@ -25,7 +25,7 @@
 use super::converter::{Scale, round};
 use super::creep::Creep;
 use super::hysteresis::{Decay, Hysteresis, PathSink};
-use super::{HysteresisKind, Stage, StageConfig, StageError, StageInfo};
+use super::{HysteresisKind, Stage, StageConfig, StageError, StageInfo, StageLimits};
 use crate::error::ConfigError;
 use crate::rng::Rng;
 
@@ -786,12 +786,14 @@ impl Stage for SimStage {
     fn info(&self) -> StageInfo {
         StageInfo {
             name: "sim:ps1h80",
-            u_min_v: self.range.0,
-            u_max_v: self.range.1,
-            u_safe_v: self.range.0.max(0.0).min(self.range.1),
-            slew_v_per_s: PS1H80_SLEW_V_PER_S,
-            y_min_um: PS1H80_TRAVEL_UM.0,
-            y_max_um: PS1H80_TRAVEL_UM.1,
+            limits: StageLimits {
+                u_min_v: self.range.0,
+                u_max_v: self.range.1,
+                u_safe_v: self.range.0.max(0.0).min(self.range.1),
+                slew_v_per_s: PS1H80_SLEW_V_PER_S,
+                y_min_um: PS1H80_TRAVEL_UM.0,
+                y_max_um: PS1H80_TRAVEL_UM.1,
+            },
             timing: super::StageTiming::Simulated,
         }
     }

@@ -5,7 +5,7 @@
 
 use alloc::vec::Vec;
 
-use super::{Stage, StageError, StageInfo};
+use super::{Stage, StageError, StageInfo, StageLimits};
 
 /// Returns `readings[k]` at sample k (the last one held past the end),
 /// records every written u, and can be told to fail at a given sample.
@@ -34,12 +34,14 @@ impl TestStage {
             k: 0,
             info: StageInfo {
                 name: "test",
-                u_min_v,
-                u_max_v,
-                u_safe_v: u_min_v.max(0.0).min(u_max_v),
-                slew_v_per_s: f64::INFINITY,
-                y_min_um: f64::NEG_INFINITY,
-                y_max_um: f64::INFINITY,
+                limits: StageLimits {
+                    u_min_v,
+                    u_max_v,
+                    u_safe_v: u_min_v.max(0.0).min(u_max_v),
+                    slew_v_per_s: f64::INFINITY,
+                    y_min_um: f64::NEG_INFINITY,
+                    y_max_um: f64::INFINITY,
+                },
                 timing: super::StageTiming::Simulated,
             },
             fail: None,
@@ -103,7 +105,7 @@ mod tests {
         s.write(-0.5).unwrap();
         assert_eq!(s.read().unwrap(), 2.0);
         assert_eq!(s.written, [0.5, -0.5]);
-        assert_eq!(s.info().u_max_v, 1.0);
+        assert_eq!(s.info().limits.u_max_v, 1.0);
     }
 
     /// A scripted failure is returned from its sample on.

@@ -27,11 +27,11 @@
 //!
 //! ## Safety, enforced here whatever the host sends
 //! By core's guard on core's limits ([`piezolab_core::safety`]): a
-//! configuration's limits are a [`Limits`] ([`limits_of`]), every output
+//! configuration's limits are a [`Limits`] ([`Config::limits`]), every output
 //! goes through [`Guard::limit`], every reading through [`Guard::check`],
 //! and every ramp step is a [`Ramp`]'s.
 //! - Every output is clamped to the configuration's `[u_min_v, u_max_v]`
-//!   and slew-limited to `slew_v_per_sample` per sample (host-paced: from
+//!   and slew-limited to the slew step per sample (host-paced: from
 //!   the output held; streaming: from the output at the last tick, however
 //!   many outputs arrive within one period). A non-finite output trips
 //!   (`Fault(BadOutput)`).
@@ -96,34 +96,6 @@ pub fn sim_caps(encoding: piezolab_core::protocol::device::Encoding, min_ts_ns: 
 /// now holds output `u` (a rebuilt stage at rest); `Err(code)` refuses the
 /// configuration with that `Nak` code.
 pub type ConfigureHook<S> = fn(&mut S, &Config) -> Result<Option<f64>, NakCode>;
-
-/// The limits a configuration sets, as core's guard enforces them (the
-/// wire's fields are a [`Limits`]'s, the slew limit already per sample).
-pub fn limits_of(c: &Config) -> Limits {
-    Limits {
-        u_min: c.u_min_v,
-        u_max: c.u_max_v,
-        u_safe: c.u_safe_v,
-        slew_per_sample: c.slew_v_per_sample,
-        y_min: c.y_min_um,
-        y_max: c.y_max_um,
-    }
-}
-
-/// The configuration that asks a device for `limits` at sample time
-/// `ts_ns` with a watchdog of `watchdog_ms` (the inverse of [`limits_of`]).
-pub fn config_for(limits: &Limits, ts_ns: u32, watchdog_ms: u16) -> Config {
-    Config {
-        ts_ns,
-        watchdog_ms,
-        u_min_v: limits.u_min,
-        u_max_v: limits.u_max,
-        u_safe_v: limits.u_safe,
-        slew_v_per_sample: limits.slew_per_sample,
-        y_min_um: limits.y_min,
-        y_max_um: limits.y_max,
-    }
-}
 
 /// An answer held back until a safety ramp ends.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -299,8 +271,11 @@ impl<S: Stage> Device<S> {
     pub fn config(&self) -> Option<Config> {
         let (ts_ns, watchdog_ms) = self.timing?;
         let guard = self.guard.as_ref()?;
-        self.configured
-            .then(|| config_for(guard.limits(), ts_ns, watchdog_ms))
+        self.configured.then(|| Config {
+            ts_ns,
+            watchdog_ms,
+            limits: *guard.limits(),
+        })
     }
 
     /// The output on the DAC, V.
@@ -522,13 +497,14 @@ impl<S: Stage> Device<S> {
     /// allowed), then the device's own: a range of some width, inside the
     /// stage's, and a sample time its clock serves.
     fn acceptable(&self, c: &Config) -> Option<Limits> {
-        let info = self.stage.info();
-        let limits = limits_of(c).checked().ok()?;
+        let ours = self.stage.info().limits;
+        let limits = c.limits.checked().ok()?;
+        let l = &limits.stage;
         (c.ts_ns > 0
             && c.ts_ns >= self.caps.min_ts_ns
-            && c.u_min_v < c.u_max_v
-            && c.u_min_v >= info.u_min_v
-            && c.u_max_v <= info.u_max_v)
+            && l.u_min_v < l.u_max_v
+            && l.u_min_v >= ours.u_min_v
+            && l.u_max_v <= ours.u_max_v)
             .then_some(limits)
     }
 
@@ -555,7 +531,8 @@ impl<S: Stage> Device<S> {
         self.last_rx_us = now_us;
         // An output held from before that the new limits do not allow is
         // ramped to the new safe value before the configuration is taken.
-        if !(cfg.u_min_v..=cfg.u_max_v).contains(&self.u) && self.start_ramp() {
+        let l = &cfg.limits.stage;
+        if !(l.u_min_v..=l.u_max_v).contains(&self.u) && self.start_ramp() {
             self.held = Some(Held::Ack(seq));
         } else {
             self.ack(seq);
@@ -648,7 +625,7 @@ impl<S: Stage> Device<S> {
         let Some(guard) = self.guard.as_ref() else {
             return false;
         };
-        if self.u == guard.limits().u_safe && !self.driven && !self.ramping {
+        if self.u == guard.limits().stage.u_safe_v && !self.driven && !self.ramping {
             return false;
         }
         self.ramping = true;

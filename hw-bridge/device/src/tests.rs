@@ -5,7 +5,7 @@ use super::*;
 use piezolab_core::protocol::device::{Encoding, Value, encode_frame};
 use piezolab_core::stage::sim::SimStage;
 use piezolab_core::stage::test_stage::TestStage;
-use piezolab_core::stage::{StageConfig, StageError};
+use piezolab_core::stage::{StageConfig, StageError, StageLimits};
 
 const CAPS: Caps = Caps {
     dac_bits: 16,
@@ -59,17 +59,27 @@ impl Host {
     }
 }
 
-fn config() -> Config {
-    Config {
-        ts_ns: 500_000,
-        watchdog_ms: 500,
+/// The test's configuration at 2 kHz with a slew step of `step` V a
+/// sample, its limits changed by `f`.
+fn config_with(step: f64, f: impl FnOnce(&mut StageLimits)) -> Config {
+    let mut stage = StageLimits {
         u_min_v: 0.0,
         u_max_v: 65.0,
         u_safe_v: 0.0,
-        slew_v_per_sample: 7.5,
+        slew_v_per_s: f64::NAN, // the step's, set by per_sample
         y_min_um: -3.0,
         y_max_um: 33.0,
+    };
+    f(&mut stage);
+    Config {
+        ts_ns: 500_000,
+        watchdog_ms: 500,
+        limits: Limits::per_sample(stage, step, 5e-4),
     }
+}
+
+fn config() -> Config {
+    config_with(7.5, |_| {})
 }
 
 fn test_stage(readings: Vec<f64>) -> TestStage {
@@ -143,26 +153,14 @@ fn impossible_configurations_are_refused() {
     let mut h = Host::new();
     h.ask(&mut d, HostMsg::Hello { version: VERSION });
     for bad in [
-        Config {
-            u_max_v: 150.0,
-            ..config()
-        },
+        config_with(7.5, |l| l.u_max_v = 150.0),
         Config {
             ts_ns: 999,
             ..config()
         },
-        Config {
-            u_safe_v: -1.0,
-            ..config()
-        },
-        Config {
-            slew_v_per_sample: f64::NAN,
-            ..config()
-        },
-        Config {
-            y_min_um: 40.0,
-            ..config()
-        },
+        config_with(7.5, |l| l.u_safe_v = -1.0),
+        config_with(f64::NAN, |_| {}),
+        config_with(7.5, |l| l.y_min_um = 40.0),
     ] {
         let seq = h.send(&mut d, HostMsg::Configure(bad));
         assert_eq!(
@@ -566,10 +564,7 @@ fn sim_stage_through_the_device_is_bit_identical() {
     let mut h = Host::new();
     h.ask(&mut d, HostMsg::Hello { version: VERSION });
     // The PS1H80's slew limit at 2 kHz: 1.5e5 V/s · 0.5 ms.
-    let cfg_2khz = Config {
-        slew_v_per_sample: 75.0,
-        ..config()
-    };
+    let cfg_2khz = config_with(75.0, |_| {});
     h.ask(&mut d, HostMsg::Configure(cfg_2khz));
     for k in 0..2000u32 {
         let u = 20.0 + 15.0 * (f64::from(k) * 0.01).sin();
@@ -623,11 +618,13 @@ fn a_held_output_outside_the_range_ramps_without_a_jump() {
     assert_eq!(h.replies(&mut d), [DeviceMsg::Ack { seq }]);
 }
 
-/// The configuration's limits are core's [`Limits`], and back.
+/// The configuration in force is the one received: core's [`Limits`],
+/// the slew step bit for bit and the stage's rate that step over Ts.
 #[test]
 fn config_limits_round_trip() {
-    let c = config();
-    let l = limits_of(&c);
-    assert_eq!(l.slew_per_sample, 7.5);
-    assert_eq!(config_for(&l, c.ts_ns, c.watchdog_ms), c);
+    let (d, _) = configured(test_stage(vec![0.0]));
+    let c = d.config().unwrap();
+    assert_eq!(c, config());
+    assert_eq!(c.limits.slew_per_sample, 7.5);
+    assert_eq!(c.limits.stage.slew_v_per_s, 7.5 / 5e-4);
 }

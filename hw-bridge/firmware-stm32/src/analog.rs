@@ -26,7 +26,7 @@ use embassy_stm32::pac;
 use embassy_stm32::pac::dac::vals::Mode;
 use embassy_stm32::peripherals::{ADC1, DAC1, PA3, PA4};
 use piezolab_core::protocol::device::{Caps, Encoding};
-use piezolab_core::stage::{Stage, StageError, StageInfo, StageTiming};
+use piezolab_core::stage::{Stage, StageError, StageInfo, StageLimits, StageTiming};
 
 /// The piezo voltage at DAC full scale (VREF+), V: 3.3 V × (10 / 3.3) × 15.
 const AMP_FULL_SCALE_V: f64 = 150.0;
@@ -150,12 +150,14 @@ impl Stage for BoardStage {
         let adc = CAPS.adc();
         StageInfo {
             name: "board:nucleo-h743zi2",
-            u_min_v: dac.from_code(0).max(PS1H80_U_RANGE.0),
-            u_max_v: dac.from_code(dac.max_code()).min(PS1H80_U_RANGE.1),
-            u_safe_v: U_SAFE_V,
-            slew_v_per_s: PS1H80_SLEW_V_PER_S,
-            y_min_um: adc.from_code(1).max(PS1H80_TRAVEL_UM.0),
-            y_max_um: adc.from_code(adc.max_code() - 1).min(PS1H80_TRAVEL_UM.1),
+            limits: StageLimits {
+                u_min_v: dac.from_code(0).max(PS1H80_U_RANGE.0),
+                u_max_v: dac.from_code(dac.max_code()).min(PS1H80_U_RANGE.1),
+                u_safe_v: U_SAFE_V,
+                slew_v_per_s: PS1H80_SLEW_V_PER_S,
+                y_min_um: adc.from_code(1).max(PS1H80_TRAVEL_UM.0),
+                y_max_um: adc.from_code(adc.max_code() - 1).min(PS1H80_TRAVEL_UM.1),
+            },
             timing: StageTiming::HostPaced {
                 min_ts_s: f64::from(CAPS.min_ts_ns) * 1e-9,
             },

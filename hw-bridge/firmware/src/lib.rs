@@ -442,7 +442,7 @@ impl Board {
         match &self.holder {
             Holder::Daq(d) => d.output_v(),
             Holder::Run(l) => l.lp.closed_loop().guard().last(),
-            Holder::Idle(_) | Holder::Lent => self.info.u_safe_v,
+            Holder::Idle(_) | Holder::Lent => self.info.limits.u_safe_v,
         }
     }
 
@@ -603,7 +603,7 @@ impl Board {
         if let Holder::Idle(_) = self.holder
             && let Holder::Idle(stage) = core::mem::replace(&mut self.holder, Holder::Lent)
         {
-            let d = Device::new(stage, self.facts.caps).holding(self.info.u_safe_v);
+            let d = Device::new(stage, self.facts.caps).holding(self.info.limits.u_safe_v);
             self.holder = Holder::Daq(Box::new(d));
         }
         match &mut self.holder {

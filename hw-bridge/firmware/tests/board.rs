@@ -277,7 +277,7 @@ fn outputs_are_clamped_and_slew_limited() {
         ts,
     ));
     let j = h.run_to_summary(20_000);
-    let info = stage::build(&StageConfig::default(), ts).unwrap().info();
+    let info = stage::build(&StageConfig::default(), ts).unwrap().info().limits;
     let step = info.slew_v_per_s * ts;
     let rows = h.rows();
     let mut prev = 0.0;

@@ -61,7 +61,7 @@ use piezolab_core::protocol::device::{
 };
 use piezolab_core::safety::Limits;
 use piezolab_core::stage::sim::{PS1H80_SLEW_V_PER_S, PS1H80_TRAVEL_UM, PS1H80_U_RANGE};
-use piezolab_core::stage::{Stage, StageConfig, StageError, StageInfo, StageTiming};
+use piezolab_core::stage::{Stage, StageConfig, StageError, StageInfo, StageLimits, StageTiming};
 use piezolab_core::{ConfigError, protocol};
 use serialport::{SerialPort, TTYPort};
 
@@ -361,13 +361,15 @@ pub fn stage_limits(cfg: &StageConfig) -> StageInfo {
     let hi = cfg.u_max_v.unwrap_or(PS1H80_U_RANGE.1);
     StageInfo {
         name: "serial",
-        u_min_v: lo,
-        u_max_v: hi,
-        // As the simulated stage: 0 V (no field across the ceramic), in range.
-        u_safe_v: lo.max(0.0).min(hi),
-        slew_v_per_s: PS1H80_SLEW_V_PER_S,
-        y_min_um: PS1H80_TRAVEL_UM.0,
-        y_max_um: PS1H80_TRAVEL_UM.1,
+        limits: StageLimits {
+            u_min_v: lo,
+            u_max_v: hi,
+            // As the simulated stage: 0 V (no field across the ceramic), in range.
+            u_safe_v: lo.max(0.0).min(hi),
+            slew_v_per_s: PS1H80_SLEW_V_PER_S,
+            y_min_um: PS1H80_TRAVEL_UM.0,
+            y_max_um: PS1H80_TRAVEL_UM.1,
+        },
         timing: StageTiming::HostPaced { min_ts_s: 0.0 },
     }
 }
@@ -428,8 +430,11 @@ impl SerialStage {
             let caps = l.hello().map_err(|e| open_error(Path::new(&path), &e))?;
             // Core's limits, checked here as the host's guard checks them;
             // the device checks them again and enforces them itself.
-            let limits = Limits::new(&info, ts)?;
-            let cfg = piezolab_device::config_for(&limits, ts_ns(ts), opts.watchdog_ms);
+            let cfg = Config {
+                ts_ns: ts_ns(ts),
+                watchdog_ms: opts.watchdog_ms,
+                limits: Limits::new(&info.limits, ts)?,
+            };
             if cfg.ts_ns < caps.min_ts_ns {
                 return Err(ConfigError::OutOfRange {
                     path: "run.sample_time_s".into(),
@@ -455,12 +460,12 @@ impl SerialStage {
                             "serial:{path} refused the configuration: Ts {} ns, u in [{}, {}] V, \
                              safe {} V, slew {} V a sample, travel [{}, {}] um",
                             cfg.ts_ns,
-                            cfg.u_min_v,
-                            cfg.u_max_v,
-                            cfg.u_safe_v,
-                            cfg.slew_v_per_sample,
-                            cfg.y_min_um,
-                            cfg.y_max_um
+                            cfg.limits.stage.u_min_v,
+                            cfg.limits.stage.u_max_v,
+                            cfg.limits.stage.u_safe_v,
+                            cfg.limits.slew_per_sample,
+                            cfg.limits.stage.y_min_um,
+                            cfg.limits.stage.y_max_um
                         ),
                     )
                     .into());
@@ -493,7 +498,8 @@ impl SerialStage {
             .timeout
             .unwrap_or_else(|| Duration::from_secs_f64((10.0 * ts).max(0.1)));
         // The longest ramp: the whole range at the slew limit, one step a sample.
-        let steps = ((cfg.u_max_v - cfg.u_min_v) / cfg.slew_v_per_sample).ceil();
+        let l = &cfg.limits;
+        let steps = ((l.stage.u_max_v - l.stage.u_min_v) / l.slew_per_sample).ceil();
         let ramp_s = if steps.is_finite() { steps * ts } else { 0.0 };
         let park_timeout = Duration::from_secs_f64((2.0 * ramp_s).clamp(1.0, 60.0));
         Ok(Self {
@@ -750,17 +756,13 @@ mod tests {
         let cfg = StageConfig::default();
         let sim = piezolab_core::stage::build(&cfg, 0.0005).unwrap().info();
         let ours = stage_limits(&cfg);
-        assert_eq!(
-            (ours.u_min_v, ours.u_max_v, ours.u_safe_v, ours.slew_v_per_s),
-            (sim.u_min_v, sim.u_max_v, sim.u_safe_v, sim.slew_v_per_s)
-        );
-        assert_eq!((ours.y_min_um, ours.y_max_um), (sim.y_min_um, sim.y_max_um));
+        assert_eq!(ours.limits, sim.limits);
         let wide = StageConfig {
             u_min_v: Some(5.0),
             u_max_v: Some(120.0),
             ..StageConfig::default()
         };
-        let l = stage_limits(&wide);
+        let l = stage_limits(&wide).limits;
         assert_eq!((l.u_min_v, l.u_max_v, l.u_safe_v), (5.0, 120.0, 5.0));
     }
 

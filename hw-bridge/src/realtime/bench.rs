@@ -174,7 +174,7 @@ struct LoopRun {
 fn run_loop(args: &RtBenchArgs, period: Duration, n: u64) -> Result<LoopRun, BridgeError> {
     let ts = period.as_secs_f64();
     let stage = stage::build(&StageConfig::default(), ts)?;
-    let info = stage.info();
+    let info = stage.info().limits;
     let body = StageBody {
         stage,
         u_lo: info.u_min_v,
@@ -615,7 +615,7 @@ mod tests {
     fn catch_up_samples_are_not_wake_ups() {
         let ts = 1e-4;
         let stage = stage::build(&StageConfig::default(), ts).unwrap();
-        let info = stage.info();
+        let info = stage.info().limits;
         let mut b = StageBody {
             stage,
             u_lo: info.u_min_v,
