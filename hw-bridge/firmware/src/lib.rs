@@ -539,7 +539,9 @@ impl Board {
 
     /// Bytes from the WebUSB vendor interface (any chunking): each
     /// complete frame is decoded now and handled by the next
-    /// [`Board::poll`]. Feeds the host watchdog.
+    /// [`Board::poll`] (a `Stop` or `EStop` while a job is out too, and at
+    /// the latest before a run being built takes its first sample). Feeds
+    /// the host watchdog.
     pub fn lab_receive(&mut self, bytes: &[u8], now_us: u64) {
         self.lab_heard_us = now_us;
         let mut replies: Vec<ServerMsg> = Vec::new();
@@ -667,6 +669,8 @@ impl Board {
         self.drive();
         self.report_live(now_us);
         if self.job_out {
+            // A run being built still hears its stop or e-stop.
+            self.handle_halts(now_us);
             return None;
         }
         if let Some(job) = self.finish_run() {
@@ -714,7 +718,10 @@ impl Board {
                     live.last_timing_us = now_us;
                     let run = live.info.run;
                     // A stop or an e-stop that came while it was built acts
-                    // before its first sample.
+                    // before its first sample: those still in the inbox
+                    // too, for the sample clock may tick before the next
+                    // poll.
+                    self.handle_halts(now_us);
                     if let Some(h) = self.halt.take() {
                         h.apply(live.lp.closed_loop_mut());
                     }
@@ -782,6 +789,9 @@ impl Board {
                 self.session.param_done(now_us, client, seq, reply);
             }
             DoneKind::Summarised { run, json, stage } => {
+                // A stop that came while it was summarised was for this
+                // run, which has ended: never for the next.
+                self.halt = None;
                 self.info = stage.info();
                 self.holder = Holder::Idle(stage);
                 self.session.run_event(
@@ -875,6 +885,18 @@ impl Board {
         }
         self.session.request(now_us, self.client, seq, msg);
         self.drive();
+    }
+
+    /// Handles every `Stop` and `EStop` waiting in the inbox now, ahead of
+    /// the other requests (which keep their order): while a run is built
+    /// they reach it before its first sample ([`Board::halt_run`]).
+    fn handle_halts(&mut self, now_us: u64) {
+        let is_halt = |m: &ClientMsg| matches!(m, ClientMsg::Stop | ClientMsg::EStop);
+        while let Some(i) = self.inbox.iter().position(|(_, m)| is_halt(m)) {
+            if let Some((seq, msg)) = self.inbox.remove(i) {
+                self.handle(seq, msg, now_us);
+            }
+        }
     }
 
     /// Carries out the session's outputs: frames to the link, work for

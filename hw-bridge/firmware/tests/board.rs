@@ -59,6 +59,15 @@ impl Host {
     }
 
     fn send(&mut self, msg: ClientMsg) -> u32 {
+        let seq = self.receive(msg);
+        self.board.service(self.now_us);
+        self.drain();
+        seq
+    }
+
+    /// Puts `msg` on the link only: the board hears it, nothing handles
+    /// it yet (no poll). Returns its seq.
+    fn receive(&mut self, msg: ClientMsg) -> u32 {
         self.seq += 1;
         let mut frame = Vec::new();
         msg.encode(self.seq, &mut frame);
@@ -68,8 +77,6 @@ impl Host {
         for p in wire.chunks(64) {
             self.board.lab_receive(p, self.now_us);
         }
-        self.board.service(self.now_us);
-        self.drain();
         self.seq
     }
 
@@ -277,7 +284,10 @@ fn outputs_are_clamped_and_slew_limited() {
         ts,
     ));
     let j = h.run_to_summary(20_000);
-    let info = stage::build(&StageConfig::default(), ts).unwrap().info().limits;
+    let info = stage::build(&StageConfig::default(), ts)
+        .unwrap()
+        .info()
+        .limits;
     let step = info.slew_v_per_s * ts;
     let rows = h.rows();
     let mut prev = 0.0;
@@ -318,6 +328,119 @@ fn estop_trips_and_parks() {
     let k = j["trips"][0]["k"].as_u64().unwrap();
     assert!((300..=302).contains(&k), "tripped at {k}");
     assert_eq!(h.board.output_v(), 0.0);
+}
+
+/// A stop or an e-stop that arrives while the run is being built (after
+/// the controller's Start, before the first sample) wins: the glue's
+/// sample clock ticks as soon as the run is live, before any further
+/// poll, and not one sample moves the stage. An e-stop trips at sample 0,
+/// a stop ends the run at once; either is answered.
+#[test]
+fn a_halt_during_the_build_acts_before_the_first_sample() {
+    // The halt heard before a poll while the build is out, or after the
+    // last poll, just before the build comes back.
+    for (halt, before_poll) in [
+        (ClientMsg::EStop, true),
+        (ClientMsg::EStop, false),
+        (ClientMsg::Stop, true),
+        (ClientMsg::Stop, false),
+    ] {
+        let mut h = Host::new(false);
+        h.hello();
+        let s = h.send(ClientMsg::Load {
+            text: short("kind = \"pid\"\nkp = 0.1\nki = 0.75\nkd = 1.0", 1.0),
+        });
+        assert!(h.acked(s));
+        let start = h.receive(ClientMsg::Start);
+        // The Start is handled and the run goes out to be built (thread mode).
+        let job = h.board.poll(h.now_us).expect("the build of the run");
+        let mut halted = 0;
+        if before_poll {
+            halted = h.receive(halt.clone());
+        }
+        assert!(h.board.poll(h.now_us).is_none());
+        h.drain();
+        // Heard while the build is out, answered at once.
+        assert_eq!(h.acked(halted), before_poll, "{halt:?} {before_poll}");
+        if !before_poll {
+            halted = h.receive(halt.clone());
+        }
+        let done = job.run();
+        h.board.complete(done, h.now_us);
+        // The sample clock before any other poll.
+        let mut outs = Vec::new();
+        for _ in 0..20 {
+            h.now_us += 500;
+            h.board.tick(h.now_us);
+            outs.push(h.board.output_v());
+        }
+        let j = h.run_to_summary(4000);
+        assert!(
+            h.acked(start) && h.acked(halted),
+            "{halt:?} {before_poll}: {:?}",
+            h.kinds()
+        );
+        assert!(
+            outs.iter().all(|&u| u == 0.0),
+            "{halt:?} {before_poll}: the stage moved after the halt: {outs:?}"
+        );
+        assert!(
+            h.rows().iter().all(|(_, r)| r[2] == 0.0),
+            "{halt:?} {before_poll}: {j}"
+        );
+        match halt {
+            ClientMsg::EStop => {
+                assert_eq!(j["trips"][0]["code"], TripReason::ESTOP, "{j}");
+                assert_eq!(j["trips"][0]["k"], 0, "{j}");
+            }
+            _ => {
+                assert_eq!(j["samples"], 0, "{j}");
+                assert!(j.get("trips").is_none(), "{j}");
+            }
+        }
+        assert_eq!(h.board.output_v(), 0.0);
+    }
+}
+
+/// A stop that arrives while a run that has ended is being summarised is
+/// that run's: the next run the controller starts runs to its end.
+#[test]
+fn a_stop_during_the_summary_leaves_the_next_run_alone() {
+    let mut h = Host::new(false);
+    h.hello();
+    let file = short("kind = \"pid\"\nkp = 0.1\nki = 0.75\nkd = 1.0", 0.05);
+    h.load_and_start(&file);
+    // Sample until the run has parked, without a poll.
+    let job = loop {
+        h.now_us += 500;
+        h.board.tick(h.now_us);
+        if let Some(job) = h.board.poll(h.now_us) {
+            break job;
+        }
+    };
+    h.drain();
+    assert!(h.summary().is_none(), "the job is the summary's");
+    let stop = h.receive(ClientMsg::Stop);
+    assert!(h.board.poll(h.now_us).is_none());
+    let done = job.run();
+    h.board.complete(done, h.now_us);
+    h.board.service(h.now_us);
+    h.drain();
+    assert!(h.summary().is_some(), "{:?}", h.kinds());
+    assert!(
+        h.acked(stop) || h.error_of(stop).is_some(),
+        "{:?}",
+        h.kinds()
+    );
+    h.got.clear();
+    h.load_and_start(&file);
+    let j = h.run_to_summary(4000);
+    assert_eq!(j["samples"], 100, "{j}");
+    assert!(
+        j.get("warnings")
+            .is_none_or(|w| w.as_array().unwrap().is_empty()),
+        "{j}"
+    );
 }
 
 /// The cable pulled mid-run: the run trips at once and parks.
