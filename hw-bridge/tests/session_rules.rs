@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use futures_util::{SinkExt, StreamExt};
 use piezolab_core::protocol::lab::{self, ClientMsg, ErrorCode, Role, ServerMsg};
 use piezolab_core::safety::TripReason;
+use tokio_tungstenite::MaybeTlsStream;
 use tokio_tungstenite::tungstenite::Message;
 
 mod common;
@@ -34,6 +35,24 @@ impl Lab {
     async fn hello(b: &Bridge) -> (Self, Role) {
         let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
         let (ws, _) = tokio_tungstenite::connect_async(req).await.unwrap();
+        Self::joined(ws).await
+    }
+
+    /// As [`Lab::hello`], on a socket whose receive buffer is `bytes`
+    /// (the kernel's autotuning off): a reader that stops reading backs
+    /// the bridge's writer up once the bridge's own send buffer is full.
+    async fn hello_with_rcvbuf(b: &Bridge, bytes: u32) -> (Self, Role) {
+        let sock = tokio::net::TcpSocket::new_v4().unwrap();
+        sock.set_recv_buffer_size(bytes).unwrap();
+        let tcp = sock.connect(b.addr).await.unwrap();
+        let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
+        let (ws, _) = tokio_tungstenite::client_async(req, MaybeTlsStream::Plain(tcp))
+            .await
+            .unwrap();
+        Self::joined(ws).await
+    }
+
+    async fn joined(ws: Ws) -> (Self, Role) {
         let mut c = Self {
             ws,
             seq: 0,
@@ -424,15 +443,27 @@ async fn defect4_a_client_past_its_memory_bound_is_refused_busy() {
 
 /// Defect 10: SIGTERM to `serve` mid-run: the run is stopped and parked,
 /// and every client that saw it start gets its Summary before the
-/// connection closes.
+/// connection closes, a client that reads slowly too.
+///
+/// The observer reads nothing for 3 s before the signal (a small receive
+/// buffer of its own, so that its socket is soon full): 3 s of 20 kHz
+/// rows, about 3 MB, are more than the bridge's send buffer holds (with 1 s
+/// they all fitted and the old shutdown passed), so the bridge's writer
+/// for it is blocked and its frames, at the end the Summary, wait in its
+/// queue. The observer reads again only once the
+/// bridge has had time to park and exit: a bridge that exits as soon as
+/// the stage is parked, with the Summary still queued, loses it; one that
+/// flushes every client before it exits delivers it.
 #[tokio::test]
 async fn defect10_sigterm_mid_run_sends_every_client_the_summary() {
+    const STALL_S: u64 = 3;
     let dir = common::tmpdir("rules-term");
     let mut b = Bridge::start(&["--record-dir", dir.to_str().unwrap()]);
     let (mut c, _) = Lab::hello(&b).await;
-    let (mut o, _) = Lab::hello(&b).await;
+    let (mut o, _) = Lab::hello_with_rcvbuf(&b, 4096).await;
+    // 20 kHz: about 1 MB/s of telemetry to each client.
     c.request(ClientMsg::Load {
-        text: experiment(60.0, 5e-4),
+        text: experiment(60.0, 5e-5),
     })
     .await
     .unwrap();
@@ -444,24 +475,52 @@ async fn defect10_sigterm_mid_run_sends_every_client_the_summary() {
             }
         }
     }
+    // The observer stalls; the controller keeps its run alive.
+    let stall = Instant::now() + Duration::from_secs(STALL_S);
+    while Instant::now() < stall {
+        c.send(&ClientMsg::Heartbeat).await;
+        let beat = Instant::now() + Duration::from_millis(100);
+        while let Some(left) = beat.checked_duration_since(Instant::now()) {
+            if c.recv_within(left).await.is_none() {
+                break;
+            }
+        }
+    }
+    // Still running: the signal, not a trip, ends it.
+    assert!(
+        c.trips().is_empty()
+            && !c
+                .seen
+                .iter()
+                .any(|m| matches!(m, ServerMsg::Summary { .. })),
+        "the run ended before the signal: {:?} {}",
+        c.trips(),
+        b.stderr()
+    );
     let ok = Command::new("kill")
         .args(["-TERM", &b.child.id().to_string()])
         .status()
         .unwrap()
         .success();
     assert!(ok);
-    for (who, l) in [("controller", &mut c), ("observer", &mut o)] {
-        let mut summary = None;
-        while let Some(m) = l.recv_within(Duration::from_secs(10)).await {
-            if let ServerMsg::Summary { json, .. } = m {
-                summary = Some(json);
-            }
-        }
+    let summary_of = |l: &Lab| {
+        l.seen.iter().find_map(|m| match m {
+            ServerMsg::Summary { json, .. } => Some(json.clone()),
+            _ => None,
+        })
+    };
+    // The controller reads on; the observer only after a pause longer
+    // than a park and an exit take.
+    while c.recv_within(Duration::from_secs(10)).await.is_some() {}
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    while o.recv_within(Duration::from_secs(10)).await.is_some() {}
+    for (who, l) in [("controller", &c), ("observer", &o)] {
         let s: serde_json::Value = serde_json::from_str(
-            &summary.unwrap_or_else(|| panic!("the {who} got no Summary before the socket closed")),
+            &summary_of(l)
+                .unwrap_or_else(|| panic!("the {who} got no Summary before the socket closed")),
         )
         .unwrap();
-        assert!(s["samples"].as_u64().unwrap() < 120_000, "{s}");
+        assert!(s["samples"].as_u64().unwrap() < 1_200_000, "{s}");
     }
     let status = b.child.wait().unwrap();
     assert_eq!(status.code(), Some(0));
