@@ -14,7 +14,6 @@ use std::time::{Duration, Instant};
 use piezolab_core::protocol::device::{
     Config, DeviceMsg, FaultCode, FrameDecoder, HostMsg, SeqCounter, VERSION, encode_frame,
 };
-use piezolab_core::safety::Limits;
 use piezolab_core::stage::StageLimits;
 use serialport::TTYPort;
 
@@ -153,11 +152,12 @@ impl Host {
             y_min_um: -3.0,
             y_max_um: 33.0,
         };
-        let seq = self.send(HostMsg::Configure(Config {
-            ts_ns: 500_000,
+        let seq = self.send(HostMsg::Configure(Config::per_sample(
+            500_000,
             watchdog_ms,
-            limits: Limits::per_sample(stage, 75.0, 5e-4),
-        }));
+            stage,
+            75.0,
+        )));
         assert_eq!(
             self.until(|m| matches!(m, DeviceMsg::Ack { .. } | DeviceMsg::Nak { .. })),
             DeviceMsg::Ack { seq }

@@ -155,14 +155,22 @@ pub struct Config {
 }
 
 impl Config {
+    /// A configuration as the wire gives it: the limits with a slew step
+    /// of `step` V a sample, kept bit for bit ([`Limits::per_sample`]:
+    /// the stage's slew rate is the step over [`Config::ts_s`]; `stage`'s
+    /// own is not read). Not checked ([`Limits::checked`]).
+    pub fn per_sample(ts_ns: u32, watchdog_ms: u16, stage: StageLimits, step: f64) -> Self {
+        Self {
+            ts_ns,
+            watchdog_ms,
+            limits: Limits::per_sample(stage, step, f64::from(ts_ns) / 1e9),
+        }
+    }
+
     /// The sample time, s: `ts_ns / 1e9`.
     pub fn ts_s(&self) -> f64 {
-        ns_to_s(self.ts_ns)
+        f64::from(self.ts_ns) / 1e9
     }
-}
-
-fn ns_to_s(ns: u32) -> f64 {
-    f64::from(ns) / 1e9
 }
 
 /// Why the device refused a frame ([`DeviceMsg::Nak`]).
@@ -496,11 +504,7 @@ impl Message for HostMsg {
                     y_min_um,
                     y_max_um,
                 };
-                Self::Configure(Config {
-                    ts_ns,
-                    watchdog_ms,
-                    limits: Limits::per_sample(stage, step, ns_to_s(ts_ns)),
-                })
+                Self::Configure(Config::per_sample(ts_ns, watchdog_ms, stage, step))
             }
             kind::SET_OUTPUT => Self::SetOutput {
                 k: r.u32()?,
@@ -1012,11 +1016,7 @@ mod tests {
             y_min_um: -3.0,
             y_max_um: 33.0,
         };
-        let cfg = HostMsg::Configure(Config {
-            ts_ns: 50_000,
-            watchdog_ms: 500,
-            limits: Limits::new(&stage, 5e-5).unwrap(),
-        });
+        let cfg = HostMsg::Configure(Config::per_sample(50_000, 500, stage, 7.5));
         let raw = raw_frame(0, &cfg);
         assert_eq!(raw.len, 58);
         let sample = DeviceMsg::Sample {

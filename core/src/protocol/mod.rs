@@ -229,12 +229,7 @@ pub(crate) mod arb {
                     y_min_um: v[4],
                     y_max_um: v[5],
                 };
-                let ts_s = f64::from(ts_ns) / 1e9;
-                H::Configure(device::Config {
-                    ts_ns,
-                    watchdog_ms,
-                    limits: crate::safety::Limits::per_sample(stage, v[3], ts_s),
-                })
+                H::Configure(device::Config::per_sample(ts_ns, watchdog_ms, stage, v[3]))
             });
         let msg = prop_oneof![
             any::<u16>().prop_map(|version| H::Hello { version }),

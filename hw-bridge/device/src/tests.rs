@@ -71,11 +71,7 @@ fn config_with(step: f64, f: impl FnOnce(&mut StageLimits)) -> Config {
         y_max_um: 33.0,
     };
     f(&mut stage);
-    Config {
-        ts_ns: 500_000,
-        watchdog_ms: 500,
-        limits: Limits::per_sample(stage, step, 5e-4),
-    }
+    Config::per_sample(500_000, 500, stage, step)
 }
 
 fn config() -> Config {

@@ -481,7 +481,7 @@ impl SerialStage {
                     l.await_ack(seq, Instant::now() + Duration::from_millis(1000))
                 })
                 .map_err(|e| open_error(Path::new(&path), &e))?;
-            let on_wire = f64::from(cfg.ts_ns) / 1e9;
+            let on_wire = cfg.ts_s();
             if on_wire != ts {
                 eprintln!(
                     "hw-bridge: warning: Ts = {ts} s is not a whole number of ns: serial:{path} samples every {} ns",
