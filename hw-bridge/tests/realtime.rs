@@ -187,10 +187,9 @@ struct StageLog {
 
 impl Stage for StallingStage {
     fn info(&self) -> StageInfo {
-        StageInfo {
-            slew_v_per_s: 2000.0,
-            ..self.inner.info()
-        }
+        let mut info = self.inner.info();
+        info.limits.slew_v_per_s = 2000.0;
+        info
     }
     fn read(&mut self) -> Result<f64, StageError> {
         self.reads += 1;
@@ -280,6 +279,6 @@ fn a_stall_is_skipped_and_the_guard_still_holds() {
             q[3].0 - q[0].0
         );
     }
-    assert_eq!(w.last().unwrap().1, limits.u_safe);
+    assert_eq!(w.last().unwrap().1, limits.stage.u_safe_v);
     assert!(usage.missed_periods >= 9, "{usage:?}");
 }

@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use piezolab_core::protocol::device::{
     Config, DeviceMsg, FaultCode, FrameDecoder, HostMsg, SeqCounter, VERSION, encode_frame,
 };
+use piezolab_core::stage::StageLimits;
 use serialport::TTYPort;
 
 use common::emulator::Emulator;
@@ -88,16 +89,20 @@ impl Host {
     }
 
     fn configure(&mut self, watchdog_ms: u16) {
-        let seq = self.send(HostMsg::Configure(Config {
-            ts_ns: 500_000,
-            watchdog_ms,
+        let stage = StageLimits {
             u_min_v: 0.0,
             u_max_v: 65.0,
             u_safe_v: 0.0,
-            slew_v_per_sample: 75.0,
+            slew_v_per_s: f64::NAN, // the step's
             y_min_um: -3.0,
             y_max_um: 33.0,
-        }));
+        };
+        let seq = self.send(HostMsg::Configure(Config::per_sample(
+            500_000,
+            watchdog_ms,
+            stage,
+            75.0,
+        )));
         assert_eq!(
             self.until(|m| matches!(m, DeviceMsg::Ack { .. } | DeviceMsg::Nak { .. })),
             DeviceMsg::Ack { seq }

@@ -114,7 +114,7 @@ const STALL_NS: u64 = 1_000_000;
 
 impl StageBody {
     fn new(stage: Box<dyn Stage>, ts: f64) -> Result<Self, BridgeError> {
-        let info = stage.info();
+        let info = stage.info().limits;
         Ok(Self {
             stage,
             u_lo: info.u_min_v,

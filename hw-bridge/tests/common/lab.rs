@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 use futures_util::{SinkExt, StreamExt};
 use piezolab_core::protocol::lab::{self, ClientMsg, ErrorCode, Role, ServerMsg};
+use tokio_tungstenite::MaybeTlsStream;
 use tokio_tungstenite::tungstenite::{Error as WsError, Message};
 
 use super::serve::Bridge;
@@ -71,6 +72,27 @@ impl Lab {
     /// Connects and says Hello; returns the client and its role.
     pub async fn hello(b: &Bridge) -> (Self, Role) {
         let mut c = Self::connect(b).await;
+        let role = c.say_hello().await;
+        (c, role)
+    }
+
+    /// As [`Lab::hello`], on a socket whose receive buffer is `bytes`
+    /// (the kernel's autotuning off): a reader that stops reading backs
+    /// the bridge's writer up once the bridge's own send buffer is full.
+    pub async fn hello_with_rcvbuf(b: &Bridge, bytes: u32) -> (Self, Role) {
+        let sock = tokio::net::TcpSocket::new_v4().unwrap();
+        sock.set_recv_buffer_size(bytes).unwrap();
+        let tcp = sock.connect(b.addr).await.unwrap();
+        let req = b.ws_request(&b.token_query(), Some(&b.origin()), None);
+        let (ws, _) = tokio_tungstenite::client_async(req, MaybeTlsStream::Plain(tcp))
+            .await
+            .unwrap();
+        let mut c = Self {
+            ws,
+            seq: 0,
+            seen: Vec::new(),
+            pushed: Vec::new(),
+        };
         let role = c.say_hello().await;
         (c, role)
     }
