@@ -560,9 +560,9 @@ impl LiveRun {
     /// Waits for the loop to end, closes the record, returns the summary.
     pub fn finish(mut self) -> Result<Outcome, BridgeError> {
         let rt_warnings = self.rt.warnings().to_vec();
-        let (timing, body) = self
+        let (timing, usage, body) = self
             .rt
-            .join()
+            .join_usage()
             .map_err(|e| BridgeError::Other(e.to_string()))?;
         let LiveBody {
             lp,
@@ -586,6 +586,10 @@ impl LiveRun {
                     "the summary counts every sample; nothing records them"
                 }
             ));
+        }
+        if usage.missed_periods > 0 {
+            s.warnings
+                .push(skipped_warning(usage.missed_periods, usage.stalls));
         }
         s.timing = Some(timing.summary());
         let tripped = out.trip.is_some();
@@ -623,5 +627,31 @@ impl LiveRun {
             record,
             record_error,
         })
+    }
+}
+
+/// The summary's word on the periods a paced run skipped: after a wake-up
+/// one period late or more the loop runs one sample for the period that is
+/// due, not the missed ones in a burst (see [`crate::realtime`]), so the
+/// run took longer than its samples × Ts and its law saw longer steps.
+fn skipped_warning(periods: u64, stalls: u64) -> String {
+    format!(
+        "{periods} sample periods were skipped after {stalls} late wake-ups: \
+         each ran one sample for the period then due, so those steps lasted \
+         longer than Ts (the record has every sample run; its t counts samples)"
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::skipped_warning;
+
+    #[test]
+    fn the_skipped_warning_names_both_counts() {
+        let w = skipped_warning(12, 3);
+        assert!(
+            w.starts_with("12 sample periods were skipped after 3 late wake-ups"),
+            "{w}"
+        );
     }
 }
