@@ -45,7 +45,7 @@ pub struct RunArgs {
     /// The stage: `sim` (the file's simulated stage) or `serial:PATH` (a DAQ
     /// microcontroller, or `hw-bridge emulate-stage`).
     #[arg(long, value_name = "sim | serial:PATH", default_value = "sim",
-          value_parser = crate::serve::parse_backend)]
+          value_parser = crate::backend::parse_backend)]
     pub backend: Backend,
     /// Record every sample to `DIR/NAME.csv` and the summary to
     /// `DIR/NAME.json` as the run goes (flushed every few ms).

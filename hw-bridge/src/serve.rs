@@ -20,11 +20,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::BridgeError;
-// The backend's type and parser live in `backend/`; re-exported for the
-// subcommands that name them through `serve`.
-pub use crate::backend::{BackendSpec as Backend, parse_backend};
+use crate::backend::{BackendSpec, parse_backend};
 use crate::http::{self, Origin, ServerConfig, SessionHandler, Token, WwwRoot, log};
-use crate::session::Hub;
+use crate::session::{Hub, SessionConfig};
 
 /// Parses `--listen`: an IP address, not a wildcard.
 fn parse_listen(s: &str) -> Result<IpAddr, String> {
@@ -46,7 +44,7 @@ fn parse_listen(s: &str) -> Result<IpAddr, String> {
 pub struct ServeArgs {
     /// The stage: `sim` (simulated) or `serial:PATH` (a DAQ microcontroller).
     #[arg(long, value_name = "sim | serial:PATH", default_value = "sim", value_parser = parse_backend)]
-    pub backend: Backend,
+    pub backend: BackendSpec,
     /// TCP port (0: any free port; the URL printed says which).
     #[arg(long, default_value_t = 8080)]
     pub port: u16,
@@ -95,20 +93,6 @@ pub struct ServeArgs {
 /// A default duration as whole ms, for clap's defaults.
 const fn duration_ms(d: Duration) -> u64 {
     d.as_millis() as u64
-}
-
-/// What the session layer (the hub that drives the stage, built on top of
-/// this server) is configured with. Parsed and checked here, handed over
-/// whole.
-#[derive(Clone, Debug)]
-pub struct SessionConfig {
-    /// The stage to drive.
-    pub backend: Backend,
-    /// Where every run is recorded; `None`: not recorded.
-    pub record_dir: Option<PathBuf>,
-    /// How long the controlling client may be silent while driving before
-    /// the loop trips (10 ms to 60 s; default 500 ms).
-    pub watchdog: Duration,
 }
 
 /// The repository's www folder as seen at build time.
@@ -234,19 +218,6 @@ fn signals() -> std::io::Result<impl Future<Output = ()> + Send + 'static> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-
-    /// `--backend` takes `sim` and `serial:PATH` only.
-    #[test]
-    fn backend_syntax() {
-        assert_eq!(parse_backend("sim"), Ok(Backend::Sim));
-        assert_eq!(
-            parse_backend("serial:/dev/ttyACM0"),
-            Ok(Backend::Serial("/dev/ttyACM0".into()))
-        );
-        for bad in ["", "sim:", "serial", "serial:", "Sim", "tcp:1.2.3.4"] {
-            assert!(parse_backend(bad).is_err(), "{bad}");
-        }
-    }
 
     /// `--listen` takes an address, not a wildcard.
     #[test]

@@ -45,9 +45,9 @@ use piezolab_core::tune::{
 };
 use tokio::sync::{Notify, Semaphore, mpsc};
 
+use super::SessionConfig;
 use super::live::{self, Controls, Heartbeat, LiveRun, Plan, Safety};
 use crate::http::{ClientInfo, SessionHandler, WebSocket, log};
-use crate::serve::SessionConfig;
 
 /// Frames waiting for one client before it counts as hopelessly behind:
 /// telemetry beyond it is dropped for that client (counted), a control
