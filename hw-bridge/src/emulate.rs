@@ -2,7 +2,7 @@
 //! [--realtime] [--codes]`: plays the DAQ microcontroller of the device
 //! protocol over a pseudo-terminal, with the simulated stage behind it.
 //!
-//! The device logic is the firmware's own, `piezolab-device`, over an
+//! The device logic is the firmware's own, `piezolab-device-side`, over an
 //! [`EmuStage`]: the simulated stage of `--stage FILE`'s `[stage]` table
 //! (exactly the stage that file's sim run uses) or of the preset's
 //! defaults. The first stdout line is the device path (`/dev/pts/N`),
@@ -43,7 +43,7 @@ use std::time::{Duration, Instant};
 use piezolab_core::Experiment;
 use piezolab_core::protocol::device::{Caps, Config, Encoding, NakCode};
 use piezolab_core::stage::{self, Preset, Stage, StageConfig, StageError, StageInfo};
-use piezolab_device::Device;
+use piezolab_device_side::DeviceSide;
 use serialport::{SerialPort, TTYPort};
 
 use crate::BridgeError;
@@ -96,11 +96,11 @@ pub struct EmuOptions {
 /// experiment format's default.
 const DEFAULT_TS: f64 = piezolab_core::experiment::DEFAULT_RUN.sample_time_s;
 
-/// The emulated DAQ's converters (`piezolab_device::sim_caps`): lock-step
+/// The emulated DAQ's converters (`piezolab_device_side::sim_caps`): lock-step
 /// serves any Ts the experiment format allows (≥ 1 µs); paced on a PC's
 /// clock, 20 kHz.
 pub fn caps(encoding: Encoding, realtime: bool) -> Caps {
-    piezolab_device::sim_caps(encoding, if realtime { 50_000 } else { 1_000 })
+    piezolab_device_side::sim_caps(encoding, if realtime { 50_000 } else { 1_000 })
 }
 
 /// The stage behind the emulated device: a simulated stage, rebuilt at rest
@@ -138,7 +138,7 @@ impl EmuStage {
         }
     }
 
-    /// The device's [`piezolab_device::ConfigureHook`]: rebuilds the sim at
+    /// The device's [`piezolab_device_side::ConfigureHook`]: rebuilds the sim at
     /// rest at the configured Ts (the file's f64 when it rounds to the same ns).
     fn configure(&mut self, c: &Config) -> Result<Option<f64>, NakCode> {
         let ts = match self.file_ts {
@@ -204,7 +204,7 @@ pub enum Ended {
 }
 
 /// Parks the device at once (virtual time: the ramp's ticks in a row).
-fn park_now(dev: &mut Device<EmuStage>, now_us: u64) {
+fn park_now(dev: &mut DeviceSide<EmuStage>, now_us: u64) {
     dev.park();
     dev.stage_mut().set_paced(false);
     let mut n = 0;
@@ -245,7 +245,7 @@ pub fn serve(
     let mut hold: Option<Box<dyn std::any::Any>> =
         slave.map(|s| Box::new(s) as Box<dyn std::any::Any>);
     let stage = EmuStage::new(opts.stage.clone(), opts.file_ts)?;
-    let mut dev = Device::new(stage, caps(opts.encoding, opts.realtime))
+    let mut dev = DeviceSide::new(stage, caps(opts.encoding, opts.realtime))
         .with_configure_hook(EmuStage::configure);
     let start = Instant::now();
     let now_us = || start.elapsed().as_micros() as u64;
@@ -347,7 +347,7 @@ pub fn serve(
 /// Writes what the device has to send (as much as the pty takes now).
 fn flush(
     master: &mut TTYPort,
-    dev: &mut Device<EmuStage>,
+    dev: &mut DeviceSide<EmuStage>,
     garbage_every: Option<u32>,
     batches: &mut u64,
 ) -> std::io::Result<()> {

@@ -24,8 +24,8 @@
 //! "Device" means the DAQ microcontroller at the far end of a `serial:PATH`
 //! link (a board in DAQ mode, or `emulate-stage`): core's
 //! `protocol::device` is the wire protocol spoken with it (`HostMsg` from
-//! the bridge, `DeviceMsg` from it), the `piezolab-device` crate
-//! (`hw-bridge/device/`) is its side of that protocol as a state machine
+//! the bridge, `DeviceMsg` from it), the `piezolab-device-side` crate
+//! (`hw-bridge/device-side/`) is its side of that protocol as a state machine
 //! (run by the firmware and by [`emulate`]), and core's
 //! `StageTiming::DevicePaced` is a stage whose samples that DAQ's own clock
 //! paces. A serial port such as `/dev/ttyACM0` is the operating system's

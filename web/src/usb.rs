@@ -248,7 +248,7 @@ impl BoardSim {
             .map_err(|e| err(e.to_string()))?;
         let facts = BoardFacts {
             name: "board-sim:ps1h80",
-            caps: piezolab_device::sim_caps(Encoding::F64, 10_000),
+            caps: piezolab_device_side::sim_caps(Encoding::F64, 10_000),
         };
         Ok(BoardSim {
             board: Board::simulated(stage, facts, crate::parse),

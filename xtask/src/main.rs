@@ -229,7 +229,7 @@ fn test(quick: bool) -> Result<(), String> {
                 "-p",
                 "piezolab-core",
                 "-p",
-                "piezolab-device",
+                "piezolab-device-side",
                 "--no-default-features",
                 "--target",
                 "thumbv7em-none-eabihf",

@@ -464,7 +464,7 @@ fn quantise(x: f64, q: f64, inv_q: f64) -> f64 {
 /// the device protocol (offset binary: code 0 is −150 V, code 32768 is 0 V,
 /// one code 4.6 mV). The simulated stage rounds u to it with
 /// [`Scale::to_code`], the very rounding a host applies when it sends codes
-/// to an emulated or real device with these caps (`piezolab_device::sim_caps`),
+/// to an emulated or real device with these caps (`piezolab_device_side::sim_caps`),
 /// so that a run over codes gives the in-process run's bits (one fact in one
 /// place: the former two's-complement rounding of its own agreed
 /// with the protocol's only where no rounding tie fell).

@@ -19,7 +19,7 @@
 //!   bit for bit, as every other host.
 //! - **DAQ mode** (the CDC-ACM interface): the board is the serial device
 //!   of `hw-bridge --backend serial:PATH`, core's device protocol, run by
-//!   [`piezolab_device::Device`].
+//!   [`piezolab_device_side::DeviceSide`].
 //!
 //! One stage, so one mode at a time: the stage passes from one to the other
 //! only when its holder is idle and parked (DAQ mode: not driving, not
@@ -76,7 +76,7 @@ use piezolab_core::runner::{Applied, ClosedLoop, Loop, ParamChange, State, prepa
 use piezolab_core::safety::TripReason;
 use piezolab_core::session::{self, Admitted, Output, RunCmd, RunEvent, Session, Ticket, Watchdog};
 use piezolab_core::stage::{self, Stage};
-use piezolab_device::Device;
+use piezolab_device_side::DeviceSide;
 
 use jitter::Jitter;
 use telemetry::Ring;
@@ -183,7 +183,7 @@ enum Holder {
     /// Nobody: it holds its last (safe) output.
     Idle(Box<dyn Stage>),
     /// DAQ mode.
-    Daq(Box<Device<Box<dyn Stage>>>),
+    Daq(Box<DeviceSide<Box<dyn Stage>>>),
     /// Controller mode, a run.
     Run(Box<Live>),
     /// A [`Job`] has it (a run being built or summarised): no tick uses it.
@@ -605,7 +605,7 @@ impl Board {
         if let Holder::Idle(_) = self.holder
             && let Holder::Idle(stage) = core::mem::replace(&mut self.holder, Holder::Lent)
         {
-            let d = Device::new(stage, self.facts.caps).holding(self.info.limits.u_safe_v);
+            let d = DeviceSide::new(stage, self.facts.caps).holding(self.info.limits.u_safe_v);
             self.holder = Holder::Daq(Box::new(d));
         }
         match &mut self.holder {
@@ -617,7 +617,7 @@ impl Board {
                         Ok((seq, _)) => seq,
                         Err(_) => 0,
                     };
-                    if tx.len() < piezolab_device::TX_CAPACITY {
+                    if tx.len() < piezolab_device_side::TX_CAPACITY {
                         piezolab_core::protocol::device::encode_frame(
                             0,
                             &piezolab_core::protocol::device::DeviceMsg::Nak {

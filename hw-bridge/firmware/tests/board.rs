@@ -41,7 +41,7 @@ impl Host {
         let st = stage::build(&StageConfig::default(), 0.0005).unwrap();
         let facts = BoardFacts {
             name: "board:test",
-            caps: piezolab_device::sim_caps(Encoding::F64, 10_000),
+            caps: piezolab_device_side::sim_caps(Encoding::F64, 10_000),
         };
         let board = if sim {
             Board::simulated(st, facts, ExperimentFile::parse)
@@ -679,7 +679,7 @@ fn a_board_refuses_a_sample_time_it_cannot_serve() {
     let st = Slow(stage::build(&StageConfig::default(), 0.0005).unwrap());
     let facts = BoardFacts {
         name: "board:slow",
-        caps: piezolab_device::sim_caps(Encoding::Codes, 50_000),
+        caps: piezolab_device_side::sim_caps(Encoding::Codes, 50_000),
     };
     let mut h = Host::new(false);
     h.board = Board::new(Box::new(st), facts);

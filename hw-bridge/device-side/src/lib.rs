@@ -1,4 +1,4 @@
-//! # piezolab-device
+//! # piezolab-device-side
 //!
 //! The DEVICE side of piezolab's device protocol (core's
 //! `protocol::device`, specified in its PROTOCOL.md): the state machine a
@@ -9,17 +9,17 @@
 //!
 //! The converters sit behind core's [`Stage`] trait: `read` samples the
 //! position sensor (µm), `write` sets the amplifier's input (V). A
-//! [`Device`] owns the stage and a fixed transmit buffer:
+//! [`DeviceSide`] owns the stage and a fixed transmit buffer:
 //!
-//! - [`Device::receive`] takes the bytes the link delivered (any chunking);
+//! - [`DeviceSide::receive`] takes the bytes the link delivered (any chunking);
 //!   every complete frame is decoded, checked and answered;
-//! - [`Device::tick`] is called by the device's own sample clock, every
-//!   `ts_ns` of the last configuration ([`Device::tick_period_ns`]): it
+//! - [`DeviceSide::tick`] is called by the device's own sample clock, every
+//!   `ts_ns` of the last configuration ([`DeviceSide::tick_period_ns`]): it
 //!   checks the host watchdog, moves a safety ramp one step, and while
 //!   streaming samples the sensor and sends a `Sample`;
-//! - [`Device::poll`] checks the host watchdog only (a caller without a
+//! - [`DeviceSide::poll`] checks the host watchdog only (a caller without a
 //!   running clock, such as a lock-step emulator, calls it while it waits);
-//! - [`Device::outgoing`] / [`Device::consume`] hand the encoded reply
+//! - [`DeviceSide::outgoing`] / [`DeviceSide::consume`] hand the encoded reply
 //!   frames to the transport.
 //!
 //! Time is passed in by the caller as microseconds of a monotonic clock
@@ -66,7 +66,7 @@ use piezolab_core::stage::Stage;
 
 /// Bytes of encoded frames the transmit buffer holds: 34 `Sample`s of
 /// `f64` values (30 bytes each on the wire). A frame that does not fit is
-/// dropped and counted ([`Device::tx_dropped`]); the host sees the gap in
+/// dropped and counted ([`DeviceSide::tx_dropped`]); the host sees the gap in
 /// its sequence numbers.
 pub const TX_CAPACITY: usize = 1024;
 
@@ -140,7 +140,7 @@ impl FrameHead {
 }
 
 /// The device: the protocol state machine over a stage `S`.
-pub struct Device<S> {
+pub struct DeviceSide<S> {
     stage: S,
     caps: Caps,
     hook: Option<ConfigureHook<S>>,
@@ -185,7 +185,7 @@ pub struct Device<S> {
     stage_errors: u32,
 }
 
-impl<S: Stage> Device<S> {
+impl<S: Stage> DeviceSide<S> {
     /// A device with these converters: no session, output 0 V (the
     /// unpowered DAC), nothing configured.
     pub fn new(stage: S, caps: Caps) -> Self {
@@ -240,12 +240,12 @@ impl<S: Stage> Device<S> {
 
     /// True while the device neither drives the stage nor streams nor
     /// ramps nor holds back an answer: the stage may be handed to another
-    /// user ([`Device::into_stage`]) without a jump in its output.
+    /// user ([`DeviceSide::into_stage`]) without a jump in its output.
     pub fn is_idle(&self) -> bool {
         !self.streaming && !self.ramping && !self.driven && self.held.is_none()
     }
 
-    /// Gives the stage back (see [`Device::is_idle`]).
+    /// Gives the stage back (see [`DeviceSide::is_idle`]).
     pub fn into_stage(self) -> S {
         self.stage
     }
@@ -290,7 +290,7 @@ impl<S: Stage> Device<S> {
     }
 
     /// True while the output ramps to `u_safe_v` (a trip, `Park`, `Hello`
-    /// or [`Device::park`]): the caller must keep ticking.
+    /// or [`DeviceSide::park`]): the caller must keep ticking.
     pub fn is_ramping(&self) -> bool {
         self.ramping
     }
@@ -322,7 +322,7 @@ impl<S: Stage> Device<S> {
         self.stage_errors
     }
 
-    /// The period at which the caller must call [`Device::tick`], ns: the
+    /// The period at which the caller must call [`DeviceSide::tick`], ns: the
     /// last configuration's `ts_ns` while configured or ramping; None when
     /// nothing needs a clock.
     pub fn tick_period_ns(&self) -> Option<u32> {
@@ -342,7 +342,7 @@ impl<S: Stage> Device<S> {
         self.tx.get(..self.tx_len).unwrap_or_default()
     }
 
-    /// Drops the first `n` bytes of [`Device::outgoing`] (the transport
+    /// Drops the first `n` bytes of [`DeviceSide::outgoing`] (the transport
     /// sent them).
     pub fn consume(&mut self, n: usize) {
         let n = n.min(self.tx_len);
@@ -403,7 +403,7 @@ impl<S: Stage> Device<S> {
 
     /// Handles one decoded host frame received at `now_us` (a transport
     /// that delivers whole frames may call this instead of
-    /// [`Device::receive`]).
+    /// [`DeviceSide::receive`]).
     pub fn handle(&mut self, seq: u8, msg: HostMsg, now_us: u64) {
         if let HostMsg::Hello { .. } = msg {
             // A new session: the host restarts its numbering.

@@ -35,7 +35,7 @@ impl Host {
     }
 
     /// Sends `m`; returns its seq.
-    fn send<S: Stage>(&mut self, d: &mut Device<S>, m: HostMsg) -> u8 {
+    fn send<S: Stage>(&mut self, d: &mut DeviceSide<S>, m: HostMsg) -> u8 {
         let seq = self.seq.next_seq();
         let mut f = Vec::new();
         encode_frame(seq, &m, &mut f);
@@ -44,7 +44,7 @@ impl Host {
     }
 
     /// Every frame the device has sent since the last call.
-    fn replies<S: Stage>(&mut self, d: &mut Device<S>) -> Vec<DeviceMsg> {
+    fn replies<S: Stage>(&mut self, d: &mut DeviceSide<S>) -> Vec<DeviceMsg> {
         let mut out = Vec::new();
         let bytes = d.outgoing().to_vec();
         d.consume(bytes.len());
@@ -53,7 +53,7 @@ impl Host {
     }
 
     /// Sends `m` and returns the answers.
-    fn ask<S: Stage>(&mut self, d: &mut Device<S>, m: HostMsg) -> Vec<DeviceMsg> {
+    fn ask<S: Stage>(&mut self, d: &mut DeviceSide<S>, m: HostMsg) -> Vec<DeviceMsg> {
         self.send(d, m);
         self.replies(d)
     }
@@ -83,8 +83,8 @@ fn test_stage(readings: Vec<f64>) -> TestStage {
 }
 
 /// A device after Hello and Configure (both answered).
-fn configured(stage: TestStage) -> (Device<TestStage>, Host) {
-    let mut d = Device::new(stage, CAPS);
+fn configured(stage: TestStage) -> (DeviceSide<TestStage>, Host) {
+    let mut d = DeviceSide::new(stage, CAPS);
     let mut h = Host::new();
     let r = h.ask(&mut d, HostMsg::Hello { version: VERSION });
     assert_eq!(
@@ -109,7 +109,7 @@ fn out(u: f64) -> HostMsg {
 /// Hello is answered with the caps; another version is refused.
 #[test]
 fn hello_answers_caps_and_refuses_other_versions() {
-    let mut d = Device::new(test_stage(vec![0.0]), CAPS);
+    let mut d = DeviceSide::new(test_stage(vec![0.0]), CAPS);
     let mut h = Host::new();
     let seq = h.send(&mut d, HostMsg::Hello { version: 99 });
     assert_eq!(
@@ -125,7 +125,7 @@ fn hello_answers_caps_and_refuses_other_versions() {
 /// Before Hello, and before Configure, reads and outputs are refused.
 #[test]
 fn nothing_before_hello_and_configure() {
-    let mut d = Device::new(test_stage(vec![0.0]), CAPS);
+    let mut d = DeviceSide::new(test_stage(vec![0.0]), CAPS);
     let mut h = Host::new();
     let seq = h.send(&mut d, HostMsg::Read);
     let nc = |seq| DeviceMsg::Nak {
@@ -145,7 +145,7 @@ fn nothing_before_hello_and_configure() {
 /// sample time, with a safe value outside its range or a NaN slew is refused.
 #[test]
 fn impossible_configurations_are_refused() {
-    let mut d = Device::new(test_stage(vec![0.0]), CAPS);
+    let mut d = DeviceSide::new(test_stage(vec![0.0]), CAPS);
     let mut h = Host::new();
     h.ask(&mut d, HostMsg::Hello { version: VERSION });
     for bad in [
@@ -212,7 +212,7 @@ fn outputs_are_clamped_and_slew_limited() {
 }
 
 /// Ticks `d` until its ramp ends (at most `n` ticks).
-fn ramp_out(d: &mut Device<TestStage>, now_us: u64, n: usize) {
+fn ramp_out(d: &mut DeviceSide<TestStage>, now_us: u64, n: usize) {
     for _ in 0..n {
         if !d.is_ramping() {
             return;
@@ -556,7 +556,7 @@ fn sim_stage_through_the_device_is_bit_identical() {
     let cfg = StageConfig::default();
     let ts = 0.0005;
     let mut direct = SimStage::new(&cfg, ts).unwrap();
-    let mut d = Device::new(SimStage::new(&cfg, ts).unwrap(), CAPS);
+    let mut d = DeviceSide::new(SimStage::new(&cfg, ts).unwrap(), CAPS);
     let mut h = Host::new();
     h.ask(&mut d, HostMsg::Hello { version: VERSION });
     // The PS1H80's slew limit at 2 kHz: 1.5e5 V/s · 0.5 ms.
@@ -592,7 +592,7 @@ fn sim_stage_through_the_device_is_bit_identical() {
 /// the range and would jump the DAC by 15 V to 65 V first.
 #[test]
 fn a_held_output_outside_the_range_ramps_without_a_jump() {
-    let mut d = Device::new(test_stage(vec![0.0]), CAPS).holding(80.0);
+    let mut d = DeviceSide::new(test_stage(vec![0.0]), CAPS).holding(80.0);
     let mut h = Host::new();
     h.send(&mut d, HostMsg::Hello { version: VERSION });
     assert!(matches!(
