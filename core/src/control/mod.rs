@@ -123,6 +123,20 @@ pub trait Controller: Send + CloneController {
         let _ = (name, value);
         false
     }
+
+    /// The law by its type, if it is one the runner's loop calls directly
+    /// (inlined, its state in registers) rather than through the vtable;
+    /// the same samples either way. The default: none.
+    fn concrete(&mut self) -> Option<ConcreteLaw<'_>> {
+        None
+    }
+}
+
+/// One of core's laws by its type ([`Controller::concrete`]).
+#[derive(Debug)]
+pub enum ConcreteLaw<'a> {
+    /// The PID (3.109).
+    Pid(&'a mut pid::Pid),
 }
 
 /// Copies a law behind `dyn Controller`: implemented for every `Controller`

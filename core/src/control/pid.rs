@@ -212,6 +212,7 @@ impl Pid {
 }
 
 impl Controller for Pid {
+    #[inline(always)]
     fn step(&mut self, s: &Sample<'_>) -> f64 {
         let e = s.e();
         let p = self.kp * (e - self.e1);
@@ -237,8 +238,13 @@ impl Controller for Pid {
         }
     }
 
+    #[inline]
     fn signals(&self) -> &[f64] {
         &self.sig
+    }
+
+    fn concrete(&mut self) -> Option<super::ConcreteLaw<'_>> {
+        Some(super::ConcreteLaw::Pid(self))
     }
 
     /// K_P, K_I and K_D change in place: (3.109) is incremental, so the

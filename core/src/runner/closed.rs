@@ -10,7 +10,7 @@ use alloc::vec::Vec;
 use super::param_change::{Applied, ParamChange, same_range};
 use super::preview::Preview;
 use super::sink::Sink;
-use crate::control::{self, BuildContext, Controller, LawInfo, Sample};
+use crate::control::{self, BuildContext, ConcreteLaw, Controller, LawInfo, Sample};
 use crate::error::{ConfigError, Warning};
 use crate::experiment::Experiment;
 use crate::safety::{Guard, Limits, Ramp, TripReason};
@@ -27,12 +27,13 @@ enum Miss {
 
 /// One running sample k: read y_k, check it, the law's raw u_k, the
 /// guard's applied u_k, write it, commit it, and the reference on to k + 1;
-/// `(y_{d,k}, y_k, u_k)`. Generic over the stage, so that
-/// [`ClosedLoop::run_running`] calls core's simulated stages by their type.
+/// `(y_{d,k}, y_k, u_k)`. Generic over the stage and the law, so that
+/// [`ClosedLoop::run_running`] calls core's simulated stages and laws by
+/// their type.
 #[inline(always)]
-fn running_sample<S: Stage + ?Sized>(
+fn running_sample<S: Stage + ?Sized, C: Controller + ?Sized>(
     stage: &mut S,
-    ctrl: &mut dyn Controller,
+    ctrl: &mut C,
     guard: &mut Guard,
     preview: &mut Preview,
     k: usize,
@@ -57,10 +58,13 @@ fn running_sample<S: Stage + ?Sized>(
     Ok((y_d0, y, u))
 }
 
-/// The row of running sample k: its values and the law's signals.
+/// The row of running sample k: its values and the law's signals. With
+/// `EXACT` the caller checked that the law's signals are as many as its
+/// entry names (`n_signals`), and for a law called by its type their count
+/// is then a constant: the digest's and the trace's loops over them unroll.
 #[inline(always)]
-fn run_row<'a>(
-    ctrl: &'a dyn Controller,
+fn run_row<'a, C: Controller + ?Sized, const EXACT: bool>(
+    ctrl: &'a C,
     law: &LawInfo,
     n_signals: usize,
     k: usize,
@@ -72,6 +76,11 @@ fn run_row<'a>(
     // `control::build` refused a law whose count differs from its
     // entry's names; a law that changed its count mid-run is a bug.
     debug_assert_eq!(sig.len(), n_signals, "{}", law.kind);
+    let signals = if EXACT {
+        sig
+    } else {
+        &sig[..sig.len().min(n_signals)]
+    };
     Row {
         k,
         phase: Phase::Run,
@@ -79,46 +88,76 @@ fn run_row<'a>(
         y,
         u,
         e: y_d0 - y,
-        signals: &sig[..sig.len().min(n_signals)],
+        signals,
     }
 }
 
-/// The parts of a [`ClosedLoop`] a run of running samples moves, apart
-/// from its stage ([`ClosedLoop::run_running`]).
-struct Running<'a> {
-    ctrl: &'a mut dyn Controller,
-    guard: &'a mut Guard,
-    preview: &'a mut Preview,
-    k: &'a mut usize,
-    n: usize,
-    /// The sample before which to stop (≤ n).
+/// What a run of running samples needs besides the stage and the law
+/// ([`run_samples`]).
+#[derive(Clone, Copy)]
+struct Span {
+    /// The first sample to run.
+    k0: usize,
+    /// The sample before which to stop (at most the run's length).
     until: usize,
-    run_rows: &'a mut usize,
-    state: &'a mut State,
-    law: &'static LawInfo,
     n_signals: usize,
+    law: &'static LawInfo,
 }
 
-impl Running<'_> {
-    /// Running samples on `stage` to the end (or to `until`), each row to
-    /// `f`; the miss that stopped them, if one did (nothing of that sample ran).
-    #[inline(always)]
-    fn run<S: Stage + ?Sized>(&mut self, stage: &mut S, f: &mut impl Sink) -> Option<Miss> {
-        while *self.k < self.until {
-            let k = *self.k;
-            match running_sample(stage, self.ctrl, self.guard, self.preview, k) {
-                Ok((y_d0, y, u)) => {
-                    *self.k += 1;
-                    *self.run_rows += 1;
-                    if *self.k >= self.n {
-                        *self.state = State::Done;
-                    }
-                    f.push(&run_row(self.ctrl, self.law, self.n_signals, k, y_d0, y, u));
-                }
-                Err(m) => return Some(m),
+/// Running samples `span.k0 .. span.until` on `stage` with `ctrl`, each row
+/// to `f`; the next sample's index, the miss that stopped them, if one did
+/// (nothing of that sample ran), and the sink.
+///
+/// Inlined with the sink by value: a caller whose sink is a local of its
+/// own (the [`super::Loop`]'s metrics and digest) has the sink's running
+/// values kept in registers across the samples, instead of stored and
+/// reloaded every sample.
+#[inline(always)]
+fn run_samples<S: Stage + ?Sized, C: Controller + ?Sized, F: Sink, const EXACT: bool>(
+    stage: &mut S,
+    ctrl: &mut C,
+    guard: &mut Guard,
+    preview: &mut Preview,
+    mut f: F,
+    span: Span,
+) -> (usize, Option<Miss>, F) {
+    let mut k = span.k0;
+    while k < span.until {
+        match running_sample(stage, ctrl, guard, preview, k) {
+            Ok((y_d0, y, u)) => {
+                f.push(&run_row::<C, EXACT>(
+                    ctrl,
+                    span.law,
+                    span.n_signals,
+                    k,
+                    y_d0,
+                    y,
+                    u,
+                ));
+                k += 1;
             }
+            Err(m) => return (k, Some(m), f),
         }
-        None
+    }
+    (k, None, f)
+}
+
+/// [`run_samples`] with core's laws called by their type
+/// ([`Controller::concrete`]), any other through the vtable.
+#[inline(always)]
+fn run_samples_on<S: Stage + ?Sized, F: Sink>(
+    stage: &mut S,
+    ctrl: &mut dyn Controller,
+    guard: &mut Guard,
+    preview: &mut Preview,
+    f: F,
+    span: Span,
+) -> (usize, Option<Miss>, F) {
+    match ctrl.concrete() {
+        Some(ConcreteLaw::Pid(c)) if c.signals().len() == span.n_signals => {
+            run_samples::<_, _, _, true>(stage, c, guard, preview, f, span)
+        }
+        _ => run_samples::<_, _, _, false>(stage, ctrl, guard, preview, f, span),
     }
 }
 
@@ -567,7 +606,7 @@ impl ClosedLoop {
         if self.k >= self.n {
             self.state = State::Done;
         }
-        run_row(&*self.ctrl, self.law, self.nan_signals.len(), k, y_d0, y, u)
+        run_row::<_, false>(&*self.ctrl, self.law, self.nan_signals.len(), k, y_d0, y, u)
     }
 
     /// What a running sample that did not run becomes: a lost sample, or a
@@ -596,7 +635,7 @@ impl ClosedLoop {
     /// the end, which it leaves to the caller's next [`ClosedLoop::step`].
     /// Any other stage runs no sample here. Never allocates (unless `f` does).
     #[inline(always)]
-    pub fn run_running(&mut self, f: &mut impl Sink) {
+    pub fn run_running<F: Sink + ?Sized>(&mut self, f: &mut F) {
         self.run_running_until(usize::MAX, f);
     }
 
@@ -604,45 +643,40 @@ impl ClosedLoop {
     /// (the tuner's evaluator checks its bound every few samples): the same
     /// rows, and the loop left as `step` would leave it at that sample.
     #[inline(always)]
-    pub fn run_running_until(&mut self, until: usize, f: &mut impl Sink) {
+    pub fn run_running_until<F: Sink + ?Sized>(&mut self, until: usize, f: &mut F) {
+        self.run_running_owned(until, f);
+    }
+
+    /// [`ClosedLoop::run_running_until`] with the sink moved in and back
+    /// out, so that the sample loop holds it by value (see [`run_samples`]).
+    #[inline(always)]
+    pub(super) fn run_running_owned<F: Sink>(&mut self, until: usize, f: F) -> F {
         if self.state != State::Running || self.pending.is_some() {
-            return;
+            return f;
         }
-        let Self {
-            stage,
-            ctrl,
-            guard,
-            preview,
-            k,
-            n,
-            run_rows,
-            state,
-            law,
-            nan_signals,
-            ..
-        } = self;
-        let mut parts = Running {
-            ctrl: &mut **ctrl,
-            guard,
-            preview,
-            k,
-            n: *n,
-            until: until.min(*n),
-            run_rows,
-            state,
-            law,
-            n_signals: nan_signals.len(),
+        let span = Span {
+            k0: self.k,
+            until: until.min(self.n),
+            n_signals: self.nan_signals.len(),
+            law: self.law,
         };
-        let miss = match stage.concrete() {
-            Some(Concrete::Sim(s)) => parts.run(s, f),
-            Some(Concrete::Nominal(s)) => parts.run(s, f),
-            None => None,
+        let (ctrl, guard, preview) = (&mut *self.ctrl, &mut self.guard, &mut self.preview);
+        let (k, miss, mut f) = match self.stage.concrete() {
+            Some(Concrete::Sim(s)) => run_samples_on(s, ctrl, guard, preview, f, span),
+            Some(Concrete::Nominal(s)) => run_samples_on(s, ctrl, guard, preview, f, span),
+            None => (span.k0, None, f),
         };
+        self.run_rows += k - span.k0;
+        self.k = k;
+        if self.k >= self.n {
+            self.state = State::Done;
+        }
         if let Some(m) = miss
             && let Some(row) = self.missed(m)
         {
             f.push(&row);
         }
+        f
     }
 
     #[cold]

@@ -140,15 +140,17 @@ pub struct Loop {
 }
 
 /// A [`Loop`]'s sinks as one, for [`ClosedLoop::run_running`]; the same
-/// pushes, in the same order, as [`Loop::step_with`].
-struct LoopSinks<'a, X: Sink + ?Sized> {
-    metrics: &'a mut StreamMetrics,
-    digest: &'a mut Digest,
-    trace: Option<&'a mut Trace>,
+/// pushes, in the same order, as [`Loop::step_with`]. The metrics and the
+/// digest are copies, written back after the run (see [`Loop::run_sinks`]);
+/// the trace is `&mut Trace` or, untraced, [`NoSink`].
+struct LoopSinks<'a, T: Sink, X: Sink + ?Sized> {
+    metrics: StreamMetrics,
+    digest: Digest,
+    trace: T,
     extra: &'a mut X,
 }
 
-/// No extra sink ([`Loop::run_to_end`]).
+/// No sink ([`Loop::run_to_end`]'s extra, an untraced loop's trace).
 struct NoSink;
 
 impl Sink for NoSink {
@@ -156,14 +158,12 @@ impl Sink for NoSink {
     fn push(&mut self, _: &Row<'_>) {}
 }
 
-impl<X: Sink + ?Sized> Sink for LoopSinks<'_, X> {
+impl<T: Sink, X: Sink + ?Sized> Sink for LoopSinks<'_, T, X> {
     #[inline(always)]
     fn push(&mut self, row: &Row<'_>) {
         self.metrics.push(row);
         self.digest.push(row);
-        if let Some(t) = self.trace.as_mut() {
-            t.push(row);
-        }
+        self.trace.push(row);
         self.extra.push(row);
     }
 }
@@ -325,8 +325,14 @@ impl Loop {
     }
 
     /// The running samples into the metrics, the digest, the trace (if
-    /// kept) and `extra`.
-    #[inline(always)]
+    /// kept) and `extra`. The metrics and the digest run on copies that are
+    /// locals of this function (inside the sink it moves through the sample
+    /// loop), not behind references to the loop: their sums then stay in
+    /// registers instead of being stored and reloaded every sample. The
+    /// same operations in the same order: the same bits. Out of line, one
+    /// sample loop for a traced run and one for an untraced run, which
+    /// has no trace to push to.
+    #[inline(never)]
     fn run_sinks<X: Sink + ?Sized>(&mut self, extra: &mut X) {
         let Self {
             cl,
@@ -335,12 +341,31 @@ impl Loop {
             trace,
             traced,
         } = self;
-        cl.run_running(&mut LoopSinks {
-            metrics,
-            digest,
-            trace: if *traced { Some(trace) } else { None },
-            extra,
-        });
+        let (m, d) = if *traced {
+            let s = cl.run_running_owned(
+                usize::MAX,
+                LoopSinks {
+                    metrics: *metrics,
+                    digest: *digest,
+                    trace,
+                    extra,
+                },
+            );
+            (s.metrics, s.digest)
+        } else {
+            let s = cl.run_running_owned(
+                usize::MAX,
+                LoopSinks {
+                    metrics: *metrics,
+                    digest: *digest,
+                    trace: NoSink,
+                    extra,
+                },
+            );
+            (s.metrics, s.digest)
+        };
+        *metrics = m;
+        *digest = d;
     }
 
     /// The summary and the trace (of what ran, if stopped early).
@@ -469,6 +494,7 @@ mod tests {
         };
         alloc::vec![
             exp("pid", Preset::Ps1h80, ReferenceConfig::default(), 0.5),
+            exp("pid", Preset::Nominal, ReferenceConfig::default(), 0.3),
             exp("pid", Preset::Ps1h80, step.clone(), 0.3),
             exp("dsmc", Preset::Nominal, step.clone(), 0.2),
             exp("ppf-dsmc", Preset::Ps1h80, step, 0.3),
@@ -493,14 +519,21 @@ mod tests {
         exps
     }
 
-    /// `run_to_end` (the running samples with the stage called by its type)
-    /// gives the rows, summary and digest of one `step` at a time, on both
-    /// simulated stages, and on a run that trips on the travel (a 50 µm
+    /// `run_to_end` (the running samples with the stage, and the PID, called
+    /// by their type) gives the rows, summary and digest of one `step` at a
+    /// time (the law through the vtable), on both simulated stages, and on a run that trips on the travel (a 50 µm
     /// force on ps1h80) and ramps; `run_to_end_with` hands `extra` every row.
     #[test]
     fn run_to_end_is_step_by_step() {
         let exps = several_and_a_trip();
         for (i, e) in exps.iter().enumerate() {
+            // The PID is one of the laws the loop calls by its type.
+            let mut law = e.law().0.controller.clone();
+            assert_eq!(
+                matches!(law.concrete(), Some(crate::control::ConcreteLaw::Pid(_))),
+                e.controller_kind() == "pid",
+                "{i}"
+            );
             let mut a = Loop::new(e).unwrap();
             a.run_to_end();
             let mut b = Loop::new(e).unwrap();

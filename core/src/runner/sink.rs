@@ -15,6 +15,7 @@ pub trait Sink {
 }
 
 impl<S: Sink + ?Sized> Sink for &mut S {
+    #[inline(always)]
     fn push(&mut self, row: &Row<'_>) {
         (**self).push(row);
     }
