@@ -395,6 +395,29 @@ pub fn parse(text: &str) -> Result<Table, CsvError> {
 /// as a fraction of Ts.
 pub const REFERENCE_TIME_TOLERANCE: f64 = 0.01;
 
+/// A `samples` reference given as `file = "x.csv"`, read into its
+/// `values_um` as every host loads one: refused beside `values_um` (either
+/// would be silently ignored), else `read(file)` gives the file's text and
+/// the name a refusal shows for it (the host finds and reads the file:
+/// relative to the experiment's folder, with its own limits), and
+/// [`read_reference`] at the run's `ts` gives the values.
+pub fn load_reference_file(
+    file: &str,
+    values_um: &mut Option<Vec<f64>>,
+    ts: f64,
+    read: impl FnOnce(&str) -> Result<(String, String), ConfigError>,
+) -> Result<(), ConfigError> {
+    if values_um.is_some() {
+        return Err(ConfigError::invalid(
+            "reference.file",
+            "given together with reference.values_um: give one of them",
+        ));
+    }
+    let (text, shown) = read(file)?;
+    *values_um = Some(read_reference(&text, ts).map_err(|e| e.into_reference(&shown))?);
+    Ok(())
+}
+
 /// Reads a reference file (experiment format, `samples` reference): one
 /// column of y_d values, µm (any header name, or none), or two columns
 /// `t_s,y_d_um` (that header, or none). One value a sample; with a time
@@ -470,6 +493,46 @@ mod tests {
 
     /// A byte-order mark before the header is dropped: the header's first
     /// name is `t_s`, not `\u{feff}t_s`.
+    /// A reference file is refused beside `values_um` (without reading it),
+    /// read and parsed at the run's Ts, and a refusal of its text names the
+    /// host's name for it; a read error is the host's.
+    #[test]
+    fn load_reference_file_reads_refuses_and_names() {
+        let mut none = None;
+        let ok = load_reference_file("r.csv", &mut none, 0.5, |name| {
+            assert_eq!(name, "r.csv");
+            Ok((
+                "t_s,y_d_um\n0,1\n0.5,2\n".to_string(),
+                "dir/r.csv".to_string(),
+            ))
+        });
+        assert!(ok.is_ok());
+        assert_eq!(none, Some(alloc::vec![1.0, 2.0]));
+        let mut given = Some(alloc::vec![1.0]);
+        let e = load_reference_file("r.csv", &mut given, 0.5, |_| unreachable!()).unwrap_err();
+        assert_eq!(e.path(), "reference.file");
+        assert!(
+            e.to_string()
+                .contains("given together with reference.values_um"),
+            "{e}"
+        );
+        let mut none = None;
+        let e = load_reference_file("r.csv", &mut none, 0.5, |_| {
+            Ok((
+                "t_s,y_d_um\n0,1\n0.25,2\n".to_string(),
+                "dir/r.csv".to_string(),
+            ))
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("dir/r.csv line 3"), "{e}");
+        assert_eq!(none, None);
+        let e = load_reference_file("r.csv", &mut none, 0.5, |_| {
+            Err(ConfigError::invalid("reference.file", "dir/r.csv: gone"))
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("dir/r.csv: gone"), "{e}");
+    }
+
     #[test]
     fn bom_dropped() {
         let t = parse("\u{feff}t_s,y_um\n0,1\n").unwrap();

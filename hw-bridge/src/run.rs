@@ -229,23 +229,13 @@ pub fn load_text(text: &str, base: &Path) -> Result<ExperimentFile, BridgeError>
         file: Some(csv),
     } = &mut file.reference
     {
-        if values_um.is_some() {
-            // Either would be silently ignored: say which to drop.
-            return Err(ConfigError::invalid(
-                "reference.file",
-                "given together with reference.values_um: give one of them",
-            )
-            .into());
-        }
-        let csv_path = base.join(&*csv);
-        let text =
-            crate::input::read_text(&csv_path, "reference.file", crate::input::MAX_CSV_BYTES)?;
         // Core's one reader, the lab's too: the same rules and words.
-        let ts = file.run.sample_time_s;
-        let shown = crate::input::echo(&csv_path.display().to_string());
-        *values_um = Some(
-            piezolab_core::csv::read_reference(&text, ts).map_err(|e| e.into_reference(&shown))?,
-        );
+        piezolab_core::csv::load_reference_file(csv, values_um, file.run.sample_time_s, |name| {
+            let path = base.join(name);
+            let text =
+                crate::input::read_text(&path, "reference.file", crate::input::MAX_CSV_BYTES)?;
+            Ok((text, crate::input::echo(&path.display().to_string())))
+        })?;
     }
     Ok(file)
 }

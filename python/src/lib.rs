@@ -103,20 +103,13 @@ fn load_text(text: &str, format: Option<&str>, base: &Path) -> Result<Experiment
         // The values replace the file's name: the experiment stands alone
         // (its JSON, sent to a cluster's worker, needs no CSV beside it).
         let csv = file_key.take().unwrap_or_default();
-        if values_um.is_some() {
-            return Err(ConfigError::invalid(
-                "reference.file",
-                "given together with reference.values_um: give one of them",
-            ));
-        }
-        let path = base.join(&*csv);
-        let shown = piezolab_core::error::echo(&path.display().to_string());
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| ConfigError::invalid("reference.file", format!("{shown}: {e}")))?;
-        let ts = file.run.sample_time_s;
-        *values_um = Some(
-            piezolab_core::csv::read_reference(&text, ts).map_err(|e| e.into_reference(&shown))?,
-        );
+        piezolab_core::csv::load_reference_file(&csv, values_um, file.run.sample_time_s, |name| {
+            let path = base.join(name);
+            let shown = piezolab_core::error::echo(&path.display().to_string());
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| ConfigError::invalid("reference.file", format!("{shown}: {e}")))?;
+            Ok((text, shown))
+        })?;
     }
     Ok(file)
 }
