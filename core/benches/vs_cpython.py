@@ -16,8 +16,9 @@ Both are timed as a user waits for them: the whole `hw-bridge run FILE
 --json` process (best and median of RUNS), and the whole Python loop
 (best of PY_RUNS), the runs of the two interleaved so that both see the
 same load. The script also checks that both computed the same
-run: RMSTE and MAXTE agree to 1e-9 relative (Python's math.sin is the C
-library's and core's is libm's: they may differ in the last bit).
+run: RMSTE, MAXTE, ITAE and the range of u agree to 1e-9 relative
+(Python's math.sin is the C library's and core's is libm's: they may
+differ in the last bit).
 
     python3 core/benches/vs_cpython.py [--duration 1000] [--bin target/release/hw-bridge]
 
@@ -110,6 +111,11 @@ def python_run(n, k_ss):
         "maxte_um": max_e,
         "rmste_ss_um": math.sqrt(sum_e2_ss / (n - k_ss)),
         "maxte_ss_um": max_e_ss,
+        # Returned, so that a compiler of this loop (numba) cannot drop
+        # their arithmetic as unused: core computes them every run.
+        "itae": TS * itae,
+        "u_min_v": u_lo,
+        "u_max_v": u_hi,
     }
 
 

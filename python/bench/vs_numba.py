@@ -9,8 +9,10 @@ the streaming metrics) and less (no digest, no law signals, no guard).
 piezolab is timed end to end as a user calls it: `Experiment.from_toml`
 of the file's text and `run(trace=False)`; numba warm (its compile time,
 paid once per process, printed apart). Interleaved rounds; both must
-compute the same RMSTE and MAXTE (to 1e-9: libm's sin and the C library's
-may differ in the last bit). When `bench/native_run.rs` is built, the
+compute the same figures (RMSTE, MAXTE, ITAE, the range of u; to 1e-9:
+libm's sin and the C library's may differ in the last bit). The loop
+returns every figure it computes, so that numba cannot drop the
+arithmetic of one as unused. When `bench/native_run.rs` is built, the
 same file run natively (core called from Rust, the same profile) is timed
 in the same rounds: what the binding costs, apart from what core costs.
 
@@ -60,16 +62,19 @@ def main():
             f.write(text)
             path = f.name
     pl, nb, nat = [], [], []
+    pl_cpu, nb_cpu = [], []
     for _ in range(args.rounds):
         if path:
             out = subprocess.run([native, path, "1", "untraced"], check=True, capture_output=True, text=True).stdout
             nat += json.loads(out)["secs"]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = piezolab.Experiment.from_toml(text).run(trace=False)
         pl.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        pl_cpu.append(time.process_time() - c0)
+        t0, c0 = time.perf_counter(), time.process_time()
         m = jitted(n, k_ss)
         nb.append(time.perf_counter() - t0)
+        nb_cpu.append(time.process_time() - c0)
     for key, v in m.items():
         got = r.metrics[key]
         assert abs(got - v) <= 1e-9 * max(abs(v), 1e-300), f"{key}: piezolab {got} vs numba {v}"
@@ -83,6 +88,10 @@ def main():
     for name, t in rows:
         print(f"  {name:28s} best {min(t) * 1e3:.1f} ms, median {statistics.median(t) * 1e3:.1f} ms, "
               f"{min(t) / n * 1e9:.1f} ns a sample")
+    # CPU time (the process's, both on this thread): on a machine shared
+    # with other jobs it counts what each computed, not the time it waited.
+    print(f"  CPU time, best: piezolab {min(pl_cpu) * 1e3:.1f} ms, numba {min(nb_cpu) * 1e3:.1f} ms "
+          f"(ratio {min(pl_cpu) / min(nb_cpu):.2f})")
     print(f"  numba's compile (first call): {compile_s:.2f} s")
     print(f"  piezolab / numba: {min(pl) / min(nb):.2f} (best vs best), "
           f"{statistics.median(pl) / statistics.median(nb):.2f} (median vs median)")
