@@ -5,8 +5,12 @@ and a Dask LocalCluster of two single-threaded worker processes.
 The points: `stage.seed` 0..999 (the PS1H80 chain's noise), each an
 untraced 2 s run (4000 samples). Parallel efficiency = T(sequential) /
 (2 × T(parallel)) on the machine's two cores. The three ways run in
-interleaved rounds (sequential, threads, cluster, again), the cluster
-started once before them; every way gives the same rows (checked).
+interleaved rounds (sequential, threads, cluster, again) on a warm
+cluster: started once before them, its workers having imported piezolab
+and received the experiment (scattered once per client, as `sweep` keeps
+it) in a first sweep of the same grid, whose time, with the cluster's
+start, is reported apart as the cold start. Every way gives the same rows
+(checked).
 
 Besides the wall-clock times it reports the CPU seconds each way spent
 (this process's threads, plus the workers' processes for the cluster):
@@ -45,12 +49,15 @@ def main():
 
     exp = piezolab.Experiment.default()
     grid = {"stage.seed": range(args.points)}
+    t0 = time.perf_counter()
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
             Client(cluster) as client:
-        piezolab.sweep(exp, {"stage.seed": range(8)}, client=client)  # workers import piezolab
+        started = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        ref = piezolab.sweep(exp, grid, client=client)  # workers import piezolab, get the experiment
+        first = time.perf_counter() - t0
         times = {"sequential": [], "threads (2)": [], "LocalCluster(2)": []}
         cpu = {k: [] for k in times}
-        ref = None
         for _ in range(args.rounds):
             for name, kw in [("sequential", {"threads": 1}), ("threads (2)", {"threads": 2}),
                              ("LocalCluster(2)", {"client": client})]:
@@ -59,10 +66,7 @@ def main():
                 df = piezolab.sweep(exp, grid, **kw)
                 times[name].append(time.perf_counter() - t0)
                 cpu[name].append(time.process_time() - c0 + worker_cpu(client) - w0)
-                if ref is None:
-                    ref = df
-                else:
-                    pd.testing.assert_frame_equal(ref, df)
+                pd.testing.assert_frame_equal(ref, df)
     try:
         autogroup = open("/proc/sys/kernel/sched_autogroup_enabled").read().strip()
     except OSError:
@@ -77,6 +81,7 @@ def main():
             f"; parallel efficiency {100 * seq / (2 * b):.0f} % (wall, best vs best), "
             f"work efficiency {100 * seq_cpu / c:.0f} % (CPU, median)")
         print(f"  {name:16s} wall best {b:.3f} s, median {m:.3f} s; CPU median {c:.3f} s{eff}")
+    print(f"  cold start of LocalCluster(2): the cluster up in {started:.2f} s, then its first sweep {first:.3f} s")
 
 
 if __name__ == "__main__":

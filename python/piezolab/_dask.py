@@ -16,9 +16,10 @@ _EVALUATORS: "OrderedDict[str, NativeEvaluator]" = OrderedDict()
 _KEEP = 4
 
 
-def run_chunk(exp_json: str, points: Sequence[str]) -> List[Tuple[Optional[str], Optional[Tuple[str, str]]]]:
+def run_chunk(exp_json: str, points: Sequence[str]):
     """Runs a chunk of sweep points (JSON objects of dotted-key changes) of
-    the experiment ``exp_json``, untraced: core's answers, in order."""
+    the experiment ``exp_json``, untraced: core's answers as columns, in
+    order (see ``NativeExperiment.run_points``)."""
     exp = NativeExperiment.parse(exp_json, "json", None)
     return exp.run_points(list(points))
 

@@ -1,6 +1,6 @@
 """Type stubs of the native module (piezolab's core through PyO3)."""
 
-from typing import Callable, List, Optional, Sequence, Tuple
+from typing import Any, Callable, List, Optional, Sequence, Tuple
 
 import numpy as np
 import numpy.typing as npt
@@ -26,7 +26,9 @@ class NativeExperiment:
     @property
     def warnings(self) -> List[Tuple[str, str, str]]: ...
     def run(self, trace: bool) -> Tuple[str, Optional[str], Optional[_Columns]]: ...
-    def run_points(self, points: List[str]) -> List[Tuple[Optional[str], Optional[Tuple[str, str]]]]: ...
+    def run_points(
+        self, points: List[str]
+    ) -> Tuple[bool, List[Tuple[str, List[Any]]], List[Optional[str]], List[Optional[str]], List[Optional[str]], List[Optional[str]]]: ...
 
 class NativeEvaluator:
     def __init__(self, exp: NativeExperiment, ranges: _Ranges, objective: str) -> None: ...

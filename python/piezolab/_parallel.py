@@ -6,6 +6,7 @@ import itertools
 import json
 import math
 import uuid
+import weakref
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
@@ -49,15 +50,16 @@ def _chunks(items: Sequence[Any], n_chunks: int) -> List[Sequence[Any]]:
     return [items[i : i + size] for i in range(0, len(items), size)]
 
 
-def _cluster_threads(client) -> int:
-    return max(1, sum(client.nthreads().values()))
+def _cluster_threads(nthreads: Mapping[str, int]) -> int:
+    return max(1, sum(nthreads.values()))
 
 
-def _submit_spread(client, fn, first, chunks):
+def _submit_spread(client, fn, first, chunks, nthreads: Mapping[str, int]):
     """One task per chunk, the chunks dealt to the workers' threads in turn
     (a worker may still take another's task when it is idle): equal chunks
-    keep every worker busy from the start."""
-    slots = [w for w, n in sorted(client.nthreads().items()) for _ in range(n)]
+    keep every worker busy from the start. ``nthreads``: the client's
+    ``nthreads()``, asked once by the caller."""
+    slots = [w for w, n in sorted(nthreads.items()) for _ in range(n)]
     return [
         client.submit(fn, first, list(c), pure=False, workers=[slots[i % len(slots)]], allow_other_workers=True)
         for i, c in enumerate(chunks)
@@ -70,7 +72,7 @@ def sweep(
     *,
     client=None,
     threads: Optional[int] = None,
-    chunks_per_thread: int = 4,
+    chunks_per_thread: Optional[int] = None,
 ):
     """Runs ``exp`` at every point of ``grid``, untraced, and returns a
     pandas DataFrame with one row per point, in the grid's order.
@@ -88,47 +90,68 @@ def sweep(
 
     Without ``client`` the points run on ``threads`` local threads (the
     machine's parallelism by default; the GIL is released while they run).
-    With a ``dask.distributed.Client`` they run on its workers, in about
-    ``chunks_per_thread`` chunks per worker thread, so that scheduling costs
-    little next to the runs. The rows are the same whichever way it ran."""
+    With a ``dask.distributed.Client`` they run on its workers. Either way
+    the points go in ``chunks_per_thread`` chunks per thread (default 4 on
+    local threads, 2 on a cluster, whose every task costs a few ms of
+    scheduling), each chunk run by core in one call that answers columns;
+    the experiment goes to a cluster's workers once per client (scattered,
+    and kept while it is the one swept). The rows are the same whichever
+    way it ran."""
     import pandas as pd
 
     keys, pts = points(grid)
     texts = [_json.dumps(p) for p in pts]
     if client is None:
         n = _threads(threads)
-        chunks = _chunks(texts, n * chunks_per_thread)
+        chunks = _chunks(texts, n * (4 if chunks_per_thread is None else int(chunks_per_thread)))
         if n == 1 or len(chunks) == 1:
             answers = [exp._native.run_points(list(c)) for c in chunks]
         else:
             with ThreadPoolExecutor(max_workers=n) as pool:
                 answers = list(pool.map(lambda c: exp._native.run_points(list(c)), chunks))
     else:
-        chunks = _chunks(texts, _cluster_threads(client) * chunks_per_thread)
-        (base,) = client.scatter([exp.to_json()], broadcast=True, hash=False)
-        futures = _submit_spread(client, _dask.run_chunk, base, chunks)
+        nthreads = client.nthreads()
+        per = 2 if chunks_per_thread is None else int(chunks_per_thread)
+        chunks = _chunks(texts, _cluster_threads(nthreads) * per)
+        futures = _submit_spread(client, _dask.run_chunk, _scattered(client, exp.to_json()), chunks, nthreads)
         answers = client.gather(futures)
-    flat = [a for chunk in answers for a in chunk]
+    return _frame(keys, pts, answers)
+
+
+# The experiment last swept on each client, scattered to its workers:
+# (its JSON, the future). A sweep of the same experiment again (another
+# grid) sends nothing but the points.
+_BASES: "weakref.WeakKeyDictionary[Any, Tuple[str, Any]]" = weakref.WeakKeyDictionary()
+
+
+def _scattered(client, exp_json: str):
+    """The future of ``exp_json`` on every worker of ``client``: the kept one
+    when it is that experiment and still held, else a new scatter."""
+    kept = _BASES.get(client)
+    if kept is not None and kept[0] == exp_json and kept[1].status == "finished":
+        return kept[1]
+    # hash=False: a key of its own, which no other caller can release.
+    (base,) = client.scatter([exp_json], broadcast=True, hash=False)
+    _BASES[client] = (exp_json, base)
+    return base
+
+
+def _frame(keys: List[str], pts: List[Dict[str, Any]], answers) -> "Any":
+    """The sweep's DataFrame from the chunks' columns (core's
+    ``run_points``), built once, column by column."""
+    import pandas as pd
+
+    # The figures of metric_specs, then any other core reports (only when
+    # a point ran: a sweep of refusals has the specs' columns alone).
     metric_keys = [m["key"] for m in json.loads(_native.metric_specs_json())]
-    summaries = [None if s is None else json.loads(s) for s, _ in flat]
-    for s in summaries:
-        if s is not None:
-            metric_keys += [k for k in s["metrics"] if k not in metric_keys]
-            break
-    rows = []
-    for p, s, (_, err) in zip(pts, summaries, flat):
-        row: Dict[str, Any] = {k: p.get(k) for k in keys}
-        m = s["metrics"] if s is not None else {}
-        for k in metric_keys:
-            v = m.get(k)
-            row[k] = np.nan if v is None else v
-        row["digest"] = None if s is None else s["digest"]
-        row["warnings"] = None if s is None else "; ".join(s["warnings"])
-        row["error_path"] = None if err is None else err[0]
-        row["error"] = None if err is None else err[1]
-        rows.append(row)
-    cols = keys + metric_keys + ["digest", "warnings", "error_path", "error"]
-    return pd.DataFrame(rows, columns=cols)
+    if any(a[0] for a in answers):
+        metric_keys += [k for k, _ in answers[0][1] if k not in metric_keys]
+    cols: Dict[str, List[Any]] = {k: [p.get(k) for p in pts] for k in keys}
+    for k in metric_keys:
+        cols[k] = [v for a in answers for v in dict(a[1])[k]]
+    for name, i in [("digest", 2), ("warnings", 3), ("error_path", 4), ("error", 5)]:
+        cols[name] = [v for a in answers for v in a[i]]
+    return pd.DataFrame(cols, columns=keys + metric_keys + ["digest", "warnings", "error_path", "error"])
 
 
 class TuneResult:
@@ -244,7 +267,8 @@ def tune(
             exp._native, rs, str(objective), pop, its, sd, bool(start_from_file), threads, progress=cb
         )
     else:
-        width = _cluster_threads(client)
+        nthreads = client.nthreads()
+        width = _cluster_threads(nthreads)
         # One future for the whole tuple (a scattered list or tuple is
         # scattered element by element), under a key of its own (hash=False:
         # a key shared by two tunings could be released by the first).
@@ -253,7 +277,7 @@ def tune(
         def batch(jobs):
             # One chunk per worker thread, in particle order.
             work = [(p, b) for _, p, b in jobs]
-            futures = _submit_spread(client, _dask.evaluate_chunk, payload, _chunks(work, width))
+            futures = _submit_spread(client, _dask.evaluate_chunk, payload, _chunks(work, width), nthreads)
             return [a for chunk in client.gather(futures) for a in chunk]
 
         rep, file_json, spec = _native.tune_run(

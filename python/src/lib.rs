@@ -174,10 +174,20 @@ fn set_path(tree: &mut Json, path: &str, value: Json) -> Result<(), ConfigError>
 /// `file` with the dotted-key changes of `changes` (a JSON object), parsed
 /// and validated by core again.
 fn replaced(file: &ExperimentFile, changes: &str) -> Result<Experiment, ConfigError> {
+    replaced_tree(&file_tree(file)?, changes)
+}
+
+/// The JSON tree of `file` (what [`replaced_tree`] changes).
+fn file_tree(file: &ExperimentFile) -> Result<Json, ConfigError> {
+    serde_json::from_str(&file.to_json()).map_err(|e| ConfigError::invalid("file", e.to_string()))
+}
+
+/// [`replaced`] of the file whose JSON tree is `tree` (made once for a
+/// chunk of sweep points).
+fn replaced_tree(tree: &Json, changes: &str) -> Result<Experiment, ConfigError> {
     let changes: serde_json::Map<String, Json> = serde_json::from_str(changes)
         .map_err(|e| ConfigError::invalid("changes", format!("not a JSON object: {e}")))?;
-    let mut tree: Json = serde_json::from_str(&file.to_json())
-        .map_err(|e| ConfigError::invalid("file", e.to_string()))?;
+    let mut tree = tree.clone();
     for (k, v) in changes {
         set_path(&mut tree, &k, v)?;
     }
@@ -221,8 +231,83 @@ fn run_answer<'py>(py: Python<'py>, out: RunOutput, traced: bool) -> PyResult<Ru
     Ok((summary, stopped, Some(cols)))
 }
 
-/// One sweep point's answer: the summary's JSON, or the refusal's (path, message).
-type PointAnswer = (Option<String>, Option<(String, String)>);
+/// A chunk of sweep points' answers as columns, one entry a point: whether
+/// any point ran; every figure of `run --json`'s `metrics` by key, in its
+/// order (a float, an int, or NaN where the figure is null or the point was
+/// refused); the digests and the warnings (`"; "`-joined) of the points
+/// that ran; the refusals' paths and messages.
+type PointColumns = (
+    bool,
+    Vec<(String, Vec<Py<PyAny>>)>,
+    Vec<Option<String>>,
+    Vec<Option<String>>,
+    Vec<Option<String>>,
+    Vec<Option<String>>,
+);
+
+/// The keys of `run --json`'s `metrics`, in the order it writes them.
+fn metric_keys() -> Vec<String> {
+    let text =
+        serde_json::to_string(&piezolab_core::metrics::Metrics::default()).unwrap_or_default();
+    let map: serde_json::Map<String, Json> = serde_json::from_str(&text).unwrap_or_default();
+    // serde_json's map is sorted: the text gives the written order.
+    let mut keys: Vec<String> = map.keys().cloned().collect();
+    keys.sort_by_key(|k| text.find(&format!("\"{k}\":")));
+    keys
+}
+
+/// [`PointColumns`] of core's answers to a chunk of points.
+fn point_columns(
+    py: Python<'_>,
+    answers: Vec<Result<runner::Summary, ConfigError>>,
+) -> PyResult<PointColumns> {
+    let keys = metric_keys();
+    let n = answers.len();
+    let mut cols: Vec<(String, Vec<Py<PyAny>>)> = keys
+        .iter()
+        .map(|k| (k.clone(), Vec::with_capacity(n)))
+        .collect();
+    let (mut digests, mut warnings) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    let (mut paths, mut errors) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut any = false;
+    let nan = || pyo3::types::PyFloat::new(py, f64::NAN).into_any().unbind();
+    for a in answers {
+        match a {
+            Ok(s) => {
+                any = true;
+                let m = serde_json::to_value(s.metrics)
+                    .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+                for (k, col) in &mut cols {
+                    // As JSON text read by Python: an integer is an int,
+                    // any other number a float (the same bits), null NaN.
+                    col.push(match m.get(k.as_str()) {
+                        Some(Json::Number(x)) => match x.as_u64() {
+                            Some(i) if !x.is_f64() => i.into_pyobject(py)?.into_any().unbind(),
+                            _ => pyo3::types::PyFloat::new(py, x.as_f64().unwrap_or(f64::NAN))
+                                .into_any()
+                                .unbind(),
+                        },
+                        _ => nan(),
+                    });
+                }
+                digests.push(Some(s.digest));
+                warnings.push(Some(s.warnings.join("; ")));
+                paths.push(None);
+                errors.push(None);
+            }
+            Err(e) => {
+                for (_, col) in &mut cols {
+                    col.push(nan());
+                }
+                digests.push(None);
+                warnings.push(None);
+                paths.push(Some(e.path().to_string()));
+                errors.push(Some(e.to_string()));
+            }
+        }
+    }
+    Ok((any, cols, digests, warnings, paths, errors))
+}
 
 /// A validated experiment (core's `Experiment`), read-only.
 #[pyclass(module = "piezolab._native", frozen)]
@@ -347,26 +432,23 @@ impl NativeExperiment {
     }
 
     /// Runs each of `points` (JSON objects of dotted-key changes) untraced,
-    /// all without the GIL: `[(summary JSON, None) | (None, (path, message))]`.
-    fn run_points(&self, py: Python<'_>, points: Vec<String>) -> PyResult<Vec<PointAnswer>> {
+    /// all without the GIL, and gives the answers as columns
+    /// ([`PointColumns`]): what a sweep's DataFrame is built from.
+    fn run_points(&self, py: Python<'_>, points: Vec<String>) -> PyResult<PointColumns> {
         let file = self.file();
         let answers = compute(py, move || {
+            let tree = file_tree(&file);
             points
                 .iter()
                 .map(|c| {
-                    replaced(&file, c)
+                    let tree = tree.as_ref().map_err(Clone::clone)?;
+                    replaced_tree(tree, c)
                         .and_then(|x| runner::run_untraced(&x))
                         .map(|out| out.summary)
                 })
                 .collect::<Vec<_>>()
         })?;
-        answers
-            .into_iter()
-            .map(|a| match a {
-                Ok(s) => Ok((Some(json(&s)?), None)),
-                Err(e) => Ok((None, Some((e.path().to_string(), e.to_string())))),
-            })
-            .collect()
+        point_columns(py, answers)
     }
 }
 

@@ -70,6 +70,48 @@ def test_sweep_on_a_local_cluster_gives_the_local_rows(cluster_client):
     pd.testing.assert_frame_equal(local, remote)
 
 
+def test_cluster_keeps_the_scattered_experiment_only_while_it_is_swept(cluster_client):
+    # The experiment is sent to the workers once per client: a second sweep
+    # of it reuses the scattered copy; another experiment is sent anew, and
+    # its rows are its own (a kept copy of the first would give the first's).
+    from piezolab import _parallel
+
+    a = piezolab.Experiment.from_toml(SHORT)
+    b = piezolab.Experiment.from_toml(SHORT_NOMINAL)
+    grid = {"stage.seed": range(3)}
+    piezolab.sweep(a, grid, client=cluster_client)
+    kept = _parallel._BASES[cluster_client][1]
+    piezolab.sweep(a, {"controller.kp": [0.1]}, client=cluster_client)
+    assert _parallel._BASES[cluster_client][1] is kept
+    rows_b = piezolab.sweep(b, grid, client=cluster_client)
+    assert _parallel._BASES[cluster_client][1] is not kept
+    pd.testing.assert_frame_equal(rows_b, piezolab.sweep(b, grid, threads=1))
+    assert (rows_b["digest"] != piezolab.sweep(a, grid, threads=1)["digest"]).all()
+
+
+def test_sweep_columns_are_the_summaries(cluster_client):
+    # Core answers a chunk as columns: each row's figures are the ones of
+    # the same point run alone (its run --json summary), bit for bit, and
+    # a refusal's row is its error with NaN figures.
+    exp = piezolab.Experiment.from_toml(SHORT)
+    pts = [{"controller.kp": 0.07}, {"controller.kp": -1.0}, {"stage.seed": 5}]
+    df = piezolab.sweep(exp, pts, client=cluster_client)
+    for i, p in enumerate(pts):
+        row = df.iloc[i]
+        try:
+            r = exp.replace(p).run(trace=False)
+        except piezolab.ConfigError as e:
+            assert row["error_path"] == e.path and row["error"] == str(e)
+            assert all(math.isnan(row[m["key"]]) for m in piezolab.metric_specs())
+            continue
+        assert row["digest"] == r.digest and pd.isna(row["error"])
+        for k, v in r.metrics.items():
+            if v is None:
+                assert math.isnan(row[k])
+            else:
+                assert row[k] == v and type(v)(row[k]) == v, k
+
+
 def test_tune_on_a_local_cluster_is_the_sequential_result(cluster_client):
     exp = piezolab.Experiment.from_toml(SHORT_NOMINAL)
     for seed in (1, 7):
