@@ -11,6 +11,10 @@
 //! untraced (`runner::run_untraced`: read, guard, law, write, metrics,
 //! digest): the thesis's PID on the 10 Hz standard sine, 2 s, on `ps1h80`
 //! and on `nominal` (issue 11's end-to-end figures without the process).
+//! Budget of the nominal run: < 200 µs a 2 s run, its setup included
+//! (120 to 160 µs measured on a shared 2-core machine); its sample loop
+//! alone, on a 1000 s run, about 20 ns a sample, what a numba-jitted loop
+//! of the same run takes (`python/bench/vs_numba.py`).
 
 use std::hint::black_box;
 use std::time::Instant;
