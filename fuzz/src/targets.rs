@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use piezolab_core::control::LAWS;
 use piezolab_core::params::{Bound, ParamKind};
-use piezolab_core::runner::Loop;
+use piezolab_core::runner::MeasuredLoop;
 use piezolab_core::{Experiment, ExperimentFile};
 use piezolab_hw_bridge::analyze::{self, AnalyzeArgs};
 use piezolab_hw_bridge::autotune::{self, AutotuneArgs};
@@ -118,7 +118,7 @@ fn json<T: serde::Serialize>(v: &T) -> Result<String, BridgeError> {
 pub fn run_case(text: &str, base: &Path) -> Result<String, BridgeError> {
     let file = run::load_text(text, base)?;
     let exp = Experiment::new(file)?;
-    let mut lp = Loop::untraced(&exp)?;
+    let mut lp = MeasuredLoop::untraced(&exp)?;
     for _ in 0..RUN_SAMPLES {
         if !lp.step() {
             break;

@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use piezolab_core::reference::ReferenceConfig;
-use piezolab_core::runner::{self, Loop, Row, RunOutput, Sink, Summary};
+use piezolab_core::runner::{self, MeasuredLoop, Row, RunOutput, Sink, Summary};
 use piezolab_core::{ConfigError, Experiment, ExperimentFile};
 
 use crate::BridgeError;
@@ -87,7 +87,7 @@ pub fn main(args: RunArgs) -> Result<(), BridgeError> {
     };
     // No trace in memory: the CSV streams, the metrics and the digest too,
     // so memory stays bounded however long the run.
-    let lp = Loop::untraced(&exp)?;
+    let lp = MeasuredLoop::untraced(&exp)?;
     let (out, csv) = run_to_end(lp, csv);
     if let Some(c) = csv {
         c.finish()?;
@@ -101,7 +101,7 @@ pub fn main(args: RunArgs) -> Result<(), BridgeError> {
 }
 
 /// Runs a loop to its end, streaming its rows into the CSV, if any.
-fn run_to_end(mut lp: Loop, mut csv: Option<CsvSink>) -> (RunOutput, Option<CsvSink>) {
+fn run_to_end(mut lp: MeasuredLoop, mut csv: Option<CsvSink>) -> (RunOutput, Option<CsvSink>) {
     match &mut csv {
         Some(c) => {
             c.header(lp.closed_loop().signal_names());
@@ -361,7 +361,7 @@ fn human(path: &Path, exp: &Experiment, s: &Summary) -> String {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use piezolab_core::runner::Loop;
+    use piezolab_core::runner::MeasuredLoop;
     use piezolab_core::stage::{self, Stage, StageError, StageInfo};
 
     /// The simulated stage, whose link fails at sample `fail_at`.
@@ -403,7 +403,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("hw-bridge-stop-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("trace.csv");
-        let l = Loop::with_stage(&exp, stage).unwrap();
+        let l = MeasuredLoop::with_stage(&exp, stage).unwrap();
         let (out, csv) = run_to_end(l, Some(CsvSink::create(&path, exp.ts()).unwrap()));
         csv.unwrap().finish().unwrap();
         assert_eq!(out.summary.samples, 37);

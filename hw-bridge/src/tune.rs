@@ -44,7 +44,7 @@ use std::path::{Path, PathBuf};
 
 use piezolab_core::metrics::Metrics;
 use piezolab_core::params::Params;
-use piezolab_core::runner::{self, ClosedLoop, Loop, RunOutput, Summary};
+use piezolab_core::runner::{self, ClosedLoop, MeasuredLoop, RunOutput, Summary};
 use piezolab_core::safety::TripReason;
 use piezolab_core::stage::{Stage, StageError};
 use piezolab_core::tune::{
@@ -481,7 +481,7 @@ impl StageEvaluator {
         let stage = (self.open)(exp).map_err(|e| EvalError::Fatal(e.one_line()))?;
         // The cost needs the metrics only: no trace is kept (constant memory).
         let mut l = ClosedLoop::new(exp, stage)
-            .map(|cl| Loop::untraced_from(cl, exp))
+            .map(|cl| MeasuredLoop::untraced_from(cl, exp))
             .map_err(|e| EvalError::Refused(e.to_string()))?;
         l.run_to_end();
         let parked = l.stage_mut().park();

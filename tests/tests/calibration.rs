@@ -7,7 +7,7 @@
 //! `cargo test --release -p piezolab-tests --test calibration -- --ignored --nocapture`.
 
 use piezolab_core::ident::{self, Excitation};
-use piezolab_core::runner::Loop;
+use piezolab_core::runner::MeasuredLoop;
 use piezolab_core::stage::hysteresis::PiParams;
 use piezolab_core::stage::sim::{Chain, Mechanics, SUBSTEPS, SimStage, small_signal_fraction};
 use piezolab_core::stage::{HysteresisKind, Stage, StageConfig};
@@ -36,7 +36,7 @@ fn run(v: &Variant, reference: &str, controller: &str, dur: f64, ss: f64) -> Met
          [reference]\n{reference}\n[controller]\n{controller}\n"
     );
     let exp = Experiment::new(ExperimentFile::from_toml(&text).expect("parses")).expect("valid");
-    let mut l = Loop::with_stage(&exp, v.stage()).expect("loop");
+    let mut l = MeasuredLoop::with_stage(&exp, v.stage()).expect("loop");
     l.run_to_end();
     let out = l.finish();
     assert!(out.stopped.is_none(), "{}: stopped", v.name);

@@ -87,7 +87,7 @@ fn golden_digest() {
 }
 
 /// The streamed digest is the trace's, row by row: the same experiment
-/// gives one digest through `Loop` with and without a trace.
+/// gives one digest through `MeasuredLoop` with and without a trace.
 #[test]
 fn streamed_digest_is_the_traces() {
     let exp = Experiment::new(ExperimentFile::from_toml(GOLDEN).unwrap()).unwrap();

@@ -663,7 +663,7 @@ fn lesson3_pid_degrades_faster_than_ppf_dsmc() {
 /// hit's end.
 fn hit_run(toml: &str, amp: f64, hit_k: usize) -> (usize, Option<isize>) {
     let exp = experiment(toml);
-    let mut lp = runner::Loop::new(&exp).expect("builds");
+    let mut lp = runner::MeasuredLoop::new(&exp).expect("builds");
     let dur = 0.01;
     let end = hit_k + (dur / TS) as usize;
     while lp.k() < hit_k && lp.step() {}

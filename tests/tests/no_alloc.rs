@@ -1,9 +1,9 @@
 //! No allocation per control step: a counting global allocator proves that
-//! `runner::Loop::step` (stage read, control law, clamp, stage write, trace
+//! `runner::MeasuredLoop::step` (stage read, control law, clamp, stage write, trace
 //! row) allocates nothing after the first step, for every available law of
 //! `piezolab_core::control::LAWS` on the nominal and the ps1h80 stages; so
 //! does `runner::ClosedLoop::step` (what the real-time thread runs), the
-//! untraced `Loop`, a trip's ramp, and `ClosedLoop::apply` of a parameter
+//! untraced `MeasuredLoop`, a trip's ramp, and `ClosedLoop::apply` of a parameter
 //! change, live or rebuilt.
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -13,7 +13,7 @@ use piezolab_core::control::LAWS;
 use piezolab_core::experiment::{ExperimentFile, RunConfig};
 use piezolab_core::params::{Params, Value};
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
-use piezolab_core::runner::{self, Applied, ClosedLoop, Digest, Loop, Sink, StreamMetrics};
+use piezolab_core::runner::{self, Applied, ClosedLoop, Digest, MeasuredLoop, Sink, StreamMetrics};
 use piezolab_core::safety::TripReason;
 use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, Preset, StageConfig};
 use piezolab_core::{ConfigError, Experiment};
@@ -132,7 +132,7 @@ fn no_allocation_per_step() {
         for preset in [Preset::Nominal, Preset::Ps1h80] {
             let exp =
                 experiment(info.kind, preset).unwrap_or_else(|e| panic!("{}: {e}", info.kind));
-            let mut l = Loop::new(&exp).expect("validated");
+            let mut l = MeasuredLoop::new(&exp).expect("validated");
             assert!(l.step());
             let mut steps = 0;
             let n = allocations_in(|| {
@@ -157,7 +157,7 @@ fn no_allocation_per_step() {
 
 /// `ClosedLoop::step` into the streaming sinks (metrics, digest), every law,
 /// every stage, then a trip's ramp to the park: zero allocations after the
-/// first step. The untraced `Loop` likewise.
+/// first step. The untraced `MeasuredLoop` likewise.
 #[test]
 fn no_allocation_closed_loop_and_sinks() {
     let mut checked = 0;
@@ -188,10 +188,10 @@ fn no_allocation_closed_loop_and_sinks() {
                 "{} on {preset:?}: {n} allocations in {rows} rows",
                 info.kind
             );
-            let mut l = Loop::untraced(&exp).expect("validated");
+            let mut l = MeasuredLoop::untraced(&exp).expect("validated");
             assert!(l.step());
             let n = allocations_in(|| l.run_to_end());
-            assert_eq!(n, 0, "{} on {preset:?}: untraced Loop", info.kind);
+            assert_eq!(n, 0, "{} on {preset:?}: untraced MeasuredLoop", info.kind);
             checked += 1;
         }
     }

@@ -281,14 +281,14 @@ fn creep_model_keys_validated() {
 /// stage's range, and a stage error stops the run keeping what was recorded.
 #[test]
 fn runner_on_test_stage() {
-    use piezolab_core::runner::Loop;
+    use piezolab_core::runner::MeasuredLoop;
     use piezolab_core::stage::StageError;
     use piezolab_core::stage::test_stage::TestStage;
     use piezolab_core::{Experiment, ExperimentFile};
     let exp = Experiment::new(ExperimentFile::default()).unwrap();
     // Readings far below the reference: PID winds up against the clamp.
     let st = TestStage::new(vec![0.0; 100], 0.0, 10.0).fail_at(50, StageError::Overrun);
-    let mut l = Loop::with_stage(&exp, Box::new(st)).unwrap();
+    let mut l = MeasuredLoop::with_stage(&exp, Box::new(st)).unwrap();
     l.run_to_end();
     let out = l.finish();
     assert_eq!(out.trace.len(), 50);

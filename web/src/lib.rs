@@ -32,7 +32,7 @@ use piezolab_core::params::ParamSpec;
 #[cfg(feature = "tools")]
 use piezolab_core::params::Params;
 use piezolab_core::reference::{ReferenceConfig, SineComponent};
-use piezolab_core::runner::{self, Loop, RunOutput, Trace};
+use piezolab_core::runner::{self, MeasuredLoop, RunOutput, Trace};
 use piezolab_core::stage::{DisturbanceConfig, DisturbanceKind, HysteresisKind, Preset};
 #[cfg(feature = "tools")]
 use piezolab_core::tune::{self, Objective, PsoResult, SimEvaluator, Swarm, TuneRequest};
@@ -381,7 +381,7 @@ pub fn run(text: &str) -> Result<RunResult, JsValue> {
 /// An animated run: core's closed loop stepped a chunk a frame by the lab.
 #[wasm_bindgen]
 pub struct Session {
-    lp: Loop,
+    lp: MeasuredLoop,
     sent: usize,
 }
 
@@ -391,7 +391,7 @@ impl Session {
     #[wasm_bindgen(constructor)]
     pub fn new(text: &str) -> Result<Session, JsValue> {
         let x = experiment(text).map_err(|e| refuse(&e))?;
-        let lp = Loop::new(&x).map_err(|e| refuse(&e))?;
+        let lp = MeasuredLoop::new(&x).map_err(|e| refuse(&e))?;
         Ok(Self { lp, sent: 0 })
     }
 
@@ -671,7 +671,7 @@ pub mod testing {
     /// The digest of the same experiment stepped in chunks of `chunk`
     /// samples, as the lab's animated runs do.
     pub fn digest_stepped(text: &str, chunk: usize) -> Result<String, ConfigError> {
-        let mut lp = Loop::new(&experiment(text)?)?;
+        let mut lp = MeasuredLoop::new(&experiment(text)?)?;
         'outer: loop {
             for _ in 0..chunk {
                 if !lp.step() {

@@ -109,7 +109,7 @@ struct Span {
 /// (nothing of that sample ran), and the sink.
 ///
 /// Inlined with the sink by value: a caller whose sink is a local of its
-/// own (the [`super::Loop`]'s metrics and digest) has the sink's running
+/// own (the [`super::MeasuredLoop`]'s metrics and digest) has the sink's running
 /// values kept in registers across the samples, instead of stored and
 /// reloaded every sample.
 #[inline(always)]

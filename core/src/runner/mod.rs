@@ -10,8 +10,8 @@
 //!   [`crate::metrics::compute`], bit-identical, as rows stream), [`Digest`]
 //!   (the determinism golden, streamable), [`Trace`] (every row, only where
 //!   someone wants the whole trace).
-//! - [`Loop`]: the convenience of the lab, the tuner and the tests: a
-//!   `ClosedLoop` with metrics, digest and, unless [`Loop::untraced`], the
+//! - [`MeasuredLoop`]: the convenience of the lab, the tuner and the tests: a
+//!   `ClosedLoop` with metrics, digest and, unless [`MeasuredLoop::untraced`], the
 //!   trace; [`run`] runs an experiment to the end with it.
 //!
 //! Only [`Phase::Run`] rows are the experiment: the metrics, the digest and
@@ -117,7 +117,7 @@ pub struct Summary {
 pub struct RunOutput {
     /// The JSON summary.
     pub summary: Summary,
-    /// Every row (run and ramp); empty for an untraced run ([`Loop::untraced`]).
+    /// Every row (run and ramp); empty for an untraced run ([`MeasuredLoop::untraced`]).
     pub trace: Trace,
     /// The stage error that stopped the run early, if any (the trace keeps
     /// what was recorded); a non-finite reading shows as
@@ -131,7 +131,7 @@ pub struct RunOutput {
 /// sample at a time: the lab animates it, the tuner runs it, [`run`] runs it
 /// to the end. `hw-bridge`'s real-time thread drives a [`ClosedLoop`] and
 /// its own sinks instead.
-pub struct Loop {
+pub struct MeasuredLoop {
     cl: ClosedLoop,
     metrics: StreamMetrics,
     digest: Digest,
@@ -139,18 +139,18 @@ pub struct Loop {
     traced: bool,
 }
 
-/// A [`Loop`]'s sinks as one, for [`ClosedLoop::run_running`]; the same
-/// pushes, in the same order, as [`Loop::step_with`]. The metrics and the
-/// digest are copies, written back after the run (see [`Loop::run_sinks`]);
+/// A [`MeasuredLoop`]'s sinks as one, for [`ClosedLoop::run_running`]; the same
+/// pushes, in the same order, as [`MeasuredLoop::step_with`]. The metrics and the
+/// digest are copies, written back after the run (see [`MeasuredLoop::run_sinks`]);
 /// the trace is `&mut Trace` or, untraced, [`NoSink`].
-struct LoopSinks<'a, T: Sink, X: Sink + ?Sized> {
+struct MeasuredSinks<'a, T: Sink, X: Sink + ?Sized> {
     metrics: StreamMetrics,
     digest: Digest,
     trace: T,
     extra: &'a mut X,
 }
 
-/// No sink ([`Loop::run_to_end`]'s extra, an untraced loop's trace).
+/// No sink ([`MeasuredLoop::run_to_end`]'s extra, an untraced loop's trace).
 struct NoSink;
 
 impl Sink for NoSink {
@@ -158,7 +158,7 @@ impl Sink for NoSink {
     fn push(&mut self, _: &Row<'_>) {}
 }
 
-impl<T: Sink, X: Sink + ?Sized> Sink for LoopSinks<'_, T, X> {
+impl<T: Sink, X: Sink + ?Sized> Sink for MeasuredSinks<'_, T, X> {
     #[inline(always)]
     fn push(&mut self, row: &Row<'_>) {
         self.metrics.push(row);
@@ -168,16 +168,16 @@ impl<T: Sink, X: Sink + ?Sized> Sink for LoopSinks<'_, T, X> {
     }
 }
 
-impl core::fmt::Debug for Loop {
+impl core::fmt::Debug for MeasuredLoop {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("Loop")
+        f.debug_struct("MeasuredLoop")
             .field("closed_loop", &self.cl)
             .field("traced", &self.traced)
             .finish()
     }
 }
 
-impl Loop {
+impl MeasuredLoop {
     /// The loop of a validated experiment on its own (simulated) stage,
     /// recording the trace.
     pub fn new(exp: &Experiment) -> Result<Self, ConfigError> {
@@ -283,7 +283,7 @@ impl Loop {
     }
 
     /// One sample: [`ClosedLoop::step`], its row into the metrics, the
-    /// digest and the trace. Returns false when the run is over ([`Loop::done`]).
+    /// digest and the trace. Returns false when the run is over ([`MeasuredLoop::done`]).
     /// Never allocates.
     pub fn step(&mut self) -> bool {
         if let Some(row) = self.cl.step() {
@@ -296,7 +296,7 @@ impl Loop {
         !self.done()
     }
 
-    /// [`Loop::step`], with each row also handed to `extra` (the bridge's
+    /// [`MeasuredLoop::step`], with each row also handed to `extra` (the bridge's
     /// record and telemetry queues). Never allocates (unless `extra` does).
     pub fn step_with(&mut self, extra: &mut dyn Sink) -> bool {
         if let Some(row) = self.cl.step() {
@@ -312,13 +312,13 @@ impl Loop {
 
     /// Runs every remaining sample: the running ones through
     /// [`ClosedLoop::run_running`] (core's simulated stages by their
-    /// type), the rest one [`Loop::step`] at a time; the same rows either way.
+    /// type), the rest one [`MeasuredLoop::step`] at a time; the same rows either way.
     pub fn run_to_end(&mut self) {
         self.run_sinks(&mut NoSink);
         while self.step() {}
     }
 
-    /// [`Loop::run_to_end`], with each row also handed to `extra`.
+    /// [`MeasuredLoop::run_to_end`], with each row also handed to `extra`.
     pub fn run_to_end_with(&mut self, extra: &mut dyn Sink) {
         self.run_sinks(&mut *extra);
         while self.step_with(extra) {}
@@ -344,7 +344,7 @@ impl Loop {
         let (m, d) = if *traced {
             let s = cl.run_running_owned(
                 usize::MAX,
-                LoopSinks {
+                MeasuredSinks {
                     metrics: *metrics,
                     digest: *digest,
                     trace,
@@ -355,7 +355,7 @@ impl Loop {
         } else {
             let s = cl.run_running_owned(
                 usize::MAX,
-                LoopSinks {
+                MeasuredSinks {
                     metrics: *metrics,
                     digest: *digest,
                     trace: NoSink,
@@ -373,7 +373,7 @@ impl Loop {
         self.finish_with_stage().0
     }
 
-    /// [`Loop::finish`], giving the stage back too (see
+    /// [`MeasuredLoop::finish`], giving the stage back too (see
     /// [`ClosedLoop::into_stage`]).
     pub fn finish_with_stage(self) -> (RunOutput, Box<dyn Stage>) {
         let cl = &self.cl;
@@ -429,7 +429,7 @@ impl Loop {
 /// Runs a validated experiment on its simulated stage, to the end,
 /// recording the trace.
 pub fn run(exp: &Experiment) -> Result<RunOutput, ConfigError> {
-    let mut l = Loop::new(exp)?;
+    let mut l = MeasuredLoop::new(exp)?;
     l.run_to_end();
     Ok(l.finish())
 }
@@ -437,7 +437,7 @@ pub fn run(exp: &Experiment) -> Result<RunOutput, ConfigError> {
 /// [`run`] without the trace: the summary only, in constant memory
 /// (`RunOutput::trace` is empty).
 pub fn run_untraced(exp: &Experiment) -> Result<RunOutput, ConfigError> {
-    let mut l = Loop::untraced(exp)?;
+    let mut l = MeasuredLoop::untraced(exp)?;
     l.run_to_end();
     Ok(l.finish())
 }
@@ -534,11 +534,11 @@ mod tests {
                 e.controller_kind() == "pid",
                 "{i}"
             );
-            let mut a = Loop::new(e).unwrap();
+            let mut a = MeasuredLoop::new(e).unwrap();
             a.run_to_end();
-            let mut b = Loop::new(e).unwrap();
+            let mut b = MeasuredLoop::new(e).unwrap();
             while b.step() {}
-            let mut c = Loop::new(e).unwrap();
+            let mut c = MeasuredLoop::new(e).unwrap();
             let mut t =
                 Trace::with_capacity(e.ts(), e.samples() + 1000, c.closed_loop().signal_names());
             c.run_to_end_with(&mut t);
@@ -674,7 +674,7 @@ mod tests {
     #[test]
     fn trip_in_summary() {
         let e = exp("pid", Preset::Ps1h80, ReferenceConfig::default(), 0.2);
-        let mut l = Loop::new(&e).unwrap();
+        let mut l = MeasuredLoop::new(&e).unwrap();
         for _ in 0..100 {
             l.step();
         }

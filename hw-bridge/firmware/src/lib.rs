@@ -72,7 +72,7 @@ use piezolab_core::protocol::lab::{
     self, ClientMsg, ErrorCode, RunInfo, ServerMsg, StageFacts, error,
 };
 use piezolab_core::protocol::stream::{self, StreamDecoder};
-use piezolab_core::runner::{Applied, ClosedLoop, Loop, ParamChange, State, prepare_param};
+use piezolab_core::runner::{Applied, ClosedLoop, MeasuredLoop, ParamChange, State, prepare_param};
 use piezolab_core::safety::TripReason;
 use piezolab_core::session::{self, Admitted, Output, RunCmd, RunEvent, Session, Ticket, Watchdog};
 use piezolab_core::stage::{self, Stage};
@@ -143,7 +143,7 @@ struct Queued {
 struct Live {
     info: RunInfo,
     exp: Experiment,
-    lp: Loop,
+    lp: MeasuredLoop,
     ring: Ring,
     jitter: Jitter,
     /// Every sample of the experiment ran: the ramp to safe that follows
@@ -323,7 +323,7 @@ fn build_live(
     let cl = ClosedLoop::try_new(&q.exp, stage)?;
     let cols = 4 + cl.signal_names().len();
     // Untraced: the board keeps no trace; the metrics and the digest stream.
-    let lp = Loop::untraced_from(cl, &q.exp);
+    let lp = MeasuredLoop::untraced_from(cl, &q.exp);
     let period_us = (libm::round(q.exp.ts() * 1e6) as u64).max(1);
     Ok(Box::new(Live {
         info: q.info.clone(),
@@ -1084,7 +1084,7 @@ impl Board {
     }
 }
 
-/// One sample of a run: the experiment through [`Loop`] (metrics, digest,
+/// One sample of a run: the experiment through [`MeasuredLoop`] (metrics, digest,
 /// telemetry), then, once every sample ran, the ramp to safe on the closed
 /// loop alone.
 fn step_live(l: &mut Live) {

@@ -7,7 +7,7 @@
 //!   pseudo-terminal), driven host-paced, one `Read`/`SetOutput` round trip
 //!   a sample.
 //!
-//! Every backend is a `Box<dyn Stage>`: `runner::Loop::with_stage` and the
+//! Every backend is a `Box<dyn Stage>`: `runner::MeasuredLoop::with_stage` and the
 //! real-time thread take any of them.
 
 use std::fmt;

@@ -383,7 +383,7 @@ pub fn ts_ns(ts: f64) -> u32 {
 }
 
 /// A stage behind a serial device, host-paced in lock-step (see the module
-/// doc). It implements core's [`Stage`]; `runner::Loop::with_stage` drives it.
+/// doc). It implements core's [`Stage`]; `runner::MeasuredLoop::with_stage` drives it.
 pub struct SerialStage {
     link: SharedLink,
     info: StageInfo,
@@ -702,7 +702,7 @@ impl Drop for SerialStage {
 mod tests {
     use super::*;
     use crate::emulate::Emulator;
-    use piezolab_core::runner::{self, Loop};
+    use piezolab_core::runner::{self, MeasuredLoop};
 
     /// The example `name` of the repository's `examples/`.
     fn example(name: &str) -> Experiment {
@@ -715,7 +715,7 @@ mod tests {
     /// Runs `exp` on a serial stage at `path` and returns the run.
     fn run_serial(path: &Path, exp: &Experiment) -> runner::RunOutput {
         let stage = SerialStage::open(path, exp, &SerialOptions::default()).unwrap();
-        let mut l = Loop::with_stage(exp, Box::new(stage)).unwrap();
+        let mut l = MeasuredLoop::with_stage(exp, Box::new(stage)).unwrap();
         l.run_to_end();
         l.stage_mut().park().unwrap();
         l.finish()
@@ -797,7 +797,7 @@ mod tests {
             stage.info().timing,
             StageTiming::DevicePaced { ts_s: 0.0005 }
         );
-        let mut l = Loop::with_stage(&exp, Box::new(stage)).unwrap();
+        let mut l = MeasuredLoop::with_stage(&exp, Box::new(stage)).unwrap();
         l.run_to_end();
         l.stage_mut().park().unwrap();
         let out = l.finish();
@@ -831,7 +831,7 @@ mod tests {
         };
         let stage = SerialStage::open(&emu.path, &exp, &opts).unwrap();
         let link = stage.link();
-        let mut l = Loop::with_stage(&exp, Box::new(stage)).unwrap();
+        let mut l = MeasuredLoop::with_stage(&exp, Box::new(stage)).unwrap();
         l.run_to_end();
         l.stage_mut().park().unwrap();
         let out = l.finish();

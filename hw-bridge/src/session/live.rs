@@ -23,7 +23,7 @@ use piezolab_core::ConfigError;
 use piezolab_core::experiment::Experiment;
 use piezolab_core::params::Value;
 use piezolab_core::runner::{
-    self, Applied, ClosedLoop, Loop, ParamChange, Phase, Row, Sink, Summary, prepare_param,
+    self, Applied, ClosedLoop, MeasuredLoop, ParamChange, Phase, Row, Sink, Summary, prepare_param,
 };
 use piezolab_core::safety::TripReason;
 use piezolab_core::session::Watchdog;
@@ -249,7 +249,7 @@ pub struct Outcome {
 
 /// The real-time thread's work.
 struct LiveBody {
-    lp: Loop,
+    lp: MeasuredLoop,
     controls: Arc<Controls>,
     telemetry: rtrb::Producer<f64>,
     telemetry_dropped: u64,
@@ -402,7 +402,7 @@ impl LiveRun {
         let cl = ClosedLoop::new(&exp, stage)?;
         let info = *cl.stage_info();
         let signals = cl.signal_names();
-        let lp = Loop::untraced_from(cl, &exp);
+        let lp = MeasuredLoop::untraced_from(cl, &exp);
         let columns = runner::telemetry_columns(signals);
         let exp_json: serde_json::Value =
             serde_json::from_str(&exp.file().to_json()).unwrap_or(serde_json::Value::Null);
