@@ -10,6 +10,21 @@ use crate::params::FieldSpec;
 
 use super::fields::{DIST_AMPLITUDE, DIST_AT, DIST_DURATION, DIST_FREQUENCY, NOISE, U_MAX, U_MIN};
 
+/// `[name(); N]` of `Self::ALL`, at compile time (a `const fn` cannot take
+/// `name` as a function pointer): the choice options of an enum's key,
+/// spelt by the enum itself.
+macro_rules! names_of_all {
+    ($n:literal) => {{
+        let mut out = [""; $n];
+        let mut i = 0;
+        while i < $n {
+            out[i] = Self::ALL[i].name();
+            i += 1;
+        }
+        out
+    }};
+}
+
 /// Which stage to simulate.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -49,15 +64,7 @@ impl Preset {
 
     /// Every preset's name, in [`Self::ALL`]'s order (the `stage.preset`
     /// spec's options).
-    pub const NAMES: [&'static str; 2] = {
-        let mut out = [""; 2];
-        let mut i = 0;
-        while i < out.len() {
-            out[i] = Self::ALL[i].name();
-            i += 1;
-        }
-        out
-    };
+    pub const NAMES: [&'static str; 2] = names_of_all!(2);
 
     /// Its name as the `stage.preset` key spells it.
     pub const fn name(self) -> &'static str {
@@ -98,15 +105,7 @@ impl HysteresisKind {
 
     /// Every model's name, in [`Self::ALL`]'s order (the `stage.hysteresis`
     /// spec's options).
-    pub const NAMES: [&'static str; 5] = {
-        let mut out = [""; 5];
-        let mut i = 0;
-        while i < out.len() {
-            out[i] = Self::ALL[i].name();
-            i += 1;
-        }
-        out
-    };
+    pub const NAMES: [&'static str; 5] = names_of_all!(5);
 
     /// The `[stage]` key of its parameter table (`stage.bouc_wen`, …), or
     /// `None` for the linear stage, which has none.
@@ -150,15 +149,7 @@ impl DisturbanceKind {
 
     /// Every kind's name, in [`Self::ALL`]'s order (the
     /// `stage.disturbance.kind` spec's options).
-    pub const NAMES: [&'static str; 3] = {
-        let mut out = [""; 3];
-        let mut i = 0;
-        while i < out.len() {
-            out[i] = Self::ALL[i].name();
-            i += 1;
-        }
-        out
-    };
+    pub const NAMES: [&'static str; 3] = names_of_all!(3);
 
     /// Its name as the `kind` key of a `[[stage.disturbance]]` spells it.
     pub const fn name(self) -> &'static str {
