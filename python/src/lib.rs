@@ -20,7 +20,7 @@
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
-use std::sync::{Mutex, PoisonError};
+use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
@@ -324,19 +324,19 @@ impl NativeExperiment {
         }
     }
 
+    /// The experiment, locked. A poisoned lock is taken as it is: the
+    /// experiment is only ever read through it, so no panic can have left
+    /// it half-changed.
+    fn locked(&self) -> MutexGuard<'_, Experiment> {
+        self.exp.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
     fn get(&self) -> Experiment {
-        self.exp
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .clone()
+        self.locked().clone()
     }
 
     fn file(&self) -> ExperimentFile {
-        self.exp
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .file()
-            .clone()
+        self.locked().file().clone()
     }
 }
 
@@ -383,33 +383,25 @@ impl NativeExperiment {
     /// Samples of the run, N = round(D/Ts).
     #[getter]
     fn samples(&self) -> usize {
-        self.exp
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .samples()
+        self.locked().samples()
     }
 
     /// Ts, s.
     #[getter]
     fn ts(&self) -> f64 {
-        self.exp.lock().unwrap_or_else(PoisonError::into_inner).ts()
+        self.locked().ts()
     }
 
     /// The controller's kind.
     #[getter]
     fn controller_kind(&self) -> String {
-        self.exp
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .controller_kind()
+        self.locked().controller_kind()
     }
 
     /// The validation's warnings: `[(code, path, message)]`.
     #[getter]
     fn warnings(&self) -> Vec<(String, String, String)> {
-        self.exp
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
+        self.locked()
             .warnings()
             .iter()
             .map(|w| (w.code.to_string(), w.path.to_string(), w.message.clone()))
