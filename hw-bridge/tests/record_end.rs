@@ -112,6 +112,16 @@ fn only_entry(dir: &Path, ext: &str) -> std::path::PathBuf {
     hits[0].clone()
 }
 
+/// The full-disk tests need util-linux's `prlimit` (always there on
+/// Debian): without it they fail saying so, rather than pass having
+/// tested nothing.
+fn need_prlimit() {
+    assert!(
+        Command::new("prlimit").arg("--version").output().is_ok(),
+        "util-linux's prlimit is needed to fill the disk for this test"
+    );
+}
+
 /// A disk that fills during the run (here a file-size limit below what the
 /// CSV and the final JSON need, above the "running" JSON) costs the record,
 /// never the summary: the summary reaches stdout (with the record's failure
@@ -121,10 +131,7 @@ fn only_entry(dir: &Path, ext: &str) -> std::path::PathBuf {
 /// printed nothing, left the JSON "running" and an empty `.tmp`.)
 #[test]
 fn full_disk_keeps_the_summary() {
-    if Command::new("prlimit").arg("--version").output().is_err() {
-        eprintln!("skipped: util-linux's prlimit is not installed");
-        return;
-    }
+    need_prlimit();
     let (exp, _) = experiment(1.0);
     // The sizes on this machine, from a run with room.
     let free = tmpdir("free");
@@ -190,10 +197,7 @@ fn full_disk_keeps_the_summary() {
 #[tokio::test]
 async fn full_disk_summary_reaches_every_client() {
     use piezolab_core::protocol::lab::{ClientMsg, ServerMsg};
-    if Command::new("prlimit").arg("--version").output().is_err() {
-        eprintln!("skipped: util-linux's prlimit is not installed");
-        return;
-    }
+    need_prlimit();
     let (exp, _) = experiment(1.0);
     let free = tmpdir("serve-free");
     let out = run_limited(&exp, &free, None);
